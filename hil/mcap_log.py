@@ -1,0 +1,125 @@
+"""The MCAP run log: a consumer of the per-tick record stream (one message per tick per topic).
+
+Messages are ros2msg schemas with CDR payloads (Foxglove plots them; encoding a whole block is
+one numpy structured-array copy, ~50x cheaper than JSON). Run metadata (rig file text, profile,
+controller, seed, package version, start time) is an MCAP metadata record named ``run``.
+Message log times are the rig's clock (virtual time on the software plant), so the same seed
+gives byte-identical payloads and times.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from hil import __version__
+from hil import records as R
+
+CDR_LE_HEADER = b"\x00\x01\x00\x00"
+_ARRAY = re.compile(r"^(\w+)\[(\d+)\]$")
+
+
+def _message_fields(fields: tuple[str, ...]) -> list[tuple[str, str, int, list[int]]]:
+    """Group ``x[i]`` names into arrays: (name, ros2 type, length (0 = scalar), record columns)."""
+    out: list[tuple[str, str, int, list[int]]] = []
+    for f in fields:
+        m = _ARRAY.match(f)
+        base = m.group(1) if m else f
+        if f in R.INT_FIELDS:
+            typ = "int64"
+        elif f == "status":
+            typ = "uint32"
+        else:
+            typ = "float64"
+        col = R.INDEX[f]
+        if m and out and out[-1][0] == base:
+            name, t, n, cols = out[-1]
+            out[-1] = (name, t, n + 1, cols + [col])
+        else:
+            out.append((base, typ, 1 if m else 0, [col]))
+    return out
+
+
+_NUMPY = {"float64": "<f8", "int64": "<i8", "uint32": "<u4"}
+
+
+class TopicEncoder:
+    """ros2msg schema text and a CDR encoder for one topic of the record."""
+
+    def __init__(self, topic: str, fields: tuple[str, ...]) -> None:
+        self.topic = topic
+        self.schema_name = "hil_msgs/msg/" + "".join(p.capitalize() for p in re.split(r"[/_]", topic) if p)
+        spec = _message_fields(fields)
+        lines = []
+        dtype = [("_cdr", "V4")]
+        self._columns: list[tuple[str, list[int], str]] = []
+        for name, typ, n, cols in spec:
+            lines.append(f"{typ}[{n}] {name}" if n else f"{typ} {name}")
+            dtype.append((name, _NUMPY[typ], (n,)) if n else (name, _NUMPY[typ]))
+            self._columns.append((name, cols, typ))
+        # CDR aligns each primitive to its size from the payload start; 8-byte fields come first
+        # and the only 4-byte field (status) last, so the packed layout is the aligned one.
+        self.schema_text = "\n".join(lines) + "\n"
+        self.dtype = np.dtype(dtype)
+
+    def encode(self, block: np.ndarray) -> bytes:
+        msgs = np.zeros(block.shape[0], dtype=self.dtype)
+        msgs["_cdr"] = np.frombuffer(CDR_LE_HEADER, dtype="V4")[0]
+        for name, cols, typ in self._columns:
+            data = block[:, cols] if len(cols) > 1 else block[:, cols[0]]
+            if typ == "float64":
+                msgs[name] = data
+            else:
+                msgs[name] = np.rint(data).astype(_NUMPY[typ])
+        return msgs.tobytes()
+
+
+class McapRunLog:
+    def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "wb")
+        self.writer = Writer(self._fh, compression=CompressionType.ZSTD)
+        self.writer.start(profile="", library=f"hil {__version__}")
+        self._topics: list[tuple[TopicEncoder, int]] = []
+        for topic, fields in R.TOPICS.items():
+            if topic == "/plant/truth" and not with_truth:
+                continue
+            enc = TopicEncoder(topic, fields)
+            schema_id = self.writer.register_schema(enc.schema_name, "ros2msg",
+                                                    enc.schema_text.encode())
+            channel_id = self.writer.register_channel(topic, "cdr", schema_id)
+            self._topics.append((enc, channel_id))
+        self.writer.add_metadata("run", metadata)
+        self.messages = 0
+        self._seq = 0
+        self._closed = False
+
+    def consume(self, block: np.ndarray) -> None:
+        times = np.rint(block[:, R.T] * 1e9).astype(np.int64).tolist()
+        n = len(times)
+        for enc, channel_id in self._topics:
+            payload = enc.encode(block)
+            size = enc.dtype.itemsize
+            add = self.writer.add_message
+            seq = self._seq
+            for i in range(n):
+                t = times[i]
+                add(channel_id, t, payload[i * size:(i + 1) * size], t, seq + i)
+            self.messages += n
+        self._seq += n
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self.writer.add_metadata(name, data)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.writer.finish()
+        finally:
+            self._fh.close()

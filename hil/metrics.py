@@ -1,0 +1,73 @@
+"""The thesis's figure of merit (3.5), computed as a consumer of the per-tick record stream.
+
+Stabilization error: the integral of the measured (fused) inertial rate of the stabilized axis
+(see :mod:`hil.fused_loop`); its standard deviation over the run after a settling time, in
+microradians. The same statistic of the raw-gyro integral is reported as a diagnostic, and on a
+rig with ground truth (the software plant) the true inertial angle's, clearly named.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hil import records as R
+
+
+class RunningStd:
+    """Mean and variance over blocks (Chan et al. parallel update; stable for long runs)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.mean = 0.0
+        self.m2 = 0.0
+
+    def add(self, values: np.ndarray) -> None:
+        nb = values.size
+        if nb == 0:
+            return
+        mb = float(values.mean())
+        m2b = float(((values - mb) ** 2).sum())
+        n = self.n + nb
+        delta = mb - self.mean
+        self.mean += delta * nb / n
+        self.m2 += m2b + delta * delta * self.n * nb / n
+        self.n = n
+
+    @property
+    def std(self) -> float:
+        return math.sqrt(self.m2 / self.n) if self.n else float("nan")
+
+
+class StabilizationMetric:
+    """Std of the stabilization error (and of the true angle) of one axis after ``settle_s``."""
+
+    def __init__(self, axis: str, settle_s: float) -> None:
+        self.axis = axis
+        self.settle_s = settle_s
+        self._err_col = R.INDEX[f"{axis}_stabilization_error"]
+        self._gyro_col = R.INDEX[f"{axis}_gyro_integral"]
+        self._truth_col = R.INDEX[f"{axis}_true_angle"]
+        self.error = RunningStd()
+        self.gyro = RunningStd()
+        self.truth = RunningStd()
+
+    def consume(self, block: np.ndarray) -> None:
+        rows = block[block[:, R.T] >= self.settle_s - 1e-12]
+        self.error.add(rows[:, self._err_col])
+        self.gyro.add(rows[:, self._gyro_col])
+        truth = rows[:, self._truth_col]
+        if truth.size and not np.isnan(truth[0]):
+            self.truth.add(truth)
+
+    def close(self) -> None:
+        pass
+
+    def summary(self) -> dict:
+        return {
+            "stabilization_std_urad": self.error.std * 1e6,
+            "gyro_integral_std_urad": self.gyro.std * 1e6,
+            "true_angle_std_urad": self.truth.std * 1e6 if self.truth.n else None,
+            "samples": self.error.n,
+        }

@@ -1,0 +1,103 @@
+"""The per-tick record: one fixed layout of float64 fields, and the stream that carries it.
+
+The loop fills one preallocated row per tick by index (constants below), the stream copies it
+into a preallocated block, and full blocks go to the consumers (the MCAP log, live telemetry).
+Consumers are the only ones that encode; the loop never allocates or does I/O for them.
+
+The row is grouped into topics; each topic becomes one MCAP channel and one Foxglove schema.
+Fields are float64 except where ``INT_FIELDS`` says int64 and ``STATUS`` (uint32).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+
+def _names(prefix: str, n: int) -> list[str]:
+    return [f"{prefix}[{i}]" for i in range(n)]
+
+
+RAW_FIELDS = (["t"] + _names("accel_v", 12) + _names("gyro_dps", 3)
+              + _names("encoder_counts", 2) + ["status"])
+LOOP_FIELDS = [
+    "alpha_array_x", "alpha_array_y", "alpha_array_z",  # rad/s^2, eqs. 2.44-2.46, before filtering
+    "az_rate_measured", "az_accel_measured",  # rad/s, rad/s^2, rotated into the azimuth axis
+    "el_rate_measured", "el_accel_measured",
+    "az_angle_encoder", "el_angle_encoder",  # rad, relative (gimbal to base)
+    "az_rate_fused", "az_accel_fused", "el_rate_fused", "el_accel_fused",  # Kalman estimates
+    "az_torque", "el_torque",  # N m, controller output after the limit
+    "az_command_v", "el_command_v",  # V, written to the drives
+    "az_stabilization_error", "el_stabilization_error",  # rad, integral of the fused rate (3.5)
+    "az_gyro_integral", "el_gyro_integral",  # rad, integral of the raw gyro rate (diagnostic)
+]
+TRUTH_FIELDS = ["az_true_angle", "el_true_angle", "az_true_rate", "el_true_rate"]
+
+FIELDS = tuple(RAW_FIELDS + LOOP_FIELDS + TRUTH_FIELDS)
+INDEX = {name: i for i, name in enumerate(FIELDS)}
+N_FIELDS = len(FIELDS)
+
+T = INDEX["t"]
+ACCEL_V = INDEX["accel_v[0]"]
+GYRO_DPS = INDEX["gyro_dps[0]"]
+ENCODER = INDEX["encoder_counts[0]"]
+STATUS = INDEX["status"]
+LOOP0 = INDEX[LOOP_FIELDS[0]]
+TRUTH0 = INDEX[TRUTH_FIELDS[0]]
+
+INT_FIELDS = frozenset(_names("encoder_counts", 2))
+
+TOPICS = {
+    "/rig/raw": ("t",) + tuple(RAW_FIELDS[1:]),
+    "/loop/state": ("t",) + tuple(LOOP_FIELDS),
+    "/plant/truth": ("t",) + tuple(TRUTH_FIELDS),
+}
+"""Topic -> field names in message order. /plant/truth only exists on rigs with ground truth."""
+
+
+class RecordConsumer(Protocol):
+    def consume(self, block: np.ndarray) -> None:
+        """Rows of one block (n x N_FIELDS, float64); the array is reused after the call."""
+        ...
+
+    def close(self) -> None: ...
+
+
+class RecordStream:
+    """Fixed-size blocks of per-tick rows handed to consumers when full (and on flush)."""
+
+    def __init__(self, consumers: list[RecordConsumer], block_rows: int = 1000) -> None:
+        self.consumers = list(consumers)
+        self.block = np.zeros((block_rows, N_FIELDS))
+        self.fill = 0
+        self.rows_total = 0
+
+    def push(self, row) -> None:
+        self.block[self.fill] = row
+        self.fill += 1
+        if self.fill == self.block.shape[0]:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.fill:
+            part = self.block[: self.fill]
+            for c in self.consumers:
+                c.consume(part)
+            self.rows_total += self.fill
+            self.fill = 0
+
+    def close(self) -> None:
+        """Flush what is buffered, then close every consumer even if one of them fails."""
+        errors: list[BaseException] = []
+        try:
+            self.flush()
+        except BaseException as exc:  # noqa: BLE001 - the remaining consumers must still close
+            errors.append(exc)
+        for c in self.consumers:
+            try:
+                c.close()
+            except BaseException as exc:  # noqa: BLE001
+                errors.append(exc)
+        if errors:
+            raise errors[0]

@@ -1,0 +1,215 @@
+"""The rig interface: the one protocol that hardware adapters and the software plant both satisfy.
+
+Lifecycle (ros2_control's hardware-interface states, ophyd's one-device-many-backends idea)::
+
+    CONFIGURED --arm()--> ARMED (outputs at zero) --activate()--> ACTIVE
+        ACTIVE/ARMED --safe()--> SAFE (outputs forced to zero) --close()--> CLOSED
+
+Per tick the scheduler calls ``tick_source.wait()``, then ``read(sample)`` which fills a
+preallocated :class:`RawSample` with *raw* signals (volts, deg/s, counts), then ``write(az_v, el_v)``
+with the two torque commands in volts. The rig owns the clock (:class:`TickSource`): a virtual
+clock for the software plant, the DAQ sample clock on the bench, the wall clock otherwise.
+
+Nothing above this module knows which rig it talks to. A software plant may also offer
+``ground_truth`` (the true inertial state the bench cannot see); hardware returns ``None``.
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+N_ACCEL_CHANNELS = 12
+N_GYROS = 3
+N_ENCODERS = 2
+AXES = ("az", "el")
+
+
+class RigState(enum.Enum):
+    CONFIGURED = "configured"
+    ARMED = "armed"
+    ACTIVE = "active"
+    SAFE = "safe"
+    CLOSED = "closed"
+
+
+class RigStateError(RuntimeError):
+    """A lifecycle call made in a state that does not allow it."""
+
+
+class Status(enum.IntFlag):
+    """Status flags carried by every raw sample (bit set = condition present)."""
+
+    OK = 0
+    ACCEL_SATURATED = 1 << 0
+    GYRO_SATURATED = 1 << 1
+    GYRO_STALE = 1 << 2
+    ENCODER_STALE = 1 << 3
+    ACQUISITION_LATE = 1 << 4
+    OUTPUT_CLIPPED = 1 << 5
+
+
+class RawSample:
+    """One sample of raw rig signals, preallocated once and filled in place every tick.
+
+    accel_v: 12 accelerometer voltages (V), in the channel order of the rig file.
+    gyro_dps: 3 gyro rates (deg/s) about the elevation-body x, y, z axes.
+    encoder_counts: azimuth and elevation relative angle (counts).
+    t: sample time (s) on the rig's clock; tick: tick index; status: :class:`Status` bits.
+    """
+
+    __slots__ = ("t", "tick", "status", "accel_v", "gyro_dps", "encoder_counts")
+
+    def __init__(self) -> None:
+        self.t = 0.0
+        self.tick = 0
+        self.status = 0
+        self.accel_v = np.zeros(N_ACCEL_CHANNELS)
+        self.gyro_dps = np.zeros(N_GYROS)
+        self.encoder_counts = np.zeros(N_ENCODERS, dtype=np.int64)
+
+
+class GroundTruth:
+    """True inertial state of the stabilized axes (software plant only), filled in place."""
+
+    __slots__ = ("angle", "rate")
+
+    def __init__(self) -> None:
+        self.angle = np.zeros(2)  # rad, inertial angle about the az and el axes since start
+        self.rate = np.zeros(2)  # rad/s, inertial rate about the az and el axes
+
+
+@runtime_checkable
+class TickSource(Protocol):
+    """The clock that paces the loop. ``wait()`` returns when the next tick is due."""
+
+    period: float
+
+    def start(self) -> None: ...
+
+    def wait(self) -> int:
+        """Block until the next tick; return its index (0 for the first)."""
+        ...
+
+
+@runtime_checkable
+class Rig(Protocol):
+    """What every rig, hardware or simulated, offers the scheduler."""
+
+    state: RigState
+    tick_source: TickSource
+    ground_truth: GroundTruth | None
+
+    def arm(self) -> None:
+        """CONFIGURED -> ARMED: open I/O, outputs written to zero."""
+        ...
+
+    def activate(self) -> None:
+        """ARMED -> ACTIVE: outputs follow ``write`` from now on."""
+        ...
+
+    def read(self, sample: RawSample) -> None:
+        """Fill ``sample`` with the signals of the current tick."""
+        ...
+
+    def write(self, az_volts: float, el_volts: float) -> None:
+        """Torque commands in volts (the drives are in torque mode)."""
+        ...
+
+    def safe(self) -> None:
+        """Force both outputs to zero now; any state -> SAFE (idempotent)."""
+        ...
+
+    def close(self) -> None:
+        """Release I/O; outputs at zero; -> CLOSED (idempotent)."""
+        ...
+
+
+class RigLifecycle:
+    """State bookkeeping shared by rig implementations; they call the guards before acting."""
+
+    def __init__(self) -> None:
+        self.state = RigState.CONFIGURED
+
+    def _require(self, *allowed: RigState) -> None:
+        if self.state not in allowed:
+            names = ", ".join(s.value for s in allowed)
+            raise RigStateError(f"rig is {self.state.value}; this call needs {names}")
+
+    def _enter_armed(self) -> None:
+        self._require(RigState.CONFIGURED)
+        self.state = RigState.ARMED
+
+    def _enter_active(self) -> None:
+        self._require(RigState.ARMED)
+        self.state = RigState.ACTIVE
+
+    def _enter_safe(self) -> None:
+        if self.state is not RigState.CLOSED:
+            self.state = RigState.SAFE
+
+    def _enter_closed(self) -> None:
+        self.state = RigState.CLOSED
+
+
+class VirtualClock:
+    """Virtual time: every ``wait`` returns at once and calls ``advance`` (one period of physics).
+
+    The first ``wait`` is tick 0 at t = 0 and advances nothing; tick k is at k * period.
+    """
+
+    def __init__(self, period: float, advance) -> None:
+        self.period = period
+        self._advance = advance
+        self._tick = -1
+
+    def start(self) -> None:
+        self._tick = -1
+
+    def wait(self) -> int:
+        if self._tick >= 0:
+            self._advance()
+        self._tick += 1
+        return self._tick
+
+
+class WallClock:
+    """Wall-clock pacing with absolute deadlines (no drift): next deadline = previous + period.
+
+    Sleeps until ``spin_s`` before the deadline, then spins on ``perf_counter_ns``. Late ticks are
+    counted, never fatal (hypervisor stalls of several ms happen on shared machines). ``advance``
+    is called after each deadline when a software plant is paced in real time.
+    """
+
+    def __init__(self, period: float, advance=None, spin_s: float = 200e-6) -> None:
+        self.period = period
+        self._advance = advance
+        self._period_ns = int(round(period * 1e9))
+        self._spin_ns = int(spin_s * 1e9)
+        self._tick = -1
+        self._deadline = 0
+        self.late_ticks = 0
+
+    def start(self) -> None:
+        self._tick = -1
+        self._deadline = time.perf_counter_ns()
+        self.late_ticks = 0
+
+    def wait(self) -> int:
+        if self._tick >= 0:
+            self._deadline += self._period_ns
+            now = time.perf_counter_ns()
+            remaining = self._deadline - now
+            if remaining > self._spin_ns:
+                time.sleep((remaining - self._spin_ns) * 1e-9)
+            while time.perf_counter_ns() < self._deadline:
+                pass
+            if time.perf_counter_ns() - self._deadline > self._period_ns // 2:
+                self.late_ticks += 1
+            if self._advance is not None:
+                self._advance()
+        self._tick += 1
+        return self._tick

@@ -1,0 +1,242 @@
+"""Rig files (``profiles/rigs/*.toml``): the validated description of one rig.
+
+Units in the file are those an engineer reads off a data sheet or the thesis (deg/s, (deg/s)^2,
+V, counts); :mod:`hil.units` converts them where they are used. Every field is checked on load,
+unknown keys are refused, and a bad file is a :class:`hil.validation.ConfigError`.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from hil.rig import N_ACCEL_CHANNELS, N_GYROS
+from hil.validation import load_model
+
+BodyAxis = Literal["x", "y", "z"]
+
+
+class StrictModel(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class LoopSpec(StrictModel):
+    rate_hz: Annotated[float, Field(gt=0, le=10000, description="control loop rate, Hz")] = 1000.0
+
+
+class AxisSpec(StrictModel):
+    """One gimbal axis (thesis 3.1): rigid inertia, bearing friction, drive, encoder."""
+
+    inertia_kgm2: Annotated[float, Field(gt=0, le=100)]
+    coulomb_friction_nm: Annotated[float, Field(ge=0, le=100)]
+    stiction_nm: Annotated[float, Field(ge=0, le=100, description="break-away torque >= Coulomb")]
+    drive_gain_nm_per_v: Annotated[float, Field(gt=0, le=1000)]
+    output_limit_v: Annotated[float, Field(gt=0, le=10)]
+    encoder_counts_per_rev: Annotated[int, Field(gt=0, le=2**40)]
+
+    @model_validator(mode="after")
+    def _stiction_not_below_coulomb(self) -> AxisSpec:
+        if self.stiction_nm < self.coulomb_friction_nm:
+            raise ValueError(
+                f"stiction_nm = {self.stiction_nm} is below coulomb_friction_nm = "
+                f"{self.coulomb_friction_nm} (allowed: stiction_nm >= coulomb_friction_nm)"
+            )
+        return self
+
+
+class AxesSpec(StrictModel):
+    az: AxisSpec
+    el: AxisSpec
+
+
+class AccelSensorSpec(StrictModel):
+    name: Annotated[str, Field(min_length=1)]
+    position_m: Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+class AccelChannelSpec(StrictModel):
+    sensor: Annotated[str, Field(min_length=1)]
+    axis: BodyAxis
+    scale_v_per_mps2: Annotated[float, Field(gt=0, le=10)]
+    bias_v: Annotated[float, Field(ge=-10, le=10)] = 0.0
+    daq_channel: str | None = None
+
+
+class AccelerometersSpec(StrictModel):
+    """The triaxial accelerometer array on the elevation body (thesis 2.1.3, 4.1.6)."""
+
+    range_g: Annotated[float, Field(gt=0, le=1000)]
+    sensors: Annotated[list[AccelSensorSpec], Field(min_length=4, max_length=4)]
+    channels: Annotated[
+        list[AccelChannelSpec],
+        Field(min_length=N_ACCEL_CHANNELS, max_length=N_ACCEL_CHANNELS),
+    ]
+
+    @model_validator(mode="after")
+    def _thesis_placement(self) -> AccelerometersSpec:
+        names = [s.name for s in self.sensors]
+        if len(set(names)) != len(names):
+            raise ValueError(f"sensor names must be unique, got {names}")
+        pairs = [(c.sensor, c.axis) for c in self.channels]
+        for c in self.channels:
+            if c.sensor not in names:
+                raise ValueError(f"channel names unknown sensor {c.sensor!r} (allowed: {names})")
+        if len(set(pairs)) != len(pairs):
+            raise ValueError("each (sensor, axis) pair may appear in one channel only")
+        thesis_placement(self)  # raises ValueError naming what does not match eqs. 2.44-2.46
+        return self
+
+
+def thesis_placement(spec: AccelerometersSpec) -> tuple[float, dict[tuple[str, str], int]]:
+    """Arm length r and channel index map of the thesis placement (eqs. 2.44-2.46).
+
+    One sensor at the origin O, one at r along each body axis; the outer sensors must measure
+    the two axes perpendicular to their arm. Returns r and {(role, axis): channel index} with
+    roles 'O', 'x', 'y', 'z' (P1, P2, P3 of the thesis).
+    """
+    roles: dict[str, str] = {}
+    arm = None
+    for s in spec.sensors:
+        p = s.position_m
+        nonzero = [i for i, v in enumerate(p) if abs(v) > 1e-12]
+        if not nonzero:
+            roles[s.name] = "O"
+            continue
+        if len(nonzero) != 1 or p[nonzero[0]] <= 0:
+            raise ValueError(
+                f"sensor {s.name!r} at {p}: the thesis placement needs the centre sensor at the "
+                "origin and the others on the positive x, y and z axes"
+            )
+        r = p[nonzero[0]]
+        if arm is not None and not math.isclose(r, arm, rel_tol=1e-9):
+            raise ValueError(f"sensor {s.name!r}: arm {r} m differs from {arm} m (equal arms needed)")
+        arm = r
+        roles[s.name] = "xyz"[nonzero[0]]
+    if sorted(roles.values()) != ["O", "x", "y", "z"] or arm is None:
+        raise ValueError(f"sensors must be one at O and one on each of x, y, z; got {roles}")
+    index = {(roles[c.sensor], c.axis): i for i, c in enumerate(spec.channels)}
+    needed = [("O", "x"), ("O", "y"), ("O", "z"), ("x", "y"), ("x", "z"), ("y", "x"), ("y", "z"),
+              ("z", "x"), ("z", "y")]
+    missing = [f"{role}.{axis}" for role, axis in needed if (role, axis) not in index]
+    if missing:
+        raise ValueError(f"channels missing for eqs. 2.44-2.46: {', '.join(missing)}")
+    return arm, index
+
+
+class GyrosSpec(StrictModel):
+    """Three single-axis rate gyros on the elevation body (thesis 4.1.5)."""
+
+    range_dps: Annotated[float, Field(gt=0, le=10000)]
+    axes: Annotated[list[BodyAxis], Field(min_length=N_GYROS, max_length=N_GYROS)]
+
+    @model_validator(mode="after")
+    def _all_axes(self) -> GyrosSpec:
+        if sorted(self.axes) != ["x", "y", "z"]:
+            raise ValueError(f"gyro axes must be x, y and z once each, got {self.axes}")
+        return self
+
+
+class EstimatorSpec(StrictModel):
+    """Kalman filter of thesis 3.2.3, in the thesis's degree units."""
+
+    q_jerk_deg: Annotated[float, Field(gt=0, le=1e15, description="(deg/s^3)^2 per step")] = 1e9
+    r_rate_dps2: Annotated[float, Field(gt=0, le=1e6, description="(deg/s)^2")] = 0.0054
+    r_accel_dps2: Annotated[float, Field(gt=0, le=1e9, description="(deg/s^2)^2")] = 58.25
+
+
+class PII2Gains(StrictModel):
+    """Gains of eq. 2.106, (Kp s^2 + Ki s + Kv)/s^2 on the inertial rate error (SI)."""
+
+    kp: Annotated[float, Field(gt=0, le=1e6, description="N m per rad/s")]
+    ki: Annotated[float, Field(ge=0, le=1e9, description="N m per rad")]
+    kv: Annotated[float, Field(ge=0, le=1e12, description="N m per rad s")]
+
+
+class StandardControllerSpec(StrictModel):
+    az: PII2Gains
+    el: PII2Gains
+
+
+class ControllersSpec(StrictModel):
+    standard: StandardControllerSpec
+
+
+class PlantSpec(StrictModel):
+    """Software-plant settings (simulated rigs only)."""
+
+    substeps_per_tick: Annotated[int, Field(ge=1, le=200)] = 10
+    gravity_mps2: Annotated[float, Field(ge=0, le=20)] = 9.80665
+    gyro_noise_var_dps2: Annotated[float, Field(ge=0, le=100, description="(deg/s)^2")] = 0.0054
+    accel_noise_std_mps2: Annotated[float, Field(ge=0, le=10, description="per channel")] = 0.0
+    gyro_delay_s: Annotated[float, Field(ge=0, le=0.05)] = 0.0015
+    accel_delay_s: Annotated[float, Field(ge=0, le=0.05)] = 0.0015
+
+
+class DaqSpec(StrictModel):
+    """NI-DAQmx device of the bench (thesis 4.1.8: NI 6031E)."""
+
+    device: Annotated[str, Field(min_length=1)]
+    ai_terminal: Literal["differential", "rse", "nrse", "pseudodifferential"] = "differential"
+    ai_range_v: Annotated[float, Field(gt=0, le=10)] = 10.0
+    ao_channels: Annotated[list[str], Field(min_length=2, max_length=2)]
+    ao_range_v: Annotated[float, Field(gt=0, le=10)] = 10.0
+
+
+class SerialSpec(StrictModel):
+    """Gyro/encoder serial interface card (thesis 4.1.7)."""
+
+    port: Annotated[str, Field(min_length=1)]
+    baudrate: Annotated[int, Field(gt=0, le=20_000_000)] = 921600
+
+
+class RigFile(StrictModel):
+    kind: Literal["simulated", "bench"]
+    name: Annotated[str, Field(min_length=1)]
+    loop: LoopSpec = LoopSpec()
+    axes: AxesSpec
+    accelerometers: AccelerometersSpec
+    gyros: GyrosSpec
+    estimator: EstimatorSpec = EstimatorSpec()
+    controllers: ControllersSpec
+    plant: PlantSpec | None = None
+    daq: DaqSpec | None = None
+    serial: SerialSpec | None = None
+
+    @model_validator(mode="after")
+    def _sections_for_kind(self) -> RigFile:
+        need = {"simulated": ("plant",), "bench": ("daq", "serial")}[self.kind]
+        forbid = {"simulated": ("daq", "serial"), "bench": ("plant",)}[self.kind]
+        for section in need:
+            if getattr(self, section) is None:
+                raise ValueError(f"a {self.kind} rig needs a [{section}] table")
+        for section in forbid:
+            if getattr(self, section) is not None:
+                raise ValueError(f"a {self.kind} rig takes no [{section}] table")
+        if self.plant is not None:
+            h = 1.0 / (self.loop.rate_hz * self.plant.substeps_per_tick)
+            for key in ("gyro_delay_s", "accel_delay_s"):
+                d = getattr(self.plant, key)
+                if abs(d / h - round(d / h)) > 1e-6:
+                    raise ValueError(
+                        f"plant.{key} = {d} is not a whole number of plant substeps of {h:g} s "
+                        "(allowed: multiples of 1/(loop.rate_hz * plant.substeps_per_tick))"
+                    )
+        return self
+
+
+class LoadedRig:
+    """A validated rig file together with where it came from and its exact text."""
+
+    def __init__(self, path: Path, spec: RigFile, text: str) -> None:
+        self.path = path
+        self.spec = spec
+        self.text = text
+
+
+def load_rig(path: Path | str) -> LoadedRig:
+    p = Path(path)
+    spec = load_model(RigFile, p)
+    return LoadedRig(p, spec, p.read_text())

@@ -1,0 +1,143 @@
+"""One stabilization test: rig file + profile + controller + seed -> MCAP log and figure of merit."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hil import __version__
+from hil import records as R
+from hil.fused_loop import FusedLoop
+from hil.mcap_log import McapRunLog
+from hil.metrics import StabilizationMetric
+from hil.profiles import DisturbanceProfile
+from hil.rig_factory import build_rig
+from hil.rigfile import LoadedRig
+from hil.scheduler import LoopFault, Scheduler
+
+CONTROLLERS = ("standard",)
+
+
+@dataclass
+class RunRequest:
+    rig: LoadedRig
+    profile: DisturbanceProfile
+    axis: str
+    controller: str = "standard"
+    duration_s: float = 20.0
+    seed: int = 1
+    settle_s: float = 1.0
+    log_path: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.axis not in ("az", "el"):
+            raise ValueError(f"axis = {self.axis!r}: allowed 'az' or 'el'")
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"controller = {self.controller!r}: allowed {', '.join(CONTROLLERS)}")
+        if not 0 < self.duration_s <= 24 * 3600:
+            raise ValueError(f"duration = {self.duration_s} s: allowed > 0 and <= 86400 s")
+        if not 0 <= self.settle_s < self.duration_s:
+            raise ValueError(
+                f"settle = {self.settle_s} s: allowed >= 0 and < the duration ({self.duration_s} s)")
+
+
+@dataclass
+class RunResult:
+    axis: str
+    controller: str
+    profile: str
+    seed: int
+    ticks: int
+    duration_s: float
+    settle_s: float
+    stabilization_std_urad: float
+    gyro_integral_std_urad: float
+    true_angle_std_urad: float | None
+    log: str
+    wall_s: float
+    realtime_factor: float
+    fault: str | None = None
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d.update(d.pop("extra"))
+        return d
+
+
+def default_log_path(req: RunRequest) -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{stamp}-{req.axis}-{req.controller}-{req.profile.name}-s{req.seed}.mcap"
+
+
+def run_metadata(req: RunRequest, n_ticks: int) -> dict[str, str]:
+    return {
+        "rig_file": str(req.rig.path),
+        "rig_toml": req.rig.text,
+        "rig_kind": req.rig.spec.kind,
+        "profile": req.profile.name,
+        "profile_json": json.dumps(req.profile.model_dump()),
+        "controller": req.controller,
+        "axis": req.axis,
+        "seed": str(req.seed),
+        "duration_s": repr(req.duration_s),
+        "settle_s": repr(req.settle_s),
+        "ticks": str(n_ticks),
+        "loop_rate_hz": repr(req.rig.spec.loop.rate_hz),
+        "package": "hil-gimbal",
+        "package_version": __version__,
+        "python": platform.python_version(),
+        "start_time_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+    }
+
+
+def run_test(req: RunRequest) -> RunResult:
+    """Run one test; the log is finished and the outputs are at zero whatever happens."""
+    spec = req.rig.spec
+    n_ticks = int(round(req.duration_s * spec.loop.rate_hz))
+    log_path = req.log_path or default_log_path(req)
+    rig = build_rig(req.rig, req.profile.base_motion(), req.seed)
+    loop = FusedLoop(spec)
+    metric = StabilizationMetric(req.axis, req.settle_s)
+    log = McapRunLog(log_path, run_metadata(req, n_ticks), with_truth=rig.ground_truth is not None)
+    stream = R.RecordStream([log, metric])
+    scheduler = Scheduler(rig, loop, stream, n_ticks)
+    fault: LoopFault | None = None
+    try:
+        scheduler.run()
+    except LoopFault as exc:
+        fault = exc
+    finally:
+        try:
+            summary = metric.summary()
+            log.add_metadata("result", {k: json.dumps(v) for k, v in summary.items()}
+                             | {"ticks": str(scheduler.ticks_done),
+                                "fault": fault.reason if fault else ""})
+        finally:
+            stream.close()
+            rig.close()
+    wall = scheduler.wall_s
+    sim_s = scheduler.ticks_done / spec.loop.rate_hz
+    result = RunResult(
+        axis=req.axis,
+        controller=req.controller,
+        profile=req.profile.name,
+        seed=req.seed,
+        ticks=scheduler.ticks_done,
+        duration_s=req.duration_s,
+        settle_s=req.settle_s,
+        stabilization_std_urad=summary["stabilization_std_urad"],
+        gyro_integral_std_urad=summary["gyro_integral_std_urad"],
+        true_angle_std_urad=summary["true_angle_std_urad"],
+        log=str(log_path),
+        wall_s=wall,
+        realtime_factor=sim_s / wall if wall > 0 else float("inf"),
+        fault=fault.reason if fault else None,
+    )
+    if fault is not None:
+        fault.result = result  # type: ignore[attr-defined]
+        raise fault
+    return result

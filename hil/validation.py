@@ -1,0 +1,144 @@
+"""Loading TOML data files into validated models, with errors that name file, field, value and range.
+
+Validation is pydantic's; this module only turns its errors into one operator-readable message
+per problem: ``FILE: field `a.b` = VALUE: what is wrong (allowed: RANGE)``.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any, TypeVar
+
+import annotated_types
+import pydantic
+
+M = TypeVar("M", bound=pydantic.BaseModel)
+
+
+class ConfigError(ValueError):
+    """A data file that cannot be used. ``str()`` is the full, multi-line operator message."""
+
+    def __init__(self, path: Path | str, problems: list[str]) -> None:
+        self.path = str(path)
+        self.problems = problems
+        super().__init__("\n".join(f"{self.path}: {p}" for p in problems))
+
+
+def read_toml(path: Path | str) -> dict[str, Any]:
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(p, ["file not found"]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(p, [f"not valid TOML: {exc}"]) from None
+
+
+def validate(model: type[M], data: dict[str, Any], path: Path | str) -> M:
+    try:
+        return model.model_validate(data)
+    except pydantic.ValidationError as exc:
+        raise ConfigError(path, [_describe(model, err) for err in exc.errors()]) from None
+
+
+def load_model(model: type[M], path: Path | str) -> M:
+    return validate(model, read_toml(path), path)
+
+
+def _describe(model: type[pydantic.BaseModel], err: dict[str, Any]) -> str:
+    loc = [str(part) for part in err["loc"]]
+    field = ".".join(loc) if loc else "(top level)"
+    kind = err["type"]
+    value = err.get("input")
+    if kind == "extra_forbidden":
+        parent = _field_model(model, err["loc"][:-1])
+        allowed = ", ".join(sorted(parent.model_fields)) if parent else "see the documentation"
+        return f"field `{field}`: unknown key (allowed keys: {allowed})"
+    if kind == "missing":
+        return f"field `{field}`: missing (required)"
+    allowed = _allowed_range(model, err["loc"])
+    shown = _show(value)
+    text = f"field `{field}` = {shown}: {err['msg']}"
+    if allowed:
+        text += f" (allowed: {allowed})"
+    return text
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, list):
+        return f"a list of {len(value)} entries"
+    if isinstance(value, dict):
+        return "a table"
+    return repr(value)
+
+
+def _field_model(model: type[pydantic.BaseModel], loc: tuple) -> type[pydantic.BaseModel] | None:
+    """The model class reached by following ``loc`` (list indices and discriminator tags skipped)."""
+    current: Any = model
+    for part in loc:
+        if not (isinstance(current, type) and issubclass(current, pydantic.BaseModel)):
+            return None
+        if isinstance(part, int):
+            continue
+        info = current.model_fields.get(part)
+        if info is None:
+            continue  # a union tag such as 'simulated' in the error location
+        current = _unwrap(info.annotation)
+    if isinstance(current, type) and issubclass(current, pydantic.BaseModel):
+        return current
+    return None
+
+
+def _unwrap(annotation: Any) -> Any:
+    """list[X] / dict[str, X] / X | None -> X, for walking the model tree."""
+    args = getattr(annotation, "__args__", None)
+    if args:
+        for arg in reversed(args):
+            if isinstance(arg, type) and issubclass(arg, pydantic.BaseModel):
+                return arg
+    return annotation
+
+
+def _allowed_range(model: type[pydantic.BaseModel], loc: tuple) -> str:
+    """Human-readable constraints of the field at ``loc`` (bounds, lengths, choices)."""
+    parent = _field_model(model, tuple(p for p in loc[:-1]))
+    if parent is None:
+        return ""
+    name = loc[-1]
+    if isinstance(name, int):  # an entry of a list field: use the list's item constraints
+        name = next((p for p in reversed(loc[:-1]) if isinstance(p, str)), None)
+        parent = _field_model(model, tuple(loc[: max(i for i, p in enumerate(loc) if p == name)]))
+        if parent is None:
+            return ""
+    info = parent.model_fields.get(name) if isinstance(name, str) else None
+    if info is None:
+        return ""
+    parts: list[str] = []
+    lo = hi = None
+    for meta in info.metadata:
+        if isinstance(meta, annotated_types.Gt):
+            lo = f"> {meta.gt}"
+        elif isinstance(meta, annotated_types.Ge):
+            lo = f">= {meta.ge}"
+        elif isinstance(meta, annotated_types.Lt):
+            hi = f"< {meta.lt}"
+        elif isinstance(meta, annotated_types.Le):
+            hi = f"<= {meta.le}"
+        elif isinstance(meta, annotated_types.MinLen):
+            parts.append(f"at least {meta.min_length} entries")
+        elif isinstance(meta, annotated_types.MaxLen):
+            parts.append(f"at most {meta.max_length} entries")
+    if lo and hi:
+        parts.insert(0, f"{lo} and {hi}")
+    elif lo or hi:
+        parts.insert(0, lo or hi)
+    choices = getattr(info.annotation, "__args__", None)
+    if getattr(info.annotation, "__origin__", None) is not None and str(info.annotation).startswith(
+        "typing.Literal"
+    ):
+        parts.append("one of " + ", ".join(repr(c) for c in choices))
+    if info.description:
+        parts.append(info.description)
+    return "; ".join(parts)
