@@ -215,6 +215,11 @@ class RigFile(StrictModel):
         for section in forbid:
             if getattr(self, section) is not None:
                 raise ValueError(f"a {self.kind} rig takes no [{section}] table")
+        if self.kind == "bench":
+            missing = [i for i, c in enumerate(self.accelerometers.channels) if not c.daq_channel]
+            if missing:
+                raise ValueError(f"a bench rig needs daq_channel on every accelerometer channel; "
+                                 f"missing on accelerometers.channels {missing}")
         if self.plant is not None:
             h = 1.0 / (self.loop.rate_hz * self.plant.substeps_per_tick)
             for key in ("gyro_delay_s", "accel_delay_s"):

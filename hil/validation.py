@@ -58,6 +58,9 @@ def _describe(model: type[pydantic.BaseModel], err: dict[str, Any]) -> str:
         return f"field `{field}`: unknown key (allowed keys: {allowed})"
     if kind == "missing":
         return f"field `{field}`: missing (required)"
+    if kind == "value_error" and isinstance(value, dict):  # a cross-field rule of a table
+        msg = err["msg"].removeprefix("Value error, ")
+        return f"{msg}" if not loc else f"table `{field}`: {msg}"
     allowed = _allowed_range(model, err["loc"])
     shown = _show(value)
     text = f"field `{field}` = {shown}: {err['msg']}"
@@ -103,6 +106,8 @@ def _unwrap(annotation: Any) -> Any:
 
 def _allowed_range(model: type[pydantic.BaseModel], loc: tuple) -> str:
     """Human-readable constraints of the field at ``loc`` (bounds, lengths, choices)."""
+    if not loc:
+        return ""
     parent = _field_model(model, tuple(p for p in loc[:-1]))
     if parent is None:
         return ""
@@ -117,6 +122,12 @@ def _allowed_range(model: type[pydantic.BaseModel], loc: tuple) -> str:
         return ""
     parts: list[str] = []
     lo = hi = None
+    lengths = {type(m).__name__: m for m in info.metadata
+               if isinstance(m, (annotated_types.MinLen, annotated_types.MaxLen))}
+    if ("MinLen" in lengths and "MaxLen" in lengths
+            and lengths["MinLen"].min_length == lengths["MaxLen"].max_length):
+        parts.append(f"exactly {lengths['MinLen'].min_length} entries")
+        lengths = {}
     for meta in info.metadata:
         if isinstance(meta, annotated_types.Gt):
             lo = f"> {meta.gt}"
@@ -126,9 +137,9 @@ def _allowed_range(model: type[pydantic.BaseModel], loc: tuple) -> str:
             hi = f"< {meta.lt}"
         elif isinstance(meta, annotated_types.Le):
             hi = f"<= {meta.le}"
-        elif isinstance(meta, annotated_types.MinLen):
+        elif isinstance(meta, annotated_types.MinLen) and lengths:
             parts.append(f"at least {meta.min_length} entries")
-        elif isinstance(meta, annotated_types.MaxLen):
+        elif isinstance(meta, annotated_types.MaxLen) and lengths:
             parts.append(f"at most {meta.max_length} entries")
     if lo and hi:
         parts.insert(0, f"{lo} and {hi}")

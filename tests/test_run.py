@@ -1,0 +1,116 @@
+"""End to end on the simulated rig: the thesis's figure of merit, the MCAP log, determinism, faults."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import hil.run as run_module
+from drivers.simulated import SimulatedRig
+from hil.cli import main
+from hil.mcap_read import read_run
+from hil.profiles import find_profile
+from hil.run import RunRequest, run_test
+from hil.scheduler import LoopFault
+
+
+@pytest.fixture(scope="module")
+def az_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("az")
+    runner = CliRunner()
+    results = []
+    for name in ("a.mcap", "b.mcap"):
+        res = runner.invoke(main, ["run", "--axis", "az", "--controller", "standard", "--profile",
+                                   "yaw-1hz", "--duration", "20", "--seed", "1", "--json",
+                                   "--log", str(out / name)])
+        assert res.exit_code == 0, res.output
+        results.append(json.loads(res.output))
+    return results
+
+
+def test_azimuth_standard_1hz_matches_the_thesis(az_runs):
+    r = az_runs[0]
+    # acceptance band 15-60 urad around the thesis's 31 (Table 3.2, simulation): the plant here is
+    # a rigid inertia with Coulomb friction only (no compliance, cogging or coupling yet)
+    assert 15 <= r["stabilization_std_urad"] <= 60
+    assert r["ticks"] == 20000
+    assert r["true_angle_std_urad"] > 0
+
+
+def test_elevation_is_stabilized_better_than_azimuth(az_runs, tmp_path):
+    res = CliRunner().invoke(main, ["run", "--axis", "el", "--profile", "pitch-1hz", "--duration",
+                                    "20", "--seed", "1", "--json", "--log", str(tmp_path / "e.mcap")])
+    assert res.exit_code == 0, res.output
+    el = json.loads(res.output)
+    # the thesis's reason (3.5.3): elevation's friction-to-inertia ratio is ~1 vs 3.5
+    assert el["stabilization_std_urad"] < az_runs[0]["stabilization_std_urad"]
+
+
+def test_log_has_one_message_per_tick_and_the_run_metadata(az_runs):
+    topics, meta = read_run(az_runs[0]["log"])
+    for topic in ("/rig/raw", "/loop/state", "/plant/truth"):
+        assert len(topics[topic]) == 20000
+    assert np.allclose(np.diff(topics["/rig/raw"]["t"]), 1e-3)
+    run = meta["run"]
+    for key in ("rig_toml", "profile", "controller", "seed", "package_version", "start_time_utc"):
+        assert run[key]
+    assert run["profile"] == "yaw-1hz" and run["seed"] == "1" and "kind = \"simulated\"" in run["rig_toml"]
+    # the logged error reproduces the reported figure (settle 1 s = first 1000 ticks)
+    err = topics["/loop/state"]["az_stabilization_error"][1000:]
+    assert err.std() * 1e6 == pytest.approx(az_runs[0]["stabilization_std_urad"], rel=1e-9)
+
+
+def test_same_seed_gives_byte_identical_payloads(az_runs):
+    a, _ = read_run(az_runs[0]["log"])
+    b, _ = read_run(az_runs[1]["log"])
+    for topic in a:
+        assert a[topic].tobytes() == b[topic].tobytes()
+    assert az_runs[0]["stabilization_std_urad"] == az_runs[1]["stabilization_std_urad"]
+
+
+class FailingRig(SimulatedRig):
+    """The software plant with a driver fault injected at a given tick."""
+
+    fail_at = 1234
+
+    def read(self, sample):
+        if self._tick == self.fail_at:
+            raise OSError("serial card stopped answering")
+        super().read(sample)
+
+
+def test_fault_drives_outputs_to_zero_and_keeps_every_recorded_tick(sim_rig, tmp_path, monkeypatch):
+    rigs = []
+
+    def build(rig, base_motion, seed):
+        rigs.append(FailingRig(rig.spec, base_motion, seed))
+        return rigs[-1]
+
+    monkeypatch.setattr(run_module, "build_rig", build)
+    log = tmp_path / "fault.mcap"
+    req = RunRequest(rig=sim_rig, profile=find_profile("yaw-1hz"), axis="az", duration_s=5,
+                     log_path=log)
+    with pytest.raises(LoopFault, match="serial card stopped answering") as info:
+        run_test(req)
+    assert rigs[0].last_volts == (0.0, 0.0)
+    topics, meta = read_run(log)  # the official reader accepts the file: it was finished
+    assert len(topics["/rig/raw"]) == FailingRig.fail_at
+    assert meta["result"]["fault"].startswith("OSError")
+    assert info.value.result.ticks == FailingRig.fail_at
+
+
+def test_profiles_lists_the_table_3_1_set():
+    res = CliRunner().invoke(main, ["profiles", "--json"])
+    assert res.exit_code == 0
+    rows = {r["name"]: r for r in json.loads(res.output)}
+    for motion in ("yaw", "pitch"):
+        for f in ("0.5", "1", "2", "5", "10"):
+            assert f"{motion}-{f}hz" in rows
+    assert rows["yaw-1hz"]["amplitude"] == 9.5 and rows["pitch-10hz"]["frequency"] == 10.0
+    assert set(rows["yaw-1hz"]) >= {"name", "kind", "frequency", "amplitude"}
+
+
+def test_unknown_profile_is_bad_input():
+    res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-3hz"])
+    assert res.exit_code == 2 and "no profile named 'yaw-3hz'" in res.output

@@ -1,0 +1,120 @@
+"""The software plant behind the rig interface: lifecycle, raw signals, noise, delay, seeds."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drivers.simulated import SimulatedRig
+from hil.kinematics import AccelerometerArray
+from hil.profiles import find_profile
+from hil.rig import RawSample, Rig, RigState, RigStateError, TickSource
+from hil.rigfile import LoadedRig
+from hil.units import DEG
+
+
+def make(sim_rig, profile="yaw-1hz", seed=1, **plant):
+    spec = sim_rig.spec
+    if plant:
+        spec = spec.model_copy(update={"plant": spec.plant.model_copy(update=plant)})
+    return SimulatedRig(spec, find_profile(profile).base_motion(), seed)
+
+
+def collect(rig, n, write=(0.0, 0.0)):
+    s = RawSample()
+    out = []
+    for _ in range(n):
+        rig.tick_source.wait()
+        rig.read(s)
+        rig.write(*write)
+        out.append((s.t, s.accel_v.copy(), s.gyro_dps.copy(), s.encoder_counts.copy(), s.status))
+    return out
+
+
+def test_satisfies_the_rig_protocol(sim_rig):
+    rig = make(sim_rig)
+    assert isinstance(rig, Rig) and isinstance(rig.tick_source, TickSource)
+
+
+def test_lifecycle_and_zero_output_outside_active(sim_rig):
+    rig = make(sim_rig)
+    assert rig.state is RigState.CONFIGURED
+    with pytest.raises(RigStateError):
+        rig.activate()
+    rig.arm()
+    assert rig.state is RigState.ARMED and rig.last_volts == (0.0, 0.0)
+    rig.write(5.0, 5.0)
+    assert rig.last_volts == (0.0, 0.0)  # armed: outputs stay at zero
+    rig.activate()
+    rig.write(12.0, -3.0)
+    assert rig.last_volts == (10.0, -3.0)  # clipped to the +-10 V drive input range
+    rig.safe()
+    assert rig.state is RigState.SAFE and rig.last_volts == (0.0, 0.0)
+    rig.write(5.0, 5.0)
+    assert rig.last_volts == (0.0, 0.0)
+    rig.close()
+    assert rig.state is RigState.CLOSED
+
+
+def test_same_seed_same_samples_other_seed_other_noise(sim_rig):
+    runs = []
+    for seed in (7, 7, 8):
+        rig = make(sim_rig, seed=seed)
+        rig.arm()
+        rig.activate()
+        runs.append(collect(rig, 200))
+    a, b, c = runs
+    assert all(np.array_equal(x[1], y[1]) and np.array_equal(x[2], y[2]) for x, y in zip(a, b))
+    assert not np.array_equal(a[-1][2], c[-1][2])
+
+
+def test_noise_levels_match_the_thesis_covariances(sim_rig):
+    rig = make(sim_rig, profile="yaw-1hz")
+    rig.plant.base.amplitude = 0.0  # at rest: only noise (and gravity) in the signals
+    rig.arm()
+    samples = collect(rig, 20000)
+    gyro = np.array([s[2] for s in samples])
+    array = AccelerometerArray.from_spec(sim_rig.spec.accelerometers)
+    scale = np.array([c.scale_v_per_mps2 for c in sim_rig.spec.accelerometers.channels])
+    alpha = np.array([array.solve(s[1] / scale, np.zeros(3)) for s in samples]) / DEG
+    # 20 000 samples: the variance estimate has relative std sqrt(2/N) = 1 %; 5 % is 5 sigma
+    assert np.var(gyro, axis=0) == pytest.approx([0.0054] * 3, rel=0.05)
+    assert np.var(alpha, axis=0) == pytest.approx([58.25] * 3, rel=0.05)
+    # gravity reads +1 g on the centre sensor's z channel
+    assert np.mean([s[1][2] for s in samples]) / scale[2] == pytest.approx(9.80665, abs=1e-3)
+
+
+def test_gyro_sees_the_base_motion_1p5_ms_late(sim_rig):
+    rig = make(sim_rig, profile="yaw-1hz", gyro_noise_var_dps2=0.0)
+    rig.arm()
+    samples = collect(rig, 300)
+    prof = find_profile("yaw-1hz")
+    w = 2 * math.pi * prof.frequency_hz
+    amp = 0.5 * prof.amplitude_pp_deg
+    for t, _, gyro, _, _ in samples[5:]:
+        # the gimbal is stuck to the base (no torque; carrying the inertia needs
+        # J A w^2 = 0.131 N m < 0.14 N m stiction), so the z gyro reads the base yaw rate at
+        # t - 1.5 ms; a one-substep (0.1 ms) error would be ~0.02 deg/s, far above rel 1e-9
+        assert gyro[2] == pytest.approx(amp * w * math.cos(w * (t - 0.0015)), rel=1e-9, abs=1e-12)
+
+
+def test_encoders_count_the_relative_angle(sim_rig):
+    rig = make(sim_rig, profile="yaw-1hz")
+    rig.arm()
+    rig.activate()
+    s = RawSample()
+    for _ in range(300):
+        rig.tick_source.wait()
+        rig.read(s)
+        rig.write(5.0, 0.0)  # 4.65 N m drives the azimuth away from the base
+    cpr = sim_rig.spec.axes.az.encoder_counts_per_rev
+    assert s.encoder_counts[0] == math.floor(rig.plant.az.q * cpr / (2 * math.pi))
+    assert s.encoder_counts[0] > 1000
+
+
+def test_unknown_rig_kind_has_no_driver(sim_rig):
+    from hil.rig_factory import NoDriverError, build_rig
+
+    bench = LoadedRig(sim_rig.path, sim_rig.spec.model_copy(update={"kind": "bench"}), "")
+    with pytest.raises(NoDriverError, match="no driver installed"):
+        build_rig(bench, None, 1)
