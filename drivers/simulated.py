@@ -19,7 +19,7 @@ from hil.kinematics import specific_force
 from hil.plant import make_plant
 from hil.rig import GroundTruth, RawSample, RigLifecycle, RigState, Status, VirtualClock
 from hil.rigfile import RigFile
-from hil.units import g_to_mps2, rad_to_counts, rad_to_deg, volts_to_torque
+from hil.units import deg_to_rad, g_to_mps2, rad_to_counts, rad_to_deg, volts_to_torque
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
 
@@ -35,7 +35,9 @@ class SimulatedRig(RigLifecycle):
         self._accel_lag = int(round(plant_spec.accel_delay_s / h))
         self.plant = make_plant(spec.axes, base_motion, plant_spec.substeps_per_tick,
                                 plant_spec.gravity_mps2,
-                                max(self._gyro_lag, self._accel_lag) + 1)
+                                max(self._gyro_lag, self._accel_lag) + 1,
+                                (deg_to_rad(plant_spec.initial_az_deg),
+                                 deg_to_rad(plant_spec.initial_el_deg)))
         self.tick_source = VirtualClock(period, self._advance)
         self.ground_truth = GroundTruth()
         self.seed = seed
@@ -45,8 +47,9 @@ class SimulatedRig(RigLifecycle):
         positions = {s.name: tuple(s.position_m) for s in acc.sensors}
         self._sensor_positions = [positions[s.name] for s in acc.sensors]
         sensor_index = {s.name: i for i, s in enumerate(acc.sensors)}
-        self._channels = [(sensor_index[c.sensor], _AXIS[c.axis], c.scale_v_per_mps2, c.bias_v)
-                          for c in acc.channels]
+        by_name = {s.name: s for s in acc.sensors}
+        self._channels = [(sensor_index[c.sensor], by_name[c.sensor].direction(c.axis),
+                           c.scale_v_per_mps2, c.bias_v) for c in acc.channels]
         self._accel_range = g_to_mps2(acc.range_g)
         self._accel_sigma = plant_spec.accel_noise_std_mps2
         self._gyro_axes = [_AXIS[a] for a in spec.gyros.axes]
@@ -65,6 +68,7 @@ class SimulatedRig(RigLifecycle):
         self._torque_el = 0.0
         self.clipped = 0
         self.last_volts = (0.0, 0.0)
+        self.saturate_channel = -1  # fault toggle: index of an accelerometer channel pinned at range
 
     # lifecycle -------------------------------------------------------------------------------
     def arm(self) -> None:
@@ -134,11 +138,13 @@ class SimulatedRig(RigLifecycle):
         sigma = self._accel_sigma
         rng_a = self._accel_range
         volts = sample.accel_v
-        for i, (sensor, axis, scale, bias) in enumerate(self._channels):
-            f = forces[3 * sensor + axis] + sigma * noise[i]
-            if f >= rng_a or f <= -rng_a:
-                status |= Status.ACCEL_SATURATED
-                f = rng_a if f > 0 else -rng_a
+        for i, (sensor, direction, scale, bias) in enumerate(self._channels):
+            fx, fy, fz = forces[3 * sensor], forces[3 * sensor + 1], forces[3 * sensor + 2]
+            f = direction[0] * fx + direction[1] * fy + direction[2] * fz + sigma * noise[i]
+            if i == self.saturate_channel:
+                f = rng_a  # fault toggle: the channel pinned at its positive range
+            # the sensor's output ends at its range (the loop detects saturation from the value)
+            f = rng_a if f > rng_a else (-rng_a if f < -rng_a else f)
             volts[i] = bias + scale * f
         # encoders: relative angles now
         enc = sample.encoder_counts

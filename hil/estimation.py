@@ -1,13 +1,20 @@
-"""Per-axis fusion of gyro rate and array angular acceleration (thesis 3.2.3), with filterpy.
+"""Per-axis fusion of gyro rate and array angular acceleration (thesis 3.2.3, 3.2.4).
 
 Constant-jerk kinematic model, state x = [angle, rate, acceleration, jerk] (eq. 3.1),
-measurements y = [rate, acceleration] (eq. 3.2). Q is zero except the jerk entry (the
-"modeling noise covariance", 1e9 in the thesis), R = diag(rate, acceleration) measurement
-covariances (0.0054, 58.25). The thesis states them in degree units; this filter runs in SI,
-so every covariance is scaled by (pi/180)^2, which leaves the filter's gains and its
-frequency responses unchanged (the model is linear). Q is added once per step of the loop's
-sample time ``dt`` (1 ms at 1 kHz); issue 3 works out which step reproduces the thesis's
-variance figures.
+measurements y = [rate, acceleration] (eq. 3.2), or the rate alone for the rate-only filter of
+3.2.4. Q is zero except the jerk entry (the "modeling noise covariance", 1e9 in the thesis),
+added once per filter step; R = diag(rate, acceleration) measurement covariances (0.0054,
+58.25). The thesis states them in degree units; these filters run in SI, so every covariance
+is scaled by (pi/180)^2, which leaves gains and frequency responses unchanged (linear model).
+The step is the loop's sample time. Which step reproduces the thesis's variance figures
+(0.2 ms, its 5 kHz rate) is worked out in :mod:`hil.filter_analysis`.
+
+:class:`RateKalmanFilter` is the reference (filterpy's ``KalmanFilter``, the full 4-state
+model). :class:`FusedRateFilter` is the hot-path form: the same time-varying filter in plain
+floats on the [rate, acceleration, jerk] part only (the angle is unobservable and feeds nothing
+else, so gains and estimates are identical; tests pin it to the reference to 1e-9), about ten
+times cheaper and allocation-free. When the array's acceleration is invalid for a tick
+(saturated channel, 5.2) both forms do a rate-only measurement update for that tick.
 """
 
 from __future__ import annotations
@@ -16,6 +23,9 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from hil.units import deg2_to_rad2
+
+P0 = (1.0, 1.0, 1e2, 1e4)
+"""Initial covariance diagonal [angle, rate, acceleration, jerk] in SI (large: no prior)."""
 
 
 def constant_jerk_model(dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -33,34 +43,131 @@ def constant_jerk_model(dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 class RateKalmanFilter:
-    """Fused rate/acceleration estimate for one axis (filterpy ``KalmanFilter``, SI units)."""
+    """Reference filter for one axis (filterpy ``KalmanFilter``, SI units)."""
 
-    def __init__(self, dt: float, q_jerk_deg: float, r_rate_dps2: float, r_accel_dps2: float):
+    def __init__(self, dt: float, q_jerk_deg: float, r_rate_dps2: float, r_accel_dps2: float,
+                 rate_only: bool = False):
         F, H = constant_jerk_model(dt)
-        kf = KalmanFilter(dim_x=4, dim_z=2)
+        self.rate_only = rate_only
+        kf = KalmanFilter(dim_x=4, dim_z=1 if rate_only else 2)
         kf.F = F
-        kf.H = H
         kf.Q = np.zeros((4, 4))
         kf.Q[3, 3] = deg2_to_rad2(q_jerk_deg)
-        kf.R = np.diag([deg2_to_rad2(r_rate_dps2), deg2_to_rad2(r_accel_dps2)])
-        kf.P = np.diag([1.0, 1.0, 1e2, 1e4])
+        self._R2 = np.diag([deg2_to_rad2(r_rate_dps2), deg2_to_rad2(r_accel_dps2)])
+        self._R1 = self._R2[:1, :1].copy()
+        self._H2 = H
+        self._H1 = H[:1].copy()
+        kf.H = self._H1 if rate_only else self._H2
+        kf.R = self._R1 if rate_only else self._R2
+        kf.P = np.diag(P0)
         self.kf = kf
-        self._z = np.zeros(2)
         self.rate = 0.0
         self.accel = 0.0
 
     @classmethod
     def from_spec(cls, dt: float, spec) -> RateKalmanFilter:
-        return cls(dt, spec.q_jerk_deg, spec.r_rate_dps2, spec.r_accel_dps2)
+        return cls(dt, spec.q_jerk_deg, spec.r_rate_dps2, spec.r_accel_dps2,
+                   rate_only=spec.kind == "rate-only")
 
-    def step(self, rate_meas: float, accel_meas: float) -> None:
+    def step(self, rate_meas: float, accel_meas: float, accel_valid: bool = True) -> None:
         """One predict/update (eqs. 2.101-2.105); estimates in ``rate`` and ``accel``."""
-        z = self._z
-        z[0] = rate_meas
-        z[1] = accel_meas
         kf = self.kf
         kf.predict()
-        kf.update(z)
-        x = kf.x
-        self.rate = x[1, 0]
-        self.accel = x[2, 0]
+        if self.rate_only:
+            kf.update(np.array([rate_meas]))
+        elif accel_valid:
+            kf.update(np.array([rate_meas, accel_meas]))
+        else:
+            kf.update(np.array([rate_meas]), R=self._R1, H=self._H1)
+        self.rate = float(kf.x[1, 0])
+        self.accel = float(kf.x[2, 0])
+
+
+class FusedRateFilter:
+    """Hot-path form of the same filter: [rate, acceleration, jerk], time-varying, plain floats.
+
+    Covariance kept as its six distinct entries; predict P = F P F' + Q (eq. 2.102), update
+    K = P H' (H P H' + R)^-1, x += K (y - H x), P = (I - K H) P (eqs. 2.103-2.105).
+    """
+
+    __slots__ = ("dt", "h", "q", "r_rate", "r_accel", "rate_only", "w", "a", "j",
+                 "p00", "p01", "p02", "p11", "p12", "p22", "rate", "accel")
+
+    def __init__(self, dt: float, q_jerk_deg: float, r_rate_dps2: float, r_accel_dps2: float,
+                 rate_only: bool = False):
+        self.dt = dt
+        self.h = dt * dt / 2.0
+        self.q = deg2_to_rad2(q_jerk_deg)
+        self.r_rate = deg2_to_rad2(r_rate_dps2)
+        self.r_accel = deg2_to_rad2(r_accel_dps2)
+        self.rate_only = rate_only
+        self.w = self.a = self.j = 0.0
+        self.p00, self.p11, self.p22 = P0[1], P0[2], P0[3]
+        self.p01 = self.p02 = self.p12 = 0.0
+        self.rate = 0.0
+        self.accel = 0.0
+
+    @classmethod
+    def from_spec(cls, dt: float, spec) -> FusedRateFilter:
+        return cls(dt, spec.q_jerk_deg, spec.r_rate_dps2, spec.r_accel_dps2,
+                   rate_only=spec.kind == "rate-only")
+
+    def step(self, rate_meas: float, accel_meas: float, accel_valid: bool = True) -> None:
+        dt, h = self.dt, self.h
+        # predict: x = F x
+        w = self.w + dt * self.a + h * self.j
+        a = self.a + dt * self.j
+        j = self.j
+        # P = F P F' + Q, with F = [[1, dt, h], [0, 1, dt], [0, 0, 1]]
+        p00, p01, p02, p11, p12, p22 = self.p00, self.p01, self.p02, self.p11, self.p12, self.p22
+        f00 = p00 + dt * p01 + h * p02
+        f01 = p01 + dt * p11 + h * p12
+        f02 = p02 + dt * p12 + h * p22
+        f11 = p11 + dt * p12
+        f12 = p12 + dt * p22
+        p00 = f00 + dt * f01 + h * f02
+        p01 = f01 + dt * f02
+        p02 = f02
+        p11 = f11 + dt * f12
+        p12 = f12
+        p22 = p22 + self.q
+        if self.rate_only or not accel_valid:
+            s = p00 + self.r_rate
+            k0, k1, k2 = p00 / s, p01 / s, p02 / s
+            e = rate_meas - w
+            w += k0 * e
+            a += k1 * e
+            j += k2 * e
+            self.p00 = p00 - k0 * p00
+            self.p01 = p01 - k0 * p01
+            self.p02 = p02 - k0 * p02
+            self.p11 = p11 - k1 * p01
+            self.p12 = p12 - k1 * p02
+            self.p22 = p22 - k2 * p02
+        else:
+            s00 = p00 + self.r_rate
+            s11 = p11 + self.r_accel
+            det = s00 * s11 - p01 * p01
+            i00, i01, i11 = s11 / det, -p01 / det, s00 / det
+            # K = P[:, :2] S^-1
+            k00 = p00 * i00 + p01 * i01
+            k01 = p00 * i01 + p01 * i11
+            k10 = p01 * i00 + p11 * i01
+            k11 = p01 * i01 + p11 * i11
+            k20 = p02 * i00 + p12 * i01
+            k21 = p02 * i01 + p12 * i11
+            e0 = rate_meas - w
+            e1 = accel_meas - a
+            w += k00 * e0 + k01 * e1
+            a += k10 * e0 + k11 * e1
+            j += k20 * e0 + k21 * e1
+            # P = P - K (H P), H P = rows 0 and 1 of P
+            self.p00 = p00 - k00 * p00 - k01 * p01
+            self.p01 = p01 - k00 * p01 - k01 * p11
+            self.p02 = p02 - k00 * p02 - k01 * p12
+            self.p11 = p11 - k10 * p01 - k11 * p11
+            self.p12 = p12 - k10 * p02 - k11 * p12
+            self.p22 = p22 - k20 * p02 - k21 * p12
+        self.w, self.a, self.j = w, a, j
+        self.rate = w
+        self.accel = a

@@ -97,15 +97,89 @@ def specific_force(w: tuple, a: tuple, f0: tuple, r: tuple) -> tuple[float, floa
     )
 
 
-class AccelerometerArray:
-    """Angular acceleration from the thesis's four-sensor array (eqs. 2.44-2.46, divided by r).
+class ArrayGeometryError(ValueError):
+    """An accelerometer array whose channels do not determine the angular acceleration."""
 
-    Built from the channel index map of :func:`hil.rigfile.thesis_placement`; ``solve`` is one
-    3x12 matrix product on the twelve channel accelerations (m/s^2), result in rad/s^2.
+
+UNKNOWNS = ("a0x", "a0y", "a0z", "alpha_x", "alpha_y", "alpha_z",
+            "s_xx", "s_yy", "s_zz", "s_xy", "s_xz", "s_yz")
+"""Unknowns of eq. 2.13 per array sample: specific force at the body origin, angular
+acceleration, and the symmetric W^2 = w w' - |w|^2 I (so s_xy = wx wy, s_xz = wx wz, ...)."""
+
+
+def design_matrix(positions: list, directions: list) -> np.ndarray:
+    """Rows of eq. 2.13 per channel: f = u.a0 + u.(alpha x r) + u.(W^2 r), linear in UNKNOWNS."""
+    rows = []
+    for r, u in zip(positions, directions):
+        rx, ry, rz = r
+        ux, uy, uz = u
+        rows.append([
+            ux, uy, uz,
+            ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux,  # u.(alpha x r) = alpha.(r x u)
+            ux * rx, uy * ry, uz * rz,
+            ux * ry + uy * rx, ux * rz + uz * rx, uy * rz + uz * ry,
+        ])
+    return np.array(rows, dtype=float)
+
+
+class AccelerometerArray:
+    """Angular acceleration from an array of triaxial accelerometers (eq. 2.13, least squares).
+
+    Any number >= 4 of sensors with any positions and orientations whose channels determine
+    the 12 unknowns of eq. 2.13 (:data:`UNKNOWNS`). The least-squares solution is one fixed
+    linear map, so ``solve`` is a 3 x N matrix product on the channel accelerations (m/s^2);
+    for the thesis placement it equals eqs. 2.44-2.46 divided by r (:meth:`thesis`).
+    ``affects[i]`` lists the channels that enter axis i of the solution (for validity, 5.2).
     """
 
-    def __init__(self, arm_m: float, index: dict[tuple[str, str], int]) -> None:
-        m = np.zeros((3, 12))
+    def __init__(self, positions: list, directions: list) -> None:
+        D = design_matrix(positions, directions)
+        if D.shape[0] < len(UNKNOWNS):
+            raise ArrayGeometryError(
+                f"{D.shape[0]} channels cannot determine the {len(UNKNOWNS)} unknowns of eq. 2.13")
+        sv = np.linalg.svd(D, compute_uv=False)
+        if sv[-1] < 1e-9 * sv[0]:
+            raise ArrayGeometryError(
+                "the accelerometer positions and directions do not determine the angular "
+                "acceleration (eq. 2.13 is rank deficient): use non-coplanar sensors")
+        self.design = D
+        self.pinv = np.linalg.pinv(D)
+        self.matrix = np.ascontiguousarray(self.pinv[3:6])
+        self.quadratic = np.ascontiguousarray(self.pinv[6:12])
+        self.affects = [tuple(np.nonzero(np.abs(self.matrix[i]) > 1e-12 * np.abs(self.matrix).max())[0])
+                        for i in range(3)]
+
+    @classmethod
+    def from_spec(cls, spec) -> AccelerometerArray:
+        sensors = {s.name: s for s in spec.sensors}
+        positions = [tuple(sensors[c.sensor].position_m) for c in spec.channels]
+        directions = [sensors[c.sensor].direction(c.axis) for c in spec.channels]
+        return cls(positions, directions)
+
+    def solve(self, accel_mps2: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Angular acceleration (rad/s^2, elevation-body axes) into ``out`` (length 3)."""
+        return np.dot(self.matrix, accel_mps2, out=out)
+
+    def solve_all(self, accel_mps2: np.ndarray) -> np.ndarray:
+        """All 12 unknowns of eq. 2.13 (see :data:`UNKNOWNS`)."""
+        return self.pinv @ accel_mps2
+
+    def rate_magnitudes(self, accel_mps2: np.ndarray) -> np.ndarray:
+        """|wx|, |wy|, |wz| from eqs. 2.47-2.49 (a = wy wz, b = wx wz, c = wx wy); NaN where a
+        product is too small to divide by. A cross-check against the gyros, sign-ambiguous."""
+        s = self.quadratic @ accel_mps2
+        a, b, c = s[5], s[4], s[3]
+        out = np.full(3, np.nan)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for i, (num, den) in enumerate(((b * c, a), (a * c, b), (a * b, c))):
+                if abs(den) > 1e-12 and num / den >= 0:
+                    out[i] = math.sqrt(num / den)
+        return out
+
+    @staticmethod
+    def thesis(arm_m: float, index: dict[tuple[str, str], int], n_channels: int = 12) -> np.ndarray:
+        """The 3 x N matrix of eqs. 2.44-2.46 divided by r, for the thesis placement."""
+        m = np.zeros((3, n_channels))
         k = 0.5 / arm_m
 
         def add(row: int, role: str, axis: str, sign: float) -> None:
@@ -117,16 +191,4 @@ class AccelerometerArray:
         add(1, "z", "x", 1), add(1, "O", "x", -1), add(1, "x", "z", -1), add(1, "O", "z", 1)
         # eq. 2.46: wz' = (aP1y - aOy - aP2x + aOx) / 2r
         add(2, "x", "y", 1), add(2, "O", "y", -1), add(2, "y", "x", -1), add(2, "O", "x", 1)
-        self.matrix = m
-        self.arm_m = arm_m
-
-    @classmethod
-    def from_spec(cls, spec) -> AccelerometerArray:
-        from hil.rigfile import thesis_placement
-
-        arm, index = thesis_placement(spec)
-        return cls(arm, index)
-
-    def solve(self, accel_mps2: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """Angular acceleration (rad/s^2, elevation-body axes) into ``out`` (length 3)."""
-        return np.dot(self.matrix, accel_mps2, out=out)
+        return m

@@ -49,12 +49,15 @@ class StabilizationMetric:
         self._err_col = R.INDEX[f"{axis}_stabilization_error"]
         self._gyro_col = R.INDEX[f"{axis}_gyro_integral"]
         self._truth_col = R.INDEX[f"{axis}_true_angle"]
+        self.start_t: float | None = None  # time of the first loop tick
         self.error = RunningStd()
         self.gyro = RunningStd()
         self.truth = RunningStd()
 
     def consume(self, block: np.ndarray) -> None:
-        rows = block[block[:, R.T] >= self.settle_s - 1e-12]
+        if self.start_t is None and len(block):
+            self.start_t = float(block[0, R.T])
+        rows = block[block[:, R.T] >= self.start_t + self.settle_s - 1e-9]
         self.error.add(rows[:, self._err_col])
         self.gyro.add(rows[:, self._gyro_col])
         truth = rows[:, self._truth_col]

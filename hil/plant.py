@@ -163,12 +163,14 @@ class GimbalPlant:
             self._record()
 
 
-def make_plant(axes_spec, base_motion, substeps: int, gravity: float, history_len: int) -> GimbalPlant:
-    """A :class:`GimbalPlant` from the rig file's [axes] table."""
+def make_plant(axes_spec, base_motion, substeps: int, gravity: float, history_len: int,
+               initial_rad: tuple[float, float] = (0.0, 0.0)) -> GimbalPlant:
+    """A :class:`GimbalPlant` from the rig file's [axes] table, at the given relative angles."""
     az = FrictionAxis(axes_spec.az.inertia_kgm2, axes_spec.az.coulomb_friction_nm,
                       axes_spec.az.stiction_nm)
     el = FrictionAxis(axes_spec.el.inertia_kgm2, axes_spec.el.coulomb_friction_nm,
                       axes_spec.el.stiction_nm)
+    az.q, el.q = initial_rad
     plant = GimbalPlant(az, el, base_motion, substeps, gravity, history_len)
     plant.prefill_history()
     return plant

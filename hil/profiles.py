@@ -71,6 +71,21 @@ class SinusoidBaseMotion:
         out[6 + i] = -a * w * w * s
 
 
+class DelayedStart:
+    """A base motion that holds still until ``start_s``, then runs from its own t = 0."""
+
+    def __init__(self, motion, start_s: float) -> None:
+        self.motion = motion
+        self.start_s = start_s
+
+    def euler(self, t: float, out: list[float]) -> None:
+        if t < self.start_s:
+            for j in range(9):
+                out[j] = 0.0
+        else:
+            self.motion.euler(t - self.start_s, out)
+
+
 def profiles_dir(start: Path | None = None) -> Path:
     """The shipped ``profiles/`` folder: $HIL_PROFILES, ./profiles, or the source checkout's."""
     import os

@@ -50,6 +50,9 @@ class Status(enum.IntFlag):
     ENCODER_STALE = 1 << 3
     ACQUISITION_LATE = 1 << 4
     OUTPUT_CLIPPED = 1 << 5
+    ALPHA_X_INVALID = 1 << 6  # array angular acceleration about body x uses a saturated channel
+    ALPHA_Y_INVALID = 1 << 7
+    ALPHA_Z_INVALID = 1 << 8
 
 
 class RawSample:

@@ -53,8 +53,29 @@ class AxesSpec(StrictModel):
 
 
 class AccelSensorSpec(StrictModel):
+    """One triaxial accelerometer: position in elevation-body axes, and its axes' orientation."""
+
     name: Annotated[str, Field(min_length=1)]
     position_m: Annotated[list[float], Field(min_length=3, max_length=3)]
+    # rows: the sensor's own x, y, z axes expressed in body axes (identity when aligned)
+    orientation: Annotated[list[Annotated[list[float], Field(min_length=3, max_length=3)]],
+                           Field(min_length=3, max_length=3)] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0],
+                                                                 [0.0, 0.0, 1.0]]
+
+    @model_validator(mode="after")
+    def _orthonormal(self) -> AccelSensorSpec:
+        m = self.orientation
+        for i in range(3):
+            for j in range(3):
+                dot = sum(m[i][k] * m[j][k] for k in range(3))
+                if abs(dot - (1.0 if i == j else 0.0)) > 1e-6:
+                    raise ValueError(f"orientation of sensor {self.name!r} is not orthonormal "
+                                     "(allowed: a rotation matrix, rows = sensor axes in body axes)")
+        return self
+
+    def direction(self, axis: str) -> tuple[float, float, float]:
+        """The body-axes unit vector a channel of this sensor measures along."""
+        return tuple(self.orientation["xyz".index(axis)])
 
 
 class AccelChannelSpec(StrictModel):
@@ -69,6 +90,8 @@ class AccelerometersSpec(StrictModel):
     """The triaxial accelerometer array on the elevation body (thesis 2.1.3, 4.1.6)."""
 
     range_g: Annotated[float, Field(gt=0, le=1000)]
+    # a channel at or beyond this fraction of its range counts as saturated (5.2)
+    saturation_fraction: Annotated[float, Field(gt=0, le=1)] = 0.98
     sensors: Annotated[list[AccelSensorSpec], Field(min_length=4, max_length=4)]
     channels: Annotated[
         list[AccelChannelSpec],
@@ -76,7 +99,7 @@ class AccelerometersSpec(StrictModel):
     ]
 
     @model_validator(mode="after")
-    def _thesis_placement(self) -> AccelerometersSpec:
+    def _geometry(self) -> AccelerometersSpec:
         names = [s.name for s in self.sensors]
         if len(set(names)) != len(names):
             raise ValueError(f"sensor names must be unique, got {names}")
@@ -86,17 +109,27 @@ class AccelerometersSpec(StrictModel):
                 raise ValueError(f"channel names unknown sensor {c.sensor!r} (allowed: {names})")
         if len(set(pairs)) != len(pairs):
             raise ValueError("each (sensor, axis) pair may appear in one channel only")
-        thesis_placement(self)  # raises ValueError naming what does not match eqs. 2.44-2.46
+        from hil.kinematics import AccelerometerArray, ArrayGeometryError
+
+        try:
+            AccelerometerArray.from_spec(self)
+        except ArrayGeometryError as exc:
+            raise ValueError(str(exc)) from None
         return self
 
 
 def thesis_placement(spec: AccelerometersSpec) -> tuple[float, dict[tuple[str, str], int]]:
     """Arm length r and channel index map of the thesis placement (eqs. 2.44-2.46).
 
-    One sensor at the origin O, one at r along each body axis; the outer sensors must measure
-    the two axes perpendicular to their arm. Returns r and {(role, axis): channel index} with
-    roles 'O', 'x', 'y', 'z' (P1, P2, P3 of the thesis).
+    One sensor at the origin O, one at r along each body axis, all aligned with the body; the
+    outer sensors must measure the two axes perpendicular to their arm. Returns r and
+    {(role, axis): channel index} with roles 'O', 'x', 'y', 'z' (P1, P2, P3 of the thesis);
+    raises ValueError saying what does not match.
     """
+    identity = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    for s in spec.sensors:
+        if any(abs(s.orientation[i][j] - identity[i][j]) > 1e-12 for i in range(3) for j in range(3)):
+            raise ValueError(f"sensor {s.name!r} is not aligned with the body axes")
     roles: dict[str, str] = {}
     arm = None
     for s in spec.sensors:
@@ -140,8 +173,9 @@ class GyrosSpec(StrictModel):
 
 
 class EstimatorSpec(StrictModel):
-    """Kalman filter of thesis 3.2.3, in the thesis's degree units."""
+    """Kalman filter of thesis 3.2.3 (``fused``) or 3.2.4 (``rate-only``), in degree units."""
 
+    kind: Literal["fused", "rate-only"] = "fused"
     q_jerk_deg: Annotated[float, Field(gt=0, le=1e15, description="(deg/s^3)^2 per step")] = 1e9
     r_rate_dps2: Annotated[float, Field(gt=0, le=1e6, description="(deg/s)^2")] = 0.0054
     r_accel_dps2: Annotated[float, Field(gt=0, le=1e9, description="(deg/s^2)^2")] = 58.25
@@ -164,9 +198,21 @@ class ControllersSpec(StrictModel):
     standard: StandardControllerSpec
 
 
+class ZeroingSpec(StrictModel):
+    """Offset removal at the start of each run by averaging at rest (3.2.2, 4.2)."""
+
+    duration_s: Annotated[float, Field(ge=0, le=600, description="0 disables zeroing")] = 1.0
+    accelerometers: bool = True
+    gyros: bool = True
+    max_rate_dps: Annotated[float, Field(gt=0, le=100, description="gyro RMS at rest")] = 0.5
+    max_encoder_deg: Annotated[float, Field(gt=0, le=10, description="encoder span at rest")] = 0.01
+
+
 class PlantSpec(StrictModel):
     """Software-plant settings (simulated rigs only)."""
 
+    initial_az_deg: Annotated[float, Field(ge=-180, le=180)] = 0.0
+    initial_el_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
     substeps_per_tick: Annotated[int, Field(ge=1, le=200)] = 10
     gravity_mps2: Annotated[float, Field(ge=0, le=20)] = 9.80665
     gyro_noise_var_dps2: Annotated[float, Field(ge=0, le=100, description="(deg/s)^2")] = 0.0054
@@ -200,6 +246,7 @@ class RigFile(StrictModel):
     accelerometers: AccelerometersSpec
     gyros: GyrosSpec
     estimator: EstimatorSpec = EstimatorSpec()
+    zeroing: ZeroingSpec = ZeroingSpec()
     controllers: ControllersSpec
     plant: PlantSpec | None = None
     daq: DaqSpec | None = None

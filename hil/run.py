@@ -13,10 +13,11 @@ from hil import records as R
 from hil.fused_loop import FusedLoop
 from hil.mcap_log import McapRunLog
 from hil.metrics import StabilizationMetric
-from hil.profiles import DisturbanceProfile
+from hil.profiles import DelayedStart, DisturbanceProfile
 from hil.rig_factory import build_rig
 from hil.rigfile import LoadedRig
 from hil.scheduler import LoopFault, Scheduler
+from hil.sensing import OffsetZeroing
 
 CONTROLLERS = ("standard",)
 
@@ -99,12 +100,16 @@ def run_test(req: RunRequest) -> RunResult:
     spec = req.rig.spec
     n_ticks = int(round(req.duration_s * spec.loop.rate_hz))
     log_path = req.log_path or default_log_path(req)
-    rig = build_rig(req.rig, req.profile.base_motion(), req.seed)
+    zero_ticks = int(round(spec.zeroing.duration_s * spec.loop.rate_hz))
+    zeroing = OffsetZeroing(spec, zero_ticks) if zero_ticks else None
+    # the software plant's base starts moving when the loop starts, after zeroing at rest
+    motion = DelayedStart(req.profile.base_motion(), zero_ticks / spec.loop.rate_hz)
+    rig = build_rig(req.rig, motion, req.seed)
     loop = FusedLoop(spec)
     metric = StabilizationMetric(req.axis, req.settle_s)
     log = McapRunLog(log_path, run_metadata(req, n_ticks), with_truth=rig.ground_truth is not None)
     stream = R.RecordStream([log, metric])
-    scheduler = Scheduler(rig, loop, stream, n_ticks)
+    scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing)
     fault: LoopFault | None = None
     try:
         scheduler.run()
@@ -116,6 +121,10 @@ def run_test(req: RunRequest) -> RunResult:
             log.add_metadata("result", {k: json.dumps(v) for k, v in summary.items()}
                              | {"ticks": str(scheduler.ticks_done),
                                 "fault": fault.reason if fault else ""})
+            log.add_metadata("zeroing", {
+                "samples": str(zero_ticks),
+                "accel_offset_v": json.dumps(loop.sensing.accel_offset_v.tolist()),
+                "gyro_offset_dps": json.dumps(loop.sensing.gyro_offset_dps)})
         finally:
             stream.close()
             rig.close()

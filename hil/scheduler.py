@@ -1,7 +1,8 @@
 """The scheduler: the only owner of the loop. Thin layer around the pure :class:`FusedLoop`.
 
-Per tick: wait for the rig's tick source, read the raw sample, compute, write the torque
-commands, push the record row to the stream. Any exception (a driver fault, NaN guard, Ctrl-C)
+Before the loop, with the rig armed (outputs at zero), the offsets are zeroed by averaging
+``zeroing_ticks`` samples at rest (3.2.2, 4.2). Per tick: wait for the rig's tick source, read
+the raw sample, compute, write the torque commands, push the record row to the stream. Any exception (a driver fault, NaN guard, Ctrl-C)
 drives the outputs to zero at once; then the stream is flushed so no recorded tick is lost, and
 the caller closes the consumers (the log is always finished properly).
 """
@@ -12,7 +13,24 @@ import math
 import time
 
 from hil import records as R
-from hil.rig import RawSample, Rig
+from hil.rig import RawSample, Rig, RigState
+from hil.sensing import OffsetZeroing
+
+
+def acquire_at_rest(rig: Rig, n: int, sink, sample: RawSample | None = None) -> None:
+    """Read ``n`` ticks from an armed rig (outputs held at zero), handing each sample to ``sink``.
+
+    Used for offset zeroing and noise identification; the caller arms the rig and handles faults.
+    """
+    if rig.state is not RigState.ARMED:
+        raise RuntimeError(f"acquire_at_rest needs an armed rig, not {rig.state.value}")
+    sample = sample or RawSample()
+    wait, read = rig.tick_source.wait, rig.read
+    for _ in range(n):
+        wait()
+        read(sample)
+        rig.write(0.0, 0.0)
+        sink(sample)
 
 
 class LoopFault(RuntimeError):
@@ -25,11 +43,13 @@ class LoopFault(RuntimeError):
 
 
 class Scheduler:
-    def __init__(self, rig: Rig, loop, stream: R.RecordStream, n_ticks: int) -> None:
+    def __init__(self, rig: Rig, loop, stream: R.RecordStream, n_ticks: int,
+                 zeroing: OffsetZeroing | None = None) -> None:
         self.rig = rig
         self.loop = loop
         self.stream = stream
         self.n_ticks = n_ticks
+        self.zeroing = zeroing
         self.ticks_done = 0
         self.wall_s = 0.0
         self.fault: LoopFault | None = None
@@ -47,6 +67,9 @@ class Scheduler:
         t0 = time.perf_counter()
         try:
             rig.arm()
+            if self.zeroing is not None:
+                acquire_at_rest(rig, self.zeroing.n_samples, self.zeroing.add, sample)
+                loop.sensing.set_offsets(*self.zeroing.result())
             rig.activate()
             for k in range(self.n_ticks):
                 wait()

@@ -95,9 +95,10 @@ def test_fault_drives_outputs_to_zero_and_keeps_every_recorded_tick(sim_rig, tmp
         run_test(req)
     assert rigs[0].last_volts == (0.0, 0.0)
     topics, meta = read_run(log)  # the official reader accepts the file: it was finished
-    assert len(topics["/rig/raw"]) == FailingRig.fail_at
+    loop_ticks = FailingRig.fail_at - int(sim_rig.spec.zeroing.duration_s * 1000)  # after zeroing
+    assert len(topics["/rig/raw"]) == loop_ticks
     assert meta["result"]["fault"].startswith("OSError")
-    assert info.value.result.ticks == FailingRig.fail_at
+    assert info.value.result.ticks == loop_ticks
 
 
 def test_profiles_lists_the_table_3_1_set():
