@@ -13,6 +13,8 @@ from pathlib import Path
 import click
 
 from hil import __version__
+from hil.filter_analysis import THESIS, THESIS_DT, analyze, plot_bode, steady_state, thesis_comparison
+from hil.identify import identify_noise
 from hil.profiles import DisturbanceProfile, find_profile, load_profile, profile_files, profiles_dir
 from hil.rig_factory import NoDriverError
 from hil.rigfile import RigFile, load_rig
@@ -124,6 +126,98 @@ def check(files):
             click.echo(str(exc), err=True)
     if bad:
         sys.exit(EXIT_BAD_INPUT)
+
+
+@main.group("analyze")
+def analyze_group() -> None:
+    """Offline analyses (no rig needed)."""
+
+
+@analyze_group.command("filter")
+@click.option("--q", "q", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Modeling noise covariance, (deg/s^3)^2 per step (default: the thesis's 1e9, "
+                   "or 125000 with --rate-only).")
+@click.option("--r-rate", type=click.FloatRange(min=0, min_open=True), default=0.0054,
+              show_default=True, help="Gyro noise covariance, (deg/s)^2.")
+@click.option("--r-accel", type=click.FloatRange(min=0, min_open=True), default=58.25,
+              show_default=True, help="Array angular-acceleration noise covariance, (deg/s^2)^2.")
+@click.option("--rate-only", is_flag=True, help="The rate-only filter of thesis 3.2.4.")
+@click.option("--dt", type=click.FloatRange(min=1e-6, max=1.0), default=THESIS_DT,
+              show_default=True, help="Filter step, s (0.2 ms = the thesis's 5 kHz).")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write Bode plots (Figs. 3.12-3.15 style) to this PNG.")
+@click.option("--json", "as_json", is_flag=True)
+def analyze_filter(q, r_rate, r_accel, rate_only, dt, plot_path, as_json):
+    """Output noise variances and bandwidths of the thesis's Kalman filter (3.2.3, 3.2.4)."""
+    if q is None:
+        q = THESIS["q_rate_only_accel"] if rate_only else THESIS["q_fused"]
+    res = analyze(dt, q, r_rate, r_accel, rate_only)
+    res.pop("gain")
+    res.update(thesis_comparison(res))
+    if plot_path is not None:
+        label = f"{res['filter']} Q={q:g}"
+        curves = [(label, steady_state(dt, q, r_rate, None if rate_only else r_accel, rate_only))]
+        if not rate_only:  # the thesis's comparison: rate-only filters at equal output noise
+            for qq in (THESIS["q_rate_only_accel"], THESIS["q_rate_only_rate"]):
+                curves.append((f"rate-only Q={qq:g}", steady_state(dt, qq, r_rate, None, True)))
+        plot_bode(plot_path, curves)
+        res["plot"] = str(plot_path)
+    if as_json:
+        click.echo(json.dumps(res))
+        return
+    fmax = res["max_frequency_hz"]
+
+    def bw(v):
+        return f"{v:8.1f} Hz" if v is not None else f"> {fmax:.0f} Hz"
+
+    click.echo(f"{res['filter']} Kalman filter, dt = {dt:g} s, Q = {q:g}, R = "
+               f"{r_rate:g}" + ("" if rate_only else f", {r_accel:g}"))
+    click.echo(f"  output rate variance   {res['rate_var']:.4g} (deg/s)^2"
+               + (f"   thesis {res['thesis_rate_var']:g}" if res.get("thesis_rate_var") else ""))
+    click.echo(f"  output accel variance  {res['accel_var']:.4g} (deg/s^2)^2"
+               + (f"   thesis {res['thesis_accel_var']:g}" if res.get("thesis_accel_var") else ""))
+    click.echo(f"  rate -> rate           -3 dB {bw(res['rate_bw_3db_hz'])}, "
+               f"-90 deg {bw(res['rate_bw_90deg_hz'])}")
+    click.echo(f"  accel -> accel         -3 dB {bw(res['accel_bw_3db_hz'])}, "
+               f"-90 deg {bw(res['accel_bw_90deg_hz'])}")
+    if res.get("note"):
+        click.echo(f"  note: {res['note']}")
+    if plot_path is not None:
+        click.echo(f"  plot {plot_path}")
+
+
+@main.group("identify")
+def identify_group() -> None:
+    """Identification procedures on a rig (thesis 3.1, 3.2.1)."""
+
+
+@identify_group.command("noise")
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--duration", type=click.FloatRange(min=0.5, max=3600), default=20.0,
+              show_default=True, help="Seconds at rest.")
+@click.option("--seed", type=int, default=1, show_default=True)
+@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("runs/noise"), show_default=True, help="Folder for the PNG plots.")
+@click.option("--json", "as_json", is_flag=True)
+def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
+    """Noise covariance, periodogram, whiteness and Gaussianity of the sensors at rest (3.2.1)."""
+    try:
+        rig = load_rig(rig_path or default_rig_path())
+    except ConfigError as exc:
+        _fail(str(exc))
+    try:
+        results = identify_noise(rig, duration, seed, out_dir)
+    except NoDriverError as exc:
+        _fail(str(exc))
+    if as_json:
+        click.echo(json.dumps({"signals": [r.as_dict() for r in results], "plots": str(out_dir)}))
+        return
+    click.echo(f"{'signal':<9} {'variance':>11} {'rig file R':>11} {'ratio':>6} "
+               f"{'PSD flat dB':>11} {'Ljung-Box p':>11} {'normal p':>9}")
+    for r in results:
+        click.echo(f"{r.name:<9} {r.variance:>11.4g} {r.expected_variance:>11.4g} {r.ratio:>6.3f} "
+                   f"{r.psd_flatness_db:>11.2f} {r.ljung_box_p:>11.3f} {r.normality_p:>9.3f}")
+    click.echo(f"units: gyro (deg/s)^2, alpha (deg/s^2)^2; plots in {out_dir}/")
 
 
 @main.command("profiles")

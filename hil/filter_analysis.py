@@ -19,11 +19,11 @@ thesis's degree units, and the step is dt = 0.2 ms, the 5 kHz rate of the thesis
 model (4.1.9). Then the rate-only filter gives acceleration variance 38.0 at Q = 125000 (thesis
 38.6) and rate variance 0.000217 at Q = 750 (thesis 0.00022), and the fused filter at Q = 1e9
 gives acceleration 37.4 (thesis 38.64, -3 %), all from white inputs of 0.0054 and 58.25. The
-fused rate variance is 0.00011, half the thesis's 0.00022; no step or Q convention reproduces
-both fused figures with the rate-only ones (see :func:`convention_table`), and 0.00022 is
-exactly the figure the thesis then sets as the rate-only filter's target, so the fused rate
-figure is most likely quoted from that matched filter rather than measured. At the 1 kHz loop
-rate the same Q gives 5.2e-4 and 53.4.
+fused rate variance is 0.00011, half the thesis's 0.00022. It splits evenly between the gyro
+noise (5.6e-5) and the array noise (5.4e-5); no step or Q convention (:func:`convention_table`)
+reproduces 0.00022 together with the three figures that do match, so we report the thesis's
+fused rate figure as not reproducible from its stated settings. At the 1 kHz loop rate the same
+Q gives 5.2e-4 and 53.4.
 """
 
 from __future__ import annotations
@@ -79,7 +79,9 @@ def steady_state(dt: float, q: float, r_rate: float, r_accel: float | None,
 def output_variances(f: SteadyStateFilter) -> tuple[float, float]:
     """(rate, acceleration) variances of the estimate for white measurement noise of cov. R."""
     A = f.A
-    P_out = scipy.linalg.solve_discrete_lyapunov(A, f.K @ f.R @ f.K.T)
+    # bilinear: the closed-loop poles sit close to 1, where the direct (Kronecker) form is
+    # ill-conditioned
+    P_out = scipy.linalg.solve_discrete_lyapunov(A, f.K @ f.R @ f.K.T, method="bilinear")
     return float(P_out[0, 0]), float(P_out[1, 1])
 
 
@@ -134,6 +136,11 @@ def analyze(dt: float, q: float, r_rate: float, r_accel: float, rate_only: bool 
     h_rate, h_accel = motion_response(f, freq)
     r3, r90 = bandwidths(freq, h_rate)
     a3, a90 = bandwidths(freq, h_accel)
+
+    def lowest(*values):  # the thesis's bandwidth: where either -3 dB or -90 deg is passed
+        found = [v for v in values if v is not None]
+        return min(found) if found else None
+
     return {
         "filter": "rate-only" if rate_only else "fused",
         "dt": dt,
@@ -146,9 +153,33 @@ def analyze(dt: float, q: float, r_rate: float, r_accel: float, rate_only: bool 
         "rate_bw_90deg_hz": r90,
         "accel_bw_3db_hz": a3,
         "accel_bw_90deg_hz": a90,
+        "rate_bandwidth_hz": lowest(r3, r90),
+        "accel_bandwidth_hz": lowest(a3, a90),
         "max_frequency_hz": float(freq[-1]),
         "gain": f.K.tolist(),
     }
+
+
+def thesis_comparison(res: dict) -> dict:
+    """The thesis's figures beside an :func:`analyze` result, where the settings are the thesis's."""
+    t = THESIS
+    thesis_r = (res["r_rate"] == t["r_rate"]
+                and (res["r_accel"] is None or res["r_accel"] == t["r_accel"]))
+    if not thesis_r:
+        return {}
+    if res["filter"] == "fused" and res["q"] == t["q_fused"]:
+        out = {"thesis_rate_var": t["fused_rate_var"], "thesis_accel_var": t["fused_accel_var"]}
+        if res["dt"] == THESIS_DT:
+            out["note"] = ("the acceleration figure is reproduced at the thesis's 0.2 ms step; its "
+                           "fused rate figure 0.00022 is twice ours, which splits evenly between "
+                           "gyro and array noise, and no step or Q convention reproduces it "
+                           "together with the other three figures (see hil.filter_analysis)")
+        return out
+    if res["filter"] == "rate-only" and res["q"] == t["q_rate_only_accel"]:
+        return {"thesis_accel_var": t["rate_only_accel_var"]}
+    if res["filter"] == "rate-only" and res["q"] == t["q_rate_only_rate"]:
+        return {"thesis_rate_var": t["rate_only_rate_var"]}
+    return {}
 
 
 def convention_table() -> list[dict]:
@@ -171,3 +202,34 @@ def convention_table() -> list[dict]:
 def si_covariances(q_deg: float, r_rate_deg: float, r_accel_deg: float) -> tuple[float, float, float]:
     """The same filter in SI: every covariance scaled by (pi/180)^2 (gains are unchanged)."""
     return deg2_to_rad2(q_deg), deg2_to_rad2(r_rate_deg), deg2_to_rad2(r_accel_deg)
+
+
+def plot_bode(path, results: list[tuple[str, SteadyStateFilter]]) -> None:
+    """Bode plots of the motion responses (cf. Figs. 3.12-3.15): rate and acceleration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    for label, f in results:
+        freq = analysis_frequencies(f.dt)
+        h_rate, h_accel = motion_response(f, freq)
+        for col, h in enumerate((h_rate, h_accel)):
+            axes[0, col].semilogx(freq, 20 * np.log10(np.abs(h)), label=label)
+            axes[1, col].semilogx(freq, np.degrees(np.unwrap(np.angle(h))), label=label)
+    axes[0, 0].set_title("input rate -> output rate")
+    axes[0, 1].set_title("input acceleration -> output acceleration")
+    for col in range(2):
+        axes[0, col].set_ylabel("magnitude, dB")
+        axes[1, col].set_ylabel("phase, deg")
+        axes[1, col].set_xlabel("frequency, Hz")
+        axes[0, col].axhline(-3, color="grey", lw=0.5)
+        axes[1, col].axhline(-90, color="grey", lw=0.5)
+        for row in range(2):
+            axes[row, col].grid(True, which="both", lw=0.3)
+            axes[row, col].set_xlim(1, 1000)
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

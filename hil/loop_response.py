@@ -7,7 +7,8 @@ and at s = j w for the continuous plant (valid below the Nyquist frequency):
 
 C is the discrete PII2 exactly as :class:`hil.controllers.PII2RateController` computes it,
 Kf the steady-state Kalman filter's response from the true rate (seen by the gyro as w and by
-the array as s*w, both delayed by tau) to its rate estimate, ZOH the zero-order hold. The drive
+the array as s*w, both delayed by tau) to its rate estimate (:func:`hil.filter_analysis.motion_response`;
+the gains do not depend on the covariances' units), ZOH the zero-order hold. The drive
 gain Gmd cancels because the gains are in N m.
 """
 
@@ -16,29 +17,7 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from hil.estimation import RateKalmanFilter
-
-
-def kalman_steady_state(dt: float, est_spec, iterations: int = 20000) -> tuple[np.ndarray, np.ndarray]:
-    """(F, K): transition matrix and converged Kalman gain of the thesis filter at step dt."""
-    kf = RateKalmanFilter.from_spec(dt, est_spec).kf
-    for _ in range(iterations):
-        kf.predict()
-        kf.update(np.zeros(2))
-    return kf.F.copy(), kf.K.copy()
-
-
-def kalman_rate_response(omega: np.ndarray, dt: float, est_spec) -> tuple[np.ndarray, np.ndarray]:
-    """Responses (rate input -> rate estimate, acceleration input -> rate estimate) at omega."""
-    F, K = kalman_steady_state(dt, est_spec)
-    H = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
-    A = (np.eye(4) - K @ H) @ F
-    out_rate = np.zeros((len(omega), 2), dtype=complex)
-    for i, w in enumerate(omega):
-        z = np.exp(1j * w * dt)
-        X = z * np.linalg.solve(z * np.eye(4) - A, K)
-        out_rate[i] = X[1]
-    return out_rate[:, 0], out_rate[:, 1]
+from hil.filter_analysis import motion_response, steady_state
 
 
 def pii2_response(omega: np.ndarray, dt: float, kp: float, ki: float, kv: float) -> np.ndarray:
@@ -51,8 +30,10 @@ def standard_open_loop(omega: np.ndarray, dt: float, inertia: float, gains, est_
                        delay_s: float) -> np.ndarray:
     """Open-loop frequency response L(j omega) of the standard controller on a rigid axis."""
     s = 1j * omega
-    h_rate, h_accel = kalman_rate_response(omega, dt, est_spec)
-    kf = (h_rate + h_accel * s) * np.exp(-s * delay_s)
+    kalman = steady_state(dt, est_spec.q_jerk_deg, est_spec.r_rate_dps2, est_spec.r_accel_dps2,
+                          rate_only=est_spec.kind == "rate-only")
+    h_rate, _ = motion_response(kalman, omega / (2 * np.pi))
+    kf = h_rate * np.exp(-s * delay_s)
     zoh = (1.0 - np.exp(-s * dt)) / (s * dt)
     plant = 1.0 / (inertia * s)
     return pii2_response(omega, dt, gains.kp, gains.ki, gains.kv) * kf * zoh * plant

@@ -71,6 +71,14 @@ class SinusoidBaseMotion:
         out[6 + i] = -a * w * w * s
 
 
+class AtRest:
+    """No base motion (identification at rest)."""
+
+    def euler(self, t: float, out: list[float]) -> None:
+        for j in range(9):
+            out[j] = 0.0
+
+
 class DelayedStart:
     """A base motion that holds still until ``start_s``, then runs from its own t = 0."""
 

@@ -1,0 +1,113 @@
+"""Calibration, zeroing, saturation validity and the frame transformation (issue 3)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drivers.simulated import SimulatedRig
+from hil import records as R
+from hil.fused_loop import FusedLoop
+from hil.profiles import AtRest, DelayedStart, find_profile
+from hil.rig import RawSample, Status
+from hil.scheduler import LoopFault, Scheduler, acquire_at_rest
+from hil.sensing import InertialSensing, OffsetZeroing, ZeroingRefused
+from hil.units import DEG
+
+
+def spec_with(sim_rig, **plant):
+    spec = sim_rig.spec
+    return spec.model_copy(update={"plant": spec.plant.model_copy(update=plant)}) if plant else spec
+
+
+def test_saturated_channel_invalidates_the_affected_axes_in_the_same_tick(sim_rig):
+    spec = sim_rig.spec
+    rig = SimulatedRig(spec, AtRest(), 1)
+    loop = FusedLoop(spec)
+    rig.arm()
+    rig.activate()
+    s = RawSample()
+    row = [0.0] * R.N_FIELDS
+    channels = spec.accelerometers.channels
+    p1y = next(i for i, c in enumerate(channels) if c.sensor == "P1" and c.axis == "y")
+    for tick in range(20):
+        rig.tick_source.wait()
+        rig.saturate_channel = p1y if tick == 10 else -1
+        rig.read(s)
+        loop.step(s, row)
+        rig.write(loop.volts_az, loop.volts_el)
+        if tick == 10:
+            # P1.y enters eq. 2.46 only: alpha_z (and so the azimuth) is invalid, x and y are not
+            assert s.status & Status.ACCEL_SATURATED
+            assert s.status & Status.ALPHA_Z_INVALID
+            assert not s.status & (Status.ALPHA_X_INVALID | Status.ALPHA_Y_INVALID)
+            assert not loop.sensing.accel_valid_az and loop.sensing.accel_valid_el
+            assert int(row[R.STATUS]) == s.status  # and the log carries it
+        else:
+            assert loop.sensing.accel_valid_az and not s.status & Status.ACCEL_SATURATED
+
+
+def test_zeroing_removes_offsets_at_rest(sim_rig):
+    spec = sim_rig.spec
+    rig = SimulatedRig(spec, AtRest(), 2)
+    zero = OffsetZeroing(spec, 2000)
+    rig.arm()
+    acquire_at_rest(rig, 2000, zero.add)
+    accel_v, gyro = zero.result()
+    scale = np.array([c.scale_v_per_mps2 for c in spec.accelerometers.channels])
+    gravity = np.array([9.80665 if c.axis == "z" else 0.0 for c in spec.accelerometers.channels])
+    # at rest the channels read gravity plus noise: the mean over 2000 samples is within
+    # 4 sigma/sqrt(N) = 4 * 0.01665/44.7 = 1.5e-3 m/s^2 of it; gyro means within 4*0.0735/44.7
+    assert np.allclose(accel_v / scale, gravity, atol=1.5e-3)
+    assert np.allclose(gyro, 0.0, atol=6.6e-3)
+    sensing = InertialSensing(spec)
+    sensing.set_offsets(accel_v, gyro)
+    s = RawSample()
+    rig.tick_source.wait()
+    rig.read(s)
+    sensing.update(s)
+    assert abs(sensing.rate_az) < 5 * math.sqrt(0.0054) * DEG
+
+
+def test_zeroing_is_refused_while_the_platform_moves(sim_rig):
+    spec = sim_rig.spec
+    rig = SimulatedRig(spec, find_profile("yaw-1hz").base_motion(), 1)  # moving from t = 0
+    loop = FusedLoop(spec)
+    stream = R.RecordStream([])
+    sched = Scheduler(rig, loop, stream, 100, OffsetZeroing(spec, 1000))
+    with pytest.raises(LoopFault, match=r"zeroing refused: the rig is moving \(gyro z varies"):
+        sched.run()
+    assert rig.last_volts == (0.0, 0.0) and stream.rows_total == 0
+
+
+def test_zeroing_succeeds_when_the_motion_starts_after_it(sim_rig):
+    spec = sim_rig.spec
+    rig = SimulatedRig(spec, DelayedStart(find_profile("yaw-1hz").base_motion(), 1.0), 1)
+    sched = Scheduler(rig, FusedLoop(spec), R.RecordStream([]), 100, OffsetZeroing(spec, 1000))
+    sched.run()
+    assert sched.ticks_done == 100
+
+
+def test_azimuth_rate_is_rotated_through_the_elevation_angle(sim_rig):
+    spec = spec_with(sim_rig, initial_el_deg=30.0, gyro_noise_var_dps2=0.0, accel_noise_std_mps2=0.0)
+    prof = find_profile("yaw-1hz")
+    rig = SimulatedRig(spec, prof.base_motion(), 1)
+    sensing = InertialSensing(spec)
+    rig.arm()
+    s = RawSample()
+    w = 2 * math.pi
+    amp = 0.5 * prof.amplitude_pp_deg * DEG
+    for _ in range(400):
+        rig.tick_source.wait()
+        rig.read(s)
+        sensing.update(s)
+    # both axes stuck (no torque): the azimuth body turns with the base yaw. With the elevation
+    # at 30 deg the z gyro sees only cos(30) of it; rotated through the encoder angle, the loop's
+    # azimuth rate is the whole base rate at t - 1.5 ms (encoder quantization 0.3 urad, so 1e-6)
+    t = s.t - 0.0015
+    assert sensing.angle_el == pytest.approx(30 * DEG, abs=1e-6)
+    expected_rate = amp * w * math.cos(w * t)
+    assert sensing.rate_az == pytest.approx(expected_rate, rel=1e-6)
+    assert s.gyro_dps[2] * DEG == pytest.approx(math.cos(30 * DEG) * expected_rate, rel=1e-6)
+    assert sensing.accel_az == pytest.approx(-amp * w * w * math.sin(w * t), rel=1e-6, abs=1e-9)
+    assert sensing.rate_el == pytest.approx(0.0, abs=1e-12)
