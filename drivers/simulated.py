@@ -1,12 +1,14 @@
 """The software plant as a rig: :class:`SimulatedRig` satisfies :class:`hil.rig.Rig`.
 
-Physics is :mod:`hil.plant` (pure); this adapter adds what hardware adds at its edges and
-produces what hardware produces: twelve accelerometer voltages from the rigid-body kinematics of
-the array (eq. 2.10, gravity included) with per-channel noise, range and calibration; three gyro
-rates in deg/s with the thesis's noise (0.0054 (deg/s)^2) and delay (1.5 ms, 3.3.4); encoder
-counts quantized at the rig file's resolution; the +-10 V drive inputs converted to torque by the
-drive gain. It owns a virtual clock: each tick advances the physics by one period, so a run is
-tick for tick what real time would give, and a seed makes it reproducible bit for bit.
+Physics is :mod:`hil.plant` / :mod:`hil.gimbal_dynamics` (pure, numba); this adapter adds what
+hardware adds at its edges and produces what hardware produces: the +-10 V drive inputs
+quantized by a 16-bit DAC and turned into torque by the drive gain; twelve accelerometer voltages
+from the rigid-body kinematics of the array (eq. 2.10 with gravity, centripetal and tangential
+terms) with true per-channel offsets, noise, +-5 g range and 16-bit ADC quantization; three gyro
+rates in deg/s with the thesis's noise, bandwidth and delay and their range; encoder counts at
+the rig file's resolution. It owns a virtual clock: each tick advances the physics by one
+period, so a run is tick for tick what real time would give, and a seed makes it reproducible
+bit for bit. Faults (:mod:`hil.faults`) are applied at this edge, as hardware would show them.
 """
 
 from __future__ import annotations
@@ -15,66 +17,94 @@ import math
 
 import numpy as np
 
-from hil.kinematics import specific_force
-from hil.plant import make_plant
+from hil.faults import FaultPlan
+from hil import gimbal_dynamics as gd
+from hil.kinematics import AccelerometerArray
+from hil.plant import BaseMotionArrays, GimbalPlant, PlantParameters
 from hil.rig import GroundTruth, RawSample, RigLifecycle, RigState, Status, VirtualClock
 from hil.rigfile import RigFile
-from hil.units import deg_to_rad, g_to_mps2, rad_to_counts, rad_to_deg, volts_to_torque
+from hil.units import deg2_to_rad2, deg_to_rad, g_to_mps2, rad_to_counts, volts_to_torque
 
-_AXIS = {"x": 0, "y": 1, "z": 2}
+MAX_EXTRA_DELAY_S = 0.04
 
 
 class SimulatedRig(RigLifecycle):
-    def __init__(self, spec: RigFile, base_motion, seed: int) -> None:
+    def __init__(self, spec: RigFile, base: BaseMotionArrays, seed: int,
+                 faults: FaultPlan | None = None, loop_start_s: float = 0.0) -> None:
         super().__init__()
-        plant_spec = spec.plant
+        pl = spec.plant
         period = 1.0 / spec.loop.rate_hz
         self.period = period
-        h = period / plant_spec.substeps_per_tick
-        self._gyro_lag = int(round(plant_spec.gyro_delay_s / h))
-        self._accel_lag = int(round(plant_spec.accel_delay_s / h))
-        self.plant = make_plant(spec.axes, base_motion, plant_spec.substeps_per_tick,
-                                plant_spec.gravity_mps2,
-                                max(self._gyro_lag, self._accel_lag) + 1,
-                                (deg_to_rad(plant_spec.initial_az_deg),
-                                 deg_to_rad(plant_spec.initial_el_deg)))
+        h = period / pl.substeps_per_tick
+        self._h = h
+        self._gyro_lag = int(round(pl.gyro_delay_s / h))
+        self._accel_lag = int(round(pl.accel_delay_s / h))
+        history = max(self._gyro_lag, self._accel_lag) + int(MAX_EXTRA_DELAY_S / h) + 2
+        self.plant = GimbalPlant(PlantParameters(spec), base, pl.substeps_per_tick, period,
+                                 history, (deg_to_rad(pl.initial_az_deg),
+                                           deg_to_rad(pl.initial_el_deg)))
         self.tick_source = VirtualClock(period, self._advance)
         self.ground_truth = GroundTruth()
         self.seed = seed
         self._rng = np.random.default_rng(seed)
         self._noise = np.zeros(15)
         acc = spec.accelerometers
-        positions = {s.name: tuple(s.position_m) for s in acc.sensors}
-        self._sensor_positions = [positions[s.name] for s in acc.sensors]
-        sensor_index = {s.name: i for i, s in enumerate(acc.sensors)}
-        by_name = {s.name: s for s in acc.sensors}
-        self._channels = [(sensor_index[c.sensor], by_name[c.sensor].direction(c.axis),
-                           c.scale_v_per_mps2, c.bias_v) for c in acc.channels]
+        sensors = {s.name: s for s in acc.sensors}
+        n = len(acc.channels)
+        self._scale = np.array([c.scale_v_per_mps2 for c in acc.channels])
+        self._bias_v = np.array([c.bias_v for c in acc.channels])
+        # true offsets of this unit (what zeroing removes), drawn once from the seed
+        self._offset_v = self._rng.standard_normal(n) * pl.accel_offset_std_v
         self._accel_range = g_to_mps2(acc.range_g)
-        self._accel_sigma = plant_spec.accel_noise_std_mps2
-        self._gyro_axes = [_AXIS[a] for a in spec.gyros.axes]
-        self._gyro_sigma_dps = math.sqrt(plant_spec.gyro_noise_var_dps2)
-        self._gyro_range = spec.gyros.range_dps
+        self._sens = np.ascontiguousarray(np.column_stack([
+            np.array([sensors[c.sensor].position_m for c in acc.channels], float),
+            np.array([sensors[c.sensor].direction(c.axis) for c in acc.channels], float),
+            self._scale, self._bias_v, self._offset_v]))
+        sp = np.zeros(6)
+        sp[gd.S_NOISE] = self._channel_noise(spec)
+        sp[gd.S_RANGE] = self._accel_range
+        sp[gd.S_ADC_LSB] = 2 * pl.adc_range_v / 2**pl.adc_bits if pl.adc_bits else 0.0
+        sp[gd.S_ADC_RANGE] = pl.adc_range_v
+        sp[gd.S_GYRO_STD] = math.sqrt(pl.gyro_noise_var_dps2)
+        sp[gd.S_GYRO_RANGE] = spec.gyros.range_dps
+        self._sp = sp
+        iv = self.plant.iv
+        iv[gd.I_GLAG] = self._gyro_lag
+        iv[gd.I_ALAG] = self._accel_lag
+        iv[gd.I_GAX:gd.I_GAX + 3] = ["xyz".index(a) for a in spec.gyros.axes]
+        self._accel_buf = np.zeros(n)
+        self._gyro_buf = np.zeros(3)
+        self._status = 0
         self._cpr_az = spec.axes.az.encoder_counts_per_rev
         self._cpr_el = spec.axes.el.encoder_counts_per_rev
-        self._gain_az = spec.axes.az.drive_gain_nm_per_v
-        self._gain_el = spec.axes.el.drive_gain_nm_per_v
-        self._limit_az = spec.axes.az.output_limit_v
-        self._limit_el = spec.axes.el.output_limit_v
-        self._motion = [0.0] * 9
-        self._forces = [0.0] * 12
+        self._gain = (spec.axes.az.drive_gain_nm_per_v, spec.axes.el.drive_gain_nm_per_v)
+        self._limit = (spec.axes.az.output_limit_v, spec.axes.el.output_limit_v)
+        self._dac_lsb = 20.0 / 2**pl.dac_bits if pl.dac_bits else 0.0
         self._tick = 0
-        self._torque_az = 0.0
-        self._torque_el = 0.0
+        self._torque = [0.0, 0.0]
         self.clipped = 0
         self.last_volts = (0.0, 0.0)
-        self.saturate_channel = -1  # fault toggle: index of an accelerometer channel pinned at range
+        self.faults = faults.faults if faults else []
+        self._loop_start_s = loop_start_s  # fault times are loop times
+        self._stuck_value: dict[int, float] = {}
+        self._frame_lost = False
+
+    @staticmethod
+    def _channel_noise(spec) -> float:
+        """Per-channel noise (m/s^2) giving the array's target covariance after quantization."""
+        pl = spec.plant
+        gain = np.sum(AccelerometerArray.from_spec(spec.accelerometers).matrix ** 2, axis=1).mean()
+        target = deg2_to_rad2(pl.array_noise_var_dps2) / gain
+        scale = np.mean([c.scale_v_per_mps2 for c in spec.accelerometers.channels])
+        lsb = (2 * pl.adc_range_v / 2**pl.adc_bits) / scale if pl.adc_bits else 0.0
+        return math.sqrt(max(target - lsb * lsb / 12.0, 0.0))
 
     # lifecycle -------------------------------------------------------------------------------
     def arm(self) -> None:
         self._enter_armed()
         self._set_output(0.0, 0.0)
         self.tick_source.start()
+        self._sample_now()  # tick 0 reads the initial state
 
     def activate(self) -> None:
         self._enter_active()
@@ -94,72 +124,104 @@ class SimulatedRig(RigLifecycle):
         self._set_output(az_volts, el_volts)
 
     def _set_output(self, az_volts: float, el_volts: float) -> None:
-        la, le = self._limit_az, self._limit_el
+        la, le = self._limit
         if az_volts > la or az_volts < -la or el_volts > le or el_volts < -le:
             self.clipped += 1
             az_volts = max(-la, min(la, az_volts))
             el_volts = max(-le, min(le, el_volts))
+        lsb = self._dac_lsb
+        if lsb:
+            az_volts = round(az_volts / lsb) * lsb
+            el_volts = round(el_volts / lsb) * lsb
         self.last_volts = (az_volts, el_volts)
-        self._torque_az = volts_to_torque(az_volts, self._gain_az)
-        self._torque_el = volts_to_torque(el_volts, self._gain_el)
+        self._torque[0] = volts_to_torque(az_volts, self._gain[0])
+        self._torque[1] = volts_to_torque(el_volts, self._gain[1])
 
-    def _advance(self) -> None:
-        self.plant.advance(self.period, self._torque_az, self._torque_el)
-        self._tick += 1
-
-    def read(self, sample: RawSample) -> None:
-        plant = self.plant
+    def _draw_noise(self) -> None:
         noise = self._noise
         self._rng.standard_normal(out=noise)
-        status = 0
-        m = self._motion
-        # gyros: body rate as of the gyro delay
-        plant.body_motion(self._gyro_lag, m)
-        sig = self._gyro_sigma_dps
-        rng_g = self._gyro_range
-        gyro = sample.gyro_dps
-        for i, axis in enumerate(self._gyro_axes):
-            value = rad_to_deg(m[axis]) + sig * noise[12 + i]
-            if value > rng_g or value < -rng_g:
-                status |= Status.GYRO_SATURATED
-                value = rng_g if value > 0 else -rng_g
-            gyro[i] = value
-        # accelerometers: specific force at each sensor (eq. 2.10) as of the accelerometer delay
-        plant.body_motion(self._accel_lag, m)
-        w = (m[0], m[1], m[2])
-        a = (m[3], m[4], m[5])
-        f0 = (m[6], m[7], m[8])
-        forces = self._forces
-        for k, r in enumerate(self._sensor_positions):
-            fx, fy, fz = specific_force(w, a, f0, r)
-            forces[3 * k] = fx
-            forces[3 * k + 1] = fy
-            forces[3 * k + 2] = fz
-        sigma = self._accel_sigma
-        rng_a = self._accel_range
-        volts = sample.accel_v
-        for i, (sensor, direction, scale, bias) in enumerate(self._channels):
-            fx, fy, fz = forces[3 * sensor], forces[3 * sensor + 1], forces[3 * sensor + 2]
-            f = direction[0] * fx + direction[1] * fy + direction[2] * fz + sigma * noise[i]
-            if i == self.saturate_channel:
-                f = rng_a  # fault toggle: the channel pinned at its positive range
-            # the sensor's output ends at its range (the loop detects saturation from the value)
-            f = rng_a if f > rng_a else (-rng_a if f < -rng_a else f)
-            volts[i] = bias + scale * f
-        # encoders: relative angles now
+        iv = self.plant.iv
+        iv[gd.I_GLAG] = self._gyro_lag
+        iv[gd.I_ALAG] = self._accel_lag
+        self._frame_lost = False
+        if self.faults:
+            self._faults_before(self._tick * self.period - self._loop_start_s, noise, iv)
+
+    def _sample_now(self) -> None:
+        self._draw_noise()
+        self._status = gd.read_sensors(self.plant.hist, self.plant.iv, self._sens, self._sp,
+                                       self._noise, self._accel_buf, self._gyro_buf)
+
+    def _advance(self) -> None:
+        """One tick of physics with the held command, then the sensors at its end."""
+        self._tick += 1
+        self._draw_noise()
+        pl = self.plant
+        pl.cmd[0] = self._torque[0]
+        pl.cmd[1] = self._torque[1]
+        self._status = gd.tick(pl.state, pl.p, pl.params.bodies, pl._base, pl.cmd, pl.hist,
+                               pl.truth, pl.iv, pl.scratch, self._sens, self._sp, self._noise,
+                               self._accel_buf, self._gyro_buf)
+
+    def read(self, sample: RawSample) -> None:
+        status = self._status
+        sample.accel_v[:] = self._accel_buf
+        q = self.plant.state
         enc = sample.encoder_counts
-        enc[0] = rad_to_counts(plant.az.q, self._cpr_az)
-        enc[1] = rad_to_counts(plant.el.q, self._cpr_el)
-        sample.t = self._tick * self.period
+        if self._frame_lost:
+            status |= Status.GYRO_STALE | Status.ENCODER_STALE  # last frame's values stay
+        else:
+            sample.gyro_dps[:] = self._gyro_buf
+            enc[0] = rad_to_counts(float(q[1]), self._cpr_az)
+            enc[1] = rad_to_counts(float(q[3]), self._cpr_el)
+        t = self._tick * self.period
+        if self.faults:
+            self._faults_after(t - self._loop_start_s, sample)
+        sample.t = t
         sample.tick = self._tick
         sample.status = int(status)
-        truth = self.ground_truth
-        truth.angle[0] = plant.az.angle
-        truth.angle[1] = plant.el.angle
-        truth.rate[0] = plant.az.rate
-        truth.rate[1] = plant.el.rate
+        truth, tr = self.ground_truth, self.plant.truth
+        truth.angle[0] = tr[0]
+        truth.angle[1] = tr[1]
+        truth.rate[0] = tr[2]
+        truth.rate[1] = tr[3]
+
+    # faults ----------------------------------------------------------------------------------
+    def _faults_before(self, t: float, noise: np.ndarray, iv: np.ndarray) -> None:
+        for f in self.faults:
+            if not f.active(t):
+                continue
+            if f.kind == "noise_burst":
+                if f.signal == "accel":
+                    noise[:12] *= f.factor
+                else:
+                    noise[12:] *= f.factor
+            elif f.kind == "delay_step":
+                extra = int(round(f.delay_s / self._h))
+                iv[gd.I_GLAG] += extra
+                iv[gd.I_ALAG] += extra
+            elif f.kind == "gyro_frame_loss":
+                self._frame_lost = True
+
+    def _faults_after(self, t: float, sample: RawSample) -> None:
+        for f in self.faults:
+            if f.kind not in ("channel_stuck", "channel_dropped", "channel_saturated"):
+                continue
+            ch = f.channel
+            if not f.active(t):
+                self._stuck_value.pop(id(f), None)
+                continue
+            if f.kind == "channel_stuck":
+                sample.accel_v[ch] = self._stuck_value.setdefault(id(f), float(sample.accel_v[ch]))
+            elif f.kind == "channel_dropped":
+                sample.accel_v[ch] = 0.0
+            else:
+                sample.accel_v[ch] = (self._bias_v[ch] + self._offset_v[ch]
+                                      + self._scale[ch] * self._accel_range)
 
 
-def build_simulated_rig(spec: RigFile, base_motion, seed: int) -> SimulatedRig:
+def build_simulated_rig(spec: RigFile, base: BaseMotionArrays, seed: int,
+                        faults: FaultPlan | None = None, loop_start_s: float = 0.0) -> SimulatedRig:
     """Entry point ``hil.rigs: simulated`` (see pyproject.toml)."""
-    return SimulatedRig(spec, base_motion, seed)
+    return SimulatedRig(spec, base, seed, faults, loop_start_s)
+

@@ -97,8 +97,10 @@ def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_pa
 def _classify(data: dict) -> str:
     if "axes" in data or data.get("kind") in ("simulated", "bench"):
         return "rig"
-    if data.get("kind") in ("sinusoid",):
+    if data.get("kind") in ("sinusoid", "sines"):
         return "profile"
+    if "faults" in data:
+        return "faults"
     return "unknown"
 
 
@@ -233,14 +235,15 @@ def list_profiles(as_json):
         _fail(str(exc))
     if as_json:
         out = [{"name": r["name"], "kind": r["kind"], "motion": r["motion"],
-                "frequency": r["frequency_hz"], "amplitude": r["amplitude_pp_deg"],
-                "frequency_unit": "Hz", "amplitude_unit": "deg peak-to-peak"} for r in rows]
+                "frequency": r["frequency_hz"], "amplitude": r["amplitude_pp"],
+                "frequency_unit": "Hz", "amplitude_unit": f"{r['amplitude_unit']} peak-to-peak"}
+               for r in rows]
         click.echo(json.dumps(out))
         return
-    click.echo(f"{'name':<14} {'kind':<9} {'motion':<6} {'freq Hz':>8} {'amp deg p-p':>12}")
+    click.echo(f"{'name':<14} {'kind':<9} {'motion':<6} {'freq Hz':>8} {'amp p-p':>12}")
     for r in rows:
         click.echo(f"{r['name']:<14} {r['kind']:<9} {r['motion']:<6} {r['frequency_hz']:>8g} "
-                   f"{r['amplitude_pp_deg']:>12g}")
+                   f"{r['amplitude_pp']:>8g} {r['amplitude_unit']}")
 
 
 if __name__ == "__main__":

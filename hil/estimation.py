@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
+from numba import njit
 
 from hil.units import deg2_to_rad2
 
@@ -83,27 +84,87 @@ class RateKalmanFilter:
         self.accel = float(kf.x[2, 0])
 
 
+@njit(cache=True, error_model="numpy")
+def _fused_step(x, rate_meas, accel_meas, accel_valid):
+    """One predict/update of :class:`FusedRateFilter`; x = [dt, dt^2/2, q, r_rate, r_accel,
+    rate_only, w, a, j, p00, p01, p02, p11, p12, p22]."""
+    dt, h, q = x[0], x[1], x[2]
+    # predict: x = F x with F = [[1, dt, h], [0, 1, dt], [0, 0, 1]]
+    w = x[6] + dt * x[7] + h * x[8]
+    a = x[7] + dt * x[8]
+    j = x[8]
+    p00, p01, p02, p11, p12, p22 = x[9], x[10], x[11], x[12], x[13], x[14]
+    # P = F P F' + Q (eq. 2.102)
+    f00 = p00 + dt * p01 + h * p02
+    f01 = p01 + dt * p11 + h * p12
+    f02 = p02 + dt * p12 + h * p22
+    f11 = p11 + dt * p12
+    f12 = p12 + dt * p22
+    p00 = f00 + dt * f01 + h * f02
+    p01 = f01 + dt * f02
+    p02 = f02
+    p11 = f11 + dt * f12
+    p12 = f12
+    p22 = p22 + q
+    if x[5] > 0.5 or not accel_valid:
+        # rate measurement only (eqs. 2.103-2.105 with H = [1, 0, 0])
+        s = p00 + x[3]
+        k0, k1, k2 = p00 / s, p01 / s, p02 / s
+        e = rate_meas - w
+        w += k0 * e
+        a += k1 * e
+        j += k2 * e
+        x[9] = p00 - k0 * p00
+        x[10] = p01 - k0 * p01
+        x[11] = p02 - k0 * p02
+        x[12] = p11 - k1 * p01
+        x[13] = p12 - k1 * p02
+        x[14] = p22 - k2 * p02
+    else:
+        s00 = p00 + x[3]
+        s11 = p11 + x[4]
+        det = s00 * s11 - p01 * p01
+        i00, i01, i11 = s11 / det, -p01 / det, s00 / det
+        # K = P[:, :2] S^-1 (eq. 2.103)
+        k00 = p00 * i00 + p01 * i01
+        k01 = p00 * i01 + p01 * i11
+        k10 = p01 * i00 + p11 * i01
+        k11 = p01 * i01 + p11 * i11
+        k20 = p02 * i00 + p12 * i01
+        k21 = p02 * i01 + p12 * i11
+        e0 = rate_meas - w
+        e1 = accel_meas - a
+        w += k00 * e0 + k01 * e1  # eq. 2.104
+        a += k10 * e0 + k11 * e1
+        j += k20 * e0 + k21 * e1
+        # P = P - K (H P), H P = rows 0 and 1 of P (eq. 2.105)
+        x[9] = p00 - k00 * p00 - k01 * p01
+        x[10] = p01 - k00 * p01 - k01 * p11
+        x[11] = p02 - k00 * p02 - k01 * p12
+        x[12] = p11 - k10 * p01 - k11 * p11
+        x[13] = p12 - k10 * p02 - k11 * p12
+        x[14] = p22 - k20 * p02 - k21 * p12
+    x[6] = w
+    x[7] = a
+    x[8] = j
+    return w, a
+
+
 class FusedRateFilter:
-    """Hot-path form of the same filter: [rate, acceleration, jerk], time-varying, plain floats.
+    """Hot-path form of the same filter: [rate, acceleration, jerk], time-varying.
 
     Covariance kept as its six distinct entries; predict P = F P F' + Q (eq. 2.102), update
-    K = P H' (H P H' + R)^-1, x += K (y - H x), P = (I - K H) P (eqs. 2.103-2.105).
+    K = P H' (H P H' + R)^-1, x += K (y - H x), P = (I - K H) P (eqs. 2.103-2.105); compiled
+    with numba (state in one float64 array, no allocation per step).
     """
 
-    __slots__ = ("dt", "h", "q", "r_rate", "r_accel", "rate_only", "w", "a", "j",
-                 "p00", "p01", "p02", "p11", "p12", "p22", "rate", "accel")
+    __slots__ = ("x", "rate", "accel")
 
     def __init__(self, dt: float, q_jerk_deg: float, r_rate_dps2: float, r_accel_dps2: float,
                  rate_only: bool = False):
-        self.dt = dt
-        self.h = dt * dt / 2.0
-        self.q = deg2_to_rad2(q_jerk_deg)
-        self.r_rate = deg2_to_rad2(r_rate_dps2)
-        self.r_accel = deg2_to_rad2(r_accel_dps2)
-        self.rate_only = rate_only
-        self.w = self.a = self.j = 0.0
-        self.p00, self.p11, self.p22 = P0[1], P0[2], P0[3]
-        self.p01 = self.p02 = self.p12 = 0.0
+        self.x = np.array([dt, dt * dt / 2.0, deg2_to_rad2(q_jerk_deg), deg2_to_rad2(r_rate_dps2),
+                           deg2_to_rad2(r_accel_dps2), 1.0 if rate_only else 0.0, 0.0, 0.0, 0.0,
+                           P0[1], 0.0, 0.0, P0[2], 0.0, P0[3]])
         self.rate = 0.0
         self.accel = 0.0
 
@@ -113,61 +174,4 @@ class FusedRateFilter:
                    rate_only=spec.kind == "rate-only")
 
     def step(self, rate_meas: float, accel_meas: float, accel_valid: bool = True) -> None:
-        dt, h = self.dt, self.h
-        # predict: x = F x
-        w = self.w + dt * self.a + h * self.j
-        a = self.a + dt * self.j
-        j = self.j
-        # P = F P F' + Q, with F = [[1, dt, h], [0, 1, dt], [0, 0, 1]]
-        p00, p01, p02, p11, p12, p22 = self.p00, self.p01, self.p02, self.p11, self.p12, self.p22
-        f00 = p00 + dt * p01 + h * p02
-        f01 = p01 + dt * p11 + h * p12
-        f02 = p02 + dt * p12 + h * p22
-        f11 = p11 + dt * p12
-        f12 = p12 + dt * p22
-        p00 = f00 + dt * f01 + h * f02
-        p01 = f01 + dt * f02
-        p02 = f02
-        p11 = f11 + dt * f12
-        p12 = f12
-        p22 = p22 + self.q
-        if self.rate_only or not accel_valid:
-            s = p00 + self.r_rate
-            k0, k1, k2 = p00 / s, p01 / s, p02 / s
-            e = rate_meas - w
-            w += k0 * e
-            a += k1 * e
-            j += k2 * e
-            self.p00 = p00 - k0 * p00
-            self.p01 = p01 - k0 * p01
-            self.p02 = p02 - k0 * p02
-            self.p11 = p11 - k1 * p01
-            self.p12 = p12 - k1 * p02
-            self.p22 = p22 - k2 * p02
-        else:
-            s00 = p00 + self.r_rate
-            s11 = p11 + self.r_accel
-            det = s00 * s11 - p01 * p01
-            i00, i01, i11 = s11 / det, -p01 / det, s00 / det
-            # K = P[:, :2] S^-1
-            k00 = p00 * i00 + p01 * i01
-            k01 = p00 * i01 + p01 * i11
-            k10 = p01 * i00 + p11 * i01
-            k11 = p01 * i01 + p11 * i11
-            k20 = p02 * i00 + p12 * i01
-            k21 = p02 * i01 + p12 * i11
-            e0 = rate_meas - w
-            e1 = accel_meas - a
-            w += k00 * e0 + k01 * e1
-            a += k10 * e0 + k11 * e1
-            j += k20 * e0 + k21 * e1
-            # P = P - K (H P), H P = rows 0 and 1 of P
-            self.p00 = p00 - k00 * p00 - k01 * p01
-            self.p01 = p01 - k00 * p01 - k01 * p11
-            self.p02 = p02 - k00 * p02 - k01 * p12
-            self.p11 = p11 - k10 * p01 - k11 * p11
-            self.p12 = p12 - k10 * p02 - k11 * p12
-            self.p22 = p22 - k20 * p02 - k21 * p12
-        self.w, self.a, self.j = w, a, j
-        self.rate = w
-        self.accel = a
+        self.rate, self.accel = _fused_step(self.x, rate_meas, accel_meas, accel_valid)

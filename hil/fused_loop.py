@@ -18,6 +18,8 @@ Everything is preallocated in ``__init__``; ``step`` writes the record row by in
 
 from __future__ import annotations
 
+import numpy as np
+
 from hil import records as R
 from hil.controllers import PII2RateController
 from hil.estimation import FusedRateFilter
@@ -45,36 +47,42 @@ class FusedLoop:
         self.gyro_int_el = 0.0
         self.volts_az = 0.0
         self.volts_el = 0.0
+        self.rate_ref_az = 0.0  # inertial rate references (rad/s): 0 for stabilization
+        self.rate_ref_el = 0.0
 
-    def step(self, s: RawSample, row: list[float]) -> None:
-        """Process one raw sample; set ``volts_az``/``volts_el`` and fill ``row``."""
+    def step(self, s: RawSample, row: np.ndarray) -> None:
+        """Process one raw sample; set ``volts_az``/``volts_el`` and fill the record ``row``."""
         dt = self.dt
         m = self.sensing
-        m.update(s)
-        rate_az, acc_az, rate_el, acc_el = m.rate_az, m.accel_az, m.rate_el, m.accel_el
+        m.update(s, row)  # writes the raw signals and the sensing results into the row
+        rate_az, rate_el = m.rate_az, m.rate_el
         kf_az, kf_el = self.kf_az, self.kf_el
-        kf_az.step(rate_az, acc_az, m.accel_valid_az)
-        kf_el.step(rate_el, acc_el, m.accel_valid_el)
+        kf_az.step(rate_az, m.accel_az, m.accel_valid_az)
+        kf_el.step(rate_el, m.accel_el, m.accel_valid_el)
         # stabilization error: integral of the measured (fused) inertial rate (3.5)
-        self.err_az += kf_az.rate * dt
-        self.err_el += kf_el.rate * dt
+        w_az, w_el = kf_az.rate, kf_el.rate
+        self.err_az += w_az * dt
+        self.err_el += w_el * dt
         self.gyro_int_az += rate_az * dt
         self.gyro_int_el += rate_el * dt
-        t_az = self.ctl_az.step(kf_az.rate)
-        t_el = self.ctl_el.step(kf_el.rate)
+        t_az = self.ctl_az.step(w_az, self.rate_ref_az)
+        t_el = self.ctl_el.step(w_el, self.rate_ref_el)
         v_az = t_az / self._gain_az
         v_el = t_el / self._gain_el
         self.volts_az = v_az
         self.volts_el = v_el
-        # record
         row[R.T] = s.t
-        row[R.ACCEL_V:R.ACCEL_V + 12] = s.accel_v.tolist()
-        row[R.GYRO_DPS:R.GYRO_DPS + 3] = s.gyro_dps.tolist()
-        row[R.ENCODER:R.ENCODER + 2] = s.encoder_counts.tolist()
         row[R.STATUS] = s.status
-        ax_, ay_, az_ = m.alpha
-        row[R.LOOP0:R.LOOP0 + 21] = (
-            ax_, ay_, az_, rate_az, acc_az, rate_el, acc_el, m.angle_az, m.angle_el,
-            kf_az.rate, kf_az.accel, kf_el.rate, kf_el.accel,
-            t_az, t_el, v_az, v_el, self.err_az, self.err_el, self.gyro_int_az, self.gyro_int_el,
-        )
+        i = R.FUSED0
+        row[i] = w_az
+        row[i + 1] = kf_az.accel
+        row[i + 2] = w_el
+        row[i + 3] = kf_el.accel
+        row[i + 4] = t_az
+        row[i + 5] = t_el
+        row[i + 6] = v_az
+        row[i + 7] = v_el
+        row[i + 8] = self.err_az
+        row[i + 9] = self.err_el
+        row[i + 10] = self.gyro_int_az
+        row[i + 11] = self.gyro_int_el

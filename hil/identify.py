@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from hil.noise_id import NoiseStats, analyze_signal, plot_noise
-from hil.profiles import AtRest
+from hil.profiles import at_rest
 from hil.rig_factory import build_rig
 from hil.rigfile import LoadedRig
 from hil.scheduler import acquire_at_rest
@@ -21,7 +21,7 @@ def identify_noise(rig_file: LoadedRig, duration_s: float, seed: int,
     spec = rig_file.spec
     fs = spec.loop.rate_hz
     n = int(round(duration_s * fs))
-    rig = build_rig(rig_file, AtRest(), seed)
+    rig = build_rig(rig_file, at_rest(), seed)
     sensing = InertialSensing(spec)
     gyro = np.zeros((n, 3))
     alpha = np.zeros((n, 3))

@@ -17,7 +17,7 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from hil.filter_analysis import motion_response, steady_state
+from hil.filter_analysis import measurement_responses, steady_state
 
 
 def pii2_response(omega: np.ndarray, dt: float, kp: float, ki: float, kv: float) -> np.ndarray:
@@ -26,17 +26,58 @@ def pii2_response(omega: np.ndarray, dt: float, kp: float, ki: float, kv: float)
     return kp + ki * integ + kv * integ * integ
 
 
-def standard_open_loop(omega: np.ndarray, dt: float, inertia: float, gains, est_spec,
-                       delay_s: float) -> np.ndarray:
-    """Open-loop frequency response L(j omega) of the standard controller on a rigid axis."""
+def axis_plant(s: np.ndarray, axis: str, spec) -> np.ndarray:
+    """Motor torque -> inertial rate of the sensor body, per axis (the decoupled plant model).
+
+    Azimuth: the sensors sit beyond the compliance (non-collocated two-mass system, 3.3.6:
+    a resonance); elevation: on the driven body, with a compliant appendage (collocated: an
+    anti-resonance, then a resonance). A rigid inertia where the rig file gives no compliance.
+    """
+    pl = spec.plant
+    if pl is None:
+        return 1.0 / (getattr(spec.axes, axis).inertia_kgm2 * s)
+    from hil.plant import PlantParameters
+    from hil import gimbal_dynamics as gd
+
+    p = PlantParameters(spec).p
+    if axis == "az":
+        jm, jl, k, c = p[gd.P_J_AZ_M], p[gd.P_J_AZ_L], p[gd.P_K1], p[gd.P_C1]
+        if k == 0:
+            return 1.0 / ((jm + jl) * s)
+        return (c * s + k) / (s * (jm * jl * s * s + (jm + jl) * (c * s + k)))
+    jm, ja, k, c = p[gd.P_J_EL_M], p[gd.P_J_EL_A], p[gd.P_K3], p[gd.P_C3]
+    if k == 0:
+        return 1.0 / ((jm + ja) * s)
+    return (ja * s * s + c * s + k) / (s * (jm * ja * s * s + (jm + ja) * (c * s + k)))
+
+
+def standard_open_loop(omega: np.ndarray, spec, axis: str, gains=None) -> np.ndarray:
+    """Open-loop frequency response L(j omega) of the standard controller on one axis.
+
+    Sensor paths as the software plant has them: gyro delay and first-order bandwidth,
+    accelerometer delay, each into its own input of the steady-state Kalman filter; the drive's
+    first-order lag; the zero-order hold of the output. Bench rigs (no [plant]) use the thesis's
+    1.5 ms on both paths and a rigid inertia.
+    """
+    dt = 1.0 / spec.loop.rate_hz
+    gains = gains or getattr(spec.controllers.standard, axis)
+    est = spec.estimator
     s = 1j * omega
-    kalman = steady_state(dt, est_spec.q_jerk_deg, est_spec.r_rate_dps2, est_spec.r_accel_dps2,
-                          rate_only=est_spec.kind == "rate-only")
-    h_rate, _ = motion_response(kalman, omega / (2 * np.pi))
-    kf = h_rate * np.exp(-s * delay_s)
+    pl = spec.plant
+    gyro_delay = pl.gyro_delay_s if pl else 0.0015
+    accel_delay = pl.accel_delay_s if pl else 0.0015
+    bw = pl.gyro_bandwidth_hz if pl else 0.0
+    drive_tau = pl.drive_time_constant_s if pl else 0.0
+    kalman = steady_state(dt, est.q_jerk_deg, est.r_rate_dps2, est.r_accel_dps2,
+                          rate_only=est.kind == "rate-only")
+    h_rate, h_accel = measurement_responses(kalman, omega / (2 * np.pi))
+    gyro = np.exp(-s * gyro_delay) / (1.0 + s / (2 * np.pi * bw) if bw else 1.0)
+    accel = np.exp(-s * accel_delay) * s
+    sensing = h_rate * gyro + h_accel * accel
     zoh = (1.0 - np.exp(-s * dt)) / (s * dt)
-    plant = 1.0 / (inertia * s)
-    return pii2_response(omega, dt, gains.kp, gains.ki, gains.kv) * kf * zoh * plant
+    drive = 1.0 / (1.0 + s * drive_tau)
+    return (pii2_response(omega, dt, gains.kp, gains.ki, gains.kv) * sensing * zoh * drive
+            * axis_plant(s, axis, spec))
 
 
 def margins(omega: np.ndarray, response: np.ndarray) -> dict:

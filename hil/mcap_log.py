@@ -1,6 +1,7 @@
 """The MCAP run log: a consumer of the per-tick record stream (one message per tick per topic).
 
-Messages are ros2msg schemas with CDR payloads (Foxglove plots them; encoding a whole block is
+One message per tick on ``/hil/tick`` (every field of the record). Messages are ros2msg schemas
+with CDR payloads (Foxglove plots them; encoding a whole block is
 one numpy structured-array copy, ~50x cheaper than JSON). Run metadata (rig file text, profile,
 controller, seed, package version, start time) is an MCAP metadata record named ``run``.
 Message log times are the rig's clock (virtual time on the software plant), so the same seed
@@ -77,6 +78,12 @@ class TopicEncoder:
         return msgs.tobytes()
 
 
+def tick_encoder(with_truth: bool) -> TopicEncoder:
+    enc = TopicEncoder(R.TICK_TOPIC, R.TICK_FIELDS if with_truth else R.TICK_FIELDS_NO_TRUTH)
+    enc.schema_name = "hil_msgs/msg/Tick" if with_truth else "hil_msgs/msg/TickNoTruth"
+    return enc
+
+
 class McapRunLog:
     def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool) -> None:
         self.path = Path(path)
@@ -85,14 +92,11 @@ class McapRunLog:
         self.writer = Writer(self._fh, compression=CompressionType.ZSTD)
         self.writer.start(profile="", library=f"hil {__version__}")
         self._topics: list[tuple[TopicEncoder, int]] = []
-        for topic, fields in R.TOPICS.items():
-            if topic == "/plant/truth" and not with_truth:
-                continue
-            enc = TopicEncoder(topic, fields)
-            schema_id = self.writer.register_schema(enc.schema_name, "ros2msg",
-                                                    enc.schema_text.encode())
-            channel_id = self.writer.register_channel(topic, "cdr", schema_id)
-            self._topics.append((enc, channel_id))
+        enc = tick_encoder(with_truth)
+        schema_id = self.writer.register_schema(enc.schema_name, "ros2msg",
+                                                enc.schema_text.encode())
+        channel_id = self.writer.register_channel(R.TICK_TOPIC, "cdr", schema_id)
+        self._topics.append((enc, channel_id))
         self.writer.add_metadata("run", metadata)
         self.messages = 0
         self._seq = 0

@@ -1,177 +1,172 @@
-"""Physics of the first software plant: two uncoupled rigid axes on a moving base (pure).
+"""The software plant's physics as an object: parameters from the rig file, state, one tick.
 
-Each axis is eq. 2.92 / 2.98: J (q'' + c') = Tm + Tfr, with q the gimbal-to-base (relative)
-angle, c the carrier's inertial rate about the axis and Tfr Coulomb friction with stiction on
-the relative rate q'. The motor torque is held over a tick (zero-order hold); the plant
-integrates at ``substeps`` per tick, exactly for the gimbal (constant acceleration between
-friction events) and with the trapezoid rule for the carrier's angle. Sticking is detected at
-the relative-rate zero crossing inside a substep, break-away when the torque needed to hold the
-stuck joint exceeds the stiction torque.
+Pure (no I/O, no clock): :class:`GimbalPlant` holds the state of the coupled 2-DOF gimbal of
+:mod:`hil.gimbal_dynamics` and advances it by one tick of held (zero-order-hold) motor torque.
+The kernels are compiled with numba (cached on disk): the plant's substeps, its multibody
+dynamics and the sensor model run ~100x faster than the same code in Python, which is what lets
+campaigns run far faster than real time on one core.
 """
 
 from __future__ import annotations
 
-from hil.kinematics import azimuth_carrier, base_rates, elevation_body_motion, elevation_carrier
+import math
+
+import numpy as np
+
+from hil import gimbal_dynamics as gd
 
 
-class FrictionAxis:
-    """One rigid axis with Coulomb friction and stiction on its relative rate (3.1.3, 3.3.3)."""
+class BaseMotionArrays:
+    """A base motion in the kernels' form: sums of sines per DOF [yaw, pitch, roll, x, y, z].
 
-    __slots__ = ("inertia", "coulomb", "stiction", "q", "v", "acc_rel", "stuck", "friction",
-                 "angle", "rate")
+    Each DOF is sum_k A_k (sin(w_k (t - start) + phi_k) - sin(phi_k)) from ``start_s`` on, so it
+    starts at zero displacement; still before.
+    """
 
-    def __init__(self, inertia: float, coulomb: float, stiction: float) -> None:
-        self.inertia = inertia
-        self.coulomb = coulomb
-        self.stiction = stiction
-        self.q = 0.0  # relative angle, rad
-        self.v = 0.0  # relative rate, rad/s
-        self.acc_rel = 0.0  # relative acceleration over the last substep, rad/s^2
-        self.stuck = True
-        self.friction = 0.0  # friction torque over the last substep, N m
-        self.angle = 0.0  # inertial angle about the axis since start, rad (ground truth)
-        self.rate = 0.0  # inertial rate about the axis, rad/s (ground truth)
+    def __init__(self, components: list[tuple[int, float, float, float]], start_s: float = 0.0):
+        """components: (dof index, amplitude (rad or m), angular frequency (rad/s), phase (rad))."""
+        k = max(1, max((sum(1 for c in components if c[0] == d) for d in range(6)), default=1))
+        self.amp = np.zeros((6, k))
+        self.omega = np.zeros((6, k))
+        self.phase = np.zeros((6, k))
+        fill = [0] * 6
+        for dof, a, w, ph in components:
+            i = fill[dof]
+            self.amp[dof, i], self.omega[dof, i], self.phase[dof, i] = a, w, ph
+            fill[dof] += 1
+        self.start_s = start_s
 
-    def step(self, h: float, torque: float, c0: float, c1: float, cdot: float) -> None:
-        """Advance by h with motor torque ``torque``; carrier rate c0 -> c1, mean accel ``cdot``."""
-        J = self.inertia
-        v0 = self.v
-        dc = c1 - c0
-        if self.stuck:
-            hold = J * cdot - torque  # friction torque that keeps q' = 0
-            if abs(hold) <= self.stiction:
-                self.friction = hold
-                self.acc_rel = 0.0
-                self._carrier_angle(h, c0, c1, 0.0)
-                self.rate = c1
-                return
-            self.stuck = False
-            direction = 1.0 if torque - J * cdot > 0.0 else -1.0
-        else:
-            direction = 1.0 if v0 > 0.0 else -1.0
-        tf = -self.coulomb * direction
-        a = (torque + tf) / J
-        v1 = v0 + a * h - dc
-        if v1 * direction <= 0.0:
-            # relative rate reaches zero inside the step: stick there (linear crossing time)
-            s = v0 / (v0 - v1) if v0 != v1 else 0.0
-            self.q += 0.5 * v0 * s * h
-            self.v = 0.0
-            self.stuck = True
-            self.friction = tf
-            self.acc_rel = (0.0 - v0) / h
-            self._carrier_angle(h, c0, c1, 0.5 * v0 * s * h)
-            self.rate = c1
-            return
-        dq = 0.5 * (v0 + v1) * h
-        self.q += dq
-        self.v = v1
-        self.friction = tf
-        self.acc_rel = (v1 - v0) / h
-        self._carrier_angle(h, c0, c1, dq)
-        self.rate = c1 + v1
+    def delayed(self, start_s: float) -> BaseMotionArrays:
+        out = BaseMotionArrays([], start_s + self.start_s)
+        out.amp, out.omega, out.phase = self.amp.copy(), self.omega.copy(), self.phase.copy()
+        return out
 
-    def _carrier_angle(self, h: float, c0: float, c1: float, dq: float) -> None:
-        self.angle += 0.5 * (c0 + c1) * h + dq
+    def sample(self, t: float) -> np.ndarray:
+        """(3, 6): value, rate, acceleration of each DOF at t."""
+        out = np.zeros((3, 6))
+        gd.base_motion(t, self.amp, self.omega, self.phase, self.start_s, out)
+        return out
+
+    def packed(self) -> np.ndarray:
+        return np.ascontiguousarray(np.stack([self.amp, self.omega, self.phase]))
+
+
+def _split_tensor(tensor: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    return tensor * fraction, tensor * (1.0 - fraction)
+
+
+class PlantParameters:
+    """Numeric arrays for the kernels, built from a validated rig file (``spec.plant``)."""
+
+    def __init__(self, spec) -> None:
+        pl = spec.plant
+        az, el = pl.azimuth, pl.elevation
+        J_O = np.array(az.inertia_kgm2, dtype=float)
+        J_I = np.array(el.inertia_kgm2, dtype=float)
+        f_a = az.motor_side_fraction
+        f_e = el.appendage_fraction
+        J_am, J_al = _split_tensor(J_O, f_a)
+        J_ea, J_e = _split_tensor(J_I, f_e)
+        self.mass = np.array([az.mass_kg * f_a, az.mass_kg * (1 - f_a), el.mass_kg * (1 - f_e),
+                              el.mass_kg * f_e])
+        self.cog = np.array([az.cog_m, az.cog_m, el.cog_m, el.cog_m], dtype=float)
+        self.inertia = np.array([J_am, J_al, J_e, J_ea])
+        self.bodies = np.ascontiguousarray(np.column_stack(
+            [self.mass, self.cog, self.inertia.reshape(4, 9)]))
+        p = np.zeros(gd.N_PARAMS)
+        p[gd.P_DT_STEP] = 1.0 / (spec.loop.rate_hz * pl.substeps_per_tick)
+        p[gd.P_G] = pl.gravity_mps2
+        p[gd.P_DT_DRIVE] = pl.drive_time_constant_s
+        p[gd.P_COUPLED] = 1.0 if pl.coupled else 0.0
+        bw = pl.gyro_bandwidth_hz
+        p[gd.P_GYRO_TAU] = 1.0 / (2 * math.pi * bw) if bw else 0.0
+        p[gd.P_FC0], p[gd.P_FS0] = spec.axes.az.coulomb_friction_nm, spec.axes.az.stiction_nm
+        p[gd.P_FC2], p[gd.P_FS2] = spec.axes.el.coulomb_friction_nm, spec.axes.el.stiction_nm
+        p[gd.P_K1], p[gd.P_C1] = az.stiffness_nm_per_rad, az.damping_nms_per_rad
+        p[gd.P_K3], p[gd.P_C3] = el.stiffness_nm_per_rad, el.damping_nms_per_rad
+        p[gd.P_LOCK1] = 0.0 if az.stiffness_nm_per_rad > 0 else 1.0
+        p[gd.P_LOCK3] = 0.0 if el.stiffness_nm_per_rad > 0 else 1.0
+        p[gd.P_COG_A0], p[gd.P_COG_N0] = az.cogging_nm, float(az.cogging_cycles_per_rev)
+        p[gd.P_COG_A2], p[gd.P_COG_N2] = el.cogging_nm, float(el.cogging_cycles_per_rev)
+        # uncoupled model (2.92, 2.98): inertias about each axis at zero elevation
+        p[gd.P_J_AZ_M] = J_am[2, 2]
+        p[gd.P_J_AZ_L] = J_al[2, 2] + J_I[2, 2]
+        p[gd.P_J_EL_M] = J_e[1, 1]
+        p[gd.P_J_EL_A] = J_ea[1, 1]
+        self.p = p
 
 
 class GimbalPlant:
-    """Base motion plus the azimuth and elevation axes, with a history for delayed sensors.
+    """State and one-tick advance of the coupled gimbal; a history for delayed sensors."""
 
-    ``advance(tick_period, tm_az, tm_el)`` integrates one tick. ``history_at(k_back)`` returns the
-    relative axis state ``k_back`` substeps ago, from which :meth:`body_motion` computes what the
-    inertial sensors see.
-    """
-
-    HIST_FIELDS = 7  # t, eta, eta', eta'', eps, eps', eps''
-
-    def __init__(self, az: FrictionAxis, el: FrictionAxis, base_motion, substeps: int,
-                 gravity: float, history_len: int) -> None:
-        self.az = az
-        self.el = el
-        self.base = base_motion
+    def __init__(self, params: PlantParameters, base: BaseMotionArrays, substeps: int,
+                 period: float, history_len: int, initial_rad: tuple[float, float] = (0.0, 0.0)):
+        self.params = params
+        self.p = params.p.copy()
+        self.p[gd.P_T0] = base.start_s
+        self.base = base
+        self._base = base.packed()
         self.substeps = substeps
-        self.gravity = gravity
-        self.t = 0.0
-        self._e9 = [0.0] * 9
-        self._wb = [0.0] * 6
-        self._wb_prev = [0.0] * 6
-        self._wb_sensor = [0.0] * 6
-        self._hist_len = max(1, history_len)
-        self._hist = [0.0] * (self._hist_len * self.HIST_FIELDS)
-        self._hist_head = 0
-        self._eval_base(0.0, self._wb_prev)
-        self._record()
+        self.h = period / substeps
+        self.p[gd.P_DT_STEP] = self.h
+        self.iv = np.zeros(12, dtype=np.int64)
+        self.scratch = np.zeros(gd.SCRATCH)
+        self.iv[gd.I_NSUB] = substeps
+        self.state = np.zeros(16)
+        self.state[1] = initial_rad[0]
+        self.state[3] = initial_rad[1]
+        self.state[9] = 1.0  # both bearings start stuck (at rest relative to the base)
+        self.state[10] = 1.0
+        self.hist = np.zeros((history_len, gd.HIST))
+        self.truth = np.zeros(4)
+        self.cmd = np.zeros(2)
+        # the history starts at the rest state: gravity on the sensors, nothing else
+        g = params.p[gd.P_G]
+        self.hist[:, 11] = g * math.cos(initial_rad[1])
+        self.hist[:, 9] = -g * math.sin(initial_rad[1])
 
-    def _eval_base(self, t: float, out: list[float]) -> None:
-        self.base.euler(t, self._e9)
-        base_rates(self._e9, out)
+    @property
+    def t(self) -> float:
+        return float(self.state[0])
 
-    def advance(self, period: float, tm_az: float, tm_el: float) -> None:
-        h = period / self.substeps
-        az, el = self.az, self.el
-        wb0, wb1 = self._wb_prev, self._wb
-        for _ in range(self.substeps):
-            t1 = self.t + h
-            self._eval_base(t1, wb1)
-            c0, cd0 = azimuth_carrier(wb0)
-            c1, cd1 = azimuth_carrier(wb1)
-            eta0, deta0 = az.q, az.v
-            az.step(h, tm_az, c0, c1, 0.5 * (cd0 + cd1))
-            e0, ed0 = elevation_carrier(wb0, eta0, deta0)
-            e1, ed1 = elevation_carrier(wb1, az.q, az.v)
-            el.step(h, tm_el, e0, e1, 0.5 * (ed0 + ed1))
-            self.t = t1
-            wb0, wb1 = wb1, wb0
-            self._record()
-        self._wb_prev, self._wb = wb0, wb1
+    @property
+    def q(self) -> np.ndarray:
+        """[azimuth bearing, azimuth twist, elevation bearing, elevation twist], rad."""
+        return self.state[1:5]
 
-    def _record(self) -> None:
-        i = self._hist_head * self.HIST_FIELDS
-        hist = self._hist
-        hist[i] = self.t
-        hist[i + 1] = self.az.q
-        hist[i + 2] = self.az.v
-        hist[i + 3] = self.az.acc_rel
-        hist[i + 4] = self.el.q
-        hist[i + 5] = self.el.v
-        hist[i + 6] = self.el.acc_rel
-        self._hist_head = (self._hist_head + 1) % self._hist_len
+    @property
+    def qd(self) -> np.ndarray:
+        return self.state[5:9]
 
-    def body_motion(self, k_back: int, out: list[float]) -> float:
-        """Elevation-body [w, alpha, f_gravity] (9 values) as of ``k_back`` substeps ago.
+    @property
+    def stuck(self) -> tuple[bool, bool]:
+        return bool(self.state[9] > 0.5), bool(self.state[10] > 0.5)
 
-        Returns that instant's time. Before the start the rig is at its initial state.
-        """
-        k = min(k_back, self._hist_len - 1)
-        i = ((self._hist_head - 1 - k) % self._hist_len) * self.HIST_FIELDS
-        hist = self._hist
-        t = hist[i]
-        if t < 0.0:
-            t = 0.0
-        e9 = self._e9
-        wb = self._wb_sensor
-        self.base.euler(t, e9)
-        base_rates(e9, wb)
-        elevation_body_motion(e9, wb, hist[i + 1], hist[i + 2], hist[i + 3], hist[i + 4],
-                              hist[i + 5], hist[i + 6], self.gravity, out)
-        return t
+    def advance(self, tm_az: float, tm_el: float) -> None:
+        """One tick with the motor torque commands held (N m, already DAC-quantized)."""
+        cmd = self.cmd
+        cmd[0] = tm_az
+        cmd[1] = tm_el
+        gd.advance(self.state, self.p, self.params.bodies, self._base, cmd, self.hist, self.truth,
+                   self.iv, self.scratch)
 
-    def prefill_history(self) -> None:
-        """Fill the whole history with the initial state (sensors read the rest state at start)."""
-        for _ in range(self._hist_len - 1):
-            self._record()
+    @property
+    def hist_head(self) -> int:
+        return int(self.iv[gd.I_HEAD])
 
-
-def make_plant(axes_spec, base_motion, substeps: int, gravity: float, history_len: int,
-               initial_rad: tuple[float, float] = (0.0, 0.0)) -> GimbalPlant:
-    """A :class:`GimbalPlant` from the rig file's [axes] table, at the given relative angles."""
-    az = FrictionAxis(axes_spec.az.inertia_kgm2, axes_spec.az.coulomb_friction_nm,
-                      axes_spec.az.stiction_nm)
-    el = FrictionAxis(axes_spec.el.inertia_kgm2, axes_spec.el.coulomb_friction_nm,
-                      axes_spec.el.stiction_nm)
-    az.q, el.q = initial_rad
-    plant = GimbalPlant(az, el, base_motion, substeps, gravity, history_len)
-    plant.prefill_history()
-    return plant
-
+    def mass_matrix(self) -> np.ndarray:
+        """M(q) of the chain at the current state and base (for tests and analysis)."""
+        M = np.empty((4, 4))
+        h = np.empty(4)
+        R_B, w_B, a_B, a_O = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
+        gd.base_state(self.base.sample(self.t), R_B, w_B, a_B, a_O)
+        R, u, w, a0, c = (np.empty((4, 3, 3)), np.empty((4, 3)), np.empty((4, 3)),
+                          np.empty((4, 3)), np.empty((4, 3)))
+        pr = self.params
+        if pr.p[gd.P_COUPLED] > 0.5:
+            gd.mass_and_bias(self.q.copy(), self.qd.copy(), R_B, w_B, a_B, a_O, pr.p[gd.P_G],
+                             pr.mass, pr.cog, pr.inertia, M, h, R, u, w, a0, c)
+        else:
+            gd.decoupled_mass_and_bias(self.q.copy(), self.qd.copy(), R_B, w_B, a_B, self.p, M,
+                                       h, R, u, w, a0)
+        return M

@@ -1,8 +1,9 @@
 """Disturbance profiles (``profiles/disturbances/*.toml``) and the base motion they describe.
 
-A profile is data: a base rotation of the motion platform about the axes' centre (thesis 3.5,
-Table 3.1: yaw for azimuth tests, pitch for elevation tests). :class:`SinusoidBaseMotion` is the
-pure evaluation used by the software plant; on the bench the same profile drives the platform.
+A profile is data: motion of the platform base in 6 DOF, rotations about the axes' centre and
+translations (thesis 3.5, Table 3.1: yaw for azimuth tests, pitch for elevation tests).
+:meth:`DisturbanceProfile.base_arrays` is its form for the software plant; on the bench the same
+profile drives the motion platform.
 """
 
 from __future__ import annotations
@@ -11,87 +12,90 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
+from hil.plant import BaseMotionArrays
 from hil.rigfile import StrictModel
 from hil.units import DEG
 from hil.validation import ConfigError, load_model
 
-MOTIONS = ("yaw", "pitch", "roll")
+MOTIONS = ("yaw", "pitch", "roll", "surge", "sway", "heave")
+"""Base DOFs in the plant's order: rotations about the axes' centre, then translations."""
+ROTATIONS = MOTIONS[:3]
+
+Motion = Literal["yaw", "pitch", "roll", "surge", "sway", "heave"]
+
+
+class SineComponent(StrictModel):
+    motion: Motion
+    frequency_hz: Annotated[float, Field(gt=0, le=200)]
+    amplitude_pp: Annotated[float, Field(gt=0, le=100,
+                                         description="peak-to-peak; deg for rotations, m for translations")]
+    phase_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
 
 
 class DisturbanceProfile(StrictModel):
+    """A base-motion profile. ``sinusoid``: one DOF (Table 3.1); ``sines``: a sum of components."""
+
     name: Annotated[str, Field(min_length=1)]
-    kind: Literal["sinusoid"]
-    motion: Literal["yaw", "pitch", "roll"]
-    frequency_hz: Annotated[float, Field(gt=0, le=200)]
-    amplitude_pp_deg: Annotated[float, Field(gt=0, le=90, description="peak-to-peak, degrees")]
+    kind: Literal["sinusoid", "sines"]
+    motion: Motion | None = None
+    frequency_hz: float | None = Field(default=None, gt=0, le=200)
+    amplitude_pp_deg: float | None = Field(default=None, gt=0, le=90, description="peak-to-peak, degrees")
+    amplitude_pp_m: float | None = Field(default=None, gt=0, le=10, description="peak-to-peak, metres")
     phase_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
+    components: list[SineComponent] = []
     description: str = ""
 
-    def base_motion(self) -> SinusoidBaseMotion:
-        return SinusoidBaseMotion(
-            MOTIONS.index(self.motion),
-            0.5 * self.amplitude_pp_deg * DEG,
-            self.frequency_hz,
-            self.phase_deg * DEG,
-        )
+    @model_validator(mode="after")
+    def _shape(self) -> DisturbanceProfile:
+        if self.kind == "sinusoid":
+            if self.motion is None or self.frequency_hz is None:
+                raise ValueError("a sinusoid profile needs motion and frequency_hz")
+            rot = self.motion in ROTATIONS
+            if rot and self.amplitude_pp_deg is None:
+                raise ValueError(f"a {self.motion} sinusoid needs amplitude_pp_deg")
+            if not rot and self.amplitude_pp_m is None:
+                raise ValueError(f"a {self.motion} sinusoid needs amplitude_pp_m")
+            if self.components:
+                raise ValueError("a sinusoid profile takes no components (use kind = 'sines')")
+        elif not self.components:
+            raise ValueError("a sines profile needs at least one entry in components")
+        return self
+
+    def sines(self) -> list[SineComponent]:
+        if self.kind == "sines":
+            return list(self.components)
+        amp = self.amplitude_pp_deg if self.motion in ROTATIONS else self.amplitude_pp_m
+        return [SineComponent(motion=self.motion, frequency_hz=self.frequency_hz,
+                              amplitude_pp=amp, phase_deg=self.phase_deg)]
+
+    def base_arrays(self) -> BaseMotionArrays:
+        """The profile in SI for the software plant (rad for rotations, m for translations)."""
+        comps = []
+        for c in self.sines():
+            dof = MOTIONS.index(c.motion)
+            scale = DEG if dof < 3 else 1.0
+            comps.append((dof, 0.5 * c.amplitude_pp * scale, 2 * math.pi * c.frequency_hz,
+                          c.phase_deg * DEG))
+        return BaseMotionArrays(comps)
 
     def summary(self) -> dict:
+        first = self.sines()[0]
         return {
             "name": self.name,
             "kind": self.kind,
-            "motion": self.motion,
-            "frequency_hz": self.frequency_hz,
-            "amplitude_pp_deg": self.amplitude_pp_deg,
+            "motion": first.motion if self.kind == "sinusoid" else "+".join(
+                sorted({c.motion for c in self.components})),
+            "frequency_hz": first.frequency_hz,
+            "amplitude_pp": first.amplitude_pp,
+            "amplitude_unit": "deg" if first.motion in ROTATIONS else "m",
         }
 
 
-class SinusoidBaseMotion:
-    """Base rotation ``A sin(2 pi f t + phi)`` about one Euler axis (yaw, pitch or roll)."""
-
-    def __init__(self, euler_index: int, amplitude_rad: float, frequency_hz: float, phase_rad: float):
-        self.euler_index = euler_index
-        self.amplitude = amplitude_rad
-        self.omega = 2.0 * math.pi * frequency_hz
-        self.phase = phase_rad
-
-    def euler(self, t: float, out: list[float]) -> None:
-        """Fill ``out`` with [yaw, pitch, roll, their rates, their accelerations] at time t."""
-        w = self.omega
-        arg = w * t + self.phase
-        s = math.sin(arg)
-        c = math.cos(arg)
-        a = self.amplitude
-        for j in range(9):
-            out[j] = 0.0
-        i = self.euler_index
-        out[i] = a * s
-        out[3 + i] = a * w * c
-        out[6 + i] = -a * w * w * s
-
-
-class AtRest:
+def at_rest() -> BaseMotionArrays:
     """No base motion (identification at rest)."""
-
-    def euler(self, t: float, out: list[float]) -> None:
-        for j in range(9):
-            out[j] = 0.0
-
-
-class DelayedStart:
-    """A base motion that holds still until ``start_s``, then runs from its own t = 0."""
-
-    def __init__(self, motion, start_s: float) -> None:
-        self.motion = motion
-        self.start_s = start_s
-
-    def euler(self, t: float, out: list[float]) -> None:
-        if t < self.start_s:
-            for j in range(9):
-                out[j] = 0.0
-        else:
-            self.motion.euler(t - self.start_s, out)
+    return BaseMotionArrays([])
 
 
 def profiles_dir(start: Path | None = None) -> Path:

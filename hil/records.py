@@ -20,7 +20,7 @@ def _names(prefix: str, n: int) -> list[str]:
 
 
 RAW_FIELDS = (["t"] + _names("accel_v", 12) + _names("gyro_dps", 3)
-              + _names("encoder_counts", 2) + ["status"])
+              + _names("encoder_counts", 2))
 LOOP_FIELDS = [
     "alpha_array_x", "alpha_array_y", "alpha_array_z",  # rad/s^2, eqs. 2.44-2.46, before filtering
     "az_rate_measured", "az_accel_measured",  # rad/s, rad/s^2, rotated into the azimuth axis
@@ -34,7 +34,8 @@ LOOP_FIELDS = [
 ]
 TRUTH_FIELDS = ["az_true_angle", "el_true_angle", "az_true_rate", "el_true_rate"]
 
-FIELDS = tuple(RAW_FIELDS + LOOP_FIELDS + TRUTH_FIELDS)
+# status last: the only 4-byte field of the CDR message, so every float64 stays aligned
+FIELDS = tuple(RAW_FIELDS + LOOP_FIELDS + TRUTH_FIELDS + ["status"])
 INDEX = {name: i for i, name in enumerate(FIELDS)}
 N_FIELDS = len(FIELDS)
 
@@ -44,16 +45,16 @@ GYRO_DPS = INDEX["gyro_dps[0]"]
 ENCODER = INDEX["encoder_counts[0]"]
 STATUS = INDEX["status"]
 LOOP0 = INDEX[LOOP_FIELDS[0]]
+FUSED0 = INDEX["az_rate_fused"]  # the fused loop's own outputs follow in LOOP_FIELDS order
 TRUTH0 = INDEX[TRUTH_FIELDS[0]]
 
 INT_FIELDS = frozenset(_names("encoder_counts", 2))
 
-TOPICS = {
-    "/rig/raw": ("t",) + tuple(RAW_FIELDS[1:]),
-    "/loop/state": ("t",) + tuple(LOOP_FIELDS),
-    "/plant/truth": ("t",) + tuple(TRUTH_FIELDS),
-}
-"""Topic -> field names in message order. /plant/truth only exists on rigs with ground truth."""
+TICK_TOPIC = "/hil/tick"
+TICK_FIELDS = FIELDS
+TICK_FIELDS_NO_TRUTH = tuple(f for f in FIELDS if f not in TRUTH_FIELDS)
+"""One message per tick with every field (one MCAP message costs ~4 us to write, so one per
+tick rather than one per group); rigs without ground truth log the fields without the truth."""
 
 
 class RecordConsumer(Protocol):
@@ -73,7 +74,7 @@ class RecordStream:
         self.fill = 0
         self.rows_total = 0
 
-    def push(self, row) -> None:
+    def push(self, row: np.ndarray) -> None:
         self.block[self.fill] = row
         self.fill += 1
         if self.fill == self.block.shape[0]:

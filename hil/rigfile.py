@@ -208,15 +208,78 @@ class ZeroingSpec(StrictModel):
     max_encoder_deg: Annotated[float, Field(gt=0, le=10, description="encoder span at rest")] = 0.01
 
 
+Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Tensor3 = Annotated[list[Vector3], Field(min_length=3, max_length=3)]
+
+
+def _check_tensor(name: str, t: list[list[float]]) -> None:
+    import numpy as np
+
+    m = np.array(t)
+    if not np.allclose(m, m.T, rtol=0, atol=1e-12):
+        raise ValueError(f"{name} is not symmetric (allowed: a symmetric inertia tensor)")
+    if np.linalg.eigvalsh(m).min() <= 0:
+        raise ValueError(f"{name} is not positive definite (allowed: positive principal inertias)")
+
+
+class AzimuthBodySpec(StrictModel):
+    """The outer (azimuth) gimbal: what the azimuth motor moves but the elevation motor does not
+    (3.1.2.1), split into a motor side and the rest by a compliance (3.3.6)."""
+
+    mass_kg: Annotated[float, Field(gt=0, le=1000)]
+    cog_m: Vector3
+    inertia_kgm2: Tensor3 = Field(description="about the COG, body axes")
+    motor_side_fraction: Annotated[float, Field(gt=0, lt=1)] = 0.4
+    stiffness_nm_per_rad: Annotated[float, Field(ge=0, le=1e9, description="0 = rigid")] = 0.0
+    damping_nms_per_rad: Annotated[float, Field(ge=0, le=1e6)] = 0.0
+    cogging_nm: Annotated[float, Field(ge=0, le=100)] = 0.0
+    cogging_cycles_per_rev: Annotated[int, Field(ge=0, le=10000)] = 0
+
+    @model_validator(mode="after")
+    def _tensor(self) -> AzimuthBodySpec:
+        _check_tensor("inertia_kgm2", self.inertia_kgm2)
+        return self
+
+
+class ElevationBodySpec(StrictModel):
+    """The inner (elevation) gimbal with the inertial sensors (3.1.2.2), with a compliant
+    appendage (3.3.6)."""
+
+    mass_kg: Annotated[float, Field(gt=0, le=1000)]
+    cog_m: Vector3
+    inertia_kgm2: Tensor3 = Field(description="about the COG, body axes")
+    appendage_fraction: Annotated[float, Field(gt=0, lt=1)] = 0.1
+    stiffness_nm_per_rad: Annotated[float, Field(ge=0, le=1e9, description="0 = rigid")] = 0.0
+    damping_nms_per_rad: Annotated[float, Field(ge=0, le=1e6)] = 0.0
+    cogging_nm: Annotated[float, Field(ge=0, le=100)] = 0.0
+    cogging_cycles_per_rev: Annotated[int, Field(ge=0, le=10000)] = 0
+
+    @model_validator(mode="after")
+    def _tensor(self) -> ElevationBodySpec:
+        _check_tensor("inertia_kgm2", self.inertia_kgm2)
+        return self
+
+
 class PlantSpec(StrictModel):
     """Software-plant settings (simulated rigs only)."""
 
+    coupled: bool = True
+    substeps_per_tick: Annotated[int, Field(ge=1, le=200)] = 4
+    gravity_mps2: Annotated[float, Field(ge=0, le=20)] = 9.80665
     initial_az_deg: Annotated[float, Field(ge=-180, le=180)] = 0.0
     initial_el_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
-    substeps_per_tick: Annotated[int, Field(ge=1, le=200)] = 10
-    gravity_mps2: Annotated[float, Field(ge=0, le=20)] = 9.80665
+    azimuth: AzimuthBodySpec
+    elevation: ElevationBodySpec
+    drive_time_constant_s: Annotated[float, Field(ge=0, le=0.1)] = 1e-4
+    dac_bits: Annotated[int, Field(ge=0, le=32, description="0 = no quantization")] = 16
+    adc_bits: Annotated[int, Field(ge=0, le=32, description="0 = no quantization")] = 16
+    adc_range_v: Annotated[float, Field(gt=0, le=10)] = 10.0
     gyro_noise_var_dps2: Annotated[float, Field(ge=0, le=100, description="(deg/s)^2")] = 0.0054
-    accel_noise_std_mps2: Annotated[float, Field(ge=0, le=10, description="per channel")] = 0.0
+    gyro_bandwidth_hz: Annotated[float, Field(ge=0, le=10000, description="0 = none")] = 0.0
+    # target covariance of the array's angular acceleration; per-channel noise follows from the
+    # array geometry and the ADC quantization
+    array_noise_var_dps2: Annotated[float, Field(ge=0, le=1e6, description="(deg/s^2)^2")] = 58.25
+    accel_offset_std_v: Annotated[float, Field(ge=0, le=1, description="true channel offsets")] = 0.0
     gyro_delay_s: Annotated[float, Field(ge=0, le=0.05)] = 0.0015
     accel_delay_s: Annotated[float, Field(ge=0, le=0.05)] = 0.0015
 
@@ -238,6 +301,24 @@ class SerialSpec(StrictModel):
     baudrate: Annotated[int, Field(gt=0, le=20_000_000)] = 921600
 
 
+class AxisEnvelope(StrictModel):
+    position: Annotated[list[float], Field(min_length=2, max_length=2,
+                                           description="[min, max]; deg or m")]
+    velocity: Annotated[float, Field(gt=0, description="deg/s or m/s")]
+    acceleration: Annotated[float, Field(gt=0, description="deg/s^2 or m/s^2")]
+
+
+class PlatformSpec(StrictModel):
+    """Motion-platform envelope (Table 4.1): rotations in degrees, translations in metres."""
+
+    yaw: AxisEnvelope
+    pitch: AxisEnvelope
+    roll: AxisEnvelope
+    surge: AxisEnvelope
+    sway: AxisEnvelope
+    heave: AxisEnvelope
+
+
 class RigFile(StrictModel):
     kind: Literal["simulated", "bench"]
     name: Annotated[str, Field(min_length=1)]
@@ -249,6 +330,7 @@ class RigFile(StrictModel):
     zeroing: ZeroingSpec = ZeroingSpec()
     controllers: ControllersSpec
     plant: PlantSpec | None = None
+    platform: PlatformSpec | None = None
     daq: DaqSpec | None = None
     serial: SerialSpec | None = None
 

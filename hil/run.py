@@ -13,7 +13,8 @@ from hil import records as R
 from hil.fused_loop import FusedLoop
 from hil.mcap_log import McapRunLog
 from hil.metrics import StabilizationMetric
-from hil.profiles import DelayedStart, DisturbanceProfile
+from hil.faults import FaultPlan
+from hil.profiles import DisturbanceProfile
 from hil.rig_factory import build_rig
 from hil.rigfile import LoadedRig
 from hil.scheduler import LoopFault, Scheduler
@@ -32,6 +33,8 @@ class RunRequest:
     seed: int = 1
     settle_s: float = 1.0
     log_path: Path | None = None
+    faults: FaultPlan | None = None
+    allow_envelope: bool = False
 
     def __post_init__(self) -> None:
         if self.axis not in ("az", "el"):
@@ -103,8 +106,9 @@ def run_test(req: RunRequest) -> RunResult:
     zero_ticks = int(round(spec.zeroing.duration_s * spec.loop.rate_hz))
     zeroing = OffsetZeroing(spec, zero_ticks) if zero_ticks else None
     # the software plant's base starts moving when the loop starts, after zeroing at rest
-    motion = DelayedStart(req.profile.base_motion(), zero_ticks / spec.loop.rate_hz)
-    rig = build_rig(req.rig, motion, req.seed)
+    start_s = zero_ticks / spec.loop.rate_hz
+    motion = req.profile.base_arrays().delayed(start_s)
+    rig = build_rig(req.rig, motion, req.seed, req.faults, start_s)
     loop = FusedLoop(spec)
     metric = StabilizationMetric(req.axis, req.settle_s)
     log = McapRunLog(log_path, run_metadata(req, n_ticks), with_truth=rig.ground_truth is not None)

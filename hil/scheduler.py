@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
+
 from hil import records as R
 from hil.rig import RawSample, Rig, RigState
 from hil.sensing import OffsetZeroing
@@ -58,7 +60,7 @@ class Scheduler:
         """Run ``n_ticks`` ticks; raises :class:`LoopFault` after the safe state on any failure."""
         rig, loop, stream = self.rig, self.loop, self.stream
         sample = RawSample()
-        row = [math.nan] * R.N_FIELDS
+        row = np.full(R.N_FIELDS, math.nan)
         truth = rig.ground_truth
         tr = R.TRUTH0
         clock = rig.tick_source

@@ -19,12 +19,90 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
+from hil import records as R
 from hil.kinematics import AccelerometerArray
 from hil.rig import RawSample, Status
 from hil.units import DEG, counts_to_rad, g_to_mps2, rad_per_count
 
-ALPHA_INVALID = (Status.ALPHA_X_INVALID, Status.ALPHA_Y_INVALID, Status.ALPHA_Z_INVALID)
+ACCEL_SATURATED = int(Status.ACCEL_SATURATED)
+ALPHA_X = int(Status.ALPHA_X_INVALID)
+ALPHA_Y = int(Status.ALPHA_Y_INVALID)
+ALPHA_Z = int(Status.ALPHA_Z_INVALID)
+R_ACCEL, R_GYRO, R_ENC, R_LOOP = R.ACCEL_V, R.GYRO_DPS, R.ENCODER, R.LOOP0
+
+
+@njit(cache=True)
+def _sense(accel_v, gyro_dps, enc, status, bias_v, zero_v, inv_scale, limit, matrix, masks,
+           gyro_index, gyro_offset, rpc, out, row):
+    """The numeric core of :meth:`InertialSensing.update` (one call per tick)."""
+    n = accel_v.shape[0]
+    bad = 0
+    for ch in range(n):
+        f = (accel_v[ch] - bias_v[ch]) * inv_scale[ch]  # range check before zeroing: absolute
+        if f >= limit or f <= -limit:
+            bad |= 1
+            for i in range(3):
+                if masks[i, ch]:
+                    bad |= 2 << i
+    if bad:
+        status |= ACCEL_SATURATED
+        if bad & 2:
+            status |= ALPHA_X
+        if bad & 4:
+            status |= ALPHA_Y
+        if bad & 8:
+            status |= ALPHA_Z
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    for ch in range(n):
+        f = (accel_v[ch] - zero_v[ch]) * inv_scale[ch]
+        ax += matrix[0, ch] * f
+        ay += matrix[1, ch] * f
+        az += matrix[2, ch] * f
+    d = 0.017453292519943295
+    wx = (gyro_dps[gyro_index[0]] - gyro_offset[0]) * d
+    wy = (gyro_dps[gyro_index[1]] - gyro_offset[1]) * d
+    wz = (gyro_dps[gyro_index[2]] - gyro_offset[2]) * d
+    q_az = enc[0] * rpc[0]
+    eps = enc[1] * rpc[1]
+    se = math.sin(eps)
+    ce = math.cos(eps)
+    rate_az = ce * wz - se * wx
+    acc_az = ce * az - se * ax
+    # the azimuth acceleration uses x only when the elevation is away from zero
+    valid_az = not ((status & ALPHA_Z) or ((status & ALPHA_X) and abs(se) > 1e-9))
+    valid_el = not (status & ALPHA_Y)
+    out[0] = rate_az
+    out[1] = acc_az
+    out[2] = wy
+    out[3] = ay
+    out[4] = 1.0 if valid_az else 0.0
+    out[5] = 1.0 if valid_el else 0.0
+    out[6] = ax
+    out[7] = ay
+    out[8] = az
+    out[9] = q_az
+    out[10] = eps
+    # record: raw signals and the sensing results
+    for ch in range(n):
+        row[R_ACCEL + ch] = accel_v[ch]
+    for i in range(3):
+        row[R_GYRO + i] = gyro_dps[i]
+    row[R_ENC] = enc[0]
+    row[R_ENC + 1] = enc[1]
+    row[R_LOOP] = ax
+    row[R_LOOP + 1] = ay
+    row[R_LOOP + 2] = az
+    row[R_LOOP + 3] = rate_az
+    row[R_LOOP + 4] = acc_az
+    row[R_LOOP + 5] = wy
+    row[R_LOOP + 6] = ay
+    row[R_LOOP + 7] = q_az
+    row[R_LOOP + 8] = eps
+    return status
 
 
 class InertialSensing:
@@ -38,15 +116,15 @@ class InertialSensing:
         self._zero_v = self._bias_v.copy()  # bias + offset
         self._inv_scale = 1.0 / self._scale
         self._limit = g_to_mps2(acc.range_g) * acc.saturation_fraction  # m/s^2
-        self._accel = np.zeros(n)
-        self._abs = np.zeros(n)
-        self._alpha = np.zeros(3)
+        self._matrix = np.ascontiguousarray(self.array.matrix)
         # channels that feed each angular-acceleration axis, as a boolean mask per axis
-        self._masks = [np.isin(np.arange(n), self.array.affects[i]) for i in range(3)]
-        self._gyro_index = [spec.gyros.axes.index(a) for a in ("x", "y", "z")]
-        self._gyro_offset = [0.0, 0.0, 0.0]  # deg/s, zeroing result
-        self._rpc_az = rad_per_count(spec.axes.az.encoder_counts_per_rev)
-        self._rpc_el = rad_per_count(spec.axes.el.encoder_counts_per_rev)
+        self._masks = np.array([np.isin(np.arange(n), self.array.affects[i]) for i in range(3)])
+        self._gyro_index = np.array([spec.gyros.axes.index(a) for a in ("x", "y", "z")])
+        self._gyro_offset = np.zeros(3)  # deg/s, zeroing result
+        self._rpc = np.array([rad_per_count(spec.axes.az.encoder_counts_per_rev),
+                              rad_per_count(spec.axes.el.encoder_counts_per_rev)])
+        self._out = np.zeros(11)
+        self._scratch_row = np.zeros(R.N_FIELDS)
         self.alpha = (0.0, 0.0, 0.0)
         self.rate_az = self.accel_az = self.rate_el = self.accel_el = 0.0
         self.angle_az = self.angle_el = 0.0
@@ -56,7 +134,7 @@ class InertialSensing:
         """Zero offsets (volts per accelerometer channel, deg/s per gyro) from :class:`OffsetZeroing`."""
         self._offset_v = np.asarray(accel_offset_v, dtype=float).copy()
         self._zero_v = self._bias_v + self._offset_v
-        self._gyro_offset = [float(v) for v in gyro_offset_dps]
+        self._gyro_offset = np.asarray(gyro_offset_dps, dtype=float).copy()
 
     @property
     def accel_offset_v(self) -> np.ndarray:
@@ -64,46 +142,24 @@ class InertialSensing:
 
     @property
     def gyro_offset_dps(self) -> list[float]:
-        return list(self._gyro_offset)
+        return self._gyro_offset.tolist()
 
-    def update(self, s: RawSample) -> None:
-        """Convert one raw sample; results in the attributes; validity flags into ``s.status``."""
-        accel = self._accel
-        # range check on the calibrated but not zeroed value: the sensor's range is absolute
-        np.subtract(s.accel_v, self._bias_v, out=accel)
-        np.multiply(accel, self._inv_scale, out=accel)
-        np.abs(accel, out=self._abs)
-        status = s.status
-        if self._abs.max() >= self._limit:
-            sat = self._abs >= self._limit
-            status |= Status.ACCEL_SATURATED
-            for i in range(3):
-                if (sat & self._masks[i]).any():
-                    status |= ALPHA_INVALID[i]
-            s.status = int(status)
-        np.subtract(s.accel_v, self._zero_v, out=accel)
-        np.multiply(accel, self._inv_scale, out=accel)
-        ax, ay, az = self.array.solve(accel, self._alpha).tolist()
-        self.alpha = (ax, ay, az)
-        g = s.gyro_dps.tolist()
-        gi, go = self._gyro_index, self._gyro_offset
-        wx = (g[gi[0]] - go[0]) * DEG
-        wy = (g[gi[1]] - go[1]) * DEG
-        wz = (g[gi[2]] - go[2]) * DEG
-        c_az, c_el = s.encoder_counts.tolist()
-        eps = c_el * self._rpc_el
-        self.angle_az = c_az * self._rpc_az
-        self.angle_el = eps
-        se, ce = math.sin(eps), math.cos(eps)
-        self.rate_az = ce * wz - se * wx
-        self.accel_az = ce * az - se * ax
-        self.rate_el = wy
-        self.accel_el = ay
-        x_bad = status & Status.ALPHA_X_INVALID
-        z_bad = status & Status.ALPHA_Z_INVALID
-        # the azimuth acceleration uses x only when the elevation is away from zero
-        self.accel_valid_az = not (z_bad or (x_bad and abs(se) > 1e-9))
-        self.accel_valid_el = not (status & Status.ALPHA_Y_INVALID)
+    def update(self, s: RawSample, row: np.ndarray | None = None) -> None:
+        """Convert one raw sample; results in the attributes; validity flags into ``s.status``.
+
+        With ``row`` (a record row, :mod:`hil.records`) the raw signals and the results are
+        written into it as well.
+        """
+        out = self._out
+        s.status = _sense(s.accel_v, s.gyro_dps, s.encoder_counts, s.status, self._bias_v,
+                          self._zero_v, self._inv_scale, self._limit, self._matrix, self._masks,
+                          self._gyro_index, self._gyro_offset, self._rpc, out,
+                          self._scratch_row if row is None else row)
+        self.rate_az, self.accel_az, self.rate_el, self.accel_el = out[0], out[1], out[2], out[3]
+        self.accel_valid_az = out[4] > 0.5
+        self.accel_valid_el = out[5] > 0.5
+        self.alpha = (out[6], out[7], out[8])
+        self.angle_az, self.angle_el = out[9], out[10]
 
 
 class ZeroingRefused(RuntimeError):

@@ -1,94 +1,145 @@
-"""Physics of the first software plant: rigid inertia with Coulomb friction and stiction."""
+"""Physics of the software plant: friction with stiction, the coupled gimbal (2.84, 2.86) and its
+uncoupled limit (2.92, 2.98)."""
 
 import math
 
+import numpy as np
 import pytest
 
-from hil.plant import FrictionAxis, GimbalPlant
+from hil.plant import BaseMotionArrays, GimbalPlant, PlantParameters
+
+J_AZ = 0.031782 + 0.008195  # outer zz + inner zz: the 0.04 kg m^2 of 3.1.2.3
 
 
-class StillBase:
-    def euler(self, t, out):
-        for i in range(9):
-            out[i] = 0.0
+def plant_spec(sim_rig, coupled=True, diagonal=False, rigid=True, centred=False, **extra):
+    pl = sim_rig.spec.plant
+    az, el = pl.azimuth, pl.elevation
+    upd_az, upd_el = {}, {}
+    if diagonal:
+        upd_az["inertia_kgm2"] = np.diag(np.diag(az.inertia_kgm2)).tolist()
+        upd_el["inertia_kgm2"] = np.diag(np.diag(el.inertia_kgm2)).tolist()
+    if rigid:
+        upd_az["stiffness_nm_per_rad"] = upd_el["stiffness_nm_per_rad"] = 0.0
+    if centred:
+        upd_az["cog_m"] = upd_el["cog_m"] = [0.0, 0.0, 0.0]
+    pl = pl.model_copy(update={"coupled": coupled, "drive_time_constant_s": 0.0,
+                               "azimuth": az.model_copy(update=upd_az),
+                               "elevation": el.model_copy(update=upd_el), **extra})
+    return sim_rig.spec.model_copy(update={"plant": pl})
 
 
-class YawBase:
-    """yaw = A sin(w t)."""
-
-    def __init__(self, amp, omega):
-        self.amp, self.omega = amp, omega
-
-    def euler(self, t, out):
-        for i in range(9):
-            out[i] = 0.0
-        a, w = self.amp, self.omega
-        out[0] = a * math.sin(w * t)
-        out[3] = a * w * math.cos(w * t)
-        out[6] = -a * w * w * math.sin(w * t)
+def make(spec, base=None, initial=(0.0, 0.0), substeps=2):
+    return GimbalPlant(PlantParameters(spec), base or BaseMotionArrays([]), substeps, 1e-3, 8,
+                       initial)
 
 
-def plant(base, j=0.04, fc=0.14, fs=0.14, substeps=10):
-    return GimbalPlant(FrictionAxis(j, fc, fs), FrictionAxis(0.0117, 0.011, 0.011), base,
-                       substeps, 9.81, 2)
+def yaw(amp, freq):
+    return BaseMotionArrays([(0, amp, 2 * math.pi * freq, 0.0)])
 
 
-def test_torque_below_stiction_does_not_move_the_axis():
-    p = plant(StillBase())
+def test_torque_below_stiction_does_not_move_the_axis(sim_rig):
+    p = make(plant_spec(sim_rig))
     for _ in range(1000):
-        p.advance(1e-3, 0.139, 0.0)
-    assert p.az.stuck and p.az.q == 0.0 and p.az.v == 0.0
+        p.advance(0.139, 0.0)
+    assert p.stuck[0] and p.q[0] == 0.0 and p.qd[0] == 0.0
 
 
-def test_torque_above_stiction_accelerates_at_net_torque_over_inertia():
-    p = plant(StillBase())
+def test_torque_above_stiction_accelerates_at_net_torque_over_inertia(sim_rig):
+    p = make(plant_spec(sim_rig))
     for _ in range(100):  # 0.1 s
-        p.advance(1e-3, 0.54, 0.0)
-    # (0.54 - 0.14) / 0.04 = 10 rad/s^2 -> 1 rad/s after 0.1 s, 0.05 rad; exact for constant
-    # acceleration, so only rounding error remains
-    assert p.az.v == pytest.approx(1.0, rel=1e-12)
-    assert p.az.q == pytest.approx(0.05, rel=1e-12)
+        p.advance(0.54, 0.0)
+    a = (0.54 - 0.14) / J_AZ
+    # semi-implicit Euler on constant acceleration: exact rate; angle high by a h t / 2
+    assert p.qd[0] == pytest.approx(a * 0.1, rel=1e-9)
+    assert p.q[0] == pytest.approx(0.5 * a * 0.1**2 + 0.5 * a * 5e-4 * 0.1, rel=1e-9)
 
 
-def test_axis_sticks_at_reversal_and_stays_when_friction_can_hold():
-    p = plant(StillBase())
+def test_axis_sticks_at_reversal_and_stays(sim_rig):
+    p = make(plant_spec(sim_rig))
     for _ in range(100):
-        p.advance(1e-3, 0.54, 0.0)
-    # coast with zero torque: decelerates at 0.14/0.04 = 3.5 rad/s^2, stops after 1/3.5 s
+        p.advance(0.54, 0.0)
+    v0, q0 = float(p.qd[0]), float(p.q[0])
     for _ in range(400):
-        p.advance(1e-3, 0.0, 0.0)
-    assert p.az.stuck and p.az.v == 0.0
-    stop = 0.05 + 1.0 ** 2 / (2 * 3.5)
-    # the stop is found inside a 0.1 ms substep by a linear crossing: exact for constant decel
-    assert p.az.q == pytest.approx(stop, rel=1e-9)
+        p.advance(0.0, 0.0)
+    assert p.stuck[0] and p.qd[0] == 0.0
+    decel = 0.14 / J_AZ
+    # stops after v0^2 / (2 a); the stop is taken at the end of the substep in which the rate
+    # reverses, so the angle is within v0 h of the exact stop (h = 0.5 ms)
+    assert p.q[0] == pytest.approx(q0 + v0 * v0 / (2 * decel), abs=abs(v0) * 5e-4)
+    q_stop = float(p.q[0])
+    for _ in range(200):
+        p.advance(0.1, 0.0)  # below stiction: stays
+    assert p.q[0] == q_stop
 
 
-def test_frictionless_axis_keeps_its_inertial_rate_while_the_base_moves():
+def test_frictionless_axis_keeps_its_inertial_rate_while_the_base_yaws(sim_rig):
+    spec = sim_rig.spec.model_copy(update={"axes": sim_rig.spec.axes.model_copy(update={
+        "az": sim_rig.spec.axes.az.model_copy(update={"coulomb_friction_nm": 0.0,
+                                                       "stiction_nm": 0.0})})})
     amp, w = 0.1, 2 * math.pi
-    p = plant(YawBase(amp, w), fc=0.0, fs=0.0)
+    p = make(plant_spec(sim_rig.__class__(sim_rig.path, spec, "")), yaw(amp, 1.0))
     for _ in range(2250):
-        p.advance(1e-3, 0.0, 0.0)
-    # the axis starts at zero relative rate, i.e. with the base's initial inertial rate A w, and
-    # keeps it: q = A w t - A sin(w t). Tolerance: the carrier angle uses the trapezoid rule on
-    # 0.1 ms steps, error ~ h^2 |d3 yaw/dt3| t / 12 ~ 5e-9 rad over 2.25 s.
+        p.advance(0.0, 0.0)
+    # starts at zero relative rate, i.e. with the base's initial rate A w, and keeps it. 1e-6:
+    # the relative rate is set to zero at each reversal (stick detection, here with zero
+    # stiction) which perturbs it by at most |carrier accel| * h / 2 ~ 1e-3 * h per reversal
+    assert p.truth[2] == pytest.approx(amp * w, rel=1e-6)
+    # relative angle A w t - A sin(w t); the same perturbations integrated over the run
     t = 2.25
-    assert p.az.rate == pytest.approx(amp * w, rel=1e-9)
-    assert p.az.angle == pytest.approx(amp * w * t, abs=1e-7)
-    assert p.az.q == pytest.approx(amp * w * t - amp * math.sin(w * t), abs=1e-7)
+    assert p.q[0] == pytest.approx(amp * w * t - amp * math.sin(w * t), abs=5e-4 * amp * w * w * t)
 
 
-def test_stuck_axis_is_carried_by_the_base_until_friction_is_exceeded():
-    # 1 Hz yaw of 0.01 rad: the torque to carry the inertia, J A w^2 = 0.04*0.01*39.5 = 0.0158 N m,
-    # is below the 0.14 N m stiction, so the axis moves with the base
-    p = plant(YawBase(0.01, 2 * math.pi))
+def test_stuck_axis_is_carried_by_the_base(sim_rig):
+    # J A w^2 = 0.04 * 0.01 * 39.5 = 0.016 N m < 0.14 N m stiction: moves with the base
+    p = make(plant_spec(sim_rig), yaw(0.01, 1.0))
     for _ in range(1000):
-        p.advance(1e-3, 0.0, 0.0)
-    assert p.az.stuck and p.az.q == 0.0
-    assert p.az.rate == pytest.approx(0.01 * 2 * math.pi * math.cos(2 * math.pi), rel=1e-9)
+        p.advance(0.0, 0.0)
+    assert p.stuck[0] and p.q[0] == 0.0
+    assert p.truth[2] == pytest.approx(0.01 * 2 * math.pi * math.cos(2 * math.pi), rel=1e-6)
 
 
-def test_elevation_axis_is_carried_by_pitch_not_by_yaw():
-    p = plant(YawBase(0.2, 2 * math.pi))
-    for _ in range(500):
-        p.advance(1e-3, 0.0, 0.0)
-    assert p.el.rate == 0.0
+def test_elevation_at_45_deg_changes_the_azimuth_inertia_as_eq_2_84(sim_rig):
+    spec = plant_spec(sim_rig, diagonal=True, centred=True)
+    el = np.diag(spec.plant.elevation.inertia_kgm2)
+    jo3 = spec.plant.azimuth.inertia_kgm2[2][2]
+    for deg in (0.0, 45.0, 90.0):
+        eps = math.radians(deg)
+        M = make(spec, initial=(0.0, eps)).mass_matrix()
+        # eq. 2.84 at eps' = 0: M_IO3 = -(J_I1 sin^2 eps + J_I3 cos^2 eps) eta''
+        expected = jo3 + el[0] * math.sin(eps) ** 2 + el[2] * math.cos(eps) ** 2
+        assert M[0, 0] == pytest.approx(expected, rel=1e-12)
+        assert M[2, 2] == pytest.approx(el[1], rel=1e-12)  # J_I2 (eq. 2.81)
+
+
+def test_azimuth_rate_squared_term_of_eq_2_86(sim_rig):
+    from hil import gimbal_dynamics as gd
+
+    spec = plant_spec(sim_rig, diagonal=True, centred=True, gravity_mps2=0.0)
+    eps, eta_dot = math.radians(30.0), 2.0
+    p = make(spec, initial=(0.0, eps))
+    p.state[5] = eta_dot
+    p.state[9] = 0.0  # azimuth sliding
+    M, h = np.empty((4, 4)), np.empty(4)
+    R_B, w_B, a_B, a_O = np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    work = [np.empty((4, 3, 3))] + [np.empty((4, 3)) for _ in range(4)]
+    gd.mass_and_bias(p.q.copy(), p.qd.copy(), R_B, w_B, a_B, a_O, 0.0, p.params.mass,
+                     p.params.cog, p.params.inertia, M, h, *work)
+    el = np.diag(spec.plant.elevation.inertia_kgm2)
+    # eq. 2.81: J_I2 eps'' + eta'^2 sin eps cos eps (J_I3 - J_I1) = T
+    assert h[2] == pytest.approx(eta_dot**2 * math.sin(eps) * math.cos(eps) * (el[2] - el[0]),
+                                 rel=1e-12)
+
+
+def test_uncoupled_plants_are_the_limit_of_the_coupled_one(sim_rig):
+    base = yaw(math.radians(4.75), 1.0)
+    runs = []
+    for coupled in (True, False):
+        p = make(plant_spec(sim_rig, coupled=coupled, diagonal=True, centred=True), base)
+        trace = []
+        for k in range(3000):
+            p.advance(0.3 * math.sin(2 * math.pi * 3 * k * 1e-3), 0.0)
+            trace.append((p.q[0], p.truth[2]))
+        runs.append(np.array(trace))
+    # diagonal tensors, centred masses, zero elevation and yaw-only base: eq. 2.92 exactly
+    # (the elevation inertia about z is lumped into the azimuth), to rounding
+    assert np.allclose(runs[0], runs[1], rtol=0, atol=1e-12)

@@ -49,15 +49,14 @@ def test_elevation_is_stabilized_better_than_azimuth(az_runs, tmp_path):
 
 def test_log_has_one_message_per_tick_and_the_run_metadata(az_runs):
     topics, meta = read_run(az_runs[0]["log"])
-    for topic in ("/rig/raw", "/loop/state", "/plant/truth"):
-        assert len(topics[topic]) == 20000
-    assert np.allclose(np.diff(topics["/rig/raw"]["t"]), 1e-3)
+    assert list(topics) == ["/hil/tick"] and len(topics["/hil/tick"]) == 20000
+    assert np.allclose(np.diff(topics["/hil/tick"]["t"]), 1e-3)
     run = meta["run"]
     for key in ("rig_toml", "profile", "controller", "seed", "package_version", "start_time_utc"):
         assert run[key]
     assert run["profile"] == "yaw-1hz" and run["seed"] == "1" and "kind = \"simulated\"" in run["rig_toml"]
     # the logged error reproduces the reported figure (settle 1 s = first 1000 ticks)
-    err = topics["/loop/state"]["az_stabilization_error"][1000:]
+    err = topics["/hil/tick"]["az_stabilization_error"][1000:]
     assert err.std() * 1e6 == pytest.approx(az_runs[0]["stabilization_std_urad"], rel=1e-9)
 
 
@@ -83,8 +82,8 @@ class FailingRig(SimulatedRig):
 def test_fault_drives_outputs_to_zero_and_keeps_every_recorded_tick(sim_rig, tmp_path, monkeypatch):
     rigs = []
 
-    def build(rig, base_motion, seed):
-        rigs.append(FailingRig(rig.spec, base_motion, seed))
+    def build(rig, base_motion, seed, faults=None, loop_start_s=0.0):
+        rigs.append(FailingRig(rig.spec, base_motion, seed, faults, loop_start_s))
         return rigs[-1]
 
     monkeypatch.setattr(run_module, "build_rig", build)
@@ -96,7 +95,7 @@ def test_fault_drives_outputs_to_zero_and_keeps_every_recorded_tick(sim_rig, tmp
     assert rigs[0].last_volts == (0.0, 0.0)
     topics, meta = read_run(log)  # the official reader accepts the file: it was finished
     loop_ticks = FailingRig.fail_at - int(sim_rig.spec.zeroing.duration_s * 1000)  # after zeroing
-    assert len(topics["/rig/raw"]) == loop_ticks
+    assert len(topics["/hil/tick"]) == loop_ticks
     assert meta["result"]["fault"].startswith("OSError")
     assert info.value.result.ticks == loop_ticks
 

@@ -8,7 +8,8 @@ import pytest
 from drivers.simulated import SimulatedRig
 from hil import records as R
 from hil.fused_loop import FusedLoop
-from hil.profiles import AtRest, DelayedStart, find_profile
+from hil.faults import Fault, FaultPlan
+from hil.profiles import at_rest, find_profile
 from hil.rig import RawSample, Status
 from hil.scheduler import LoopFault, Scheduler, acquire_at_rest
 from hil.sensing import InertialSensing, OffsetZeroing, ZeroingRefused
@@ -22,17 +23,18 @@ def spec_with(sim_rig, **plant):
 
 def test_saturated_channel_invalidates_the_affected_axes_in_the_same_tick(sim_rig):
     spec = sim_rig.spec
-    rig = SimulatedRig(spec, AtRest(), 1)
+    channels = spec.accelerometers.channels
+    p1y = next(i for i, c in enumerate(channels) if c.sensor == "P1" and c.axis == "y")
+    plan = FaultPlan(faults=[Fault(kind="channel_saturated", channel=p1y, start_s=0.0095,
+                                   end_s=0.0105)])
+    rig = SimulatedRig(spec, at_rest(), 1, plan)
     loop = FusedLoop(spec)
     rig.arm()
     rig.activate()
     s = RawSample()
-    row = [0.0] * R.N_FIELDS
-    channels = spec.accelerometers.channels
-    p1y = next(i for i, c in enumerate(channels) if c.sensor == "P1" and c.axis == "y")
+    row = np.zeros(R.N_FIELDS)
     for tick in range(20):
         rig.tick_source.wait()
-        rig.saturate_channel = p1y if tick == 10 else -1
         rig.read(s)
         loop.step(s, row)
         rig.write(loop.volts_az, loop.volts_el)
@@ -49,16 +51,17 @@ def test_saturated_channel_invalidates_the_affected_axes_in_the_same_tick(sim_ri
 
 def test_zeroing_removes_offsets_at_rest(sim_rig):
     spec = sim_rig.spec
-    rig = SimulatedRig(spec, AtRest(), 2)
+    rig = SimulatedRig(spec, at_rest(), 2)
     zero = OffsetZeroing(spec, 2000)
     rig.arm()
     acquire_at_rest(rig, 2000, zero.add)
     accel_v, gyro = zero.result()
     scale = np.array([c.scale_v_per_mps2 for c in spec.accelerometers.channels])
     gravity = np.array([9.80665 if c.axis == "z" else 0.0 for c in spec.accelerometers.channels])
-    # at rest the channels read gravity plus noise: the mean over 2000 samples is within
-    # 4 sigma/sqrt(N) = 4 * 0.01665/44.7 = 1.5e-3 m/s^2 of it; gyro means within 4*0.0735/44.7
-    assert np.allclose(accel_v / scale, gravity, atol=1.5e-3)
+    # at rest the channels read gravity plus this unit's true offsets plus noise: the mean over
+    # 2000 samples is within 4 sigma/sqrt(N) = 1.5e-3 m/s^2 (plus ADC LSB/2 = 3.7e-3) of it;
+    # gyro means within 4 * 0.0735/44.7 deg/s
+    assert np.allclose(accel_v / scale, gravity + rig._offset_v / scale, atol=1.5e-3 + 3.8e-3)
     assert np.allclose(gyro, 0.0, atol=6.6e-3)
     sensing = InertialSensing(spec)
     sensing.set_offsets(accel_v, gyro)
@@ -71,7 +74,7 @@ def test_zeroing_removes_offsets_at_rest(sim_rig):
 
 def test_zeroing_is_refused_while_the_platform_moves(sim_rig):
     spec = sim_rig.spec
-    rig = SimulatedRig(spec, find_profile("yaw-1hz").base_motion(), 1)  # moving from t = 0
+    rig = SimulatedRig(spec, find_profile("yaw-1hz").base_arrays(), 1)  # moving from t = 0
     loop = FusedLoop(spec)
     stream = R.RecordStream([])
     sched = Scheduler(rig, loop, stream, 100, OffsetZeroing(spec, 1000))
@@ -82,16 +85,21 @@ def test_zeroing_is_refused_while_the_platform_moves(sim_rig):
 
 def test_zeroing_succeeds_when_the_motion_starts_after_it(sim_rig):
     spec = sim_rig.spec
-    rig = SimulatedRig(spec, DelayedStart(find_profile("yaw-1hz").base_motion(), 1.0), 1)
+    rig = SimulatedRig(spec, find_profile("yaw-1hz").base_arrays().delayed(1.0), 1)
     sched = Scheduler(rig, FusedLoop(spec), R.RecordStream([]), 100, OffsetZeroing(spec, 1000))
     sched.run()
     assert sched.ticks_done == 100
 
 
 def test_azimuth_rate_is_rotated_through_the_elevation_angle(sim_rig):
-    spec = spec_with(sim_rig, initial_el_deg=30.0, gyro_noise_var_dps2=0.0, accel_noise_std_mps2=0.0)
+    spec = spec_with(sim_rig, initial_el_deg=30.0, gyro_noise_var_dps2=0.0, gyro_bandwidth_hz=0.0,
+                     array_noise_var_dps2=0.0, adc_bits=0, accel_offset_std_v=0.0,
+                     gyro_delay_s=0.0015, gravity_mps2=0.0,
+                     azimuth=sim_rig.spec.plant.azimuth.model_copy(update={"stiffness_nm_per_rad": 0.0}),
+                     elevation=sim_rig.spec.plant.elevation.model_copy(
+                         update={"stiffness_nm_per_rad": 0.0}))
     prof = find_profile("yaw-1hz")
-    rig = SimulatedRig(spec, prof.base_motion(), 1)
+    rig = SimulatedRig(spec, prof.base_arrays(), 1)
     sensing = InertialSensing(spec)
     rig.arm()
     s = RawSample()
@@ -103,7 +111,9 @@ def test_azimuth_rate_is_rotated_through_the_elevation_angle(sim_rig):
         sensing.update(s)
     # both axes stuck (no torque): the azimuth body turns with the base yaw. With the elevation
     # at 30 deg the z gyro sees only cos(30) of it; rotated through the encoder angle, the loop's
-    # azimuth rate is the whole base rate at t - 1.5 ms (encoder quantization 0.3 urad, so 1e-6)
+    # azimuth rate is the whole base rate at t - 1.5 ms (encoder quantization 0.85 urad -> 1e-6).
+    # Gravity is off: the elevation's 4 mm unbalance at 30 deg (0.067 N m) would exceed its
+    # 0.011 N m stiction and let it fall with no controller running.
     t = s.t - 0.0015
     assert sensing.angle_el == pytest.approx(30 * DEG, abs=1e-6)
     expected_rate = amp * w * math.cos(w * t)

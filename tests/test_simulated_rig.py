@@ -7,7 +7,7 @@ import pytest
 
 from drivers.simulated import SimulatedRig
 from hil.kinematics import AccelerometerArray
-from hil.profiles import find_profile
+from hil.profiles import at_rest, find_profile
 from hil.rig import RawSample, Rig, RigState, RigStateError, TickSource
 from hil.rigfile import LoadedRig
 from hil.units import DEG
@@ -17,7 +17,8 @@ def make(sim_rig, profile="yaw-1hz", seed=1, **plant):
     spec = sim_rig.spec
     if plant:
         spec = spec.model_copy(update={"plant": spec.plant.model_copy(update=plant)})
-    return SimulatedRig(spec, find_profile(profile).base_motion(), seed)
+    base = find_profile(profile).base_arrays() if profile else at_rest()
+    return SimulatedRig(spec, base, seed)
 
 
 def collect(rig, n, write=(0.0, 0.0)):
@@ -47,7 +48,8 @@ def test_lifecycle_and_zero_output_outside_active(sim_rig):
     assert rig.last_volts == (0.0, 0.0)  # armed: outputs stay at zero
     rig.activate()
     rig.write(12.0, -3.0)
-    assert rig.last_volts == (10.0, -3.0)  # clipped to the +-10 V drive input range
+    lsb = 20.0 / 2**16  # 16-bit DAC over +-10 V
+    assert rig.last_volts == (10.0, round(-3.0 / lsb) * lsb)  # clipped, then quantized
     rig.safe()
     assert rig.state is RigState.SAFE and rig.last_volts == (0.0, 0.0)
     rig.write(5.0, 5.0)
@@ -69,8 +71,7 @@ def test_same_seed_same_samples_other_seed_other_noise(sim_rig):
 
 
 def test_noise_levels_match_the_thesis_covariances(sim_rig):
-    rig = make(sim_rig, profile="yaw-1hz")
-    rig.plant.base.amplitude = 0.0  # at rest: only noise (and gravity) in the signals
+    rig = make(sim_rig, profile=None)  # at rest: only noise (and gravity) in the signals
     rig.arm()
     samples = collect(rig, 20000)
     gyro = np.array([s[2] for s in samples])
@@ -78,14 +79,18 @@ def test_noise_levels_match_the_thesis_covariances(sim_rig):
     scale = np.array([c.scale_v_per_mps2 for c in sim_rig.spec.accelerometers.channels])
     alpha = np.array([array.solve(s[1] / scale, np.zeros(3)) for s in samples]) / DEG
     # 20 000 samples: the variance estimate has relative std sqrt(2/N) = 1 %; 5 % is 5 sigma
+    # (the array target includes the ADC quantization)
     assert np.var(gyro, axis=0) == pytest.approx([0.0054] * 3, rel=0.05)
     assert np.var(alpha, axis=0) == pytest.approx([58.25] * 3, rel=0.05)
-    # gravity reads +1 g on the centre sensor's z channel
-    assert np.mean([s[1][2] for s in samples]) / scale[2] == pytest.approx(9.80665, abs=1e-3)
+    # gravity reads +1 g on the centre sensor's z channel, plus that channel's true offset
+    mean_z = np.mean([s[1][2] for s in samples]) - rig._offset_v[2]
+    assert mean_z / scale[2] == pytest.approx(9.80665, abs=2e-3)
 
 
 def test_gyro_sees_the_base_motion_1p5_ms_late(sim_rig):
-    rig = make(sim_rig, profile="yaw-1hz", gyro_noise_var_dps2=0.0)
+    rigid = sim_rig.spec.plant.azimuth.model_copy(update={"stiffness_nm_per_rad": 0.0})
+    rig = make(sim_rig, profile="yaw-1hz", gyro_noise_var_dps2=0.0, gyro_bandwidth_hz=0.0,
+               gyro_delay_s=0.0015, azimuth=rigid)
     rig.arm()
     samples = collect(rig, 300)
     prof = find_profile("yaw-1hz")
@@ -94,7 +99,7 @@ def test_gyro_sees_the_base_motion_1p5_ms_late(sim_rig):
     for t, _, gyro, _, _ in samples[5:]:
         # the gimbal is stuck to the base (no torque; carrying the inertia needs
         # J A w^2 = 0.131 N m < 0.14 N m stiction), so the z gyro reads the base yaw rate at
-        # t - 1.5 ms; a one-substep (0.1 ms) error would be ~0.02 deg/s, far above rel 1e-9
+        # t - 1.5 ms (gyro bandwidth off, rigid azimuth); a 0.1 ms error would be ~0.02 deg/s
         assert gyro[2] == pytest.approx(amp * w * math.cos(w * (t - 0.0015)), rel=1e-9, abs=1e-12)
 
 
@@ -108,7 +113,7 @@ def test_encoders_count_the_relative_angle(sim_rig):
         rig.read(s)
         rig.write(5.0, 0.0)  # 4.65 N m drives the azimuth away from the base
     cpr = sim_rig.spec.axes.az.encoder_counts_per_rev
-    assert s.encoder_counts[0] == math.floor(rig.plant.az.q * cpr / (2 * math.pi))
+    assert s.encoder_counts[0] == math.floor(rig.plant.q[0] * cpr / (2 * math.pi))
     assert s.encoder_counts[0] > 1000
 
 
@@ -117,4 +122,4 @@ def test_unknown_rig_kind_has_no_driver(sim_rig):
 
     bench = LoadedRig(sim_rig.path, sim_rig.spec.model_copy(update={"kind": "bench"}), "")
     with pytest.raises(NoDriverError, match="no driver installed"):
-        build_rig(bench, None, 1)
+        build_rig(bench, at_rest(), 1)

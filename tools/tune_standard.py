@@ -1,12 +1,13 @@
 #!/usr/bin/env python3
 """Gains of the standard PII2 controller (eq. 2.106) for a target crossover, and their margins.
 
-Design rule used for profiles/rigs/*.toml: crossover w_c = 2 pi f_c, kp = J w_c (unity loop
-gain of kp/(J s) at w_c), integral zero ki/kp = w_c/2.5, double-integral kv/kp = (w_c/4)^2.
-f_c = 50 Hz gives ~30 deg phase margin on the discrete 1 kHz loop with the 1.5 ms delay and the
-thesis's Kalman filter (thesis 3.4's rule of thumb). Margins by python-control.
+Design rule used for profiles/rigs/*.toml: w_c = 2 pi f_c, kp = J w_c (unity loop gain of
+kp/(J s) at w_c), integral zero ki/kp = w_c/2.5, double-integral kv/kp = (w_c/4)^2. On the
+software plant (compliance, sensor delays and bandwidth, drive, the thesis's Kalman filter, the
+1 kHz hold) f_c = 40 / 42 Hz give 35 / 36 deg phase margin, near the thesis's 32 / 37 deg
+(3.4.1). Margins by python-control.
 
-    python tools/tune_standard.py [--rig FILE] [--fc HZ]
+    python tools/tune_standard.py [--rig FILE] [--fc-az HZ] [--fc-el HZ]
 """
 
 from __future__ import annotations
@@ -30,17 +31,18 @@ def design(inertia: float, fc: float) -> PII2Gains:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rig", default=str(ROOT / "profiles/rigs/simulated.toml"))
-    ap.add_argument("--fc", type=float, default=50.0, help="target crossover, Hz")
+    ap.add_argument("--fc-az", type=float, default=40.0, help="design frequency, azimuth, Hz")
+    ap.add_argument("--fc-el", type=float, default=42.0, help="design frequency, elevation, Hz")
     args = ap.parse_args()
     spec = load_rig(args.rig).spec
     dt = 1.0 / spec.loop.rate_hz
-    delay = spec.plant.gyro_delay_s if spec.plant else 0.0015
     om = default_omega(dt)
     for axis in ("az", "el"):
         inertia = getattr(spec.axes, axis).inertia_kgm2
+        fc = args.fc_az if axis == "az" else args.fc_el
         for label, gains in (("rig file", getattr(spec.controllers.standard, axis)),
-                             (f"design fc={args.fc:g} Hz", design(inertia, args.fc))):
-            m = margins(om, standard_open_loop(om, dt, inertia, gains, spec.estimator, delay))
+                             (f"design fc={fc:g} Hz", design(inertia, fc))):
+            m = margins(om, standard_open_loop(om, spec, axis, gains))
             print(f"{axis} {label:>18}: kp={gains.kp:.6g} ki={gains.ki:.6g} kv={gains.kv:.6g}  "
                   f"PM {m['phase_margin_deg']:.1f} deg  GM {m['gain_margin_db']:.1f} dB  "
                   f"crossover {m['crossover_hz']:.1f} Hz")

@@ -1,0 +1,58 @@
+"""Fault injection plans for the software plant (data; ``hil check`` validates them).
+
+A plan is a TOML file with ``[[faults]]`` entries, each active from ``start_s`` to ``end_s``
+(loop time; no end = to the end of the run):
+
+- ``channel_stuck``: accelerometer ``channel`` holds the value it had when the fault began;
+- ``channel_dropped``: the channel reads 0 V (a broken wire);
+- ``channel_saturated``: the channel reads its positive range;
+- ``noise_burst``: the noise of ``signal`` ('accel' or 'gyro') is multiplied by ``factor``;
+- ``gyro_frame_loss``: no new gyro/encoder frame: the rates hold and the sample is flagged stale;
+- ``delay_step``: the gyro and accelerometer delays grow by ``delay_s``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from hil.rigfile import StrictModel
+from hil.validation import load_model
+
+FaultKind = Literal["channel_stuck", "channel_dropped", "channel_saturated", "noise_burst",
+                    "gyro_frame_loss", "delay_step"]
+
+
+class Fault(StrictModel):
+    kind: FaultKind
+    start_s: Annotated[float, Field(ge=0, le=86400)] = 0.0
+    end_s: float | None = Field(default=None, gt=0, le=86400)
+    channel: int | None = Field(default=None, ge=0, le=11)
+    signal: Literal["accel", "gyro"] | None = None
+    factor: Annotated[float, Field(gt=0, le=1e6)] = 10.0
+    delay_s: float | None = Field(default=None, gt=0, le=0.04)
+
+    @model_validator(mode="after")
+    def _needs(self) -> Fault:
+        if self.kind.startswith("channel_") and self.channel is None:
+            raise ValueError(f"a {self.kind} fault needs channel (allowed: 0 to 11)")
+        if self.kind == "noise_burst" and self.signal is None:
+            raise ValueError("a noise_burst fault needs signal (allowed: 'accel' or 'gyro')")
+        if self.kind == "delay_step" and self.delay_s is None:
+            raise ValueError("a delay_step fault needs delay_s (allowed: > 0 and <= 0.04 s)")
+        if self.end_s is not None and self.end_s <= self.start_s:
+            raise ValueError(f"end_s = {self.end_s} is not after start_s = {self.start_s}")
+        return self
+
+    def active(self, t: float) -> bool:
+        return t >= self.start_s and (self.end_s is None or t < self.end_s)
+
+
+class FaultPlan(StrictModel):
+    faults: list[Fault] = []
+
+
+def load_faults(path: Path | str) -> FaultPlan:
+    return load_model(FaultPlan, path)
