@@ -14,7 +14,9 @@ import click
 
 from hil import __version__
 from hil.filter_analysis import THESIS, THESIS_DT, analyze, plot_bode, steady_state, thesis_comparison
-from hil.identify import identify_noise
+from hil.faults import FaultPlan, load_faults
+from hil.identify import identify_friction, identify_noise, identify_sweep
+from hil.platform import EnvelopeExceeded, check_envelope
 from hil.profiles import DisturbanceProfile, find_profile, load_profile, profile_files, profiles_dir
 from hil.rig_factory import NoDriverError
 from hil.rigfile import RigFile, load_rig
@@ -55,20 +57,29 @@ def main() -> None:
 @click.option("--seed", type=int, default=1, show_default=True)
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="MCAP file to write (default: runs/<time>-<axis>-<controller>-<profile>-s<seed>.mcap).")
+@click.option("--faults", "faults_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Fault plan (TOML, [[faults]]) for the software plant.")
+@click.option("--allow-envelope", is_flag=True,
+              help="Run a profile that exceeds the rig file's motion-platform envelope.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
-def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_path, as_json):
+def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_path, faults_path,
+        allow_envelope, as_json):
     """Run one stabilization test and report the thesis's figure of merit."""
     try:
         rig = load_rig(rig_path or default_rig_path())
         profile = find_profile(profile_name)
+        faults = load_faults(faults_path) if faults_path else None
         req = RunRequest(rig=rig, profile=profile, axis=axis, controller=controller,
-                         duration_s=duration, seed=seed, settle_s=settle, log_path=log_path)
+                         duration_s=duration, seed=seed, settle_s=settle, log_path=log_path,
+                         faults=faults, allow_envelope=allow_envelope)
     except ConfigError as exc:
         _fail(str(exc))
     except ValueError as exc:
         _fail(f"hil run: {exc}")
     try:
         result = run_test(req)
+    except EnvelopeExceeded as exc:
+        _fail(f"hil run: {exc}")
     except NoDriverError as exc:
         _fail(str(exc))
     except LoopFault as exc:
@@ -107,9 +118,22 @@ def _classify(data: dict) -> str:
 @main.command()
 @click.argument("files", nargs=-1, required=True,
                 type=click.Path(dir_okay=False, path_type=Path))
-def check(files):
-    """Validate rig and profile files without touching any hardware."""
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Rig whose motion-platform envelope profiles are checked against.")
+def check(files, rig_path):
+    """Validate rig, profile and fault files without touching any hardware.
+
+    Profiles are also checked against the motion-platform envelope of --rig (default: the
+    simulated rig, which has none); an excess is reported and counts as a failure.
+    """
     bad = 0
+    platform = None
+    try:
+        envelope_rig = load_rig(rig_path or default_rig_path())
+        platform = envelope_rig.spec.platform
+    except ConfigError as exc:
+        click.echo(str(exc), err=True)
+        sys.exit(EXIT_BAD_INPUT)
     for path in files:
         try:
             data = read_toml(path)
@@ -119,10 +143,23 @@ def check(files):
                 click.echo(f"ok  {path}: {spec.kind} rig {spec.name!r}")
             elif kind == "profile":
                 prof = load_profile(path)
-                click.echo(f"ok  {path}: {prof.kind} profile {prof.name!r}")
+                violations = check_envelope(prof, platform)
+                if violations:
+                    bad += 1
+                    click.echo(f"{path}: profile {prof.name!r} exceeds the motion platform of "
+                               f"{envelope_rig.path}:", err=True)
+                    for v in violations:
+                        click.echo(f"  - {v}", err=True)
+                else:
+                    where = f" (inside {envelope_rig.path}'s envelope)" if platform else ""
+                    click.echo(f"ok  {path}: {prof.kind} profile {prof.name!r}{where}")
+            elif kind == "faults":
+                plan = validate(FaultPlan, data, path)
+                click.echo(f"ok  {path}: fault plan with {len(plan.faults)} faults")
             else:
                 raise ConfigError(path, ["field `kind`: missing or unknown; a rig file has "
-                                         "kind = 'simulated' | 'bench', a profile kind = 'sinusoid'"])
+                                         "kind = 'simulated' | 'bench', a profile kind = "
+                                         "'sinusoid' | 'sines', a fault plan [[faults]]"])
         except ConfigError as exc:
             bad += 1
             click.echo(str(exc), err=True)
@@ -220,6 +257,67 @@ def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
         click.echo(f"{r.name:<9} {r.variance:>11.4g} {r.expected_variance:>11.4g} {r.ratio:>6.3f} "
                    f"{r.psd_flatness_db:>11.2f} {r.ljung_box_p:>11.3f} {r.normality_p:>9.3f}")
     click.echo(f"units: gyro (deg/s)^2, alpha (deg/s^2)^2; plots in {out_dir}/")
+
+
+@identify_group.command("sweep")
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--axis", type=click.Choice(["az", "el"]), required=True)
+@click.option("--seed", type=int, default=1, show_default=True)
+@click.option("--amplitude", type=click.FloatRange(min=0.01, max=10), default=2.0,
+              show_default=True, help="Torque command amplitude, V (command units).")
+@click.option("--points", type=click.IntRange(min=10, max=1000), default=120, show_default=True)
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Bode plot PNG (default: runs/identify/sweep-<axis>.png).")
+@click.option("--json", "as_json", is_flag=True)
+def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_json):
+    """Torque-command sweep 5-200 Hz -> Bode to array angular acceleration; inertia (3.1.1-3.1.2)."""
+    try:
+        rig = load_rig(rig_path or default_rig_path())
+    except ConfigError as exc:
+        _fail(str(exc))
+    plot_path = plot_path or Path("runs/identify") / f"sweep-{axis}.png"
+    try:
+        r = identify_sweep(rig, axis, seed=seed, amplitude_v=amplitude, points=points,
+                           plot=plot_path)
+    except NoDriverError as exc:
+        _fail(str(exc))
+    if as_json:
+        click.echo(json.dumps(r))
+        return
+    thesis = {"az": (62.5, 0.04), "el": (59.0, 0.0117)}[axis]
+    click.echo(f"{axis}: low-frequency gain {r['low_freq_gain_db']:.2f} dB (thesis {thesis[0]} dB), "
+               f"inertia {r['inertia_kgm2']:.5f} kg m^2 (thesis {thesis[1]})")
+    click.echo(f"  peaks {', '.join(f'{f:.1f}' for f in r['peaks_hz']) or '-'} Hz; "
+               f"notches {', '.join(f'{f:.1f}' for f in r['notches_hz']) or '-'} Hz")
+    click.echo(f"  plot {r['plot']}")
+
+
+@identify_group.command("friction")
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--axis", type=click.Choice(["az", "el"]), required=True)
+@click.option("--seed", type=int, default=1, show_default=True)
+@click.option("--rate", "rate_dps", type=click.FloatRange(min=0.1, max=30), default=2.0,
+              show_default=True, help="deg/s, both ways.")
+@click.option("--span", "span_deg", type=click.FloatRange(min=1, max=360), default=10.0,
+              show_default=True, help="Degrees covered in each direction.")
+@click.option("--json", "as_json", is_flag=True)
+def identify_friction_cmd(rig_path, axis, seed, rate_dps, span_deg, as_json):
+    """Coulomb friction from constant-rate motion both ways (3.1.3)."""
+    try:
+        rig = load_rig(rig_path or default_rig_path())
+    except ConfigError as exc:
+        _fail(str(exc))
+    try:
+        r = identify_friction(rig, axis, seed=seed, rate_dps=rate_dps, span_deg=span_deg)
+    except NoDriverError as exc:
+        _fail(str(exc))
+    if as_json:
+        click.echo(json.dumps(r))
+        return
+    thesis = {"az": 0.140, "el": 0.011}[axis]
+    click.echo(f"{axis}: friction {r['friction_nm']:.4f} N m (thesis {thesis}); torque "
+               f"{r['torque_forward_nm']:+.4f} / {r['torque_backward_nm']:+.4f} N m at "
+               f"+-{rate_dps:g} deg/s over {r['common_span_deg']:.1f} deg")
 
 
 @main.command("profiles")

@@ -12,6 +12,7 @@ from hil import __version__
 from hil import records as R
 from hil.fused_loop import FusedLoop
 from hil.mcap_log import McapRunLog
+from hil.platform import EnvelopeExceeded, check_envelope
 from hil.metrics import StabilizationMetric
 from hil.faults import FaultPlan
 from hil.profiles import DisturbanceProfile
@@ -95,12 +96,18 @@ def run_metadata(req: RunRequest, n_ticks: int) -> dict[str, str]:
         "package_version": __version__,
         "python": platform.python_version(),
         "start_time_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+        "faults_json": json.dumps(req.faults.model_dump()) if req.faults else "",
+        "envelope_violations": "; ".join(check_envelope(req.profile, req.rig.spec.platform)),
+        "allow_envelope": str(req.allow_envelope),
     }
 
 
 def run_test(req: RunRequest) -> RunResult:
     """Run one test; the log is finished and the outputs are at zero whatever happens."""
     spec = req.rig.spec
+    violations = check_envelope(req.profile, spec.platform)
+    if violations and not req.allow_envelope:
+        raise EnvelopeExceeded(req.profile.name, violations)
     n_ticks = int(round(req.duration_s * spec.loop.rate_hz))
     log_path = req.log_path or default_log_path(req)
     zero_ticks = int(round(spec.zeroing.duration_s * spec.loop.rate_hz))
