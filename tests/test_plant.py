@@ -143,3 +143,35 @@ def test_uncoupled_plants_are_the_limit_of_the_coupled_one(sim_rig):
     # diagonal tensors, centred masses, zero elevation and yaw-only base: eq. 2.92 exactly
     # (the elevation inertia about z is lumped into the azimuth), to rounding
     assert np.allclose(runs[0], runs[1], rtol=0, atol=1e-12)
+
+
+def test_unbalance_from_gravity_and_base_acceleration(sim_rig):
+    spec = plant_spec(sim_rig, rigid=True)
+    m_d = 3.4 * 0.004  # elevation mass times its COG offset above the axes' centre
+    # gravity: m d g sin(eps) against 0.011 N m stiction -> holds at 0.5 deg, falls at 30 deg
+    for deg, holds in ((0.5, True), (30.0, False)):
+        p = make(spec, initial=(0.0, math.radians(deg)))
+        for _ in range(200):
+            p.advance(0.0, 0.0)
+        assert bool(p.q[2] == math.radians(deg)) is holds, (deg, m_d * 9.81 * math.sin(math.radians(deg)))
+    # base surge acceleration a: torque m d a about the elevation axis (0.011 / m_d = 0.81 m/s^2)
+    for accel, holds in ((0.5, True), (2.0, False)):
+        w = 2 * math.pi * 1.0
+        p = make(spec, BaseMotionArrays([(3, accel / w**2, w, math.pi / 2)]))
+        for _ in range(300):
+            p.advance(0.0, 0.0)
+        assert bool(p.q[2] == 0.0) is holds, accel
+
+
+def test_cogging_ripple_does_not_bias_the_friction_identification(sim_rig, tmp_path):
+    from hil.identify import identify_friction
+    from hil.rigfile import LoadedRig
+
+    pl = sim_rig.spec.plant
+    spec = sim_rig.spec.model_copy(update={"plant": pl.model_copy(update={
+        "azimuth": pl.azimuth.model_copy(update={"cogging_nm": 0.03,
+                                                  "cogging_cycles_per_rev": 360})})})
+    r = identify_friction(LoadedRig(sim_rig.path, spec, ""), "az")
+    # the ripple (+-0.03 N m, one period per degree: Fig 3.4's fluctuating traces) cancels
+    # between the legs compared at equal angles; 10 % as in issue 4's acceptance
+    assert r["friction_nm"] == pytest.approx(0.140, rel=0.10)

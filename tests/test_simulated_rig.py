@@ -123,3 +123,50 @@ def test_unknown_rig_kind_has_no_driver(sim_rig):
     bench = LoadedRig(sim_rig.path, sim_rig.spec.model_copy(update={"kind": "bench"}), "")
     with pytest.raises(NoDriverError, match="no driver installed"):
         build_rig(bench, at_rest(), 1)
+
+
+def test_base_translation_reaches_the_accelerometers(sim_rig):
+    from hil.plant import BaseMotionArrays
+
+    pl = sim_rig.spec.plant
+    centred = {"cog_m": [0.0, 0.0, 0.0]}
+    spec = sim_rig.spec.model_copy(update={"plant": pl.model_copy(update={
+        "array_noise_var_dps2": 0.0, "adc_bits": 0, "accel_offset_std_v": 0.0,
+        "gravity_mps2": 0.0, "azimuth": pl.azimuth.model_copy(update=centred),
+        "elevation": pl.elevation.model_copy(update=centred)})})
+    # surge 0.1 m amplitude at 2 Hz: with centred masses nothing turns, and every x channel
+    # reads the base acceleration 1.5 ms late (the accelerometer delay)
+    w = 2 * math.pi * 2.0
+    rig = SimulatedRig(spec, BaseMotionArrays([(3, 0.1, w, 0.0)]), 1)
+    rig.arm()
+    samples = collect(rig, 400)
+    scale = spec.accelerometers.channels[0].scale_v_per_mps2
+    t, accel_v = samples[-1][0], samples[-1][1]
+    expected = -0.1 * w * w * math.sin(w * (t - 0.0015))
+    x_channels = [i for i, c in enumerate(spec.accelerometers.channels) if c.axis == "x"]
+    assert accel_v[x_channels] / scale == pytest.approx([expected] * 4, rel=1e-9)
+    assert rig.plant.q[2] == 0.0  # no unbalance, no rotation
+
+
+def test_fault_toggles_stuck_noise_burst_delay_step(sim_rig):
+    from hil.faults import Fault, FaultPlan
+
+    plan = FaultPlan(faults=[
+        Fault(kind="channel_stuck", channel=0, start_s=0.1, end_s=0.2),
+        Fault(kind="noise_burst", signal="gyro", factor=100.0, start_s=0.3, end_s=0.4),
+        Fault(kind="delay_step", delay_s=0.005, start_s=0.5),
+    ])
+    rig = SimulatedRig(sim_rig.spec, find_profile("yaw-1hz").base_arrays(), 1, plan)
+    clean = SimulatedRig(sim_rig.spec, find_profile("yaw-1hz").base_arrays(), 1)
+    for r in (rig, clean):
+        r.arm()
+    a, b = collect(rig, 700), collect(clean, 700)
+    stuck = [s[1][0] for s in a[100:200]]
+    assert len(set(stuck)) == 1 and a[99][1][0] == b[99][1][0]
+    gyro_a = np.array([s[2][0] for s in a[300:400]])
+    gyro_b = np.array([s[2][0] for s in b[300:400]])
+    assert np.std(gyro_a) > 30 * np.std(gyro_b)  # noise x100 on the gyro while the burst lasts
+    # after the delay step the z gyro shows the base rate 5 ms later than the clean rig does
+    za = np.array([s[2][2] for s in a[600:700]])
+    zb = np.array([s[2][2] for s in b[595:695]])
+    assert np.max(np.abs(za - zb)) < 0.5  # equal up to noise (0.07 deg/s per sample)
