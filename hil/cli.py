@@ -37,6 +37,14 @@ def default_rig_path() -> Path:
     return profiles_dir() / "rigs" / "simulated.toml"
 
 
+def _rig_or_exit(rig_path: Path | None):
+    """The rig file (default: the simulated rig), or exit 2 with the validation message."""
+    try:
+        return load_rig(rig_path or default_rig_path())
+    except ConfigError as exc:
+        _fail(str(exc))
+
+
 @click.group()
 @click.version_option(__version__, prog_name="hil")
 def main() -> None:
@@ -240,10 +248,7 @@ def identify_group() -> None:
 @click.option("--json", "as_json", is_flag=True)
 def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
     """Noise covariance, periodogram, whiteness and Gaussianity of the sensors at rest (3.2.1)."""
-    try:
-        rig = load_rig(rig_path or default_rig_path())
-    except ConfigError as exc:
-        _fail(str(exc))
+    rig = _rig_or_exit(rig_path)
     try:
         results = identify_noise(rig, duration, seed, out_dir)
     except NoDriverError as exc:
@@ -271,10 +276,7 @@ def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
 @click.option("--json", "as_json", is_flag=True)
 def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_json):
     """Torque-command sweep 5-200 Hz -> Bode to array angular acceleration; inertia (3.1.1-3.1.2)."""
-    try:
-        rig = load_rig(rig_path or default_rig_path())
-    except ConfigError as exc:
-        _fail(str(exc))
+    rig = _rig_or_exit(rig_path)
     plot_path = plot_path or Path("runs/identify") / f"sweep-{axis}.png"
     try:
         r = identify_sweep(rig, axis, seed=seed, amplitude_v=amplitude, points=points,
@@ -303,10 +305,7 @@ def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_js
 @click.option("--json", "as_json", is_flag=True)
 def identify_friction_cmd(rig_path, axis, seed, rate_dps, span_deg, as_json):
     """Coulomb friction from constant-rate motion both ways (3.1.3)."""
-    try:
-        rig = load_rig(rig_path or default_rig_path())
-    except ConfigError as exc:
-        _fail(str(exc))
+    rig = _rig_or_exit(rig_path)
     try:
         r = identify_friction(rig, axis, seed=seed, rate_dps=rate_dps, span_deg=span_deg)
     except NoDriverError as exc:

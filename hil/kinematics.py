@@ -1,7 +1,7 @@
-"""Rigid-body kinematics of the gimbal and its accelerometer array (pure, no I/O).
+"""Kinematics of the accelerometer array (pure, no I/O): eq. 2.10 and its least-squares inverse.
 
-Frames: earth e (z up), base b = e * Rz(yaw) Ry(pitch) Rx(roll) (thesis 2.2, yaw-pitch-roll),
-azimuth body A = b * Rz(eta), elevation body E = A * Ry(eps). The inertial sensors sit on E.
+The gimbal's own kinematic chain (base yaw-pitch-roll, azimuth, elevation) lives with the plant
+in :mod:`hil.gimbal_dynamics`.
 """
 
 from __future__ import annotations
@@ -11,80 +11,11 @@ import math
 import numpy as np
 
 
-def base_rates(e9: list[float], out: list[float]) -> None:
-    """Base angular velocity and acceleration in base axes from yaw-pitch-roll and derivatives.
-
-    ``e9`` = [psi, theta, phi, psi', theta', phi', psi'', theta'', phi'']; ``out`` gets
-    [p, q, r, p', q', r'] (body-axis components; their derivative is the inertial angular
-    acceleration expressed in base axes).
-    """
-    _, th, ph, dps, dth, dph, ddps, ddth, ddph = e9
-    sth, cth = math.sin(th), math.cos(th)
-    sph, cph = math.sin(ph), math.cos(ph)
-    out[0] = dph - dps * sth
-    out[1] = dth * cph + dps * cth * sph
-    out[2] = -dth * sph + dps * cth * cph
-    out[3] = ddph - ddps * sth - dps * dth * cth
-    out[4] = (ddth * cph - dth * dph * sph + ddps * cth * sph - dps * dth * sth * sph
-              + dps * dph * cth * cph)
-    out[5] = (-ddth * sph - dth * dph * cph + ddps * cth * cph - dps * dth * sth * cph
-              - dps * dph * cth * sph)
-
-
-def azimuth_carrier(wb: list[float]) -> tuple[float, float]:
-    """Inertial rate and acceleration of the base about the azimuth axis (eq. 2.92's psi terms)."""
-    return wb[2], wb[5]
-
-
-def elevation_carrier(wb: list[float], eta: float, deta: float) -> tuple[float, float]:
-    """Inertial rate and acceleration of the azimuth body about the elevation axis (eq. 2.98)."""
-    s, c = math.sin(eta), math.cos(eta)
-    wx = c * wb[0] + s * wb[1]
-    wy = -s * wb[0] + c * wb[1]
-    ay = -s * wb[3] + c * wb[4] - deta * wx
-    return wy, ay
-
-
-def elevation_body_motion(e9: list[float], wb: list[float], eta: float, deta: float, ddeta: float,
-                          eps: float, deps: float, ddeps: float, g: float,
-                          out: list[float]) -> None:
-    """Angular velocity, angular acceleration and gravity specific force of the elevation body.
-
-    ``out`` gets [wx, wy, wz, ax, ay, az, fgx, fgy, fgz] in elevation-body axes; f_g is what an
-    accelerometer at rest reads from gravity, R^T (0, 0, +g).
-    """
-    # azimuth body: w_A = Rz^T w_b + eta' e_z ; a_A = Rz^T a_b + (Rz^T w_b) x (eta' e_z) + eta'' e_z
-    se, ce = math.sin(eta), math.cos(eta)
-    ux = ce * wb[0] + se * wb[1]
-    uy = -se * wb[0] + ce * wb[1]
-    uz = wb[2]
-    wAx, wAy, wAz = ux, uy, uz + deta
-    aAx = ce * wb[3] + se * wb[4] + uy * deta
-    aAy = -se * wb[3] + ce * wb[4] - ux * deta
-    aAz = wb[5] + ddeta
-    # elevation body: w_E = Ry^T w_A + eps' e_y ; a_E = Ry^T a_A + (Ry^T w_A) x (eps' e_y) + eps'' e_y
-    sp, cp = math.sin(eps), math.cos(eps)
-    vx = cp * wAx - sp * wAz
-    vy = wAy
-    vz = sp * wAx + cp * wAz
-    out[0] = vx
-    out[1] = vy + deps
-    out[2] = vz
-    out[3] = cp * aAx - sp * aAz - vz * deps
-    out[4] = aAy + ddeps
-    out[5] = sp * aAx + cp * aAz + vx * deps
-    # gravity: earth z expressed in E = Ry^T Rz^T Rx^T Ry^T Rz^T e_z (yaw does not matter)
-    th, ph = e9[1], e9[2]
-    sth, cth, sph, cph = math.sin(th), math.cos(th), math.sin(ph), math.cos(ph)
-    bx, by, bz = -sth, cth * sph, cth * cph  # e_z in base axes
-    ax_, ay_ = ce * bx + se * by, -se * bx + ce * by  # in azimuth axes
-    out[6] = g * (cp * ax_ - sp * bz)
-    out[7] = g * ay_
-    out[8] = g * (sp * ax_ + cp * bz)
-
-
 def specific_force(w: tuple, a: tuple, f0: tuple, r: tuple) -> tuple[float, float, float]:
-    """Eq. 2.10 with gravity: f_P = f_O + alpha x r + omega x (omega x r), in body axes."""
+    """Eq. 2.10 with gravity: f_P = f_O + alpha x r + omega x (omega x r), in body axes.
+
+    The reference form of what :func:`hil.gimbal_dynamics.read_sensors` computes per channel.
+    """
     wx, wy, wz = w
     ax, ay, az = a
     rx, ry, rz = r

@@ -222,42 +222,34 @@ def _check_tensor(name: str, t: list[list[float]]) -> None:
         raise ValueError(f"{name} is not positive definite (allowed: positive principal inertias)")
 
 
-class AzimuthBodySpec(StrictModel):
+class GimbalBodySpec(StrictModel):
+    """One gimbal's mass properties, its compliance (3.3.6) and its motor's cogging (Fig 3.4)."""
+
+    mass_kg: Annotated[float, Field(gt=0, le=1000)]
+    cog_m: Vector3
+    inertia_kgm2: Tensor3 = Field(description="about the COG, body axes")
+    stiffness_nm_per_rad: Annotated[float, Field(ge=0, le=1e9, description="0 = rigid")] = 0.0
+    damping_nms_per_rad: Annotated[float, Field(ge=0, le=1e6)] = 0.0
+    cogging_nm: Annotated[float, Field(ge=0, le=100)] = 0.0
+    cogging_cycles_per_rev: Annotated[int, Field(ge=0, le=10000)] = 0
+
+    @model_validator(mode="after")
+    def _tensor(self) -> GimbalBodySpec:
+        _check_tensor("inertia_kgm2", self.inertia_kgm2)
+        return self
+
+
+class AzimuthBodySpec(GimbalBodySpec):
     """The outer (azimuth) gimbal: what the azimuth motor moves but the elevation motor does not
-    (3.1.2.1), split into a motor side and the rest by a compliance (3.3.6)."""
+    (3.1.2.1), split into a motor side and the rest (which carries the sensors) by the compliance."""
 
-    mass_kg: Annotated[float, Field(gt=0, le=1000)]
-    cog_m: Vector3
-    inertia_kgm2: Tensor3 = Field(description="about the COG, body axes")
     motor_side_fraction: Annotated[float, Field(gt=0, lt=1)] = 0.4
-    stiffness_nm_per_rad: Annotated[float, Field(ge=0, le=1e9, description="0 = rigid")] = 0.0
-    damping_nms_per_rad: Annotated[float, Field(ge=0, le=1e6)] = 0.0
-    cogging_nm: Annotated[float, Field(ge=0, le=100)] = 0.0
-    cogging_cycles_per_rev: Annotated[int, Field(ge=0, le=10000)] = 0
-
-    @model_validator(mode="after")
-    def _tensor(self) -> AzimuthBodySpec:
-        _check_tensor("inertia_kgm2", self.inertia_kgm2)
-        return self
 
 
-class ElevationBodySpec(StrictModel):
-    """The inner (elevation) gimbal with the inertial sensors (3.1.2.2), with a compliant
-    appendage (3.3.6)."""
+class ElevationBodySpec(GimbalBodySpec):
+    """The inner (elevation) gimbal with the inertial sensors (3.1.2.2) and a compliant appendage."""
 
-    mass_kg: Annotated[float, Field(gt=0, le=1000)]
-    cog_m: Vector3
-    inertia_kgm2: Tensor3 = Field(description="about the COG, body axes")
     appendage_fraction: Annotated[float, Field(gt=0, lt=1)] = 0.1
-    stiffness_nm_per_rad: Annotated[float, Field(ge=0, le=1e9, description="0 = rigid")] = 0.0
-    damping_nms_per_rad: Annotated[float, Field(ge=0, le=1e6)] = 0.0
-    cogging_nm: Annotated[float, Field(ge=0, le=100)] = 0.0
-    cogging_cycles_per_rev: Annotated[int, Field(ge=0, le=10000)] = 0
-
-    @model_validator(mode="after")
-    def _tensor(self) -> ElevationBodySpec:
-        _check_tensor("inertia_kgm2", self.inertia_kgm2)
-        return self
 
 
 class PlantSpec(StrictModel):

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil.kinematics import (AccelerometerArray, base_rates, elevation_body_motion,
-                            specific_force)
+from hil import gimbal_dynamics as gd
+from hil.kinematics import AccelerometerArray, specific_force
 from hil.rigfile import thesis_placement
 
 vec = st.lists(st.floats(-50, 50, allow_nan=False), min_size=3, max_size=3)
@@ -63,16 +63,24 @@ def orientation(t, traj):
     return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll) @ rot_z(eta) @ rot_y(eps)
 
 
-def numeric_body_rate(t, traj, h=1e-6):
-    """Body angular velocity from finite differences of the orientation: [w]x = R^T dR/dt."""
-    R = orientation(t, traj)
-    dR = (orientation(t + h, traj) - orientation(t - h, traj)) / (2 * h)
-    W = R.T @ dR
-    return np.array([W[2, 1], W[0, 2], W[1, 0]])
+def chain(t, traj, d1, d2):
+    """The plant kernels' kinematics of the elevation body at time t for joint trajectories."""
+    bm = np.zeros((3, 6))
+    for i in range(3):
+        bm[0, i], bm[1, i], bm[2, i] = traj[i](t), d1[i](t), d2[i](t)
+    R_B, w_B, a_B, a_O = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
+    gd.base_state(bm, R_B, w_B, a_B, a_O)
+    q = np.array([traj[3](t), 0.0, traj[4](t), 0.0])
+    qd = np.array([d1[3](t), 0.0, d1[4](t), 0.0])
+    qdd = np.array([d2[3](t), 0.0, d2[4](t), 0.0])
+    R, u, w, a0 = np.empty((4, 3, 3)), np.empty((4, 3)), np.empty((4, 3)), np.empty((4, 3))
+    gd.chain_kinematics(q, qd, R_B, w_B, a_B, R, u, w, a0)
+    alpha = a0[2] + u.T @ qdd
+    return R[2], w[2], alpha
 
 
 @pytest.mark.parametrize("seed", range(5))
-def test_elevation_body_motion_matches_finite_differences(seed):
+def test_plant_kinematics_match_finite_differences(seed):
     rng = np.random.default_rng(seed)
     amp = rng.uniform(-0.5, 0.5, 5)
     freq = rng.uniform(0.3, 3.0, 5)
@@ -80,22 +88,16 @@ def test_elevation_body_motion_matches_finite_differences(seed):
     d1 = [lambda t, a=a, f=f: a * f * math.cos(f * t + 0.3) for a, f in zip(amp, freq)]
     d2 = [lambda t, a=a, f=f: -a * f * f * math.sin(f * t + 0.3) for a, f in zip(amp, freq)]
     t = rng.uniform(0, 5)
-
-    def analytic(tt):
-        e9 = [traj[i](tt) for i in range(3)] + [d1[i](tt) for i in range(3)] + [
-            d2[i](tt) for i in range(3)]
-        wb = [0.0] * 6
-        base_rates(e9, wb)
-        out = [0.0] * 9
-        elevation_body_motion(e9, wb, traj[3](tt), d1[3](tt), d2[3](tt), traj[4](tt), d1[4](tt),
-                              d2[4](tt), 9.81, out)
-        return np.array(out)
-
-    m = analytic(t)
-    # finite-difference step 1e-6 s: truncation ~1e-12, rounding ~1e-10 -> 1e-7 is ample
-    assert np.allclose(m[:3], numeric_body_rate(t, traj), atol=1e-7)
+    R, w, alpha = chain(t, traj, d1, d2)
+    # orientation: base yaw-pitch-roll (2.50-2.52), then azimuth (2.53) and elevation (2.54)
+    assert np.allclose(R, orientation(t, traj), atol=1e-12)
+    # angular velocity from finite differences of the orientation: [w]x = dR/dt R^T (earth
+    # axes); step 1e-6 s: truncation ~1e-12, rounding ~1e-10 -> 1e-7 is ample
+    h = 1e-6
+    dR = (orientation(t + h, traj) - orientation(t - h, traj)) / (2 * h)
+    W = dR @ R.T
+    assert np.allclose(w, [W[2, 1], W[0, 2], W[1, 0]], atol=1e-7)
+    # angular acceleration: the derivative of the earth-axes angular velocity
     h = 1e-5
-    alpha_fd = (analytic(t + h)[:3] - analytic(t - h)[:3]) / (2 * h)
-    assert np.allclose(m[3:6], alpha_fd, atol=1e-6)  # body-frame derivative of w equals alpha
-    g_body = orientation(t, traj).T @ np.array([0.0, 0.0, 9.81])
-    assert np.allclose(m[6:9], g_body, atol=1e-12)
+    alpha_fd = (chain(t + h, traj, d1, d2)[1] - chain(t - h, traj, d1, d2)[1]) / (2 * h)
+    assert np.allclose(alpha, alpha_fd, atol=1e-6)
