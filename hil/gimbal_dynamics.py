@@ -241,18 +241,18 @@ def _mass_and_bias(q, qd, R_B, w_B, a_B, a_O, g, mass, cog, inertia, M, h, R, u,
         _mv(Iw[i], a0[i], Ia)
         for k in range(3):
             t2[k] += Ia[k]
-        for l in range(i + 1):
-            _mv(Iw[i], u[l], Iu[l])
+        for jj in range(i + 1):
+            _mv(Iw[i], u[jj], Iu[jj])
         for j in range(i + 1):
             hj = 0.0
             for k in range(3):
                 hj += mass[i] * V[i, j, k] * acog[k] + u[j, k] * t2[k]
             h[j] += hj
-            for l in range(i + 1):
+            for jj in range(i + 1):
                 mj = 0.0
                 for k in range(3):
-                    mj += mass[i] * V[i, j, k] * V[i, l, k] + u[j, k] * Iu[l, k]
-                M[j, l] += mj
+                    mj += mass[i] * V[i, j, k] * V[i, jj, k] + u[j, k] * Iu[jj, k]
+                M[j, jj] += mj
 
 
 @njit(cache=True, error_model="numpy")

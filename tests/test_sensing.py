@@ -12,7 +12,7 @@ from hil.faults import Fault, FaultPlan
 from hil.profiles import at_rest, find_profile
 from hil.rig import RawSample, Status
 from hil.scheduler import LoopFault, Scheduler, acquire_at_rest
-from hil.sensing import InertialSensing, OffsetZeroing, ZeroingRefused
+from hil.sensing import InertialSensing, OffsetZeroing
 from hil.units import DEG
 
 
