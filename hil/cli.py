@@ -175,6 +175,44 @@ def check(files, rig_path):
         sys.exit(EXIT_BAD_INPUT)
 
 
+@main.command()
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--axis", type=click.Choice(["az", "el"]), default=None, help="Default: both.")
+@click.option("--controller", type=click.Choice(list(CONTROLLERS)), default=None,
+              help="Default: every controller the rig file configures.")
+@click.option("--plot", "plot_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write open-loop Bode plots (Figs 3.23-3.30) and stiffness plots here.")
+@click.option("--json", "as_json", is_flag=True)
+def design(rig_path, axis, controller, plot_dir, as_json):
+    """Gains, margins, closed-loop stability and dynamic stiffness of each controller (3.4)."""
+    import warnings
+
+    from hil.loop_design import design_report, plot_design
+
+    rig = _rig_or_exit(rig_path)
+    axes = (axis,) if axis else ("az", "el")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # python-control's notes on near-cancelling modes
+        try:
+            rows = design_report(rig.spec, axes, [controller] if controller else None)
+        except ValueError as exc:
+            _fail(f"hil design: {rig.path}: {exc}")
+        if plot_dir is not None:
+            plot_design(rig.spec, rows, plot_dir)
+    if as_json:
+        click.echo(json.dumps(rows))
+        return
+    click.echo(f"{'axis':<4} {'controller':<11} {'stable':<6} {'PM deg':>7} {'GM dB':>6} "
+               f"{'fc Hz':>6}   thesis PM / GM")
+    for r in rows:
+        click.echo(f"{r['axis']:<4} {r['controller']:<11} {str(r['stable']):<6} "
+                   f"{r['phase_margin_deg']:>7.1f} {r['gain_margin_db']:>6.2f} "
+                   f"{r['crossover_hz']:>6.1f}   {r['thesis_phase_margin_deg']} / "
+                   f"{r['thesis_gain_margin_db']}")
+    if plot_dir is not None:
+        click.echo(f"plots in {plot_dir}/")
+
+
 @main.group("analyze")
 def analyze_group() -> None:
     """Offline analyses (no rig needed)."""

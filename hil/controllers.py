@@ -1,55 +1,253 @@
-"""Control laws (pure, per axis): state in, torque out.
+"""Control laws (pure, per axis): fused estimates in, torque out (thesis 2.4, 3.4).
 
-:class:`PII2RateController` is the thesis's standard controller (eq. 2.106),
-u = Kp e + Ki \u222be + Kv \u222b\u222be on the inertial rate error e = w_ref - w (w_ref = 0 for
-stabilization), with the torque limit and conditional-integration anti-windup: while the
-output is saturated, the integrators do not integrate in the direction that drives it further
-into the limit.
+Every controller has ``step(rate, accel, accel_valid, rate_ref) -> torque`` on the fused inertial
+rate (rad/s) and acceleration (rad/s^2), with the torque limit (N m) and anti-windup by
+conditional integration: while the output is saturated, integrators do not integrate in the
+direction that drives it further into the limit. ``mode`` is 0 when the controller runs its own
+law and 1 when an acceleration-feedback controller has fallen back to the standard law because
+the array's acceleration is invalid (saturated channel, 5.2); both switches are bumpless (the
+controller taking over is initialised to the torque last written).
+
+- :class:`StandardController`: PII2 on the rate error (eq. 2.106).
+- :class:`LoadTorqueController`: standard + load torque estimator D = J alpha - Tm through a
+  low-pass filter, fed forward (2.4.2, eqs. 2.114-2.119).
+- :class:`AccelerationLoopController`: PII2 outer loop giving an acceleration reference, PI
+  inner loop on the measured acceleration (2.4.3, eqs. 2.120-2.122).
+- :class:`StateDerivativeController`: u = -(K_theta theta + K_omega omega + K_alpha alpha), the
+  state-derivative-feedback LQR of 2.4.4 (gains from :mod:`hil.controller_design`).
 """
 
 from __future__ import annotations
 
 
-class PII2RateController:
-    __slots__ = ("kp", "ki", "kv", "dt", "limit", "i1", "i2", "torque", "saturated")
+class StandardController:
+    """PII2: u = Kp e + Ki int e + Kv int int e + bias, e = rate_ref - rate (eq. 2.106)."""
+
+    __slots__ = ("kp", "ki", "kv", "dt", "limit", "i1", "i2", "torque", "saturated", "mode")
 
     def __init__(self, kp: float, ki: float, kv: float, dt: float, torque_limit: float) -> None:
-        self.kp = kp
-        self.ki = ki
-        self.kv = kv
-        self.dt = dt
-        self.limit = torque_limit
+        self.kp, self.ki, self.kv, self.dt, self.limit = kp, ki, kv, dt, torque_limit
         self.i1 = 0.0  # integral of the rate error, rad
         self.i2 = 0.0  # double integral of the rate error, rad s
         self.torque = 0.0
         self.saturated = False
+        self.mode = 0
 
     @classmethod
-    def from_gains(cls, gains, dt: float, torque_limit: float) -> PII2RateController:
+    def from_gains(cls, gains, dt: float, torque_limit: float) -> StandardController:
         return cls(gains.kp, gains.ki, gains.kv, dt, torque_limit)
 
-    def step(self, rate: float, rate_ref: float = 0.0) -> float:
-        """Torque (N m) for the measured inertial rate (rad/s); eq. 2.106 in discrete time."""
+    def step(self, rate: float, accel: float = 0.0, accel_valid: bool = True,
+             rate_ref: float = 0.0, bias: float = 0.0) -> float:
         e = rate_ref - rate
         dt = self.dt
         i1 = self.i1 + e * dt
         i2 = self.i2 + i1 * dt
-        u = self.kp * e + self.ki * i1 + self.kv * i2
+        u = self.kp * e + self.ki * i1 + self.kv * i2 + bias
         lim = self.limit
         if u > lim or u < -lim:
             self.saturated = True
-            # anti-windup: keep the integrators where they were if the new error pushes outward
             if (u > lim and e > 0.0) or (u < -lim and e < 0.0):
                 i1, i2 = self.i1, self.i2
-                u = self.kp * e + self.ki * i1 + self.kv * i2
+                u = self.kp * e + self.ki * i1 + self.kv * i2 + bias
             u = lim if u > lim else (-lim if u < -lim else u)
         else:
             self.saturated = False
-        self.i1 = i1
-        self.i2 = i2
+        self.i1, self.i2 = i1, i2
         self.torque = u
         return u
 
+    def track(self, torque: float, rate: float, rate_ref: float = 0.0) -> None:
+        """Set the integral so that the next output continues from ``torque`` (bumpless)."""
+        e = rate_ref - rate
+        rest = torque - self.kp * e - self.kv * self.i2
+        if self.ki > 0.0:
+            self.i1 = rest / self.ki
+        elif self.kv > 0.0:
+            self.i2 = (torque - self.kp * e) / self.kv
+        self.torque = torque
+
+
+PII2RateController = StandardController  # the name issue 2 used
+
+
+class SOSFilter:
+    """A cascade of second-order sections (scipy's ``sos`` layout), direct form II transposed."""
+
+    __slots__ = ("sections", "state")
+
+    def __init__(self, sos) -> None:
+        self.sections = [tuple(float(v) for v in row) for row in sos]
+        self.state = [[0.0, 0.0] for _ in self.sections]
+
+    def step(self, x: float) -> float:
+        for (b0, b1, b2, _a0, a1, a2), z in zip(self.sections, self.state):
+            y = b0 * x + z[0]
+            z[0] = b1 * x - a1 * y + z[1]
+            z[1] = b2 * x - a2 * y
+            x = y
+        return x
+
     def reset(self) -> None:
-        self.i1 = self.i2 = self.torque = 0.0
-        self.saturated = False
+        for z in self.state:
+            z[0] = z[1] = 0.0
+
+
+class LoadTorqueController:
+    """Standard + load torque estimator (2.4.2): D^ = LPF(J_n alpha - G'_md T_m), u = u_std - D^.
+
+    J alpha = T_m + D on the axis (eq. 2.92 with D the disturbance, friction included). G'_md,
+    the modelled drive and measurement path (2.117), is the delay of the acceleration
+    measurement: the torque is taken ``delay_ticks`` ago (fractional delays interpolated), so
+    that the estimate compares the acceleration with the torque that caused it; without it the
+    estimator's own loop is unstable at the thesis's 60 Hz bandwidth. With the array invalid
+    the estimate is dropped and absorbed into the PII2's integral (bumpless); the filter
+    restarts from zero when the array is valid again.
+    """
+
+    __slots__ = ("std", "inertia", "lpf", "estimate", "torque", "mode", "limit", "_past",
+                 "_n", "_frac")
+
+    def __init__(self, std: StandardController, inertia: float, sos,
+                 delay_ticks: float = 1.0) -> None:
+        self.std = std
+        self.inertia = inertia
+        self.lpf = SOSFilter(sos)
+        self.estimate = 0.0
+        self.torque = 0.0
+        self.mode = 0
+        self.limit = std.limit
+        self._n = max(1, int(delay_ticks))
+        self._frac = delay_ticks - int(delay_ticks) if delay_ticks >= 1 else 0.0
+        self._past = [0.0] * (self._n + 2)  # _past[0] = last torque, _past[k] = k+1 ticks ago
+
+    def _delayed_torque(self) -> float:
+        p, n, f = self._past, self._n, self._frac
+        return (1.0 - f) * p[n - 1] + f * p[n]
+
+    def step(self, rate: float, accel: float, accel_valid: bool = True,
+             rate_ref: float = 0.0) -> float:
+        if accel_valid:
+            if self.mode:
+                self.mode = 0
+                self.lpf.reset()
+            self.estimate = self.lpf.step(self.inertia * accel - self._delayed_torque())
+            u = self.std.step(rate, rate_ref=rate_ref, bias=-self.estimate)
+        else:
+            if not self.mode:
+                self.mode = 1
+                self.std.track(self.torque, rate, rate_ref)
+                self.estimate = 0.0
+            u = self.std.step(rate, rate_ref=rate_ref)
+        self.torque = u
+        past = self._past
+        past.insert(0, u)
+        past.pop()
+        return u
+
+
+class AccelerationLoopController:
+    """PII2 outer loop -> acceleration reference; PI inner loop on the measured acceleration.
+
+    alpha_ref = kp e + ki int e + kv int int e (rad/s^2), u = Ka (alpha_ref - alpha) +
+    Kai int (alpha_ref - alpha) (eqs. 2.120-2.122: Ka is the "electronic inertia" added to J).
+    Falls back to the standard controller while the array is invalid.
+    """
+
+    __slots__ = ("kp", "ki", "kv", "ka", "kai", "dt", "limit", "i1", "i2", "ia", "torque", "mode",
+                 "std")
+
+    def __init__(self, kp, ki, kv, ka, kai, dt, torque_limit, std: StandardController) -> None:
+        self.kp, self.ki, self.kv, self.ka, self.kai = kp, ki, kv, ka, kai
+        self.dt, self.limit = dt, torque_limit
+        self.i1 = self.i2 = self.ia = 0.0
+        self.torque = 0.0
+        self.mode = 0
+        self.std = std
+
+    def step(self, rate: float, accel: float, accel_valid: bool = True,
+             rate_ref: float = 0.0) -> float:
+        e = rate_ref - rate
+        dt = self.dt
+        if not accel_valid:
+            if not self.mode:
+                self.mode = 1
+                self.std.track(self.torque, rate, rate_ref)
+            u = self.std.step(rate, rate_ref=rate_ref)
+            self.torque = u
+            return u
+        i1 = self.i1 + e * dt
+        i2 = self.i2 + i1 * dt
+        a_ref = self.kp * e + self.ki * i1 + self.kv * i2
+        ea = a_ref - accel
+        if self.mode:  # back from the fallback: continue from the torque last written
+            self.mode = 0
+            self.ia = (self.torque - self.ka * ea) / self.kai if self.kai > 0.0 else 0.0
+        ia = self.ia + ea * dt
+        u = self.ka * ea + self.kai * ia
+        lim = self.limit
+        if u > lim or u < -lim:
+            if (u > 0.0) == (ea > 0.0):
+                i1, i2, ia = self.i1, self.i2, self.ia
+                a_ref = self.kp * e + self.ki * i1 + self.kv * i2
+                ea = a_ref - accel
+                u = self.ka * ea + self.kai * ia
+            u = lim if u > lim else (-lim if u < -lim else u)
+        self.i1, self.i2, self.ia = i1, i2, ia
+        self.torque = u
+        return u
+
+
+class StateDerivativeController:
+    """u = -(k_int int theta + k_theta theta + k_omega omega + k_alpha alpha), theta =
+    int (omega - omega_ref): the state-derivative LQR of 2.4.4 in its well-posed form
+    (:mod:`hil.controller_design`); k_alpha is the electronic inertia.
+
+    Falls back to the standard controller while the array is invalid; on return, the
+    integral state is set so that the torque continues (bumpless).
+    """
+
+    __slots__ = ("k_int", "k_theta", "k_omega", "k_alpha", "dt", "limit", "theta", "integral",
+                 "torque", "mode", "std")
+
+    def __init__(self, k_int, k_theta, k_omega, k_alpha, dt, torque_limit,
+                 std: StandardController):
+        self.k_int, self.k_theta, self.k_omega, self.k_alpha = k_int, k_theta, k_omega, k_alpha
+        self.dt, self.limit = dt, torque_limit
+        self.theta = 0.0
+        self.integral = 0.0
+        self.torque = 0.0
+        self.mode = 0
+        self.std = std
+
+    def step(self, rate: float, accel: float, accel_valid: bool = True,
+             rate_ref: float = 0.0) -> float:
+        w = rate - rate_ref
+        dt = self.dt
+        theta = self.theta + w * dt
+        if not accel_valid:
+            if not self.mode:
+                self.mode = 1
+                self.std.track(self.torque, rate, rate_ref)
+            self.theta = theta
+            self.integral += theta * dt
+            u = self.std.step(rate, rate_ref=rate_ref)
+            self.torque = u
+            return u
+        if self.mode:  # back from the fallback: continue from the torque last written
+            self.mode = 0
+            self.integral = -(self.torque + self.k_theta * theta + self.k_omega * w
+                              + self.k_alpha * accel) / self.k_int
+        integral = self.integral + theta * dt
+        u = -(self.k_int * integral + self.k_theta * theta + self.k_omega * w
+              + self.k_alpha * accel)
+        lim = self.limit
+        if u > lim or u < -lim:
+            if (u > 0.0) == (-theta > 0.0):
+                integral = self.integral  # do not wind the integral further into the limit
+                u = -(self.k_int * integral + self.k_theta * theta + self.k_omega * w
+                      + self.k_alpha * accel)
+            u = lim if u > lim else (-lim if u < -lim else u)
+        self.theta, self.integral = theta, integral
+        self.torque = u
+        return u

@@ -2,8 +2,10 @@
 
 raw sample -> :class:`InertialSensing` (SI, calibration and zero offsets, saturation check,
 array angular acceleration, rotation into the azimuth axis) -> one :class:`FusedRateFilter` per
-axis (3.2.3; a rate-only update when the array is invalid for that axis) -> the standard PII2
-controller per axis (eq. 2.106) -> torque volts.
+axis (3.2.3; a rate-only update when the array is invalid for that axis) -> the chosen
+controller per axis (:mod:`hil.controllers`: standard PII2, load torque estimator, inner
+acceleration loop, state-derivative LQR) -> torque volts. A switch of an acceleration-feedback
+controller to its standard fallback (and back) is recorded per tick and as an event.
 
 The stabilization error (the thesis's metric, 3.5: "obtained by integrating the angular
 velocity signal") is the running integral of the loop's measured inertial rate, the fused
@@ -21,14 +23,14 @@ from __future__ import annotations
 import numpy as np
 
 from hil import records as R
-from hil.controllers import PII2RateController
+from hil.controller_design import make_controller
 from hil.estimation import FusedRateFilter
 from hil.rig import RawSample
 from hil.sensing import InertialSensing
 
 
 class FusedLoop:
-    def __init__(self, spec) -> None:
+    def __init__(self, spec, controller: str = "standard") -> None:
         dt = 1.0 / spec.loop.rate_hz
         self.dt = dt
         self.sensing = InertialSensing(spec)
@@ -38,9 +40,10 @@ class FusedLoop:
         ax = spec.axes
         self._gain_az = ax.az.drive_gain_nm_per_v
         self._gain_el = ax.el.drive_gain_nm_per_v
-        std = spec.controllers.standard
-        self.ctl_az = PII2RateController.from_gains(std.az, dt, ax.az.output_limit_v * self._gain_az)
-        self.ctl_el = PII2RateController.from_gains(std.el, dt, ax.el.output_limit_v * self._gain_el)
+        self.controller = controller
+        self.ctl_az = make_controller(controller, "az", spec, dt)
+        self.ctl_el = make_controller(controller, "el", spec, dt)
+        self.events: list[tuple[float, str, str]] = []  # (time, axis, what): rare, not per tick
         self.err_az = 0.0
         self.err_el = 0.0
         self.gyro_int_az = 0.0
@@ -65,8 +68,12 @@ class FusedLoop:
         self.err_el += w_el * dt
         self.gyro_int_az += rate_az * dt
         self.gyro_int_el += rate_el * dt
-        t_az = self.ctl_az.step(w_az, self.rate_ref_az)
-        t_el = self.ctl_el.step(w_el, self.rate_ref_el)
+        ctl_az, ctl_el = self.ctl_az, self.ctl_el
+        mode_az, mode_el = ctl_az.mode, ctl_el.mode
+        t_az = ctl_az.step(w_az, kf_az.accel, m.accel_valid_az, self.rate_ref_az)
+        t_el = ctl_el.step(w_el, kf_el.accel, m.accel_valid_el, self.rate_ref_el)
+        if ctl_az.mode != mode_az or ctl_el.mode != mode_el:
+            self._log_switch(s.t, mode_az, mode_el)
         v_az = t_az / self._gain_az
         v_el = t_el / self._gain_el
         self.volts_az = v_az
@@ -86,3 +93,12 @@ class FusedLoop:
         row[i + 9] = self.err_el
         row[i + 10] = self.gyro_int_az
         row[i + 11] = self.gyro_int_el
+        row[i + 12] = ctl_az.mode
+        row[i + 13] = ctl_el.mode
+
+    def _log_switch(self, t: float, mode_az: int, mode_el: int) -> None:
+        for axis, ctl, before in (("az", self.ctl_az, mode_az), ("el", self.ctl_el, mode_el)):
+            if ctl.mode != before:
+                what = ("fallback to standard: array acceleration invalid" if ctl.mode
+                        else f"back to {self.controller}: array acceleration valid")
+                self.events.append((t, axis, what))

@@ -31,6 +31,7 @@ LOOP_FIELDS = [
     "az_command_v", "el_command_v",  # V, written to the drives
     "az_stabilization_error", "el_stabilization_error",  # rad, integral of the fused rate (3.5)
     "az_gyro_integral", "el_gyro_integral",  # rad, integral of the raw gyro rate (diagnostic)
+    "az_controller_mode", "el_controller_mode",  # 0 = own law, 1 = fallback to standard
 ]
 TRUTH_FIELDS = ["az_true_angle", "el_true_angle", "az_true_rate", "el_true_rate"]
 

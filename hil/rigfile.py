@@ -194,8 +194,58 @@ class StandardControllerSpec(StrictModel):
     el: PII2Gains
 
 
+class LteSpec(StrictModel):
+    """Load torque estimator low-pass (3.4.2): Butterworth by scipy's order selection."""
+
+    passband_hz: Annotated[float, Field(gt=0, le=5000)] = 60.0
+    stopband_hz: Annotated[float, Field(gt=0, le=5000)] = 120.0
+    passband_ripple_db: Annotated[float, Field(gt=0, le=20)] = 3.0
+    stopband_attenuation_db: Annotated[float, Field(gt=0, le=200)] = 40.0
+
+    @model_validator(mode="after")
+    def _order(self) -> LteSpec:
+        if self.stopband_hz <= self.passband_hz:
+            raise ValueError(f"stopband_hz = {self.stopband_hz} must exceed passband_hz = "
+                             f"{self.passband_hz}")
+        return self
+
+
+class AccelLoopAxis(StrictModel):
+    """Inner acceleration loop (2.4.3): electronic inertia Ka = inertia_ratio * J; the outer
+    PII2 is the standard design rescaled by (J + Ka)/(J Ka) so the rate loop keeps its shape."""
+
+    inertia_ratio: Annotated[float, Field(gt=0, le=100)]
+    inner_integral_hz: Annotated[float, Field(ge=0, le=1000)] = 5.0
+    outer_gain_scale: Annotated[float, Field(gt=0, le=10)] = 1.0
+
+
+class AccelLoopSpec(StrictModel):
+    az: AccelLoopAxis
+    el: AccelLoopAxis
+
+
+class SdfLqrAxis(StrictModel):
+    """Weights of the state-derivative LQR cost (2.132): angle, rate, acceleration, input, and
+    the integral of angle that makes the problem well posed (hil.controller_design)."""
+
+    q_angle: Annotated[float, Field(ge=0, le=1e15, description="per rad^2")]
+    q_rate: Annotated[float, Field(ge=0, le=1e15, description="per (rad/s)^2")]
+    q_accel: Annotated[float, Field(ge=0, le=1e15, description="per (rad/s^2)^2")]
+    q_integral: Annotated[float, Field(gt=0, le=1e18, description="per (rad s)^2")]
+    r: Annotated[float, Field(gt=0, le=1e15, description="per (N m)^2")]
+    inertia_ratio: Annotated[float, Field(ge=0, le=100, description="K_alpha / J")] = 0.0
+
+
+class SdfLqrSpec(StrictModel):
+    az: SdfLqrAxis
+    el: SdfLqrAxis
+
+
 class ControllersSpec(StrictModel):
     standard: StandardControllerSpec
+    lte: LteSpec = LteSpec()
+    accel_loop: AccelLoopSpec | None = None
+    sdf_lqr: SdfLqrSpec | None = None
 
 
 class ZeroingSpec(StrictModel):

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from hil import __version__
 from hil import records as R
+from hil.controller_design import CONTROLLER_NAMES
 from hil.fused_loop import FusedLoop
 from hil.mcap_log import McapRunLog
 from hil.platform import EnvelopeExceeded, check_envelope
@@ -21,7 +22,7 @@ from hil.rigfile import LoadedRig
 from hil.scheduler import LoopFault, Scheduler
 from hil.sensing import OffsetZeroing
 
-CONTROLLERS = ("standard",)
+CONTROLLERS = CONTROLLER_NAMES
 
 
 @dataclass
@@ -42,6 +43,10 @@ class RunRequest:
             raise ValueError(f"axis = {self.axis!r}: allowed 'az' or 'el'")
         if self.controller not in CONTROLLERS:
             raise ValueError(f"controller = {self.controller!r}: allowed {', '.join(CONTROLLERS)}")
+        table = {"accel-loop": "accel_loop", "sdf-lqr": "sdf_lqr"}.get(self.controller)
+        if table and getattr(self.rig.spec.controllers, table) is None:
+            raise ValueError(f"controller = {self.controller!r} needs a [controllers.{table}] "
+                             f"table in {self.rig.path}")
         if not 0 < self.duration_s <= 24 * 3600:
             raise ValueError(f"duration = {self.duration_s} s: allowed > 0 and <= 86400 s")
         if not 0 <= self.settle_s < self.duration_s:
@@ -65,6 +70,7 @@ class RunResult:
     wall_s: float
     realtime_factor: float
     fault: str | None = None
+    events: list = field(default_factory=list)
     extra: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
@@ -116,7 +122,7 @@ def run_test(req: RunRequest) -> RunResult:
     start_s = zero_ticks / spec.loop.rate_hz
     motion = req.profile.base_arrays().delayed(start_s)
     rig = build_rig(req.rig, motion, req.seed, req.faults, start_s)
-    loop = FusedLoop(spec)
+    loop = FusedLoop(spec, req.controller)
     metric = StabilizationMetric(req.axis, req.settle_s)
     log = McapRunLog(log_path, run_metadata(req, n_ticks), with_truth=rig.ground_truth is not None)
     stream = R.RecordStream([log, metric])
@@ -132,6 +138,8 @@ def run_test(req: RunRequest) -> RunResult:
             log.add_metadata("result", {k: json.dumps(v) for k, v in summary.items()}
                              | {"ticks": str(scheduler.ticks_done),
                                 "fault": fault.reason if fault else ""})
+            log.add_metadata("events", {f"{i:04d}": f"t={t:.3f} s {axis}: {what}"
+                                        for i, (t, axis, what) in enumerate(loop.events)})
             log.add_metadata("zeroing", {
                 "samples": str(zero_ticks),
                 "accel_offset_v": json.dumps(loop.sensing.accel_offset_v.tolist()),
@@ -156,6 +164,7 @@ def run_test(req: RunRequest) -> RunResult:
         wall_s=wall,
         realtime_factor=sim_s / wall if wall > 0 else float("inf"),
         fault=fault.reason if fault else None,
+        events=[f"t={t:.3f} s {axis}: {what}" for t, axis, what in loop.events],
     )
     if fault is not None:
         fault.result = result  # type: ignore[attr-defined]

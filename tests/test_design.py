@@ -1,20 +1,80 @@
-"""The rig file's standard-controller gains against the thesis's design rule (3.4: ~30 deg PM)."""
+"""Loop design and analysis (hil.loop_design, hil.controller_design) against the thesis (3.4)."""
 
+import json
+
+import numpy as np
 import pytest
+from click.testing import CliRunner
 
-from hil.loop_response import default_omega, margins, standard_open_loop
+from hil.cli import main
+from hil.controller_design import sdf_lqr_design
+from hil.loop_design import analyze, closed_loop_poles, loop_response
 
 
-@pytest.mark.parametrize("axis", ["az", "el"])
-def test_standard_gains_give_about_30_degrees_phase_margin(sim_rig, axis):
-    spec = sim_rig.spec
-    dt = 1.0 / spec.loop.rate_hz
-    om = default_omega(dt)
-    resp = standard_open_loop(om, spec, axis)
-    m = margins(om, resp)
-    # "about 30 deg" (issue 2; thesis 3.4 aims at 30 deg and reports 32 / 37 deg): 25-40 deg
-    assert 25 <= m["phase_margin_deg"] <= 40
-    # thesis rule of thumb 6 dB, reported 4.5 / 6.5 dB: at least 3.5 dB (the azimuth's 160 Hz
-    # resonance takes the margin down, as on the thesis's azimuth)
-    assert m["gain_margin_db"] >= 3.5
-    assert 20 <= m["crossover_hz"] <= 100
+@pytest.mark.parametrize("axis,thesis", [("az", (32.0, 4.5)), ("el", (37.0, 6.5))])
+def test_standard_design_has_the_thesis_margins(sim_rig, axis, thesis):
+    a = analyze("standard", axis, sim_rig.spec)
+    assert a.stable
+    # issue 5's acceptance: within +-6 deg and +-2 dB of the thesis's margins (3.4.1)
+    assert a.phase_margin_deg == pytest.approx(thesis[0], abs=6.0)
+    assert a.gain_margin_db == pytest.approx(thesis[1], abs=2.0)
+    assert 20 <= a.crossover_hz <= 100
+
+
+def test_frequency_response_agrees_with_the_loop_model(sim_rig):
+    # |L| at low frequency is that of the three integrators: kv / (J w^2) * 1 / w, to 1 %
+    std = sim_rig.spec.controllers.standard.az
+    f = np.array([0.1])
+    L = loop_response("standard", "az", sim_rig.spec, f)
+    w = 2 * np.pi * f
+    assert abs(L[0]) == pytest.approx(std.kv / (0.04 * w[0] ** 3), rel=0.01)
+
+
+def test_closed_loop_poles_inside_the_unit_circle(sim_rig):
+    for name in ("standard", "lte"):
+        for axis in ("az", "el"):
+            assert np.abs(closed_loop_poles(name, axis, sim_rig.spec)).max() < 1.0
+
+
+def test_sdf_lqr_formulation_realizes_the_optimal_closed_loop():
+    J = 0.04
+    d = sdf_lqr_design(J, q_angle=1e6, q_rate=1e2, q_accel=1e-3, q_integral=1e7, r=1.0,
+                       inertia_ratio=0.5)
+    k = d.gains  # u = -(k_int x1 + k_theta x2 + k_omega x3 + k_alpha alpha)
+    # on the nominal plant alpha = u / J: u (1 + k_alpha/J) = -k[:3] x, so the realized state
+    # feedback is k[:3] / (1 + k_alpha/J), which must be the LQR's K_x
+    assert np.allclose(k[:3] / (1 + k[3] / J), d.k_x, rtol=1e-12)
+    realized = d.A - d.B @ (k[:3] / (1 + k[3] / J))[None, :]
+    assert np.allclose(np.sort_complex(np.linalg.eigvals(realized)), np.sort_complex(d.poles),
+                       rtol=1e-9)
+    # weights change the gains
+    d2 = sdf_lqr_design(J, q_angle=1e7, q_rate=1e2, q_accel=1e-3, q_integral=1e7, r=1.0)
+    assert not np.allclose(d2.k_x, d.k_x)
+
+
+def test_sdf_lqr_matches_the_analytic_single_axis_solution():
+    # with only the integral weighted (q_angle = q_rate = q_accel = 0), x = [int theta, theta,
+    # omega] and u = -K x is the LQR of a triple integrator J x''' = u with cost q x1^2 + r u^2,
+    # whose closed-loop poles are the 3rd-order Butterworth pattern of radius (q/(r J^2))^(1/6)
+    J, q, r = 0.04, 1e8, 1.0
+    d = sdf_lqr_design(J, 0.0, 0.0, 0.0, q, r)
+    radius = (q / (r * J * J)) ** (1.0 / 6.0)
+    expected = radius * np.array([-1.0, np.exp(2j * np.pi / 3), np.exp(-2j * np.pi / 3)])
+    assert np.allclose(np.sort_complex(d.poles), np.sort_complex(expected), rtol=1e-9)
+    # the first gain is sqrt(q/r) (the integral weight's square root), analytically
+    assert d.k_x[0] == pytest.approx(np.sqrt(q / r), rel=1e-9)
+
+
+def test_design_command_reports_and_plots(tmp_path):
+    res = CliRunner().invoke(main, ["design", "--controller", "standard", "--json",
+                                    "--plot", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.output)
+    assert {(r["axis"], r["controller"]) for r in rows} == {("az", "standard"), ("el", "standard")}
+    for r in rows:
+        for key in ("stable", "phase_margin_deg", "gain_margin_db", "crossover_hz", "gains",
+                    "thesis_phase_margin_deg", "thesis_gain_margin_db"):
+            assert key in r
+        assert r["stable"]
+    assert (tmp_path / "bode-az-standard.png").stat().st_size > 10000
+    assert (tmp_path / "stiffness-el-standard.png").exists()

@@ -16,7 +16,7 @@ import argparse
 import math
 from pathlib import Path
 
-from hil.loop_response import default_omega, margins, standard_open_loop
+from hil.loop_design import analyze
 from hil.rigfile import PII2Gains, load_rig
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -35,17 +35,15 @@ def main() -> None:
     ap.add_argument("--fc-el", type=float, default=42.0, help="design frequency, elevation, Hz")
     args = ap.parse_args()
     spec = load_rig(args.rig).spec
-    dt = 1.0 / spec.loop.rate_hz
-    om = default_omega(dt)
     for axis in ("az", "el"):
         inertia = getattr(spec.axes, axis).inertia_kgm2
         fc = args.fc_az if axis == "az" else args.fc_el
         for label, gains in (("rig file", getattr(spec.controllers.standard, axis)),
                              (f"design fc={fc:g} Hz", design(inertia, fc))):
-            m = margins(om, standard_open_loop(om, spec, axis, gains))
+            a = analyze("standard", axis, spec, gains)
             print(f"{axis} {label:>18}: kp={gains.kp:.6g} ki={gains.ki:.6g} kv={gains.kv:.6g}  "
-                  f"PM {m['phase_margin_deg']:.1f} deg  GM {m['gain_margin_db']:.1f} dB  "
-                  f"crossover {m['crossover_hz']:.1f} Hz")
+                  f"PM {a.phase_margin_deg:.1f} deg  GM {a.gain_margin_db:.1f} dB  "
+                  f"crossover {a.crossover_hz:.1f} Hz  {'stable' if a.stable else 'UNSTABLE'}")
 
 
 if __name__ == "__main__":
