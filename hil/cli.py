@@ -182,21 +182,48 @@ def check(files, rig_path):
               help="Default: every controller the rig file configures.")
 @click.option("--plot", "plot_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Write open-loop Bode plots (Figs 3.23-3.30) and stiffness plots here.")
+@click.option("--tune", is_flag=True,
+              help="Find the most aggressive gains meeting --pm / --gm (standard: the design "
+                   "frequency; the others: their acceleration gain) and report with them.")
+@click.option("--pm", type=click.FloatRange(min=1, max=89), default=30.0, show_default=True,
+              help="Target phase margin for --tune, deg.")
+@click.option("--gm", type=click.FloatRange(min=0.5, max=40), default=6.0, show_default=True,
+              help="Target gain margin for --tune, dB.")
+@click.option("--write", "write_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="With --tune: write the rig file with the tuned values here.")
 @click.option("--json", "as_json", is_flag=True)
-def design(rig_path, axis, controller, plot_dir, as_json):
+def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_json):
     """Gains, margins, closed-loop stability and dynamic stiffness of each controller (3.4)."""
     import warnings
 
     from hil.loop_design import design_report, plot_design
+    from hil.tuning import TABLES, tune as tune_one, write_rig
 
     rig = _rig_or_exit(rig_path)
     axes = (axis,) if axis else ("az", "el")
+    spec = rig.spec
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # python-control's notes on near-cancelling modes
         try:
-            rows = design_report(rig.spec, axes, [controller] if controller else None)
+            names = [controller] if controller else None
+            updates = []
+            if tune:
+                for ax in axes:
+                    for name in names or ["standard", "accel-loop", "sdf-lqr", "dob"]:
+                        if name != "standard" and getattr(spec.controllers, TABLES[name]) is None:
+                            continue
+                        values, spec = tune_one(spec, ax, name, pm, gm)
+                        updates.append((TABLES[name], ax, values))
+            rows = design_report(spec, axes, names)
+            for r in rows:
+                r["tuned"] = next((v for t, a, v in updates if a == r["axis"]
+                                   and t == TABLES[r["controller"]]), None)
         except ValueError as exc:
             _fail(f"hil design: {rig.path}: {exc}")
+        if write_path is not None:
+            if not tune:
+                _fail("hil design: --write needs --tune")
+            write_rig(rig.text, updates, write_path)
         if plot_dir is not None:
             plot_design(rig.spec, rows, plot_dir)
     if as_json:

@@ -39,13 +39,14 @@ from scipy import signal
 from hil.controllers import (AccelerationLoopController, LoadTorqueController,
                              StandardController, StateDerivativeController)
 
-CONTROLLER_NAMES = ("standard", "lte", "accel-loop", "sdf-lqr")
+CONTROLLER_NAMES = ("standard", "lte", "accel-loop", "sdf-lqr", "dob")
 THESIS_MARGINS = {  # (phase margin deg, gain margin dB), 3.4 and rig-parameters.md
     ("az", "standard"): (32.0, 4.5), ("el", "standard"): (37.0, 6.5),
     ("az", "lte"): (30.0, 4.5), ("el", "lte"): (40.0, 7.0),
     ("az", "accel-loop"): (45.0, 4.5), ("el", "accel-loop"): (50.0, 5.0),
     ("az", "sdf-lqr"): (24.0, 3.0), ("el", "sdf-lqr"): (25.0, 3.0),
 }
+BEYOND_MARGINS = (30.0, 6.0)  # what the beyond-the-thesis controller must keep (issue 5)
 
 
 def torque_limit(spec, axis: str) -> float:
@@ -63,8 +64,42 @@ def lte_filter(spec, dt: float) -> np.ndarray:
 
 
 def lte_delay_ticks(spec, dt: float) -> float:
-    """The acceleration measurement's delay in ticks (the estimator's G'_md, 2.117)."""
-    return (spec.plant.accel_delay_s if spec.plant else 0.0015) / dt
+    """The estimator's model G'_md of the path from torque command to measured acceleration
+    (2.117), as a delay in ticks: the accelerometer delay plus half a tick for the output's
+    zero-order hold (its average delay)."""
+    return (spec.plant.accel_delay_s if spec.plant else 0.0015) / dt + 0.5
+
+
+def accel_notch(hz: float, q: float, dt: float):
+    """A notch on the acceleration feedback at a structural resonance (None when hz = 0)."""
+    if hz <= 0:
+        return None
+    b, a = signal.iirnotch(hz, q, fs=1.0 / dt)
+    return signal.tf2sos(b, a)
+
+
+def binomial_q(hz: float, order: int, dt: float) -> np.ndarray:
+    """Q(s) = 1/(tau s + 1)^order, tau = 1/(2 pi hz), by the bilinear transform, as sections.
+
+    The low-order, non-overshooting Q filter of disturbance-observer practice (Umeno and Hori,
+    IEEE Trans. Ind. Electron. 38(5), 1991): far less group delay than the thesis's Butterworth.
+    """
+    tau = 1.0 / (2 * np.pi * hz)
+    num, den = [1.0], np.poly1d([1.0])
+    for _ in range(order):
+        den = den * np.poly1d([tau, 1.0])
+    b, a = signal.bilinear(num, den.coeffs, fs=1.0 / dt)
+    return signal.tf2sos(b, a)
+
+
+def dob_parts(spec, axis: str, dt: float):
+    """(scaled standard gains, Q sections, delay ticks, output notch sections) of ``dob``."""
+    cfg = getattr(spec.controllers.dob, axis)
+    std = getattr(spec.controllers.standard, axis)
+    gains = type(std)(kp=std.kp * cfg.gain_scale, ki=std.ki * cfg.gain_scale,
+                      kv=std.kv * cfg.gain_scale)
+    return (gains, binomial_q(cfg.q_filter_hz, cfg.q_order, dt), lte_delay_ticks(spec, dt),
+            accel_notch(cfg.output_notch_hz, cfg.output_notch_q, dt))
 
 
 @dataclass
@@ -74,6 +109,7 @@ class AccelLoopGains:
     kv: float
     ka: float
     kai: float
+    notch: object = None
 
 
 def accel_loop_gains(spec, axis: str) -> AccelLoopGains:
@@ -84,7 +120,9 @@ def accel_loop_gains(spec, axis: str) -> AccelLoopGains:
     ka = cfg.inertia_ratio * J
     scale = cfg.outer_gain_scale * (J + ka) / (J * ka)
     return AccelLoopGains(std.kp * scale, std.ki * scale, std.kv * scale, ka,
-                          ka * 2 * np.pi * cfg.inner_integral_hz)
+                          ka * 2 * np.pi * cfg.inner_integral_hz,
+                          accel_notch(cfg.accel_notch_hz, cfg.accel_notch_q,
+                                      1.0 / spec.loop.rate_hz))
 
 
 @dataclass
@@ -135,10 +173,18 @@ def make_controller(name: str, axis: str, spec, dt: float):
         if spec.controllers.accel_loop is None:
             raise ValueError("controller 'accel-loop' needs a [controllers.accel_loop] table")
         g = accel_loop_gains(spec, axis)
-        return AccelerationLoopController(g.kp, g.ki, g.kv, g.ka, g.kai, dt, limit, std)
+        return AccelerationLoopController(g.kp, g.ki, g.kv, g.ka, g.kai, dt, limit, std, g.notch)
     if name == "sdf-lqr":
         if spec.controllers.sdf_lqr is None:
             raise ValueError("controller 'sdf-lqr' needs a [controllers.sdf_lqr] table")
         k = sdf_lqr_for(spec, axis).gains
-        return StateDerivativeController(k[0], k[1], k[2], k[3], dt, limit, std)
+        w = getattr(spec.controllers.sdf_lqr, axis)
+        return StateDerivativeController(k[0], k[1], k[2], k[3], dt, limit, std,
+                                         accel_notch(w.accel_notch_hz, w.accel_notch_q, dt))
+    if name == "dob":
+        if spec.controllers.dob is None:
+            raise ValueError("controller 'dob' needs a [controllers.dob] table")
+        gains, q, delay, notch = dob_parts(spec, axis, dt)
+        return LoadTorqueController(StandardController.from_gains(gains, dt, limit),
+                                    getattr(spec.axes, axis).inertia_kgm2, q, delay, notch)
     raise ValueError(f"controller = {name!r}: allowed {', '.join(CONTROLLER_NAMES)}")

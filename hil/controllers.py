@@ -15,6 +15,9 @@ controller taking over is initialised to the torque last written).
   inner loop on the measured acceleration (2.4.3, eqs. 2.120-2.122).
 - :class:`StateDerivativeController`: u = -(K_theta theta + K_omega omega + K_alpha alpha), the
   state-derivative-feedback LQR of 2.4.4 (gains from :mod:`hil.controller_design`).
+- ``dob``, beyond the thesis: :class:`LoadTorqueController` with a low-order binomial Q filter
+  instead of the 8th-order Butterworth and a notch on the torque command at the structural
+  resonance (Ohnishi's disturbance observer with Umeno and Hori's binomial Q filters).
 """
 
 from __future__ import annotations
@@ -106,13 +109,15 @@ class LoadTorqueController:
     """
 
     __slots__ = ("std", "inertia", "lpf", "estimate", "torque", "mode", "limit", "_past",
-                 "_n", "_frac")
+                 "_n", "_frac", "notch")
 
     def __init__(self, std: StandardController, inertia: float, sos,
-                 delay_ticks: float = 1.0) -> None:
+                 delay_ticks: float = 1.0, output_notch_sos=None) -> None:
         self.std = std
         self.inertia = inertia
         self.lpf = SOSFilter(sos)
+        # optional notch on the torque command at a structural resonance (the DOB controller)
+        self.notch = SOSFilter(output_notch_sos) if output_notch_sos is not None else None
         self.estimate = 0.0
         self.torque = 0.0
         self.mode = 0
@@ -139,6 +144,10 @@ class LoadTorqueController:
                 self.std.track(self.torque, rate, rate_ref)
                 self.estimate = 0.0
             u = self.std.step(rate, rate_ref=rate_ref)
+        if self.notch is not None:
+            u = self.notch.step(u)
+            lim = self.limit
+            u = lim if u > lim else (-lim if u < -lim else u)
         self.torque = u
         past = self._past
         past.insert(0, u)
@@ -155,20 +164,24 @@ class AccelerationLoopController:
     """
 
     __slots__ = ("kp", "ki", "kv", "ka", "kai", "dt", "limit", "i1", "i2", "ia", "torque", "mode",
-                 "std")
+                 "std", "notch")
 
-    def __init__(self, kp, ki, kv, ka, kai, dt, torque_limit, std: StandardController) -> None:
+    def __init__(self, kp, ki, kv, ka, kai, dt, torque_limit, std: StandardController,
+                 notch_sos=None) -> None:
         self.kp, self.ki, self.kv, self.ka, self.kai = kp, ki, kv, ka, kai
         self.dt, self.limit = dt, torque_limit
         self.i1 = self.i2 = self.ia = 0.0
         self.torque = 0.0
         self.mode = 0
         self.std = std
+        self.notch = SOSFilter(notch_sos) if notch_sos is not None else None
 
     def step(self, rate: float, accel: float, accel_valid: bool = True,
              rate_ref: float = 0.0) -> float:
         e = rate_ref - rate
         dt = self.dt
+        if self.notch is not None:  # at the structural resonance (runs even in fallback)
+            accel = self.notch.step(accel if accel_valid else 0.0)
         if not accel_valid:
             if not self.mode:
                 self.mode = 1
@@ -208,10 +221,10 @@ class StateDerivativeController:
     """
 
     __slots__ = ("k_int", "k_theta", "k_omega", "k_alpha", "dt", "limit", "theta", "integral",
-                 "torque", "mode", "std")
+                 "torque", "mode", "std", "notch")
 
     def __init__(self, k_int, k_theta, k_omega, k_alpha, dt, torque_limit,
-                 std: StandardController):
+                 std: StandardController, notch_sos=None):
         self.k_int, self.k_theta, self.k_omega, self.k_alpha = k_int, k_theta, k_omega, k_alpha
         self.dt, self.limit = dt, torque_limit
         self.theta = 0.0
@@ -219,11 +232,14 @@ class StateDerivativeController:
         self.torque = 0.0
         self.mode = 0
         self.std = std
+        self.notch = SOSFilter(notch_sos) if notch_sos is not None else None
 
     def step(self, rate: float, accel: float, accel_valid: bool = True,
              rate_ref: float = 0.0) -> float:
         w = rate - rate_ref
         dt = self.dt
+        if self.notch is not None:
+            accel = self.notch.step(accel if accel_valid else 0.0)
         theta = self.theta + w * dt
         if not accel_valid:
             if not self.mode:

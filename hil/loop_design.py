@@ -27,8 +27,8 @@ import numpy as np
 from scipy import signal
 
 from hil import gimbal_dynamics as gd
-from hil.controller_design import (THESIS_MARGINS, accel_loop_gains, lte_delay_ticks, lte_filter,
-                                   sdf_lqr_for, torque_limit)
+from hil.controller_design import (THESIS_MARGINS, accel_loop_gains, accel_notch, dob_parts,
+                                   lte_delay_ticks, lte_filter, sdf_lqr_for, torque_limit)
 from hil.filter_analysis import steady_state
 
 
@@ -119,6 +119,12 @@ def _pi(ka: float, kai: float, dt: float) -> control.StateSpace:
                                  [1.0, -1.0], dt))
 
 
+def _notch_ss(sos, dt: float) -> control.StateSpace:
+    if sos is None:
+        return control.ss([], [], [], [[1.0]], dt)
+    return control.ss(*signal.zpk2ss(*signal.sos2zpk(sos)), dt)
+
+
 def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
     """The controller as one discrete state-space system, [w^, a^] -> u (u = -(...) inside).
 
@@ -133,9 +139,14 @@ def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
         C = control.ss(pii2.A, np.hstack([pii2.B, np.zeros((pii2.nstates, 1))]), -pii2.C,
                        -np.hstack([pii2.D, [[0.0]]]), dt)
         return C
-    if name == "lte":
-        F = control.ss(*signal.zpk2ss(*signal.sos2zpk(lte_filter(spec, dt))), dt)
-        d = lte_delay_ticks(spec, dt)
+    if name in ("lte", "dob"):
+        if name == "lte":
+            fsos, d, nsos = lte_filter(spec, dt), lte_delay_ticks(spec, dt), None
+        else:
+            dgains, fsos, d, nsos = dob_parts(spec, axis, dt)
+            pii2 = _pii2(dgains.kp, dgains.ki, dgains.kv, dt)
+        F = control.ss(*signal.zpk2ss(*signal.sos2zpk(fsos)), dt)
+        N = _notch_ss(nsos, dt)
         n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
         den = np.zeros(n + 2)
         den[0] = 1.0
@@ -146,25 +157,35 @@ def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
             control.ss(F.A, F.B, F.C, F.D, dt, inputs="fin", outputs="dhat", name="F"),
             control.ss(D.A, D.B, D.C, D.D, dt, inputs="u", outputs="ud", name="D"),
             control.ss([], [], [], [[J, -1.0]], dt, inputs=["a", "ud"], outputs="fin", name="s1"),
-            control.ss([], [], [], [[-1.0, -1.0]], dt, inputs=["uc", "dhat"], outputs="u",
+            control.ss([], [], [], [[-1.0, -1.0]], dt, inputs=["uc", "dhat"], outputs="un",
                        name="s2"),
+            control.ss(N.A, N.B, N.C, N.D, dt, inputs="un", outputs="u", name="N"),
         ]
         return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
     if name == "accel-loop":
         g = accel_loop_gains(spec, axis)
         outer = _pii2(g.kp, g.ki, g.kv, dt)
         inner = _pi(g.ka, g.kai, dt)
+        notch = _notch_ss(g.notch, dt)
         blocks = [
             control.ss(outer.A, outer.B, outer.C, outer.D, dt, inputs="w", outputs="aref", name="O"),
-            control.ss([], [], [], [[1.0, 1.0]], dt, inputs=["aref", "a"], outputs="e", name="s"),
+            control.ss(notch.A, notch.B, notch.C, notch.D, dt, inputs="a", outputs="af", name="N"),
+            control.ss([], [], [], [[1.0, 1.0]], dt, inputs=["aref", "af"], outputs="e", name="s"),
             control.ss(inner.A, inner.B, -inner.C, -inner.D, dt, inputs="e", outputs="u", name="I"),
         ]
         return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
     if name == "sdf-lqr":
         k = sdf_lqr_for(spec, axis).gains  # [k_int, k_theta, k_omega, k_alpha]
+        wcfg = getattr(spec.controllers.sdf_lqr, axis)
+        notch = _notch_ss(accel_notch(wcfg.accel_notch_hz, wcfg.accel_notch_q, dt), dt)
         rate_part = _pii2(k[2], k[1], k[0], dt)  # k_omega + k_theta I + k_int I^2 on the rate
-        return control.ss(rate_part.A, np.hstack([rate_part.B, np.zeros((rate_part.nstates, 1))]),
-                          -rate_part.C, -np.hstack([rate_part.D, [[k[3]]]]), dt)
+        blocks = [
+            control.ss(rate_part.A, rate_part.B, rate_part.C, rate_part.D, dt, inputs="w",
+                       outputs="uw", name="R"),
+            control.ss(notch.A, notch.B, notch.C, notch.D, dt, inputs="a", outputs="af", name="N"),
+            control.ss([], [], [], [[-1.0, -k[3]]], dt, inputs=["uw", "af"], outputs="u", name="s"),
+        ]
+        return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
     raise ValueError(f"unknown controller {name!r}")
 
 
@@ -209,12 +230,50 @@ def estimator_ss(axis: str, spec) -> tuple[control.StateSpace, control.TransferF
 
 
 def loop_response(name: str, axis: str, spec, freq_hz: np.ndarray, gains=None) -> np.ndarray:
-    """L(e^{jwT}) broken at the torque command (L = -C E: the controller has the minus sign)."""
+    """The open loop at freq_hz, broken where the thesis breaks it (3.4).
+
+    Single-loop controllers (standard, sdf-lqr) at the torque command: L = -(C_w E_w + C_a E_a).
+    Cascades at the outer (speed) controller's output with the inner loop closed, which is how
+    the thesis's Figs 3.25-3.28 show the "controlled system": the load torque estimator's loop
+    (u = u_c - F (J a^ - D u)) and the inner acceleration loop (u = inner (a_ref - a^)).
+    """
     est, _P = estimator_ss(axis, spec)
-    ctrl = controller_ss(name, axis, spec, gains)
-    E = est.frequency_response(2 * np.pi * freq_hz).complex  # (2, 1, n)
-    Cf = ctrl.frequency_response(2 * np.pi * freq_hz).complex  # (1, 2, n)
-    return -(Cf[0, 0] * E[0, 0] + Cf[0, 1] * E[1, 0])
+    w = 2 * np.pi * freq_hz
+    E = est.frequency_response(w, squeeze=False).complex  # (2, 1, n): torque -> [rate^, accel^]
+    Ew, Ea = E[0, 0], E[1, 0]
+    dt = est.dt
+    if name in ("standard", "sdf-lqr"):
+        Cf = controller_ss(name, axis, spec, gains).frequency_response(w, squeeze=False).complex
+        return -(Cf[0, 0] * Ew + Cf[0, 1] * Ea)
+    std = gains or getattr(spec.controllers.standard, axis)
+    if name == "lte":
+        C = _pii2(std.kp, std.ki, std.kv, dt).frequency_response(w, squeeze=False).complex[0, 0]
+        _, h = signal.sosfreqz(lte_filter(spec, dt), worN=freq_hz, fs=1.0 / dt)
+        d = lte_delay_ticks(spec, dt)
+        n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
+        zi = np.exp(-1j * w * dt)
+        D = (1.0 - f) * zi ** n + f * zi ** (n + 1)
+        J = getattr(spec.axes, axis).inertia_kgm2
+        return C * Ew / (1.0 - h * D + h * J * Ea)
+    if name == "dob":
+        dgains, q, d, notch = dob_parts(spec, axis, dt)
+        C = _pii2(dgains.kp, dgains.ki, dgains.kv, dt).frequency_response(
+            w, squeeze=False).complex[0, 0]
+        h = signal.sosfreqz(q, worN=freq_hz, fs=1.0 / dt)[1]
+        N = signal.sosfreqz(notch, worN=freq_hz, fs=1.0 / dt)[1] if notch is not None else 1.0
+        n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
+        zi = np.exp(-1j * w * dt)
+        D = (1.0 - f) * zi ** n + f * zi ** (n + 1)
+        J = getattr(spec.axes, axis).inertia_kgm2
+        return C * Ew * N / (1.0 - N * h * D + N * h * J * Ea)
+    if name == "accel-loop":
+        g = accel_loop_gains(spec, axis)
+        outer = _pii2(g.kp, g.ki, g.kv, dt).frequency_response(w, squeeze=False).complex[0, 0]
+        inner = _pi(g.ka, g.kai, dt).frequency_response(w, squeeze=False).complex[0, 0]
+        notch = (signal.sosfreqz(g.notch, worN=freq_hz, fs=1.0 / dt)[1]
+                 if g.notch is not None else 1.0)
+        return outer * inner * Ew / (1.0 + inner * notch * Ea)
+    raise ValueError(f"unknown controller {name!r}")
 
 
 def closed_loop_poles(name: str, axis: str, spec, gains=None) -> np.ndarray:
@@ -241,10 +300,13 @@ def analyze(name: str, axis: str, spec, gains=None) -> LoopAnalysis:
 
 
 def stiffness(name: str, axis: str, spec, freq_hz: np.ndarray) -> np.ndarray:
-    """|D / theta| in N m/rad over frequency (2.108, 2.121): (1 + L) / P_theta."""
-    L = loop_response(name, axis, spec, freq_hz)
-    _est, P = estimator_ss(axis, spec)
+    """|D / theta| in N m/rad over frequency (2.108, 2.121): (1 + L_u) / P_theta, with L_u the
+    loop broken at the plant input (where the disturbance torque enters)."""
+    est, P = estimator_ss(axis, spec)
     w = 2 * np.pi * freq_hz
+    E = est.frequency_response(w, squeeze=False).complex
+    Cf = controller_ss(name, axis, spec).frequency_response(w, squeeze=False).complex
+    L = -(Cf[0, 0] * E[0, 0] + Cf[0, 1] * E[1, 0])
     Pw = np.asarray(P(1j * w)).reshape(-1)
     return np.abs((1 + L) * 1j * w / Pw)
 
@@ -259,6 +321,8 @@ def design_report(spec, axes=("az", "el"), controllers=None) -> list[dict]:
             if name == "accel-loop" and spec.controllers.accel_loop is None:
                 continue
             if name == "sdf-lqr" and spec.controllers.sdf_lqr is None:
+                continue
+            if name == "dob" and spec.controllers.dob is None:
                 continue
             a = analyze(name, axis, spec)
             ctl = make_controller(name, axis, spec, 1.0 / spec.loop.rate_hz)

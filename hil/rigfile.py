@@ -217,6 +217,8 @@ class AccelLoopAxis(StrictModel):
     inertia_ratio: Annotated[float, Field(gt=0, le=100)]
     inner_integral_hz: Annotated[float, Field(ge=0, le=1000)] = 5.0
     outer_gain_scale: Annotated[float, Field(gt=0, le=10)] = 1.0
+    accel_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
+    accel_notch_q: Annotated[float, Field(gt=0, le=100)] = 2.0
 
 
 class AccelLoopSpec(StrictModel):
@@ -234,6 +236,8 @@ class SdfLqrAxis(StrictModel):
     q_integral: Annotated[float, Field(gt=0, le=1e18, description="per (rad s)^2")]
     r: Annotated[float, Field(gt=0, le=1e15, description="per (N m)^2")]
     inertia_ratio: Annotated[float, Field(ge=0, le=100, description="K_alpha / J")] = 0.0
+    accel_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
+    accel_notch_q: Annotated[float, Field(gt=0, le=100)] = 2.0
 
 
 class SdfLqrSpec(StrictModel):
@@ -241,11 +245,27 @@ class SdfLqrSpec(StrictModel):
     el: SdfLqrAxis
 
 
+class DobAxis(StrictModel):
+    """Disturbance observer with a binomial Q filter and an output notch (beyond the thesis)."""
+
+    q_filter_hz: Annotated[float, Field(gt=0, le=1000)]
+    q_order: Annotated[int, Field(ge=1, le=4)] = 2
+    gain_scale: Annotated[float, Field(gt=0, le=10)] = 1.0
+    output_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
+    output_notch_q: Annotated[float, Field(gt=0, le=100)] = 1.0
+
+
+class DobSpec(StrictModel):
+    az: DobAxis
+    el: DobAxis
+
+
 class ControllersSpec(StrictModel):
     standard: StandardControllerSpec
     lte: LteSpec = LteSpec()
     accel_loop: AccelLoopSpec | None = None
     sdf_lqr: SdfLqrSpec | None = None
+    dob: DobSpec | None = None
 
 
 class ZeroingSpec(StrictModel):

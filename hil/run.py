@@ -43,7 +43,7 @@ class RunRequest:
             raise ValueError(f"axis = {self.axis!r}: allowed 'az' or 'el'")
         if self.controller not in CONTROLLERS:
             raise ValueError(f"controller = {self.controller!r}: allowed {', '.join(CONTROLLERS)}")
-        table = {"accel-loop": "accel_loop", "sdf-lqr": "sdf_lqr"}.get(self.controller)
+        table = {"accel-loop": "accel_loop", "sdf-lqr": "sdf_lqr", "dob": "dob"}.get(self.controller)
         if table and getattr(self.rig.spec.controllers, table) is None:
             raise ValueError(f"controller = {self.controller!r} needs a [controllers.{table}] "
                              f"table in {self.rig.path}")

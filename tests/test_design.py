@@ -78,3 +78,33 @@ def test_design_command_reports_and_plots(tmp_path):
         assert r["stable"]
     assert (tmp_path / "bode-az-standard.png").stat().st_size > 10000
     assert (tmp_path / "stiffness-el-standard.png").exists()
+
+
+def test_all_eight_thesis_designs_are_stable_with_the_thesis_margins():
+    res = CliRunner().invoke(main, ["design", "--json"])
+    assert res.exit_code == 0, res.output
+    rows = {(r["axis"], r["controller"]): r for r in json.loads(res.output)}
+    for axis in ("az", "el"):
+        for name in ("standard", "lte", "accel-loop", "sdf-lqr"):
+            r = rows[(axis, name)]
+            assert r["stable"], (axis, name)
+            # issue 5's acceptance: +-6 deg and +-2 dB of the thesis's margins (3.4)
+            assert abs(r["phase_margin_deg"] - r["thesis_phase_margin_deg"]) <= 6.0, (axis, name)
+            assert abs(r["gain_margin_db"] - r["thesis_gain_margin_db"]) <= 2.0, (axis, name)
+        # the beyond-the-thesis controller keeps PM >= 30 deg and GM >= 6 dB
+        dob = rows[(axis, "dob")]
+        assert dob["stable"] and dob["phase_margin_deg"] >= 30 and dob["gain_margin_db"] >= 6
+
+
+def test_tune_meets_the_targets_and_writes_a_valid_rig(tmp_path):
+    out = tmp_path / "tuned.toml"
+    res = CliRunner().invoke(main, ["design", "--tune", "--axis", "az", "--controller",
+                                    "standard", "--pm", "35", "--gm", "6", "--write", str(out),
+                                    "--json"])
+    assert res.exit_code == 0, res.output
+    r = json.loads(res.output)[0]
+    assert r["stable"] and r["phase_margin_deg"] >= 35 and r["gain_margin_db"] >= 6
+    # bisection to 1 part in 10^3 of the design frequency: the margin is met with little spare
+    assert r["gain_margin_db"] < 6.2 or r["phase_margin_deg"] < 35.5
+    assert CliRunner().invoke(main, ["check", str(out)]).exit_code == 0
+    assert "# Standard PII2 controller" in out.read_text()  # comments kept
