@@ -96,6 +96,12 @@ class SOSFilter:
             z[0] = z[1] = 0.0
 
 
+def _notched(notch: SOSFilter | None, accel: float, valid: bool) -> float:
+    """The acceleration through an optional resonance notch (stepped even while invalid, with
+    zero input, so its state is continuous when the array returns)."""
+    return accel if notch is None else notch.step(accel if valid else 0.0)
+
+
 class LoadTorqueController:
     """Standard + load torque estimator (2.4.2): D^ = LPF(J_n alpha - G'_md T_m), u = u_std - D^.
 
@@ -180,8 +186,7 @@ class AccelerationLoopController:
              rate_ref: float = 0.0) -> float:
         e = rate_ref - rate
         dt = self.dt
-        if self.notch is not None:  # at the structural resonance (runs even in fallback)
-            accel = self.notch.step(accel if accel_valid else 0.0)
+        accel = _notched(self.notch, accel, accel_valid)
         if not accel_valid:
             if not self.mode:
                 self.mode = 1
@@ -238,8 +243,7 @@ class StateDerivativeController:
              rate_ref: float = 0.0) -> float:
         w = rate - rate_ref
         dt = self.dt
-        if self.notch is not None:
-            accel = self.notch.step(accel if accel_valid else 0.0)
+        accel = _notched(self.notch, accel, accel_valid)
         theta = self.theta + w * dt
         if not accel_valid:
             if not self.mode:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Generic, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -17,6 +17,7 @@ from hil.rig import N_ACCEL_CHANNELS, N_GYROS
 from hil.validation import load_model
 
 BodyAxis = Literal["x", "y", "z"]
+AxisT = TypeVar("AxisT")
 
 
 class StrictModel(BaseModel):
@@ -210,23 +211,31 @@ class LteSpec(StrictModel):
         return self
 
 
-class AccelLoopAxis(StrictModel):
+class AccelNotch(StrictModel):
+    """A notch on an acceleration feedback at a structural resonance (0 Hz: none)."""
+
+    accel_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
+    accel_notch_q: Annotated[float, Field(gt=0, le=100)] = 2.0
+
+
+class PerAxis(StrictModel, Generic[AxisT]):
+    az: AxisT
+    el: AxisT
+
+
+class AccelLoopAxis(AccelNotch):
     """Inner acceleration loop (2.4.3): electronic inertia Ka = inertia_ratio * J; the outer
     PII2 is the standard design rescaled by (J + Ka)/(J Ka) so the rate loop keeps its shape."""
 
     inertia_ratio: Annotated[float, Field(gt=0, le=100)]
     inner_integral_hz: Annotated[float, Field(ge=0, le=1000)] = 5.0
     outer_gain_scale: Annotated[float, Field(gt=0, le=10)] = 1.0
-    accel_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
-    accel_notch_q: Annotated[float, Field(gt=0, le=100)] = 2.0
 
 
-class AccelLoopSpec(StrictModel):
-    az: AccelLoopAxis
-    el: AccelLoopAxis
+AccelLoopSpec = PerAxis[AccelLoopAxis]
 
 
-class SdfLqrAxis(StrictModel):
+class SdfLqrAxis(AccelNotch):
     """Weights of the state-derivative LQR cost (2.132): angle, rate, acceleration, input, and
     the integral of angle that makes the problem well posed (hil.controller_design)."""
 
@@ -236,13 +245,9 @@ class SdfLqrAxis(StrictModel):
     q_integral: Annotated[float, Field(gt=0, le=1e18, description="per (rad s)^2")]
     r: Annotated[float, Field(gt=0, le=1e15, description="per (N m)^2")]
     inertia_ratio: Annotated[float, Field(ge=0, le=100, description="K_alpha / J")] = 0.0
-    accel_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
-    accel_notch_q: Annotated[float, Field(gt=0, le=100)] = 2.0
 
 
-class SdfLqrSpec(StrictModel):
-    az: SdfLqrAxis
-    el: SdfLqrAxis
+SdfLqrSpec = PerAxis[SdfLqrAxis]
 
 
 class DobAxis(StrictModel):
@@ -255,9 +260,7 @@ class DobAxis(StrictModel):
     output_notch_q: Annotated[float, Field(gt=0, le=100)] = 1.0
 
 
-class DobSpec(StrictModel):
-    az: DobAxis
-    el: DobAxis
+DobSpec = PerAxis[DobAxis]
 
 
 class ControllersSpec(StrictModel):
