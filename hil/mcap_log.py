@@ -1,4 +1,4 @@
-"""The MCAP run log: a consumer of the per-tick record stream (one message per tick per topic).
+"""The MCAP run log: a consumer of the per-tick record stream (one message per tick).
 
 One message per tick on ``/hil/tick`` (every field of the record). Messages are ros2msg schemas
 with CDR payloads (Foxglove plots them; encoding a whole block is

@@ -4,8 +4,9 @@ The loop fills one preallocated row per tick by index (constants below), the str
 into a preallocated block, and full blocks go to the consumers (the MCAP log, live telemetry).
 Consumers are the only ones that encode; the loop never allocates or does I/O for them.
 
-The row is grouped into topics; each topic becomes one MCAP channel and one Foxglove schema.
-Fields are float64 except where ``INT_FIELDS`` says int64 and ``STATUS`` (uint32).
+Each row becomes one MCAP message on ``/hil/tick`` (one Foxglove schema, fields grouped by
+name: raw signals, loop state, ground truth). Fields are float64 except where ``INT_FIELDS``
+says int64 and ``STATUS`` (uint32, last).
 """
 
 from __future__ import annotations
