@@ -96,13 +96,38 @@ class SOSFilter:
             z[0] = z[1] = 0.0
 
 
+class _AccelerationFeedback:
+    """What the acceleration-feedback controllers share: the torque limit, the standard
+    controller they fall back to while the array is invalid, and an optional acceleration notch.
+    """
+
+    __slots__ = ("dt", "limit", "torque", "mode", "std", "notch")
+
+    def __init__(self, dt: float, torque_limit: float, std: StandardController,
+                 notch_sos=None) -> None:
+        self.dt, self.limit = dt, torque_limit
+        self.torque = 0.0
+        self.mode = 0
+        self.std = std
+        self.notch = SOSFilter(notch_sos) if notch_sos is not None else None
+
+    def _fallback(self, rate: float, rate_ref: float) -> float:
+        """The standard law, entered bumplessly from the torque last written (mode 1)."""
+        if not self.mode:
+            self.mode = 1
+            self.std.track(self.torque, rate, rate_ref)
+        u = self.std.step(rate, rate_ref=rate_ref)
+        self.torque = u
+        return u
+
+
 def _notched(notch: SOSFilter | None, accel: float, valid: bool) -> float:
     """The acceleration through an optional resonance notch (stepped even while invalid, with
     zero input, so its state is continuous when the array returns)."""
     return accel if notch is None else notch.step(accel if valid else 0.0)
 
 
-class LoadTorqueController:
+class LoadTorqueController(_AccelerationFeedback):
     """Standard + load torque estimator (2.4.2): D^ = LPF(J_n alpha - G'_md T_m), u = u_std - D^.
 
     J alpha = T_m + D on the axis (eq. 2.92 with D the disturbance, friction included). G'_md,
@@ -114,20 +139,15 @@ class LoadTorqueController:
     restarts from zero when the array is valid again.
     """
 
-    __slots__ = ("std", "inertia", "lpf", "estimate", "torque", "mode", "limit", "_past",
-                 "_n", "_frac", "notch")
+    __slots__ = ("inertia", "lpf", "estimate", "_past", "_n", "_frac")
 
     def __init__(self, std: StandardController, inertia: float, sos,
                  delay_ticks: float = 1.0, output_notch_sos=None) -> None:
-        self.std = std
+        # the notch here acts on the torque command, at a structural resonance (dob)
+        super().__init__(std.dt, std.limit, std, output_notch_sos)
         self.inertia = inertia
         self.lpf = SOSFilter(sos)
-        # optional notch on the torque command at a structural resonance (the DOB controller)
-        self.notch = SOSFilter(output_notch_sos) if output_notch_sos is not None else None
         self.estimate = 0.0
-        self.torque = 0.0
-        self.mode = 0
-        self.limit = std.limit
         self._n = max(1, int(delay_ticks))
         self._frac = delay_ticks - int(delay_ticks) if delay_ticks >= 1 else 0.0
         self._past = [0.0] * (self._n + 2)  # _past[0] = last torque, _past[k] = k+1 ticks ago
@@ -145,11 +165,8 @@ class LoadTorqueController:
             self.estimate = self.lpf.step(self.inertia * accel - self._delayed_torque())
             u = self.std.step(rate, rate_ref=rate_ref, bias=-self.estimate)
         else:
-            if not self.mode:
-                self.mode = 1
-                self.std.track(self.torque, rate, rate_ref)
-                self.estimate = 0.0
-            u = self.std.step(rate, rate_ref=rate_ref)
+            self.estimate = 0.0
+            u = self._fallback(rate, rate_ref)
         if self.notch is not None:
             u = self.notch.step(u)
             lim = self.limit
@@ -161,7 +178,7 @@ class LoadTorqueController:
         return u
 
 
-class AccelerationLoopController:
+class AccelerationLoopController(_AccelerationFeedback):
     """PII2 outer loop -> acceleration reference; PI inner loop on the measured acceleration.
 
     alpha_ref = kp e + ki int e + kv int int e (rad/s^2), u = Ka (alpha_ref - alpha) +
@@ -169,18 +186,13 @@ class AccelerationLoopController:
     Falls back to the standard controller while the array is invalid.
     """
 
-    __slots__ = ("kp", "ki", "kv", "ka", "kai", "dt", "limit", "i1", "i2", "ia", "torque", "mode",
-                 "std", "notch")
+    __slots__ = ("kp", "ki", "kv", "ka", "kai", "i1", "i2", "ia")
 
     def __init__(self, kp, ki, kv, ka, kai, dt, torque_limit, std: StandardController,
                  notch_sos=None) -> None:
+        super().__init__(dt, torque_limit, std, notch_sos)
         self.kp, self.ki, self.kv, self.ka, self.kai = kp, ki, kv, ka, kai
-        self.dt, self.limit = dt, torque_limit
         self.i1 = self.i2 = self.ia = 0.0
-        self.torque = 0.0
-        self.mode = 0
-        self.std = std
-        self.notch = SOSFilter(notch_sos) if notch_sos is not None else None
 
     def step(self, rate: float, accel: float, accel_valid: bool = True,
              rate_ref: float = 0.0) -> float:
@@ -188,12 +200,7 @@ class AccelerationLoopController:
         dt = self.dt
         accel = _notched(self.notch, accel, accel_valid)
         if not accel_valid:
-            if not self.mode:
-                self.mode = 1
-                self.std.track(self.torque, rate, rate_ref)
-            u = self.std.step(rate, rate_ref=rate_ref)
-            self.torque = u
-            return u
+            return self._fallback(rate, rate_ref)
         i1 = self.i1 + e * dt
         i2 = self.i2 + i1 * dt
         a_ref = self.kp * e + self.ki * i1 + self.kv * i2
@@ -216,7 +223,7 @@ class AccelerationLoopController:
         return u
 
 
-class StateDerivativeController:
+class StateDerivativeController(_AccelerationFeedback):
     """u = -(k_int int theta + k_theta theta + k_omega omega + k_alpha alpha), theta =
     int (omega - omega_ref): the state-derivative LQR of 2.4.4 in its well-posed form
     (:mod:`hil.controller_design`); k_alpha is the electronic inertia.
@@ -225,19 +232,14 @@ class StateDerivativeController:
     integral state is set so that the torque continues (bumpless).
     """
 
-    __slots__ = ("k_int", "k_theta", "k_omega", "k_alpha", "dt", "limit", "theta", "integral",
-                 "torque", "mode", "std", "notch")
+    __slots__ = ("k_int", "k_theta", "k_omega", "k_alpha", "theta", "integral")
 
     def __init__(self, k_int, k_theta, k_omega, k_alpha, dt, torque_limit,
                  std: StandardController, notch_sos=None):
+        super().__init__(dt, torque_limit, std, notch_sos)
         self.k_int, self.k_theta, self.k_omega, self.k_alpha = k_int, k_theta, k_omega, k_alpha
-        self.dt, self.limit = dt, torque_limit
         self.theta = 0.0
         self.integral = 0.0
-        self.torque = 0.0
-        self.mode = 0
-        self.std = std
-        self.notch = SOSFilter(notch_sos) if notch_sos is not None else None
 
     def step(self, rate: float, accel: float, accel_valid: bool = True,
              rate_ref: float = 0.0) -> float:
@@ -246,14 +248,9 @@ class StateDerivativeController:
         accel = _notched(self.notch, accel, accel_valid)
         theta = self.theta + w * dt
         if not accel_valid:
-            if not self.mode:
-                self.mode = 1
-                self.std.track(self.torque, rate, rate_ref)
             self.theta = theta
             self.integral += theta * dt
-            u = self.std.step(rate, rate_ref=rate_ref)
-            self.torque = u
-            return u
+            return self._fallback(rate, rate_ref)
         if self.mode:  # back from the fallback: continue from the torque last written
             self.mode = 0
             self.integral = -(self.torque + self.k_theta * theta + self.k_omega * w

@@ -33,7 +33,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from hil.units import deg2_to_rad2
 
 THESIS = {"fused_rate_var": 0.00022, "fused_accel_var": 38.64, "rate_only_accel_var": 38.6,
           "rate_only_rate_var": 0.00022, "q_fused": 1e9, "q_rate_only_accel": 125000.0,
@@ -212,11 +211,6 @@ def convention_table() -> list[dict]:
                          "fused_accel_var": fused[1], "rate_only_accel_var": ro_a,
                          "rate_only_rate_var": ro_r})
     return rows
-
-
-def si_covariances(q_deg: float, r_rate_deg: float, r_accel_deg: float) -> tuple[float, float, float]:
-    """The same filter in SI: every covariance scaled by (pi/180)^2 (gains are unchanged)."""
-    return deg2_to_rad2(q_deg), deg2_to_rad2(r_rate_deg), deg2_to_rad2(r_accel_deg)
 
 
 def plot_bode(path, results: list[tuple[str, SteadyStateFilter]]) -> None:

@@ -27,6 +27,7 @@ from hil.controller_design import make_controller
 from hil.estimation import FusedRateFilter
 from hil.rig import RawSample
 from hil.sensing import InertialSensing
+from hil.units import torque_to_volts
 
 
 class FusedLoop:
@@ -74,8 +75,8 @@ class FusedLoop:
         t_el = ctl_el.step(w_el, kf_el.accel, m.accel_valid_el, self.rate_ref_el)
         if ctl_az.mode != mode_az or ctl_el.mode != mode_el:
             self._log_switch(s.t, mode_az, mode_el)
-        v_az = t_az / self._gain_az
-        v_el = t_el / self._gain_el
+        v_az = torque_to_volts(t_az, self._gain_az)
+        v_el = torque_to_volts(t_el, self._gain_el)
         self.volts_az = v_az
         self.volts_el = v_el
         row[R.T] = s.t

@@ -91,10 +91,6 @@ class AccelerometerArray:
         """Angular acceleration (rad/s^2, elevation-body axes) into ``out`` (length 3)."""
         return np.dot(self.matrix, accel_mps2, out=out)
 
-    def solve_all(self, accel_mps2: np.ndarray) -> np.ndarray:
-        """All 12 unknowns of eq. 2.13 (see :data:`UNKNOWNS`)."""
-        return self.pinv @ accel_mps2
-
     def rate_magnitudes(self, accel_mps2: np.ndarray) -> np.ndarray:
         """|wx|, |wy|, |wz| from eqs. 2.47-2.49 (a = wy wz, b = wx wz, c = wx wy); NaN where a
         product is too small to divide by. A cross-check against the gyros, sign-ambiguous."""

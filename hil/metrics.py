@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from hil import records as R
+from hil.units import rad_to_urad
 
 
 class RunningStd:
@@ -69,8 +70,8 @@ class StabilizationMetric:
 
     def summary(self) -> dict:
         return {
-            "stabilization_std_urad": self.error.std * 1e6,
-            "gyro_integral_std_urad": self.gyro.std * 1e6,
-            "true_angle_std_urad": self.truth.std * 1e6 if self.truth.n else None,
+            "stabilization_std_urad": rad_to_urad(self.error.std),
+            "gyro_integral_std_urad": rad_to_urad(self.gyro.std),
+            "true_angle_std_urad": rad_to_urad(self.truth.std) if self.truth.n else None,
             "samples": self.error.n,
         }

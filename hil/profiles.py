@@ -9,6 +9,7 @@ profile drives the motion platform.
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -100,8 +101,6 @@ def at_rest() -> BaseMotionArrays:
 
 def profiles_dir(start: Path | None = None) -> Path:
     """The shipped ``profiles/`` folder: $HIL_PROFILES, ./profiles, or the source checkout's."""
-    import os
-
     env = os.environ.get("HIL_PROFILES")
     if env:
         return Path(env)

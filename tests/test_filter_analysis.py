@@ -104,3 +104,20 @@ def test_plot_is_written(tmp_path):
 def test_bad_option_is_refused():
     res = CliRunner().invoke(main, ["analyze", "filter", "--q", "-1"])
     assert res.exit_code == 2 and "--q" in res.output
+
+
+def test_no_step_or_q_convention_reproduces_all_four_thesis_figures():
+    from hil.filter_analysis import THESIS, convention_table
+
+    def close(v, ref):
+        return abs(v / ref - 1) <= 0.05  # the 5 % of issue 3's acceptance
+
+    rows = convention_table()
+    keys = ("fused_rate_var", "fused_accel_var", "rate_only_accel_var", "rate_only_rate_var")
+    thesis = (THESIS["fused_rate_var"], THESIS["fused_accel_var"], THESIS["rate_only_accel_var"],
+              THESIS["rate_only_rate_var"])
+    hits = [[close(r[k], t) for k, t in zip(keys, thesis)] for r in rows]
+    assert not any(all(h) for h in hits)
+    # Q per step at 0.2 ms reproduces the other three (the docstring's claim)
+    best = next(r for r in rows if r["dt"] == 2e-4 and r["q_convention"] == "per step")
+    assert [close(best[k], t) for k, t in zip(keys, thesis)] == [False, True, True, True]
