@@ -159,9 +159,9 @@ class SimulatedRig(RigLifecycle):
         pl = self.plant
         pl.cmd[0] = self._torque[0]
         pl.cmd[1] = self._torque[1]
-        self._status = gd.tick(pl.state, pl.p, pl.params.bodies, pl._base, pl.cmd, pl.hist,
-                               pl.truth, pl.iv, pl.scratch, self._sens, self._sp, self._noise,
-                               self._accel_buf, self._gyro_buf)
+        self._status = gd.tick(pl.state, pl.p, pl.params.bodies, pl._base, pl._table, pl.cmd,
+                               pl.hist, pl.truth, pl.iv, pl.scratch, self._sens, self._sp,
+                               self._noise, self._accel_buf, self._gyro_buf)
 
     def read(self, sample: RawSample) -> None:
         status = self._status

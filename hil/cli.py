@@ -1,4 +1,5 @@
-"""The operator CLI (click): ``hil run``, ``hil check``, ``hil profiles``.
+"""The operator CLI (click): ``hil run``, ``hil campaign``, ``hil report``, ``hil check``, ``hil
+design``, ``hil identify``, ``hil analyze``, ``hil profiles``.
 
 Bad input exits with code 2 and a message naming the file, the field, the value and the allowed
 range, before any rig is built.
@@ -17,7 +18,10 @@ from hil.filter_analysis import THESIS, THESIS_DT, analyze, plot_bode, steady_st
 from hil.faults import FaultPlan, load_faults
 from hil.identify import identify_friction, identify_noise, identify_sweep
 from hil.platform import EnvelopeExceeded, check_envelope
-from hil.profiles import DisturbanceProfile, find_profile, load_profile, profile_files, profiles_dir
+from hil.campaign import load_campaign
+from hil.campaign_cli import campaign_cmd, report_cmd
+from hil.profiles import (KINDS as PROFILE_KINDS, DisturbanceProfile, find_profile, load_profile,
+                          profile_files, profiles_dir)
 from hil.rig_factory import NoDriverError
 from hil.rigfile import RigFile, load_rig
 from hil.run import CONTROLLERS, RunRequest, run_test
@@ -116,7 +120,9 @@ def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_pa
 def _classify(data: dict) -> str:
     if "axes" in data or data.get("kind") in ("simulated", "bench"):
         return "rig"
-    if data.get("kind") in ("sinusoid", "sines"):
+    if "group" in data:
+        return "campaign"
+    if data.get("kind") in PROFILE_KINDS:
         return "profile"
     if "faults" in data:
         return "faults"
@@ -129,10 +135,11 @@ def _classify(data: dict) -> str:
 @click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Rig whose motion-platform envelope profiles are checked against.")
 def check(files, rig_path):
-    """Validate rig, profile and fault files without touching any hardware.
+    """Validate rig, profile, campaign and fault files without touching any hardware.
 
     Profiles are also checked against the motion-platform envelope of --rig (default: the
-    simulated rig, which has none); an excess is reported and counts as a failure.
+    simulated rig, which has none); an excess is reported and counts as a failure. A campaign
+    is dry-run: its rig (or --rig), controllers, profiles and envelope, every run listed.
     """
     bad = 0
     platform = None
@@ -161,13 +168,22 @@ def check(files, rig_path):
                 else:
                     where = f" (inside {envelope_rig.path}'s envelope)" if platform else ""
                     click.echo(f"ok  {path}: {prof.kind} profile {prof.name!r}{where}")
+            elif kind == "campaign":
+                checked = load_campaign(path, rig_path)
+                click.echo(f"ok  {path}: campaign {checked.campaign.name!r}, "
+                           f"{len(checked.runs)} runs on {checked.rig.path} "
+                           f"({checked.rig.spec.kind})")
+                for name, violations in checked.envelope.items():
+                    click.echo(f"    note: {name} exceeds the platform envelope (allowed by "
+                               f"allow_envelope): " + "; ".join(violations))
             elif kind == "faults":
                 plan = validate(FaultPlan, data, path)
                 click.echo(f"ok  {path}: fault plan with {len(plan.faults)} faults")
             else:
                 raise ConfigError(path, ["field `kind`: missing or unknown; a rig file has "
                                          "kind = 'simulated' | 'bench', a profile kind = "
-                                         "'sinusoid' | 'sines', a fault plan [[faults]]"])
+                                         f"{' | '.join(repr(k) for k in PROFILE_KINDS)}, a "
+                                         "campaign [[group]], a fault plan [[faults]]"])
         except ConfigError as exc:
             bad += 1
             click.echo(str(exc), err=True)
@@ -402,10 +418,15 @@ def list_profiles(as_json):
                for r in rows]
         click.echo(json.dumps(out))
         return
-    click.echo(f"{'name':<14} {'kind':<9} {'motion':<6} {'freq Hz':>8} {'amp p-p':>12}")
+    click.echo(f"{'name':<28} {'kind':<9} {'motion':<22} {'freq Hz':>8} {'amp p-p':>12}")
     for r in rows:
-        click.echo(f"{r['name']:<14} {r['kind']:<9} {r['motion']:<6} {r['frequency_hz']:>8g} "
-                   f"{r['amplitude_pp']:>8g} {r['amplitude_unit']}")
+        freq = "" if r["frequency_hz"] is None else f"{r['frequency_hz']:g}"
+        amp = "" if r["amplitude_pp"] is None else f"{r['amplitude_pp']:g} {r['amplitude_unit']}"
+        click.echo(f"{r['name']:<28} {r['kind']:<9} {r['motion']:<22} {freq:>8} {amp:>12}")
+
+
+main.add_command(campaign_cmd)
+main.add_command(report_cmd)
 
 
 if __name__ == "__main__":

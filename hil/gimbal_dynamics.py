@@ -45,7 +45,8 @@ P_COG_A0, P_COG_N0, P_COG_A2, P_COG_N2 = 14, 15, 16, 17
 P_J_AZ_M, P_J_AZ_L, P_J_EL_M, P_J_EL_A = 18, 19, 20, 21  # decoupled-model inertias
 P_T0 = 22  # base motion start time
 P_DT_STEP = 23  # substep length, s
-N_PARAMS = 24
+P_TAB_DT = 24  # sample interval of the tabulated base motion (0: none)
+N_PARAMS = 25
 SCRATCH = 385  # float64 work space of advance()
 # integer vector: substeps, history head, gyro lag, accel lag, gyro axes (3)
 I_NSUB, I_HEAD, I_GLAG, I_ALAG, I_GAX = 0, 1, 2, 3, 4
@@ -54,11 +55,13 @@ S_NOISE, S_RANGE, S_ADC_LSB, S_ADC_RANGE, S_GYRO_STD, S_GYRO_RANGE = 0, 1, 2, 3,
 
 
 @njit(cache=True, error_model="numpy")
-def base_motion(t, amp, omega, phase, t0, out):
-    """6-DOF base position/rate/acceleration from sums of sines.
+def base_motion(t, amp, omega, phase, t0, table, tab_dt, out):
+    """6-DOF base position/rate/acceleration: sums of sines plus a tabulated part.
 
     amp/omega/phase: (6, K) for [yaw, pitch, roll, x, y, z]; out (3, 6): rows value, rate, accel.
     Still before t0; each DOF is sum_k A sin(w (t - t0) + phi) - A sin(phi) (starts at zero).
+    table: (3, 6, N) value/rate/acceleration sampled every tab_dt from t0 (chirps, random and
+    recorded motion), linearly interpolated and held at its last sample; tab_dt = 0: none.
     """
     for d in range(6):
         out[0, d] = 0.0
@@ -79,6 +82,18 @@ def base_motion(t, amp, omega, phase, t0, out):
             out[0, d] += a * (s - math.sin(phase[d, k]))
             out[1, d] += a * w * c
             out[2, d] -= a * w * w * s
+    if tab_dt > 0.0:
+        n = table.shape[2]
+        x = tt / tab_dt
+        i = int(x)
+        if i >= n - 1:
+            i = n - 2
+            f = 1.0
+        else:
+            f = x - i
+        for r in range(3):
+            for d in range(6):
+                out[r, d] += table[r, d, i] + f * (table[r, d, i + 1] - table[r, d, i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -328,12 +343,13 @@ def _solve_constrained(M, rhs, fixed, qdd, sol):
 
 
 @njit(cache=True, error_model="numpy")
-def advance(state, p, bodies, base, cmd, hist, truth, iv, scratch):
+def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
     """Integrate one tick of ``iv[I_NSUB]`` substeps; the history head moves in ``iv``.
 
     state: [t, q(4), qd(4), stuck0, stuck2, Tm0, Tm2, gyro filter (3)] (16 values).
     bodies: (4, 13) [mass, cog (3), inertia (9)] of Am, Al, E, Ea. base: (3, 6, K) amplitudes,
-    angular frequencies and phases of the base DOFs. cmd: the DAC-quantized torques (2).
+    angular frequencies and phases of the base DOFs; table: its tabulated part (see
+    :func:`base_motion`). cmd: the DAC-quantized torques (2).
     truth: [az angle, el angle, az rate, el rate] inertial, updated in place. scratch: float64
     work space of SCRATCH values (no allocation per call); iv[8:12] is integer work space.
     """
@@ -347,7 +363,7 @@ def advance(state, p, bodies, base, cmd, hist, truth, iv, scratch):
         for a in range(3):
             for b in range(3):
                 inertia[i, a, b] = bodies[i, 4 + 3 * a + b]
-    amp, omega, phase, t0 = base[0], base[1], base[2], p[P_T0]
+    amp, omega, phase, t0, tab_dt = base[0], base[1], base[2], p[P_T0], p[P_TAB_DT]
     hist_head = iv[I_HEAD]
     q = sc[36:40]
     qd = sc[40:44]
@@ -390,7 +406,7 @@ def advance(state, p, bodies, base, cmd, hist, truth, iv, scratch):
         state[11] += (cmd[0] - state[11]) * kd
         state[12] += (cmd[1] - state[12]) * kd
         # the base at the substep's midpoint (midpoint rule: second order in h for the carrier)
-        base_motion(t + 0.5 * h, amp, omega, phase, t0, bm)
+        base_motion(t + 0.5 * h, amp, omega, phase, t0, table, tab_dt, bm)
         _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy)
         if p[P_COUPLED] > 0.5:
             _mass_and_bias(q, qd, R_B, w_B, a_B, a_O, g, mass, cog, inertia, M, hb, R, u, w, a0,
@@ -460,7 +476,7 @@ def advance(state, p, bodies, base, cmd, hist, truth, iv, scratch):
         t += h
         # sensor body E (index 2) at the end of the substep: kinematics with the base and the
         # joints at t + h; angular acceleration with the substep's joint accelerations
-        base_motion(t, amp, omega, phase, t0, bm)
+        base_motion(t, amp, omega, phase, t0, table, tab_dt, bm)
         _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy)
         _chain(q, qd, R_B, w_B, a_B, R, u, w, a0, ws[9], ws[10])
         RE = R[2]
@@ -541,8 +557,8 @@ def read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps):
 
 
 @njit(cache=True, error_model="numpy")
-def tick(state, p, bodies, base, cmd, hist, truth, iv, scratch, sens, sp, noise, accel_v,
+def tick(state, p, bodies, base, table, cmd, hist, truth, iv, scratch, sens, sp, noise, accel_v,
          gyro_dps):
     """One tick of physics followed by the sensor sample at its end (one call per tick)."""
-    advance(state, p, bodies, base, cmd, hist, truth, iv, scratch)
+    advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch)
     return read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps)

@@ -17,13 +17,16 @@ from hil import gimbal_dynamics as gd
 
 
 class BaseMotionArrays:
-    """A base motion in the kernels' form: sums of sines per DOF [yaw, pitch, roll, x, y, z].
+    """A base motion in the kernels' form for [yaw, pitch, roll, x, y, z]: sums of sines per DOF,
+    plus an optional table of samples (chirps, band-limited random and recorded motion).
 
-    Each DOF is sum_k A_k (sin(w_k (t - start) + phi_k) - sin(phi_k)) from ``start_s`` on, so it
-    starts at zero displacement; still before.
+    Each sine is A_k (sin(w_k (t - start) + phi_k) - sin(phi_k)) from ``start_s`` on, so it starts
+    at zero displacement; still before. The table holds value, rate and acceleration (3, 6, N)
+    every ``table_dt`` seconds from ``start_s``, interpolated linearly, held after its end.
     """
 
-    def __init__(self, components: list[tuple[int, float, float, float]], start_s: float = 0.0):
+    def __init__(self, components: list[tuple[int, float, float, float]], start_s: float = 0.0,
+                 table: np.ndarray | None = None, table_dt: float = 0.0):
         """components: (dof index, amplitude (rad or m), angular frequency (rad/s), phase (rad))."""
         k = max(1, max((sum(1 for c in components if c[0] == d) for d in range(6)), default=1))
         self.amp = np.zeros((6, k))
@@ -35,17 +38,35 @@ class BaseMotionArrays:
             self.amp[dof, i], self.omega[dof, i], self.phase[dof, i] = a, w, ph
             fill[dof] += 1
         self.start_s = start_s
+        if table is None:
+            self.table, self.table_dt = np.zeros((3, 6, 2)), 0.0
+        else:
+            table = np.ascontiguousarray(table, dtype=float)
+            if table.ndim != 3 or table.shape[:2] != (3, 6) or table.shape[2] < 2:
+                raise ValueError(f"base-motion table shape {table.shape}: allowed (3, 6, N >= 2)")
+            if not table_dt > 0:
+                raise ValueError(f"table_dt = {table_dt}: allowed > 0")
+            self.table, self.table_dt = table, float(table_dt)
 
     def delayed(self, start_s: float) -> BaseMotionArrays:
         out = BaseMotionArrays([], start_s + self.start_s)
         out.amp, out.omega, out.phase = self.amp.copy(), self.omega.copy(), self.phase.copy()
+        out.table, out.table_dt = self.table, self.table_dt
         return out
 
     def sample(self, t: float) -> np.ndarray:
         """(3, 6): value, rate, acceleration of each DOF at t."""
         out = np.zeros((3, 6))
-        gd.base_motion(t, self.amp, self.omega, self.phase, self.start_s, out)
+        gd.base_motion(t, self.amp, self.omega, self.phase, self.start_s, self.table,
+                       self.table_dt, out)
         return out
+
+    def active_dofs(self) -> list[int]:
+        """Indices of the DOFs that move."""
+        moving = (self.amp != 0).any(axis=1)
+        if self.table_dt > 0:
+            moving |= (self.table != 0).any(axis=(0, 2))
+        return [d for d in range(6) if moving[d]]
 
     def packed(self) -> np.ndarray:
         return np.ascontiguousarray(np.stack([self.amp, self.omega, self.phase]))
@@ -104,8 +125,10 @@ class GimbalPlant:
         self.params = params
         self.p = params.p.copy()
         self.p[gd.P_T0] = base.start_s
+        self.p[gd.P_TAB_DT] = base.table_dt
         self.base = base
         self._base = base.packed()
+        self._table = base.table
         self.substeps = substeps
         self.h = period / substeps
         self.p[gd.P_DT_STEP] = self.h
@@ -147,8 +170,8 @@ class GimbalPlant:
         cmd = self.cmd
         cmd[0] = tm_az
         cmd[1] = tm_el
-        gd.advance(self.state, self.p, self.params.bodies, self._base, cmd, self.hist, self.truth,
-                   self.iv, self.scratch)
+        gd.advance(self.state, self.p, self.params.bodies, self._base, self._table, cmd,
+                   self.hist, self.truth, self.iv, self.scratch)
 
     @property
     def hist_head(self) -> int:

@@ -24,27 +24,38 @@ class EnvelopeExceeded(ValueError):
 
 
 def profile_peaks(profile: DisturbanceProfile, duration_s: float | None = None) -> dict:
-    """{motion: (min, max, peak |rate|, peak |acceleration|)} in deg or m units."""
-    comps = profile.sines()
-    f_min = min(c.frequency_hz for c in comps)
-    f_max = max(c.frequency_hz for c in comps)
-    span = duration_s or max(2.0 / f_min, 1.0)
-    n = int(min(2e6, max(20000, span * f_max * 400)))
-    t = np.linspace(0.0, span, n)
-    base = profile.base_arrays()
+    """{motion: (min, max, peak |rate|, peak |acceleration|)} in deg or m units.
+
+    Sines are sampled densely over two periods of the slowest component (or ``duration_s``);
+    the tabulated kinds (chirp, random, recorded) are read from their table.
+    """
     out = {}
-    for dof, motion in enumerate(MOTIONS):
-        if not any(c.motion == motion for c in comps):
-            continue
-        a, w, ph = base.amp[dof], base.omega[dof], base.phase[dof]
-        arg = np.outer(t, w) + ph
-        pos = (a * (np.sin(arg) - np.sin(ph))).sum(axis=1)
-        vel = (a * w * np.cos(arg)).sum(axis=1)
-        acc = (-a * w * w * np.sin(arg)).sum(axis=1)
-        scale = 1.0 / DEG if dof < 3 else 1.0
-        out[motion] = (pos.min() * scale, pos.max() * scale, np.abs(vel).max() * scale,
-                       np.abs(acc).max() * scale)
+    comps = profile.sines()
+    if comps:
+        f_min = min(c.frequency_hz for c in comps)
+        f_max = max(c.frequency_hz for c in comps)
+        span = duration_s or max(2.0 / f_min, 1.0)
+        n = int(min(2e6, max(20000, span * f_max * 400)))
+        t = np.linspace(0.0, span, n)
+        base = profile.base_arrays()
+        for dof, motion in enumerate(MOTIONS):
+            if not any(c.motion == motion for c in comps):
+                continue
+            a, w, ph = base.amp[dof], base.omega[dof], base.phase[dof]
+            arg = np.outer(t, w) + ph
+            pos = (a * (np.sin(arg) - np.sin(ph))).sum(axis=1)
+            vel = (a * w * np.cos(arg)).sum(axis=1)
+            acc = (-a * w * w * np.sin(arg)).sum(axis=1)
+            out[motion] = _peaks(pos, vel, acc, dof)
+    for motion, (pos, vel, acc) in profile.tables().items():
+        out[motion] = _peaks(pos, vel, acc, MOTIONS.index(motion))
     return out
+
+
+def _peaks(pos, vel, acc, dof: int) -> tuple[float, float, float, float]:
+    scale = 1.0 / DEG if dof < 3 else 1.0
+    return (float(pos.min()) * scale, float(pos.max()) * scale, float(np.abs(vel).max()) * scale,
+            float(np.abs(acc).max()) * scale)
 
 
 def check_envelope(profile: DisturbanceProfile, platform) -> list[str]:

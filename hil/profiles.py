@@ -8,13 +8,16 @@ profile drives the motion platform.
 
 from __future__ import annotations
 
+import csv
 import math
 import os
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+import numpy as np
+from pydantic import Field, PrivateAttr, model_validator
 
+from hil.base_motion import TABLE_DT, chirp_table, random_table, recorded_table
 from hil.plant import BaseMotionArrays
 from hil.rigfile import StrictModel
 from hil.units import DEG
@@ -35,41 +38,146 @@ class SineComponent(StrictModel):
     phase_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
 
 
+KINDS = ("sinusoid", "sines", "chirp", "random", "recorded")
+CSV_COLUMNS = {  # recorded-motion CSV header -> DOF; rotations in degrees, translations in metres
+    "yaw": "yaw", "yaw_deg": "yaw", "pitch": "pitch", "pitch_deg": "pitch", "roll": "roll",
+    "roll_deg": "roll", "x": "surge", "x_m": "surge", "surge": "surge", "surge_m": "surge",
+    "y": "sway", "y_m": "sway", "sway": "sway", "sway_m": "sway", "z": "heave", "z_m": "heave",
+    "heave": "heave", "heave_m": "heave"}
+TIME_COLUMNS = ("t", "time", "time_s", "t_s")
+
+
 class DisturbanceProfile(StrictModel):
-    """A base-motion profile. ``sinusoid``: one DOF (Table 3.1); ``sines``: a sum of components."""
+    """A base-motion profile (thesis 3.5, 4.2), one of:
+
+    - ``sinusoid``: one DOF (Table 3.1); ``sines``: a sum of components;
+    - ``chirp``: one DOF swept from ``f_start_hz`` to ``f_end_hz`` over ``sweep_s`` (``law``
+      linear or log), peak-to-peak amplitude as for a sinusoid;
+    - ``random``: band-limited Gaussian motion of one DOF, ``rms_deg``/``rms_m`` inside
+      ``band_hz``, ``length_s`` long, reproducible from ``seed``;
+    - ``recorded``: base motion from a CSV file (``file``, relative to the profile): a time
+      column (t, time or time_s, seconds) and any of yaw, pitch, roll (deg), x, y, z (m).
+
+    Chirp, random and recorded motions are tapered in and out over ``taper_s`` and held still
+    after their end.
+    """
 
     name: Annotated[str, Field(min_length=1)]
-    kind: Literal["sinusoid", "sines"]
+    kind: Literal["sinusoid", "sines", "chirp", "random", "recorded"]
     motion: Motion | None = None
     frequency_hz: float | None = Field(default=None, gt=0, le=200)
     amplitude_pp_deg: float | None = Field(default=None, gt=0, le=90, description="peak-to-peak, degrees")
     amplitude_pp_m: float | None = Field(default=None, gt=0, le=10, description="peak-to-peak, metres")
     phase_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
     components: list[SineComponent] = []
+    f_start_hz: float | None = Field(default=None, gt=0, le=200)
+    f_end_hz: float | None = Field(default=None, gt=0, le=200)
+    sweep_s: float | None = Field(default=None, gt=0, le=3600)
+    law: Literal["linear", "log"] = "linear"
+    rms_deg: float | None = Field(default=None, gt=0, le=45)
+    rms_m: float | None = Field(default=None, gt=0, le=5)
+    band_hz: tuple[Annotated[float, Field(ge=0, le=200)], Annotated[float, Field(gt=0, le=200)]] | None = None
+    length_s: float | None = Field(default=None, gt=0, le=3600)
+    seed: Annotated[int, Field(ge=0)] = 0
+    file: str | None = None
+    lowpass_hz: float | None = Field(default=None, gt=0, le=500)
+    taper_s: Annotated[float, Field(ge=0, le=60)] = 0.5
     description: str = ""
+    _source: Path | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")
     def _shape(self) -> DisturbanceProfile:
-        if self.kind == "sinusoid":
-            if self.motion is None or self.frequency_hz is None:
-                raise ValueError("a sinusoid profile needs motion and frequency_hz")
-            rot = self.motion in ROTATIONS
+        needs = {"sinusoid": ("motion", "frequency_hz"), "chirp": ("motion", "f_start_hz",
+                 "f_end_hz", "sweep_s"), "random": ("motion", "band_hz", "length_s"),
+                 "recorded": ("file",), "sines": ()}[self.kind]
+        missing = [f for f in needs if getattr(self, f) is None]
+        if missing:
+            raise ValueError(f"a {self.kind} profile needs {', '.join(missing)}")
+        rot = self.motion in ROTATIONS
+        if self.kind in ("sinusoid", "chirp"):
             if rot and self.amplitude_pp_deg is None:
-                raise ValueError(f"a {self.motion} sinusoid needs amplitude_pp_deg")
+                raise ValueError(f"a {self.motion} {self.kind} needs amplitude_pp_deg")
             if not rot and self.amplitude_pp_m is None:
-                raise ValueError(f"a {self.motion} sinusoid needs amplitude_pp_m")
-            if self.components:
-                raise ValueError("a sinusoid profile takes no components (use kind = 'sines')")
-        elif not self.components:
+                raise ValueError(f"a {self.motion} {self.kind} needs amplitude_pp_m")
+        if self.kind == "random":
+            if rot and self.rms_deg is None:
+                raise ValueError(f"a {self.motion} random profile needs rms_deg")
+            if not rot and self.rms_m is None:
+                raise ValueError(f"a {self.motion} random profile needs rms_m")
+            if self.band_hz[0] >= self.band_hz[1]:
+                raise ValueError(f"band_hz = {list(self.band_hz)}: allowed [low, high] with low < high")
+        if self.kind == "sines" and not self.components:
             raise ValueError("a sines profile needs at least one entry in components")
+        if self.kind != "sines" and self.components:
+            raise ValueError(f"a {self.kind} profile takes no components (use kind = 'sines')")
         return self
 
     def sines(self) -> list[SineComponent]:
+        """The sine components (sinusoid and sines profiles; empty for the tabulated kinds)."""
         if self.kind == "sines":
             return list(self.components)
+        if self.kind != "sinusoid":
+            return []
         amp = self.amplitude_pp_deg if self.motion in ROTATIONS else self.amplitude_pp_m
         return [SineComponent(motion=self.motion, frequency_hz=self.frequency_hz,
                               amplitude_pp=amp, phase_deg=self.phase_deg)]
+
+    def tables(self) -> dict[str, np.ndarray]:
+        """{motion: (3, N) SI value/rate/acceleration every TABLE_DT} of the tabulated kinds."""
+        rot = self.motion in ROTATIONS
+        scale = DEG if rot else 1.0
+        if self.kind == "chirp":
+            amp = 0.5 * (self.amplitude_pp_deg if rot else self.amplitude_pp_m) * scale
+            return {self.motion: chirp_table(amp, self.f_start_hz, self.f_end_hz, self.sweep_s,
+                                             self.law, self.taper_s)}
+        if self.kind == "random":
+            rms = (self.rms_deg if rot else self.rms_m) * scale
+            return {self.motion: random_table(rms, self.band_hz, self.length_s, self.seed,
+                                              self.taper_s)}
+        if self.kind == "recorded":
+            t, columns = self.read_recording()
+            return {m: recorded_table(t, v * (DEG if m in ROTATIONS else 1.0), self.lowpass_hz,
+                                      self.taper_s) for m, v in columns.items()}
+        return {}
+
+    def recording_path(self) -> Path:
+        p = Path(self.file)
+        if not p.is_absolute() and self._source is not None:
+            p = self._source.parent / p
+        return p
+
+    def read_recording(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(time s, {motion: values in deg or m}) from the CSV file; errors name file and column."""
+        path = self.recording_path()
+        src = self._source or path
+        try:
+            with path.open(newline="") as fh:
+                rows = list(csv.reader(line for line in fh if not line.lstrip().startswith("#")))
+        except OSError as exc:
+            raise ConfigError(src, [f"field `file` = {self.file!r}: cannot read {path} ({exc.strerror})"]) from None
+        if len(rows) < 3:
+            raise ConfigError(path, ["needs a header row and at least two samples"])
+        header = [h.strip().lower() for h in rows[0]]
+        tcols = [i for i, h in enumerate(header) if h in TIME_COLUMNS]
+        unknown = [h for h in header if h not in CSV_COLUMNS and h not in TIME_COLUMNS]
+        if len(tcols) != 1 or unknown:
+            raise ConfigError(path, [f"header {rows[0]}: allowed one time column "
+                                     f"({', '.join(TIME_COLUMNS)}) and any of "
+                                     f"{', '.join(sorted(set(CSV_COLUMNS)))}"
+                                     + (f"; unknown: {', '.join(unknown)}" if unknown else "")])
+        try:
+            data = np.array([[float(x) for x in r] for r in rows[1:] if r], dtype=float)
+        except ValueError as exc:
+            raise ConfigError(path, [f"not a number: {exc}"]) from None
+        if data.ndim != 2 or data.shape[1] != len(header) or not np.isfinite(data).all():
+            raise ConfigError(path, [f"every row needs {len(header)} finite numbers"])
+        t = data[:, tcols[0]]
+        if not (np.diff(t) > 0).all():
+            raise ConfigError(path, ["column time: must increase strictly"])
+        columns = {CSV_COLUMNS[h]: data[:, i] for i, h in enumerate(header) if h in CSV_COLUMNS}
+        if not columns:
+            raise ConfigError(path, ["no motion column"])
+        return t, columns
 
     def base_arrays(self) -> BaseMotionArrays:
         """The profile in SI for the software plant (rad for rotations, m for translations)."""
@@ -79,18 +187,38 @@ class DisturbanceProfile(StrictModel):
             scale = DEG if dof < 3 else 1.0
             comps.append((dof, 0.5 * c.amplitude_pp * scale, 2 * math.pi * c.frequency_hz,
                           c.phase_deg * DEG))
-        return BaseMotionArrays(comps)
+        tables = self.tables()
+        if not tables:
+            return BaseMotionArrays(comps)
+        n = max(v.shape[1] for v in tables.values())
+        table = np.zeros((3, 6, n))
+        for motion, v in tables.items():
+            d = MOTIONS.index(motion)
+            table[:, d, :v.shape[1]] = v
+            table[0, d, v.shape[1]:] = v[0, -1]
+        return BaseMotionArrays(comps, table=table, table_dt=TABLE_DT)
+
+    def motions(self) -> list[str]:
+        if self.kind == "sines":
+            return sorted({c.motion for c in self.components}, key=MOTIONS.index)
+        if self.kind == "recorded":
+            return sorted(self.read_recording()[1], key=MOTIONS.index)
+        return [self.motion]
 
     def summary(self) -> dict:
-        first = self.sines()[0]
+        """Name, kind, motion(s), frequency (sinusoids; None otherwise) and peak-to-peak
+        amplitude in the motion's unit (sinusoids and chirps; None otherwise)."""
+        first = self.sines()[0] if self.kind == "sinusoid" else None
+        motions = self.motions()
+        amp = first.amplitude_pp if first else (
+            (self.amplitude_pp_deg or self.amplitude_pp_m) if self.kind == "chirp" else None)
         return {
             "name": self.name,
             "kind": self.kind,
-            "motion": first.motion if self.kind == "sinusoid" else "+".join(
-                sorted({c.motion for c in self.components})),
-            "frequency_hz": first.frequency_hz,
-            "amplitude_pp": first.amplitude_pp,
-            "amplitude_unit": "deg" if first.motion in ROTATIONS else "m",
+            "motion": "+".join(motions),
+            "frequency_hz": first.frequency_hz if first else None,
+            "amplitude_pp": amp,
+            "amplitude_unit": "deg" if motions[0] in ROTATIONS else "m",
         }
 
 
@@ -117,6 +245,7 @@ def profile_files() -> list[Path]:
 def load_profile(path: Path | str) -> DisturbanceProfile:
     p = Path(path)
     prof = load_model(DisturbanceProfile, p)
+    prof._source = p
     if prof.name != p.stem:
         raise ConfigError(p, [f"field `name` = {prof.name!r}: must equal the file name {p.stem!r}"])
     return prof

@@ -1,0 +1,237 @@
+"""Running a checked campaign: parallel on the software plant, one at a time on a bench.
+
+Every run is an independent job (:func:`execute_run`: a :class:`~hil.campaign.CampaignRun` and
+an output folder in, one result row out), so any ``concurrent.futures.Executor`` can run them:
+a local process pool by default, or a distributed engine's executor (``dask.distributed``'s
+``Client.get_executor()``) for large sweeps. Results land in ``results.json`` and
+``results.csv`` as each run finishes (written whole, atomically), each run's MCAP log in
+``mcap/``; ``resume`` skips the runs already completed with the same parameters and rig file.
+A failed run is recorded with its reason and the campaign goes on. On a bench rig the runs go
+one after another in this process, each armed only after ``confirm()``; Ctrl-C stops the
+current run through the scheduler's safe path and leaves the completed ones recorded.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import multiprocessing
+import os
+import signal
+import time
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Callable
+
+from hil.campaign import CampaignRun, CheckedCampaign, file_digest, reference_of
+from hil.thesis_results import thesis_value
+
+RESULTS_JSON = "results.json"
+RESULTS_CSV = "results.csv"
+CSV_FIELDS = ("run_id", "axis", "controller", "profile", "frequency_hz", "amplitude_pp_deg",
+              "seed", "duration_s", "stabilization_std_urad", "thesis_urad", "ratio", "status",
+              "reason", "wall_s", "mcap")
+
+
+class CampaignInterrupted(Exception):
+    """The operator stopped the campaign (Ctrl-C / SIGTERM); completed runs are recorded."""
+
+
+def default_jobs() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def execute_run(run: CampaignRun, out_dir: str) -> dict:
+    """Run one job and return its result row; never raises for a failed run (status 'failed'
+    with the reason). Called in worker processes: imports are local, arguments picklable."""
+    from hil.profiles import find_profile
+    from hil.rigfile import load_rig
+    from hil.run import RunRequest, run_test
+    from hil.scheduler import LoopFault
+
+    mcap = Path(out_dir) / "mcap" / f"{run.run_id}.mcap"
+    mcap.parent.mkdir(parents=True, exist_ok=True)
+    row = {"run_id": run.run_id, "axis": run.axis, "controller": run.controller,
+           "profile": Path(run.profile).stem, "seed": run.seed, "duration_s": run.duration_s,
+           "settle_s": run.settle_s, "mcap": str(mcap.relative_to(out_dir)),
+           "stabilization_std_urad": None, "status": "failed", "reason": ""}
+    t0 = time.perf_counter()
+    try:
+        profile = find_profile(run.profile)
+        summary = profile.summary()
+        row |= {"profile_kind": summary["kind"], "motion": summary["motion"],
+                "frequency_hz": summary["frequency_hz"],
+                "amplitude_pp_deg": summary["amplitude_pp"] if summary["amplitude_unit"] == "deg"
+                else None}
+        req = RunRequest(rig=load_rig(run.rig_path), profile=profile, axis=run.axis,
+                         controller=run.controller, duration_s=run.duration_s,
+                         settle_s=run.settle_s, seed=run.seed, log_path=mcap,
+                         allow_envelope=run.allow_envelope)
+        result = run_test(req)
+        row |= {"stabilization_std_urad": result.stabilization_std_urad,
+                "gyro_integral_std_urad": result.gyro_integral_std_urad,
+                "true_angle_std_urad": result.true_angle_std_urad,
+                "realtime_factor": result.realtime_factor, "events": result.events,
+                "status": "ok"}
+    except LoopFault as exc:
+        row["reason"] = f"loop fault: {exc.reason}"
+    except KeyboardInterrupt:
+        row |= {"status": "aborted", "reason": "stopped by the operator; outputs at 0 V"}
+    except Exception as exc:  # noqa: BLE001 - a failed run is recorded, the campaign goes on
+        row["reason"] = f"{type(exc).__name__}: {exc}"
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _worker_init() -> None:
+    # Ctrl-C goes to the runner, which lets the runs in flight finish and records them
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class ResultStore:
+    """results.json / results.csv of one output folder, rewritten whole after every run."""
+
+    def __init__(self, out_dir: Path, checked: CheckedCampaign) -> None:
+        self.out = out_dir
+        self.checked = checked
+        self.rig_digest = file_digest(checked.rig.path)
+        self.order = {r.run_id: i for i, r in enumerate(checked.runs)}
+        self.rows: dict[str, dict] = {}
+
+    def load_previous(self) -> dict[str, dict]:
+        path = self.out / RESULTS_JSON
+        if not path.exists():
+            return {}
+        data = json.loads(path.read_text())
+        return {row["run_id"]: row for row in data.get("runs", [])}
+
+    def completed(self, previous: dict[str, dict], run: CampaignRun) -> dict | None:
+        row = previous.get(run.run_id)
+        if (row and row.get("status") == "ok" and row.get("key") == run.key(self.rig_digest)
+                and (self.out / row["mcap"]).exists()):
+            return row
+        return None
+
+    def record(self, run: CampaignRun, row: dict) -> None:
+        ref = reference_of(self.checked.campaign)
+        thesis = thesis_value(ref, run.axis, run.controller, row.get("frequency_hz"),
+                              row.get("amplitude_pp_deg"))
+        value = row.get("stabilization_std_urad")
+        row |= {"key": run.key(self.rig_digest), "thesis_urad": thesis,
+                "ratio": value / thesis if thesis and value is not None else None}
+        self.rows[run.run_id] = row
+        self.write()
+
+    def write(self) -> None:
+        camp = self.checked.campaign
+        rows = sorted(self.rows.values(), key=lambda r: self.order.get(r["run_id"], 1 << 30))
+        doc = {"campaign": {"name": camp.name, "file": str(self.checked.path),
+                            "rig": str(self.checked.rig.path), "rig_kind": self.checked.rig.spec.kind,
+                            "reference": reference_of(camp), "runs_planned": len(self.order),
+                            "envelope_overrides": self.checked.envelope},
+               "runs": rows}
+        _atomic_write(self.out / RESULTS_JSON, json.dumps(doc, indent=1, default=str) + "\n")
+        with open(self.out / (RESULTS_CSV + ".tmp"), "w", newline="") as fh:
+            w = csv.DictWriter(fh, CSV_FIELDS, extrasaction="ignore", lineterminator="\n")
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_FIELDS})
+        os.replace(self.out / (RESULTS_CSV + ".tmp"), self.out / RESULTS_CSV)
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+Progress = Callable[[str, dict], None]
+"""on_event(kind, info): kind 'start' (total, skipped), 'run' (run_id, n) when a run starts
+(sequential only), 'done' (row, done, total), 'end'."""
+
+
+def run_campaign(checked: CheckedCampaign, out_dir: Path | str, jobs: int | None = None,
+                 resume: bool = False, confirm: Callable[[CampaignRun], bool] | None = None,
+                 executor: Executor | None = None, on_event: Progress | None = None) -> list[dict]:
+    """Run every not-yet-completed run of the campaign; returns all rows in campaign order."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    store = ResultStore(out, checked)
+    previous = store.load_previous()
+    if previous and not resume:
+        raise FileExistsError(f"{out} already holds {RESULTS_JSON}; pass --resume to complete "
+                              f"it, or choose another --out")
+    todo = []
+    for run in checked.runs:
+        done = store.completed(previous, run) if resume else None
+        if done is not None:
+            store.rows[run.run_id] = done
+        else:
+            todo.append(run)
+    store.write()
+    emit = on_event or (lambda kind, info: None)
+    emit("start", {"total": len(checked.runs), "skipped": len(checked.runs) - len(todo)})
+    bench = checked.rig.spec.kind != "simulated"
+    jobs = jobs or default_jobs()
+    if bench or (jobs == 1 and executor is None):
+        _sequential(todo, out, store, confirm if bench else None, emit)
+    else:
+        _parallel(todo, out, store, jobs, executor, emit)
+    emit("end", {})
+    return sorted(store.rows.values(), key=lambda r: store.order[r["run_id"]])
+
+
+def _sequential(todo, out, store, confirm, emit) -> None:
+    total = len(store.order)
+    for run in todo:
+        if confirm is not None and not confirm(run):
+            raise CampaignInterrupted(f"the operator declined {run.run_id}")
+        emit("run", {"run_id": run.run_id, "n": len(store.rows) + 1, "total": total})
+        row = execute_run(run, str(out))
+        store.record(run, row)
+        emit("done", {"row": row, "done": len(store.rows), "total": total})
+        if row["status"] == "aborted":
+            raise CampaignInterrupted(f"stopped during {run.run_id}")
+
+
+def _parallel(todo, out, store, jobs, executor, emit) -> None:
+    total = len(store.order)
+    own = executor is None
+    if own:
+        executor = ProcessPoolExecutor(max_workers=min(jobs, max(1, len(todo))),
+                                       mp_context=multiprocessing.get_context("spawn"),
+                                       initializer=_worker_init)
+    pending: dict[Future, CampaignRun] = {}
+    try:
+        for run in todo:
+            pending[executor.submit(execute_run, run, str(out))] = run
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                run = pending.pop(fut)
+                store.record(run, fut.result())
+                emit("done", {"row": store.rows[run.run_id], "done": len(store.rows),
+                              "total": total})
+    except KeyboardInterrupt:
+        for fut in pending:
+            fut.cancel()
+        for fut, run in pending.items():  # runs in flight finish (their workers ignore SIGINT)
+            if not fut.cancelled():
+                try:
+                    store.record(run, fut.result())
+                except Exception:  # noqa: BLE001 - a worker that died: nothing to record
+                    pass
+        raise CampaignInterrupted("stopped by the operator") from None
+    finally:
+        if own:
+            executor.shutdown(wait=True, cancel_futures=True)
+
+
+def rows_summary(rows: list[dict]) -> dict:
+    return {"runs": len(rows), "ok": sum(r["status"] == "ok" for r in rows),
+            "failed": sum(r["status"] == "failed" for r in rows),
+            "aborted": sum(r["status"] == "aborted" for r in rows)}
+

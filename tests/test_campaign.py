@@ -1,0 +1,213 @@
+"""Campaign files, the runner (parallel, resume after a kill, failures), and the report."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from hil.campaign import load_campaign
+from hil.campaign_runner import CampaignInterrupted, run_campaign
+from hil.cli import main
+from hil.mcap_read import read_run
+from hil.report import write_report
+from hil.validation import ConfigError
+from tests.conftest import PROFILES, ROOT
+
+CAMPAIGNS = PROFILES / "campaigns"
+
+
+def write_campaign(tmp_path, body: str, name: str = "c") -> Path:
+    p = tmp_path / f"{name}.toml"
+    p.write_text(f'name = "{name}"\n' + body)
+    return p
+
+
+SMALL = '''rig = "simulated"
+duration_s = {duration}
+settle_s = 0.5
+reference = "table-3.2"
+[[group]]
+axes = ["az"]
+controllers = ["standard", "lte"]
+profiles = ["yaw-1hz", "yaw-5hz"]
+[[group]]
+axes = ["el"]
+controllers = ["standard"]
+profiles = ["pitch-1hz"]
+'''
+
+
+def test_shipped_campaigns_check():
+    sim = load_campaign(CAMPAIGNS / "thesis-simulation.toml")
+    assert len(sim.runs) == 40 and {r.duration_s for r in sim.runs} == {20.0}
+    assert {(r.axis, r.profile.split("-")[0]) for r in sim.runs} == {("az", "yaw"), ("el", "pitch")}
+    exp = load_campaign(CAMPAIGNS / "thesis-experiment.toml")
+    assert len(exp.runs) == 40 and exp.rig.spec.kind == "bench"
+    assert {r.duration_s for r in exp.runs} == {30.0}
+    assert "yaw-1hz" in exp.envelope  # 187 deg/s^2 against Table 4.1's 140: reported, allowed
+    assert len(load_campaign(CAMPAIGNS / "smoke.toml").runs) == 8
+
+
+@pytest.mark.parametrize("body, field, words", [
+    ('[[group]]\naxes = ["az"]\ncontrollers = ["standard", "pid"]\nprofiles = ["yaw-1hz"]\n',
+     "group.0.controllers.1", "standard"),
+    ('duration_s = -3\n[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n',
+     "duration_s", "> 0"),
+    ('[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz", "nope"]\n',
+     "group.0.profiles.1", "no profile named 'nope'"),
+    ('rig = "bench"\n[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n',
+     "group.0.profiles.0", "platform.yaw.acceleration"),
+    ('settle_s = 30\n[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n',
+     "settle_s", "below duration_s"),
+])
+def test_bad_campaigns_fail_naming_file_and_field(tmp_path, body, field, words):
+    path = write_campaign(tmp_path, body)
+    with pytest.raises(ConfigError) as exc:
+        load_campaign(path)
+    msg = str(exc.value)
+    assert str(path) in msg and field in msg and words in msg
+    res = CliRunner().invoke(main, ["campaign", str(path), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and field in res.output
+    assert not (tmp_path / "o").exists()  # nothing ran
+
+
+def test_check_dry_runs_a_campaign(tmp_path):
+    res = CliRunner().invoke(main, ["check", str(CAMPAIGNS / "thesis-experiment.toml")])
+    assert res.exit_code == 0, res.output
+    assert "40 runs" in res.output and "exceeds the platform envelope" in res.output
+
+
+@pytest.fixture(scope="module")
+def small_campaign(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("camp")
+    path = write_campaign(tmp, SMALL.format(duration=2.0))
+    out = tmp / "out"
+    res = CliRunner().invoke(main, ["campaign", str(path), "--out", str(out), "--jobs", "2",
+                                    "--json"])
+    assert res.exit_code == 0, res.output
+    return path, out, json.loads(res.stdout)
+
+
+def test_campaign_runs_in_parallel_and_records_every_run(small_campaign):
+    _path, out, printed = small_campaign
+    doc = json.loads((out / "results.json").read_text())
+    runs = doc["runs"]
+    assert [r["run_id"] for r in runs] == [
+        "az-standard-yaw-1hz-seed1", "az-standard-yaw-5hz-seed1", "az-lte-yaw-1hz-seed1",
+        "az-lte-yaw-5hz-seed1", "el-standard-pitch-1hz-seed1"]
+    for r in runs:
+        for key in ("axis", "controller", "frequency_hz", "amplitude_pp_deg",
+                    "stabilization_std_urad", "status"):
+            assert r[key] is not None, key
+        assert r["status"] == "ok" and r["stabilization_std_urad"] > 0
+        topics, meta = read_run(out / r["mcap"])  # each run's log reads back
+        assert len(topics["/hil/tick"]) == 2000
+    assert runs[0]["thesis_urad"] == 31.0 and runs[0]["amplitude_pp_deg"] == 9.5
+    csv_lines = (out / "results.csv").read_text().splitlines()
+    assert len(csv_lines) == 6 and csv_lines[0].startswith("run_id,axis,controller")
+    assert printed["summary"]["ok"] == 5 and (out / "report.md").exists()
+
+
+def test_the_same_campaign_gives_the_same_numbers(small_campaign, tmp_path):
+    path, out, _ = small_campaign
+    checked = load_campaign(path)
+    rows = run_campaign(checked, tmp_path / "again", jobs=1)  # sequential, in this process
+    first = {r["run_id"]: r["stabilization_std_urad"] for r in
+             json.loads((out / "results.json").read_text())["runs"]}
+    assert {r["run_id"]: r["stabilization_std_urad"] for r in rows} == first  # bit for bit
+
+
+def test_existing_results_need_resume(small_campaign):
+    path, out, _ = small_campaign
+    res = CliRunner().invoke(main, ["campaign", str(path), "--out", str(out)])
+    assert res.exit_code == 2 and "--resume" in res.output
+
+
+def test_killed_campaign_resumes_without_redoing_finished_runs(tmp_path):
+    body = SMALL.format(duration=8.0)
+    path = write_campaign(tmp_path, body)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "hil.cli", "campaign", str(path), "--out", str(out),
+           "--jobs", "1", "--no-report"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    results = out / "results.json"
+    deadline = time.monotonic() + 120
+    done = []
+    while time.monotonic() < deadline and proc.poll() is None:
+        if results.exists():
+            done = [r for r in json.loads(results.read_text())["runs"] if r["status"] == "ok"]
+            if len(done) >= 2:
+                break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the campaign finished before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = {r["run_id"]: r for r in json.loads(results.read_text())["runs"]}
+    assert 2 <= len(before) < 5
+    res = subprocess.run(cmd + ["--resume", "--json"], cwd=ROOT, capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    after = {r["run_id"]: r for r in json.loads(results.read_text())["runs"]}
+    assert len(after) == 5 and all(r["status"] == "ok" for r in after.values())
+    for run_id, row in before.items():  # finished runs were not redone: same row, same timing
+        assert after[run_id]["wall_s"] == row["wall_s"]
+    assert f"resume: {len(before)} of 5 runs already done" in res.stderr
+
+
+def test_a_failed_run_is_recorded_and_the_campaign_goes_on(tmp_path, monkeypatch):
+    import hil.run
+
+    real = hil.run.run_test
+
+    def flaky(req):
+        if req.profile.name == "yaw-5hz":
+            raise RuntimeError("driver fell over")
+        return real(req)
+
+    monkeypatch.setattr(hil.run, "run_test", flaky)
+    checked = load_campaign(write_campaign(tmp_path, SMALL.format(duration=1.0)))
+    rows = run_campaign(checked, tmp_path / "out", jobs=1)
+    status = {r["run_id"]: (r["status"], r["reason"]) for r in rows}
+    assert status["az-standard-yaw-5hz-seed1"] == ("failed", "RuntimeError: driver fell over")
+    assert sum(s == "ok" for s, _ in status.values()) == 3
+    md = write_report(tmp_path / "out").read_text()
+    assert "driver fell over" in md
+
+
+def test_bench_campaign_asks_before_arming_and_stops_when_declined(tmp_path):
+    body = ('rig = "bench"\nallow_envelope = true\n[[group]]\naxes = ["az"]\n'
+            'controllers = ["standard"]\nprofiles = ["yaw-1hz", "yaw-2hz"]\n')
+    checked = load_campaign(write_campaign(tmp_path, body))
+    asked = []
+
+    def decline(run):
+        asked.append(run.run_id)
+        return False
+
+    with pytest.raises(CampaignInterrupted):
+        run_campaign(checked, tmp_path / "o1", jobs=4, confirm=decline)
+    assert asked == ["az-standard-yaw-1hz-seed1"]  # one at a time, asked before the first
+    rows = run_campaign(checked, tmp_path / "o2", confirm=lambda run: True)
+    # no NI/serial driver is installed here: each run fails with that reason, the campaign goes on
+    assert [r["status"] for r in rows] == ["failed", "failed"]
+    assert all("driver" in r["reason"] for r in rows)
+
+
+def test_report_has_the_thesis_table_traces_and_bars(small_campaign):
+    _path, out, _ = small_campaign
+    md = write_report(out, "md").read_text()
+    assert "| controller | 1 Hz | 5 Hz |" in md
+    assert "(31, x" in md and "(60, x" in md  # Table 3.2's standard azimuth values beside ours
+    assert "lowest error" in md.lower()
+    for name in ("bars-az.png", "bars-el.png", "traces-az-standard.png", "traces-az-lte.png"):
+        assert (out / "report" / name).stat().st_size > 5000
+    html = write_report(out, "html").read_text()
+    assert html.count("data:image/png;base64,") == 5 and "<table>" in html
+    res = CliRunner().invoke(main, ["report", str(out), "--format", "html"])
+    assert res.exit_code == 0 and "report.html" in res.output
