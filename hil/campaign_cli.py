@@ -90,7 +90,7 @@ def _raise_interrupt(signum, frame):  # SIGTERM stops a campaign like Ctrl-C
 @click.option("--jobs", type=click.IntRange(min=1, max=256), default=None,
               help="Parallel runs on the software plant (default: all cores). Bench: always 1.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Output folder (default: runs/<campaign name>).")
+              help="Output folder (default: runs/<campaign name>/<start time>).")
 @click.option("--resume", is_flag=True, help="Complete an interrupted campaign in --out.")
 @click.option("--yes", is_flag=True, help="Bench: arm the rig without asking before each run.")
 @click.option("--report/--no-report", "make_report", default=True, show_default=True,
@@ -108,7 +108,10 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
     except ConfigError as exc:
         click.echo(str(exc), err=True)
         sys.exit(EXIT_BAD_INPUT)
-    out = out_dir or Path("runs") / checked.campaign.name
+    if resume and out_dir is None:
+        click.echo("--resume needs --out: the folder of the campaign to complete", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    out = out_dir or Path("runs") / checked.campaign.name / time.strftime("%Y%m%d-%H%M%S")
     bench = checked.rig.spec.kind != "simulated"
     jobs = 1 if bench else (jobs or default_jobs())
     console = Console(stderr=True)
