@@ -101,8 +101,14 @@ class CampaignRun:
     allow_envelope: bool = False
 
     @property
+    def profile_name(self) -> str:
+        """The profile's name: as given, or its file name without ``.toml`` for a path."""
+        name = Path(self.profile).name
+        return name[:-5] if name.endswith(".toml") else name
+
+    @property
     def run_id(self) -> str:
-        return f"{self.axis}-{self.controller}-{Path(self.profile).stem}-seed{self.seed}"
+        return f"{self.axis}-{self.controller}-{self.profile_name}-seed{self.seed}"
 
     def key(self, rig_digest: str) -> str:
         """Identity for ``--resume``: the run's parameters and the rig file's content."""

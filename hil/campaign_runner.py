@@ -55,7 +55,7 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
     mcap = Path(out_dir) / "mcap" / f"{run.run_id}.mcap"
     mcap.parent.mkdir(parents=True, exist_ok=True)
     row = {"run_id": run.run_id, "axis": run.axis, "controller": run.controller,
-           "profile": Path(run.profile).stem, "seed": run.seed, "duration_s": run.duration_s,
+           "profile": run.profile_name, "seed": run.seed, "duration_s": run.duration_s,
            "settle_s": run.settle_s, "mcap": str(mcap.relative_to(out_dir)),
            "stabilization_std_urad": None, "status": "failed", "reason": ""}
     t0 = time.perf_counter()

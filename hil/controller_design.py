@@ -78,18 +78,6 @@ def accel_notch(hz: float, q: float, dt: float):
     return signal.tf2sos(b, a)
 
 
-def accel_filter(cfg, dt: float):
-    """The acceleration-feedback filter of a controller table: its notch, then its low-pass
-    (2nd-order Butterworth), as second-order sections (None when neither is set)."""
-    parts = []
-    notch = accel_notch(cfg.accel_notch_hz, cfg.accel_notch_q, dt)
-    if notch is not None:
-        parts.append(notch)
-    if cfg.accel_lowpass_hz > 0:
-        parts.append(signal.butter(2, cfg.accel_lowpass_hz, fs=1.0 / dt, output="sos"))
-    return np.vstack(parts) if parts else None
-
-
 def binomial_q(hz: float, order: int, dt: float) -> np.ndarray:
     """Q(s) = 1/(tau s + 1)^order, tau = 1/(2 pi hz), by the bilinear transform, as sections.
 
@@ -133,7 +121,7 @@ def accel_loop_gains(spec, axis: str) -> AccelLoopGains:
     scale = cfg.outer_gain_scale * (J + ka) / (J * ka)
     return AccelLoopGains(std.kp * scale, std.ki * scale, std.kv * scale, ka,
                           ka * 2 * np.pi * cfg.inner_integral_hz,
-                          accel_filter(cfg,
+                          accel_notch(cfg.accel_notch_hz, cfg.accel_notch_q,
                                       1.0 / spec.loop.rate_hz))
 
 
@@ -192,7 +180,7 @@ def make_controller(name: str, axis: str, spec, dt: float):
         k = sdf_lqr_for(spec, axis).gains
         w = getattr(spec.controllers.sdf_lqr, axis)
         return StateDerivativeController(k[0], k[1], k[2], k[3], dt, limit, std,
-                                         accel_filter(w, dt))
+                                         accel_notch(w.accel_notch_hz, w.accel_notch_q, dt))
     if name == "dob":
         if spec.controllers.dob is None:
             raise ValueError("controller 'dob' needs a [controllers.dob] table")

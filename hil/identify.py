@@ -163,6 +163,11 @@ def identify_sweep(rig_file: LoadedRig, axis: str, seed: int = 1, f_lo: float = 
     gain_nm_per_v = getattr(spec.axes, axis).drive_gain_nm_per_v
     peaks, _ = signal.find_peaks(mag_db, prominence=0.5)
     notches, _ = signal.find_peaks(-mag_db, prominence=0.5)
+    phase = np.unwrap(np.angle(H))
+    # the "monotonically increasing phase loss" of Fig. 3.2 is a delay: the slope of phase over
+    # frequency in the rigid band (below 40 Hz, under the first structural mode), 3.3.4
+    rigid = freqs <= 40.0
+    delay_s = float(-np.polyfit(2 * np.pi * freqs[rigid], phase[rigid], 1)[0]) if rigid.sum() > 2 else float("nan")
     result = {
         "axis": axis,
         "low_freq_gain_db": lf_db,
@@ -170,9 +175,10 @@ def identify_sweep(rig_file: LoadedRig, axis: str, seed: int = 1, f_lo: float = 
         "inertia_kgm2": gain_nm_per_v / (lf_gain * DEG),
         "peaks_hz": [float(freqs[i]) for i in peaks],
         "notches_hz": [float(freqs[i]) for i in notches],
+        "delay_ms": delay_s * 1e3,
         "freq_hz": freqs.tolist(),
         "mag_db": mag_db.tolist(),
-        "phase_deg": np.degrees(np.unwrap(np.angle(H))).tolist(),
+        "phase_deg": np.degrees(phase).tolist(),
         "units": "command units (V, +-10 full torque) -> deg/s^2",
     }
     if plot is not None:

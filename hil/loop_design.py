@@ -27,9 +27,8 @@ import numpy as np
 from scipy import signal
 
 from hil import gimbal_dynamics as gd
-from hil.controller_design import (THESIS_MARGINS, accel_filter, accel_loop_gains,
-                                   dob_parts, lte_delay_ticks, lte_filter, sdf_lqr_for,
-                                   torque_limit)
+from hil.controller_design import (THESIS_MARGINS, accel_loop_gains, accel_notch, dob_parts,
+                                   lte_delay_ticks, lte_filter, sdf_lqr_for, torque_limit)
 from hil.filter_analysis import steady_state
 
 
@@ -178,7 +177,7 @@ def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
     if name == "sdf-lqr":
         k = sdf_lqr_for(spec, axis).gains  # [k_int, k_theta, k_omega, k_alpha]
         wcfg = getattr(spec.controllers.sdf_lqr, axis)
-        notch = _notch_ss(accel_filter(wcfg, dt), dt)
+        notch = _notch_ss(accel_notch(wcfg.accel_notch_hz, wcfg.accel_notch_q, dt), dt)
         rate_part = _pii2(k[2], k[1], k[0], dt)  # k_omega + k_theta I + k_int I^2 on the rate
         blocks = [
             control.ss(rate_part.A, rate_part.B, rate_part.C, rate_part.D, dt, inputs="w",

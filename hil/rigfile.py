@@ -212,13 +212,10 @@ class LteSpec(StrictModel):
 
 
 class AccelNotch(StrictModel):
-    """Filters on an acceleration feedback: a notch at a structural resonance and a 2nd-order
-    Butterworth low-pass that ends the electronic inertia below the frequencies where the
-    sensor delay turns it into positive feedback (0 Hz: none)."""
+    """A notch on an acceleration feedback at a structural resonance (0 Hz: none)."""
 
     accel_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
     accel_notch_q: Annotated[float, Field(gt=0, le=100)] = 2.0
-    accel_lowpass_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
 
 
 class PerAxis(StrictModel, Generic[AxisT]):

@@ -94,6 +94,12 @@ def small_campaign(tmp_path_factory):
     return path, out, json.loads(res.stdout)
 
 
+def test_run_ids_keep_the_profile_name():
+    runs = load_campaign(CAMPAIGNS / "thesis-simulation.toml").runs
+    assert runs[0].run_id == "az-standard-yaw-0.5hz-seed1" and runs[0].profile_name == "yaw-0.5hz"
+    assert len({r.run_id for r in runs}) == 40
+
+
 def test_campaign_runs_in_parallel_and_records_every_run(small_campaign):
     _path, out, printed = small_campaign
     doc = json.loads((out / "results.json").read_text())
@@ -211,3 +217,25 @@ def test_report_has_the_thesis_table_traces_and_bars(small_campaign):
     assert html.count("data:image/png;base64,") == 5 and "<table>" in html
     res = CliRunner().invoke(main, ["report", str(out), "--format", "html"])
     assert res.exit_code == 0 and "report.html" in res.output
+
+
+def test_ctrl_c_on_a_sequential_campaign_records_the_run_as_aborted_and_stops(tmp_path,
+                                                                              monkeypatch):
+    import hil.run
+
+    real = hil.run.run_test
+    calls = []
+
+    def interrupted(req):
+        calls.append(req.profile.name)
+        if req.profile.name == "yaw-5hz":
+            raise KeyboardInterrupt  # what SIGINT / SIGTERM raise inside the scheduler
+        return real(req)
+
+    monkeypatch.setattr(hil.run, "run_test", interrupted)
+    checked = load_campaign(write_campaign(tmp_path, SMALL.format(duration=1.0)))
+    with pytest.raises(CampaignInterrupted):
+        run_campaign(checked, tmp_path / "out", jobs=1)
+    rows = json.loads((tmp_path / "out" / "results.json").read_text())["runs"]
+    assert [(r["profile"], r["status"]) for r in rows] == [("yaw-1hz", "ok"), ("yaw-5hz", "aborted")]
+    assert calls == ["yaw-1hz", "yaw-5hz"]  # nothing ran after the interrupt

@@ -31,6 +31,10 @@ def test_sweep_reproduces_the_thesis_bode_plots(tmp_path, axis, gain_db, inertia
         peak = [f for f in r["peaks_hz"] if 55 <= f <= 75]
         assert notch and peak and notch[0] < peak[0]
     assert (tmp_path / "s.png").stat().st_size > 10000
+    # the phase slope is the end-to-end delay: the rig file's 1.5 ms array delay, the 1 kHz
+    # hold (0.5 ms) and the 0.1 ms drive lag; the structural modes add their own phase below
+    # 40 Hz (up to 0.3 ms equivalent on the azimuth's 0.2-damped 171 Hz mode), hence 0.35 ms
+    assert r["delay_ms"] == pytest.approx(2.1, abs=0.35)
 
 
 @pytest.mark.parametrize("axis,friction", [("az", 0.140), ("el", 0.011)])
