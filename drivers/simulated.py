@@ -14,6 +14,7 @@ bit for bit. Faults (:mod:`hil.faults`) are applied at this edge, as hardware wo
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -21,16 +22,19 @@ from hil.faults import FaultPlan
 from hil import gimbal_dynamics as gd
 from hil.kinematics import AccelerometerArray
 from hil.plant import BaseMotionArrays, GimbalPlant, PlantParameters
-from hil.rig import GroundTruth, RawSample, RigLifecycle, RigState, Status, VirtualClock
+from hil.rig import (GroundTruth, RawSample, RigLifecycle, RigState, Status, VirtualClock,
+                     WallClock)
 from hil.rigfile import RigFile
 from hil.units import deg2_to_rad2, deg_to_rad, g_to_mps2, rad_to_counts, volts_to_torque
 
 MAX_EXTRA_DELAY_S = 0.04
+_SAMPLE_FAULTS = ("nan_value", "encoder_jump", "driver_exception", "compute_stall")
 
 
 class SimulatedRig(RigLifecycle):
     def __init__(self, spec: RigFile, base: BaseMotionArrays, seed: int,
-                 faults: FaultPlan | None = None, loop_start_s: float = 0.0) -> None:
+                 faults: FaultPlan | None = None, loop_start_s: float = 0.0,
+                 realtime: bool = False) -> None:
         super().__init__()
         pl = spec.plant
         period = 1.0 / spec.loop.rate_hz
@@ -43,7 +47,12 @@ class SimulatedRig(RigLifecycle):
         self.plant = GimbalPlant(PlantParameters(spec), base, pl.substeps_per_tick, period,
                                  history, (deg_to_rad(pl.initial_az_deg),
                                            deg_to_rad(pl.initial_el_deg)))
-        self.tick_source = VirtualClock(period, self._advance)
+        self.tick_source = (WallClock(period, self._advance, spec.loop.realtime.spin_us * 1e-6)
+                            if realtime else VirtualClock(period, self._advance))
+        self._realtime = realtime
+        self._planned_t0 = float(self.plant.p[gd.P_T0])
+        if realtime:  # the base stays still until the loop is activated (see activate)
+            self.plant.p[gd.P_T0] = 1e18
         self.ground_truth = GroundTruth()
         self.seed = seed
         self._rng = np.random.default_rng(seed)
@@ -88,6 +97,7 @@ class SimulatedRig(RigLifecycle):
         self._loop_start_s = loop_start_s  # fault times are loop times
         self._stuck_value: dict[int, float] = {}
         self._frame_lost = False
+        self._extra_torque = [0.0, 0.0]
 
     @staticmethod
     def _channel_noise(spec) -> float:
@@ -100,7 +110,17 @@ class SimulatedRig(RigLifecycle):
         return math.sqrt(max(target - lsb * lsb / 12.0, 0.0))
 
     # lifecycle -------------------------------------------------------------------------------
+    def _warm_up(self) -> None:
+        """Load the compiled kernels before the wall clock starts (a first call loads them from
+        numba's cache, tens of ms, which would otherwise be skipped ticks at the start)."""
+        pl = self.plant
+        gd.tick(pl.state.copy(), pl.p, pl.params.bodies, pl._base, pl._table, pl.cmd.copy(),
+                pl.hist.copy(), pl.truth.copy(), pl.iv.copy(), pl.scratch.copy(), self._sens,
+                self._sp, self._noise.copy(), self._accel_buf.copy(), self._gyro_buf.copy())
+
     def arm(self) -> None:
+        if self._realtime:
+            self._warm_up()
         self._enter_armed()
         self._set_output(0.0, 0.0)
         self.tick_source.start()
@@ -108,6 +128,12 @@ class SimulatedRig(RigLifecycle):
 
     def activate(self) -> None:
         self._enter_active()
+        if self._realtime:
+            # on the wall clock, ticks skipped before the loop started (zeroing under load)
+            # must not eat into the run: the base and the fault plan start from activation
+            late = max(0.0, self._tick * self.period - self._loop_start_s)
+            self._loop_start_s += late
+            self.plant.p[gd.P_T0] = self._planned_t0 + late
 
     def safe(self) -> None:
         self._set_output(0.0, 0.0)
@@ -144,6 +170,7 @@ class SimulatedRig(RigLifecycle):
         iv[gd.I_GLAG] = self._gyro_lag
         iv[gd.I_ALAG] = self._accel_lag
         self._frame_lost = False
+        self._extra_torque[0] = self._extra_torque[1] = 0.0
         if self.faults:
             self._faults_before(self._tick * self.period - self._loop_start_s, noise, iv)
 
@@ -157,8 +184,8 @@ class SimulatedRig(RigLifecycle):
         self._tick += 1
         self._draw_noise()
         pl = self.plant
-        pl.cmd[0] = self._torque[0]
-        pl.cmd[1] = self._torque[1]
+        pl.cmd[0] = self._torque[0] + self._extra_torque[0]
+        pl.cmd[1] = self._torque[1] + self._extra_torque[1]
         self._status = gd.tick(pl.state, pl.p, pl.params.bodies, pl._base, pl._table, pl.cmd,
                                pl.hist, pl.truth, pl.iv, pl.scratch, self._sens, self._sp,
                                self._noise, self._accel_buf, self._gyro_buf)
@@ -202,9 +229,25 @@ class SimulatedRig(RigLifecycle):
                 iv[gd.I_ALAG] += extra
             elif f.kind == "gyro_frame_loss":
                 self._frame_lost = True
+            elif f.kind == "disturbance_torque":
+                self._extra_torque[0 if f.axis == "az" else 1] += f.torque_nm
 
     def _faults_after(self, t: float, sample: RawSample) -> None:
         for f in self.faults:
+            if f.kind in _SAMPLE_FAULTS and f.active(t):
+                if f.kind == "nan_value":
+                    sample.gyro_dps[f.channel] = math.nan
+                elif f.kind == "encoder_jump":
+                    i = 0 if f.axis == "az" else 1
+                    cpr = self._cpr_az if i == 0 else self._cpr_el
+                    sample.encoder_counts[i] += int(round(f.offset_deg / 360.0 * cpr))
+                elif f.kind == "driver_exception":
+                    raise OSError("simulated driver failure (fault plan: driver_exception)")
+                elif f.kind == "compute_stall":
+                    end = time.perf_counter() + f.stall_s
+                    while time.perf_counter() < end:
+                        pass
+                continue
             if f.kind not in ("channel_stuck", "channel_dropped", "channel_saturated"):
                 continue
             ch = f.channel
@@ -221,7 +264,8 @@ class SimulatedRig(RigLifecycle):
 
 
 def build_simulated_rig(spec: RigFile, base: BaseMotionArrays, seed: int,
-                        faults: FaultPlan | None = None, loop_start_s: float = 0.0) -> SimulatedRig:
+                        faults: FaultPlan | None = None, loop_start_s: float = 0.0,
+                        realtime: bool = False) -> SimulatedRig:
     """Entry point ``hil.rigs: simulated`` (see pyproject.toml)."""
-    return SimulatedRig(spec, base, seed, faults, loop_start_s)
+    return SimulatedRig(spec, base, seed, faults, loop_start_s, realtime)
 

@@ -112,7 +112,7 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
         click.echo("--resume needs --out: the folder of the campaign to complete", err=True)
         sys.exit(EXIT_BAD_INPUT)
     out = out_dir or Path("runs") / checked.campaign.name / time.strftime("%Y%m%d-%H%M%S")
-    bench = checked.rig.spec.kind != "simulated"
+    bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
     jobs = 1 if bench else (jobs or default_jobs())
     console = Console(stderr=True)
     console.print(f"campaign {checked.campaign.name!r}: {len(checked.runs)} runs on "

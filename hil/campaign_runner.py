@@ -174,7 +174,7 @@ def run_campaign(checked: CheckedCampaign, out_dir: Path | str, jobs: int | None
     store.write()
     emit = on_event or (lambda kind, info: None)
     emit("start", {"total": len(checked.runs), "skipped": len(checked.runs) - len(todo)})
-    bench = checked.rig.spec.kind != "simulated"
+    bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
     jobs = jobs or default_jobs()
     if bench or (jobs == 1 and executor is None):
         _sequential(todo, out, store, confirm if bench else None, emit)

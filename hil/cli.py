@@ -8,6 +8,7 @@ range, before any rig is built.
 from __future__ import annotations
 
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from hil.faults import FaultPlan, load_faults
 from hil.identify import identify_friction, identify_noise, identify_sweep
 from hil.platform import EnvelopeExceeded, check_envelope
 from hil.campaign import load_campaign
+from hil.bench_cli import bench_group
 from hil.campaign_cli import campaign_cmd, report_cmd
 from hil.profiles import (KINDS as PROFILE_KINDS, DisturbanceProfile, find_profile, load_profile,
                           profile_files, profiles_dir)
@@ -73,21 +75,30 @@ def main() -> None:
               default=None, help="Fault plan (TOML, [[faults]]) for the software plant.")
 @click.option("--allow-envelope", is_flag=True,
               help="Run a profile that exceeds the rig file's motion-platform envelope.")
+@click.option("--realtime", is_flag=True,
+              help="Pace the loop by the wall clock (SCHED_FIFO, affinity, mlockall as the rig "
+                   "file's [loop.realtime] asks) instead of virtual time.")
+@click.option("--no-fifo", is_flag=True, help="With --realtime: do not ask for SCHED_FIFO.")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
 def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_path, faults_path,
-        allow_envelope, as_json):
-    """Run one stabilization test and report the thesis's figure of merit."""
+        allow_envelope, realtime, no_fifo, as_json):
+    """Run one stabilization test and report the thesis's figure of merit.
+
+    SIGINT and SIGTERM stop the run safely: outputs to zero, log finished, exit code 3.
+    """
     try:
         rig = load_rig(rig_path or default_rig_path())
         profile = find_profile(profile_name)
         faults = load_faults(faults_path) if faults_path else None
         req = RunRequest(rig=rig, profile=profile, axis=axis, controller=controller,
                          duration_s=duration, seed=seed, settle_s=settle, log_path=log_path,
-                         faults=faults, allow_envelope=allow_envelope)
+                         faults=faults, allow_envelope=allow_envelope, realtime=realtime,
+                         fifo=not no_fifo)
     except ConfigError as exc:
         _fail(str(exc))
     except ValueError as exc:
         _fail(f"hil run: {exc}")
+    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         result = run_test(req)
     except EnvelopeExceeded as exc:
@@ -100,6 +111,11 @@ def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_pa
             click.echo(json.dumps(partial.as_dict()))
         _fail(f"hil run: {exc} (outputs at zero; log finished: {partial.log if partial else '-'})",
               EXIT_FAULT)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    if realtime and result.realtime:
+        for w in result.realtime["warnings"]:
+            click.echo(f"warning: {w}", err=True)
     if as_json:
         click.echo(json.dumps(result.as_dict()))
         return
@@ -114,11 +130,21 @@ def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_pa
                    "(simulation ground truth, not measurable on the bench)")
     click.echo(f"  ticks {result.ticks}, wall {result.wall_s:.2f} s "
                f"({result.realtime_factor:.1f}x real time)")
+    tm = result.timing
+    if realtime and tm.get("ticks_timed"):
+        click.echo(f"  lateness p50/p99/p99.9/max {tm['lateness_p50_us']:.0f}/"
+                   f"{tm['lateness_p99_us']:.0f}/{tm['lateness_p99_9_us']:.0f}/"
+                   f"{tm['lateness_max_us']:.0f} us, compute p50/p99 {tm['compute_p50_us']:.0f}/"
+                   f"{tm['compute_p99_us']:.0f} us, overruns {tm['overruns']}")
     click.echo(f"  log {result.log}")
 
 
+def _sigterm_as_interrupt(signum, frame):
+    raise KeyboardInterrupt  # the scheduler's safe path handles it like Ctrl-C
+
+
 def _classify(data: dict) -> str:
-    if "axes" in data or data.get("kind") in ("simulated", "bench"):
+    if "axes" in data or data.get("kind") in ("simulated", "bench", "bench-sim"):
         return "rig"
     if "group" in data:
         return "campaign"
@@ -426,6 +452,7 @@ def list_profiles(as_json):
 
 
 main.add_command(campaign_cmd)
+main.add_command(bench_group)
 main.add_command(report_cmd)
 
 

@@ -8,7 +8,15 @@ A plan is a TOML file with ``[[faults]]`` entries, each active from ``start_s`` 
 - ``channel_saturated``: the channel reads its positive range;
 - ``noise_burst``: the noise of ``signal`` ('accel' or 'gyro') is multiplied by ``factor``;
 - ``gyro_frame_loss``: no new gyro/encoder frame: the rates hold and the sample is flagged stale;
-- ``delay_step``: the gyro and accelerometer delays grow by ``delay_s``.
+- ``delay_step``: the gyro and accelerometer delays grow by ``delay_s``;
+- ``nan_value``: gyro ``channel`` (0-2) reads NaN (a broken conversion);
+- ``encoder_jump``: the ``axis`` encoder reads ``offset_deg`` more (over-angle, over-speed);
+- ``disturbance_torque``: ``torque_nm`` acts on the ``axis`` bearing (drives the command to
+  its limit);
+- ``driver_exception``: the rig's read raises (a driver failing);
+- ``compute_stall``: each tick's read takes ``stall_s`` longer (overruns on the wall clock);
+- ``card_stopped``: the serial card emulator stops sending frames (bench-sim rig);
+- ``card_corruption``: the emulator flips a bit in ``fraction`` of the bytes (bench-sim rig).
 """
 
 from __future__ import annotations
@@ -22,7 +30,9 @@ from hil.rigfile import StrictModel
 from hil.validation import load_model
 
 FaultKind = Literal["channel_stuck", "channel_dropped", "channel_saturated", "noise_burst",
-                    "gyro_frame_loss", "delay_step"]
+                    "gyro_frame_loss", "delay_step", "nan_value", "encoder_jump",
+                    "disturbance_torque", "driver_exception", "compute_stall", "card_stopped",
+                    "card_corruption"]
 
 
 class Fault(StrictModel):
@@ -33,6 +43,11 @@ class Fault(StrictModel):
     signal: Literal["accel", "gyro"] | None = None
     factor: Annotated[float, Field(gt=0, le=1e6)] = 10.0
     delay_s: float | None = Field(default=None, gt=0, le=0.04)
+    axis: Literal["az", "el"] | None = None
+    offset_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
+    torque_nm: Annotated[float, Field(ge=-100, le=100)] = 0.0
+    stall_s: Annotated[float, Field(ge=0, le=1.0)] = 0.0
+    fraction: Annotated[float, Field(ge=0, le=1.0)] = 0.0
 
     @model_validator(mode="after")
     def _needs(self) -> Fault:
@@ -42,6 +57,10 @@ class Fault(StrictModel):
             raise ValueError("a noise_burst fault needs signal (allowed: 'accel' or 'gyro')")
         if self.kind == "delay_step" and self.delay_s is None:
             raise ValueError("a delay_step fault needs delay_s (allowed: > 0 and <= 0.04 s)")
+        if self.kind == "nan_value" and (self.channel is None or self.channel > 2):
+            raise ValueError("a nan_value fault needs channel (allowed: gyro 0 to 2)")
+        if self.kind in ("encoder_jump", "disturbance_torque") and self.axis is None:
+            raise ValueError(f"a {self.kind} fault needs axis (allowed: 'az' or 'el')")
         if self.end_s is not None and self.end_s <= self.start_s:
             raise ValueError(f"end_s = {self.end_s} is not after start_s = {self.start_s}")
         return self

@@ -34,10 +34,11 @@ LOOP_FIELDS = [
     "az_gyro_integral", "el_gyro_integral",  # rad, integral of the raw gyro rate (diagnostic)
     "az_controller_mode", "el_controller_mode",  # 0 = own law, 1 = fallback to standard
 ]
+TIMING_FIELDS = ["lateness_us", "compute_us"]  # wake after the tick's deadline; read to write
 TRUTH_FIELDS = ["az_true_angle", "el_true_angle", "az_true_rate", "el_true_rate"]
 
 # status last: the only 4-byte field of the CDR message, so every float64 stays aligned
-FIELDS = tuple(RAW_FIELDS + LOOP_FIELDS + TRUTH_FIELDS + ["status"])
+FIELDS = tuple(RAW_FIELDS + LOOP_FIELDS + TIMING_FIELDS + TRUTH_FIELDS + ["status"])
 INDEX = {name: i for i, name in enumerate(FIELDS)}
 N_FIELDS = len(FIELDS)
 
@@ -49,6 +50,8 @@ STATUS = INDEX["status"]
 LOOP0 = INDEX[LOOP_FIELDS[0]]
 FUSED0 = INDEX["az_rate_fused"]  # the fused loop's own outputs follow in LOOP_FIELDS order
 TRUTH0 = INDEX[TRUTH_FIELDS[0]]
+LATENESS = INDEX["lateness_us"]
+COMPUTE = INDEX["compute_us"]
 
 INT_FIELDS = frozenset(_names("encoder_counts", 2))
 

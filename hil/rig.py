@@ -53,6 +53,7 @@ class Status(enum.IntFlag):
     ALPHA_X_INVALID = 1 << 6  # array angular acceleration about body x uses a saturated channel
     ALPHA_Y_INVALID = 1 << 7
     ALPHA_Z_INVALID = 1 << 8
+    FRAME_ERROR = 1 << 9  # serial frames with a bad CRC (or garbage) arrived since the last tick
 
 
 class RawSample:
@@ -161,13 +162,16 @@ class RigLifecycle:
 class VirtualClock:
     """Virtual time: every ``wait`` returns at once and calls ``advance`` (one period of physics).
 
-    The first ``wait`` is tick 0 at t = 0 and advances nothing; tick k is at k * period.
+    The first ``wait`` is tick 0 at t = 0 and advances nothing; tick k is at k * period. Never
+    late: ``lateness_ns`` and ``skipped`` stay 0.
     """
 
     def __init__(self, period: float, advance) -> None:
         self.period = period
         self._advance = advance
         self._tick = -1
+        self.lateness_ns = 0
+        self.skipped = 0
 
     def start(self) -> None:
         self._tick = -1
@@ -180,11 +184,14 @@ class VirtualClock:
 
 
 class WallClock:
-    """Wall-clock pacing with absolute deadlines (no drift): next deadline = previous + period.
+    """Wall-clock pacing with absolute deadlines (no drift): deadline k = start + k * period.
 
-    Sleeps until ``spin_s`` before the deadline, then spins on ``perf_counter_ns``. Late ticks are
-    counted, never fatal (hypervisor stalls of several ms happen on shared machines). ``advance``
-    is called after each deadline when a software plant is paced in real time.
+    Sleeps until ``spin_s`` before the deadline (``time.sleep`` is clock_nanosleep on Linux),
+    then busy-waits on ``perf_counter_ns``. After each wait ``lateness_ns`` is how late it woke
+    and ``wake_ns`` when. A tick whose deadline passed by a whole period or more is skipped,
+    not run late: the returned index jumps, ``skipped`` counts the ticks dropped, and
+    ``advance`` (a software plant paced in real time) is called once per elapsed tick, so the
+    physics keeps real time. Never fatal here; the scheduler's overrun policy decides.
     """
 
     def __init__(self, period: float, advance=None, spin_s: float = 200e-6) -> None:
@@ -195,24 +202,45 @@ class WallClock:
         self._tick = -1
         self._deadline = 0
         self.late_ticks = 0
+        self.lateness_ns = 0
+        self.wake_ns = 0
+        self.skipped = 0
 
     def start(self) -> None:
         self._tick = -1
         self._deadline = time.perf_counter_ns()
         self.late_ticks = 0
+        self.skipped = 0
 
     def wait(self) -> int:
-        if self._tick >= 0:
-            self._deadline += self._period_ns
+        if self._tick < 0:
+            self._deadline = time.perf_counter_ns()
+            self._tick = 0
+            self.wake_ns = self._deadline
+            self.lateness_ns = 0
+            return 0
+        self._deadline += self._period_ns
+        step = 1
+        now = time.perf_counter_ns()
+        behind = now - self._deadline
+        if behind >= self._period_ns:  # whole periods missed: skip them, keep the grid
+            missed = behind // self._period_ns
+            self._deadline += missed * self._period_ns
+            self.skipped += missed
+            step += missed
+        remaining = self._deadline - now
+        if remaining > self._spin_ns:
+            time.sleep((remaining - self._spin_ns) * 1e-9)
+        while True:
             now = time.perf_counter_ns()
-            remaining = self._deadline - now
-            if remaining > self._spin_ns:
-                time.sleep((remaining - self._spin_ns) * 1e-9)
-            while time.perf_counter_ns() < self._deadline:
-                pass
-            if time.perf_counter_ns() - self._deadline > self._period_ns // 2:
-                self.late_ticks += 1
-            if self._advance is not None:
+            if now >= self._deadline:
+                break
+        self.wake_ns = now
+        self.lateness_ns = now - self._deadline
+        if self.lateness_ns > self._period_ns // 2:
+            self.late_ticks += 1
+        if self._advance is not None:
+            for _ in range(step):
                 self._advance()
-        self._tick += 1
+        self._tick += step
         return self._tick

@@ -24,8 +24,32 @@ class StrictModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+class RealtimeSpec(StrictModel):
+    """How the wall-clock loop asks the OS for real time (each falls back with a warning)."""
+
+    fifo_priority: Annotated[int, Field(ge=0, le=99, description="SCHED_FIFO priority, 0 = off")] = 50
+    cpu: Annotated[int, Field(ge=-1, le=1023, description="CPU to pin to, -1 = the last one")] = -1
+    lock_memory: bool = True  # mlockall(MCL_CURRENT | MCL_FUTURE)
+    freeze_gc: bool = True  # gc.collect(); gc.freeze(); gc.disable() for the run
+    spin_us: Annotated[float, Field(ge=0, le=5000, description="busy-wait before each deadline")] = 200.0
+
+
 class LoopSpec(StrictModel):
     rate_hz: Annotated[float, Field(gt=0, le=10000, description="control loop rate, Hz")] = 1000.0
+    # ticks in a row whose command came late (the drive holds the last one meanwhile)
+    max_consecutive_overruns: Annotated[int, Field(ge=1, le=100000)] = 20
+    realtime: RealtimeSpec = RealtimeSpec()
+
+
+class SafetySpec(StrictModel):
+    """Limits that send the loop to the safe state (outputs to zero within the tick)."""
+
+    max_stale_ticks: Annotated[int, Field(ge=1, le=100000, description="ticks without a fresh gyro/encoder frame")] = 5
+    max_frame_errors: Annotated[int, Field(ge=1, le=100000, description="CRC errors within frame_error_window_ticks")] = 20
+    frame_error_window_ticks: Annotated[int, Field(ge=1, le=1000000)] = 1000
+    max_rate_dps: Annotated[float, Field(gt=0, le=10000, description="relative (gimbal to base) rate per axis, from the encoders")] = 200.0
+    max_angle_deg: Annotated[tuple[float, float], Field(description="|relative angle| per axis (az, el)")] = (360.0, 60.0)
+    max_torque_at_limit_s: Annotated[float, Field(gt=0, le=3600, description="time a torque command may stay at its limit")] = 0.5
 
 
 class AxisSpec(StrictModel):
@@ -359,11 +383,22 @@ class DaqSpec(StrictModel):
     ao_range_v: Annotated[float, Field(gt=0, le=10)] = 10.0
 
 
+class FrameSpec(StrictModel):
+    """The card's frame format (docs/serial-card-protocol.md); defaults are the documented one."""
+
+    sync: Annotated[int, Field(ge=0, le=0xFFFF, description="sync word, sent in the byte order")] = 0xA55A
+    byte_order: Literal["little", "big"] = "little"
+    gyro_lsb_dps: Annotated[float, Field(gt=0, le=1.0, description="deg/s per count of the int32 rates")] = 1e-5
+    crc_init: Annotated[int, Field(ge=0, le=0xFFFF)] = 0xFFFF  # CRC-16/CCITT (poly 0x1021)
+
+
 class SerialSpec(StrictModel):
     """Gyro/encoder serial interface card (thesis 4.1.7)."""
 
     port: Annotated[str, Field(min_length=1)]
     baudrate: Annotated[int, Field(gt=0, le=20_000_000)] = 921600
+    frame: FrameSpec = FrameSpec()
+    read_timeout_s: Annotated[float, Field(ge=0, le=1.0, description="0: never block the loop; the bench-sim rig in virtual time waits for each tick's frame")] = 0.0
 
 
 class AxisEnvelope(StrictModel):
@@ -385,7 +420,11 @@ class PlatformSpec(StrictModel):
 
 
 class RigFile(StrictModel):
-    kind: Literal["simulated", "bench"]
+    """A rig: ``simulated`` (the software plant), ``bench`` (NI-DAQmx and the serial card) or
+    ``bench-sim`` (the software plant for the NI part, the serial path real through pyserial
+    and the card emulator on a pseudo-terminal)."""
+
+    kind: Literal["simulated", "bench", "bench-sim"]
     name: Annotated[str, Field(min_length=1)]
     loop: LoopSpec = LoopSpec()
     axes: AxesSpec
@@ -393,6 +432,7 @@ class RigFile(StrictModel):
     gyros: GyrosSpec
     estimator: EstimatorSpec = EstimatorSpec()
     zeroing: ZeroingSpec = ZeroingSpec()
+    safety: SafetySpec = SafetySpec()
     controllers: ControllersSpec
     plant: PlantSpec | None = None
     platform: PlatformSpec | None = None
@@ -401,8 +441,9 @@ class RigFile(StrictModel):
 
     @model_validator(mode="after")
     def _sections_for_kind(self) -> RigFile:
-        need = {"simulated": ("plant",), "bench": ("daq", "serial")}[self.kind]
-        forbid = {"simulated": ("daq", "serial"), "bench": ("plant",)}[self.kind]
+        need = {"simulated": ("plant",), "bench": ("daq", "serial"),
+                "bench-sim": ("plant", "serial")}[self.kind]
+        forbid = {"simulated": ("daq", "serial"), "bench": ("plant",), "bench-sim": ("daq",)}[self.kind]
         for section in need:
             if getattr(self, section) is None:
                 raise ValueError(f"a {self.kind} rig needs a [{section}] table")

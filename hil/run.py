@@ -18,7 +18,10 @@ from hil.metrics import StabilizationMetric
 from hil.faults import FaultPlan
 from hil.profiles import DisturbanceProfile
 from hil.rig_factory import build_rig
+from hil.realtime import RealtimeSession, loop_cpu
+from hil.recorder import RecorderClient
 from hil.rigfile import LoadedRig
+from hil.safety import SafetyMonitor
 from hil.scheduler import LoopFault, Scheduler
 from hil.sensing import OffsetZeroing
 
@@ -37,6 +40,8 @@ class RunRequest:
     log_path: Path | None = None
     faults: FaultPlan | None = None
     allow_envelope: bool = False
+    realtime: bool = False  # wall clock (and SCHED_FIFO etc. as the rig file asks) instead of virtual time
+    fifo: bool = True
 
     def __post_init__(self) -> None:
         if self.axis not in ("az", "el"):
@@ -71,6 +76,8 @@ class RunResult:
     realtime_factor: float
     fault: str | None = None
     events: list = field(default_factory=list)
+    timing: dict = field(default_factory=dict)
+    realtime: dict | None = None
     extra: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
@@ -105,6 +112,7 @@ def run_metadata(req: RunRequest, n_ticks: int) -> dict[str, str]:
         "faults_json": json.dumps(req.faults.model_dump()) if req.faults else "",
         "envelope_violations": "; ".join(check_envelope(req.profile, req.rig.spec.platform)),
         "allow_envelope": str(req.allow_envelope),
+        "clock": "wall" if req.realtime else "virtual",
     }
 
 
@@ -121,23 +129,41 @@ def run_test(req: RunRequest) -> RunResult:
     # the software plant's base starts moving when the loop starts, after zeroing at rest
     start_s = zero_ticks / spec.loop.rate_hz
     motion = req.profile.base_arrays().delayed(start_s)
-    rig = build_rig(req.rig, motion, req.seed, req.faults, start_s)
+    rig = build_rig(req.rig, motion, req.seed, req.faults, start_s, realtime=req.realtime)
     loop = FusedLoop(spec, req.controller)
     metric = StabilizationMetric(req.axis, req.settle_s)
-    log = McapRunLog(log_path, run_metadata(req, n_ticks), with_truth=rig.ground_truth is not None)
-    stream = R.RecordStream([log, metric])
-    scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing)
+    # on the wall clock the log is written by another process (hil.recorder): the loop never
+    # waits for the MCAP writer's chunk compression; in virtual time it is written inline
+    meta, with_truth = run_metadata(req, n_ticks), rig.ground_truth is not None
+    log = (RecorderClient(log_path, meta, with_truth, avoid_cpu=loop_cpu(spec.loop.realtime))
+           if req.realtime else McapRunLog(log_path, meta, with_truth))
+    stream = R.RecordStream([log, metric], block_rows=100 if req.realtime else 1000)
+    scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing, SafetyMonitor(spec),
+                          spec.loop.max_consecutive_overruns)
     fault: LoopFault | None = None
+    rt_report = None
     try:
-        scheduler.run()
+        if req.realtime:
+            with RealtimeSession(spec.loop.realtime, fifo=req.fifo) as rt_report:
+                scheduler.run()
+        else:
+            scheduler.run()
     except LoopFault as exc:
         fault = exc
     finally:
         try:
             summary = metric.summary()
+            timing = scheduler.timing.summary()
             log.add_metadata("result", {k: json.dumps(v) for k, v in summary.items()}
                              | {"ticks": str(scheduler.ticks_done),
                                 "fault": fault.reason if fault else ""})
+            diagnostics = rig.diagnostics() if hasattr(rig, "diagnostics") else {}
+            outputs = getattr(rig, "last_volts", None)
+            log.add_metadata("rig", {"diagnostics": json.dumps(diagnostics),
+                                     "outputs_at_stop_v": json.dumps(outputs)})
+            log.add_metadata("timing", {k: json.dumps(v) for k, v in timing.items()}
+                             | {"clock": "wall" if req.realtime else "virtual",
+                                "realtime": json.dumps(rt_report.as_dict() if rt_report else None)})
             log.add_metadata("events", {f"{i:04d}": f"t={t:.3f} s {axis}: {what}"
                                         for i, (t, axis, what) in enumerate(loop.events)})
             log.add_metadata("zeroing", {
@@ -165,6 +191,9 @@ def run_test(req: RunRequest) -> RunResult:
         realtime_factor=sim_s / wall if wall > 0 else float("inf"),
         fault=fault.reason if fault else None,
         events=[f"t={t:.3f} s {axis}: {what}" for t, axis, what in loop.events],
+        timing=timing,
+        realtime=rt_report.as_dict() if rt_report else None,
+        extra={"rig": diagnostics} if diagnostics else {},
     )
     if fault is not None:
         fault.result = result  # type: ignore[attr-defined]

@@ -19,8 +19,21 @@ def test_wall_clock_never_runs_ahead_of_its_absolute_deadlines():
     clock.start()
     t0 = time.perf_counter()
     for _ in range(26):
-        clock.wait()
+        k = clock.wait()
     # a lower bound only (deadlines are absolute, so 25 periods must have passed); an upper bound
     # would be a timing test, which belongs to benchmarks on a shared machine
     assert time.perf_counter() - t0 >= 25 * 2e-3 - 1e-6
-    assert len(calls) == 25
+    assert k >= 25 and len(calls) == k  # physics advanced once per elapsed tick, skipped or not
+
+
+def test_wall_clock_skips_missed_ticks_and_keeps_the_physics_in_real_time():
+    calls = []
+    clock = WallClock(2e-3, lambda: calls.append(1))
+    clock.start()
+    clock.wait()
+    clock.wait()
+    time.sleep(0.011)  # a stall of more than five periods
+    k = clock.wait()
+    assert k >= 6 and clock.skipped >= 4  # the missed deadlines were dropped, not run late
+    assert len(calls) == k
+    assert 0 <= clock.lateness_ns < 2e6

@@ -4,6 +4,7 @@ import hashlib
 import json
 
 import pytest
+from numpy.lib.recfunctions import repack_fields
 from click.testing import CliRunner
 
 from hil.cli import main
@@ -80,7 +81,7 @@ def test_same_seed_same_file_hash_of_the_raw_signals(tmp_path):
                  "--log", str(log))
         topics, _ = read_run(log)
         tick = topics["/hil/tick"]
-        raw = tick[["t", "accel_v", "gyro_dps", "encoder_counts", "status"]]
+        raw = repack_fields(tick[["t", "accel_v", "gyro_dps", "encoder_counts", "status"]])
         hashes.append(hashlib.sha256(raw.tobytes()).hexdigest())
     assert hashes[0] == hashes[1]
 
@@ -89,7 +90,7 @@ def test_fault_plan_is_applied_and_checked(tmp_path):
     plan = tmp_path / "faults.toml"
     plan.write_text('[[faults]]\nkind = "channel_dropped"\nchannel = 4\nstart_s = 0.5\n'
                     'end_s = 1.0\n\n[[faults]]\nkind = "gyro_frame_loss"\nstart_s = 1.2\n'
-                    'end_s = 1.25\n')
+                    'end_s = 1.2035\n')  # 4 stale ticks: below safety.max_stale_ticks = 5
     res = CliRunner().invoke(main, ["check", str(plan)])
     assert res.exit_code == 0 and "2 faults" in res.output
     log = tmp_path / "f.mcap"
@@ -100,7 +101,7 @@ def test_fault_plan_is_applied_and_checked(tmp_path):
     dropped = (t >= 0.5) & (t < 1.0)
     assert (tick["accel_v"][dropped, 4] == 0.0).all() and (tick["accel_v"][~dropped, 4] != 0).all()
     stale = (tick["status"] & 4) != 0  # GYRO_STALE
-    assert stale.sum() == 50 and (t[stale] >= 1.2).all() and (t[stale] < 1.25).all()
+    assert stale.sum() == 4 and (t[stale] >= 1.2).all() and (t[stale] < 1.2035).all()
     bad = tmp_path / "bad.toml"
     bad.write_text('[[faults]]\nkind = "channel_stuck"\n')
     res = CliRunner().invoke(main, ["check", str(bad)])

@@ -61,10 +61,17 @@ def test_log_has_one_message_per_tick_and_the_run_metadata(az_runs):
 
 
 def test_same_seed_gives_byte_identical_payloads(az_runs):
+    from numpy.lib.recfunctions import repack_fields
+
+    from hil.records import TIMING_FIELDS
+
     a, _ = read_run(az_runs[0]["log"])
     b, _ = read_run(az_runs[1]["log"])
     for topic in a:
-        assert a[topic].tobytes() == b[topic].tobytes()
+        # every field but the two that time this machine (lateness, compute time)
+        keep = [f for f in a[topic].dtype.names if f not in TIMING_FIELDS]
+        assert repack_fields(a[topic][keep]).tobytes() == repack_fields(b[topic][keep]).tobytes()
+        assert len(keep) == len(a[topic].dtype.names) - 2
     assert az_runs[0]["stabilization_std_urad"] == az_runs[1]["stabilization_std_urad"]
 
 
@@ -82,7 +89,7 @@ class FailingRig(SimulatedRig):
 def test_fault_drives_outputs_to_zero_and_keeps_every_recorded_tick(sim_rig, tmp_path, monkeypatch):
     rigs = []
 
-    def build(rig, base_motion, seed, faults=None, loop_start_s=0.0):
+    def build(rig, base_motion, seed, faults=None, loop_start_s=0.0, realtime=False):
         rigs.append(FailingRig(rig.spec, base_motion, seed, faults, loop_start_s))
         return rigs[-1]
 

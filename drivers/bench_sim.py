@@ -1,0 +1,88 @@
+"""The ``bench-sim`` rig: the software plant for the NI part (accelerometers, torque outputs),
+the serial path real - the card emulator writes the plant's gyro and encoder signals as frames
+on a pseudo-terminal and :class:`~drivers.serial_card.SerialCard` reads them through pyserial,
+decoding, resynchronizing and flagging stale data exactly as on the bench.
+
+Fault plans add ``card_stopped`` (the emulator stops sending) and ``card_corruption`` (a bit
+flipped in ``fraction`` of the bytes) to the software plant's faults.
+"""
+
+from __future__ import annotations
+
+from hil.faults import FaultPlan
+from hil.plant import BaseMotionArrays
+from hil.rig import RawSample, Status
+from hil.rigfile import RigFile
+from hil.serial_frames import FrameFormat
+from hil.units import rad_to_counts
+
+from drivers.card_emulator import CardEmulator
+from drivers.serial_card import SerialCard
+from drivers.simulated import SimulatedRig
+
+_SIM_STALE = int(Status.GYRO_STALE | Status.ENCODER_STALE)
+
+
+class BenchSimRig(SimulatedRig):
+    def __init__(self, spec: RigFile, base: BaseMotionArrays, seed: int,
+                 faults: FaultPlan | None = None, loop_start_s: float = 0.0,
+                 realtime: bool = False) -> None:
+        super().__init__(spec, base, seed, faults, loop_start_s, realtime)
+        ser = spec.serial
+        fmt = FrameFormat.from_spec(ser.frame)
+        if ser.port != "pty":
+            raise ValueError(f"serial.port = {ser.port!r}: a bench-sim rig creates its card "
+                             "emulator's pseudo-terminal (allowed: 'pty')")
+        self.emulator = CardEmulator(fmt, seed=seed)
+        self.card = SerialCard(self.emulator.port, ser.baudrate, fmt, ser.read_timeout_s)
+        self._card_faults = [f for f in self.faults if f.kind in ("card_stopped", "card_corruption")]
+
+    def _send_frame(self) -> None:
+        if self._card_faults:
+            t = self._tick * self.period - self._loop_start_s
+            stopped, fraction = False, 0.0
+            for f in self._card_faults:
+                if f.active(t):
+                    if f.kind == "card_stopped":
+                        stopped = True
+                    else:
+                        fraction = max(fraction, f.fraction)
+            self.emulator.stopped = stopped
+            self.emulator.corrupt_fraction = fraction
+        q = self.plant.state
+        self.emulator.send(self._gyro_buf, (rad_to_counts(float(q[1]), self._cpr_az),
+                                            rad_to_counts(float(q[3]), self._cpr_el)))
+
+    def _sample_now(self) -> None:
+        super()._sample_now()
+        self._send_frame()
+
+    def _advance(self) -> None:
+        super()._advance()
+        self._send_frame()
+
+    def read(self, sample: RawSample) -> None:
+        super().read(sample)  # the NI part (and the plant's own gyro values, replaced below)
+        sample.status &= ~_SIM_STALE
+        self.card.fill(sample)
+
+    def diagnostics(self) -> dict:
+        """The serial path's counters for the run summary and the log."""
+        e = self.emulator
+        return {"serial": self.card.stats(),
+                "emulator": {"sent": e.sent, "dropped": e.dropped,
+                             "corrupted_bytes": e.corrupted_bytes}}
+
+    def close(self) -> None:
+        try:
+            super().close()
+        finally:
+            self.card.close()
+            self.emulator.close()
+
+
+def build_bench_sim_rig(spec: RigFile, base: BaseMotionArrays, seed: int,
+                        faults: FaultPlan | None = None, loop_start_s: float = 0.0,
+                        realtime: bool = False) -> BenchSimRig:
+    """Entry point ``hil.rigs: bench-sim`` (see pyproject.toml)."""
+    return BenchSimRig(spec, base, seed, faults, loop_start_s, realtime)

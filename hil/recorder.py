@@ -1,0 +1,141 @@
+"""The MCAP log in a separate process, fed through a shared-memory ring: the loop never waits.
+
+Measured here: the MCAP writer stalls 3-10 ms at every chunk it compresses, and a Python thread
+next to a busy-waiting loop is starved by the GIL, so a wall-clock run hands its record blocks
+to another process. :class:`RecorderClient` is a record-stream consumer with the interface of
+:class:`hil.mcap_log.McapRunLog` (``consume``, ``add_metadata``, ``close``): ``consume`` copies
+the block into the next free slot of a ring in shared memory and publishes it by bumping a
+counter - one memcpy, no lock, no system call. When every slot is still unread the block is
+dropped and counted (``dropped_blocks``, in the result metadata), never waited for. The child
+process (:func:`_recorder_main`) polls the counter, writes each slot's rows to the MCAP file
+and acknowledges; ``close`` sends the metadata, waits for the child to finish the file, and
+reports a child that died.
+
+Ring layout (float64): header [written, read, closed, rows_of_slot...], then slots of
+``block_rows`` x N_FIELDS rows.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from multiprocessing import shared_memory
+from pathlib import Path
+
+import numpy as np
+
+from hil import records as R
+
+H_WRITTEN, H_READ, H_CLOSED, H_ROWS = 0, 1, 2, 3
+
+
+class RecorderError(RuntimeError):
+    pass
+
+
+class RecorderClient:
+    def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool,
+                 slots: int = 64, block_rows: int = 100, avoid_cpu: int | None = None) -> None:
+        """``avoid_cpu``: the CPU the loop is pinned to; the recorder runs on the others."""
+        self.path = Path(path)
+        self.slots, self.block_rows = slots, block_rows
+        header = H_ROWS + slots
+        size = 8 * (header + slots * block_rows * R.N_FIELDS)
+        self._shm = shared_memory.SharedMemory(create=True, size=size)
+        buf = np.ndarray((size // 8,), dtype=np.float64, buffer=self._shm.buf)
+        buf[:] = 0.0
+        self._header = buf[:header]
+        self._ring = buf[header:].reshape(slots, block_rows, R.N_FIELDS)
+        self._written = 0
+        self.dropped_blocks = 0
+        self.messages = 0
+        self._meta: list[tuple[str, dict[str, str]]] = []
+        ctx = mp.get_context("spawn")
+        self._control = ctx.Queue()
+        self._proc = ctx.Process(target=_recorder_main, daemon=True, name="hil-recorder",
+                                 args=(self._shm.name, slots, block_rows, str(self.path),
+                                       metadata, with_truth, self._control, avoid_cpu))
+        self._proc.start()
+        self._closed = False
+
+    def consume(self, block: np.ndarray) -> None:
+        """Copy ``block`` into the ring (in pieces of block_rows); never blocks."""
+        n = block.shape[0]
+        h = self._header
+        for start in range(0, n, self.block_rows):
+            part = block[start:start + self.block_rows]
+            if self._written - int(h[H_READ]) >= self.slots:
+                self.dropped_blocks += 1
+                continue
+            slot = self._written % self.slots
+            self._ring[slot, :part.shape[0]] = part
+            h[H_ROWS + slot] = part.shape[0]
+            self._written += 1
+            h[H_WRITTEN] = self._written  # publish after the data (x86-64 keeps store order)
+            self.messages += part.shape[0]
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._meta.append((name, dict(data)))
+
+    def close(self, timeout_s: float = 60.0) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._meta.append(("recorder", {"dropped_blocks": str(self.dropped_blocks),
+                                            "block_rows": str(self.block_rows)}))
+            self._control.put(self._meta)
+            self._header[H_CLOSED] = 1.0
+            self._proc.join(timeout_s)
+            if self._proc.is_alive():
+                self._proc.kill()
+                raise RecorderError(f"the recorder of {self.path} did not finish in {timeout_s} s")
+            if self._proc.exitcode != 0:
+                raise RecorderError(f"the recorder of {self.path} exited with code "
+                                    f"{self._proc.exitcode}")
+        finally:
+            self._control.close()
+            self._shm.close()
+            self._shm.unlink()
+
+
+def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metadata: dict,
+                   with_truth: bool, control, avoid_cpu: int | None) -> None:
+    from hil.mcap_log import McapRunLog
+
+    if avoid_cpu is not None:
+        try:
+            others = set(os.sched_getaffinity(0)) - {avoid_cpu}
+            if others:
+                os.sched_setaffinity(0, others)
+        except (AttributeError, OSError):
+            pass
+
+    shm = shared_memory.SharedMemory(name=shm_name)
+    try:
+        header = H_ROWS + slots
+        buf = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)
+        h = buf[:header]
+        ring = buf[header:header + slots * block_rows * R.N_FIELDS].reshape(
+            slots, block_rows, R.N_FIELDS)
+        log = McapRunLog(path, metadata, with_truth)
+        read = 0
+        while True:
+            written = int(h[H_WRITTEN])
+            if read < written:
+                slot = read % slots
+                n = int(h[H_ROWS + slot])
+                log.consume(ring[slot, :n].copy())
+                read += 1
+                h[H_READ] = read
+                continue
+            if h[H_CLOSED] and int(h[H_WRITTEN]) == read:
+                break
+            time.sleep(0.002)
+        for name, data in control.get(timeout=30):
+            log.add_metadata(name, data)
+        log.close()
+    finally:
+        del h, ring, buf
+        shm.close()

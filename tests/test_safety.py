@@ -1,0 +1,128 @@
+"""Safe state: each fault of issue 7 item 4, injected through the software plant's fault toggles,
+stops the loop within the tick with its reason in the log; SIGTERM stops a run the same way."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from click.testing import CliRunner
+
+from hil.cli import main
+from hil.mcap_read import read_run
+from tests.conftest import PROFILES, ROOT
+
+SIM = PROFILES / "rigs" / "simulated.toml"
+BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
+
+
+def run_with(tmp_path, fault: str, rig=SIM, extra=(), duration="4"):
+    plan = tmp_path / "plan.toml"
+    plan.write_text("[[faults]]\n" + fault)
+    log = tmp_path / "f.mcap"
+    res = CliRunner().invoke(main, ["run", "--rig", str(rig), "--axis", "az", "--profile",
+                                    "yaw-1hz", "--duration", duration, "--json", "--log",
+                                    str(log), "--faults", str(plan), *extra])
+    return res, log
+
+
+def tripped(res, log, words, at_s=None):
+    assert res.exit_code == 3, res.output  # EXIT_FAULT: stopped on a fault, outputs at zero
+    assert words in res.output  # the one-line reason is printed
+    topics, meta = read_run(log)  # the log is finished and readable
+    assert words in meta["result"]["fault"]
+    assert json.loads(meta["rig"]["outputs_at_stop_v"]) == [0.0, 0.0]
+    ticks = topics["/hil/tick"]
+    t = ticks["t"] - ticks["t"][0]
+    if at_s is not None:
+        # the tick that tripped is the last one logged, with nothing written to the drives
+        assert t[-1] == pytest.approx(at_s, abs=1.5e-3)
+        assert ticks["az_command_v"][-1] == 0.0 and ticks["el_command_v"][-1] == 0.0
+    return ticks
+
+
+def test_stale_sensor_data(tmp_path):
+    res, log = run_with(tmp_path, 'kind = "gyro_frame_loss"\nstart_s = 2.0\n')
+    # the 5th tick in a row without a fresh frame (safety.max_stale_ticks = 5)
+    tripped(res, log, "no fresh gyro/encoder frame for 5 ticks", at_s=2.004)
+
+
+def test_crc_error_burst(tmp_path):
+    # stale frames would trip first (5 in a row); with that limit relaxed the CRC limit acts
+    rig = tmp_path / "rig.toml"
+    rig.write_text(BENCH_SIM.read_text() + "\n[safety]\nmax_stale_ticks = 1000\n")
+    res, log = run_with(tmp_path, 'kind = "card_corruption"\nfraction = 0.05\nstart_s = 2.0\n',
+                        rig=rig)
+    # 5 % of bytes spoils 76 % of the frames: more than 20 error ticks soon after 2 s
+    ticks = tripped(res, log, "serial CRC errors")
+    t = ticks["t"] - ticks["t"][0]
+    assert 2.0 < t[-1] < 2.2
+
+
+def test_nan_in_the_loop(tmp_path):
+    res, log = run_with(tmp_path, 'kind = "nan_value"\nchannel = 2\nstart_s = 2.0\n')
+    tripped(res, log, "NaN or infinity", at_s=2.0)
+
+
+def test_over_angle(tmp_path):
+    res, log = run_with(tmp_path, 'kind = "encoder_jump"\naxis = "el"\noffset_deg = 75\n'
+                        'start_s = 2.0\n')
+    tripped(res, log, "el over-angle", at_s=2.0)
+
+
+def test_over_speed(tmp_path):
+    res, log = run_with(tmp_path, 'kind = "encoder_jump"\naxis = "az"\noffset_deg = 5\n'
+                        'start_s = 2.0\n')
+    tripped(res, log, "az over-speed", at_s=2.0)
+
+
+def test_torque_at_the_limit_too_long(tmp_path):
+    # 9.5 N m against the azimuth's 9.3 N m: the command saturates and stays there
+    res, log = run_with(tmp_path, 'kind = "disturbance_torque"\naxis = "az"\ntorque_nm = 9.5\n'
+                        'start_s = 2.0\n')
+    ticks = tripped(res, log, "az torque at its limit")
+    t = ticks["t"] - ticks["t"][0]
+    assert 2.5 < t[-1] < 2.6  # 0.5 s at the limit (safety.max_torque_at_limit_s) after it began
+
+
+def test_driver_exception(tmp_path):
+    res, log = run_with(tmp_path, 'kind = "driver_exception"\nstart_s = 2.0\n')
+    ticks = tripped(res, log, "OSError: simulated driver failure")
+    t = ticks["t"] - ticks["t"][0]
+    assert t[-1] == pytest.approx(1.999, abs=1.5e-3)  # the read of 2.0 s raised
+
+
+def test_repeated_overruns_on_the_wall_clock(tmp_path):
+    res, log = run_with(tmp_path, 'kind = "compute_stall"\nstall_s = 0.0015\nstart_s = 1.0\n',
+                        extra=("--realtime", "--no-fifo"), duration="3")
+    ticks = tripped(res, log, "20 consecutive overruns")
+    t = ticks["t"] - ticks["t"][0]
+    assert 1.0 < t[-1] < 1.2
+
+
+def test_accelerometer_saturation_degrades_instead_of_stopping(tmp_path):
+    # P1.y (channel 4) feeds alpha_z, the azimuth's acceleration (issue 5's degraded mode)
+    res, log = run_with(tmp_path, 'kind = "channel_saturated"\nchannel = 4\nstart_s = 2.0\n'
+                        'end_s = 2.5\n', extra=("--controller", "sdf-lqr"))
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["fault"] is None and any("fallback to standard" in e for e in out["events"])
+
+
+def test_sigterm_stops_a_run_safely(tmp_path):
+    log = tmp_path / "term.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--axis", "az", "--profile",
+                             "yaw-1hz", "--duration", "30", "--realtime", "--no-fifo", "--log",
+                             str(log)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    time.sleep(8.0)  # start-up (imports, the recorder process), 1 s zeroing, then the run
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 3, err
+    assert "interrupted by the operator" in err
+    topics, meta = read_run(log)  # complete, with its summary
+    assert "interrupted" in meta["result"]["fault"]
+    assert json.loads(meta["rig"]["outputs_at_stop_v"]) == [0.0, 0.0]
+    assert len(topics["/hil/tick"]) > 100

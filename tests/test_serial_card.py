@@ -1,0 +1,150 @@
+"""The serial card: frame decoder (fuzzed), pyserial driver over a real pty, and the bench-sim rig."""
+
+import json
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from drivers.card_emulator import CardEmulator
+from drivers.serial_card import SerialCard
+from hil.cli import main
+from hil.mcap_read import read_run
+from hil.rig import RawSample, Status
+from hil.serial_frames import FRAME_LEN, FrameDecoder, FrameEncoder, FrameFormat
+from tests.conftest import PROFILES
+
+FMT = FrameFormat()
+BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
+
+
+def frames(n, fmt=FMT, start=0):
+    enc = FrameEncoder(fmt)
+    return [enc.encode(start + i, (0.01 * i, -0.02 * i, 1.5), (1000 + i, -7 - i), 0)
+            for i in range(n)]
+
+
+@pytest.mark.parametrize("order", ["little", "big"])
+def test_round_trip_in_either_byte_order(order):
+    fmt = FrameFormat(byte_order=order, sync=0x55AA, gyro_lsb_dps=1e-4)
+    raw = frames(3, fmt)
+    assert all(len(f) == FRAME_LEN for f in raw)
+    out = FrameDecoder(fmt).feed(b"".join(raw))
+    assert [f.seq for f in out] == [0, 1, 2]
+    assert out[2].gyro_dps == pytest.approx((0.02, -0.04, 1.5)) and out[2].encoder_counts == (1002, -9)
+
+
+def test_resynchronizes_after_garbage_and_corruption_and_counts_it():
+    raw = frames(10)
+    bad = bytearray(raw[3])
+    bad[10] ^= 0x40  # one flipped bit: CRC fails
+    stream = b"\x00\x5a\xa5junk" + raw[0] + raw[1] + b"\xa5" + raw[2] + bytes(bad) + b"".join(raw[4:8]) \
+        + raw[9]  # frame 8 lost
+    dec = FrameDecoder(FMT)
+    got = []
+    for i in range(0, len(stream), 7):  # arriving in pieces
+        got += dec.feed(stream[i:i + 7])
+    assert [f.seq for f in got] == [0, 1, 2, 4, 5, 6, 7, 9]
+    assert dec.crc_errors >= 1 and dec.sequence_gaps == 2 and dec.garbage_bytes >= 7
+
+
+def test_a_million_random_bytes_never_raise_nor_give_a_frame_with_a_bad_crc():
+    rng = np.random.default_rng(42)
+    noise = rng.integers(0, 256, 10**6, dtype=np.uint8).tobytes()
+    valid = frames(200)
+    # valid frames scattered through the noise, some cut by it
+    stream = bytearray()
+    pos = 0
+    for i, f in enumerate(valid):
+        take = int(rng.integers(0, 9000))
+        stream += noise[pos:pos + take]
+        pos += take
+        stream += f if i % 5 else f[:int(rng.integers(1, FRAME_LEN))]
+    stream += noise[pos:]
+    stream = bytes(stream)
+    dec = FrameDecoder(FMT)
+    enc = FrameEncoder(FMT)
+    got = []
+    for i in range(0, len(stream), 4096):
+        got += dec.feed(stream[i:i + 4096])
+    # every frame yielded is a 28-byte window of the input whose CRC checks: re-encoding its
+    # values reproduces bytes that occur in the stream (a CRC-valid accident of the noise, 1 in
+    # 65536 per sync candidate, is still a valid frame)
+    for f in got:
+        assert enc.encode(f.seq, f.gyro_dps, f.encoder_counts, f.status) in stream
+    complete = {f.seq for f in got} & {i for i in range(200) if i % 5}
+    assert len(complete) >= 150  # the whole frames are found (a few are overlapped by cut ones)
+    assert dec.crc_errors > 0 and dec.garbage_bytes > 0.9e6
+
+
+def test_the_driver_reads_the_emulator_through_a_real_pty():
+    emu = CardEmulator(FMT)
+    card = SerialCard(emu.port, 921600, FMT, read_timeout_s=0.05)
+    try:
+        s = RawSample()
+        emu.send((0.1, 0.2, -0.3), (123456, -654321))
+        card.fill(s)
+        assert s.gyro_dps.tolist() == pytest.approx([0.1, 0.2, -0.3])
+        assert s.encoder_counts.tolist() == [123456, -654321] and s.status == 0
+        for i in range(5):  # several frames since the last tick: the newest wins
+            emu.send((float(i), 0.0, 0.0), (i, i))
+        time.sleep(0.05)  # the pty delivers asynchronously (~50 us each)
+        card.fill(s)
+        assert s.gyro_dps[0] == 4.0
+        s.status = 0
+        card.fill(s)  # nothing new: previous values kept, flagged stale
+        assert s.gyro_dps[0] == 4.0 and s.status & Status.GYRO_STALE and s.status & Status.ENCODER_STALE
+        assert card.stats()["frames"] == 6 and card.stats()["stale_ticks"] == 1
+    finally:
+        card.close()
+        emu.close()
+
+
+def run_bench_sim(tmp_path, *extra, rig=BENCH_SIM, duration="10"):
+    log = tmp_path / "bs.mcap"
+    res = CliRunner().invoke(main, ["run", "--rig", str(rig), "--axis", "az", "--profile",
+                                    "yaw-1hz", "--duration", duration, "--json", "--log",
+                                    str(log), *extra])
+    out = json.loads(res.stdout.splitlines()[0]) if res.stdout.strip() else None
+    return res, out, log
+
+
+def test_bench_sim_runs_through_the_pty_with_zero_crc_errors(tmp_path):
+    res, out, log = run_bench_sim(tmp_path)
+    assert res.exit_code == 0, res.output
+    serial = out["rig"]["serial"]
+    assert serial["crc_errors"] == 0 and serial["sequence_gaps"] == 0
+    assert serial["frames"] >= 11000  # zeroing (1 s) + 10 s, one frame per tick
+    assert 15 <= out["stabilization_std_urad"] <= 60  # the same loop as the simulated rig
+    assert json.loads(read_run(log)[1]["rig"]["diagnostics"])["serial"]["crc_errors"] == 0
+
+
+def test_bench_sim_survives_one_percent_corrupted_bytes(tmp_path):
+    # 1 % of bytes flipped spoils 1 - 0.99^28 = 25 % of the frames: the default safety limits
+    # would (rightly) stop a bench with such a line, so this rig relaxes them to show the
+    # driver resynchronizing and the run completing
+    rig = tmp_path / "noisy.toml"
+    rig.write_text(BENCH_SIM.read_text() + "\n[safety]\nmax_stale_ticks = 50\n"
+                   "max_frame_errors = 1000\n")
+    plan = tmp_path / "corrupt.toml"
+    plan.write_text('[[faults]]\nkind = "card_corruption"\nfraction = 0.01\n')
+    res, out, _ = run_bench_sim(tmp_path, "--faults", str(plan), rig=rig)
+    assert res.exit_code == 0, res.output
+    serial = out["rig"]["serial"]
+    assert serial["crc_errors"] > 1000 and serial["frames"] > 7000
+    assert out["fault"] is None
+
+
+def test_bench_sim_reaches_the_safe_state_when_the_card_stops(tmp_path):
+    plan = tmp_path / "stop.toml"
+    plan.write_text('[[faults]]\nkind = "card_stopped"\nstart_s = 3.0\n')
+    res, out, log = run_bench_sim(tmp_path, "--faults", str(plan))
+    assert res.exit_code == 3 and "no fresh gyro/encoder frame" in res.output
+    ticks = read_run(log)[0]["/hil/tick"]
+    t = ticks["t"] - ticks["t"][0]
+    stale = (ticks["status"] & int(Status.GYRO_STALE)) != 0
+    assert t[stale][0] == pytest.approx(3.0, abs=1.5e-3)
+    # the loop stopped at the 5th stale tick (safety.max_stale_ticks = 5), the last one logged
+    assert stale.sum() == 5 and t[-1] == pytest.approx(3.004, abs=1.5e-3)
+    assert json.loads(read_run(log)[1]["rig"]["outputs_at_stop_v"]) == [0.0, 0.0]
