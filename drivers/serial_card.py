@@ -25,7 +25,7 @@ _GYRO_BITS, _ENC_AZ, _ENC_EL = 0b111, 1 << 3, 1 << 4
 class SerialCard:
     def __init__(self, port: str, baudrate: int, fmt: FrameFormat, read_timeout_s: float = 0.0,
                  ser: serial.SerialBase | None = None) -> None:
-        self.ser = ser or serial.Serial(port, baudrate, timeout=0)
+        self.ser = ser or serial.serial_for_url(port, baudrate, timeout=0)
         self.decoder = FrameDecoder(fmt)
         self.read_timeout_s = read_timeout_s
         self.stale_ticks = 0

@@ -381,6 +381,10 @@ class DaqSpec(StrictModel):
     ai_range_v: Annotated[float, Field(gt=0, le=10)] = 10.0
     ao_channels: Annotated[list[str], Field(min_length=2, max_length=2)]
     ao_range_v: Annotated[float, Field(gt=0, le=10)] = 10.0
+    # hardware watchdog: the outputs go to 0 V if the loop stops resetting it (0 = none; not
+    # every device has one - the driver warns and goes on without)
+    watchdog_s: Annotated[float, Field(ge=0, le=10)] = 0.05
+    read_timeout_s: Annotated[float, Field(gt=0, le=10, description="longest wait for a sample clock")] = 0.1
 
 
 class FrameSpec(StrictModel):

@@ -200,9 +200,10 @@ def test_bench_campaign_asks_before_arming_and_stops_when_declined(tmp_path):
         run_campaign(checked, tmp_path / "o1", jobs=4, confirm=decline)
     assert asked == ["az-standard-yaw-1hz-seed1"]  # one at a time, asked before the first
     rows = run_campaign(checked, tmp_path / "o2", confirm=lambda run: True)
-    # no NI/serial driver is installed here: each run fails with that reason, the campaign goes on
+    # no NI-DAQmx driver is installed here: each run fails with that reason (after the safe
+    # path), the campaign goes on
     assert [r["status"] for r in rows] == ["failed", "failed"]
-    assert all("driver" in r["reason"] for r in rows)
+    assert all("NI-DAQmx" in r["reason"] for r in rows)
 
 
 def test_report_has_the_thesis_table_traces_and_bars(small_campaign):

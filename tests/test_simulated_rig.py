@@ -120,9 +120,9 @@ def test_encoders_count_the_relative_angle(sim_rig):
 def test_unknown_rig_kind_has_no_driver(sim_rig):
     from hil.rig_factory import NoDriverError, build_rig
 
-    bench = LoadedRig(sim_rig.path, sim_rig.spec.model_copy(update={"kind": "bench"}), "")
+    other = LoadedRig(sim_rig.path, sim_rig.spec.model_copy(update={"kind": "hexapod"}), "")
     with pytest.raises(NoDriverError, match="no driver installed"):
-        build_rig(bench, at_rest(), 1)
+        build_rig(other, at_rest(), 1)
 
 
 def test_base_translation_reaches_the_accelerometers(sim_rig):
