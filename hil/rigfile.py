@@ -45,7 +45,7 @@ class SafetySpec(StrictModel):
     """Limits that send the loop to the safe state (outputs to zero within the tick)."""
 
     max_stale_ticks: Annotated[int, Field(ge=1, le=100000, description="ticks without a fresh gyro/encoder frame")] = 5
-    max_frame_errors: Annotated[int, Field(ge=1, le=100000, description="CRC errors within frame_error_window_ticks")] = 20
+    max_frame_errors: Annotated[int, Field(ge=1, le=100000, description="ticks that lost a frame to a CRC error, within frame_error_window_ticks")] = 100
     frame_error_window_ticks: Annotated[int, Field(ge=1, le=1000000)] = 1000
     max_rate_dps: Annotated[float, Field(gt=0, le=10000, description="relative (gimbal to base) rate per axis, from the encoders")] = 200.0
     max_angle_deg: Annotated[tuple[float, float], Field(description="|relative angle| per axis (az, el)")] = (360.0, 60.0)
@@ -394,6 +394,7 @@ class FrameSpec(StrictModel):
     byte_order: Literal["little", "big"] = "little"
     gyro_lsb_dps: Annotated[float, Field(gt=0, le=1.0, description="deg/s per count of the int32 rates")] = 1e-5
     crc_init: Annotated[int, Field(ge=0, le=0xFFFF)] = 0xFFFF  # CRC-16/CCITT (poly 0x1021)
+    correct_single_bit: bool = True  # CRC-16's distance 4: fix 1 flipped bit, reject 2
 
 
 class SerialSpec(StrictModel):

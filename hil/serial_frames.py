@@ -3,6 +3,9 @@ decoder. Pure: bytes in, frames out, no I/O.
 
 The decoder never raises on any input and yields only frames whose CRC-16/CCITT checks
 (``binascii.crc_hqx``, 0.3 us per frame); it counts CRC errors, garbage bytes and sequence gaps.
+CRC-16/CCITT has a Hamming distance of 4 at this length, so a frame with one flipped bit in
+seq..crc is corrected (its syndrome names the bit) and one with two is rejected, never
+miscorrected (``correct_single_bit``, on by default; ``corrected`` counts them).
 """
 
 from __future__ import annotations
@@ -21,10 +24,12 @@ class FrameFormat:
     byte_order: str = "little"
     gyro_lsb_dps: float = 1e-5
     crc_init: int = 0xFFFF
+    correct_single_bit: bool = True
 
     @classmethod
     def from_spec(cls, frame) -> FrameFormat:
-        return cls(frame.sync, frame.byte_order, frame.gyro_lsb_dps, frame.crc_init)
+        return cls(frame.sync, frame.byte_order, frame.gyro_lsb_dps, frame.crc_init,
+                   frame.correct_single_bit)
 
     @property
     def prefix(self) -> str:
@@ -76,6 +81,19 @@ class FrameDecoder:
         self.sequence_gaps = 0
         self.frames = 0
         self._last_seq: int | None = None
+        self.corrected = 0
+        self._syndromes = _single_bit_syndromes(fmt) if fmt.correct_single_bit else {}
+
+    def _correct(self, body: bytes, crc: int) -> bytes | None:
+        """The body with its one flipped bit undone, or None (not a single-bit error)."""
+        where = self._syndromes.get(binascii.crc_hqx(body, self.fmt.crc_init) ^ crc)
+        if where is None:
+            return None
+        if where < 0:  # the bit was in the CRC field: the body is right
+            return body
+        b = bytearray(body)
+        b[where >> 3] ^= 1 << (where & 7)
+        return bytes(b)
 
     def feed(self, data: bytes) -> list[Frame]:
         buf = self._buf
@@ -99,8 +117,12 @@ class FrameDecoder:
             (crc,) = self._crc.unpack_from(buf, j + 26)
             if binascii.crc_hqx(body, self.fmt.crc_init) != crc:
                 self.crc_errors += 1
-                i = j + 1
-                continue
+                fixed = self._correct(body, crc) if self._syndromes else None
+                if fixed is None:
+                    i = j + 1
+                    continue
+                body = fixed
+                self.corrected += 1
             seq, gx, gy, gz, ea, ee, status = self._body.unpack(body)
             if self._last_seq is not None:
                 gap = (seq - self._last_seq - 1) & 0xFFFF
@@ -114,3 +136,23 @@ class FrameDecoder:
             self.garbage_bytes += len(buf) - FRAME_LEN
             del buf[:len(buf) - FRAME_LEN]
         return out
+
+
+def _single_bit_syndromes(fmt: FrameFormat) -> dict[int, int]:
+    """{syndrome: bit index in the body (byte * 8 + bit), or -1 for a bit of the CRC field}.
+
+    CRC is linear: crc(body ^ e, init) ^ crc(body, init) = crc(e, 0), so each single-bit error
+    pattern of the 24-byte body has a fixed syndrome; an error in the received CRC's own bits
+    shows as that bit. All 208 syndromes are distinct (checked here)."""
+    table: dict[int, int] = {}
+    zero = bytes(24)
+    for byte in range(24):
+        for bit in range(8):
+            e = bytearray(zero)
+            e[byte] ^= 1 << bit
+            table[binascii.crc_hqx(bytes(e), 0)] = byte * 8 + bit
+    for k in range(16):
+        table[1 << k] = -1
+    if len(table) != 24 * 8 + 16:
+        raise AssertionError("CRC syndromes of single-bit errors are not distinct")
+    return table

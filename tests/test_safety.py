@@ -55,10 +55,11 @@ def test_crc_error_burst(tmp_path):
     rig.write_text(BENCH_SIM.read_text() + "\n[safety]\nmax_stale_ticks = 1000\n")
     res, log = run_with(tmp_path, 'kind = "card_corruption"\nfraction = 0.05\nstart_s = 2.0\n',
                         rig=rig)
-    # 5 % of bytes spoils 76 % of the frames: more than 20 error ticks soon after 2 s
+    # 5 % of bytes loses 41 % of the frames even with single-bit correction: more than 100
+    # lost-frame ticks (safety.max_frame_errors) about 0.25 s after 2 s
     ticks = tripped(res, log, "serial CRC errors")
     t = ticks["t"] - ticks["t"][0]
-    assert 2.0 < t[-1] < 2.2
+    assert 2.0 < t[-1] < 2.6
 
 
 def test_nan_in_the_loop(tmp_path):

@@ -38,7 +38,7 @@ def test_round_trip_in_either_byte_order(order):
 def test_resynchronizes_after_garbage_and_corruption_and_counts_it():
     raw = frames(10)
     bad = bytearray(raw[3])
-    bad[10] ^= 0x40  # one flipped bit: CRC fails
+    bad[10] ^= 0x41  # two flipped bits: the CRC rejects it (one would be corrected)
     stream = b"\x00\x5a\xa5junk" + raw[0] + raw[1] + b"\xa5" + raw[2] + bytes(bad) + b"".join(raw[4:8]) \
         + raw[9]  # frame 8 lost
     dec = FrameDecoder(FMT)
@@ -47,6 +47,24 @@ def test_resynchronizes_after_garbage_and_corruption_and_counts_it():
         got += dec.feed(stream[i:i + 7])
     assert [f.seq for f in got] == [0, 1, 2, 4, 5, 6, 7, 9]
     assert dec.crc_errors >= 1 and dec.sequence_gaps == 2 and dec.garbage_bytes >= 7
+
+
+def test_single_bit_errors_are_corrected_and_double_bit_errors_rejected():
+    raw = frames(1)[0]
+    dec = FrameDecoder(FMT)
+    for bit in range(2 * 8, 28 * 8):  # every bit of seq..crc
+        b = bytearray(raw)
+        b[bit // 8] ^= 1 << (bit % 8)
+        (f,) = dec.feed(bytes(b))
+        assert f.encoder_counts == (1000, -7) and f.gyro_dps == pytest.approx((0.0, 0.0, 1.5))
+    assert dec.corrected == 26 * 8
+    rng = np.random.default_rng(1)
+    for _ in range(2000):
+        b = bytearray(raw)
+        i, j = rng.choice(np.arange(16, 28 * 8), 2, replace=False)
+        b[i // 8] ^= 1 << (i % 8)
+        b[j // 8] ^= 1 << (j % 8)
+        assert dec.feed(bytes(b)) == []  # distance 4: two flips are never "corrected"
 
 
 def test_a_million_random_bytes_never_raise_nor_give_a_frame_with_a_bad_crc():
@@ -63,11 +81,17 @@ def test_a_million_random_bytes_never_raise_nor_give_a_frame_with_a_bad_crc():
         stream += f if i % 5 else f[:int(rng.integers(1, FRAME_LEN))]
     stream += noise[pos:]
     stream = bytes(stream)
-    dec = FrameDecoder(FMT)
-    enc = FrameEncoder(FMT)
+    strict = FrameFormat(correct_single_bit=False)  # here: only exact CRC-valid windows
+    dec = FrameDecoder(strict)
+    enc = FrameEncoder(strict)
     got = []
     for i in range(0, len(stream), 4096):
         got += dec.feed(stream[i:i + 4096])
+    corrected = FrameDecoder(FMT)
+    for i in range(0, len(stream), 4096):  # with correction on: never raises, frames CRC-valid
+        for f in corrected.feed(stream[i:i + 4096]):
+            frame = enc.encode(f.seq, f.gyro_dps, f.encoder_counts, f.status)
+            assert FrameDecoder(strict).feed(frame)
     # every frame yielded is a 28-byte window of the input whose CRC checks: re-encoding its
     # values reproduces bytes that occur in the stream (a CRC-valid accident of the noise, 1 in
     # 65536 per sync candidate, is still a valid frame)
@@ -121,18 +145,15 @@ def test_bench_sim_runs_through_the_pty_with_zero_crc_errors(tmp_path):
 
 
 def test_bench_sim_survives_one_percent_corrupted_bytes(tmp_path):
-    # 1 % of bytes flipped spoils 1 - 0.99^28 = 25 % of the frames: the default safety limits
-    # would (rightly) stop a bench with such a line, so this rig relaxes them to show the
-    # driver resynchronizing and the run completing
-    rig = tmp_path / "noisy.toml"
-    rig.write_text(BENCH_SIM.read_text() + "\n[safety]\nmax_stale_ticks = 50\n"
-                   "max_frame_errors = 1000\n")
+    # 1 % of bytes with a flipped bit hits 25 % of the frames; single-bit correction recovers
+    # most (28 * 1 % * 0.99^27 = 21 % of frames), so ~4 % are lost: below the default limits
     plan = tmp_path / "corrupt.toml"
     plan.write_text('[[faults]]\nkind = "card_corruption"\nfraction = 0.01\n')
-    res, out, _ = run_bench_sim(tmp_path, "--faults", str(plan), rig=rig)
+    res, out, _ = run_bench_sim(tmp_path, "--faults", str(plan))
     assert res.exit_code == 0, res.output
     serial = out["rig"]["serial"]
-    assert serial["crc_errors"] > 1000 and serial["frames"] > 7000
+    assert serial["crc_errors"] > 1500 and serial["corrected"] > 1500
+    assert serial["frames"] > 10000 and serial["sequence_gaps"] > 100
     assert out["fault"] is None
 
 
