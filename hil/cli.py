@@ -139,6 +139,23 @@ def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_pa
     click.echo(f"  log {result.log}")
 
 
+@main.command("salvage")
+@click.argument("file", type=click.Path(dir_okay=False, exists=True, path_type=Path))
+@click.option("--out", "out_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Output (default: FILE without .partial, or NAME.salvaged.mcap).")
+@click.option("--json", "as_json", is_flag=True)
+def salvage_cmd(file, out_path, as_json):
+    """Turn a killed run's NAME.mcap.partial into a valid, indexed MCAP (every finished chunk)."""
+    from hil.salvage import salvage
+
+    r = salvage(file, out_path)
+    if as_json:
+        click.echo(json.dumps(r))
+    else:
+        click.echo(f"{r['output']}: {r['messages']} messages up to t = {r['last_log_time_s']} s "
+                   f"(stopped by: {r['stopped_by']})")
+
+
 def _sigterm_as_interrupt(signum, frame):
     raise KeyboardInterrupt  # the scheduler's safe path handles it like Ctrl-C
 

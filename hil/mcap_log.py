@@ -10,6 +10,7 @@ gives byte-identical payloads and times.
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
@@ -84,12 +85,23 @@ def tick_encoder(with_truth: bool) -> TopicEncoder:
     return enc
 
 
+PARTIAL_SUFFIX = ".partial"
+CHUNK_BYTES = 256 * 1024  # ~0.35 s of ticks at 1 kHz: every finished chunk is on disk
+
+
 class McapRunLog:
+    """One run's MCAP log. Written to ``NAME.mcap.partial``, chunk by chunk (a chunk holds
+    ~0.35 s of ticks at 1 kHz and the file is flushed after every block, so at most about a
+    second is in memory), and renamed to ``NAME.mcap`` when it is finished - after a clean run
+    or a fault alike. A killed run leaves the ``.partial`` file; ``hil salvage`` turns it into
+    a valid, indexed MCAP holding every finished chunk."""
+
     def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "wb")
-        self.writer = Writer(self._fh, compression=CompressionType.ZSTD)
+        self.partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
+        self._fh = open(self.partial, "wb")
+        self.writer = Writer(self._fh, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
         self.writer.start(profile="", library=f"hil {__version__}")
         self._topics: list[tuple[TopicEncoder, int]] = []
         enc = tick_encoder(with_truth)
@@ -115,6 +127,7 @@ class McapRunLog:
                 add(channel_id, t, payload[i * size:(i + 1) * size], t, seq + i)
             self.messages += n
         self._seq += n
+        self._fh.flush()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self.writer.add_metadata(name, data)
@@ -127,3 +140,4 @@ class McapRunLog:
             self.writer.finish()
         finally:
             self._fh.close()
+        os.replace(self.partial, self.path)

@@ -9,7 +9,9 @@ counter - one memcpy, no lock, no system call. When every slot is still unread t
 dropped and counted (``dropped_blocks``, in the result metadata), never waited for. The child
 process (:func:`_recorder_main`) polls the counter, writes each slot's rows to the MCAP file
 and acknowledges; ``close`` sends the metadata, waits for the child to finish the file, and
-reports a child that died.
+reports a child that died. If the run's process dies (``kill -9``), the recorder notices its
+parent is gone, finishes the file with everything it was handed, and exits; if both die, the
+``.partial`` file is left for ``hil salvage``.
 
 Ring layout (float64): header [written, read, closed, rows_of_slot...], then slots of
 ``block_rows`` x N_FIELDS rows.
@@ -120,6 +122,8 @@ def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metada
         ring = buf[header:header + slots * block_rows * R.N_FIELDS].reshape(
             slots, block_rows, R.N_FIELDS)
         log = McapRunLog(path, metadata, with_truth)
+        parent = os.getppid()
+        orphaned = False
         read = 0
         while True:
             written = int(h[H_WRITTEN])
@@ -132,9 +136,16 @@ def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metada
                 continue
             if h[H_CLOSED] and int(h[H_WRITTEN]) == read:
                 break
+            if os.getppid() != parent:  # the run was killed: finish what it sent
+                orphaned = True
+                break
             time.sleep(0.002)
-        for name, data in control.get(timeout=30):
-            log.add_metadata(name, data)
+        if orphaned:
+            log.add_metadata("recorder", {"stopped_by": "the run's process died; every tick it "
+                                          "handed over is here", "rows": str(log.messages)})
+        else:
+            for name, data in control.get(timeout=30):
+                log.add_metadata(name, data)
         log.close()
     finally:
         del h, ring, buf

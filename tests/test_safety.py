@@ -127,3 +127,40 @@ def test_sigterm_stops_a_run_safely(tmp_path):
     assert "interrupted" in meta["result"]["fault"]
     assert json.loads(meta["rig"]["outputs_at_stop_v"]) == [0.0, 0.0]
     assert len(topics["/hil/tick"]) > 100
+
+
+def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
+    import os
+
+    from hil.salvage import salvage
+
+    log = tmp_path / "k.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--axis", "az", "--profile",
+                             "yaw-1hz", "--duration", "30", "--realtime", "--no-fifo", "--log",
+                             str(log)], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    partial = tmp_path / "k.mcap.partial"
+    deadline = time.monotonic() + 60
+    created = None
+    while time.monotonic() < deadline and (not partial.exists() or partial.stat().st_size < 600_000):
+        if created is None and partial.exists():
+            created = time.monotonic()  # the recorder opens it just before the rig is armed
+        time.sleep(0.01)  # until the run has logged a couple of seconds
+    time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGKILL)  # the run and its recorder process, no clean-up at all
+    killed_at = time.monotonic()
+    proc.wait()
+    assert partial.exists() and not log.exists()
+    r = salvage(partial)
+    topics, meta = read_run(r["output"])  # the official reader accepts it
+    ticks = topics["/hil/tick"]
+    assert len(ticks) == r["messages"] > 1000 and "salvage" in meta and "run" in meta
+    t = ticks["t"]
+    steps = t[1:] - t[:-1]
+    assert (abs(steps - 1e-3) < 1e-9).mean() > 0.99  # contiguous (a skipped tick at most)
+    # on the wall clock, tick time is time since arming (~ when the file appeared): the kill
+    # came at about killed_at - created of tick time; the salvaged ticks reach within 1 s of it
+    # (the chunk being filled, ~0.35 s, is what is lost), plus 0.3 s for how late the file's
+    # appearance was seen and the arming after it
+    assert created is not None
+    assert (killed_at - created) - t[-1] <= 1.0 + 0.3
