@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import signal
 import sys
+import time
 from pathlib import Path
 
 import click
@@ -79,9 +80,11 @@ def main() -> None:
               help="Pace the loop by the wall clock (SCHED_FIFO, affinity, mlockall as the rig "
                    "file's [loop.realtime] asks) instead of virtual time.")
 @click.option("--no-fifo", is_flag=True, help="With --realtime: do not ask for SCHED_FIFO.")
+@click.option("--telemetry", is_flag=True,
+              help="With --realtime: publish live telemetry over Zenoh (loopback, [telemetry]).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
 def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_path, faults_path,
-        allow_envelope, realtime, no_fifo, as_json):
+        allow_envelope, realtime, no_fifo, telemetry, as_json):
     """Run one stabilization test and report the thesis's figure of merit.
 
     SIGINT and SIGTERM stop the run safely: outputs to zero, log finished, exit code 3.
@@ -93,7 +96,7 @@ def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_pa
         req = RunRequest(rig=rig, profile=profile, axis=axis, controller=controller,
                          duration_s=duration, seed=seed, settle_s=settle, log_path=log_path,
                          faults=faults, allow_envelope=allow_envelope, realtime=realtime,
-                         fifo=not no_fifo)
+                         fifo=not no_fifo, telemetry=telemetry)
     except ConfigError as exc:
         _fail(str(exc))
     except ValueError as exc:
@@ -137,6 +140,35 @@ def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_pa
                    f"{tm['lateness_max_us']:.0f} us, compute p50/p99 {tm['compute_p50_us']:.0f}/"
                    f"{tm['compute_p99_us']:.0f} us, overruns {tm['overruns']}")
     click.echo(f"  log {result.log}")
+
+
+@main.command("monitor")
+@click.option("--rig-id", default="gimbal", show_default=True)
+@click.option("--connect", default="tcp/127.0.0.1:7447", show_default=True,
+              help="The rig's endpoint (loopback unless --config says otherwise).")
+@click.option("--config", "config_file", type=click.Path(dir_okay=False, exists=True),
+              default=None, help="A Zenoh JSON5 config file (replaces the loopback defaults).")
+@click.option("--once", is_flag=True, help="One status snapshot, then exit.")
+@click.option("--json", "as_json", is_flag=True)
+@click.option("--duration", type=float, default=None, help="Live view: stop after S seconds.")
+def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
+    """The operator console (read-only): live per-axis error, rates, torque, timing, faults."""
+    from hil.monitor import open_session, query_status, run_console
+
+    try:
+        if once:
+            session = open_session(connect, config_file)
+            try:
+                time.sleep(0.3)  # let the session reach the rig
+                status = query_status(session, rig_id)
+            finally:
+                session.close()
+            click.echo(json.dumps(status) if as_json else
+                       "  ".join(f"{k}={v}" for k, v in status.items()))
+            return
+        run_console(rig_id, connect, config_file, duration_s=duration)
+    except ValueError as exc:
+        _fail(f"hil monitor: {exc}")
 
 
 @main.command("salvage")

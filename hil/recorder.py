@@ -13,8 +13,10 @@ reports a child that died. If the run's process dies (``kill -9``), the recorder
 parent is gone, finishes the file with everything it was handed, and exits; if both die, the
 ``.partial`` file is left for ``hil salvage``.
 
-Ring layout (float64): header [written, read, closed, rows_of_slot...], then slots of
-``block_rows`` x N_FIELDS rows.
+Ring layout (float64): header [written, read, closed, ready, rows_of_slot...], then slots of
+``block_rows`` x N_FIELDS rows. ``ready`` is set once the log is open (and the Zenoh session,
+when telemetry is on): :meth:`RecorderClient.wait_ready` lets the run arm only then, so a
+console that is already waiting connects during zeroing and sees the run from its first tick.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import numpy as np
 
 from hil import records as R
 
-H_WRITTEN, H_READ, H_CLOSED, H_ROWS = 0, 1, 2, 3
+H_WRITTEN, H_READ, H_CLOSED, H_READY, H_ROWS = 0, 1, 2, 3, 4
 
 
 class RecorderError(RuntimeError):
@@ -38,8 +40,10 @@ class RecorderError(RuntimeError):
 
 class RecorderClient:
     def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool,
-                 slots: int = 64, block_rows: int = 100, avoid_cpu: int | None = None) -> None:
-        """``avoid_cpu``: the CPU the loop is pinned to; the recorder runs on the others."""
+                 slots: int = 64, block_rows: int = 100, avoid_cpu: int | None = None,
+                 telemetry: tuple | None = None) -> None:
+        """``avoid_cpu``: the CPU the loop is pinned to; the recorder runs on the others.
+        ``telemetry``: (TelemetrySpec, status dict, loop rate) to publish over Zenoh as well."""
         self.path = Path(path)
         self.slots, self.block_rows = slots, block_rows
         header = H_ROWS + slots
@@ -57,7 +61,8 @@ class RecorderClient:
         self._control = ctx.Queue()
         self._proc = ctx.Process(target=_recorder_main, daemon=True, name="hil-recorder",
                                  args=(self._shm.name, slots, block_rows, str(self.path),
-                                       metadata, with_truth, self._control, avoid_cpu))
+                                       metadata, with_truth, self._control, avoid_cpu,
+                                       telemetry))
         self._proc.start()
         self._closed = False
 
@@ -76,6 +81,17 @@ class RecorderClient:
             self._written += 1
             h[H_WRITTEN] = self._written  # publish after the data (x86-64 keeps store order)
             self.messages += part.shape[0]
+
+    def wait_ready(self, timeout_s: float = 30.0) -> None:
+        """Block (before the loop starts) until the recorder has its outputs open."""
+        end = time.monotonic() + timeout_s
+        while not self._header[H_READY]:
+            if not self._proc.is_alive():
+                raise RecorderError(f"the recorder of {self.path} exited with code "
+                                    f"{self._proc.exitcode} before it was ready")
+            if time.monotonic() > end:
+                raise RecorderError(f"the recorder of {self.path} was not ready in {timeout_s} s")
+            time.sleep(0.005)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._meta.append((name, dict(data)))
@@ -103,7 +119,7 @@ class RecorderClient:
 
 
 def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metadata: dict,
-                   with_truth: bool, control, avoid_cpu: int | None) -> None:
+                   with_truth: bool, control, avoid_cpu: int | None, telemetry=None) -> None:
     from hil.mcap_log import McapRunLog
 
     if avoid_cpu is not None:
@@ -122,6 +138,14 @@ def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metada
         ring = buf[header:header + slots * block_rows * R.N_FIELDS].reshape(
             slots, block_rows, R.N_FIELDS)
         log = McapRunLog(path, metadata, with_truth)
+        pub = None
+        if telemetry is not None:
+            from hil.telemetry import TelemetryPublisher
+
+            cfg, status, rate = telemetry
+            pub = TelemetryPublisher(cfg, status | {"state": "running"}, rate)
+            pub.event("start")
+        h[H_READY] = 1.0
         parent = os.getppid()
         orphaned = False
         read = 0
@@ -130,7 +154,10 @@ def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metada
             if read < written:
                 slot = read % slots
                 n = int(h[H_ROWS + slot])
-                log.consume(ring[slot, :n].copy())
+                block = ring[slot, :n].copy()
+                log.consume(block)
+                if pub is not None:
+                    pub.publish(block)
                 read += 1
                 h[H_READ] = read
                 continue
@@ -140,12 +167,17 @@ def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metada
                 orphaned = True
                 break
             time.sleep(0.002)
+        fault = "the run's process died" if orphaned else None
         if orphaned:
             log.add_metadata("recorder", {"stopped_by": "the run's process died; every tick it "
                                           "handed over is here", "rows": str(log.messages)})
         else:
             for name, data in control.get(timeout=30):
                 log.add_metadata(name, data)
+                if name == "result":
+                    fault = data.get("fault") or None
+        if pub is not None:
+            pub.close("fault" if fault else "finished", fault)
         log.close()
     finally:
         del h, ring, buf

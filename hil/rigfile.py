@@ -41,6 +41,18 @@ class LoopSpec(StrictModel):
     realtime: RealtimeSpec = RealtimeSpec()
 
 
+class TelemetrySpec(StrictModel):
+    """Live telemetry over Zenoh (README: key space and payload). Loopback only unless
+    ``config_file`` (a Zenoh JSON5 config) says otherwise."""
+
+    enabled: bool = False
+    rig_id: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$")] = "gimbal"
+    listen: Annotated[str, Field(pattern=r"^tcp/127\.0\.0\.1:\d+$", description="loopback endpoint")] = "tcp/127.0.0.1:7447"
+    rate_hz: Annotated[float, Field(gt=0, le=1000)] = 100.0
+    batch: Annotated[int, Field(ge=1, le=40, description="samples per message (payload < 3 KB)")] = 10
+    config_file: str | None = None
+
+
 class SafetySpec(StrictModel):
     """Limits that send the loop to the safe state (outputs to zero within the tick)."""
 
@@ -438,6 +450,7 @@ class RigFile(StrictModel):
     estimator: EstimatorSpec = EstimatorSpec()
     zeroing: ZeroingSpec = ZeroingSpec()
     safety: SafetySpec = SafetySpec()
+    telemetry: TelemetrySpec = TelemetrySpec()
     controllers: ControllersSpec
     plant: PlantSpec | None = None
     platform: PlatformSpec | None = None

@@ -5,12 +5,13 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import platform
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from hil import __version__
 from hil import records as R
-from hil.controller_design import CONTROLLER_NAMES
+from hil.controller_design import CONTROLLER_NAMES, torque_limit
 from hil.fused_loop import FusedLoop
 from hil.mcap_log import McapRunLog
 from hil.platform import EnvelopeExceeded, check_envelope
@@ -42,6 +43,7 @@ class RunRequest:
     allow_envelope: bool = False
     realtime: bool = False  # wall clock (and SCHED_FIFO etc. as the rig file asks) instead of virtual time
     fifo: bool = True
+    telemetry: bool = False  # publish over Zenoh (also when the rig file's [telemetry] enables it)
 
     def __post_init__(self) -> None:
         if self.axis not in ("az", "el"):
@@ -54,6 +56,8 @@ class RunRequest:
                              f"table in {self.rig.path}")
         if not 0 < self.duration_s <= 24 * 3600:
             raise ValueError(f"duration = {self.duration_s} s: allowed > 0 and <= 86400 s")
+        if (self.telemetry or self.rig.spec.telemetry.enabled) and not self.realtime:
+            raise ValueError("telemetry is live data: it needs --realtime (the wall clock)")
         if not 0 <= self.settle_s < self.duration_s:
             raise ValueError(
                 f"settle = {self.settle_s} s: allowed >= 0 and < the duration ({self.duration_s} s)")
@@ -135,13 +139,26 @@ def run_test(req: RunRequest) -> RunResult:
     # on the wall clock the log is written by another process (hil.recorder): the loop never
     # waits for the MCAP writer's chunk compression; in virtual time it is written inline
     meta, with_truth = run_metadata(req, n_ticks), rig.ground_truth is not None
-    log = (RecorderClient(log_path, meta, with_truth, avoid_cpu=loop_cpu(spec.loop.realtime))
+    telemetry = None
+    if req.telemetry or spec.telemetry.enabled:
+        telemetry = (spec.telemetry, {"run_id": Path(log_path).stem, "controller": req.controller,
+                                      "profile": req.profile.name, "axis": req.axis,
+                                      "rig": spec.name, "duration_s": req.duration_s,
+                                      "torque_limit_nm": {a: torque_limit(spec, a)
+                                                          for a in ("az", "el")}},
+                     spec.loop.rate_hz)
+    log = (RecorderClient(log_path, meta, with_truth, avoid_cpu=loop_cpu(spec.loop.realtime),
+                          telemetry=telemetry)
            if req.realtime else McapRunLog(log_path, meta, with_truth))
     stream = R.RecordStream([log, metric], block_rows=100 if req.realtime else 1000)
     scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing, SafetyMonitor(spec),
                           spec.loop.max_consecutive_overruns)
     fault: LoopFault | None = None
     rt_report = None
+    if isinstance(log, RecorderClient):
+        log.wait_ready()
+        if telemetry is not None:
+            time.sleep(0.5)  # a waiting console's connect retry (<= 0.5 s) reaches the rig
     try:
         if req.realtime:
             with RealtimeSession(spec.loop.realtime, fifo=req.fifo) as rt_report:

@@ -1,0 +1,159 @@
+"""Live telemetry over Zenoh on loopback: effective configs, payloads, a real run with an
+independent subscriber, the status queryable, and the console in a pseudo-terminal."""
+
+import json
+import os
+import pty
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from hil import records as R
+from hil.monitor import open_session, query_status
+from hil.telemetry import FIELDS, TelemetryPacker, decode, session_config
+from tests.conftest import PROFILES, ROOT
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_every_default_session_is_loopback_only_without_scouting():
+    for conf in (session_config(listen="tcp/127.0.0.1:7447"),
+                 session_config(connect="tcp/127.0.0.1:7447")):
+        assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+        assert json.loads(conf.get_json("scouting/gossip/enabled")) is False
+        eps = json.loads(conf.get_json("listen/endpoints")) + json.loads(
+            conf.get_json("connect/endpoints"))
+        assert eps and all(e.startswith("tcp/127.0.0.1:") for e in eps)
+    with pytest.raises(ValueError, match="loopback"):
+        session_config(listen="tcp/0.0.0.0:7447")
+    with pytest.raises(ValueError, match="loopback"):
+        session_config(connect="tcp/192.168.1.10:7447")
+
+
+def test_the_rig_files_listen_on_loopback_only():
+    from hil.rigfile import load_rig
+    from hil.validation import ConfigError
+
+    for name in ("simulated", "bench", "bench-sim"):
+        assert load_rig(PROFILES / "rigs" / f"{name}.toml").spec.telemetry.listen.startswith(
+            "tcp/127.0.0.1:")
+    bad = ROOT / "tests" / "_bad_tele.toml"
+    try:
+        bad.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
+                       + '\n[telemetry]\nlisten = "tcp/0.0.0.0:7447"\n')
+        with pytest.raises(ConfigError, match="telemetry.listen"):
+            load_rig(bad)
+    finally:
+        bad.unlink()
+
+
+def test_packer_decimates_batches_and_round_trips():
+    p = TelemetryPacker(1000.0, 100.0, 10)
+    block = np.zeros((1000, R.N_FIELDS))
+    block[:, R.T] = np.arange(1000) * 1e-3
+    block[:, R.INDEX["az_torque"]] = np.arange(1000)
+    out = p.pack(block[:333]) + p.pack(block[333:])  # across block boundaries
+    assert len(out) == 10 and all(len(x) < 3072 for x in out)
+    seqs, ts = [], []
+    for payload in out:
+        seq, rows = decode(payload)
+        seqs.append(seq)
+        ts += rows["t"].tolist()
+    assert seqs == list(range(10))
+    assert np.allclose(ts, np.arange(0, 1000, 10) * 1e-3, atol=1e-6)  # every 10th tick
+    assert set(rows.dtype.names) == set(FIELDS)
+
+
+@pytest.fixture(scope="module")
+def live_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("tele")
+    port = free_port()
+    rig = tmp / "rig.toml"
+    rig.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
+                   + f'\n[telemetry]\nenabled = true\nrig_id = "test"\n'
+                     f'listen = "tcp/127.0.0.1:{port}"\n')
+    endpoint = f"tcp/127.0.0.1:{port}"
+    sub_session = zenoh.open(session_config(connect=endpoint))
+    got, events = [], []
+    sub_session.declare_subscriber("hil/test/telemetry/loop",
+                                   lambda s: got.append(decode(s.payload.to_bytes())))
+    sub_session.declare_subscriber("hil/test/events",
+                                   lambda s: events.append(json.loads(s.payload.to_bytes())))
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis",
+                             "az", "--profile", "yaw-1hz", "--duration", "6", "--realtime",
+                             "--no-fifo", "--json", "--log", str(tmp / "t.mcap")], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    statuses = []
+    deadline = time.monotonic() + 60
+    while proc.poll() is None and time.monotonic() < deadline:
+        s = query_status(sub_session, "test", timeout_s=0.5)
+        statuses.append(s)
+        time.sleep(0.3)
+    out, err = proc.communicate(timeout=60)
+    time.sleep(0.5)
+    sub_session.close()
+    return proc.returncode, out, err, got, events, statuses, endpoint
+
+
+def test_an_independent_subscriber_receives_the_decimated_telemetry(live_run):
+    code, out, err, got, events, statuses, _ = live_run
+    assert code == 0, err
+    seqs = sorted(seq for seq, _rows in got)
+    span = seqs[-1] - seqs[0] + 1
+    assert len(set(seqs)) / span >= 0.999  # >= 99.9 % of what was sent while subscribed
+    # 10 messages/s (100 Hz in batches of 10) for 6 s; the subscriber's session reaches the
+    # rig's listener only after its connect retry (~1-3 s after the rig starts listening)
+    assert span >= 20
+    samples = sum(len(rows) for _seq, rows in got)
+    assert samples >= 10 * len(got) - 10
+    assert [e["event"] for e in events][-1] == "stop"
+
+
+def test_the_status_queryable_answers_during_the_run(live_run):
+    _code, _out, _err, _got, _events, statuses, _ = live_run
+    running = [s for s in statuses if s["state"] == "running"]
+    assert running and running[-1]["alive"] and running[-1]["controller"] == "standard"
+    assert running[-1]["ticks"] > 0 and running[-1]["profile"] == "yaw-1hz"
+    assert statuses[-1]["state"] in ("running", "offline")  # the rig is gone after its run
+
+
+def test_monitor_once_json_when_no_rig_is_there():
+    port = free_port()
+    res = subprocess.run([sys.executable, "-m", "hil.cli", "monitor", "--once", "--json",
+                          "--rig-id", "nobody", "--connect", f"tcp/127.0.0.1:{port}"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout) == {"rig_id": "nobody", "state": "offline", "alive": False}
+
+
+def test_the_console_renders_in_a_pseudo_terminal():
+    port = free_port()
+    master, slave = pty.openpty()
+    env = dict(os.environ, COLUMNS="120", LINES="30", TERM="xterm-256color")
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "monitor", "--rig-id", "x",
+                             "--connect", f"tcp/127.0.0.1:{port}", "--duration", "2"], cwd=ROOT,
+                            stdin=slave, stdout=slave, stderr=slave, env=env)
+    os.close(slave)
+    text = b""
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:
+            break
+        if not chunk:
+            break
+        text += chunk
+    proc.wait(timeout=60)
+    os.close(master)
+    screen = text.decode(errors="replace")
+    assert "error trace" in screen and "offline" in screen and "torque % peak" in screen
