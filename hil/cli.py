@@ -171,6 +171,25 @@ def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
         _fail(f"hil monitor: {exc}")
 
 
+@main.command("abort")
+@click.option("--rig-id", default="gimbal", show_default=True)
+@click.option("--config", "config_file", type=click.Path(dir_okay=False, exists=True),
+              required=True, help="Your Zenoh config with your credentials (operator).")
+def abort_cmd(rig_id, config_file):
+    """Ask a running rig to go to the safe state (only rigs with telemetry.abort = true listen,
+    and their access control decides who may)."""
+    import zenoh
+
+    session = zenoh.open(zenoh.Config.from_file(config_file))
+    try:
+        time.sleep(1.0)  # connect and authenticate
+        session.put(f"hil/{rig_id}/command/abort", b"abort")
+        time.sleep(0.3)
+    finally:
+        session.close()
+    click.echo(f"abort sent to hil/{rig_id}/command/abort (the rig's log says whether it acted)")
+
+
 @main.command("salvage")
 @click.argument("file", type=click.Path(dir_okay=False, exists=True, path_type=Path))
 @click.option("--out", "out_path", type=click.Path(dir_okay=False, path_type=Path), default=None,

@@ -13,7 +13,8 @@ reports a child that died. If the run's process dies (``kill -9``), the recorder
 parent is gone, finishes the file with everything it was handed, and exits; if both die, the
 ``.partial`` file is left for ``hil salvage``.
 
-Ring layout (float64): header [written, read, closed, ready, rows_of_slot...], then slots of
+Ring layout (float64): header [written, read, closed, ready, abort, rows_of_slot...], then
+slots of
 ``block_rows`` x N_FIELDS rows. ``ready`` is set once the log is open (and the Zenoh session,
 when telemetry is on): :meth:`RecorderClient.wait_ready` lets the run arm only then, so a
 console that is already waiting connects during zeroing and sees the run from its first tick.
@@ -31,7 +32,7 @@ import numpy as np
 
 from hil import records as R
 
-H_WRITTEN, H_READ, H_CLOSED, H_READY, H_ROWS = 0, 1, 2, 3, 4
+H_WRITTEN, H_READ, H_CLOSED, H_READY, H_ABORT, H_ROWS = 0, 1, 2, 3, 4, 5
 
 
 class RecorderError(RuntimeError):
@@ -81,6 +82,11 @@ class RecorderClient:
             self._written += 1
             h[H_WRITTEN] = self._written  # publish after the data (x86-64 keeps store order)
             self.messages += part.shape[0]
+
+    @property
+    def abort_flag(self) -> np.ndarray:
+        """A one-element view the loop reads every tick: non-zero = abort requested remotely."""
+        return self._header[H_ABORT:H_ABORT + 1]
 
     def wait_ready(self, timeout_s: float = 30.0) -> None:
         """Block (before the loop starts) until the recorder has its outputs open."""
@@ -143,7 +149,10 @@ def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metada
             from hil.telemetry import TelemetryPublisher
 
             cfg, status, rate = telemetry
-            pub = TelemetryPublisher(cfg, status | {"state": "running"}, rate)
+            def abort() -> None:
+                h[H_ABORT] = 1.0  # read by the loop's safety check on its next tick
+
+            pub = TelemetryPublisher(cfg, status | {"state": "running"}, rate, abort)
             pub.event("start")
         h[H_READY] = 1.0
         parent = os.getppid()

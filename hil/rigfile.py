@@ -51,6 +51,16 @@ class TelemetrySpec(StrictModel):
     rate_hz: Annotated[float, Field(gt=0, le=1000)] = 100.0
     batch: Annotated[int, Field(ge=1, le=40, description="samples per message (payload < 3 KB)")] = 10
     config_file: str | None = None
+    # accept `abort` on hil/<rig_id>/command/abort: only with a config file that authenticates
+    # (user/password or TLS) and restricts the key by access control (profiles/zenoh/)
+    abort: bool = False
+
+    @model_validator(mode="after")
+    def _abort_needs_security(self) -> TelemetrySpec:
+        if self.abort and not self.config_file:
+            raise ValueError("abort = true needs config_file: a Zenoh config with authentication "
+                             "and access control (see profiles/zenoh/rig-secure.json5)")
+        return self
 
 
 class SafetySpec(StrictModel):

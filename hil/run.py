@@ -151,15 +151,16 @@ def run_test(req: RunRequest) -> RunResult:
                           telemetry=telemetry)
            if req.realtime else McapRunLog(log_path, meta, with_truth))
     stream = R.RecordStream([log, metric], block_rows=100 if req.realtime else 1000)
-    scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing, SafetyMonitor(spec),
+    abort_flag = log.abort_flag if isinstance(log, RecorderClient) else None
+    scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing, SafetyMonitor(spec, abort_flag),
                           spec.loop.max_consecutive_overruns)
     fault: LoopFault | None = None
     rt_report = None
-    if isinstance(log, RecorderClient):
-        log.wait_ready()
-        if telemetry is not None:
-            time.sleep(0.5)  # a waiting console's connect retry (<= 0.5 s) reaches the rig
     try:
+        if isinstance(log, RecorderClient):
+            log.wait_ready()
+            if telemetry is not None:
+                time.sleep(0.5)  # a waiting console's connect retry (<= 0.5 s) reaches the rig
         if req.realtime:
             with RealtimeSession(spec.loop.realtime, fifo=req.fifo) as rt_report:
                 scheduler.run()

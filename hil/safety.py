@@ -10,7 +10,8 @@ in the same tick and finishes the log with that reason. The limits are the rig f
 - NaN or infinity anywhere in the raw sample or the loop's outputs;
 - relative (gimbal-to-base) rate from the encoders above ``max_rate_dps``, or relative angle
   beyond ``max_angle_deg`` (over-speed, over-angle);
-- a torque command at its limit for longer than ``max_torque_at_limit_s``.
+- a torque command at its limit for longer than ``max_torque_at_limit_s``;
+- the remote ``abort`` command (authenticated, access-controlled, off by default).
 
 Accelerometer saturation is not here: it degrades the acceleration-feedback controllers to the
 standard one (hil.fused_loop), it does not stop the run.
@@ -51,7 +52,9 @@ def _all_finite(row, lo, hi, accel, gyro) -> bool:
 
 
 class SafetyMonitor:
-    def __init__(self, spec) -> None:
+    def __init__(self, spec, abort_flag: np.ndarray | None = None) -> None:
+        """``abort_flag``: a one-element array set non-zero by the remote abort command."""
+        self.abort = abort_flag if abort_flag is not None else np.zeros(1)
         s = spec.safety
         self.dt = 1.0 / spec.loop.rate_hz
         self.max_stale = s.max_stale_ticks
@@ -74,6 +77,8 @@ class SafetyMonitor:
 
     def check(self, sample, row: np.ndarray) -> str | None:
         """None, or why the loop must stop now."""
+        if self.abort[0]:
+            return "abort requested over Zenoh (hil/<rig>/command/abort)"
         status = sample.status
         if status & _STALE:
             self.stale += 1

@@ -8,7 +8,10 @@ Key space (``<rig>`` is ``telemetry.rig_id``):
 - ``hil/<rig>/status``: queryable, JSON {state, run_id, controller, profile, axis, elapsed_s,
   ticks, fault, dropped_blocks};
 - ``hil/<rig>/alive``: liveliness token while a run is live;
-- ``hil/<rig>/events``: JSON run events {event: start | stop | fault, run_id, t, reason}.
+- ``hil/<rig>/events``: JSON run events {event: start | stop | fault, run_id, t, reason};
+- ``hil/<rig>/command/abort``: the only remote command (go to the safe state), subscribed to
+  only when ``telemetry.abort`` is on, which needs a config file with authentication and
+  access control; otherwise nothing listens on command keys.
 
 Payload of ``telemetry/loop`` (little-endian): header ``<4sHHIH`` = magic ``b"HILT"``, version
 1, number of fields F, message sequence number, number of samples N; then N x F float32 in the
@@ -107,7 +110,7 @@ def decode(payload: bytes) -> tuple[int, np.ndarray]:
 class TelemetryPublisher:
     """The rig's Zenoh side: telemetry, status queryable, liveliness token, run events."""
 
-    def __init__(self, cfg, status: dict, loop_rate_hz: float) -> None:
+    def __init__(self, cfg, status: dict, loop_rate_hz: float, on_abort=None) -> None:
         import zenoh
 
         self.zenoh = zenoh
@@ -122,6 +125,10 @@ class TelemetryPublisher:
         self._queryable = self.session.declare_queryable(f"{self.prefix}/status", self._answer)
         self._token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
         self.loop_rate_hz = loop_rate_hz
+        self._abort = None
+        if cfg.abort and on_abort is not None:  # the only remote command; off by default
+            self._abort = self.session.declare_subscriber(f"{self.prefix}/command/abort",
+                                                          lambda sample: on_abort())
 
     def _answer(self, query) -> None:
         query.reply(query.key_expr, json.dumps(self.status))

@@ -97,6 +97,8 @@ def live_run(tmp_path_factory):
     while proc.poll() is None and time.monotonic() < deadline:
         s = query_status(sub_session, "test", timeout_s=0.5)
         statuses.append(s)
+        if s["state"] == "running":  # abort is off on this rig: nobody listens on command keys
+            sub_session.put("hil/test/command/abort", b"abort")
         time.sleep(0.3)
     out, err = proc.communicate(timeout=60)
     time.sleep(0.5)
@@ -106,7 +108,7 @@ def live_run(tmp_path_factory):
 
 def test_an_independent_subscriber_receives_the_decimated_telemetry(live_run):
     code, out, err, got, events, statuses, _ = live_run
-    assert code == 0, err
+    assert code == 0, err  # it was sent abort on every status poll: not enabled, not heard
     seqs = sorted(seq for seq, _rows in got)
     span = seqs[-1] - seqs[0] + 1
     assert len(set(seqs)) / span >= 0.999  # >= 99.9 % of what was sent while subscribed
@@ -157,3 +159,50 @@ def test_the_console_renders_in_a_pseudo_terminal():
     os.close(master)
     screen = text.decode(errors="replace")
     assert "error trace" in screen and "offline" in screen and "torque % peak" in screen
+
+
+def client(endpoint: str, user: str | None = None, password: str | None = None):
+    conf = session_config(connect=endpoint)
+    if user:
+        conf.insert_json5("transport/auth/usrpwd", json.dumps({"user": user, "password": password}))
+    return zenoh.open(conf)
+
+
+def test_abort_needs_credentials_and_the_operator_role(tmp_path):
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    creds = tmp_path / "credentials.txt"
+    creds.write_text("operator:op-pass\nviewer:view-pass\n")
+    secure = (PROFILES / "zenoh" / "rig-secure.json5").read_text()
+    secure = secure.replace("tcp/127.0.0.1:7447", endpoint).replace(
+        "profiles/zenoh/credentials.example.txt", str(creds))
+    (tmp_path / "rig.json5").write_text(secure)
+    rig = tmp_path / "rig.toml"
+    rig.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
+                   + f'\n[telemetry]\nenabled = true\nrig_id = "sec"\nlisten = "{endpoint}"\n'
+                     f'config_file = "{tmp_path / "rig.json5"}"\nabort = true\n')
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis",
+                             "az", "--profile", "yaw-1hz", "--duration", "20", "--realtime",
+                             "--no-fifo", "--log", str(tmp_path / "s.mcap")], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    operator = client(endpoint, "operator", "op-pass")
+    try:
+        deadline = time.monotonic() + 60
+        while query_status(operator, "sec", 0.5)["state"] != "running":
+            assert time.monotonic() < deadline and proc.poll() is None, proc.stderr.read()
+            time.sleep(0.2)
+        for who in (None, ("viewer", "view-pass"), ("operator", "wrong-pass")):
+            s = client(endpoint, *(who or ()))
+            time.sleep(1.0)
+            s.put("hil/sec/command/abort", b"abort")
+            time.sleep(0.5)
+            s.close()
+            assert proc.poll() is None, f"{who} stopped the run"
+        assert query_status(operator, "sec", 0.5)["state"] == "running"
+        operator.put("hil/sec/command/abort", b"abort")
+        out, err = proc.communicate(timeout=60)
+    finally:
+        operator.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 3 and "abort requested over Zenoh" in err
