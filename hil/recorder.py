@@ -41,7 +41,7 @@ class RecorderError(RuntimeError):
 
 class RecorderClient:
     def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool,
-                 slots: int = 64, block_rows: int = 100, avoid_cpu: int | None = None,
+                 slots: int = 1024, block_rows: int = 10, avoid_cpu: int | None = None,
                  telemetry: tuple | None = None) -> None:
         """``avoid_cpu``: the CPU the loop is pinned to; the recorder runs on the others.
         ``telemetry``: (TelemetrySpec, status dict, loop rate) to publish over Zenoh as well."""
@@ -130,7 +130,7 @@ def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metada
 
     if avoid_cpu is not None:
         try:
-            others = set(os.sched_getaffinity(0)) - {avoid_cpu}
+            others = set(range(os.cpu_count() or 1)) - {avoid_cpu}
             if others:
                 os.sched_setaffinity(0, others)
         except (AttributeError, OSError):
