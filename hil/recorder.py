@@ -33,6 +33,8 @@ import numpy as np
 from hil import records as R
 
 H_WRITTEN, H_READ, H_CLOSED, H_READY, H_ABORT, H_ROWS = 0, 1, 2, 3, 4, 5
+# codes the recorder leaves in the abort cell for the loop's safety check (hil.safety)
+ABORT_REQUESTED, RECORDER_DISK_FULL, RECORDER_FAILED = 1.0, 2.0, 3.0
 
 
 class RecorderError(RuntimeError):
@@ -93,8 +95,10 @@ class RecorderClient:
         end = time.monotonic() + timeout_s
         while not self._header[H_READY]:
             if not self._proc.is_alive():
-                raise RecorderError(f"the recorder of {self.path} exited with code "
-                                    f"{self._proc.exitcode} before it was ready")
+                why = ("its disk is full" if self._header[H_ABORT] == RECORDER_DISK_FULL
+                       else f"exit code {self._proc.exitcode}")
+                raise RecorderError(f"the recorder of {self.path} failed before the run "
+                                    f"started ({why}); nothing was armed")
             if time.monotonic() > end:
                 raise RecorderError(f"the recorder of {self.path} was not ready in {timeout_s} s")
             time.sleep(0.005)
@@ -115,9 +119,10 @@ class RecorderClient:
             if self._proc.is_alive():
                 self._proc.kill()
                 raise RecorderError(f"the recorder of {self.path} did not finish in {timeout_s} s")
-            if self._proc.exitcode != 0:
+            if self._proc.exitcode != 0 and not self._header[H_ABORT]:
                 raise RecorderError(f"the recorder of {self.path} exited with code "
                                     f"{self._proc.exitcode}")
+            # a failure it signalled (disk full) already stopped the loop with that reason
         finally:
             self._control.close()
             self._shm.close()
@@ -126,6 +131,25 @@ class RecorderClient:
 
 def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metadata: dict,
                    with_truth: bool, control, avoid_cpu: int | None, telemetry=None) -> None:
+    import errno
+
+    shm = shared_memory.SharedMemory(name=shm_name)
+    cell = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)[H_ABORT:H_ABORT + 1]
+    try:
+        _record(shm, slots, block_rows, path, metadata, with_truth, control, avoid_cpu, telemetry)
+    except OSError as exc:  # tell the loop, which goes to the safe state with this reason
+        cell[0] = RECORDER_DISK_FULL if exc.errno == errno.ENOSPC else RECORDER_FAILED
+        raise
+    except BaseException:
+        cell[0] = RECORDER_FAILED
+        raise
+    finally:
+        del cell
+        shm.close()
+
+
+def _record(shm, slots: int, block_rows: int, path: str, metadata: dict, with_truth: bool,
+            control, avoid_cpu: int | None, telemetry) -> None:
     from hil.mcap_log import McapRunLog
 
     if avoid_cpu is not None:
@@ -136,58 +160,54 @@ def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metada
         except (AttributeError, OSError):
             pass
 
-    shm = shared_memory.SharedMemory(name=shm_name)
-    try:
-        header = H_ROWS + slots
-        buf = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)
-        h = buf[:header]
-        ring = buf[header:header + slots * block_rows * R.N_FIELDS].reshape(
-            slots, block_rows, R.N_FIELDS)
-        log = McapRunLog(path, metadata, with_truth)
-        pub = None
-        if telemetry is not None:
-            from hil.telemetry import TelemetryPublisher
+    header = H_ROWS + slots
+    buf = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)
+    h = buf[:header]
+    ring = buf[header:header + slots * block_rows * R.N_FIELDS].reshape(
+        slots, block_rows, R.N_FIELDS)
+    log = McapRunLog(path, metadata, with_truth)
+    pub = None
+    if telemetry is not None:
+        from hil.telemetry import TelemetryPublisher
 
-            cfg, status, rate = telemetry
-            def abort() -> None:
-                h[H_ABORT] = 1.0  # read by the loop's safety check on its next tick
+        cfg, status, rate = telemetry
+        def abort() -> None:
+            h[H_ABORT] = ABORT_REQUESTED  # read by the loop's safety check on its next tick
 
-            pub = TelemetryPublisher(cfg, status | {"state": "running"}, rate, abort)
-            pub.event("start")
-        h[H_READY] = 1.0
-        parent = os.getppid()
-        orphaned = False
-        read = 0
-        while True:
-            written = int(h[H_WRITTEN])
-            if read < written:
-                slot = read % slots
-                n = int(h[H_ROWS + slot])
-                block = ring[slot, :n].copy()
-                log.consume(block)
-                if pub is not None:
-                    pub.publish(block)
-                read += 1
-                h[H_READ] = read
-                continue
-            if h[H_CLOSED] and int(h[H_WRITTEN]) == read:
-                break
-            if os.getppid() != parent:  # the run was killed: finish what it sent
-                orphaned = True
-                break
-            time.sleep(0.002)
-        fault = "the run's process died" if orphaned else None
-        if orphaned:
-            log.add_metadata("recorder", {"stopped_by": "the run's process died; every tick it "
-                                          "handed over is here", "rows": str(log.messages)})
-        else:
-            for name, data in control.get(timeout=30):
-                log.add_metadata(name, data)
-                if name == "result":
-                    fault = data.get("fault") or None
-        if pub is not None:
-            pub.close("fault" if fault else "finished", fault)
-        log.close()
-    finally:
-        del h, ring, buf
-        shm.close()
+        pub = TelemetryPublisher(cfg, status | {"state": "running"}, rate, abort)
+        pub.event("start")
+    h[H_READY] = 1.0
+    parent = os.getppid()
+    orphaned = False
+    read = 0
+    while True:
+        written = int(h[H_WRITTEN])
+        if read < written:
+            slot = read % slots
+            n = int(h[H_ROWS + slot])
+            block = ring[slot, :n].copy()
+            log.consume(block)
+            if pub is not None:
+                pub.publish(block)
+            read += 1
+            h[H_READ] = read
+            continue
+        if h[H_CLOSED] and int(h[H_WRITTEN]) == read:
+            break
+        if os.getppid() != parent:  # the run was killed: finish what it sent
+            orphaned = True
+            break
+        time.sleep(0.002)
+    fault = "the run's process died" if orphaned else None
+    if orphaned:
+        log.add_metadata("recorder", {"stopped_by": "the run's process died; every tick it "
+                                      "handed over is here", "rows": str(log.messages)})
+    else:
+        for name, data in control.get(timeout=30):
+            log.add_metadata(name, data)
+            if name == "result":
+                fault = data.get("fault") or None
+    if pub is not None:
+        pub.close("fault" if fault else "finished", fault)
+    log.close()
+    del h, ring, buf

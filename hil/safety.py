@@ -11,7 +11,8 @@ in the same tick and finishes the log with that reason. The limits are the rig f
 - relative (gimbal-to-base) rate from the encoders above ``max_rate_dps``, or relative angle
   beyond ``max_angle_deg`` (over-speed, over-angle);
 - a torque command at its limit for longer than ``max_torque_at_limit_s``;
-- the remote ``abort`` command (authenticated, access-controlled, off by default).
+- the remote ``abort`` command (authenticated, access-controlled, off by default), and the
+  recorder process failing (a full disk), which the recorder reports in the same cell.
 
 Accelerometer saturation is not here: it degrades the acceleration-feedback controllers to the
 standard one (hil.fused_loop), it does not stop the run.
@@ -32,6 +33,9 @@ from hil.units import DEG
 _STALE = int(Status.GYRO_STALE | Status.ENCODER_STALE)
 _FRAME_ERROR = int(Status.FRAME_ERROR)
 _ENC_STALE = int(Status.ENCODER_STALE)
+_STOP_REASONS = {1.0: "abort requested over Zenoh (hil/<rig>/command/abort)",
+                 2.0: "the log's disk is full: the recorder cannot write (nothing lost before it)",
+                 3.0: "the recorder process failed (see its error); the log is incomplete"}
 _ANGLE = (R.INDEX["az_angle_encoder"], R.INDEX["el_angle_encoder"])
 _TORQUE = (R.INDEX["az_torque"], R.INDEX["el_torque"])
 _LOOP0, _LOOP1 = R.LOOP0, R.LATENESS
@@ -78,7 +82,7 @@ class SafetyMonitor:
     def check(self, sample, row: np.ndarray) -> str | None:
         """None, or why the loop must stop now."""
         if self.abort[0]:
-            return "abort requested over Zenoh (hil/<rig>/command/abort)"
+            return _STOP_REASONS.get(self.abort[0], "the recorder process failed")
         status = sample.status
         if status & _STALE:
             self.stale += 1

@@ -165,3 +165,72 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
     # 0.8 s on this shared machine under load, hence 1.0 + 0.8 s
     assert created is not None
     assert (killed_at - created) - t[-1] <= 1.0 + 0.8
+
+
+def test_a_full_log_disk_stops_the_run_with_that_reason(tmp_path):
+    # the log's partial file is /dev/full: every write fails with ENOSPC, as on a full disk
+    log = tmp_path / "full.mcap"
+    (tmp_path / "full.mcap.partial").symlink_to("/dev/full")
+    res = subprocess.run([sys.executable, "-m", "hil.cli", "run", "--axis", "az", "--profile",
+                          "yaw-1hz", "--duration", "5", "--realtime", "--no-fifo", "--log",
+                          str(log)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert res.returncode != 0
+    assert "disk is full" in res.stderr  # before arming, or mid-run through the safe path
+
+
+@pytest.mark.parametrize("code, words", [(1.0, "abort requested"), (2.0, "disk is full"),
+                                          (3.0, "recorder process failed")])
+def test_the_recorder_cell_stops_the_loop_at_the_next_check(sim_rig, code, words):
+    import numpy as np
+
+    from hil import records as R
+    from hil.rig import RawSample
+    from hil.safety import SafetyMonitor
+
+    cell = np.zeros(1)
+    mon = SafetyMonitor(sim_rig.spec, cell)
+    row = np.zeros(R.N_FIELDS)
+    assert mon.check(RawSample(), row) is None
+    cell[0] = code  # what the recorder process writes into the shared ring's header
+    assert words in mon.check(RawSample(), row)
+
+
+def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    rig = tmp_path / "rig.toml"
+    rig.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
+                   + f'\n[telemetry]\nenabled = true\nrig_id = "frz"\n'
+                     f'listen = "tcp/127.0.0.1:{port}"\n')
+    sub = subprocess.Popen([sys.executable, "-c", (
+        "import time, zenoh\n"
+        "from hil.telemetry import session_config\n"
+        f"s = zenoh.open(session_config(connect='tcp/127.0.0.1:{port}'))\n"
+        "s.declare_subscriber('hil/frz/**', lambda x: None)\n"
+        "time.sleep(120)\n")], cwd=ROOT)
+    log = tmp_path / "frz.mcap"
+    run = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis",
+                            "az", "--profile", "yaw-1hz", "--duration", "9", "--realtime",
+                            "--no-fifo", "--json", "--log", str(log)], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(4.0)
+        sub.send_signal(signal.SIGSTOP)  # a console frozen for 5 s while the rig publishes
+        time.sleep(5.0)
+        sub.send_signal(signal.SIGCONT)
+        out, err = run.communicate(timeout=120)
+    finally:
+        sub.kill()
+        sub.wait()
+    assert run.returncode == 0, err
+    result = json.loads(out)
+    topics, meta = read_run(log)
+    assert meta["recorder"]["dropped_blocks"] == "0"
+    # every tick is in the log (a tick the wall clock skipped is not a tick)
+    assert len(topics["/hil/tick"]) == 9000 - result["timing"]["skipped_ticks"]
+    # congestion control DROP: the loop never waited for the frozen subscriber; overruns stay at
+    # this shared VM's noise (a few per 10^4 ticks without FIFO), far from one per frozen tick
+    assert result["timing"]["overruns_per_1e4"] < 50
