@@ -66,3 +66,16 @@ def test_republish_reaches_a_subscriber(recorded):
     sub.close()
     assert done["r"]["samples"] == 400  # 4 s at 100 Hz
     assert got and got[-1][1]["t"][-1] == pytest.approx(4.99, abs=0.02)  # zeroing 1 s + 4 s
+
+
+def test_the_foxglove_layout_plots_fields_that_the_log_has():
+    from hil import records as R
+    from tests.conftest import ROOT
+
+    layout = json.loads((ROOT / "tools" / "foxglove-layout.json").read_text())
+    panels = layout["configById"]
+    assert set(panels) == {"Plot!error", "Plot!rates", "Plot!accel", "Plot!torque"}
+    for panel in panels.values():
+        for path in panel["paths"]:
+            topic, field = path["value"].rsplit(".", 1)
+            assert topic == R.TICK_TOPIC and field in R.FIELDS
