@@ -206,3 +206,23 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == 3 and "abort requested over Zenoh" in err
+
+
+def test_a_console_started_first_survives_a_rig_restart():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    got = []
+    console = zenoh.open(session_config(connect=endpoint))  # before any rig exists
+    console.declare_subscriber("hil/r/telemetry/loop", lambda s: got.append(s.payload.to_bytes()))
+    try:
+        for run in range(2):  # the rig starts, publishes, stops; then again
+            rig = zenoh.open(session_config(listen=endpoint))
+            pub = rig.declare_publisher("hil/r/telemetry/loop")
+            time.sleep(1.5)  # the console's connect retry (<= 0.5 s) finds it
+            for i in range(10):
+                pub.put(f"{run}-{i}".encode())
+            time.sleep(0.3)
+            rig.close()
+            assert len(got) == 10 * (run + 1)
+            time.sleep(0.5)
+    finally:
+        console.close()
