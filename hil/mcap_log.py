@@ -86,12 +86,12 @@ def tick_encoder(with_truth: bool) -> TopicEncoder:
 
 
 PARTIAL_SUFFIX = ".partial"
-CHUNK_BYTES = 256 * 1024  # ~0.35 s of ticks at 1 kHz: every finished chunk is on disk
+CHUNK_BYTES = 256 * 1024  # ~0.6 s of ticks at 1 kHz: every finished chunk is on disk
 
 
 class McapRunLog:
     """One run's MCAP log. Written to ``NAME.mcap.partial``, chunk by chunk (a chunk holds
-    ~0.35 s of ticks at 1 kHz and the file is flushed after every block, so at most about a
+    ~0.6 s of ticks at 1 kHz and the file is flushed after every block, so at most about a
     second is in memory), and renamed to ``NAME.mcap`` when it is finished - after a clean run
     or a fault alike. A killed run leaves the ``.partial`` file; ``hil salvage`` turns it into
     a valid, indexed MCAP holding every finished chunk."""

@@ -57,6 +57,7 @@ class RecorderClient:
         self._header = buf[:header]
         self._ring = buf[header:].reshape(slots, block_rows, R.N_FIELDS)
         self._written = 0
+        self._read_seen = 0
         self.dropped_blocks = 0
         self.messages = 0
         self._meta: list[tuple[str, dict[str, str]]] = []
@@ -84,6 +85,29 @@ class RecorderClient:
             self._written += 1
             h[H_WRITTEN] = self._written  # publish after the data (x86-64 keeps store order)
             self.messages += part.shape[0]
+
+    def lend(self) -> np.ndarray | None:
+        """The next free slot for the record stream to write rows into (None: ring full).
+
+        The recorder's read counter is re-read only when the ring looks full by the last value
+        seen (once per ~1000 blocks): reading the cache line the other process writes costs
+        ~10-20 us on this VM."""
+        if self._written - self._read_seen >= self.slots:
+            self._read_seen = int(self._header[H_READ])
+            if self._written - self._read_seen >= self.slots:
+                return None
+        return self._ring[self._written % self.slots]
+
+    def publish(self, n: int, lent: bool = True) -> None:
+        """Hand the lent slot's first ``n`` rows to the recorder (a dropped block if not lent)."""
+        if not lent:
+            self.dropped_blocks += 1
+            return
+        h = self._header
+        h[H_ROWS + self._written % self.slots] = n
+        self._written += 1
+        h[H_WRITTEN] = self._written  # publish after the data (x86-64 keeps store order)
+        self.messages += n
 
     @property
     def abort_flag(self) -> np.ndarray:

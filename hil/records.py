@@ -71,13 +71,29 @@ class RecordConsumer(Protocol):
 
 
 class RecordStream:
-    """Fixed-size blocks of per-tick rows handed to consumers when full (and on flush)."""
+    """Fixed-size blocks of per-tick rows handed to consumers when full (and on flush).
 
-    def __init__(self, consumers: list[RecordConsumer], block_rows: int = 1000) -> None:
+    With a ``storage`` (the recorder's shared-memory ring, :mod:`hil.recorder`) the rows are
+    written straight into the storage's next free slot, which is published on flush - no copy
+    on the loop's side; when the storage has no free slot the block goes to a scratch buffer
+    and the storage counts it as dropped. The storage is closed with the consumers.
+    """
+
+    def __init__(self, consumers: list[RecordConsumer], block_rows: int = 1000,
+                 storage=None) -> None:
         self.consumers = list(consumers)
-        self.block = np.zeros((block_rows, N_FIELDS))
+        self.storage = storage
+        self._scratch = np.zeros((block_rows, N_FIELDS))
+        self.block = self._lend()
         self.fill = 0
         self.rows_total = 0
+
+    def _lend(self) -> np.ndarray:
+        if self.storage is not None:
+            slot = self.storage.lend()
+            if slot is not None:
+                return slot
+        return self._scratch
 
     def push(self, row: np.ndarray) -> None:
         self.block[self.fill] = row
@@ -90,6 +106,9 @@ class RecordStream:
             part = self.block[: self.fill]
             for c in self.consumers:
                 c.consume(part)
+            if self.storage is not None:
+                self.storage.publish(self.fill, lent=self.block is not self._scratch)
+                self.block = self._lend()
             self.rows_total += self.fill
             self.fill = 0
 
@@ -100,7 +119,7 @@ class RecordStream:
             self.flush()
         except BaseException as exc:  # noqa: BLE001 - the remaining consumers must still close
             errors.append(exc)
-        for c in self.consumers:
+        for c in self.consumers + ([self.storage] if self.storage is not None else []):
             try:
                 c.close()
             except BaseException as exc:  # noqa: BLE001

@@ -150,7 +150,8 @@ def run_test(req: RunRequest) -> RunResult:
     log = (RecorderClient(log_path, meta, with_truth, avoid_cpu=loop_cpu(spec.loop.realtime),
                           telemetry=telemetry)
            if req.realtime else McapRunLog(log_path, meta, with_truth))
-    stream = R.RecordStream([log, metric], block_rows=10 if req.realtime else 1000)
+    stream = (R.RecordStream([metric], block_rows=10, storage=log) if req.realtime
+              else R.RecordStream([log, metric]))
     abort_flag = log.abort_flag if isinstance(log, RecorderClient) else None
     scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing, SafetyMonitor(spec, abort_flag),
                           spec.loop.max_consecutive_overruns)

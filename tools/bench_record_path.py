@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Benchmark: the loop-side cost of recording and publishing, per tick.
 
-On the wall clock each tick's row goes to ``RecordStream.push``; every 10 rows the block (6 KB) is
-copied into the recorder process's shared-memory ring (``RecorderClient.consume``), which
+On the wall clock each tick's row goes to ``RecordStream.push``, which writes it straight into
+the current slot of the recorder process's shared-memory ring; every 10 rows the slot is
+published (``RecorderClient.publish``) to the recorder, which
 writes the MCAP file and publishes the Zenoh telemetry in its own process. This measures what
 the loop pays: the time of each ``push`` call over --ticks ticks (the recorder process running,
 with telemetry on a loopback port; the loop pinned to one CPU and the recorder to the others,
@@ -34,16 +35,22 @@ def one(ticks: int, tmp: Path, port: int) -> np.ndarray:
     os.sched_setaffinity(0, {cpu})  # as a wall-clock run: the loop pinned, the recorder not there
     rec = RecorderClient(tmp / "b.mcap", {"run": "bench"}, True, telemetry=tele, avoid_cpu=cpu)
     rec.wait_ready()
-    stream = R.RecordStream([rec], block_rows=10)
+    stream = R.RecordStream([], block_rows=10, storage=rec)
     row = np.zeros(R.N_FIELDS)
     cost = np.zeros(ticks, dtype=np.int64)
     now = time.perf_counter_ns
     period = 1_000_000
     next_t = now()
+    work = np.zeros((4, R.N_FIELDS))
     for k in range(ticks):  # paced at 1 kHz so the recorder keeps up as in a real run
         while now() < next_t:
             pass
         next_t += period
+        # the loop's own work comes first in a tick (read, estimate, control: numpy on the
+        # row); after a wait the first numpy calls of a tick cost ~10 us here whatever they
+        # do (measured), so the push is timed where it runs in the loop, after that work
+        for w in work:
+            w[:] = row
         row[R.T] = k * 1e-3
         t0 = now()
         stream.push(row)
