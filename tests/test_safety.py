@@ -240,6 +240,9 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
     assert meta["recorder"]["dropped_blocks"] == "0"
     # every tick is in the log (a tick the wall clock skipped is not a tick)
     assert len(topics["/hil/tick"]) == 9000 - result["timing"]["skipped_ticks"]
-    # congestion control DROP: the loop never waited for the frozen subscriber; overruns stay at
-    # this shared VM's noise (a few per 10^4 ticks without FIFO), far from one per frozen tick
-    assert result["timing"]["overruns_per_1e4"] < 50
+    # congestion control DROP: the loop never waited for the frozen subscriber (a blocking put
+    # stalls 5 s): no tick anywhere near that late, and overruns at this shared VM's noise
+    # without SCHED_FIFO (measured 1-70 per 10^4 ticks), far from the 5000 per 10^4 of a
+    # loop that waited through the 5 s
+    assert result["timing"]["lateness_max_us"] < 100_000
+    assert result["timing"]["overruns_per_1e4"] < 200
