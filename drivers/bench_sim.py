@@ -14,7 +14,6 @@ from hil.plant import BaseMotionArrays
 from hil.rig import RawSample, Status
 from hil.rigfile import RigFile
 from hil.serial_frames import FrameFormat
-from hil.units import rad_to_counts
 
 from drivers.card_emulator import CardEmulator
 from drivers.serial_card import SerialCard
@@ -49,9 +48,7 @@ class BenchSimRig(SimulatedRig):
                         fraction = max(fraction, f.fraction)
             self.emulator.stopped = stopped
             self.emulator.corrupt_fraction = fraction
-        q = self.plant.state
-        self.emulator.send(self._gyro_buf, (rad_to_counts(float(q[1]), self._cpr_az),
-                                            rad_to_counts(float(q[3]), self._cpr_el)))
+        self.emulator.send(self._gyro_buf, self._encoder_counts())
 
     def _sample_now(self) -> None:
         super()._sample_now()

@@ -60,7 +60,8 @@ class NiDaqIO:
         from nidaqmx.errors import DaqWarning
 
         self._DaqWarning = DaqWarning
-        self._filters = warnings.filters[:]
+        self._warnings = warnings.catch_warnings()  # held from open to close
+        self._warnings.__enter__()
         warnings.filterwarnings("error", category=DaqWarning)  # late reads become exceptions
         d = self.daq
         term = getattr(TerminalConfiguration, _TERMINALS[d.ai_terminal])
@@ -143,10 +144,9 @@ class NiDaqIO:
             except Exception as exc:  # noqa: BLE001
                 errors.append(exc)
         self.ai = self.ao = self.watchdog = self.writer = self.reader = None
-        if getattr(self, "_filters", None) is not None:
-            warnings.filters[:] = self._filters
-            warnings._filters_mutated()
-            self._filters = None
+        if getattr(self, "_warnings", None) is not None:
+            self._warnings.__exit__(None, None, None)  # the filters as they were before open
+            self._warnings = None
         if errors:
             raise errors[0]
 

@@ -190,17 +190,20 @@ class SimulatedRig(RigLifecycle):
                                pl.hist, pl.truth, pl.iv, pl.scratch, self._sens, self._sp,
                                self._noise, self._accel_buf, self._gyro_buf)
 
+    def _encoder_counts(self) -> tuple[int, int]:
+        """The encoders' readings of the bearings' relative angles now."""
+        q = self.plant.state
+        return rad_to_counts(float(q[1]), self._cpr_az), rad_to_counts(float(q[3]), self._cpr_el)
+
     def read(self, sample: RawSample) -> None:
         status = self._status
         sample.accel_v[:] = self._accel_buf
-        q = self.plant.state
         enc = sample.encoder_counts
         if self._frame_lost:
             status |= Status.GYRO_STALE | Status.ENCODER_STALE  # last frame's values stay
         else:
             sample.gyro_dps[:] = self._gyro_buf
-            enc[0] = rad_to_counts(float(q[1]), self._cpr_az)
-            enc[1] = rad_to_counts(float(q[3]), self._cpr_el)
+            enc[0], enc[1] = self._encoder_counts()
         t = self._tick * self.period
         if self.faults:
             self._faults_after(t - self._loop_start_s, sample)

@@ -2,11 +2,13 @@
 
 Measured here: the MCAP writer stalls 3-10 ms at every chunk it compresses, and a Python thread
 next to a busy-waiting loop is starved by the GIL, so a wall-clock run hands its record blocks
-to another process. :class:`RecorderClient` is a record-stream consumer with the interface of
-:class:`hil.mcap_log.McapRunLog` (``consume``, ``add_metadata``, ``close``): ``consume`` copies
-the block into the next free slot of a ring in shared memory and publishes it by bumping a
-counter - one memcpy, no lock, no system call. When every slot is still unread the block is
-dropped and counted (``dropped_blocks``, in the result metadata), never waited for. The child
+to another process. :class:`RecorderClient` is the record stream's ``storage``
+(:class:`hil.records.RecordStream`): ``lend`` gives the stream the next free slot of a ring in
+shared memory to write rows straight into, ``publish`` hands it over by bumping a counter - no
+copy, no lock, no system call - and ``add_metadata``/``close`` are those of
+:class:`hil.mcap_log.McapRunLog`. When every slot is still unread the stream writes into a
+scratch block, which is dropped and counted (``dropped_blocks``, in the log's metadata), never
+waited for. The child
 process (:func:`_recorder_main`) polls the counter, writes each slot's rows to the MCAP file
 and acknowledges; ``close`` sends the metadata, waits for the child to finish the file, and
 reports a child that died. If the run's process dies (``kill -9``), the recorder notices its
@@ -57,7 +59,6 @@ class RecorderClient:
         self._header = buf[:header]
         self._ring = buf[header:].reshape(slots, block_rows, R.N_FIELDS)
         self._written = 0
-        self._read_seen = 0
         self.dropped_blocks = 0
         self.messages = 0
         self._meta: list[tuple[str, dict[str, str]]] = []
@@ -70,32 +71,10 @@ class RecorderClient:
         self._proc.start()
         self._closed = False
 
-    def consume(self, block: np.ndarray) -> None:
-        """Copy ``block`` into the ring (in pieces of block_rows); never blocks."""
-        n = block.shape[0]
-        h = self._header
-        for start in range(0, n, self.block_rows):
-            part = block[start:start + self.block_rows]
-            if self._written - int(h[H_READ]) >= self.slots:
-                self.dropped_blocks += 1
-                continue
-            slot = self._written % self.slots
-            self._ring[slot, :part.shape[0]] = part
-            h[H_ROWS + slot] = part.shape[0]
-            self._written += 1
-            h[H_WRITTEN] = self._written  # publish after the data (x86-64 keeps store order)
-            self.messages += part.shape[0]
-
     def lend(self) -> np.ndarray | None:
-        """The next free slot for the record stream to write rows into (None: ring full).
-
-        The recorder's read counter is re-read only when the ring looks full by the last value
-        seen (once per ~1000 blocks): reading the cache line the other process writes costs
-        ~10-20 us on this VM."""
-        if self._written - self._read_seen >= self.slots:
-            self._read_seen = int(self._header[H_READ])
-            if self._written - self._read_seen >= self.slots:
-                return None
+        """The next free slot for the record stream to write rows into (None: ring full)."""
+        if self._written - int(self._header[H_READ]) >= self.slots:
+            return None
         return self._ring[self._written % self.slots]
 
     def publish(self, n: int, lent: bool = True) -> None:
