@@ -15,11 +15,14 @@ reports a child that died. If the run's process dies (``kill -9``), the recorder
 parent is gone, finishes the file with everything it was handed, and exits; if both die, the
 ``.partial`` file is left for ``hil salvage``.
 
-Ring layout (float64): header [written, read, closed, ready, abort, rows_of_slot...], then
+Ring layout (float64): header [written, read, closed, ready, abort, clock, rows_of_slot...], then
 slots of
 ``block_rows`` x N_FIELDS rows. ``ready`` is set once the log is open (and the Zenoh session,
 when telemetry is on): :meth:`RecorderClient.wait_ready` lets the run arm only then, so a
 console that is already waiting connects during zeroing and sees the run from its first tick.
+``clock`` is the wall-clock time (Unix s) of the rig's tick 0, set by the scheduler when it arms
+the rig; the recorder writes it into the log as metadata ``clock`` with the first block, so a
+wall-clock log (even a salvaged one) says when each tick happened.
 """
 
 from __future__ import annotations
@@ -34,7 +37,7 @@ import numpy as np
 
 from hil import records as R
 
-H_WRITTEN, H_READ, H_CLOSED, H_READY, H_ABORT, H_ROWS = 0, 1, 2, 3, 4, 5
+H_WRITTEN, H_READ, H_CLOSED, H_READY, H_ABORT, H_CLOCK, H_ROWS = 0, 1, 2, 3, 4, 5, 6
 # codes the recorder leaves in the abort cell for the loop's safety check (hil.safety)
 ABORT_REQUESTED, RECORDER_DISK_FULL, RECORDER_FAILED = 1.0, 2.0, 3.0
 
@@ -87,6 +90,11 @@ class RecorderClient:
         self._written += 1
         h[H_WRITTEN] = self._written  # publish after the data (x86-64 keeps store order)
         self.messages += n
+
+    @property
+    def clock_cell(self) -> np.ndarray:
+        """A one-element view the scheduler sets to the wall-clock time of tick 0."""
+        return self._header[H_CLOCK:H_CLOCK + 1]
 
     @property
     def abort_flag(self) -> np.ndarray:
@@ -182,10 +190,15 @@ def _record(shm, slots: int, block_rows: int, path: str, metadata: dict, with_tr
     h[H_READY] = 1.0
     parent = os.getppid()
     orphaned = False
+    anchored = False
     read = 0
     while True:
         written = int(h[H_WRITTEN])
         if read < written:
+            if not anchored and h[H_CLOCK]:
+                log.add_metadata("clock", {"tick0_unix_s": repr(float(h[H_CLOCK])),
+                                           "tick_time": "t = tick * period since tick 0"})
+                anchored = True
             slot = read % slots
             n = int(h[H_ROWS + slot])
             block = ring[slot, :n].copy()

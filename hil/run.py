@@ -152,14 +152,16 @@ def run_test(req: RunRequest) -> RunResult:
            if req.realtime else McapRunLog(log_path, meta, with_truth))
     stream = (R.RecordStream([metric], block_rows=10, storage=log) if req.realtime
               else R.RecordStream([log, metric]))
-    abort_flag = log.abort_flag if isinstance(log, RecorderClient) else None
-    scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing, SafetyMonitor(spec, abort_flag),
-                          spec.loop.max_consecutive_overruns)
+    recorder = log if isinstance(log, RecorderClient) else None
+    scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing,
+                          SafetyMonitor(spec, recorder.abort_flag if recorder else None),
+                          spec.loop.max_consecutive_overruns,
+                          recorder.clock_cell if recorder else None)
     fault: LoopFault | None = None
     rt_report = None
     try:
-        if isinstance(log, RecorderClient):
-            log.wait_ready()
+        if recorder is not None:
+            recorder.wait_ready()
             if telemetry is not None:
                 time.sleep(0.5)  # a waiting console's connect retry (<= 0.5 s) reaches the rig
         if req.realtime:

@@ -80,7 +80,9 @@ class TimingStats:
 class Scheduler:
     def __init__(self, rig: Rig, loop, stream: R.RecordStream, n_ticks: int,
                  zeroing: OffsetZeroing | None = None, safety=None,
-                 max_consecutive_overruns: int = 5) -> None:
+                 max_consecutive_overruns: int = 5, clock_anchor: np.ndarray | None = None) -> None:
+        """``clock_anchor``: a one-element array set to the wall-clock time (Unix s) of tick 0
+        when the rig is armed (the recorder logs it)."""
         self.rig = rig
         self.loop = loop
         self.stream = stream
@@ -88,6 +90,7 @@ class Scheduler:
         self.zeroing = zeroing
         self.safety = safety
         self.max_overruns = max_consecutive_overruns
+        self.clock_anchor = clock_anchor
         self.ticks_done = 0
         self.wall_s = 0.0
         self.fault: LoopFault | None = None
@@ -117,6 +120,8 @@ class Scheduler:
             copy.deepcopy(loop).step(RawSample(), np.zeros(R.N_FIELDS))
         try:
             rig.arm()
+            if self.clock_anchor is not None:
+                self.clock_anchor[0] = time.time()
             if self.zeroing is not None:
                 acquire_at_rest(rig, self.zeroing.n_samples, self.zeroing.add, sample)
                 loop.sensing.set_offsets(*self.zeroing.result())

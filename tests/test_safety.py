@@ -141,26 +141,13 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
                             stderr=subprocess.DEVNULL, start_new_session=True)
     partial = tmp_path / "k.mcap.partial"
     deadline = time.monotonic() + 120
-    initial, grew_at = None, None
-    while time.monotonic() < deadline:
-        size = partial.stat().st_size if partial.exists() else None
-        if size is not None and initial is None:
-            initial = size  # header, schema, the run's metadata
-        if size is not None and grew_at is None and size > initial:
-            grew_at = time.monotonic()  # the first chunk reached the disk
-        if size is not None and size >= 600_000:
-            break
-        time.sleep(0.005)
+    while time.monotonic() < deadline and (not partial.exists() or partial.stat().st_size < 600_000):
+        time.sleep(0.01)  # until the run has logged a second or two
     time.sleep(0.5)
     os.killpg(proc.pid, signal.SIGKILL)  # the run and its recorder process, no clean-up at all
-    killed_at = time.monotonic()
+    killed_unix = time.time()
     proc.wait()
-    assert partial.exists() and not log.exists() and grew_at is not None
-    from mcap.records import Chunk
-    from mcap.stream_reader import StreamReader
-
-    with open(partial, "rb") as fh:
-        first = next(r for r in StreamReader(fh, emit_chunks=True).records if isinstance(r, Chunk))
+    assert partial.exists() and not log.exists()
     r = salvage(partial)
     topics, meta = read_run(r["output"])  # the official reader accepts it
     ticks = topics["/hil/tick"]
@@ -168,12 +155,12 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
     t = ticks["t"]
     steps = t[1:] - t[:-1]
     assert (abs(steps - 1e-3) < 1e-9).mean() > 0.99  # contiguous (a skipped tick at most)
-    # on the wall clock tick time runs with real time: the first chunk (its last tick known
-    # from the file) reached the disk at grew_at, so the kill came at about this tick time
-    t_kill = first.message_end_time / 1e9 + (killed_at - grew_at)
-    # every tick up to at most 1 s before the kill is in the salvaged log (what is lost is the
-    # chunk being filled, ~0.6 s of ticks); 0.1 s for the 5 ms polling and the recorder's lag
-    assert t_kill - t[-1] <= 1.0 + 0.1, (t_kill, t[-1])
+    # the log says when tick 0 was (metadata `clock`); on the wall clock tick time runs with
+    # real time, so the kill came at tick time killed_unix - tick0: every tick up to at most
+    # 1 s before it is in the salvaged log (what is lost: the chunk being filled, ~0.63 s, and
+    # the ring's backlog); 20 ms for arming-to-tick-0 and the time stamps
+    t_kill = killed_unix - float(meta["clock"]["tick0_unix_s"])
+    assert t_kill - t[-1] <= 1.0 + 0.02, (t_kill, t[-1])
 
 
 def test_a_full_log_disk_stops_the_run_with_that_reason(tmp_path):
