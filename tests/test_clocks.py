@@ -36,4 +36,6 @@ def test_wall_clock_skips_missed_ticks_and_keeps_the_physics_in_real_time():
     k = clock.wait()
     assert k >= 6 and clock.skipped >= 4  # the missed deadlines were dropped, not run late
     assert len(calls) == k
-    assert 0 <= clock.lateness_ns < 2e6
+    # lateness counts from the deadline the clock woke for, not from the first missed one (>= 9 ms
+    # after the 11 ms stall); 8 ms leaves room for this shared VM's scheduling noise
+    assert 0 <= clock.lateness_ns < 8e6

@@ -228,8 +228,11 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
     # every tick is in the log (a tick the wall clock skipped is not a tick)
     assert len(topics["/hil/tick"]) == 9000 - result["timing"]["skipped_ticks"]
     # congestion control DROP: the loop never waited for the frozen subscriber (a blocking put
-    # stalls 5 s): no tick anywhere near that late, and overruns at this shared VM's noise
-    # without SCHED_FIFO (measured 1-70 per 10^4 ticks), far from the 5000 per 10^4 of a
-    # loop that waited through the 5 s
+    # stalls 5 s): no tick anywhere near that late, and overruns (skipped ticks included) at
+    # this shared VM's noise without SCHED_FIFO -- measured 1-70 per 10^4 ticks here and 306
+    # on a loaded CI run, where the loop shares 2 cores with the recorder, the subscriber and
+    # the Zenoh runtime -- a factor ~4 below the >= 5500 per 10^4 of a loop that waited through
+    # the 5 s (5000 skipped ticks of 9000)
     assert result["timing"]["lateness_max_us"] < 100_000
-    assert result["timing"]["overruns_per_1e4"] < 200
+    assert result["timing"]["skipped_ticks"] < 2500
+    assert result["timing"]["overruns_per_1e4"] < 1500
