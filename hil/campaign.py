@@ -18,16 +18,15 @@ from typing import Annotated, Literal
 
 from pydantic import Field, PrivateAttr, model_validator
 
-from hil.controller_design import CONTROLLER_NAMES
+from hil.controller_design import CONTROLLER_NAMES, CONTROLLER_TABLES
 from hil.platform import check_envelope
 from hil.profiles import find_profile, profiles_dir
 from hil.rigfile import LoadedRig, StrictModel, load_rig
 from hil.thesis_results import REFERENCES
 from hil.validation import ConfigError, load_model
 
-Controller = Literal["standard", "lte", "accel-loop", "sdf-lqr", "dob"]
+Controller = Literal["standard", "lte", "accel-loop", "sdf-lqr", "dob", "dob-ff"]
 assert set(Controller.__args__) == set(CONTROLLER_NAMES)  # type: ignore[attr-defined]
-_TABLES = {"accel-loop": "accel_loop", "sdf-lqr": "sdf_lqr", "dob": "dob"}
 
 
 class CampaignGroup(StrictModel):
@@ -147,8 +146,8 @@ def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> C
     envelope: dict[str, list[str]] = {}
     for i, g in enumerate(camp.group):
         for j, ctl in enumerate(g.controllers):
-            table = _TABLES.get(ctl)
-            if table and getattr(rig.spec.controllers, table) is None:
+            table = CONTROLLER_TABLES[ctl]
+            if getattr(rig.spec.controllers, table) is None:
                 problems.append(f"field `group.{i}.controllers.{j}` = {ctl!r}: the rig file "
                                 f"{rig_path} has no [controllers.{table}] table")
         for j, name in enumerate(g.profiles):

@@ -354,7 +354,7 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_js
             updates = []
             if tune:
                 for ax in axes:
-                    for name in names or ["standard", "accel-loop", "sdf-lqr", "dob"]:
+                    for name in names or ["standard", "accel-loop", "sdf-lqr", "dob", "dob-ff"]:
                         if name != "standard" and getattr(spec.controllers, TABLES[name]) is None:
                             continue
                         values, spec = tune_one(spec, ax, name, pm, gm)

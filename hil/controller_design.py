@@ -36,10 +36,18 @@ import control
 import numpy as np
 from scipy import signal
 
-from hil.controllers import (AccelerationLoopController, LoadTorqueController,
-                             StandardController, StateDerivativeController)
+from hil.controllers import (
+    AccelerationLoopController,
+    CoulombFrictionFeedforward,
+    LoadTorqueController,
+    StandardController,
+    StateDerivativeController,
+)
 
-CONTROLLER_NAMES = ("standard", "lte", "accel-loop", "sdf-lqr", "dob")
+CONTROLLER_NAMES = ("standard", "lte", "accel-loop", "sdf-lqr", "dob", "dob-ff")
+# the [controllers.<table>] each name is designed from (all start from [controllers.standard])
+CONTROLLER_TABLES = {"standard": "standard", "lte": "standard", "accel-loop": "accel_loop",
+                     "sdf-lqr": "sdf_lqr", "dob": "dob", "dob-ff": "dob_ff"}
 THESIS_MARGINS = {  # (phase margin deg, gain margin dB), 3.4 and rig-parameters.md
     ("az", "standard"): (32.0, 4.5), ("el", "standard"): (37.0, 6.5),
     ("az", "lte"): (30.0, 4.5), ("el", "lte"): (40.0, 7.0),
@@ -92,9 +100,10 @@ def binomial_q(hz: float, order: int, dt: float) -> np.ndarray:
     return signal.tf2sos(b, a)
 
 
-def dob_parts(spec, axis: str, dt: float):
-    """(scaled standard gains, Q sections, delay ticks, output notch sections) of ``dob``."""
-    cfg = getattr(spec.controllers.dob, axis)
+def dob_parts(spec, axis: str, dt: float, table: str = "dob"):
+    """(scaled standard gains, Q sections, delay ticks, output notch sections) of ``dob``
+    (``table="dob_ff"``: of ``dob-ff``)."""
+    cfg = getattr(getattr(spec.controllers, table), axis)
     std = getattr(spec.controllers.standard, axis)
     gains = type(std)(kp=std.kp * cfg.gain_scale, ki=std.ki * cfg.gain_scale,
                       kv=std.kv * cfg.gain_scale)
@@ -187,4 +196,14 @@ def make_controller(name: str, axis: str, spec, dt: float):
         gains, q, delay, notch = dob_parts(spec, axis, dt)
         return LoadTorqueController(StandardController.from_gains(gains, dt, limit),
                                     getattr(spec.axes, axis).inertia_kgm2, q, delay, notch)
+    if name == "dob-ff":
+        if spec.controllers.dob_ff is None:
+            raise ValueError("controller 'dob-ff' needs a [controllers.dob_ff] table")
+        gains, q, delay, notch = dob_parts(spec, axis, dt, "dob_ff")
+        cfg = getattr(spec.controllers.dob_ff, axis)
+        friction = CoulombFrictionFeedforward(cfg.coulomb_nm, cfg.band_radps, cfg.lead_s,
+                                              cfg.engage_radps, cfg.hold_s, dt)
+        return LoadTorqueController(StandardController.from_gains(gains, dt, limit),
+                                    getattr(spec.axes, axis).inertia_kgm2, q, delay, notch,
+                                    friction)
     raise ValueError(f"controller = {name!r}: allowed {', '.join(CONTROLLER_NAMES)}")

@@ -1,12 +1,14 @@
 """Control laws (pure, per axis): fused estimates in, torque out (thesis 2.4, 3.4).
 
-Every controller has ``step(rate, accel, accel_valid, rate_ref) -> torque`` on the fused inertial
-rate (rad/s) and acceleration (rad/s^2), with the torque limit (N m) and anti-windup by
-conditional integration: while the output is saturated, integrators do not integrate in the
-direction that drives it further into the limit. ``mode`` is 0 when the controller runs its own
-law and 1 when an acceleration-feedback controller has fallen back to the standard law because
-the array's acceleration is invalid (saturated channel, 5.2); both switches are bumpless (the
-controller taking over is initialised to the torque last written).
+Every controller has ``step(rate, accel, accel_valid, rate_ref, rel_angle=...) -> torque`` on the
+fused inertial rate (rad/s) and acceleration (rad/s^2) and the bearing's encoder angle (rad, used
+only by friction compensation), with the torque limit (N m) and anti-windup by conditional
+integration: while the output is saturated, integrators do not integrate in the direction that
+drives it further into the limit. ``mode`` is 0 when the controller runs its own law, 1 when an
+acceleration-feedback controller has fallen back to the standard law because the array's
+acceleration is invalid (saturated channel, 5.2), and 2 when ``dob-ff`` runs the standard law
+because the base does not drive the bearing; every switch is bumpless (the controller taking
+over is initialised to the torque last written).
 
 - :class:`StandardController`: PII2 on the rate error (eq. 2.106).
 - :class:`LoadTorqueController`: standard + load torque estimator D = J alpha - Tm through a
@@ -18,6 +20,8 @@ controller taking over is initialised to the torque last written).
 - ``dob``, beyond the thesis: :class:`LoadTorqueController` with a low-order binomial Q filter
   instead of the 8th-order Butterworth and a notch on the torque command at the structural
   resonance (Ohnishi's disturbance observer with Umeno and Hori's binomial Q filters).
+- ``dob-ff``, beyond the thesis: ``dob`` plus :class:`CoulombFrictionFeedforward`, the bearing's
+  Coulomb friction fed forward from the encoder, the observer left with the model's error.
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ class StandardController:
         return cls(gains.kp, gains.ki, gains.kv, dt, torque_limit)
 
     def step(self, rate: float, accel: float = 0.0, accel_valid: bool = True,
-             rate_ref: float = 0.0, bias: float = 0.0) -> float:
+             rate_ref: float = 0.0, bias: float = 0.0, rel_angle: float = 0.0) -> float:
         e = rate_ref - rate
         dt = self.dt
         i1 = self.i1 + e * dt
@@ -96,6 +100,50 @@ class SOSFilter:
             z[0] = z[1] = 0.0
 
 
+class CoulombFrictionFeedforward:
+    """T_ff = F_c sat(v^ / v_b): the bearing's Coulomb friction (3.1.3, part of eq. 2.92's D)
+    predicted from the encoder and fed forward (model-based friction compensation,
+    Armstrong-Helouvry, Dupont and Canudas de Wit, Automatica 30(7), 1994, section 5.2).
+
+    v is the bearing's relative rate from the encoder angle's backward difference, v^ = v + a
+    t_lead its extrapolation over the path's delay (the difference's half tick, the output
+    hold's half tick, the drive); the sign is softened to a linear band |v^| < v_b against
+    encoder quantization. ``driven`` says whether the base drives the bearing: the peak of |v|,
+    held and decaying with time constant ``hold_s``, is above ``engage_radps``. A bearing that is
+    not driven (the axis the base does not turn) creeps or sticks, and compensating its friction
+    removes the only damping it has at rest: with compensation a stuck bearing hunts (stick-slip
+    limit cycle), so the controller leaves it alone then. Pure: encoder angle in, torque out.
+    """
+
+    __slots__ = ("fc", "inv_band", "lead", "inv_dt", "engage", "decay", "level", "angle",
+                 "rate", "torque", "primed")
+
+    def __init__(self, coulomb_nm: float, band_radps: float, lead_s: float, engage_radps: float,
+                 hold_s: float, dt: float) -> None:
+        self.fc, self.inv_band, self.lead = coulomb_nm, 1.0 / band_radps, lead_s
+        self.inv_dt = 1.0 / dt
+        self.engage, self.decay = engage_radps, 1.0 - dt / hold_s
+        self.level = self.angle = self.rate = self.torque = 0.0
+        self.primed = False
+
+    @property
+    def driven(self) -> bool:
+        return self.level > self.engage
+
+    def step(self, angle: float) -> float:
+        if not self.primed:
+            self.angle, self.primed = angle, True
+        v = (angle - self.angle) * self.inv_dt
+        x = (v + (v - self.rate) * self.inv_dt * self.lead) * self.inv_band
+        self.angle, self.rate = angle, v
+        av = v if v > 0.0 else -v
+        level = self.level * self.decay
+        self.level = av if av > level else level
+        x = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+        self.torque = self.fc * x
+        return self.torque
+
+
 class _AccelerationFeedback:
     """What the acceleration-feedback controllers share: the torque limit, the standard
     controller they fall back to while the array is invalid, and an optional acceleration notch.
@@ -111,11 +159,12 @@ class _AccelerationFeedback:
         self.std = std
         self.notch = SOSFilter(notch_sos) if notch_sos is not None else None
 
-    def _fallback(self, rate: float, rate_ref: float) -> float:
-        """The standard law, entered bumplessly from the torque last written (mode 1)."""
+    def _fallback(self, rate: float, rate_ref: float, mode: int = 1) -> float:
+        """The standard law, entered bumplessly from the torque last written (mode 1: the array
+        is invalid; mode 2: the bearing is not driven, ``dob-ff``)."""
         if not self.mode:
-            self.mode = 1
             self.std.track(self.torque, rate, rate_ref)
+        self.mode = mode
         u = self.std.step(rate, rate_ref=rate_ref)
         self.torque = u
         return u
@@ -137,17 +186,24 @@ class LoadTorqueController(_AccelerationFeedback):
     estimator's own loop is unstable at the thesis's 60 Hz bandwidth. With the array invalid
     the estimate is dropped and absorbed into the PII2's integral (bumpless); the filter
     restarts from zero when the array is valid again.
+
+    With a :class:`CoulombFrictionFeedforward` (``dob-ff``) the command is u_std - D^ + T_ff and
+    the estimator compares the acceleration with the torque less T_ff, so that D^ estimates only
+    what the friction model misses: the disturbance left on the axis is (1 - Q)(D + T_ff), the
+    model's error high-passed, instead of (1 - Q) D.
     """
 
-    __slots__ = ("inertia", "lpf", "estimate", "_past", "_n", "_frac")
+    __slots__ = ("inertia", "lpf", "estimate", "friction", "_past", "_n", "_frac")
 
     def __init__(self, std: StandardController, inertia: float, sos,
-                 delay_ticks: float = 1.0, output_notch_sos=None) -> None:
+                 delay_ticks: float = 1.0, output_notch_sos=None,
+                 friction: CoulombFrictionFeedforward | None = None) -> None:
         # the notch here acts on the torque command, at a structural resonance (dob)
         super().__init__(std.dt, std.limit, std, output_notch_sos)
         self.inertia = inertia
         self.lpf = SOSFilter(sos)
         self.estimate = 0.0
+        self.friction = friction
         self._n = max(1, int(delay_ticks))
         self._frac = delay_ticks - int(delay_ticks) if delay_ticks >= 1 else 0.0
         self._past = [0.0] * (self._n + 2)  # _past[0] = last torque, _past[k] = k+1 ticks ago
@@ -157,23 +213,27 @@ class LoadTorqueController(_AccelerationFeedback):
         return (1.0 - f) * p[n - 1] + f * p[n]
 
     def step(self, rate: float, accel: float, accel_valid: bool = True,
-             rate_ref: float = 0.0) -> float:
-        if accel_valid:
+             rate_ref: float = 0.0, rel_angle: float = 0.0) -> float:
+        fr = self.friction
+        ff = 0.0 if fr is None else fr.step(rel_angle)
+        driven = fr is None or fr.driven
+        if accel_valid and driven:
             if self.mode:
                 self.mode = 0
                 self.lpf.reset()
             self.estimate = self.lpf.step(self.inertia * accel - self._delayed_torque())
-            u = self.std.step(rate, rate_ref=rate_ref, bias=-self.estimate)
+            u = self.std.step(rate, rate_ref=rate_ref, bias=ff - self.estimate)
         else:
             self.estimate = 0.0
-            u = self._fallback(rate, rate_ref)
+            ff = 0.0
+            u = self._fallback(rate, rate_ref, 2 if accel_valid else 1)
         if self.notch is not None:
             u = self.notch.step(u)
             lim = self.limit
             u = lim if u > lim else (-lim if u < -lim else u)
         self.torque = u
         past = self._past
-        past.insert(0, u)
+        past.insert(0, u - ff)
         past.pop()
         return u
 
@@ -195,7 +255,7 @@ class AccelerationLoopController(_AccelerationFeedback):
         self.i1 = self.i2 = self.ia = 0.0
 
     def step(self, rate: float, accel: float, accel_valid: bool = True,
-             rate_ref: float = 0.0) -> float:
+             rate_ref: float = 0.0, rel_angle: float = 0.0) -> float:
         e = rate_ref - rate
         dt = self.dt
         accel = _notched(self.notch, accel, accel_valid)
@@ -242,7 +302,7 @@ class StateDerivativeController(_AccelerationFeedback):
         self.integral = 0.0
 
     def step(self, rate: float, accel: float, accel_valid: bool = True,
-             rate_ref: float = 0.0) -> float:
+             rate_ref: float = 0.0, rel_angle: float = 0.0) -> float:
         w = rate - rate_ref
         dt = self.dt
         accel = _notched(self.notch, accel, accel_valid)

@@ -27,8 +27,17 @@ import numpy as np
 from scipy import signal
 
 from hil import gimbal_dynamics as gd
-from hil.controller_design import (THESIS_MARGINS, accel_loop_gains, accel_notch, dob_parts,
-                                   lte_delay_ticks, lte_filter, sdf_lqr_for, torque_limit)
+from hil.controller_design import (
+    CONTROLLER_TABLES,
+    THESIS_MARGINS,
+    accel_loop_gains,
+    accel_notch,
+    dob_parts,
+    lte_delay_ticks,
+    lte_filter,
+    sdf_lqr_for,
+    torque_limit,
+)
 from hil.filter_analysis import steady_state
 
 
@@ -139,11 +148,11 @@ def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
         C = control.ss(pii2.A, np.hstack([pii2.B, np.zeros((pii2.nstates, 1))]), -pii2.C,
                        -np.hstack([pii2.D, [[0.0]]]), dt)
         return C
-    if name in ("lte", "dob"):
+    if name in ("lte", "dob", "dob-ff"):
         if name == "lte":
             fsos, d, nsos = lte_filter(spec, dt), lte_delay_ticks(spec, dt), None
         else:
-            dgains, fsos, d, nsos = dob_parts(spec, axis, dt)
+            dgains, fsos, d, nsos = dob_parts(spec, axis, dt, CONTROLLER_TABLES[name])
             pii2 = _pii2(dgains.kp, dgains.ki, dgains.kv, dt)
         F = control.ss(*signal.zpk2ss(*signal.sos2zpk(fsos)), dt)
         N = _notch_ss(nsos, dt)
@@ -255,8 +264,8 @@ def loop_response(name: str, axis: str, spec, freq_hz: np.ndarray, gains=None) -
         D = (1.0 - f) * zi ** n + f * zi ** (n + 1)
         J = getattr(spec.axes, axis).inertia_kgm2
         return C * Ew / (1.0 - h * D + h * J * Ea)
-    if name == "dob":
-        dgains, q, d, notch = dob_parts(spec, axis, dt)
+    if name in ("dob", "dob-ff"):
+        dgains, q, d, notch = dob_parts(spec, axis, dt, CONTROLLER_TABLES[name])
         C = _pii2(dgains.kp, dgains.ki, dgains.kv, dt).frequency_response(
             w, squeeze=False).complex[0, 0]
         h = signal.sosfreqz(q, worN=freq_hz, fs=1.0 / dt)[1]
@@ -313,20 +322,20 @@ def stiffness(name: str, axis: str, spec, freq_hz: np.ndarray) -> np.ndarray:
 
 def design_report(spec, axes=("az", "el"), controllers=None) -> list[dict]:
     """What `hil design --json` prints: one object per axis and controller."""
-    from hil.controller_design import CONTROLLER_NAMES, make_controller
+    from hil.controller_design import CONTROLLER_NAMES, CONTROLLER_TABLES, make_controller
 
     rows = []
     for axis in axes:
         for name in controllers or CONTROLLER_NAMES:
-            if name == "accel-loop" and spec.controllers.accel_loop is None:
-                continue
-            if name == "sdf-lqr" and spec.controllers.sdf_lqr is None:
-                continue
-            if name == "dob" and spec.controllers.dob is None:
+            if getattr(spec.controllers, CONTROLLER_TABLES[name]) is None:
                 continue
             a = analyze(name, axis, spec)
             ctl = make_controller(name, axis, spec, 1.0 / spec.loop.rate_hz)
             thesis = THESIS_MARGINS.get((axis, name), (None, None))
+            # the standard law the controller falls back to (array invalid; dob-ff: the bearing
+            # not driven) with the gains it falls back with
+            std = getattr(ctl, "std", None)
+            fb = analyze("standard", axis, spec, gains=std) if std is not None else a
             rows.append({
                 "axis": axis, "controller": name, "stable": a.stable,
                 "phase_margin_deg": a.phase_margin_deg, "gain_margin_db": a.gain_margin_db,
@@ -334,6 +343,8 @@ def design_report(spec, axes=("az", "el"), controllers=None) -> list[dict]:
                 "max_closed_loop_pole": a.max_closed_loop_pole,
                 "gains": _gains(ctl), "torque_limit_nm": torque_limit(spec, axis),
                 "thesis_phase_margin_deg": thesis[0], "thesis_gain_margin_db": thesis[1],
+                "fallback_phase_margin_deg": fb.phase_margin_deg,
+                "fallback_gain_margin_db": fb.gain_margin_db, "fallback_stable": fb.stable,
             })
     return rows
 

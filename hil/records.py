@@ -32,7 +32,8 @@ LOOP_FIELDS = [
     "az_command_v", "el_command_v",  # V, written to the drives
     "az_stabilization_error", "el_stabilization_error",  # rad, integral of the fused rate (3.5)
     "az_gyro_integral", "el_gyro_integral",  # rad, integral of the raw gyro rate (diagnostic)
-    "az_controller_mode", "el_controller_mode",  # 0 = own law, 1 = fallback to standard
+    # 0 = own law; the standard fallback: 1 = array invalid, 2 = bearing not driven (dob-ff)
+    "az_controller_mode", "el_controller_mode",
 ]
 TIMING_FIELDS = ["lateness_us", "compute_us"]  # wake after the tick's deadline; read to write
 TRUTH_FIELDS = ["az_true_angle", "el_true_angle", "az_true_rate", "el_true_rate"]

@@ -309,12 +309,26 @@ class DobAxis(StrictModel):
 DobSpec = PerAxis[DobAxis]
 
 
+class DobFfAxis(DobAxis):
+    """``dob`` plus the bearing's Coulomb friction fed forward from the encoder (beyond the thesis)."""
+
+    coulomb_nm: Annotated[float, Field(ge=0, le=100, description="friction torque fed forward")]
+    band_radps: Annotated[float, Field(gt=0, le=10, description="linear band of the sign")] = 1e-3
+    lead_s: Annotated[float, Field(ge=0, le=0.01, description="rate extrapolation")] = 1e-3
+    engage_radps: Annotated[float, Field(ge=0, le=10, description="bearing driven above")] = 0.01
+    hold_s: Annotated[float, Field(gt=0, le=60, description="decay of the held peak rate")] = 0.5
+
+
+DobFfSpec = PerAxis[DobFfAxis]
+
+
 class ControllersSpec(StrictModel):
     standard: StandardControllerSpec
     lte: LteSpec = LteSpec()
     accel_loop: AccelLoopSpec | None = None
     sdf_lqr: SdfLqrSpec | None = None
     dob: DobSpec | None = None
+    dob_ff: DobFfSpec | None = None
 
 
 class ZeroingSpec(StrictModel):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from hil import __version__
 from hil import records as R
-from hil.controller_design import CONTROLLER_NAMES, torque_limit
+from hil.controller_design import CONTROLLER_NAMES, CONTROLLER_TABLES, torque_limit
 from hil.fused_loop import FusedLoop
 from hil.mcap_log import McapRunLog
 from hil.platform import EnvelopeExceeded, check_envelope
@@ -50,8 +50,8 @@ class RunRequest:
             raise ValueError(f"axis = {self.axis!r}: allowed 'az' or 'el'")
         if self.controller not in CONTROLLERS:
             raise ValueError(f"controller = {self.controller!r}: allowed {', '.join(CONTROLLERS)}")
-        table = {"accel-loop": "accel_loop", "sdf-lqr": "sdf_lqr", "dob": "dob"}.get(self.controller)
-        if table and getattr(self.rig.spec.controllers, table) is None:
+        table = CONTROLLER_TABLES[self.controller]
+        if getattr(self.rig.spec.controllers, table) is None:
             raise ValueError(f"controller = {self.controller!r} needs a [controllers.{table}] "
                              f"table in {self.rig.path}")
         if not 0 < self.duration_s <= 24 * 3600:

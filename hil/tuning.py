@@ -16,6 +16,7 @@ from pathlib import Path
 
 import tomlkit
 
+from hil.controller_design import CONTROLLER_TABLES
 from hil.loop_design import analyze
 
 
@@ -63,7 +64,8 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
         return {"design_hz": fc, **values}, _with(spec, "standard", axis, **values)
     table, knob, lo, hi = {"accel-loop": ("accel_loop", "inertia_ratio", 0.01, 3.0),
                            "sdf-lqr": ("sdf_lqr", "q_integral", None, None),
-                           "dob": ("dob", "q_filter_hz", 5.0, 400.0)}[name]
+                           "dob": ("dob", "q_filter_hz", 5.0, 400.0),
+                           "dob-ff": ("dob_ff", "q_filter_hz", 5.0, 400.0)}[name]
     if getattr(spec.controllers, table) is None:
         raise ValueError(f"controller {name!r} needs a [controllers.{table}] table to tune")
     if name == "sdf-lqr":  # bandwidth of the Butterworth pattern, (q_int/(r J^2))^(1/6)
@@ -88,8 +90,7 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
     return {knob: x}, _with(spec, table, axis, **{knob: x})
 
 
-TABLES = {"standard": "standard", "lte": "standard", "accel-loop": "accel_loop",
-          "sdf-lqr": "sdf_lqr", "dob": "dob"}
+TABLES = CONTROLLER_TABLES
 
 
 def write_rig(source_text: str, updates: list[tuple[str, str, dict]], path: Path) -> None:

@@ -118,7 +118,12 @@ def test_sigterm_stops_a_run_safely(tmp_path):
                              "yaw-1hz", "--duration", "30", "--realtime", "--no-fifo", "--log",
                              str(log)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
-    time.sleep(8.0)  # start-up (imports, the recorder process), 1 s zeroing, then the run
+    # start-up (imports, the recorder process, 1 s zeroing) takes 3-10 s on a loaded 2-core VM:
+    # signal once the log holds its first flushed chunk (256 KB, ~0.6 s of ticks)
+    partial = tmp_path / "term.mcap.partial"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (not partial.exists() or partial.stat().st_size < 300_000):
+        time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 3, err
