@@ -1,28 +1,29 @@
 """The MCAP log in a separate process, fed through a shared-memory ring: the loop never waits.
 
 Measured here: the MCAP writer stalls 3-10 ms at every chunk it compresses, and a Python thread
-next to a busy-waiting loop is starved by the GIL, so a wall-clock run hands its record blocks
-to another process. :class:`RecorderClient` is the record stream's ``storage``
-(:class:`hil.records.RecordStream`): ``lend`` gives the stream the next free slot of a ring in
-shared memory to write rows straight into, ``publish`` hands it over by bumping a counter - no
-copy, no lock, no system call - and ``add_metadata``/``close`` are those of
-:class:`hil.mcap_log.McapRunLog`. When every slot is still unread the stream writes into a
-scratch block, which is dropped and counted (``dropped_blocks``, in the log's metadata), never
-waited for. The child
-process (:func:`_recorder_main`) polls the counter, writes each slot's rows to the MCAP file
-and acknowledges; ``close`` sends the metadata, waits for the child to finish the file, and
-reports a child that died. If the run's process dies (``kill -9``), the recorder notices its
-parent is gone, finishes the file with everything it was handed, and exits; if both die, the
-``.partial`` file is left for ``hil salvage``.
+next to a busy-waiting loop is starved by the GIL, so a wall-clock run hands its rows to another
+process. :class:`RecorderClient` is the record stream's ``storage``
+(:class:`hil.records.RecordStream`): ``put`` copies each tick's row into the next row of a ring
+in shared memory and bumps a counter - no lock, no system call, the same few operations every
+tick (on this VM, code a tick does not run every time costs 5-15 us cold after the loop's
+wait, so a path that publishes every tenth tick shows up in the p99; measured with
+``tools/bench_record_path.py``) - and ``add_metadata``/``close`` are those of
+:class:`hil.mcap_log.McapRunLog`. When the ring is full the row is dropped and counted
+(``dropped_rows``, in the log's metadata), never waited for. The child process
+(:func:`_recorder_main`) polls the counter, writes the new rows to the MCAP file and the
+telemetry, and acknowledges; ``close`` sends the metadata, waits for the child to finish the
+file, and reports a child that died. If the run's process dies (``kill -9``), the recorder
+notices its parent is gone, finishes the file with everything it was handed, and exits; if both
+die, the ``.partial`` file is left for ``hil salvage``.
 
-Ring layout (float64): header [written, read, closed, ready, abort, clock, rows_of_slot...], then
-slots of
-``block_rows`` x N_FIELDS rows. ``ready`` is set once the log is open (and the Zenoh session,
-when telemetry is on): :meth:`RecorderClient.wait_ready` lets the run arm only then, so a
-console that is already waiting connects during zeroing and sees the run from its first tick.
-``clock`` is the wall-clock time (Unix s) of the rig's tick 0, set by the scheduler when it arms
-the rig; the recorder writes it into the log as metadata ``clock`` with the first block, so a
-wall-clock log (even a salvaged one) says when each tick happened.
+Ring layout (float64): header [written, read, closed, ready, abort, clock], then ``capacity``
+rows of N_FIELDS. ``written`` and ``read`` count rows since the start. ``ready`` is set once the
+log is open (and the Zenoh session, when telemetry is on): :meth:`RecorderClient.wait_ready`
+lets the run arm only then, so a console that is already waiting connects during zeroing and
+sees the run from its first tick. ``clock`` is the wall-clock time (Unix s) of the rig's tick 0,
+set by the scheduler when it arms the rig; the recorder writes it into the log as metadata
+``clock`` with the first rows, so a wall-clock log (even a salvaged one) says when each tick
+happened.
 """
 
 from __future__ import annotations
@@ -37,7 +38,9 @@ import numpy as np
 
 from hil import records as R
 
-H_WRITTEN, H_READ, H_CLOSED, H_READY, H_ABORT, H_CLOCK, H_ROWS = 0, 1, 2, 3, 4, 5, 6
+H_WRITTEN, H_READ, H_CLOSED, H_READY, H_ABORT, H_CLOCK = 0, 1, 2, 3, 4, 5
+HEADER = 8
+MAX_BATCH = 100  # rows the recorder takes at once (0.1 s at 1 kHz)
 # codes the recorder leaves in the abort cell for the loop's safety check (hil.safety)
 ABORT_REQUESTED, RECORDER_DISK_FULL, RECORDER_FAILED = 1.0, 2.0, 3.0
 
@@ -48,48 +51,58 @@ class RecorderError(RuntimeError):
 
 class RecorderClient:
     def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool,
-                 slots: int = 1024, block_rows: int = 10, avoid_cpu: int | None = None,
+                 capacity: int = 16384, avoid_cpu: int | None = None,
                  telemetry: tuple | None = None) -> None:
-        """``avoid_cpu``: the CPU the loop is pinned to; the recorder runs on the others.
-        ``telemetry``: (TelemetrySpec, status dict, loop rate) to publish over Zenoh as well."""
+        """``capacity``: rows the ring holds (16 s at 1 kHz). ``avoid_cpu``: the CPU the loop is
+        pinned to; the recorder runs on the others. ``telemetry``: (TelemetrySpec, status dict,
+        loop rate) to publish over Zenoh as well."""
         self.path = Path(path)
-        self.slots, self.block_rows = slots, block_rows
-        header = H_ROWS + slots
-        size = 8 * (header + slots * block_rows * R.N_FIELDS)
+        self.capacity = capacity
+        size = 8 * (HEADER + capacity * R.N_FIELDS)
         self._shm = shared_memory.SharedMemory(create=True, size=size)
         buf = np.ndarray((size // 8,), dtype=np.float64, buffer=self._shm.buf)
         buf[:] = 0.0
-        self._header = buf[:header]
-        self._ring = buf[header:].reshape(slots, block_rows, R.N_FIELDS)
+        self._header = buf[:HEADER]
+        self._header_bytes = self._shm.buf[:8 * HEADER]
+        self._cells = self._header_bytes.cast("d")  # the per-tick counters, without numpy
+        self._ring = buf[HEADER:].reshape(capacity, R.N_FIELDS)
+        self._rows = list(self._ring)  # one view per row, made once
         self._written = 0
-        self.dropped_blocks = 0
-        self.messages = 0
+        self._taken = 0
+        self.dropped_rows = 0
         self._meta: list[tuple[str, dict[str, str]]] = []
         ctx = mp.get_context("spawn")
         self._control = ctx.Queue()
         self._proc = ctx.Process(target=_recorder_main, daemon=True, name="hil-recorder",
-                                 args=(self._shm.name, slots, block_rows, str(self.path),
-                                       metadata, with_truth, self._control, avoid_cpu,
-                                       telemetry))
+                                 args=(self._shm.name, capacity, str(self.path), metadata,
+                                       with_truth, self._control, avoid_cpu, telemetry))
         self._proc.start()
         self._closed = False
 
-    def lend(self) -> np.ndarray | None:
-        """The next free slot for the record stream to write rows into (None: ring full)."""
-        if self._written - int(self._header[H_READ]) >= self.slots:
-            return None
-        return self._ring[self._written % self.slots]
-
-    def publish(self, n: int, lent: bool = True) -> None:
-        """Hand the lent slot's first ``n`` rows to the recorder (a dropped block if not lent)."""
-        if not lent:
-            self.dropped_blocks += 1
+    def put(self, row: np.ndarray) -> None:
+        """Copy one tick's row into the ring and hand it over (dropped and counted when full)."""
+        w = self._written
+        if w - self._cells[H_READ] >= self.capacity:
+            self.dropped_rows += 1
             return
-        h = self._header
-        h[H_ROWS + self._written % self.slots] = n
-        self._written += 1
-        h[H_WRITTEN] = self._written  # publish after the data (x86-64 keeps store order)
-        self.messages += n
+        self._rows[w % self.capacity][:] = row
+        self._written = w = w + 1
+        self._cells[H_WRITTEN] = float(w)  # published after the row (x86-64 keeps store order)
+
+    @property
+    def messages(self) -> int:
+        """Rows handed to the recorder."""
+        return self._written
+
+    def take(self) -> np.ndarray:
+        """The rows put since the last call, for the loop's own consumers (the run's metric): a
+        view into the ring (a copy when the rows wrap around its end)."""
+        a, b, cap = self._taken, self._written, self.capacity
+        self._taken = b
+        i, n = a % cap, b - a
+        if i + n <= cap:
+            return self._ring[i:i + n]
+        return np.concatenate((self._ring[i:], self._ring[:n - (cap - i)]))
 
     @property
     def clock_cell(self) -> np.ndarray:
@@ -122,8 +135,8 @@ class RecorderClient:
             return
         self._closed = True
         try:
-            self._meta.append(("recorder", {"dropped_blocks": str(self.dropped_blocks),
-                                            "block_rows": str(self.block_rows)}))
+            self._meta.append(("recorder", {"dropped_rows": str(self.dropped_rows),
+                                            "capacity_rows": str(self.capacity)}))
             self._control.put(self._meta)
             self._header[H_CLOSED] = 1.0
             self._proc.join(timeout_s)
@@ -136,18 +149,21 @@ class RecorderClient:
             # a failure it signalled (disk full) already stopped the loop with that reason
         finally:
             self._control.close()
+            self._cells.release()
+            self._header_bytes.release()
+            self._rows.clear()
             self._shm.close()
             self._shm.unlink()
 
 
-def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metadata: dict,
+def _recorder_main(shm_name: str, capacity: int, path: str, metadata: dict,
                    with_truth: bool, control, avoid_cpu: int | None, telemetry=None) -> None:
     import errno
 
     shm = shared_memory.SharedMemory(name=shm_name)
     cell = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)[H_ABORT:H_ABORT + 1]
     try:
-        _record(shm, slots, block_rows, path, metadata, with_truth, control, avoid_cpu, telemetry)
+        _record(shm, capacity, path, metadata, with_truth, control, avoid_cpu, telemetry)
     except OSError as exc:  # tell the loop, which goes to the safe state with this reason
         cell[0] = RECORDER_DISK_FULL if exc.errno == errno.ENOSPC else RECORDER_FAILED
         raise
@@ -159,7 +175,7 @@ def _recorder_main(shm_name: str, slots: int, block_rows: int, path: str, metada
         shm.close()
 
 
-def _record(shm, slots: int, block_rows: int, path: str, metadata: dict, with_truth: bool,
+def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,
             control, avoid_cpu: int | None, telemetry) -> None:
     from hil.mcap_log import McapRunLog
 
@@ -171,11 +187,9 @@ def _record(shm, slots: int, block_rows: int, path: str, metadata: dict, with_tr
         except (AttributeError, OSError):
             pass
 
-    header = H_ROWS + slots
     buf = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)
-    h = buf[:header]
-    ring = buf[header:header + slots * block_rows * R.N_FIELDS].reshape(
-        slots, block_rows, R.N_FIELDS)
+    h = buf[:HEADER]
+    ring = buf[HEADER:HEADER + capacity * R.N_FIELDS].reshape(capacity, R.N_FIELDS)
     log = McapRunLog(path, metadata, with_truth)
     pub = None
     if telemetry is not None:
@@ -199,13 +213,13 @@ def _record(shm, slots: int, block_rows: int, path: str, metadata: dict, with_tr
                 log.add_metadata("clock", {"tick0_unix_s": repr(float(h[H_CLOCK])),
                                            "tick_time": "t = tick * period since tick 0"})
                 anchored = True
-            slot = read % slots
-            n = int(h[H_ROWS + slot])
-            block = ring[slot, :n].copy()
+            first = read % capacity  # a contiguous run of new rows, up to the ring's end
+            n = min(written - read, capacity - first, MAX_BATCH)
+            block = ring[first:first + n].copy()
             log.consume(block)
             if pub is not None:
                 pub.publish(block)
-            read += 1
+            read += n
             h[H_READ] = read
             continue
         if h[H_CLOSED] and int(h[H_WRITTEN]) == read:

@@ -74,42 +74,42 @@ class RecordConsumer(Protocol):
 class RecordStream:
     """Fixed-size blocks of per-tick rows handed to consumers when full (and on flush).
 
-    With a ``storage`` (the recorder's shared-memory ring, :mod:`hil.recorder`) the rows are
-    written straight into the storage's next free slot, which is published on flush - no copy
-    on the loop's side; when the storage has no free slot the block goes to a scratch buffer
-    and the storage counts it as dropped. The storage is closed with the consumers.
+    With a ``storage`` (the recorder's shared-memory ring, :mod:`hil.recorder`) each row goes
+    straight into the storage (``put``: the same few operations every tick, so nothing in the
+    record path runs cold once every N ticks; a full ring drops and counts the row), and the
+    consumers get their blocks from it (``take``) instead of from a copy of their own. The
+    storage is closed with the consumers.
     """
 
     def __init__(self, consumers: list[RecordConsumer], block_rows: int = 1000,
                  storage=None) -> None:
         self.consumers = list(consumers)
         self.storage = storage
-        self._scratch = np.zeros((block_rows, N_FIELDS))
-        self.block = self._lend()
+        self.block = np.zeros((block_rows if storage is None else 0, N_FIELDS))
+        self.block_rows = block_rows
         self.fill = 0
         self.rows_total = 0
-
-    def _lend(self) -> np.ndarray:
-        if self.storage is not None:
-            slot = self.storage.lend()
-            if slot is not None:
-                return slot
-        return self._scratch
+        if storage is not None:
+            self.push = self._push_to_storage  # type: ignore[method-assign]
+            self._put = storage.put
 
     def push(self, row: np.ndarray) -> None:
         self.block[self.fill] = row
         self.fill += 1
-        if self.fill == self.block.shape[0]:
+        if self.fill == self.block_rows:
+            self.flush()
+
+    def _push_to_storage(self, row: np.ndarray) -> None:
+        self._put(row)
+        self.fill += 1
+        if self.fill == self.block_rows:
             self.flush()
 
     def flush(self) -> None:
         if self.fill:
-            part = self.block[: self.fill]
+            part = self.block[: self.fill] if self.storage is None else self.storage.take()
             for c in self.consumers:
                 c.consume(part)
-            if self.storage is not None:
-                self.storage.publish(self.fill, lent=self.block is not self._scratch)
-                self.block = self._lend()
             self.rows_total += self.fill
             self.fill = 0
 

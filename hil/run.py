@@ -150,7 +150,7 @@ def run_test(req: RunRequest) -> RunResult:
     log = (RecorderClient(log_path, meta, with_truth, avoid_cpu=loop_cpu(spec.loop.realtime),
                           telemetry=telemetry)
            if req.realtime else McapRunLog(log_path, meta, with_truth))
-    stream = (R.RecordStream([metric], block_rows=10, storage=log) if req.realtime
+    stream = (R.RecordStream([metric], storage=log) if req.realtime
               else R.RecordStream([log, metric]))
     recorder = log if isinstance(log, RecorderClient) else None
     scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing,

@@ -229,7 +229,7 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
     assert run.returncode == 0, err
     result = json.loads(out)
     topics, meta = read_run(log)
-    assert meta["recorder"]["dropped_blocks"] == "0"
+    assert meta["recorder"]["dropped_rows"] == "0"
     # every tick is in the log (a tick the wall clock skipped is not a tick)
     assert len(topics["/hil/tick"]) == 9000 - result["timing"]["skipped_ticks"]
     # congestion control DROP: the loop never waited for the frozen subscriber (a blocking put

@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
 """Benchmark: the loop-side cost of recording and publishing, per tick.
 
-On the wall clock each tick's row goes to ``RecordStream.push``, which writes it straight into
-the current slot of the recorder process's shared-memory ring; every 10 rows the slot is
-published (``RecorderClient.publish``) to the recorder, which
-writes the MCAP file and publishes the Zenoh telemetry in its own process. This measures what
-the loop pays: the time of each ``push`` call over --ticks ticks (the recorder process running,
-with telemetry on a loopback port; the loop pinned to one CPU and the recorder to the others,
-as in a wall-clock run), and prints p50/p99/p99.9/max in us, median of --repeat runs.
+On the wall clock each tick's row goes to ``RecordStream.push``, which puts it straight into the
+next row of the recorder process's shared-memory ring (``RecorderClient.put``: one row copy and
+one counter store, every tick the same); the recorder writes the MCAP file and publishes the
+Zenoh telemetry in its own process. This measures what the loop pays: the time of each ``push``
+call over --ticks ticks (the recorder process running, with telemetry on a loopback port; the
+loop pinned to one CPU and the recorder to the others, as in a wall-clock run; the loop's own
+numpy work before it in each tick), and prints p50/p99/p99.9/max in us, median of --repeat runs.
 
     python tools/bench_record_path.py [--ticks 20000] [--repeat 3] [--json]
 """
@@ -35,7 +35,7 @@ def one(ticks: int, tmp: Path, port: int) -> np.ndarray:
     os.sched_setaffinity(0, {cpu})  # as a wall-clock run: the loop pinned, the recorder not there
     rec = RecorderClient(tmp / "b.mcap", {"run": "bench"}, True, telemetry=tele, avoid_cpu=cpu)
     rec.wait_ready()
-    stream = R.RecordStream([], block_rows=10, storage=rec)
+    stream = R.RecordStream([], storage=rec)
     row = np.zeros(R.N_FIELDS)
     cost = np.zeros(ticks, dtype=np.int64)
     now = time.perf_counter_ns
