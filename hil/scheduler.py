@@ -47,6 +47,9 @@ class LoopFault(RuntimeError):
         self.reason = reason
         self.tick = tick
 
+    def __reduce__(self):  # picklable, so a worker process (or a Dask/Ray worker) can return it
+        return (type(self), (self.reason, self.tick))
+
 
 class TimingStats:
     """Per-tick lateness and compute time (preallocated), and the overrun count.

@@ -241,3 +241,13 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
     assert result["timing"]["lateness_max_us"] < 100_000
     assert result["timing"]["skipped_ticks"] < 2500
     assert result["timing"]["overruns_per_1e4"] < 1500
+
+
+def test_a_loop_fault_crosses_a_process_boundary():
+    import pickle
+
+    from hil.scheduler import LoopFault
+
+    back = pickle.loads(pickle.dumps(LoopFault("over-speed on az", 1234)))
+    assert (back.reason, back.tick) == ("over-speed on az", 1234)
+    assert str(back) == "run stopped at tick 1234: over-speed on az"
