@@ -6,7 +6,7 @@ Key space (``<rig>`` is ``telemetry.rig_id``):
 - ``hil/<rig>/telemetry/loop``: decimated tick samples (``rate_hz``, default 100 Hz), ``batch``
   samples per message (default 10: 10 messages/s of 744 bytes), congestion control DROP;
 - ``hil/<rig>/status``: queryable, JSON {state, run_id, controller, profile, axis, elapsed_s,
-  ticks, fault, dropped_blocks};
+  ticks, fault};
 - ``hil/<rig>/alive``: liveliness token while a run is live;
 - ``hil/<rig>/events``: JSON run events {event: start | stop | fault, run_id, t, reason};
 - ``hil/<rig>/command/abort``: the only remote command (go to the safe state), subscribed to
