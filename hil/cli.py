@@ -342,7 +342,8 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_js
     import warnings
 
     from hil.loop_design import design_report, plot_design
-    from hil.tuning import TABLES, tune as tune_one, write_rig
+    from hil.controller_design import CONTROLLER_TABLES
+    from hil.tuning import tune as tune_one, write_rig
 
     rig = _rig_or_exit(rig_path)
     axes = (axis,) if axis else ("az", "el")
@@ -355,14 +356,14 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_js
             if tune:
                 for ax in axes:
                     for name in names or ["standard", "accel-loop", "sdf-lqr", "dob", "dob-ff"]:
-                        if name != "standard" and getattr(spec.controllers, TABLES[name]) is None:
+                        if getattr(spec.controllers, CONTROLLER_TABLES[name]) is None:
                             continue
                         values, spec = tune_one(spec, ax, name, pm, gm)
-                        updates.append((TABLES[name], ax, values))
+                        updates.append((CONTROLLER_TABLES[name], ax, values))
             rows = design_report(spec, axes, names)
             for r in rows:
                 r["tuned"] = next((v for t, a, v in updates if a == r["axis"]
-                                   and t == TABLES[r["controller"]]), None)
+                                   and t == CONTROLLER_TABLES[r["controller"]]), None)
         except ValueError as exc:
             _fail(f"hil design: {rig.path}: {exc}")
         if write_path is not None:

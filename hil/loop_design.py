@@ -325,6 +325,7 @@ def design_report(spec, axes=("az", "el"), controllers=None) -> list[dict]:
     from hil.controller_design import CONTROLLER_NAMES, CONTROLLER_TABLES, make_controller
 
     rows = []
+    fallbacks: dict[tuple, LoopAnalysis] = {}  # lte, accel-loop, sdf-lqr share one standard law
     for axis in axes:
         for name in controllers or CONTROLLER_NAMES:
             if getattr(spec.controllers, CONTROLLER_TABLES[name]) is None:
@@ -335,7 +336,13 @@ def design_report(spec, axes=("az", "el"), controllers=None) -> list[dict]:
             # the standard law the controller falls back to (array invalid; dob-ff: the bearing
             # not driven) with the gains it falls back with
             std = getattr(ctl, "std", None)
-            fb = analyze("standard", axis, spec, gains=std) if std is not None else a
+            if std is None:
+                fb = a
+            else:
+                key = (axis, std.kp, std.ki, std.kv)
+                if key not in fallbacks:
+                    fallbacks[key] = analyze("standard", axis, spec, gains=std)
+                fb = fallbacks[key]
             rows.append({
                 "axis": axis, "controller": name, "stable": a.stable,
                 "phase_margin_deg": a.phase_margin_deg, "gain_margin_db": a.gain_margin_db,

@@ -51,9 +51,10 @@ class RecorderError(RuntimeError):
 
 class RecorderClient:
     def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool,
-                 capacity: int = 16384, avoid_cpu: int | None = None,
+                 capacity: int = 16000, avoid_cpu: int | None = None,
                  telemetry: tuple | None = None) -> None:
-        """``capacity``: rows the ring holds (16 s at 1 kHz). ``avoid_cpu``: the CPU the loop is
+        """``capacity``: rows the ring holds (16 s at 1 kHz; a multiple of the record stream's
+        1000-row blocks, so that ``take`` returns a view, not a copy, in the loop). ``avoid_cpu``: the CPU the loop is
         pinned to; the recorder runs on the others. ``telemetry``: (TelemetrySpec, status dict,
         loop rate) to publish over Zenoh as well."""
         self.path = Path(path)

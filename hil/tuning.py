@@ -62,10 +62,11 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
             raise ValueError(f"{axis} {name}: no design frequency meets PM {pm} / GM {gm}")
         values = standard_gains(J, fc)
         return {"design_hz": fc, **values}, _with(spec, "standard", axis, **values)
-    table, knob, lo, hi = {"accel-loop": ("accel_loop", "inertia_ratio", 0.01, 3.0),
-                           "sdf-lqr": ("sdf_lqr", "q_integral", None, None),
-                           "dob": ("dob", "q_filter_hz", 5.0, 400.0),
-                           "dob-ff": ("dob_ff", "q_filter_hz", 5.0, 400.0)}[name]
+    table = CONTROLLER_TABLES[name]
+    knob, lo, hi = {"accel-loop": ("inertia_ratio", 0.01, 3.0),
+                    "sdf-lqr": ("q_integral", None, None),
+                    "dob": ("q_filter_hz", 5.0, 400.0),
+                    "dob-ff": ("q_filter_hz", 5.0, 400.0)}[name]
     if getattr(spec.controllers, table) is None:
         raise ValueError(f"controller {name!r} needs a [controllers.{table}] table to tune")
     if name == "sdf-lqr":  # bandwidth of the Butterworth pattern, (q_int/(r J^2))^(1/6)
@@ -89,8 +90,6 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
         raise ValueError(f"{axis} {name}: no {knob} meets PM {pm} / GM {gm}")
     return {knob: x}, _with(spec, table, axis, **{knob: x})
 
-
-TABLES = CONTROLLER_TABLES
 
 
 def write_rig(source_text: str, updates: list[tuple[str, str, dict]], path: Path) -> None:
