@@ -376,12 +376,14 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_js
         click.echo(json.dumps(rows))
         return
     click.echo(f"{'axis':<4} {'controller':<11} {'stable':<6} {'PM deg':>7} {'GM dB':>6} "
-               f"{'fc Hz':>6}   thesis PM / GM")
+               f"{'fc Hz':>6}   {'thesis PM / GM':<15} friction error, urad (0.5/1/2/5/10 Hz)")
     for r in rows:
+        pred = r["predicted_std_urad"]
+        pred_text = "/".join(f"{v:.1f}" for v in pred.values()) if pred else "-"
+        thesis = f"{r['thesis_phase_margin_deg']} / {r['thesis_gain_margin_db']}"
         click.echo(f"{r['axis']:<4} {r['controller']:<11} {str(r['stable']):<6} "
                    f"{r['phase_margin_deg']:>7.1f} {r['gain_margin_db']:>6.2f} "
-                   f"{r['crossover_hz']:>6.1f}   {r['thesis_phase_margin_deg']} / "
-                   f"{r['thesis_gain_margin_db']}")
+                   f"{r['crossover_hz']:>6.1f}   {thesis:<15} {pred_text}")
     if plot_dir is not None:
         click.echo(f"plots in {plot_dir}/")
 

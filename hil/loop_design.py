@@ -39,6 +39,7 @@ from hil.controller_design import (
     torque_limit,
 )
 from hil.filter_analysis import steady_state
+from hil.thesis_results import FREQUENCIES_HZ
 
 
 def _plant_s(axis: str, spec) -> control.TransferFunction:
@@ -232,10 +233,21 @@ def margins_frd(resp: np.ndarray, w: np.ndarray) -> tuple[float, float, float, f
     return pm, float(gm), wgc, float(wpc)
 
 
+_ESTIMATORS: dict[tuple, tuple[control.StateSpace, control.TransferFunction]] = {}
+
+
 def estimator_ss(axis: str, spec) -> tuple[control.StateSpace, control.TransferFunction]:
-    """torque -> [rate^, accel^]: plant, sensors and Kalman filter; and the continuous plant."""
-    meas, P = sensor_paths(axis, spec)
-    return control.series(meas, kalman_ss(spec)), P
+    """torque -> [rate^, accel^]: plant, sensors and Kalman filter; and the continuous plant.
+
+    Kept per distinct (axis, loop rate, axes, plant, estimator) tables: a design report or a
+    gain search analyses many controllers on one plant."""
+    key = (axis, spec.loop.rate_hz, spec.axes.model_dump_json(),
+           spec.plant.model_dump_json() if spec.plant is not None else None,
+           spec.estimator.model_dump_json())
+    if key not in _ESTIMATORS:
+        meas, P = sensor_paths(axis, spec)
+        _ESTIMATORS[key] = (control.series(meas, kalman_ss(spec)), P)
+    return _ESTIMATORS[key]
 
 
 def loop_response(name: str, axis: str, spec, freq_hz: np.ndarray, gains=None) -> np.ndarray:
@@ -320,6 +332,24 @@ def stiffness(name: str, axis: str, spec, freq_hz: np.ndarray) -> np.ndarray:
     return np.abs((1 + L) * 1j * w / Pw)
 
 
+def friction_error_std(name: str, axis: str, spec, base_hz: float) -> float:
+    """Predicted std (rad) of the stabilization error a sinusoidal base motion at base_hz causes
+    through the bearing's Coulomb friction, from the linear loop alone (3.5.3: the friction
+    torque keeps its size and changes direction twice a cycle, so it is a square wave of
+    amplitude F_c): odd harmonics 4 F_c / (pi k) at k base_hz, each divided by the dynamic
+    stiffness |D / theta| (2.108, 2.121) at its frequency, summed in power up to Nyquist.
+
+    Sensor noise, the stick phase at each reversal and nonlinear parts (saturation, the dob-ff
+    friction feedforward) are not in it; on the shipped rig it is within 3 % of the simulated
+    figure for the standard controller (tests/test_design.py).
+    """
+    fc = getattr(spec.axes, axis).coulomb_friction_nm
+    nyquist = 0.5 * spec.loop.rate_hz
+    k = np.arange(1, int(0.98 * nyquist / base_hz) + 1, 2, dtype=float)
+    amp = 4.0 * fc / (np.pi * k) / stiffness(name, axis, spec, base_hz * k)
+    return float(np.sqrt(0.5 * np.sum(amp * amp)))
+
+
 def design_report(spec, axes=("az", "el"), controllers=None) -> list[dict]:
     """What `hil design --json` prints: one object per axis and controller."""
     from hil.controller_design import CONTROLLER_NAMES, CONTROLLER_TABLES, make_controller
@@ -352,6 +382,9 @@ def design_report(spec, axes=("az", "el"), controllers=None) -> list[dict]:
                 "thesis_phase_margin_deg": thesis[0], "thesis_gain_margin_db": thesis[1],
                 "fallback_phase_margin_deg": fb.phase_margin_deg,
                 "fallback_gain_margin_db": fb.gain_margin_db, "fallback_stable": fb.stable,
+                # the Table 3.1 frequencies; dob-ff's friction feedforward is not linear
+                "predicted_std_urad": None if name == "dob-ff" else {
+                    str(f): 1e6 * friction_error_std(name, axis, spec, f) for f in FREQUENCIES_HZ},
             })
     return rows
 

@@ -8,7 +8,9 @@ from click.testing import CliRunner
 
 from hil.cli import main
 from hil.controller_design import sdf_lqr_design
-from hil.loop_design import analyze, closed_loop_poles, loop_response
+from hil.loop_design import analyze, closed_loop_poles, friction_error_std, loop_response
+from hil.profiles import find_profile
+from hil.run import RunRequest, run_test
 
 
 @pytest.mark.parametrize("axis,thesis", [("az", (32.0, 4.5)), ("el", (37.0, 6.5))])
@@ -108,3 +110,18 @@ def test_tune_meets_the_targets_and_writes_a_valid_rig(tmp_path):
     assert r["gain_margin_db"] < 6.2 or r["phase_margin_deg"] < 35.5
     assert CliRunner().invoke(main, ["check", str(out)]).exit_code == 0
     assert "# Standard PII2 controller" in out.read_text()  # comments kept
+
+
+@pytest.mark.parametrize("axis,controller,profile", [("az", "standard", "yaw-1hz"),
+                                                     ("el", "standard", "pitch-5hz")])
+def test_friction_error_prediction_agrees_with_the_simulated_run(sim_rig, axis, controller,
+                                                                 profile):
+    prof = find_profile(profile)
+    sim = run_test(RunRequest(rig=sim_rig, profile=prof, axis=axis, controller=controller,
+                              duration_s=20, seed=1)).stabilization_std_urad
+    pred = 1e6 * friction_error_std(controller, axis, sim_rig.spec, prof.frequency_hz)
+    # the prediction is the loop's linear response to the Coulomb square wave alone; the run
+    # adds sensor noise (about 1 urad in quadrature), the stick phase at each reversal and the
+    # quantizers. Measured on these two cells, seeds 1-3: +0.7 % and -1.3 to -1.7 % (lte and
+    # sdf-lqr cells: -3 to -5 % and +2.4 %); 5 % is that spread with room for another seed.
+    assert pred == pytest.approx(sim, rel=0.05)
