@@ -16,6 +16,37 @@ import os
 from dataclasses import dataclass, field
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
+RT_RUNTIME, RT_PERIOD = "/proc/sys/kernel/sched_rt_runtime_us", "/proc/sys/kernel/sched_rt_period_us"
+
+
+def rt_budget_warning(spin_us: float, period_s: float, runtime_us: int, rt_period_us: int
+                      ) -> str | None:
+    """Why a SCHED_FIFO loop that busy-waits spin_us of each period_s would be throttled, or None.
+
+    Linux lets real-time tasks run runtime_us of every rt_period_us (sched_rt_runtime_us, 950000 of
+    1000000 by default; -1 = no limit) and then stops them for the rest: a loop that spins the
+    whole tick overruns it and stalls ~50 ms every second (measured here: lateness max 50 ms, 5 %
+    of ticks overrun, with spin_us = 1000 at 1 kHz).
+    """
+    if runtime_us < 0 or rt_period_us <= 0:
+        return None
+    budget = runtime_us / rt_period_us
+    busy = min(1.0, spin_us * 1e-6 / period_s)
+    if busy < budget - 0.05:  # the tick's compute needs the rest
+        return None
+    stall_ms = (rt_period_us - runtime_us) / 1000.0
+    return (f"spin_us = {spin_us:g} busy-waits {busy:.0%} of each tick, beyond the kernel's "
+            f"real-time budget of {budget:.0%} (kernel.sched_rt_runtime_us = {runtime_us}): the "
+            f"loop will stall ~{stall_ms:.0f} ms every {rt_period_us / 1e6:g} s; lower spin_us or "
+            "set kernel.sched_rt_runtime_us = -1")
+
+
+def _read_int(path: str) -> int | None:
+    try:
+        with open(path) as f:
+            return int(f.read().strip())
+    except (OSError, ValueError):
+        return None
 
 
 @dataclass
@@ -45,8 +76,9 @@ def loop_cpu(cfg) -> int | None:
 class RealtimeSession:
     """Context manager: ``with RealtimeSession(spec.loop.realtime, fifo=True) as rt: ...``."""
 
-    def __init__(self, cfg, fifo: bool = True) -> None:
+    def __init__(self, cfg, fifo: bool = True, period_s: float | None = None) -> None:
         self.cfg = cfg
+        self.period_s = period_s
         self.want_fifo = fifo and cfg.fifo_priority > 0
         self.report = RealtimeReport()
         self._old_policy = None
@@ -68,6 +100,11 @@ class RealtimeSession:
                 self._old_policy = (os.sched_getscheduler(0), os.sched_getparam(0))
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.fifo_priority))
                 rep.fifo, rep.priority = True, cfg.fifo_priority
+                runtime, rt_period = _read_int(RT_RUNTIME), _read_int(RT_PERIOD)
+                if self.period_s and runtime is not None and rt_period is not None:
+                    msg = rt_budget_warning(cfg.spin_us, self.period_s, runtime, rt_period)
+                    if msg:
+                        rep.warnings.append(msg)
             except (AttributeError, PermissionError, OSError) as exc:
                 self._old_policy = None
                 rep.warnings.append(f"SCHED_FIFO {cfg.fifo_priority} refused ({exc}); running "

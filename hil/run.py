@@ -165,7 +165,8 @@ def run_test(req: RunRequest) -> RunResult:
             if telemetry is not None:
                 time.sleep(0.5)  # a waiting console's connect retry (<= 0.5 s) reaches the rig
         if req.realtime:
-            with RealtimeSession(spec.loop.realtime, fifo=req.fifo) as rt_report:
+            with RealtimeSession(spec.loop.realtime, fifo=req.fifo,
+                                 period_s=1.0 / spec.loop.rate_hz) as rt_report:
                 scheduler.run()
         else:
             scheduler.run()

@@ -1,8 +1,15 @@
 """Tick sources: virtual time advances the plant per tick; the wall clock uses absolute deadlines."""
 
+import json
 import time
+from pathlib import Path
 
+from click.testing import CliRunner
+
+from hil.cli import main
+from hil.realtime import rt_budget_warning
 from hil.rig import VirtualClock, WallClock
+from tests.conftest import PROFILES
 
 
 def test_virtual_clock_advances_once_per_tick_after_the_first():
@@ -39,3 +46,28 @@ def test_wall_clock_skips_missed_ticks_and_keeps_the_physics_in_real_time():
     # lateness counts from the deadline the clock woke for, not from the first missed one (>= 9 ms
     # after the 11 ms stall); 8 ms leaves room for this shared VM's scheduling noise
     assert 0 <= clock.lateness_ns < 8e6
+
+
+def test_a_spin_beyond_the_kernels_real_time_budget_is_named():
+    # the default budget (950000 of 1000000 us): 200 us of spin per 1 ms tick is fine
+    assert rt_budget_warning(200, 1e-3, 950000, 1000000) is None
+    msg = rt_budget_warning(1000, 1e-3, 950000, 1000000)
+    assert "spin_us = 1000" in msg and "95%" in msg and "~50 ms" in msg
+    assert "sched_rt_runtime_us = -1" in msg
+    assert rt_budget_warning(920, 1e-3, 950000, 1000000) is not None  # leaves no room to compute
+    assert rt_budget_warning(1000, 1e-3, -1, 1000000) is None  # no limit
+
+
+def test_a_realtime_run_reports_the_throttling_its_spin_would_meet(tmp_path):
+    rig = tmp_path / "spin.toml"
+    text = (PROFILES / "rigs" / "simulated.toml").read_text()
+    rig.write_text(text.replace("rate_hz = 1000.0", "rate_hz = 1000.0\n\n[loop.realtime]\n"
+                                "spin_us = 1000", 1))
+    res = CliRunner().invoke(main, ["bench", "realtime", "--duration", "1", "--rig", str(rig),
+                                    "--json"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output.strip().splitlines()[-1])
+    runtime = int(Path("/proc/sys/kernel/sched_rt_runtime_us").read_text())
+    named = any("sched_rt_runtime_us" in w for w in out["warnings"])
+    # SCHED_FIFO granted and a limited budget: the warning; no limit or no FIFO: none
+    assert named == (out["fifo"] and runtime >= 0)
