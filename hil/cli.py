@@ -343,7 +343,7 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_js
 
     from hil.loop_design import design_report, plot_design
     from hil.controller_design import CONTROLLER_TABLES
-    from hil.tuning import tune as tune_one, write_rig
+    from hil.tuning import TUNABLE, tune as tune_one, write_rig
 
     rig = _rig_or_exit(rig_path)
     axes = (axis,) if axis else ("az", "el")
@@ -355,7 +355,7 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_js
             updates = []
             if tune:
                 for ax in axes:
-                    for name in names or ["standard", "accel-loop", "sdf-lqr", "dob", "dob-ff"]:
+                    for name in names or TUNABLE:
                         if getattr(spec.controllers, CONTROLLER_TABLES[name]) is None:
                             continue
                         values, spec = tune_one(spec, ax, name, pm, gm)

@@ -190,19 +190,16 @@ def make_controller(name: str, axis: str, spec, dt: float):
         w = getattr(spec.controllers.sdf_lqr, axis)
         return StateDerivativeController(k[0], k[1], k[2], k[3], dt, limit, std,
                                          accel_notch(w.accel_notch_hz, w.accel_notch_q, dt))
-    if name == "dob":
-        if spec.controllers.dob is None:
-            raise ValueError("controller 'dob' needs a [controllers.dob] table")
-        gains, q, delay, notch = dob_parts(spec, axis, dt)
-        return LoadTorqueController(StandardController.from_gains(gains, dt, limit),
-                                    getattr(spec.axes, axis).inertia_kgm2, q, delay, notch)
-    if name == "dob-ff":
-        if spec.controllers.dob_ff is None:
-            raise ValueError("controller 'dob-ff' needs a [controllers.dob_ff] table")
-        gains, q, delay, notch = dob_parts(spec, axis, dt, "dob_ff")
-        cfg = getattr(spec.controllers.dob_ff, axis)
-        friction = CoulombFrictionFeedforward(cfg.coulomb_nm, cfg.band_radps, cfg.lead_s,
-                                              cfg.engage_radps, cfg.hold_s, dt)
+    if name in ("dob", "dob-ff"):
+        table = CONTROLLER_TABLES[name]
+        if getattr(spec.controllers, table) is None:
+            raise ValueError(f"controller {name!r} needs a [controllers.{table}] table")
+        gains, q, delay, notch = dob_parts(spec, axis, dt, table)
+        friction = None
+        if name == "dob-ff":
+            cfg = getattr(spec.controllers.dob_ff, axis)
+            friction = CoulombFrictionFeedforward(cfg.coulomb_nm, cfg.band_radps, cfg.lead_s,
+                                                  cfg.engage_radps, cfg.hold_s, dt)
         return LoadTorqueController(StandardController.from_gains(gains, dt, limit),
                                     getattr(spec.axes, axis).inertia_kgm2, q, delay, notch,
                                     friction)

@@ -340,7 +340,7 @@ def friction_error_std(name: str, axis: str, spec, base_hz: float) -> float:
     stiffness |D / theta| (2.108, 2.121) at its frequency, summed in power up to Nyquist.
 
     Sensor noise, the stick phase at each reversal and nonlinear parts (saturation, the dob-ff
-    friction feedforward) are not in it; on the shipped rig it is within 3 % of the simulated
+    friction feedforward) are not in it; on the shipped rig it is within 2 % of the simulated
     figure for the standard controller (tests/test_design.py).
     """
     fc = getattr(spec.axes, axis).coulomb_friction_nm

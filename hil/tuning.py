@@ -37,13 +37,15 @@ def _bisect(ok, lo: float, hi: float, steps: int = 14) -> float | None:
     return lo
 
 
-def standard_gains(inertia: float, fc: float) -> dict:
+def standard_gains(inertia: float, fc: float, ri: float = 2.5, rv: float = 4.0) -> dict:
+    """The design rule: kp = J w_c, ki = kp w_c / ri, kv = kp (w_c / rv)^2."""
     wc = 2 * math.pi * fc
     kp = inertia * wc
-    return {"kp": kp, "ki": kp * wc / 2.5, "kv": kp * (wc / 4) ** 2}
+    return {"kp": kp, "ki": kp * wc / ri, "kv": kp * (wc / rv) ** 2}
 
 
-def _with(spec, table: str, axis: str, **values):
+def with_values(spec, table: str, axis: str, **values):
+    """The spec with [controllers.<table>.<axis>] values replaced (a copy; spec is frozen)."""
     c = spec.controllers
     current = getattr(c, table)
     new_axis = getattr(current, axis).model_copy(update=values)
@@ -51,22 +53,27 @@ def _with(spec, table: str, axis: str, **values):
         table: current.model_copy(update={axis: new_axis})})})
 
 
+# each controller's design knob and its search range (sdf-lqr: set from the bandwidth below)
+_KNOBS = {"accel-loop": ("inertia_ratio", 0.01, 3.0), "sdf-lqr": ("q_integral", None, None),
+          "dob": ("q_filter_hz", 5.0, 400.0), "dob-ff": ("q_filter_hz", 5.0, 400.0)}
+TUNABLE = ("standard", *_KNOBS)
+"""The controllers `hil design --tune` tunes by default (lte has no gain of its own)."""
+
+
 def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple[dict, object]:
     """(the tuned values, the rig spec with them) for one axis and controller."""
     J = getattr(spec.axes, axis).inertia_kgm2
     if name in ("standard", "lte"):
         def ok(fc):
-            return _meets(name, axis, _with(spec, "standard", axis, **standard_gains(J, fc)), pm, gm)
+            trial = with_values(spec, "standard", axis, **standard_gains(J, fc))
+            return _meets(name, axis, trial, pm, gm)
         fc = _bisect(ok, 5.0, 150.0)
         if fc is None:
             raise ValueError(f"{axis} {name}: no design frequency meets PM {pm} / GM {gm}")
         values = standard_gains(J, fc)
-        return {"design_hz": fc, **values}, _with(spec, "standard", axis, **values)
+        return {"design_hz": fc, **values}, with_values(spec, "standard", axis, **values)
     table = CONTROLLER_TABLES[name]
-    knob, lo, hi = {"accel-loop": ("inertia_ratio", 0.01, 3.0),
-                    "sdf-lqr": ("q_integral", None, None),
-                    "dob": ("q_filter_hz", 5.0, 400.0),
-                    "dob-ff": ("q_filter_hz", 5.0, 400.0)}[name]
+    knob, lo, hi = _KNOBS[name]
     if getattr(spec.controllers, table) is None:
         raise ValueError(f"controller {name!r} needs a [controllers.{table}] table to tune")
     if name == "sdf-lqr":  # bandwidth of the Butterworth pattern, (q_int/(r J^2))^(1/6)
@@ -76,20 +83,19 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
             return (2 * math.pi * hz) ** 6 * J * J * r
 
         def ok(hz):
-            return _meets(name, axis, _with(spec, table, axis, q_integral=q_of(hz)), pm, gm)
+            return _meets(name, axis, with_values(spec, table, axis, q_integral=q_of(hz)), pm, gm)
         hz = _bisect(ok, 2.0, 150.0)
         if hz is None:
             raise ValueError(f"{axis} {name}: no bandwidth meets PM {pm} / GM {gm}")
-        return {"q_integral": q_of(hz), "bandwidth_hz": hz}, _with(spec, table, axis,
-                                                                   q_integral=q_of(hz))
+        return ({"q_integral": q_of(hz), "bandwidth_hz": hz},
+                with_values(spec, table, axis, q_integral=q_of(hz)))
 
     def ok(x):
-        return _meets(name, axis, _with(spec, table, axis, **{knob: x}), pm, gm)
+        return _meets(name, axis, with_values(spec, table, axis, **{knob: x}), pm, gm)
     x = _bisect(ok, lo, hi)
     if x is None:
         raise ValueError(f"{axis} {name}: no {knob} meets PM {pm} / GM {gm}")
-    return {knob: x}, _with(spec, table, axis, **{knob: x})
-
+    return {knob: x}, with_values(spec, table, axis, **{knob: x})
 
 
 def write_rig(source_text: str, updates: list[tuple[str, str, dict]], path: Path) -> None:

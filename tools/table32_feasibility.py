@@ -22,21 +22,14 @@ import math
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from hil.controller_design import THESIS_MARGINS
 from hil.loop_design import analyze, friction_error_std
-from hil.rigfile import PII2Gains, load_rig
+from hil.rigfile import load_rig
 from hil.thesis_results import FREQUENCIES_HZ, REFERENCES
+from hil.tuning import standard_gains, with_values
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ("standard", "lte")
-
-
-def with_standard(spec, axis: str, gains: PII2Gains):
-    table = spec.controllers.standard.model_copy(update={axis: gains})
-    return spec.model_copy(update={"controllers": spec.controllers.model_copy(
-        update={"standard": table})})
 
 
 def evaluate(spec, axis: str) -> dict | None:
@@ -65,10 +58,7 @@ def main() -> None:
     found = []
     grid = list(itertools.product(range(36, 64, 4), (1.5, 2, 3, 4, 6, 8), (2, 2.5, 3, 4, 6)))
     for fc, ri, rv in grid:
-        wc = 2 * math.pi * fc
-        kp = J * wc
-        trial = with_standard(spec, args.axis, PII2Gains(kp=kp, ki=kp * wc / ri,
-                                                         kv=kp * (wc / rv) ** 2))
+        trial = with_values(spec, "standard", args.axis, **standard_gains(J, fc, ri, rv))
         r = evaluate(trial, args.axis)
         if r is None:
             continue
