@@ -24,7 +24,7 @@ class BenchRig(RigLifecycle):
         self.io = NiDaqIO(spec)
         self.tick_source = DaqSampleClock(self.io)
         ser = spec.serial
-        self._serial_args = (ser.port, ser.baudrate, FrameFormat.from_spec(ser.frame),
+        self._serial_args = (ser.port, ser.baudrate, FrameFormat.from_rig(spec),
                              ser.read_timeout_s, serial_port)
         self.card: SerialCard | None = None
         lim = (spec.axes.az.output_limit_v, spec.axes.el.output_limit_v)

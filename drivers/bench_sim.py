@@ -28,7 +28,7 @@ class BenchSimRig(SimulatedRig):
                  realtime: bool = False) -> None:
         super().__init__(spec, base, seed, faults, loop_start_s, realtime)
         ser = spec.serial
-        fmt = FrameFormat.from_spec(ser.frame)
+        fmt = FrameFormat.from_rig(spec)
         if ser.port != "pty":
             raise ValueError(f"serial.port = {ser.port!r}: a bench-sim rig creates its card "
                              "emulator's pseudo-terminal (allowed: 'pty')")

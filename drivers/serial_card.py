@@ -5,7 +5,8 @@ blocking the loop (``read_timeout_s = 0``; a positive value waits that long for 
 the bench-sim rig uses in virtual time), decodes them, and writes the newest frame's gyro rates
 and encoder counts into the raw sample; without a fresh frame the previous values stay and the
 sample is flagged ``GYRO_STALE | ENCODER_STALE``; a frame lost to a CRC error since the last
-tick flags ``FRAME_ERROR`` (a corrected single-bit error does not). The counters (CRC errors, garbage bytes, sequence gaps, stale ticks) are the
+tick flags ``FRAME_ERROR``, and so does a frame repaired by single-bit correction (a repair is
+a plausible guess, so it counts toward the CRC-burst limit like a loss). The counters (CRC errors, garbage bytes, sequence gaps, stale ticks) are the
 decoder's and this object's, for the run summary.
 """
 
@@ -67,15 +68,16 @@ class SerialCard:
         g[0], g[1], g[2] = self._gyro
         e = sample.encoder_counts
         e[0], e[1] = self._enc
-        lost = self.decoder.crc_errors - self.decoder.corrected  # frames the CRC threw away
-        if lost != self._crc_seen:
-            self._crc_seen = lost
+        bad = self.decoder.crc_errors  # lost and corrected frames alike (a repair is a guess)
+        if bad != self._crc_seen:
+            self._crc_seen = bad
             status |= int(Status.FRAME_ERROR)
         sample.status |= status
 
     def stats(self) -> dict:
         d = self.decoder
         return {"frames": d.frames, "crc_errors": d.crc_errors, "corrected": d.corrected,
+                "implausible": d.implausible,
                 "garbage_bytes": d.garbage_bytes,
                 "sequence_gaps": d.sequence_gaps, "stale_ticks": self.stale_ticks}
 

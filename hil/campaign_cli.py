@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import signal
 import sys
 import time
 from pathlib import Path
@@ -18,8 +17,8 @@ from hil.campaign_runner import (CampaignInterrupted, default_jobs, rows_summary
 from hil.validation import ConfigError
 
 EXIT_BAD_INPUT = 2
-EXIT_RUN_FAILED = 1
-EXIT_INTERRUPTED = 130
+EXIT_RUN_FAILED = 3  # a run stopped safely on a fault; the others are recorded
+EXIT_INTERRUPTED = 3  # stopped by the operator: runs in flight stopped safely
 
 
 def _row_line(row: dict) -> str:
@@ -79,10 +78,6 @@ class _Display:
             self.progress = None
 
 
-def _raise_interrupt(signum, frame):  # SIGTERM stops a campaign like Ctrl-C
-    raise KeyboardInterrupt
-
-
 @click.command("campaign")
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -134,7 +129,6 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
 
     display = _Display(console, jobs)
     t0 = time.perf_counter()
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     code = 0
     try:
         rows = run_campaign(checked, out, jobs=jobs, resume=resume,
@@ -149,7 +143,6 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
                    f"(rerun with --resume)", err=True)
         sys.exit(EXIT_INTERRUPTED)
     finally:
-        signal.signal(signal.SIGTERM, previous)
         display.stop()
     wall = time.perf_counter() - t0
     summary = rows_summary(rows) | {"wall_s": wall, "out": str(out)}

@@ -20,11 +20,14 @@ import os
 import signal
 import time
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Callable
 
+from hil import stop as hil_stop
 from hil.campaign import CampaignRun, CheckedCampaign, file_digest, reference_of
 from hil.thesis_results import thesis_value
+from hil.validation import ConfigError
 
 RESULTS_JSON = "results.json"
 RESULTS_CSV = "results.csv"
@@ -60,6 +63,7 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
            "stabilization_std_urad": None, "status": "failed", "reason": ""}
     t0 = time.perf_counter()
     try:
+        hil_stop.check("before the run started")
         profile = find_profile(run.profile)
         summary = profile.summary()
         row |= {"profile_kind": summary["kind"], "motion": summary["motion"],
@@ -77,18 +81,35 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
                 "realtime_factor": result.realtime_factor, "events": result.events,
                 "status": "ok"}
     except LoopFault as exc:
-        row["reason"] = f"loop fault: {exc.reason}"
-    except KeyboardInterrupt:
-        row |= {"status": "aborted", "reason": "stopped by the operator; outputs at 0 V"}
+        if hil_stop.requested():
+            row |= {"status": "aborted", "reason": f"{exc.reason}; outputs at 0 V"}
+        else:
+            row["reason"] = f"loop fault: {exc.reason}"
+    except hil_stop.StopRequested as exc:
+        row |= {"status": "aborted", "reason": str(exc)}
     except Exception as exc:  # noqa: BLE001 - a failed run is recorded, the campaign goes on
         row["reason"] = f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - t0
     return row
 
 
-def _worker_init() -> None:
-    # Ctrl-C goes to the runner, which lets the runs in flight finish and records them
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+PR_SET_PDEATHSIG = 1
+
+
+def _worker_init(stop_cell, parent_pid: int) -> None:
+    """A campaign worker: the runner's stop flag is shared with it (the run in flight stops at
+    its next tick, safely), its own SIGINT/SIGTERM/SIGHUP set the same flag, and the kernel
+    sends it SIGTERM when the runner dies (``kill -9``): no worker outlives its campaign."""
+    hil_stop.install(memoryview(stop_cell).cast("B"))
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+    if os.getppid() != parent_pid:
+        hil_stop.request()  # the runner died before the prctl took effect
 
 
 class ResultStore:
@@ -98,15 +119,27 @@ class ResultStore:
         self.out = out_dir
         self.checked = checked
         self.rig_digest = file_digest(checked.rig.path)
+        self.campaign_digest = file_digest(checked.path)
         self.order = {r.run_id: i for i, r in enumerate(checked.runs)}
         self.rows: dict[str, dict] = {}
 
     def load_previous(self) -> dict[str, dict]:
+        """The rows of this folder's ``results.json`` (empty when there is none); a ConfigError
+        naming the file when it is not this campaign's (name and file digest) or not readable."""
         path = self.out / RESULTS_JSON
         if not path.exists():
             return {}
-        data = json.loads(path.read_text())
-        return {row["run_id"]: row for row in data.get("runs", [])}
+        data = read_results(path)
+        camp = data["campaign"]
+        mine = self.checked.campaign.name
+        if camp.get("name") != mine or camp.get("file_digest") != self.campaign_digest:
+            what = (f"campaign {camp.get('name')!r}" if camp.get("name") != mine
+                    else f"campaign {mine!r} from a different file (digest "
+                         f"{camp.get('file_digest')} != {self.campaign_digest})")
+            raise ConfigError(path, [f"holds the results of {what}; --resume completes only "
+                                     f"the same campaign file {self.checked.path} (allowed: "
+                                     "its own output folder; choose another --out)"])
+        return {row["run_id"]: row for row in data["runs"]}
 
     def completed(self, previous: dict[str, dict], run: CampaignRun) -> dict | None:
         row = previous.get(run.run_id)
@@ -129,6 +162,7 @@ class ResultStore:
         camp = self.checked.campaign
         rows = sorted(self.rows.values(), key=lambda r: self.order.get(r["run_id"], 1 << 30))
         doc = {"campaign": {"name": camp.name, "file": str(self.checked.path),
+                            "file_digest": self.campaign_digest,
                             "rig": str(self.checked.rig.path), "rig_kind": self.checked.rig.spec.kind,
                             "reference": reference_of(camp), "runs_planned": len(self.order),
                             "envelope_overrides": self.checked.envelope},
@@ -140,6 +174,50 @@ class ResultStore:
             for r in rows:
                 w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_FIELDS})
         os.replace(self.out / (RESULTS_CSV + ".tmp"), self.out / RESULTS_CSV)
+
+
+ROW_TEXT_FIELDS = ("run_id", "status", "axis", "controller", "profile")
+
+
+def read_results(path: Path) -> dict:
+    """A campaign's ``results.json``, checked for its shape; ConfigError naming the file when it
+    is truncated, corrupt or hand-edited out of shape."""
+    from hil.validation import read_text_file
+
+    text = read_text_file(path, 512 * 2**20, "results file")
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise ConfigError(path, [f"not a readable results file (truncated or corrupt JSON: "
+                                 f"{str(exc)[:120]}); results.csv and mcap/ hold the same runs"]
+                          ) from None
+    problems = []
+    if not isinstance(data, dict) or not isinstance(data.get("campaign"), dict) \
+            or not isinstance(data["campaign"].get("name"), str):
+        problems.append("field `campaign`: missing, not a table or without its name")
+    elif not isinstance(data.get("runs"), list):
+        problems.append("field `runs`: missing or not a list")
+    else:
+        for i, row in enumerate(data["runs"]):
+            if not isinstance(row, dict) or not all(
+                    isinstance(row.get(k), str) for k in ROW_TEXT_FIELDS):
+                problems.append(f"field `runs.{i}`: not a result row (needs the text fields "
+                                f"{', '.join(ROW_TEXT_FIELDS)})")
+                break
+            for key in ("stabilization_std_urad", "thesis_urad", "ratio", "frequency_hz",
+                        "wall_s", "settle_s", "duration_s", "seed"):
+                v = row.get(key)
+                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                      or v != v):
+                    problems.append(f"field `runs.{i}.{key}` = {v!r}: not a number")
+                    break
+            if not isinstance(row.get("mcap", ""), str):
+                problems.append(f"field `runs.{i}.mcap`: not a file name")
+            if problems:
+                break
+    if problems:
+        raise ConfigError(path, problems)
+    return data
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -187,6 +265,9 @@ def run_campaign(checked: CheckedCampaign, out_dir: Path | str, jobs: int | None
 def _sequential(todo, out, store, confirm, emit) -> None:
     total = len(store.order)
     for run in todo:
+        if hil_stop.requested():
+            raise CampaignInterrupted(f"stopped by the operator "
+                                      f"({hil_stop.signal_name(hil_stop.requested())})")
         if confirm is not None and not confirm(run):
             raise CampaignInterrupted(f"the operator declined {run.run_id}")
         emit("run", {"run_id": run.run_id, "n": len(store.rows) + 1, "total": total})
@@ -201,33 +282,53 @@ def _parallel(todo, out, store, jobs, executor, emit) -> None:
     total = len(store.order)
     own = executor is None
     if own:
+        ctx = multiprocessing.get_context("spawn")
+        shared = ctx.RawArray("B", 1)  # the stop flag every worker reads
+        own_cell = hil_stop.cell()
+        shared[0] = own_cell[0]
+        hil_stop.install(memoryview(shared).cast("B"))
         executor = ProcessPoolExecutor(max_workers=min(jobs, max(1, len(todo))),
-                                       mp_context=multiprocessing.get_context("spawn"),
-                                       initializer=_worker_init)
+                                       mp_context=ctx, initializer=_worker_init,
+                                       initargs=(shared, os.getpid()))
     pending: dict[Future, CampaignRun] = {}
     try:
         for run in todo:
             pending[executor.submit(execute_run, run, str(out))] = run
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+        while pending and not hil_stop.requested():
+            finished, _ = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
             for fut in finished:
                 run = pending.pop(fut)
-                store.record(run, fut.result())
+                try:
+                    row = fut.result()
+                except BrokenProcessPool:
+                    raise CampaignInterrupted("a worker process died (killed from outside?); "
+                                              "the runs it held are not recorded") from None
+                store.record(run, row)
                 emit("done", {"row": store.rows[run.run_id], "done": len(store.rows),
                               "total": total})
-    except KeyboardInterrupt:
-        for fut in pending:
-            fut.cancel()
-        for fut, run in pending.items():  # runs in flight finish (their workers ignore SIGINT)
-            if not fut.cancelled():
-                try:
-                    store.record(run, fut.result())
-                except Exception:  # noqa: BLE001 - a worker that died: nothing to record
-                    pass
-        raise CampaignInterrupted("stopped by the operator") from None
+        if hil_stop.requested():
+            _collect_in_flight(pending, store)
+            raise CampaignInterrupted(f"stopped by the operator "
+                                      f"({hil_stop.signal_name(hil_stop.requested())})")
     finally:
         if own:
             executor.shutdown(wait=True, cancel_futures=True)
+            own_cell[0] = shared[0]
+            hil_stop.install(own_cell)
+
+
+def _collect_in_flight(pending: dict, store) -> None:
+    """After a stop: cancel the runs not started; record the ones in flight, which stop at
+    their next tick through the scheduler's safe path (their logs finished)."""
+    for fut in pending:
+        fut.cancel()
+    for fut, run in pending.items():
+        if fut.cancelled():
+            continue
+        try:
+            store.record(run, fut.result(timeout=120))
+        except Exception:  # noqa: BLE001 - a worker that died: nothing to record
+            pass
 
 
 def rows_summary(rows: list[dict]) -> dict:

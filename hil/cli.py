@@ -8,7 +8,7 @@ range, before any rig is built.
 from __future__ import annotations
 
 import json
-import signal
+import os
 import sys
 import time
 from pathlib import Path
@@ -16,6 +16,7 @@ from pathlib import Path
 import click
 
 from hil import __version__
+from hil import stop as hil_stop
 from hil.filter_analysis import THESIS, THESIS_DT, analyze, plot_bode, steady_state, thesis_comparison
 from hil.faults import FaultPlan, load_faults
 from hil.identify import identify_friction, identify_noise, identify_sweep
@@ -27,17 +28,57 @@ from hil.profiles import (KINDS as PROFILE_KINDS, DisturbanceProfile, find_profi
                           profile_files, profiles_dir)
 from hil.rig_factory import NoDriverError
 from hil.rigfile import RigFile, load_rig
-from hil.run import CONTROLLERS, RunRequest, run_test
+from hil.run import CONTROLLERS, RunRequest, RunSetupError, run_test
 from hil.scheduler import LoopFault
 from hil.validation import ConfigError, read_toml, validate
 
 EXIT_BAD_INPUT = 2
 EXIT_FAULT = 3
+EXIT_STOPPED_BEFORE_ARMING = 130
+RIG_COMMANDS = frozenset({"run", "campaign", "identify", "bench"})
+"""Commands that drive a rig: a signal only sets the stop flag there (hil.stop)."""
 
 
 def _fail(message: str, code: int = EXIT_BAD_INPUT) -> None:
     click.echo(message, err=True)
     sys.exit(code)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return text if len(text) < 4000 else text[:4000] + " ..."
+
+
+class HilGroup(click.Group):
+    """Every command ends in exit 0, 2 (bad input, one message), 3 (stopped safely, one line)
+    or 130 (stopped by a signal before anything was armed); a traceback only with --debug."""
+
+    def invoke(self, ctx: click.Context):
+        debug = bool(ctx.params.get("debug")) or bool(os.environ.get("HIL_DEBUG"))
+        try:
+            return super().invoke(ctx)
+        except (click.exceptions.Exit, click.ClickException, SystemExit):
+            raise
+        except click.Abort:
+            _fail("hil: aborted by the operator", EXIT_STOPPED_BEFORE_ARMING)
+        except hil_stop.StopRequested as exc:
+            _fail(f"hil: {exc}", EXIT_STOPPED_BEFORE_ARMING)
+        except KeyboardInterrupt:
+            _fail("hil: interrupted by the operator", EXIT_STOPPED_BEFORE_ARMING)
+        except ConfigError as exc:
+            _fail(str(exc))
+        except (RunSetupError, EnvelopeExceeded, NoDriverError) as exc:
+            _fail(f"hil: {_one_line(exc)}")
+        except LoopFault as exc:
+            _fail(f"hil: {exc.reason} (outputs at zero)", EXIT_FAULT)
+        except OSError as exc:  # a path the command cannot read or write
+            where = f"{exc.filename}: " if exc.filename else ""
+            _fail(f"hil: {where}{exc.strerror or exc}")
+        except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback with --debug
+            if debug:
+                raise
+            _fail(f"hil: internal error, stopped: {type(exc).__name__}: {_one_line(exc)} "
+                  "(a bug: rerun with --debug for the traceback)", EXIT_FAULT)
 
 
 def default_rig_path() -> Path:
@@ -52,10 +93,17 @@ def _rig_or_exit(rig_path: Path | None):
         _fail(str(exc))
 
 
-@click.group()
+@click.group(cls=HilGroup)
 @click.version_option(__version__, prog_name="hil")
-def main() -> None:
+@click.option("--debug", is_flag=True, help="Show the traceback of an unexpected error.")
+@click.pass_context
+def main(ctx: click.Context, debug: bool) -> None:
     """HIL rig software for 2-DOF line-of-sight stabilization benches."""
+    hil_stop.install()  # idempotent: the console entry point did it before any import
+    if ctx.invoked_subcommand in RIG_COMMANDS:
+        hil_stop.flag_only()
+    else:
+        hil_stop.interruptible()
 
 
 @main.command()
@@ -87,35 +135,30 @@ def run(rig_path, axis, controller, profile_name, duration, settle, seed, log_pa
         allow_envelope, realtime, no_fifo, telemetry, as_json):
     """Run one stabilization test and report the thesis's figure of merit.
 
-    SIGINT and SIGTERM stop the run safely: outputs to zero, log finished, exit code 3.
+    SIGINT, SIGTERM and SIGHUP stop the run safely: outputs to zero, log finished, exit code 3
+    (130 when the signal came before the rig was armed: nothing was driven).
     """
     try:
         rig = load_rig(rig_path or default_rig_path())
         profile = find_profile(profile_name)
-        faults = load_faults(faults_path) if faults_path else None
+        profile.check_readable()
+        faults = load_faults(faults_path, rig.spec.kind) if faults_path else None
         req = RunRequest(rig=rig, profile=profile, axis=axis, controller=controller,
                          duration_s=duration, seed=seed, settle_s=settle, log_path=log_path,
                          faults=faults, allow_envelope=allow_envelope, realtime=realtime,
                          fifo=not no_fifo, telemetry=telemetry)
-    except ConfigError as exc:
-        _fail(str(exc))
+    except ConfigError:
+        raise
     except ValueError as exc:
         _fail(f"hil run: {exc}")
-    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     try:
         result = run_test(req)
-    except EnvelopeExceeded as exc:
-        _fail(f"hil run: {exc}")
-    except NoDriverError as exc:
-        _fail(str(exc))
     except LoopFault as exc:
         partial = getattr(exc, "result", None)
         if as_json and partial is not None:
             click.echo(json.dumps(partial.as_dict()))
-        _fail(f"hil run: {exc} (outputs at zero; log finished: {partial.log if partial else '-'})",
-              EXIT_FAULT)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+        _fail(f"hil run: {exc.reason} (outputs at zero; "
+              f"{getattr(exc, 'log_state', 'no log was written')})", EXIT_FAULT)
     if realtime and result.realtime:
         for w in result.realtime["warnings"]:
             click.echo(f"warning: {w}", err=True)
@@ -175,19 +218,33 @@ def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
 @click.option("--rig-id", default="gimbal", show_default=True)
 @click.option("--config", "config_file", type=click.Path(dir_okay=False, exists=True),
               required=True, help="Your Zenoh config with your credentials (operator).")
-def abort_cmd(rig_id, config_file):
-    """Ask a running rig to go to the safe state (only rigs with telemetry.abort = true listen,
-    and their access control decides who may)."""
+@click.option("--timeout", "timeout_s", type=click.FloatRange(min=0.5, max=60), default=5.0,
+              show_default=True, help="Seconds to wait for the rig's confirmation.")
+def abort_cmd(rig_id, config_file, timeout_s):
+    """Ask a running rig to go to the safe state. Exit 0 only when the rig confirms it is
+    stopping; exit 2 when no rig accepted it (none running, abort not enabled there, or your
+    credentials are not an operator's)."""
     import zenoh
 
+    key = f"hil/{rig_id}/command/abort"
     session = zenoh.open(zenoh.Config.from_file(config_file))
+    reply = None
     try:
-        time.sleep(1.0)  # connect and authenticate
-        session.put(f"hil/{rig_id}/command/abort", b"abort")
-        time.sleep(0.3)
+        end = time.monotonic() + timeout_s
+        while reply is None and time.monotonic() < end:  # connect and authenticate first
+            for r in session.get(key, timeout=min(1.0, max(0.1, end - time.monotonic()))):
+                if r.ok is not None:
+                    reply = json.loads(r.ok.payload.to_bytes())
+                    break
+            if reply is None:
+                time.sleep(0.2)
     finally:
         session.close()
-    click.echo(f"abort sent to hil/{rig_id}/command/abort (the rig's log says whether it acted)")
+    if not reply or not reply.get("accepted"):
+        _fail(f"hil abort: not accepted: no rig answered on {key} within {timeout_s:g} s "
+              "(no run live, telemetry.abort off on the rig, or these credentials may not abort)")
+    click.echo(f"abort accepted by rig {rig_id} (run {reply.get('run_id')}, pid "
+               f"{reply.get('pid')} on {reply.get('host')}): it is stopping")
 
 
 @main.command("replay")
@@ -240,10 +297,6 @@ def salvage_cmd(file, out_path, as_json):
     else:
         click.echo(f"{r['output']}: {r['messages']} messages up to t = {r['last_log_time_s']} s "
                    f"(stopped by: {r['stopped_by']})")
-
-
-def _sigterm_as_interrupt(signum, frame):
-    raise KeyboardInterrupt  # the scheduler's safe path handles it like Ctrl-C
 
 
 def _classify(data: dict) -> str:
@@ -462,10 +515,7 @@ def identify_group() -> None:
 def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
     """Noise covariance, periodogram, whiteness and Gaussianity of the sensors at rest (3.2.1)."""
     rig = _rig_or_exit(rig_path)
-    try:
-        results = identify_noise(rig, duration, seed, out_dir)
-    except NoDriverError as exc:
-        _fail(str(exc))
+    results = identify_noise(rig, duration, seed, out_dir)
     if as_json:
         click.echo(json.dumps({"signals": [r.as_dict() for r in results], "plots": str(out_dir)}))
         return
@@ -491,11 +541,8 @@ def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_js
     """Torque-command sweep 5-200 Hz -> Bode to array angular acceleration; inertia (3.1.1-3.1.2)."""
     rig = _rig_or_exit(rig_path)
     plot_path = plot_path or Path("runs/identify") / f"sweep-{axis}.png"
-    try:
-        r = identify_sweep(rig, axis, seed=seed, amplitude_v=amplitude, points=points,
-                           plot=plot_path)
-    except NoDriverError as exc:
-        _fail(str(exc))
+    r = identify_sweep(rig, axis, seed=seed, amplitude_v=amplitude, points=points,
+                       plot=plot_path)
     if as_json:
         click.echo(json.dumps(r))
         return
@@ -519,10 +566,7 @@ def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_js
 def identify_friction_cmd(rig_path, axis, seed, rate_dps, span_deg, as_json):
     """Coulomb friction from constant-rate motion both ways (3.1.3)."""
     rig = _rig_or_exit(rig_path)
-    try:
-        r = identify_friction(rig, axis, seed=seed, rate_dps=rate_dps, span_deg=span_deg)
-    except NoDriverError as exc:
-        _fail(str(exc))
+    r = identify_friction(rig, axis, seed=seed, rate_dps=rate_dps, span_deg=span_deg)
     if as_json:
         click.echo(json.dumps(r))
         return

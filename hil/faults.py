@@ -27,7 +27,7 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from hil.rigfile import StrictModel
-from hil.validation import load_model
+from hil.validation import ConfigError, load_model
 
 FaultKind = Literal["channel_stuck", "channel_dropped", "channel_saturated", "noise_burst",
                     "gyro_frame_loss", "delay_step", "nan_value", "encoder_jump",
@@ -70,8 +70,30 @@ class Fault(StrictModel):
 
 
 class FaultPlan(StrictModel):
-    faults: list[Fault] = []
+    faults: Annotated[list[Fault], Field(max_length=1000)] = []
 
 
-def load_faults(path: Path | str) -> FaultPlan:
-    return load_model(FaultPlan, path)
+CARD_FAULTS = frozenset({"card_stopped", "card_corruption"})
+FAULTS_BY_RIG_KIND = {
+    "simulated": frozenset(FaultKind.__args__) - CARD_FAULTS,  # type: ignore[attr-defined]
+    "bench-sim": frozenset(FaultKind.__args__),  # type: ignore[attr-defined]
+    "bench": frozenset(),  # real hardware fails by itself: no injected faults
+}
+
+
+def check_rig_kind(plan: FaultPlan, rig_kind: str, path: Path | str) -> None:
+    """Refuse a fault the rig kind cannot produce (a plan silently half-ignored is a lie)."""
+    allowed = FAULTS_BY_RIG_KIND.get(rig_kind, frozenset())
+    problems = [f"field `faults.{i}.kind` = {f.kind!r}: a {rig_kind} rig cannot inject it "
+                f"(allowed on {rig_kind}: {', '.join(sorted(allowed)) or 'none'})"
+                for i, f in enumerate(plan.faults) if f.kind not in allowed]
+    if problems:
+        raise ConfigError(path, problems)
+
+
+def load_faults(path: Path | str, rig_kind: str | None = None) -> FaultPlan:
+    """A validated fault plan; with ``rig_kind``, also checked against what that rig can do."""
+    plan = load_model(FaultPlan, path)
+    if rig_kind is not None:
+        check_rig_kind(plan, rig_kind, path)
+    return plan

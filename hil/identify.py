@@ -2,7 +2,9 @@
 
 Noise: 20 s at rest, outputs at zero. Sweep: stepped-sine torque command, Bode of command ->
 array angular acceleration, inertia from the low-frequency gain. Friction: constant rate both
-ways under the standard controller. The loops run under the scheduler like any test.
+ways under the standard controller. The loops run under the scheduler like any test, with
+the safety monitor on the rig file's ``[safety]`` limits as loosened by its
+``[safety.identification]`` table.
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ from hil.noise_id import NoiseStats, analyze_signal, plot_noise
 from hil.profiles import at_rest
 from hil.rig_factory import build_rig
 from hil.rigfile import LoadedRig
-from hil.scheduler import Scheduler, acquire_at_rest
+from hil import stop as hil_stop
+from hil.safety import SafetyMonitor
+from hil.scheduler import LoopFault, SafetyStop, Scheduler, acquire_at_rest
 from hil.sensing import InertialSensing, OffsetZeroing
 from hil.units import DEG
 
@@ -43,9 +47,14 @@ def identify_noise(rig_file: LoadedRig, duration_s: float, seed: int,
         alpha[i] = sensing.alpha
         i += 1
 
+    hil_stop.check("before the rig was armed")
     try:
         rig.arm()
         acquire_at_rest(rig, n, sink)
+    except BaseException as exc:  # noqa: BLE001 - outputs were at zero; say why in one line
+        rig.safe()
+        raise LoopFault(str(exc) if isinstance(exc, SafetyStop)
+                        else f"{type(exc).__name__}: {exc}", i) from exc
     finally:
         rig.safe()
         rig.close()
@@ -66,8 +75,33 @@ def identify_noise(rig_file: LoadedRig, duration_s: float, seed: int,
     return results
 
 
+class AngleHold:
+    """A slow PID on one axis's encoder angle that keeps an open-loop procedure near where it
+    started: without it the unbalanced elevation (its COG above the axis, Fig 3.5: an inverted
+    pendulum of m g d = 0.13 N m/rad) falls under gravity and a sweep drifts past the
+    mechanical limits (measured here: 60 deg within 4 s). Its bandwidth (``hz``, default
+    1 Hz: a stiffness J w^2 = 0.46 N m/rad on the elevation) is a fifth of the sweep's lowest
+    frequency, and the
+    identification divides by the total command actually written, so it does not bias the
+    Bode plot; it only keeps the rig inside its safety limits."""
+
+    def __init__(self, inertia: float, dt: float, hz: float = 1.0) -> None:
+        w = 2 * math.pi * hz
+        self.kp, self.kd, self.ki = inertia * w * w, 2 * 0.7 * inertia * w, inertia * w ** 3 / 4
+        self.dt = dt
+        self.prev = math.nan
+        self.integral = 0.0
+
+    def torque(self, angle: float) -> float:
+        rate = 0.0 if self.prev != self.prev else (angle - self.prev) / self.dt
+        self.prev = angle
+        self.integral += angle * self.dt
+        return -(self.kp * angle + self.kd * rate + self.ki * self.integral)
+
+
 class SweepLoop(FusedLoop):
-    """Stepped-sine torque command on one axis (3.1.1); the other axis is commanded to zero.
+    """Stepped-sine torque command on one axis (3.1.1), on top of a slow angle hold on both
+    axes (:class:`AngleHold`); ``command`` is the total command written to the swept axis.
 
     The fused loop still runs (sensing, filters, record); only the command is replaced.
     """
@@ -88,6 +122,11 @@ class SweepLoop(FusedLoop):
             self.segments.append((k0, k0 + n_settle, k0 + n_settle + n_meas, f))
             k0 += n_settle + n_meas
         self.n_ticks = k0
+        ax = spec.axes
+        self._gain = {"az": ax.az.drive_gain_nm_per_v, "el": ax.el.drive_gain_nm_per_v}
+        self._limit = {"az": ax.az.output_limit_v, "el": ax.el.output_limit_v}
+        self.hold = {a: AngleHold(getattr(ax, a).inertia_kgm2, dt, min(1.0, freqs_hz[0] / 5))
+                     for a in ("az", "el")}
         self._k = 0
         self._seg = 0
         self.command = np.zeros(k0)
@@ -98,16 +137,21 @@ class SweepLoop(FusedLoop):
         while self._seg < len(self.segments) - 1 and k >= self.segments[self._seg][2]:
             self._seg += 1
         start, _, _, f = self.segments[self._seg]
-        v = self.amplitude * math.cos(2 * math.pi * f * (k - start) * self.dt)
+        sweep = self.amplitude * math.cos(2 * math.pi * f * (k - start) * self.dt)
+        volts = {}
+        for a, angle in (("az", self.sensing.angle_az), ("el", self.sensing.angle_el)):
+            v = self.hold[a].torque(angle) / self._gain[a] + (sweep if a == self.axis else 0.0)
+            lim = self._limit[a]
+            volts[a] = min(lim, max(-lim, v))
         if k < self.n_ticks:
-            self.command[k] = v
+            self.command[k] = volts[self.axis]
         self._k = k + 1
-        if self.axis == "az":
-            self.volts_az, self.volts_el = v, 0.0
-        else:
-            self.volts_az, self.volts_el = 0.0, v
-        i = R.FUSED0 + (6 if self.axis == "az" else 7)
-        row[i] = v  # the command actually written
+        self.volts_az, self.volts_el = volts["az"], volts["el"]
+        # the commands actually written, and the torques they ask for (the safety monitor's
+        # torque-at-limit check reads the torque)
+        i = R.FUSED0
+        row[i + 6], row[i + 7] = volts["az"], volts["el"]
+        row[i + 4], row[i + 5] = volts["az"] * self._gain["az"], volts["el"] * self._gain["el"]
 
 
 class AccelCapture:
@@ -133,8 +177,9 @@ def _run_procedure(rig_file: LoadedRig, loop, n_ticks: int, seed: int, consumers
     rig = build_rig(rig_file, at_rest(), seed)
     stream = R.RecordStream(consumers)
     zeroing = OffsetZeroing(spec, zero_ticks) if zero_ticks else None
+    safety = SafetyMonitor(spec, limits=spec.safety.for_identification())
     try:
-        Scheduler(rig, loop, stream, n_ticks, zeroing).run()
+        Scheduler(rig, loop, stream, n_ticks, safety, zeroing).run()
     finally:
         stream.close()
         rig.close()

@@ -113,8 +113,28 @@ class McapRunLog:
         self.messages = 0
         self._seq = 0
         self._closed = False
+        self.failed: str | None = None
+
+    def _fail(self, exc: OSError) -> R.LogWriteError:
+        """Stop writing after a failed write (the writer's state is unknown): the ``.partial``
+        file keeps every chunk flushed before, for ``hil salvage``."""
+        self.failed = exc.strerror or str(exc)
+        try:
+            self._fh.close()
+        except OSError:
+            pass
+        return R.LogWriteError(f"cannot write the log ({self.failed}); every tick before is "
+                               f"in {self.partial} (hil salvage {self.partial})")
 
     def consume(self, block: np.ndarray) -> None:
+        if self.failed:
+            return
+        try:
+            self._consume(block)
+        except OSError as exc:
+            raise self._fail(exc) from None
+
+    def _consume(self, block: np.ndarray) -> None:
         times = np.rint(block[:, R.T] * 1e9).astype(np.int64).tolist()
         n = len(times)
         for enc, channel_id in self._topics:
@@ -130,14 +150,26 @@ class McapRunLog:
         self._fh.flush()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self.writer.add_metadata(name, data)
+        if self.failed:
+            return
+        try:
+            self.writer.add_metadata(name, data)
+        except OSError as exc:
+            raise self._fail(exc) from None
 
     def close(self) -> None:
+        """Finish the file and rename it; after a failed write, leave the ``.partial`` and
+        raise :class:`hil.records.LogWriteError` saying where the data is."""
         if self._closed:
             return
         self._closed = True
-        try:
-            self.writer.finish()
-        finally:
-            self._fh.close()
-        os.replace(self.partial, self.path)
+        if not self.failed:
+            try:
+                self.writer.finish()
+                self._fh.close()
+            except OSError as exc:
+                raise self._fail(exc) from None
+            os.replace(self.partial, self.path)
+            return
+        raise R.LogWriteError(f"the log was not finished ({self.failed}); every tick written "
+                              f"is in {self.partial} (hil salvage {self.partial})")

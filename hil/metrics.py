@@ -13,7 +13,11 @@ import math
 import numpy as np
 
 from hil import records as R
+from hil.rig import Status
 from hil.units import rad_to_urad
+
+
+SAFE_STATE = int(Status.SAFE_STATE)
 
 
 class RunningStd:
@@ -58,7 +62,9 @@ class StabilizationMetric:
     def consume(self, block: np.ndarray) -> None:
         if self.start_t is None and len(block):
             self.start_t = float(block[0, R.T])
-        rows = block[block[:, R.T] >= self.start_t + self.settle_s - 1e-9]
+        keep = block[:, R.T] >= self.start_t + self.settle_s - 1e-9
+        keep &= (block[:, R.STATUS].astype(np.int64) & SAFE_STATE) == 0  # the safe-stop row
+        rows = block[keep]
         self.error.add(rows[:, self._err_col])
         self.gyro.add(rows[:, self._gyro_col])
         truth = rows[:, self._truth_col]

@@ -86,9 +86,11 @@ def render(view: TelemetryView, status: dict):
     from rich.table import Table
     from rich.text import Text
 
+    who = (f" - run {status.get('run_id')} (pid {status.get('pid', '?')} on "
+           f"{status.get('host', '?')})" if status.get("run_id") else "")
     t = Table(title=f"hil {status.get('rig_id')} - {status.get('state')} - "
                     f"{status.get('controller', '?')} / {status.get('profile', '?')} / "
-                    f"{status.get('axis', '?')} - {status.get('elapsed_s', 0):.1f} s",
+                    f"{status.get('axis', '?')} - {status.get('elapsed_s', 0):.1f} s{who}",
               expand=True)
     for col in ("axis", "error trace (5 s)", "std urad", "rate deg/s", "accel deg/s^2",
                 "torque % peak"):

@@ -21,7 +21,7 @@ from hil.base_motion import TABLE_DT, chirp_table, random_table, recorded_table
 from hil.plant import BaseMotionArrays
 from hil.rigfile import StrictModel
 from hil.units import DEG
-from hil.validation import ConfigError, load_model
+from hil.validation import ConfigError, load_model, read_text_file
 
 MOTIONS = ("yaw", "pitch", "roll", "surge", "sway", "heave")
 """Base DOFs in the plant's order: rotations about the axes' centre, then translations."""
@@ -45,6 +45,8 @@ CSV_COLUMNS = {  # recorded-motion CSV header -> DOF; rotations in degrees, tran
     "y": "sway", "y_m": "sway", "sway": "sway", "sway_m": "sway", "z": "heave", "z_m": "heave",
     "heave": "heave", "heave_m": "heave"}
 TIME_COLUMNS = ("t", "time", "time_s", "t_s")
+MAX_CSV_BYTES = 64 * 2**20
+MAX_RECORDING_S = 3600.0
 
 
 class DisturbanceProfile(StrictModel):
@@ -72,13 +74,13 @@ class DisturbanceProfile(StrictModel):
     components: list[SineComponent] = []
     f_start_hz: float | None = Field(default=None, gt=0, le=200)
     f_end_hz: float | None = Field(default=None, gt=0, le=200)
-    sweep_s: float | None = Field(default=None, gt=0, le=3600)
+    sweep_s: float | None = Field(default=None, ge=0.1, le=3600)
     law: Literal["linear", "log"] = "linear"
     rms_deg: float | None = Field(default=None, gt=0, le=45)
     rms_m: float | None = Field(default=None, gt=0, le=5)
     band_hz: tuple[Annotated[float, Field(ge=0, le=200)], Annotated[float, Field(gt=0, le=200)]] | None = None
-    length_s: float | None = Field(default=None, gt=0, le=3600)
-    seed: Annotated[int, Field(ge=0)] = 0
+    length_s: float | None = Field(default=None, ge=1.0, le=3600)
+    seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
     file: str | None = None
     lowpass_hz: float | None = Field(default=None, gt=0, le=500)
     taper_s: Annotated[float, Field(ge=0, le=60)] = 0.5
@@ -151,33 +153,66 @@ class DisturbanceProfile(StrictModel):
         path = self.recording_path()
         src = self._source or path
         try:
-            with path.open(newline="") as fh:
-                rows = list(csv.reader(line for line in fh if not line.lstrip().startswith("#")))
-        except OSError as exc:
-            raise ConfigError(src, [f"field `file` = {self.file!r}: cannot read {path} ({exc.strerror})"]) from None
+            text = read_text_file(path, MAX_CSV_BYTES, "CSV file")
+        except ConfigError as exc:
+            raise ConfigError(src, [f"field `file` = {self.file!r}: {p}" for p in exc.problems]
+                              ) from None
+        try:
+            rows = [(n, r) for n, r in enumerate(csv.reader(text.splitlines()), start=1)
+                    if r and not r[0].lstrip().startswith("#")]
+        except csv.Error as exc:
+            raise ConfigError(path, [f"not a CSV file: {exc}"]) from None
         if len(rows) < 3:
             raise ConfigError(path, ["needs a header row and at least two samples"])
-        header = [h.strip().lower() for h in rows[0]]
+        header = [h.strip().lower() for h in rows[0][1]]
         tcols = [i for i, h in enumerate(header) if h in TIME_COLUMNS]
         unknown = [h for h in header if h not in CSV_COLUMNS and h not in TIME_COLUMNS]
-        if len(tcols) != 1 or unknown:
-            raise ConfigError(path, [f"header {rows[0]}: allowed one time column "
+        if len(tcols) != 1 or unknown or len(set(header)) != len(header):
+            raise ConfigError(path, [f"header {rows[0][1]}: allowed one time column "
                                      f"({', '.join(TIME_COLUMNS)}) and any of "
-                                     f"{', '.join(sorted(set(CSV_COLUMNS)))}"
+                                     f"{', '.join(sorted(set(CSV_COLUMNS)))}, each once"
                                      + (f"; unknown: {', '.join(unknown)}" if unknown else "")])
-        try:
-            data = np.array([[float(x) for x in r] for r in rows[1:] if r], dtype=float)
-        except ValueError as exc:
-            raise ConfigError(path, [f"not a number: {exc}"]) from None
-        if data.ndim != 2 or data.shape[1] != len(header) or not np.isfinite(data).all():
-            raise ConfigError(path, [f"every row needs {len(header)} finite numbers"])
+        data = np.empty((len(rows) - 1, len(header)))
+        for k, (line, r) in enumerate(rows[1:]):
+            if len(r) != len(header):
+                raise ConfigError(path, [f"line {line}: {len(r)} values (allowed: "
+                                         f"{len(header)}, one per header column)"])
+            for j, x in enumerate(r):
+                try:
+                    v = float(x)
+                except ValueError:
+                    raise ConfigError(path, [f"line {line}, column {header[j]}: {x!r} is not "
+                                             "a number"]) from None
+                if not math.isfinite(v):
+                    raise ConfigError(path, [f"line {line}, column {header[j]}: {x!r} "
+                                             "(allowed: a finite number)"])
+                data[k, j] = v
         t = data[:, tcols[0]]
-        if not (np.diff(t) > 0).all():
-            raise ConfigError(path, ["column time: must increase strictly"])
+        dt = np.diff(t)
+        if not (dt > 0).all():
+            bad = int(np.argmin(dt > 0)) + 1
+            raise ConfigError(path, [f"column {header[tcols[0]]}: must increase strictly "
+                                     f"(line {rows[bad + 1][0]})"])
+        if t[-1] - t[0] > MAX_RECORDING_S:
+            raise ConfigError(path, [f"column {header[tcols[0]]}: spans {t[-1] - t[0]:g} s "
+                                     f"(allowed: at most {MAX_RECORDING_S} s)"])
         columns = {CSV_COLUMNS[h]: data[:, i] for i, h in enumerate(header) if h in CSV_COLUMNS}
         if not columns:
             raise ConfigError(path, ["no motion column"])
+        if len(set(columns)) != sum(h in CSV_COLUMNS for h in header):
+            raise ConfigError(path, [f"header {rows[0][1]}: a motion named twice"])
         return t, columns
+
+    def check_readable(self) -> None:
+        """Build the base motion as a run would (reads a recording, draws a random motion),
+        so a profile that cannot be used fails here with its file named, before any rig."""
+        try:
+            self.base_arrays()
+        except ConfigError:
+            raise
+        except (ValueError, ArithmeticError, MemoryError) as exc:
+            raise ConfigError(self._source or self.name, [f"cannot build the motion: {exc}"]
+                              ) from None
 
     def base_arrays(self) -> BaseMotionArrays:
         """The profile in SI for the software plant (rad for rotations, m for translations)."""
@@ -254,10 +289,14 @@ def load_profile(path: Path | str) -> DisturbanceProfile:
 def find_profile(name_or_path: str) -> DisturbanceProfile:
     """A profile by name (``yaw-1hz``) from the shipped folder, or by path to a TOML file."""
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    try:
+        is_path = p.suffix == ".toml" or p.exists()
+    except OSError as exc:  # a name too long for the file system
+        raise ConfigError(p, [f"cannot use as a profile name or path ({exc.strerror})"]) from None
+    if is_path:
         return load_profile(p)
     candidate = profiles_dir() / "disturbances" / f"{name_or_path}.toml"
-    if not candidate.exists():
+    if len(candidate.name) > 255 or "/" in name_or_path or not candidate.exists():
         known = ", ".join(f.stem for f in profile_files())
         raise ConfigError(candidate, [f"no profile named {name_or_path!r} (known: {known})"])
     return load_profile(candidate)

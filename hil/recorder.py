@@ -45,11 +45,50 @@ MAX_BATCH = 100  # rows the recorder takes at once (0.1 s at 1 kHz)
 ABORT_REQUESTED, RECORDER_DISK_FULL, RECORDER_FAILED = 1.0, 2.0, 3.0
 
 
+SHM_PREFIX = "hil-ring-"
+
+
 class RecorderError(RuntimeError):
     pass
 
 
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_rings(shm_dir: str = "/dev/shm") -> list[str]:
+    """Unlink the rings of runs whose process and recorder both died (``kill -9`` of both):
+    each ring is named after the run's pid, so one whose pid is gone is nobody's."""
+    removed = []
+    try:
+        names = os.listdir(shm_dir)
+    except OSError:
+        return removed
+    for name in names:
+        if not name.startswith(SHM_PREFIX):
+            continue
+        try:
+            pid = int(name[len(SHM_PREFIX):].split("-")[0])
+        except ValueError:
+            continue
+        if pid != os.getpid() and not _pid_alive(pid):
+            try:
+                os.unlink(os.path.join(shm_dir, name))
+                removed.append(name)
+            except OSError:
+                pass
+    return removed
+
+
 class RecorderClient:
+    _count = 0
+
     def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool,
                  capacity: int = 16000, avoid_cpu: int | None = None,
                  telemetry: tuple | None = None) -> None:
@@ -60,7 +99,11 @@ class RecorderClient:
         self.path = Path(path)
         self.capacity = capacity
         size = 8 * (HEADER + capacity * R.N_FIELDS)
-        self._shm = shared_memory.SharedMemory(create=True, size=size)
+        remove_stale_rings()
+        RecorderClient._count += 1
+        self._shm = shared_memory.SharedMemory(
+            name=f"{SHM_PREFIX}{os.getpid()}-{RecorderClient._count}-{os.urandom(3).hex()}",
+            create=True, size=size)
         buf = np.ndarray((size // 8,), dtype=np.float64, buffer=self._shm.buf)
         buf[:] = 0.0
         self._header = buf[:HEADER]
@@ -115,10 +158,15 @@ class RecorderClient:
         """A one-element view the loop reads every tick: non-zero = abort requested remotely."""
         return self._header[H_ABORT:H_ABORT + 1]
 
-    def wait_ready(self, timeout_s: float = 30.0) -> None:
-        """Block (before the loop starts) until the recorder has its outputs open."""
+    def wait_ready(self, timeout_s: float = 30.0, stop=None) -> None:
+        """Block (before the loop starts) until the recorder has its outputs open; ``stop``
+        (the operator's flag) ends the wait with :class:`hil.stop.StopRequested`."""
+        from hil.stop import StopRequested
+
         end = time.monotonic() + timeout_s
         while not self._header[H_READY]:
+            if stop is not None and stop[0]:
+                raise StopRequested(stop[0], "while the recorder started")
             if not self._proc.is_alive():
                 why = ("its disk is full" if self._header[H_ABORT] == RECORDER_DISK_FULL
                        else f"exit code {self._proc.exitcode}")
@@ -160,7 +208,12 @@ class RecorderClient:
 def _recorder_main(shm_name: str, capacity: int, path: str, metadata: dict,
                    with_truth: bool, control, avoid_cpu: int | None, telemetry=None) -> None:
     import errno
+    import signal
 
+    # a terminal's Ctrl-C or systemd's group SIGTERM reaches this process too: the run decides
+    # when the log ends (it closes the ring), and if the run dies the recorder finishes alone
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, signal.SIG_IGN)
     shm = shared_memory.SharedMemory(name=shm_name)
     cell = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)[H_ABORT:H_ABORT + 1]
     try:
@@ -231,6 +284,10 @@ def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,
         time.sleep(0.002)
     fault = "the run's process died" if orphaned else None
     if orphaned:
+        try:  # nobody else will: the run that created the ring is gone
+            shm.unlink()
+        except OSError:
+            pass
         log.add_metadata("recorder", {"stopped_by": "the run's process died; every tick it "
                                       "handed over is here", "rows": str(log.messages)})
     else:

@@ -63,6 +63,11 @@ TICK_FIELDS_NO_TRUTH = tuple(f for f in FIELDS if f not in TRUTH_FIELDS)
 tick rather than one per group); rigs without ground truth log the fields without the truth."""
 
 
+class LogWriteError(RuntimeError):
+    """A consumer could not store the rows (full disk, file size limit, a failed recorder): the
+    loop stops safely; the message names the file that holds what was written before."""
+
+
 class RecordConsumer(Protocol):
     def consume(self, block: np.ndarray) -> None:
         """Rows of one block (n x N_FIELDS, float64); the array is reused after the call."""
@@ -108,10 +113,16 @@ class RecordStream:
     def flush(self) -> None:
         if self.fill:
             part = self.block[: self.fill] if self.storage is None else self.storage.take()
-            for c in self.consumers:
-                c.consume(part)
+            failed: LogWriteError | None = None
+            for c in self.consumers:  # a failing log must not starve the others of the block
+                try:
+                    c.consume(part)
+                except LogWriteError as exc:
+                    failed = exc
             self.rows_total += self.fill
             self.fill = 0
+            if failed is not None:
+                raise failed
 
     def close(self) -> None:
         """Flush what is buffered, then close every consumer even if one of them fails."""

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import json
+import math
 import time
 import tomllib
 from pathlib import Path
@@ -26,9 +27,10 @@ from hil.fused_loop import FusedLoop
 from hil.mcap_log import McapRunLog
 from hil.mcap_read import read_run
 from hil.metrics import StabilizationMetric
-from hil.rig import RawSample
+from hil.controller_design import CONTROLLER_NAMES
+from hil.rig import RawSample, Status
 from hil.rigfile import RigFile
-from hil.validation import validate
+from hil.validation import ConfigError, validate
 
 
 def rows_of(ticks: np.ndarray) -> np.ndarray:
@@ -47,11 +49,48 @@ def rows_of(ticks: np.ndarray) -> np.ndarray:
     return out
 
 
+RUN_KEYS = ("rig_toml", "controller", "axis", "settle_s", "profile")
+
+
 def load_logged_run(path: Path | str) -> tuple[np.ndarray, dict, RigFile]:
+    """(ticks, metadata, rig spec) of a run log; ConfigError naming the file and what is
+    missing or damaged (no tick, no run metadata, a rig file that does not validate, raw
+    signals that are not finite)."""
     topics, meta = read_run(path)
-    run = meta["run"]
-    spec = validate(RigFile, tomllib.loads(run["rig_toml"]), f"{path} (metadata run.rig_toml)")
-    return topics[R.TICK_TOPIC], meta, spec
+    run = meta.get("run", {})
+    missing = [k for k in RUN_KEYS if k not in run]
+    if missing:
+        raise ConfigError(path, [f"metadata `run`: missing {', '.join(missing)} (not a hil "
+                                 "run log)"])
+    where = f"{path} (metadata run.rig_toml)"
+    try:
+        data = tomllib.loads(run["rig_toml"])
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
+        raise ConfigError(where, [f"not valid TOML: {exc}"]) from None
+    spec = validate(RigFile, data, where)
+    if run["axis"] not in ("az", "el") or run["controller"] not in CONTROLLER_NAMES:
+        raise ConfigError(path, [f"metadata `run`: axis {run['axis']!r} / controller "
+                                 f"{run['controller']!r} unknown"])
+    try:
+        settle = float(run["settle_s"])
+    except ValueError:
+        settle = math.nan
+    if not 0 <= settle < 1e6:
+        raise ConfigError(path, [f"metadata `run.settle_s` = {run['settle_s']!r}: allowed a "
+                                 "number >= 0"])
+    ticks = topics.get(R.TICK_TOPIC)
+    if ticks is None or len(ticks) == 0:
+        raise ConfigError(path, [f"no {R.TICK_TOPIC} message: nothing to replay"])
+    raw = [ticks[f] for f in ("t", "accel_v", "gyro_dps", "encoder_counts")]
+    for name, col in zip(("t", "accel_v", "gyro_dps", "encoder_counts"), raw):
+        bad = ~np.isfinite(col.astype(float)) if col.ndim == 1 else \
+            ~np.isfinite(col.astype(float)).all(axis=1)
+        if bad.any():
+            raise ConfigError(path, [f"tick {int(np.argmax(bad))}: {name} is not finite (a "
+                                     "damaged log; allowed: finite raw signals)"])
+    if len(ticks) > 1 and not (np.diff(ticks["t"]) >= 0).all():
+        raise ConfigError(path, ["tick times go backwards (a damaged log)"])
+    return ticks, meta, spec
 
 
 def replay_offline(path: Path | str, out: Path | str, controller: str | None = None) -> dict:
@@ -72,6 +111,7 @@ def replay_offline(path: Path | str, out: Path | str, controller: str | None = N
     sample = RawSample()
     row = np.full(R.N_FIELDS, np.nan)
     src = rows_of(ticks)
+    src = src[(src[:, R.STATUS].astype(np.int64) & int(Status.SAFE_STATE)) == 0]  # read samples
     ti, ai, gi, ei, si = R.T, R.ACCEL_V, R.GYRO_DPS, R.ENCODER, R.STATUS
     tq = R.INDEX[f"{axis}_torque"]
     torque = np.zeros(len(src))

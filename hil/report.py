@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from hil.controller_design import CONTROLLER_NAMES
+from hil.campaign_runner import read_results
 from hil.mcap_read import read_run
 from hil.records import TICK_TOPIC
 from hil.thesis_results import REFERENCE_TITLES
@@ -27,6 +28,15 @@ from hil.thesis_results import REFERENCE_TITLES
 TRACE_S = 5.0
 AXIS_NAMES = {"az": "Azimuth", "el": "Elevation"}
 THESIS_ORDER = ("sdf-lqr", "accel-loop", "lte", "standard")
+
+
+_MD_SPECIAL = str.maketrans({c: "\\" + c for c in "\\`*_[]()#|!<>{}"})
+
+
+def _text(value) -> str:
+    """Text from a results file, safe inside the report's Markdown and HTML: HTML escaped, and
+    Markdown's own characters (emphasis, links, table pipes) taken literally."""
+    return html.escape(str(value), quote=True).translate(_MD_SPECIAL).replace("\n", " ")
 
 
 def _mean(values: list[float]) -> float | None:
@@ -117,10 +127,14 @@ def _table_md(axis: str, data: dict, ref_title: str | None) -> list[str]:
             if t:
                 s += f" ({t:g}, x{v / t:.2f})"
             parts.append(s)
-        lines.append(f"| {c} | " + " | ".join(parts) + " |")
+        lines.append(f"| {_text(c)} | " + " | ".join(parts) + " |")
     note = (f"urad; in brackets {ref_title} and our ratio to it; bold: the best controller."
             if ref_title else "urad; bold: the best controller.")
     return [f"### {AXIS_NAMES.get(axis, axis)}", "", *lines, "", note, ""]
+
+
+def _slug(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-." else "_" for ch in str(name))[:80]
 
 
 def _fig_bytes(fig) -> bytes:
@@ -169,8 +183,12 @@ def trace_figure(out_dir: Path, axis: str, controller: str, runs: list[dict]) ->
 
     fig, axes = plt.subplots(len(runs), 1, figsize=(8, 1.6 * len(runs) + 0.6), squeeze=False)
     for panel, r in zip(axes[:, 0], runs):
-        topics, _ = read_run(out_dir / r["mcap"])
-        ticks = topics[TICK_TOPIC]
+        try:
+            ticks = read_run(out_dir / r["mcap"])[0][TICK_TOPIC]
+        except Exception as exc:  # noqa: BLE001 - a damaged log is named, not drawn
+            panel.set_title(f"{r['profile']}: log {r['mcap']} cannot be read "
+                            f"({type(exc).__name__})", fontsize=9)
+            continue
         t = ticks["t"] - ticks["t"][0]
         e = ticks[f"{axis}_stabilization_error"]
         sel = (t >= r["settle_s"]) & (t < r["settle_s"] + TRACE_S)
@@ -192,14 +210,15 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
     results = out / "results.json"
     if not results.exists():
         raise FileNotFoundError(f"no results.json (run `hil campaign ... --out {out}` first)")
-    doc = json.loads(results.read_text())
+    doc = read_results(results)
     camp, rows = doc["campaign"], doc["runs"]
     ref_title = REFERENCE_TITLES.get(camp.get("reference") or "")
     data = collect(rows)
     images: list[tuple[str, str, bytes]] = []  # (file name, caption, png)
-    lines = [f"# Campaign {camp['name']}", "",
-             f"Rig `{camp['rig']}` ({camp['rig_kind']}); {len(rows)} of {camp['runs_planned']} "
-             f"runs recorded, {sum(r['status'] == 'ok' for r in rows)} ok.", ""]
+    lines = [f"# Campaign {_text(camp['name'])}", "",
+             f"Rig {_text(camp.get('rig', '?'))} ({_text(camp.get('rig_kind', '?'))}); "
+             f"{len(rows)} of {_text(camp.get('runs_planned', '?'))} runs recorded, "
+             f"{sum(r['status'] == 'ok' for r in rows)} ok.", ""]
     if data:
         lines += ["## Stabilization error (std, urad)", ""]
     for axis in sorted(data, key=lambda a: list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9):
@@ -215,22 +234,27 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
             lines += [f"### {AXIS_NAMES.get(axis, axis)}: other profiles", "",
                       "| controller | profile | std, urad |", "|---|---|---|"]
             for (c, prof), v in sorted(a["other"].items()):
-                lines.append(f"| {c} | {prof} | {v:.1f} |")
+                lines.append(f"| {_text(c)} | {_text(prof)} | {v:.1f} |")
             lines.append("")
     bad = [r for r in rows if r["status"] != "ok"]
     if bad:
         lines += ["## Runs that did not complete", ""]
-        lines += [f"- `{r['run_id']}`: {r['status']} - {r.get('reason', '')}" for r in bad]
+        lines += [f"- {_text(r['run_id'])}: {_text(r['status'])} - {_text(r.get('reason', ''))}"
+                  for r in bad]
         lines.append("")
     lines += ["## Traces", "", f"{TRACE_S:g} seconds of stabilization error after the settling "
               "time, per run (like the thesis's Figs 3.31-3.46).", ""]
     groups = defaultdict(list)
     for r in rows:
-        if r["status"] == "ok" and (out / r["mcap"]).exists():
-            groups[(r["axis"], r["controller"])].append(r)
+        if r["status"] != "ok" or not isinstance(r.get("mcap"), str):
+            continue
+        log = out / r["mcap"]
+        if not log.is_file() or not log.resolve().is_relative_to(out.resolve()):
+            continue  # a log outside the campaign folder is not this report's to read
+        groups[(r["axis"], r["controller"])].append(r)
     for (axis, ctl), runs in sorted(groups.items()):
         runs.sort(key=lambda r: (r.get("frequency_hz") or 0.0, r["profile"], r["seed"]))
-        name = f"traces-{axis}-{ctl}.png"
+        name = f"traces-{_slug(axis)}-{_slug(ctl)}.png"
         images.append((name, f"{AXIS_NAMES.get(axis, axis)}, {ctl}",
                        trace_figure(out, axis, ctl, runs)))
         lines += [f"![{name}](report/{name})", ""]
@@ -238,7 +262,7 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
     if ident:
         lines += ["## Identification", ""]
         for p in ident:
-            images.append((p.name, p.stem, p.read_bytes()))
+            images.append((p.name, _text(p.stem), p.read_bytes()))
             lines += [f"![{p.name}](report/{p.name})", ""]
     if fmt == "md":
         (out / "report").mkdir(exist_ok=True)
@@ -260,7 +284,10 @@ def _html(md_lines: list[str], images: dict[str, bytes]) -> str:
     for name, png in images.items():
         text = text.replace(f"(report/{name})",
                             f"(data:image/png;base64,{base64.b64encode(png).decode()})")
-    body = markdown.markdown(text, extensions=["tables"])
+    md = markdown.Markdown(extensions=["tables"])
+    md.preprocessors.deregister("html_block")  # raw HTML from any file is shown, never run
+    md.inlinePatterns.deregister("html")
+    body = md.convert(text)
     style = ("body{font-family:sans-serif;max-width:60em;margin:2em auto}table{border-collapse:"
              "collapse}td,th{border:1px solid #ccc;padding:.2em .6em;text-align:right}"
              "img{max-width:100%}")

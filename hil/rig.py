@@ -54,6 +54,7 @@ class Status(enum.IntFlag):
     ALPHA_Y_INVALID = 1 << 7
     ALPHA_Z_INVALID = 1 << 8
     FRAME_ERROR = 1 << 9  # serial frames with a bad CRC (or garbage) arrived since the last tick
+    SAFE_STATE = 1 << 10  # the log's row of the zeroing write on a safe stop (no sample read)
 
 
 class RawSample:
@@ -106,6 +107,7 @@ class Rig(Protocol):
     state: RigState
     tick_source: TickSource
     ground_truth: GroundTruth | None
+    last_volts: tuple[float, float]  # the last command written (0 V after safe())
 
     def arm(self) -> None:
         """CONFIGURED -> ARMED: open I/O, outputs written to zero."""
@@ -131,12 +133,19 @@ class Rig(Protocol):
         """Release I/O; outputs at zero; -> CLOSED (idempotent)."""
         ...
 
+    def diagnostics(self) -> dict:
+        """Counters for the run summary (late reads, serial frame errors); may be empty."""
+        ...
+
 
 class RigLifecycle:
     """State bookkeeping shared by rig implementations; they call the guards before acting."""
 
     def __init__(self) -> None:
         self.state = RigState.CONFIGURED
+
+    def diagnostics(self) -> dict:
+        return {}
 
     def _require(self, *allowed: RigState) -> None:
         if self.state not in allowed:

@@ -14,14 +14,17 @@ from typing import Annotated, Generic, Literal, TypeVar
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from hil.rig import N_ACCEL_CHANNELS, N_GYROS
-from hil.validation import load_model
+from hil.validation import read_text_file, read_toml, validate
 
 BodyAxis = Literal["x", "y", "z"]
 AxisT = TypeVar("AxisT")
 
 
 class StrictModel(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    """Every data file's tables: unknown keys refused, NaN and infinity refused in every number
+    (a NaN limit compares false and would switch its protection off)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class RealtimeSpec(StrictModel):
@@ -63,6 +66,15 @@ class TelemetrySpec(StrictModel):
         return self
 
 
+class IdentificationSafety(StrictModel):
+    """Looser limits for ``hil identify`` (open-loop sweeps and constant-rate motion), each
+    replacing the run's limit of the same name when set."""
+
+    max_rate_dps: Annotated[float, Field(gt=0, le=10000)] | None = None
+    max_angle_deg: tuple[Annotated[float, Field(gt=0, le=100000)], Annotated[float, Field(gt=0, le=100000)]] | None = None
+    max_torque_at_limit_s: Annotated[float, Field(gt=0, le=3600)] | None = None
+
+
 class SafetySpec(StrictModel):
     """Limits that send the loop to the safe state (outputs to zero within the tick)."""
 
@@ -70,8 +82,14 @@ class SafetySpec(StrictModel):
     max_frame_errors: Annotated[int, Field(ge=1, le=100000, description="ticks that lost a frame to a CRC error, within frame_error_window_ticks")] = 100
     frame_error_window_ticks: Annotated[int, Field(ge=1, le=1000000)] = 1000
     max_rate_dps: Annotated[float, Field(gt=0, le=10000, description="relative (gimbal to base) rate per axis, from the encoders")] = 200.0
-    max_angle_deg: Annotated[tuple[float, float], Field(description="|relative angle| per axis (az, el)")] = (360.0, 60.0)
+    max_angle_deg: Annotated[tuple[Annotated[float, Field(gt=0, le=100000)], Annotated[float, Field(gt=0, le=100000)]], Field(description="|relative angle| per axis (az, el)")] = (360.0, 60.0)
     max_torque_at_limit_s: Annotated[float, Field(gt=0, le=3600, description="time a torque command may stay at its limit")] = 0.5
+    max_stall_ms: Annotated[float, Field(gt=0, le=10000, description="wall clock: longest one tick may be late, skipped or computing")] = 20.0
+    identification: IdentificationSafety = IdentificationSafety()
+
+    def for_identification(self) -> SafetySpec:
+        """These limits with the ``[safety.identification]`` overrides (``hil identify``)."""
+        return self.model_copy(update=self.identification.model_dump(exclude_none=True))
 
 
 class AxisSpec(StrictModel):
@@ -430,7 +448,11 @@ class FrameSpec(StrictModel):
     byte_order: Literal["little", "big"] = "little"
     gyro_lsb_dps: Annotated[float, Field(gt=0, le=1.0, description="deg/s per count of the int32 rates")] = 1e-5
     crc_init: Annotated[int, Field(ge=0, le=0xFFFF)] = 0xFFFF  # CRC-16/CCITT (poly 0x1021)
-    correct_single_bit: bool = True  # CRC-16's distance 4: fix 1 flipped bit, reject 2
+    # repair a frame with one flipped bit from its CRC syndrome; a repaired frame must also be
+    # plausible (within the gyro range, and within these steps of the last frame)
+    correct_single_bit: bool = False
+    max_gyro_step_dps: Annotated[float, Field(gt=0, le=10000, description="largest gyro rate change between frames")] = 50.0
+    max_encoder_step_deg: Annotated[float, Field(gt=0, le=360, description="largest encoder change between frames")] = 1.0
 
 
 class SerialSpec(StrictModel):
@@ -492,6 +514,9 @@ class RigFile(StrictModel):
         for section in forbid:
             if getattr(self, section) is not None:
                 raise ValueError(f"a {self.kind} rig takes no [{section}] table")
+        if self.kind == "bench-sim" and self.serial.port != "pty":
+            raise ValueError(f"serial.port = {self.serial.port!r}: a bench-sim rig creates its "
+                             "card emulator's pseudo-terminal (allowed: 'pty')")
         if self.kind == "bench":
             missing = [i for i, c in enumerate(self.accelerometers.channels) if not c.daq_channel]
             if missing:
@@ -520,5 +545,6 @@ class LoadedRig:
 
 def load_rig(path: Path | str) -> LoadedRig:
     p = Path(path)
-    spec = load_model(RigFile, p)
-    return LoadedRig(p, spec, p.read_text())
+    text = read_text_file(p, what="rig file")
+    spec = validate(RigFile, read_toml(p), p)
+    return LoadedRig(p, spec, text)

@@ -4,23 +4,26 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 import platform
+import socket
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from hil import __version__
 from hil import records as R
+from hil import stop as hil_stop
 from hil.controller_design import CONTROLLER_NAMES, CONTROLLER_TABLES, torque_limit
 from hil.fused_loop import FusedLoop
-from hil.mcap_log import McapRunLog
+from hil.mcap_log import PARTIAL_SUFFIX, McapRunLog
 from hil.platform import EnvelopeExceeded, check_envelope
 from hil.metrics import StabilizationMetric
 from hil.faults import FaultPlan
 from hil.profiles import DisturbanceProfile
 from hil.rig_factory import build_rig
 from hil.realtime import RealtimeSession, loop_cpu
-from hil.recorder import RecorderClient
+from hil.recorder import RecorderClient, RecorderError
 from hil.rigfile import LoadedRig
 from hil.safety import SafetyMonitor
 from hil.scheduler import LoopFault, Scheduler
@@ -120,14 +123,83 @@ def run_metadata(req: RunRequest, n_ticks: int) -> dict[str, str]:
     }
 
 
+class RunSetupError(ValueError):
+    """The run cannot start as asked (log path, telemetry port): nothing was built or armed."""
+
+
+def check_log_path(path: Path) -> None:
+    """Refuse a log path the run could not write, before anything is built (exit 2)."""
+    path = Path(path)
+    if path.exists() and path.is_dir():
+        raise RunSetupError(f"log {path}: is a directory (allowed: a file name)")
+    if len(path.name) + len(".partial") > 255:
+        raise RunSetupError(f"log {path}: file name of {len(path.name)} characters (allowed: "
+                            "up to 246, with the .partial suffix of the file being written)")
+    parent = path.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunSetupError(f"log {path}: cannot create the folder {parent} "
+                            f"({exc.strerror or exc})") from None
+    if not parent.is_dir():
+        raise RunSetupError(f"log {path}: {parent} is not a folder")
+    probe = parent / f".{path.name}.probe-{os.getpid()}"
+    try:
+        with open(probe, "wb") as fh:
+            fh.write(b"\0" * 4096)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:
+        raise RunSetupError(f"log {path}: cannot write in {parent} ({exc.strerror or exc})") from None
+    finally:
+        try:
+            probe.unlink()
+        except OSError:
+            pass
+
+
+def check_port_free(endpoint: str) -> None:
+    """Refuse a telemetry endpoint whose port another process listens on (a second rig, or a
+    stand-in that would answer the console as this rig)."""
+    host, _, port = endpoint.removeprefix("tcp/").rpartition(":")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, int(port)))
+        except OSError as exc:
+            raise RunSetupError(
+                f"telemetry.listen = {endpoint!r}: the port is taken ({exc.strerror}); another "
+                "rig or process listens there (allowed: a free loopback port)") from None
+
+
+def log_location(log_path: Path) -> str:
+    """Which file holds a run's data: the finished log, or the ``.partial`` left for salvage."""
+    log_path = Path(log_path)
+    partial = log_path.with_name(log_path.name + PARTIAL_SUFFIX)
+    if log_path.exists():
+        return f"log finished: {log_path}"
+    if partial.exists():
+        return f"log not finished: the data is in {partial} (hil salvage {partial})"
+    return "no log was written"
+
+
 def run_test(req: RunRequest) -> RunResult:
-    """Run one test; the log is finished and the outputs are at zero whatever happens."""
+    """Run one test; the log is finished and the outputs are at zero whatever happens.
+
+    Raises :class:`RunSetupError` (nothing built), :class:`hil.stop.StopRequested` (a stop
+    request before the rig was armed) or :class:`LoopFault` (stopped safely, ``.result`` set).
+    """
     spec = req.rig.spec
     violations = check_envelope(req.profile, spec.platform)
     if violations and not req.allow_envelope:
         raise EnvelopeExceeded(req.profile.name, violations)
     n_ticks = int(round(req.duration_s * spec.loop.rate_hz))
-    log_path = req.log_path or default_log_path(req)
+    log_path = Path(req.log_path or default_log_path(req))
+    check_log_path(log_path)
+    telemetry_on = req.telemetry or spec.telemetry.enabled
+    if telemetry_on and not spec.telemetry.config_file:
+        check_port_free(spec.telemetry.listen)
+    hil_stop.check("before the run was built")
     zero_ticks = int(round(spec.zeroing.duration_s * spec.loop.rate_hz))
     zeroing = OffsetZeroing(spec, zero_ticks) if zero_ticks else None
     # the software plant's base starts moving when the loop starts, after zeroing at rest
@@ -140,30 +212,41 @@ def run_test(req: RunRequest) -> RunResult:
     # waits for the MCAP writer's chunk compression; in virtual time it is written inline
     meta, with_truth = run_metadata(req, n_ticks), rig.ground_truth is not None
     telemetry = None
-    if req.telemetry or spec.telemetry.enabled:
-        telemetry = (spec.telemetry, {"run_id": Path(log_path).stem, "controller": req.controller,
+    if telemetry_on:
+        telemetry = (spec.telemetry, {"run_id": log_path.stem, "controller": req.controller,
                                       "profile": req.profile.name, "axis": req.axis,
-                                      "rig": spec.name, "duration_s": req.duration_s,
+                                      "rig": spec.name, "pid": os.getpid(),
+                                      "host": platform.node(), "duration_s": req.duration_s,
                                       "torque_limit_nm": {a: torque_limit(spec, a)
                                                           for a in ("az", "el")}},
                      spec.loop.rate_hz)
-    log = (RecorderClient(log_path, meta, with_truth, avoid_cpu=loop_cpu(spec.loop.realtime),
-                          telemetry=telemetry)
-           if req.realtime else McapRunLog(log_path, meta, with_truth))
+    try:
+        log = (RecorderClient(log_path, meta, with_truth,
+                              avoid_cpu=loop_cpu(spec.loop.realtime), telemetry=telemetry)
+               if req.realtime else McapRunLog(log_path, meta, with_truth))
+    except OSError as exc:
+        rig.close()
+        raise RunSetupError(f"log {log_path}: cannot open ({exc.strerror or exc})") from None
+    except BaseException:
+        rig.close()
+        raise
     stream = (R.RecordStream([metric], storage=log) if req.realtime
               else R.RecordStream([log, metric]))
     recorder = log if isinstance(log, RecorderClient) else None
-    scheduler = Scheduler(rig, loop, stream, n_ticks, zeroing,
+    scheduler = Scheduler(rig, loop, stream, n_ticks,
                           SafetyMonitor(spec, recorder.abort_flag if recorder else None),
-                          spec.loop.max_consecutive_overruns,
-                          recorder.clock_cell if recorder else None)
+                          zeroing, spec.loop.max_consecutive_overruns,
+                          recorder.clock_cell if recorder else None,
+                          max_stall_s=spec.safety.max_stall_ms * 1e-3)
     fault: LoopFault | None = None
+    not_started: BaseException | None = None
     rt_report = None
+    close_error = None
     try:
         if recorder is not None:
-            recorder.wait_ready()
+            recorder.wait_ready(stop=hil_stop.cell())
             if telemetry is not None:
-                time.sleep(0.5)  # a waiting console's connect retry (<= 0.5 s) reaches the rig
+                _sleep_unless_stopped(0.5)  # a waiting console's connect retry (<= 0.5 s)
         if req.realtime:
             with RealtimeSession(spec.loop.realtime, fifo=req.fifo,
                                  period_s=1.0 / spec.loop.rate_hz) as rt_report:
@@ -172,29 +255,42 @@ def run_test(req: RunRequest) -> RunResult:
             scheduler.run()
     except LoopFault as exc:
         fault = exc
+    except (hil_stop.StopRequested, RecorderError) as exc:
+        not_started = exc
     finally:
+        summary = metric.summary()
+        timing = scheduler.timing.summary()
+        diagnostics = rig.diagnostics()
         try:
-            summary = metric.summary()
-            timing = scheduler.timing.summary()
-            log.add_metadata("result", {k: json.dumps(v) for k, v in summary.items()}
-                             | {"ticks": str(scheduler.ticks_done),
-                                "fault": fault.reason if fault else ""})
-            diagnostics = rig.diagnostics() if hasattr(rig, "diagnostics") else {}
-            outputs = getattr(rig, "last_volts", None)
-            log.add_metadata("rig", {"diagnostics": json.dumps(diagnostics),
-                                     "outputs_at_stop_v": json.dumps(outputs)})
-            log.add_metadata("timing", {k: json.dumps(v) for k, v in timing.items()}
-                             | {"clock": "wall" if req.realtime else "virtual",
-                                "realtime": json.dumps(rt_report.as_dict() if rt_report else None)})
-            log.add_metadata("events", {f"{i:04d}": f"t={t:.3f} s {axis}: {what}"
-                                        for i, (t, axis, what) in enumerate(loop.events)})
-            log.add_metadata("zeroing", {
-                "samples": str(zero_ticks),
-                "accel_offset_v": json.dumps(loop.sensing.accel_offset_v.tolist()),
-                "gyro_offset_dps": json.dumps(loop.sensing.gyro_offset_dps)})
+            try:
+                reason = (fault.reason if fault else str(not_started) if not_started else "")
+                log.add_metadata("result", {k: json.dumps(v) for k, v in summary.items()}
+                                 | {"ticks": str(scheduler.ticks_done), "fault": reason})
+                log.add_metadata("rig", {"diagnostics": json.dumps(diagnostics),
+                                         "outputs_at_stop_v": json.dumps(rig.last_volts)})
+                log.add_metadata("timing", {k: json.dumps(v) for k, v in timing.items()}
+                                 | {"clock": "wall" if req.realtime else "virtual",
+                                    "realtime": json.dumps(rt_report.as_dict() if rt_report
+                                                           else None)})
+                log.add_metadata("events", {f"{i:04d}": f"t={t:.3f} s {axis}: {what}"
+                                            for i, (t, axis, what) in enumerate(loop.events)})
+                log.add_metadata("zeroing", {
+                    "samples": str(zero_ticks),
+                    "accel_offset_v": json.dumps(loop.sensing.accel_offset_v.tolist()),
+                    "gyro_offset_dps": json.dumps(loop.sensing.gyro_offset_dps)})
+            finally:
+                stream.close()
+        except (OSError, R.LogWriteError, RecorderError) as exc:
+            close_error = exc  # the log could not be finished: say where its data is
         finally:
-            stream.close()
             rig.close()
+    if not_started is not None:
+        if isinstance(not_started, RecorderError):
+            raise RunSetupError(f"{not_started}; {log_location(log_path)}") from None
+        raise not_started
+    if close_error is not None and fault is None:
+        fault = LoopFault(f"the log could not be finished ({close_error})",
+                          scheduler.ticks_done)
     wall = scheduler.wall_s
     sim_s = scheduler.ticks_done / spec.loop.rate_hz
     result = RunResult(
@@ -208,7 +304,8 @@ def run_test(req: RunRequest) -> RunResult:
         stabilization_std_urad=summary["stabilization_std_urad"],
         gyro_integral_std_urad=summary["gyro_integral_std_urad"],
         true_angle_std_urad=summary["true_angle_std_urad"],
-        log=str(log_path),
+        log=str(log_path) if log_path.exists() else str(
+            log_path.with_name(log_path.name + PARTIAL_SUFFIX)),
         wall_s=wall,
         realtime_factor=sim_s / wall if wall > 0 else float("inf"),
         fault=fault.reason if fault else None,
@@ -219,5 +316,13 @@ def run_test(req: RunRequest) -> RunResult:
     )
     if fault is not None:
         fault.result = result  # type: ignore[attr-defined]
+        fault.log_state = log_location(log_path)  # type: ignore[attr-defined]
         raise fault
     return result
+
+
+def _sleep_unless_stopped(seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        hil_stop.check("before the rig was armed")
+        time.sleep(0.02)

@@ -56,10 +56,12 @@ def _all_finite(row, lo, hi, accel, gyro) -> bool:
 
 
 class SafetyMonitor:
-    def __init__(self, spec, abort_flag: np.ndarray | None = None) -> None:
-        """``abort_flag``: a one-element array set non-zero by the remote abort command."""
+    def __init__(self, spec, abort_flag: np.ndarray | None = None, limits=None) -> None:
+        """``abort_flag``: a one-element array set non-zero by the remote abort command.
+        ``limits``: a :class:`hil.rigfile.SafetySpec` other than the rig file's ``[safety]``
+        (``spec.safety.for_identification()`` for the identification procedures)."""
         self.abort = abort_flag if abort_flag is not None else np.zeros(1)
-        s = spec.safety
+        s = limits if limits is not None else spec.safety
         self.dt = 1.0 / spec.loop.rate_hz
         self.max_stale = s.max_stale_ticks
         self.max_errors = s.max_frame_errors

@@ -16,6 +16,8 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from hil.mcap_log import PARTIAL_SUFFIX
+from hil.mcap_read import MCAP_MAGIC
+from hil.validation import ConfigError
 
 
 def default_output(partial: Path) -> Path:
@@ -32,6 +34,16 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
     """Copy what is readable; returns {"output", "messages", "last_log_time_s", "stopped_by"}."""
     src = Path(partial)
     dst = Path(out) if out else default_output(src)
+    try:
+        with open(src, "rb") as fh:
+            head = fh.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise ConfigError(src, [f"cannot read ({exc.strerror or exc})"]) from None
+    if head != MCAP_MAGIC:
+        raise ConfigError(src, ["not an MCAP file (no MCAP magic at its start): nothing to "
+                                "salvage"])
+    if dst.resolve() == src.resolve():
+        raise ConfigError(dst, ["--out is the file being salvaged (allowed: another file)"])
     schemas: dict[int, int] = {}
     channels: dict[int, int] = {}
     n, last_t, stopped = 0, None, "end of file"
@@ -60,6 +72,10 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
         writer.add_metadata("salvage", {"source": str(src), "messages": str(n),
                                         "stopped_by": stopped})
         writer.finish()
+    if n == 0:
+        tmp.unlink()
+        raise ConfigError(src, [f"no complete chunk of messages ({stopped}): nothing to "
+                                "salvage; no file written"])
     tmp.replace(dst)
     return {"output": str(dst), "messages": n,
             "last_log_time_s": last_t / 1e9 if last_t is not None else None,

@@ -26,17 +26,23 @@ from hil.kinematics import AccelerometerArray
 from hil.rig import RawSample, Status
 from hil.units import DEG, counts_to_rad, g_to_mps2, rad_per_count
 
-ACCEL_SATURATED = int(Status.ACCEL_SATURATED)
-ALPHA_X = int(Status.ALPHA_X_INVALID)
-ALPHA_Y = int(Status.ALPHA_Y_INVALID)
-ALPHA_Z = int(Status.ALPHA_Z_INVALID)
-R_ACCEL, R_GYRO, R_ENC, R_LOOP = R.ACCEL_V, R.GYRO_DPS, R.ENCODER, R.LOOP0
+def kernel_layout() -> np.ndarray:
+    """The record columns and status bits :func:`_sense` uses, passed as an argument: numba's
+    cache keys a compiled kernel on its own source file only, so constants it read from
+    :mod:`hil.records` or :mod:`hil.rig` as globals would stay baked in after those change."""
+    return np.array([R.ACCEL_V, R.GYRO_DPS, R.ENCODER, R.LOOP0, int(Status.ACCEL_SATURATED),
+                     int(Status.ALPHA_X_INVALID), int(Status.ALPHA_Y_INVALID),
+                     int(Status.ALPHA_Z_INVALID)], dtype=np.int64)
 
 
 @njit(cache=True)
 def _sense(accel_v, gyro_dps, enc, status, bias_v, zero_v, inv_scale, limit, matrix, masks,
-           gyro_index, gyro_offset, rpc, out, row):
-    """The numeric core of :meth:`InertialSensing.update` (one call per tick)."""
+           gyro_index, gyro_offset, rpc, out, row, layout):
+    """The numeric core of :meth:`InertialSensing.update` (one call per tick). ``layout``:
+    :func:`kernel_layout` (record columns of the raw signals and the loop's first field, and
+    the status bits of saturation and of each invalid angular-acceleration axis)."""
+    R_ACCEL, R_GYRO, R_ENC, R_LOOP = layout[0], layout[1], layout[2], layout[3]
+    ACCEL_SATURATED, ALPHA_X, ALPHA_Y, ALPHA_Z = layout[4], layout[5], layout[6], layout[7]
     n = accel_v.shape[0]
     bad = 0
     for ch in range(n):
@@ -124,6 +130,7 @@ class InertialSensing:
         self._rpc = np.array([rad_per_count(spec.axes.az.encoder_counts_per_rev),
                               rad_per_count(spec.axes.el.encoder_counts_per_rev)])
         self._out = np.zeros(11)
+        self._layout = kernel_layout()
         self._scratch_row = np.zeros(R.N_FIELDS)
         self.alpha = (0.0, 0.0, 0.0)
         self.rate_az = self.accel_az = self.rate_el = self.accel_el = 0.0
@@ -154,7 +161,7 @@ class InertialSensing:
         s.status = _sense(s.accel_v, s.gyro_dps, s.encoder_counts, s.status, self._bias_v,
                           self._zero_v, self._inv_scale, self._limit, self._matrix, self._masks,
                           self._gyro_index, self._gyro_offset, self._rpc, out,
-                          self._scratch_row if row is None else row)
+                          self._scratch_row if row is None else row, self._layout)
         self.rate_az, self.accel_az, self.rate_el, self.accel_el = out[0], out[1], out[2], out[3]
         self.accel_valid_az = out[4] > 0.5
         self.accel_valid_el = out[5] > 0.5

@@ -3,19 +3,32 @@ decoder. Pure: bytes in, frames out, no I/O.
 
 The decoder never raises on any input and yields only frames whose CRC-16/CCITT checks
 (``binascii.crc_hqx``, 0.3 us per frame); it counts CRC errors, garbage bytes and sequence gaps.
-CRC-16/CCITT has a Hamming distance of 4 at this length, so a frame with one flipped bit in
-seq..crc is corrected (its syndrome names the bit) and one with two is rejected, never
-miscorrected (``correct_single_bit``, on by default; ``corrected`` counts them).
+
+Single-bit correction (``correct_single_bit``, off by default): CRC-16/CCITT has a Hamming
+distance of 4 at this length, so a frame with exactly one flipped bit in seq..crc is repaired
+from its syndrome. But 208 of the 65,536 syndromes name a single bit, so a window with *more*
+damage - or random bytes that happen to hold the sync word - is "corrected" into a wrong frame
+about once in 315 (measured: 234 of 71,428 bad frames, gyro rates up to 21,416 deg/s). A
+corrected frame is therefore accepted only if it is also plausible: every gyro rate within the
+sensor's range, each rate and encoder count within its largest change per frame of the last
+accepted frame, the status within its defined bits and the sequence number a small step ahead
+(``implausible`` counts the rejected ones). ``corrected`` counts the accepted ones, and the
+serial card flags them like lost frames, so they count toward the CRC-burst limit.
 """
 
 from __future__ import annotations
 
 import binascii
+import math
 import struct
 from dataclasses import dataclass
 
 FRAME_LEN = 28
 _BODY = slice(2, 26)
+
+
+STATUS_BITS = 0x1F  # the card's defined status bits (docs/serial-card-protocol.md)
+MAX_SEQ_STEP = 64  # a corrected frame's sequence number must follow the last one this closely
 
 
 @dataclass(frozen=True)
@@ -24,12 +37,27 @@ class FrameFormat:
     byte_order: str = "little"
     gyro_lsb_dps: float = 1e-5
     crc_init: int = 0xFFFF
-    correct_single_bit: bool = True
+    correct_single_bit: bool = False
+    # plausibility of a corrected frame (0 = no check of that field)
+    max_gyro_dps: float = 375.0  # the gyro's range
+    max_gyro_step_dps: float = 50.0  # largest rate change between two frames
+    max_encoder_step_counts: tuple[int, int] = (0, 0)  # largest count change per frame (az, el)
 
     @classmethod
-    def from_spec(cls, frame) -> FrameFormat:
+    def from_spec(cls, frame, gyro_range_dps: float = 375.0,
+                  counts_per_rev: tuple[int, int] | None = None) -> FrameFormat:
+        """From a rig file's ``serial.frame`` table, the gyros' range and the encoders'
+        resolution (for the largest encoder step per frame)."""
+        steps = (0, 0) if counts_per_rev is None else tuple(
+            max(1, int(math.ceil(frame.max_encoder_step_deg / 360.0 * c))) for c in counts_per_rev)
         return cls(frame.sync, frame.byte_order, frame.gyro_lsb_dps, frame.crc_init,
-                   frame.correct_single_bit)
+                   frame.correct_single_bit, gyro_range_dps, frame.max_gyro_step_dps, steps)
+
+    @classmethod
+    def from_rig(cls, spec) -> FrameFormat:
+        ax = spec.axes
+        return cls.from_spec(spec.serial.frame, spec.gyros.range_dps,
+                             (ax.az.encoder_counts_per_rev, ax.el.encoder_counts_per_rev))
 
     @property
     def prefix(self) -> str:
@@ -82,7 +110,29 @@ class FrameDecoder:
         self.frames = 0
         self._last_seq: int | None = None
         self.corrected = 0
+        self.implausible = 0
         self._syndromes = _single_bit_syndromes(fmt) if fmt.correct_single_bit else {}
+        self._last: tuple[int, int, int, int, int] | None = None  # gx, gy, gz, ea, ee (raw)
+        lsb = fmt.gyro_lsb_dps
+        self._max_g = fmt.max_gyro_dps / lsb if fmt.max_gyro_dps > 0 else math.inf
+        self._max_dg = fmt.max_gyro_step_dps / lsb if fmt.max_gyro_step_dps > 0 else math.inf
+        self._max_de = tuple(c if c > 0 else math.inf for c in fmt.max_encoder_step_counts)
+
+    def _plausible(self, seq: int, g: tuple[int, int, int], ea: int, ee: int,
+                   status: int) -> bool:
+        """Whether a corrected frame's fields could have come from the card (module doc)."""
+        if status & ~STATUS_BITS or any(abs(x) > self._max_g for x in g):
+            return False
+        if self._last is None or self._last_seq is None:
+            return True
+        step = (seq - self._last_seq) & 0xFFFF
+        if not 1 <= step <= MAX_SEQ_STEP:
+            return False
+        last = self._last
+        if any(abs(x - y) > self._max_dg * step for x, y in zip(g, last[:3])):
+            return False
+        return (abs(ea - last[3]) <= self._max_de[0] * step
+                and abs(ee - last[4]) <= self._max_de[1] * step)
 
     def _correct(self, body: bytes, crc: int) -> bytes | None:
         """The body with its one flipped bit undone, or None (not a single-bit error)."""
@@ -121,9 +171,15 @@ class FrameDecoder:
                 if fixed is None:
                     i = j + 1
                     continue
-                body = fixed
+                seq, gx, gy, gz, ea, ee, status = self._body.unpack(fixed)
+                if not self._plausible(seq, (gx, gy, gz), ea, ee, status):
+                    self.implausible += 1
+                    i = j + 1
+                    continue
                 self.corrected += 1
-            seq, gx, gy, gz, ea, ee, status = self._body.unpack(body)
+            else:
+                seq, gx, gy, gz, ea, ee, status = self._body.unpack(body)
+            self._last = (gx, gy, gz, ea, ee)
             if self._last_seq is not None:
                 gap = (seq - self._last_seq - 1) & 0xFFFF
                 self.sequence_gaps += gap

@@ -5,13 +5,15 @@ Key space (``<rig>`` is ``telemetry.rig_id``):
 
 - ``hil/<rig>/telemetry/loop``: decimated tick samples (``rate_hz``, default 100 Hz), ``batch``
   samples per message (default 10: 10 messages/s of 744 bytes), congestion control DROP;
-- ``hil/<rig>/status``: queryable, JSON {state, run_id, controller, profile, axis, elapsed_s,
-  ticks, fault};
+- ``hil/<rig>/status``: queryable, JSON {state, run_id, pid, host, controller, profile, axis,
+  elapsed_s, ticks, fault} (pid and host: the rig's identity, so a stand-in is visible);
 - ``hil/<rig>/alive``: liveliness token while a run is live;
 - ``hil/<rig>/events``: JSON run events {event: start | stop | fault, run_id, t, reason};
-- ``hil/<rig>/command/abort``: the only remote command (go to the safe state), subscribed to
-  only when ``telemetry.abort`` is on, which needs a config file with authentication and
-  access control; otherwise nothing listens on command keys.
+- ``hil/<rig>/command/abort``: the only remote command (go to the safe state), a queryable
+  declared only when ``telemetry.abort`` is on, which needs a config file with authentication
+  and access control; otherwise nothing answers on command keys. The rig replies
+  ``{"accepted": true, "state": "stopping", run_id, pid, host}`` once the loop's abort flag is
+  set, so ``hil abort`` reports success only when the rig confirmed it.
 
 Payload of ``telemetry/loop`` (little-endian): header ``<4sHHIH`` = magic ``b"HILT"``, version
 1, number of fields F, message sequence number, number of samples N; then N x F float32 in the
@@ -126,12 +128,23 @@ class TelemetryPublisher:
         self._token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
         self.loop_rate_hz = loop_rate_hz
         self._abort = None
+        self._on_abort = on_abort
         if cfg.abort and on_abort is not None:  # the only remote command; off by default
-            self._abort = self.session.declare_subscriber(f"{self.prefix}/command/abort",
-                                                          lambda sample: on_abort())
+            self._abort = self.session.declare_queryable(f"{self.prefix}/command/abort",
+                                                         self._abort_query)
 
     def _answer(self, query) -> None:
         query.reply(query.key_expr, json.dumps(self.status))
+
+    def _abort_query(self, query) -> None:
+        """The abort command is a query, so the sender learns that it was accepted: the reply
+        comes after the flag the loop reads on its next tick is set (access control decides
+        who may send the query; nobody else gets a reply)."""
+        self._on_abort()
+        query.reply(query.key_expr, json.dumps({"accepted": True, "state": "stopping",
+                                                "run_id": self.status.get("run_id"),
+                                                "pid": self.status.get("pid"),
+                                                "host": self.status.get("host")}))
 
     def event(self, kind: str, **info) -> None:
         self._events.put(json.dumps({"event": kind, "run_id": self.status.get("run_id")} | info))

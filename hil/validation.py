@@ -25,22 +25,57 @@ class ConfigError(ValueError):
         super().__init__("\n".join(f"{self.path}: {p}" for p in problems))
 
 
-def read_toml(path: Path | str) -> dict[str, Any]:
+MAX_FILE_BYTES = 4 * 2**20
+"""The largest rig, profile, campaign or fault file read (the shipped ones are under 10 KB)."""
+
+
+def read_text_file(path: Path | str, max_bytes: int = MAX_FILE_BYTES, what: str = "file") -> str:
+    """The UTF-8 text of a regular file of at most ``max_bytes``, or a ConfigError saying why
+    not (missing, a folder, a device or pipe, too large, unreadable, not UTF-8 text)."""
     p = Path(path)
     try:
+        if not p.exists():
+            raise ConfigError(p, [f"{what} not found"])
+        if p.is_dir():
+            raise ConfigError(p, [f"is a folder (allowed: a {what})"])
+        if not p.is_file():
+            raise ConfigError(p, [f"is not a regular file (allowed: a {what}, not a device "
+                                  "or pipe)"])
+        size = p.stat().st_size
+        if size > max_bytes:
+            raise ConfigError(p, [f"{size} bytes (allowed: a {what} of at most {max_bytes})"])
         with p.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(p, ["file not found"]) from None
+            data = fh.read(max_bytes + 1)
+    except OSError as exc:
+        raise ConfigError(p, [f"cannot read: {exc.strerror or exc}"]) from None
+    if len(data) > max_bytes:
+        raise ConfigError(p, [f"more than {max_bytes} bytes (allowed: a {what} of at most "
+                              f"{max_bytes})"])
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(p, [f"not UTF-8 text (byte {exc.start}: {exc.reason}); allowed: "
+                              "a UTF-8 text file"]) from None
+
+
+def read_toml(path: Path | str) -> dict[str, Any]:
+    p = Path(path)
+    text = read_text_file(p, what="TOML file")
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(p, [f"not valid TOML: {exc}"]) from None
+    except RecursionError:
+        raise ConfigError(p, ["not usable TOML: nested too deeply"]) from None
 
 
 def validate(model: type[M], data: dict[str, Any], path: Path | str) -> M:
     try:
         return model.model_validate(data)
     except pydantic.ValidationError as exc:
-        raise ConfigError(path, [_describe(model, err) for err in exc.errors()]) from None
+        raise ConfigError(path, [_describe(model, err) for err in exc.errors()[:50]]) from None
+    except RecursionError:
+        raise ConfigError(path, ["nested too deeply to validate"]) from None
 
 
 def load_model(model: type[M], path: Path | str) -> M:

@@ -227,16 +227,23 @@ def test_ctrl_c_on_a_sequential_campaign_records_the_run_as_aborted_and_stops(tm
     real = hil.run.run_test
     calls = []
 
+    from hil import stop as hil_stop
+    from hil.scheduler import LoopFault
+
     def interrupted(req):
         calls.append(req.profile.name)
-        if req.profile.name == "yaw-5hz":
-            raise KeyboardInterrupt  # what SIGINT / SIGTERM raise inside the scheduler
+        if req.profile.name == "yaw-5hz":  # SIGINT / SIGTERM set the flag; the loop stops
+            hil_stop.request(signal.SIGINT)
+            raise LoopFault("stopped by the operator (SIGINT)", 120)
         return real(req)
 
     monkeypatch.setattr(hil.run, "run_test", interrupted)
     checked = load_campaign(write_campaign(tmp_path, SMALL.format(duration=1.0)))
-    with pytest.raises(CampaignInterrupted):
-        run_campaign(checked, tmp_path / "out", jobs=1)
+    try:
+        with pytest.raises(CampaignInterrupted):
+            run_campaign(checked, tmp_path / "out", jobs=1)
+    finally:
+        hil_stop.clear()
     rows = json.loads((tmp_path / "out" / "results.json").read_text())["runs"]
     assert [(r["profile"], r["status"]) for r in rows] == [("yaw-1hz", "ok"), ("yaw-5hz", "aborted")]
     assert calls == ["yaw-1hz", "yaw-5hz"]  # nothing ran after the interrupt

@@ -10,6 +10,7 @@ import hil.run as run_module
 from drivers.simulated import SimulatedRig
 from hil.cli import main
 from hil.mcap_read import read_run
+from hil.rig import Status
 from hil.profiles import find_profile
 from hil.run import RunRequest, run_test
 from hil.scheduler import LoopFault
@@ -102,7 +103,9 @@ def test_fault_drives_outputs_to_zero_and_keeps_every_recorded_tick(sim_rig, tmp
     assert rigs[0].last_volts == (0.0, 0.0)
     topics, meta = read_run(log)  # the official reader accepts the file: it was finished
     loop_ticks = FailingRig.fail_at - int(sim_rig.spec.zeroing.duration_s * 1000)  # after zeroing
-    assert len(topics["/hil/tick"]) == loop_ticks
+    ticks = topics["/hil/tick"]
+    assert len(ticks) == loop_ticks + 1  # every tick, then the zeroing write as its own row
+    assert ticks["status"][-1] & int(Status.SAFE_STATE) and ticks["az_command_v"][-1] == 0.0
     assert meta["result"]["fault"].startswith("OSError")
     assert info.value.result.ticks == loop_ticks
 

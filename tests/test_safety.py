@@ -127,9 +127,9 @@ def test_sigterm_stops_a_run_safely(tmp_path):
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 3, err
-    assert "interrupted by the operator" in err
+    assert "stopped by the operator (SIGTERM)" in err
     topics, meta = read_run(log)  # complete, with its summary
-    assert "interrupted" in meta["result"]["fault"]
+    assert "stopped by the operator" in meta["result"]["fault"]
     assert json.loads(meta["rig"]["outputs_at_stop_v"]) == [0.0, 0.0]
     assert len(topics["/hil/tick"]) > 100
 
@@ -251,3 +251,104 @@ def test_a_loop_fault_crosses_a_process_boundary():
     back = pickle.loads(pickle.dumps(LoopFault("over-speed on az", 1234)))
     assert (back.reason, back.tick) == ("over-speed on az", 1234)
     assert str(back) == "run stopped at tick 1234: over-speed on az"
+
+
+def test_one_long_stall_stops_a_wall_clock_run(tmp_path):
+    # one tick's read takes 0.3 s (a stall under CPU load measured 272 ms): not a run of
+    # consecutive overruns, but the drives held a stale command for 300 ms
+    res, log = run_with(tmp_path, 'kind = "compute_stall"\nstall_s = 0.3\nstart_s = 1.0\n'
+                        'end_s = 1.001\n', extra=("--realtime", "--no-fifo"), duration="3")
+    ticks = tripped(res, log, "the loop stalled")
+    assert "safety.max_stall_ms = 20" in res.output
+    t = ticks["t"] - ticks["t"][0]
+    assert 0.999 <= t[-1] < 1.5  # stopped at the stalled tick, not at the end of the run
+
+
+def test_the_stall_limit_is_the_rig_files(tmp_path):
+    # a limit above the stall: the run goes on (the limit is data, not a constant)
+    rig = tmp_path / "rig.toml"
+    rig.write_text(SIM.read_text() + "\n[safety]\nmax_stall_ms = 2000\n")
+    res, _log = run_with(tmp_path, 'kind = "compute_stall"\nstall_s = 0.3\nstart_s = 1.0\n'
+                         'end_s = 1.001\n', rig=rig, extra=("--realtime", "--no-fifo"),
+                         duration="2")
+    assert "the loop stalled" not in res.output
+
+
+@pytest.mark.parametrize("table, field, value", [
+    ("safety", "max_angle_deg", "[nan, nan]"),
+    ("safety", "max_rate_dps", "inf"),
+    ("safety", "max_stall_ms", "nan"),
+    ("controllers.standard.az", "kp", "nan"),
+    ("plant", "gyro_noise_var_dps2", "inf"),
+    ("zeroing", "max_rate_dps", "-inf"),
+])
+def test_nan_and_infinity_are_refused_in_every_limit_and_gain(tmp_path, table, field, value):
+    import tomllib
+
+    import tomlkit
+
+    doc = tomlkit.parse(SIM.read_text())
+    node = doc
+    for part in table.split("."):
+        node = node.setdefault(part, tomlkit.table())
+    node[field] = tomllib.loads(f"x = {value}")["x"]
+    rig = tmp_path / "rig.toml"
+    rig.write_text(tomlkit.dumps(doc))
+    res = CliRunner().invoke(main, ["check", str(rig)])
+    assert res.exit_code == 2 and f"{table}.{field}" in res.output, res.output
+    assert "finite" in res.output
+
+
+@pytest.mark.parametrize("kind, text", [
+    ("profile", 'name = "p"\nkind = "sinusoid"\nmotion = "yaw"\nfrequency_hz = nan\n'
+                'amplitude_pp_deg = 0.5\n'),
+    ("profile", 'name = "p"\nkind = "sines"\n[[components]]\nmotion = "yaw"\n'
+                'frequency_hz = 1.0\namplitude_pp = inf\n'),
+    ("faults", '[[faults]]\nkind = "encoder_jump"\naxis = "az"\noffset_deg = nan\n'),
+    ("campaign", 'name = "p"\nduration_s = nan\n[[group]]\naxes = ["az"]\n'
+                 'controllers = ["standard"]\nprofiles = ["yaw-1hz"]\n'),
+])
+def test_nan_is_refused_in_profiles_faults_and_campaigns(tmp_path, kind, text):
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    res = CliRunner().invoke(main, ["check", str(f)])
+    assert res.exit_code == 2 and "finite" in res.output, res.output
+
+
+def test_identification_runs_under_the_safety_monitor(tmp_path):
+    # the sweep drives the azimuth open loop; with a tight angle limit it must trip, safely
+    rig = tmp_path / "rig.toml"
+    rig.write_text(SIM.read_text() + "\n[safety.identification]\nmax_angle_deg = [0.001, 60.0]\n")
+    res = CliRunner().invoke(main, ["identify", "sweep", "--rig", str(rig), "--axis", "az",
+                                    "--points", "10", "--plot", str(tmp_path / "s.png")])
+    assert res.exit_code == 3, res.output
+    assert "az over-angle" in res.output and "safety.max_angle_deg = 0.001" in res.output
+    assert "Traceback" not in res.output
+
+
+def test_a_scheduler_cannot_be_built_without_a_safety_monitor(sim_rig):
+    from drivers.simulated import SimulatedRig
+    from hil import records as R
+    from hil.fused_loop import FusedLoop
+    from hil.profiles import at_rest
+    from hil.scheduler import Scheduler
+
+    rig = SimulatedRig(sim_rig.spec, at_rest(), 1)
+    with pytest.raises(TypeError, match="SafetyMonitor"):
+        Scheduler(rig, FusedLoop(sim_rig.spec), R.RecordStream([]), 10, None)
+
+
+@pytest.mark.realtime
+def test_the_first_paced_ticks_run_warm_code(tmp_path):
+    # every kernel on the tick's path is loaded before arming: before the fix the first tick
+    # computed 9-23 ms (safety's kernel loading) and skipped 8-22 ticks. Bound: 5 ms, a
+    # quarter of the cold cost and far above a warm tick (~0.1 ms) plus this VM's stalls.
+    log = tmp_path / "warm.mcap"
+    res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz", "--duration",
+                                    "2", "--realtime", "--no-fifo", "--log", str(log)])
+    assert res.exit_code == 0, res.output
+    ticks = read_run(log)[0]["/hil/tick"]
+    first = ticks["compute_us"][:100]
+    assert first[0] < 5000 and first.max() < 5000, first[:5]
+    t = ticks["t"][:100]
+    assert (abs(t[1:] - t[:-1] - 1e-3) < 1e-9).all()  # no tick skipped in the first 100

@@ -11,6 +11,7 @@ from hil.fused_loop import FusedLoop
 from hil.faults import Fault, FaultPlan
 from hil.profiles import at_rest, find_profile
 from hil.rig import RawSample, Status
+from hil.safety import SafetyMonitor
 from hil.scheduler import LoopFault, Scheduler, acquire_at_rest
 from hil.sensing import InertialSensing, OffsetZeroing
 from hil.units import DEG
@@ -77,7 +78,7 @@ def test_zeroing_is_refused_while_the_platform_moves(sim_rig):
     rig = SimulatedRig(spec, find_profile("yaw-1hz").base_arrays(), 1)  # moving from t = 0
     loop = FusedLoop(spec)
     stream = R.RecordStream([])
-    sched = Scheduler(rig, loop, stream, 100, OffsetZeroing(spec, 1000))
+    sched = Scheduler(rig, loop, stream, 100, SafetyMonitor(spec), OffsetZeroing(spec, 1000))
     with pytest.raises(LoopFault, match=r"zeroing refused: the rig is moving \(gyro z varies"):
         sched.run()
     assert rig.last_volts == (0.0, 0.0) and stream.rows_total == 0
@@ -86,7 +87,8 @@ def test_zeroing_is_refused_while_the_platform_moves(sim_rig):
 def test_zeroing_succeeds_when_the_motion_starts_after_it(sim_rig):
     spec = sim_rig.spec
     rig = SimulatedRig(spec, find_profile("yaw-1hz").base_arrays().delayed(1.0), 1)
-    sched = Scheduler(rig, FusedLoop(spec), R.RecordStream([]), 100, OffsetZeroing(spec, 1000))
+    sched = Scheduler(rig, FusedLoop(spec), R.RecordStream([]), 100, SafetyMonitor(spec),
+                      OffsetZeroing(spec, 1000))
     sched.run()
     assert sched.ticks_done == 100
 

@@ -16,6 +16,7 @@ from hil.serial_frames import FRAME_LEN, FrameDecoder, FrameEncoder, FrameFormat
 from tests.conftest import PROFILES
 
 FMT = FrameFormat()
+FIX = FrameFormat(correct_single_bit=True)  # single-bit correction on (off by default)
 BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
 
 
@@ -51,13 +52,17 @@ def test_resynchronizes_after_garbage_and_corruption_and_counts_it():
 
 def test_single_bit_errors_are_corrected_and_double_bit_errors_rejected():
     raw = frames(1)[0]
-    dec = FrameDecoder(FMT)
+    corrected = 0
     for bit in range(2 * 8, 28 * 8):  # every bit of seq..crc
         b = bytearray(raw)
         b[bit // 8] ^= 1 << (bit % 8)
+        dec = FrameDecoder(FIX)
         (f,) = dec.feed(bytes(b))
         assert f.encoder_counts == (1000, -7) and f.gyro_dps == pytest.approx((0.0, 0.0, 1.5))
-    assert dec.corrected == 26 * 8
+        corrected += dec.corrected
+    assert corrected == 26 * 8
+    assert FrameDecoder(FMT).feed(bytes(b)) == []  # off by default: a bad CRC is a lost frame
+    dec = FrameDecoder(FIX)
     rng = np.random.default_rng(1)
     for _ in range(2000):
         b = bytearray(raw)
@@ -87,7 +92,7 @@ def test_a_million_random_bytes_never_raise_nor_give_a_frame_with_a_bad_crc():
     got = []
     for i in range(0, len(stream), 4096):
         got += dec.feed(stream[i:i + 4096])
-    corrected = FrameDecoder(FMT)
+    corrected = FrameDecoder(FIX)
     for i in range(0, len(stream), 4096):  # with correction on: never raises, frames CRC-valid
         for f in corrected.feed(stream[i:i + 4096]):
             frame = enc.encode(f.seq, f.gyro_dps, f.encoder_counts, f.status)
@@ -145,16 +150,35 @@ def test_bench_sim_runs_through_the_pty_with_zero_crc_errors(tmp_path):
 
 
 def test_bench_sim_survives_one_percent_corrupted_bytes(tmp_path):
-    # 1 % of bytes with a flipped bit hits 25 % of the frames; single-bit correction recovers
-    # most (28 * 1 % * 0.99^27 = 21 % of frames), so ~4 % are lost: below the default limits
+    # 1 % of bytes with a flipped bit hits 25 % of the frames; single-bit correction (turned on
+    # here) repairs most (28 * 1 % * 0.99^27 = 21 % of frames), so ~4 % are lost. Repaired
+    # frames count toward the CRC-burst limit like lost ones (a repair is a guess): a rig that
+    # accepts such a link says so with a limit above its ~25 % of error ticks.
+    rig = tmp_path / "rig.toml"
+    rig.write_text(BENCH_SIM.read_text().replace("[serial.frame]", "[serial.frame]\n"
+                                                  "correct_single_bit = true", 1)
+                   + "\n[safety]\nmax_frame_errors = 400\n")
+    assert "correct_single_bit = true" in rig.read_text()
     plan = tmp_path / "corrupt.toml"
     plan.write_text('[[faults]]\nkind = "card_corruption"\nfraction = 0.01\n')
-    res, out, _ = run_bench_sim(tmp_path, "--faults", str(plan))
+    res, out, log = run_bench_sim(tmp_path, "--faults", str(plan), rig=rig)
     assert res.exit_code == 0, res.output
     serial = out["rig"]["serial"]
     assert serial["crc_errors"] > 1500 and serial["corrected"] > 1500
     assert serial["frames"] > 10000 and serial["sequence_gaps"] > 100
     assert out["fault"] is None
+    gyro = read_run(log)[0]["/hil/tick"]["gyro_dps"]
+    assert abs(gyro).max() < 375  # no repaired frame outside the gyro's range was used
+    # the default limits stop the same link: 25 % of ticks with errors > 100 per 1000
+    res, out, _ = run_bench_sim(tmp_path, "--faults", str(plan),
+                                rig=_with_frame(tmp_path, "correct_single_bit = true"))
+    assert res.exit_code == 3 and "serial CRC errors" in res.output
+
+
+def _with_frame(tmp_path, line):
+    rig = tmp_path / "rig-default-limits.toml"
+    rig.write_text(BENCH_SIM.read_text().replace("[serial.frame]", f"[serial.frame]\n{line}", 1))
+    return rig
 
 
 def test_bench_sim_reaches_the_safe_state_when_the_card_stops(tmp_path):

@@ -168,6 +168,14 @@ def client(endpoint: str, user: str | None = None, password: str | None = None):
     return zenoh.open(conf)
 
 
+def _client_config(path, endpoint, user, password):
+    text = (PROFILES / "zenoh" / "operator.json5").read_text()
+    text = text.replace("tcp/127.0.0.1:7447", endpoint).replace(
+        'user: "operator", password: "change-me-operator"', f'user: "{user}", password: "{password}"')
+    path.write_text(text)
+    return path
+
+
 def test_abort_needs_credentials_and_the_operator_role(tmp_path):
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
@@ -194,12 +202,23 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
         for who in (None, ("viewer", "view-pass"), ("operator", "wrong-pass")):
             s = client(endpoint, *(who or ()))
             time.sleep(1.0)
-            s.put("hil/sec/command/abort", b"abort")
-            time.sleep(0.5)
+            s.put("hil/sec/command/abort", b"abort")  # the old put: nothing listens
+            replies = [r for r in s.get("hil/sec/command/abort", timeout=1.0) if r.ok]
             s.close()
+            assert not replies, f"{who} got an answer"
             assert proc.poll() is None, f"{who} stopped the run"
+        # hil abort with the viewer's credentials: not accepted, non-zero exit
+        viewer = _client_config(tmp_path / "viewer.json5", endpoint, "viewer", "view-pass")
+        res = subprocess.run([sys.executable, "-m", "hil.cli", "abort", "--rig-id", "sec",
+                              "--config", str(viewer), "--timeout", "3"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=60)
+        assert res.returncode == 2 and "not accepted" in res.stderr, res.stderr
         assert query_status(operator, "sec", 0.5)["state"] == "running"
-        operator.put("hil/sec/command/abort", b"abort")
+        op = _client_config(tmp_path / "op.json5", endpoint, "operator", "op-pass")
+        res = subprocess.run([sys.executable, "-m", "hil.cli", "abort", "--rig-id", "sec",
+                              "--config", str(op)], cwd=ROOT, capture_output=True, text=True,
+                             timeout=60)
+        assert res.returncode == 0 and "abort accepted" in res.stdout, res.stderr
         out, err = proc.communicate(timeout=60)
     finally:
         operator.close()

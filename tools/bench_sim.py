@@ -25,6 +25,7 @@ from hil.fused_loop import FusedLoop
 from hil.mcap_log import McapRunLog
 from hil.profiles import find_profile
 from hil.rigfile import load_rig
+from hil.safety import SafetyMonitor
 from hil.scheduler import Scheduler
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -34,7 +35,8 @@ def one_run(spec, profile, duration: float, log_path: Path | None) -> float:
     rig = SimulatedRig(spec, profile.base_arrays(), 1)
     consumers = [McapRunLog(log_path, {"bench": "1"}, with_truth=True)] if log_path else []
     stream = R.RecordStream(consumers)
-    sched = Scheduler(rig, FusedLoop(spec), stream, int(duration * spec.loop.rate_hz))
+    sched = Scheduler(rig, FusedLoop(spec), stream, int(duration * spec.loop.rate_hz),
+                      SafetyMonitor(spec))
     sched.run()
     stream.close()
     return sched.wall_s

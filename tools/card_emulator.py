@@ -35,7 +35,7 @@ def main() -> None:
     spec = load_rig(args.rig).spec
     base = find_profile(args.profile).base_arrays() if args.profile else at_rest()
     rig = SimulatedRig(spec, base, 1, realtime=True)
-    fmt = FrameFormat.from_spec(spec.serial.frame) if spec.serial else FrameFormat()
+    fmt = FrameFormat.from_rig(spec) if spec.serial else FrameFormat()
     emu = CardEmulator(fmt, args.corrupt)
     print(emu.port, flush=True)
     sample = RawSample()
