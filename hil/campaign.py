@@ -156,6 +156,7 @@ def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> C
                 ref = str(p.parent / name)
             try:
                 prof = find_profile(ref)
+                prof.check_readable()
                 violations = check_envelope(prof, rig.spec.platform)
             except ConfigError as exc:
                 problems.append(f"field `group.{i}.profiles.{j}` = {name!r}: "

@@ -13,7 +13,8 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, SpinnerColum
                            TimeElapsedColumn, TimeRemainingColumn)
 
 from hil.campaign import load_campaign
-from hil.campaign_runner import (CampaignInterrupted, default_jobs, rows_summary, run_campaign)
+from hil.campaign_runner import (CampaignInterrupted, ResultStore, default_jobs, rows_summary,
+                                 run_campaign)
 from hil.validation import ConfigError
 
 EXIT_BAD_INPUT = 2
@@ -107,6 +108,8 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
         click.echo("--resume needs --out: the folder of the campaign to complete", err=True)
         sys.exit(EXIT_BAD_INPUT)
     out = out_dir or Path("runs") / checked.campaign.name / time.strftime("%Y%m%d-%H%M%S")
+    if resume:  # the folder must be this campaign's, and readable, before anything starts
+        ResultStore(out, checked).load_previous()
     bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
     jobs = 1 if bench else (jobs or default_jobs())
     console = Console(stderr=True)

@@ -18,6 +18,7 @@ import json
 import multiprocessing
 import os
 import signal
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -62,6 +63,7 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
            "settle_s": run.settle_s, "mcap": str(mcap.relative_to(out_dir)),
            "stabilization_std_urad": None, "status": "failed", "reason": ""}
     t0 = time.perf_counter()
+    _IN_FLIGHT[0] = True
     try:
         hil_stop.check("before the run started")
         profile = find_profile(run.profile)
@@ -89,6 +91,10 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
         row |= {"status": "aborted", "reason": str(exc)}
     except Exception as exc:  # noqa: BLE001 - a failed run is recorded, the campaign goes on
         row["reason"] = f"{type(exc).__name__}: {exc}"
+    finally:
+        _IN_FLIGHT[0] = False
+    if not mcap.exists():
+        row["mcap"] = None  # stopped before its log was opened (or a setup error)
     row["wall_s"] = time.perf_counter() - t0
     return row
 
@@ -108,8 +114,24 @@ def _worker_init(stop_cell, parent_pid: int) -> None:
         libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except (OSError, AttributeError):  # pragma: no cover - not Linux
         pass
-    if os.getppid() != parent_pid:
-        hil_stop.request()  # the runner died before the prctl took effect
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
+                     name="hil-parent-watch").start()
+
+
+_IN_FLIGHT = [False]
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """Backs up the kernel's death signal (and covers the runner dying before the prctl): when
+    the runner is gone, stop the run in flight through the flag, then leave - an idle pool
+    worker would otherwise wait for work forever."""
+    while os.getppid() == parent_pid:
+        time.sleep(0.5)
+    hil_stop.request()
+    deadline = time.monotonic() + 60
+    while _IN_FLIGHT[0] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os._exit(3)
 
 
 class ResultStore:
@@ -144,7 +166,7 @@ class ResultStore:
     def completed(self, previous: dict[str, dict], run: CampaignRun) -> dict | None:
         row = previous.get(run.run_id)
         if (row and row.get("status") == "ok" and row.get("key") == run.key(self.rig_digest)
-                and (self.out / row["mcap"]).exists()):
+                and isinstance(row.get("mcap"), str) and (self.out / row["mcap"]).is_file()):
             return row
         return None
 
@@ -211,7 +233,7 @@ def read_results(path: Path) -> dict:
                                       or v != v):
                     problems.append(f"field `runs.{i}.{key}` = {v!r}: not a number")
                     break
-            if not isinstance(row.get("mcap", ""), str):
+            if not isinstance(row.get("mcap", ""), (str, type(None))):
                 problems.append(f"field `runs.{i}.mcap`: not a file name")
             if problems:
                 break

@@ -18,7 +18,7 @@ import click
 from hil import __version__
 from hil import stop as hil_stop
 from hil.filter_analysis import THESIS, THESIS_DT, analyze, plot_bode, steady_state, thesis_comparison
-from hil.faults import FaultPlan, load_faults
+from hil.faults import FaultPlan, check_rig_kind, load_faults
 from hil.identify import identify_friction, identify_noise, identify_sweep
 from hil.platform import EnvelopeExceeded, check_envelope
 from hil.campaign import load_campaign
@@ -340,6 +340,7 @@ def check(files, rig_path):
                 click.echo(f"ok  {path}: {spec.kind} rig {spec.name!r}")
             elif kind == "profile":
                 prof = load_profile(path)
+                prof.check_readable()  # reads its recording / draws its motion as a run would
                 violations = check_envelope(prof, platform)
                 if violations:
                     bad += 1
@@ -360,6 +361,8 @@ def check(files, rig_path):
                                f"allow_envelope): " + "; ".join(violations))
             elif kind == "faults":
                 plan = validate(FaultPlan, data, path)
+                if rig_path is not None:  # what that rig kind can inject
+                    check_rig_kind(plan, envelope_rig.spec.kind, path)
                 click.echo(f"ok  {path}: fault plan with {len(plan.faults)} faults")
             else:
                 raise ConfigError(path, ["field `kind`: missing or unknown; a rig file has "

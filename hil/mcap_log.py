@@ -119,12 +119,15 @@ class McapRunLog:
         """Stop writing after a failed write (the writer's state is unknown): the ``.partial``
         file keeps every chunk flushed before, for ``hil salvage``."""
         self.failed = exc.strerror or str(exc)
+        self.errno = exc.errno
         try:
             self._fh.close()
         except OSError:
             pass
-        return R.LogWriteError(f"cannot write the log ({self.failed}); every tick before is "
-                               f"in {self.partial} (hil salvage {self.partial})")
+        err = R.LogWriteError(f"cannot write the log ({self.failed}); every tick before is "
+                              f"in {self.partial} (hil salvage {self.partial})")
+        err.errno = exc.errno  # type: ignore[attr-defined]
+        return err
 
     def consume(self, block: np.ndarray) -> None:
         if self.failed:

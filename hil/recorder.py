@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
 import time
 from multiprocessing import shared_memory
 from pathlib import Path
@@ -216,17 +217,21 @@ def _recorder_main(shm_name: str, capacity: int, path: str, metadata: dict,
         signal.signal(s, signal.SIG_IGN)
     shm = shared_memory.SharedMemory(name=shm_name)
     cell = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)[H_ABORT:H_ABORT + 1]
+    code = 0
     try:
         _record(shm, capacity, path, metadata, with_truth, control, avoid_cpu, telemetry)
-    except OSError as exc:  # tell the loop, which goes to the safe state with this reason
-        cell[0] = RECORDER_DISK_FULL if exc.errno == errno.ENOSPC else RECORDER_FAILED
-        raise
+    except (OSError, R.LogWriteError) as exc:  # tell the loop: it stops safely with the reason
+        full = getattr(exc, "errno", None) in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
+        cell[0] = RECORDER_DISK_FULL if full else RECORDER_FAILED
+        code = 1
     except BaseException:
         cell[0] = RECORDER_FAILED
         raise
     finally:
         del cell
         shm.close()
+    if code:
+        sys.exit(code)  # the run's one line says why; no traceback from this process
 
 
 def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,

@@ -451,7 +451,9 @@ class FrameSpec(StrictModel):
     # repair a frame with one flipped bit from its CRC syndrome; a repaired frame must also be
     # plausible (within the gyro range, and within these steps of the last frame)
     correct_single_bit: bool = False
-    max_gyro_step_dps: Annotated[float, Field(gt=0, le=10000, description="largest gyro rate change between frames")] = 50.0
+    # 5 deg/s per 1 ms frame = 5000 deg/s^2: above the azimuth's torque-limited 3150 deg/s^2
+    # (2.2 N m / 0.04 kg m^2) plus a 10 Hz base motion's 200 deg/s^2
+    max_gyro_step_dps: Annotated[float, Field(gt=0, le=10000, description="largest gyro rate change between frames")] = 5.0
     max_encoder_step_deg: Annotated[float, Field(gt=0, le=360, description="largest encoder change between frames")] = 1.0
 
 

@@ -130,11 +130,15 @@ class RunSetupError(ValueError):
 def check_log_path(path: Path) -> None:
     """Refuse a log path the run could not write, before anything is built (exit 2)."""
     path = Path(path)
-    if path.exists() and path.is_dir():
-        raise RunSetupError(f"log {path}: is a directory (allowed: a file name)")
-    if len(path.name) + len(".partial") > 255:
+    if len(path.name) + len(PARTIAL_SUFFIX) > 255:
         raise RunSetupError(f"log {path}: file name of {len(path.name)} characters (allowed: "
-                            "up to 246, with the .partial suffix of the file being written)")
+                            "up to 247, with the .partial suffix of the file being written)")
+    try:
+        is_dir = path.is_dir()
+    except OSError as exc:
+        raise RunSetupError(f"log {path}: {exc.strerror or exc}") from None
+    if is_dir:
+        raise RunSetupError(f"log {path}: is a directory (allowed: a file name)")
     parent = path.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)

@@ -34,7 +34,8 @@ _STALE = int(Status.GYRO_STALE | Status.ENCODER_STALE)
 _FRAME_ERROR = int(Status.FRAME_ERROR)
 _ENC_STALE = int(Status.ENCODER_STALE)
 _STOP_REASONS = {1.0: "abort requested over Zenoh (hil/<rig>/command/abort)",
-                 2.0: "the log's disk is full: the recorder cannot write (nothing lost before it)",
+                 2.0: "the log's disk is full (or its file size limit reached): the recorder "
+                      "cannot write (nothing lost before it)",
                  3.0: "the recorder process failed (see its error); the log is incomplete"}
 _ANGLE = (R.INDEX["az_angle_encoder"], R.INDEX["el_angle_encoder"])
 _TORQUE = (R.INDEX["az_torque"], R.INDEX["el_torque"])

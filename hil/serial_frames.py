@@ -13,7 +13,12 @@ corrected frame is therefore accepted only if it is also plausible: every gyro r
 sensor's range, each rate and encoder count within its largest change per frame of the last
 accepted frame, the status within its defined bits and the sequence number a small step ahead
 (``implausible`` counts the rejected ones). ``corrected`` counts the accepted ones, and the
-serial card flags them like lost frames, so they count toward the CRC-burst limit.
+serial card flags them like lost frames, so they count toward the CRC-burst limit. Every
+frame, corrected or not, must have its rates within range and its status within the defined
+bits (CRC-16 also passes some 4-bit errors). Measured by ``tools/measure_frame_correction.py``
+(64,285 damaged frames of a 1 Hz yaw per kind): 1 flipped bit, all repaired and right;
+3 bits, 456 accepted of which 454 wrong (up to 21,500 deg/s) without the check; with it, see
+docs/serial-card-protocol.md.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ _BODY = slice(2, 26)
 
 
 STATUS_BITS = 0x1F  # the card's defined status bits (docs/serial-card-protocol.md)
-MAX_SEQ_STEP = 64  # a corrected frame's sequence number must follow the last one this closely
+MAX_SEQ_STEP = 16  # a corrected frame's sequence number must follow the last one this closely
 
 
 @dataclass(frozen=True)
@@ -40,7 +45,7 @@ class FrameFormat:
     correct_single_bit: bool = False
     # plausibility of a corrected frame (0 = no check of that field)
     max_gyro_dps: float = 375.0  # the gyro's range
-    max_gyro_step_dps: float = 50.0  # largest rate change between two frames
+    max_gyro_step_dps: float = 5.0  # largest rate change between two frames
     max_encoder_step_counts: tuple[int, int] = (0, 0)  # largest count change per frame (az, el)
 
     @classmethod
@@ -118,10 +123,15 @@ class FrameDecoder:
         self._max_dg = fmt.max_gyro_step_dps / lsb if fmt.max_gyro_step_dps > 0 else math.inf
         self._max_de = tuple(c if c > 0 else math.inf for c in fmt.max_encoder_step_counts)
 
+    def _in_range(self, g: tuple[int, int, int], status: int) -> bool:
+        """Every frame: the gyro rates within the sensor's range, the status its defined bits
+        (a CRC-16 also passes some 4-bit errors: measured 2 in 64,285 such frames)."""
+        return not status & ~STATUS_BITS and all(abs(x) <= self._max_g for x in g)
+
     def _plausible(self, seq: int, g: tuple[int, int, int], ea: int, ee: int,
                    status: int) -> bool:
         """Whether a corrected frame's fields could have come from the card (module doc)."""
-        if status & ~STATUS_BITS or any(abs(x) > self._max_g for x in g):
+        if not self._in_range(g, status):
             return False
         if self._last is None or self._last_seq is None:
             return True
@@ -179,6 +189,10 @@ class FrameDecoder:
                 self.corrected += 1
             else:
                 seq, gx, gy, gz, ea, ee, status = self._body.unpack(body)
+                if not self._in_range((gx, gy, gz), status):
+                    self.implausible += 1
+                    i = j + 1
+                    continue
             self._last = (gx, gy, gz, ea, ee)
             if self._last_seq is not None:
                 gap = (seq - self._last_seq - 1) & 0xFFFF

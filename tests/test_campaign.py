@@ -247,3 +247,75 @@ def test_ctrl_c_on_a_sequential_campaign_records_the_run_as_aborted_and_stops(tm
     rows = json.loads((tmp_path / "out" / "results.json").read_text())["runs"]
     assert [(r["profile"], r["status"]) for r in rows] == [("yaw-1hz", "ok"), ("yaw-5hz", "aborted")]
     assert calls == ["yaw-1hz", "yaw-5hz"]  # nothing ran after the interrupt
+
+
+def _copy_folder(out, tmp_path):
+    import shutil
+
+    dst = tmp_path / "copy"
+    shutil.copytree(out, dst)
+    return dst
+
+
+def test_resume_refuses_another_campaigns_folder_and_deletes_nothing(small_campaign, tmp_path):
+    _path, out, _ = small_campaign
+    folder = _copy_folder(out, tmp_path)
+    before = (folder / "results.json").read_text()
+    other = write_campaign(tmp_path, SMALL.format(duration=1.0), name="other")
+    res = CliRunner().invoke(main, ["campaign", str(other), "--out", str(folder), "--resume"])
+    assert res.exit_code == 2 and "holds the results of campaign 'c'" in res.output, res.output
+    assert (folder / "results.json").read_text() == before
+    # the same name from an edited file (another digest) is refused as well
+    edited = tmp_path / "edited"
+    edited.mkdir()
+    same_name = write_campaign(edited, SMALL.format(duration=3.0))
+    res = CliRunner().invoke(main, ["campaign", str(same_name), "--out", str(folder),
+                                    "--resume"])
+    assert res.exit_code == 2 and "different file" in res.output, res.output
+    assert (folder / "results.json").read_text() == before
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "not-a-list", "bad-row", "nan"])
+def test_a_damaged_results_file_fails_resume_and_report_with_one_line(small_campaign, tmp_path,
+                                                                      damage):
+    path, out, _ = small_campaign
+    folder = _copy_folder(out, tmp_path)
+    results = folder / "results.json"
+    text = results.read_text()
+    doc = json.loads(text)
+    if damage == "truncate":
+        results.write_text(text[: len(text) // 2])
+    elif damage == "garbage":
+        results.write_bytes(b"\xff\xfe\x00garbage")
+    elif damage == "not-a-list":
+        doc["runs"] = {"a": 1}
+        results.write_text(json.dumps(doc))
+    elif damage == "bad-row":
+        doc["runs"][0] = {"run_id": 3}
+        results.write_text(json.dumps(doc))
+    else:
+        doc["runs"][0]["stabilization_std_urad"] = "lots"
+        results.write_text(json.dumps(doc))
+    for args in (["campaign", str(path), "--out", str(folder), "--resume"],
+                 ["report", str(folder)], ["report", str(folder), "--format", "html"]):
+        res = CliRunner().invoke(main, args)
+        assert res.exit_code == 2, (args, res.output)
+        assert "results.json" in res.output and "Traceback" not in res.output
+        assert len(res.output.strip().splitlines()) == 1, res.output
+
+
+def test_the_html_report_runs_no_script_from_a_campaign_file(small_campaign, tmp_path):
+    _path, out, _ = small_campaign
+    folder = _copy_folder(out, tmp_path)
+    doc = json.loads((folder / "results.json").read_text())
+    evil = "<script>alert(1)</script><img src=x onerror=alert(2)>"
+    doc["campaign"]["name"] = f"x{evil}"
+    doc["campaign"]["rig"] = evil
+    doc["runs"][0] |= {"status": "failed", "reason": evil, "run_id": f"r{evil}"}
+    doc["runs"][1]["profile"] = f"p|{evil}"
+    (folder / "results.json").write_text(json.dumps(doc))
+    html = write_report(folder, "html").read_text()
+    assert "<script" not in html and "<img src=x" not in html  # shown as text, never run
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in html and "&lt;img src=x" in html
+    md = write_report(folder, "md").read_text()
+    assert "<script>" not in md

@@ -123,3 +123,57 @@ def test_azimuth_rate_is_rotated_through_the_elevation_angle(sim_rig):
     assert s.gyro_dps[2] * DEG == pytest.approx(math.cos(30 * DEG) * expected_rate, rel=1e-6)
     assert sensing.accel_az == pytest.approx(-amp * w * w * math.sin(w * t), rel=1e-6, abs=1e-9)
     assert sensing.rate_el == pytest.approx(0.0, abs=1e-12)
+
+
+_PROBE = """
+import sys
+import numpy as np
+import hil
+from hil import records as R
+from hil.rig import RawSample
+from hil.rigfile import load_rig
+from hil.sensing import InertialSensing
+assert hil.__file__.startswith(sys.argv[1]), hil.__file__
+spec = load_rig(sys.argv[2]).spec
+s = InertialSensing(spec)
+x = RawSample()
+x.encoder_counts[:] = [1000, 2000]
+row = np.full(R.N_FIELDS, np.nan)
+s.update(x, row)
+print(row[R.INDEX["az_angle_encoder"]], row[R.INDEX["el_angle_encoder"]])
+"""
+
+
+def test_the_compiled_sensing_kernel_follows_a_changed_record_layout(tmp_path, sim_rig):
+    # numba caches a kernel keyed on its own source file: a layout constant it read as a global
+    # from hil.records stayed baked in after records.py changed (the elevation angle landed in
+    # az_angle_encoder). A copy of the package, its cache warmed, then one field inserted.
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    pkg = tmp_path / "src"
+    shutil.copytree(ROOT / "hil", pkg / "hil", ignore=shutil.ignore_patterns("__pycache__"))
+    env = dict(os.environ, PYTHONPATH=str(pkg))
+    env.pop("NUMBA_CACHE_DIR", None)
+    rig = str(ROOT / "profiles" / "rigs" / "simulated.toml")
+
+    def probe():
+        out = subprocess.run([sys.executable, "-c", _PROBE, str(pkg), rig], env=env, cwd=tmp_path,
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        return [float(v) for v in out.stdout.split()]
+
+    spec = sim_rig.spec
+    expected = [1000 * 2 * math.pi / spec.axes.az.encoder_counts_per_rev,
+                2000 * 2 * math.pi / spec.axes.el.encoder_counts_per_rev]
+    assert probe() == pytest.approx(expected)  # and the kernel is now in the copy's cache
+    assert list((pkg / "hil" / "__pycache__").glob("sensing._sense*.nbi"))
+    records = pkg / "hil" / "records.py"
+    records.write_text(records.read_text().replace('RAW_FIELDS = (["t"]',
+                                                   'RAW_FIELDS = (["t", "inserted"]', 1))
+    assert "inserted" in records.read_text()
+    assert probe() == pytest.approx(expected)

@@ -1,6 +1,7 @@
 """The serial card: frame decoder (fuzzed), pyserial driver over a real pty, and the bench-sim rig."""
 
 import json
+import math
 import time
 
 import numpy as np
@@ -16,7 +17,8 @@ from hil.serial_frames import FRAME_LEN, FrameDecoder, FrameEncoder, FrameFormat
 from tests.conftest import PROFILES
 
 FMT = FrameFormat()
-FIX = FrameFormat(correct_single_bit=True)  # single-bit correction on (off by default)
+# single-bit correction on (off by default), the encoder steps of the thesis rig's 1 deg per frame
+FIX = FrameFormat(correct_single_bit=True, max_encoder_step_counts=(56_889, 20_480))
 BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
 
 
@@ -193,3 +195,60 @@ def test_bench_sim_reaches_the_safe_state_when_the_card_stops(tmp_path):
     # the loop stopped at the 5th stale tick (safety.max_stale_ticks = 5), the last one logged
     assert stale.sum() == 5 and t[-1] == pytest.approx(3.004, abs=1.5e-3)
     assert json.loads(read_run(log)[1]["rig"]["outputs_at_stop_v"]) == [0.0, 0.0]
+
+
+def test_correction_accepts_no_frame_from_random_bytes_and_only_plausible_ones():
+    # before the plausibility check: 1 frame "corrected" out of random bytes, and 234 of 71,428
+    # bad frames turned into accepted ones with rates up to 21,416 deg/s (the gyro's range: 375)
+    rng = np.random.default_rng(7)
+    noise = rng.integers(0, 256, 10**6, dtype=np.uint8).tobytes()
+    dec = FrameDecoder(FIX)
+    got = []
+    for i in range(0, len(noise), 4096):
+        got += dec.feed(noise[i:i + 4096])
+    assert got == [] and dec.corrected == 0
+    # frames of a smooth motion, every one but each 10th with 3 flipped bits (beyond what
+    # correction is for): whatever is accepted is inside the range and the per-frame steps
+    enc = FrameEncoder(FIX)
+    dec = FrameDecoder(FIX)
+    accepted = []
+    for i in range(20000):
+        rate = 6.0 * math.cos(2 * math.pi * i * 1e-3)
+        b = bytearray(enc.encode(i, (0.0, 0.0, rate), (i, 0)))
+        if i % 10:
+            for bit in rng.choice(np.arange(16, 28 * 8), 3, replace=False):
+                b[bit // 8] ^= 1 << (bit % 8)
+        accepted += [(i, f) for f in dec.feed(bytes(b))]
+    last = None
+    for i, f in accepted:
+        assert all(abs(g) <= FIX.max_gyro_dps for g in f.gyro_dps)
+        if last is not None and i % 10:  # a repaired frame, checked against the one before
+            step = (f.seq - last.seq) & 0xFFFF
+            assert 1 <= step <= 16
+            assert all(abs(a - b) <= FIX.max_gyro_step_dps * step + 1e-9
+                       for a, b in zip(f.gyro_dps, last.gyro_dps))
+        last = f
+    wrong = sum(1 for i, f in accepted if i % 10)
+    # about 0.7 % of 3-bit damage hits a single-bit syndrome (456 of 64,285 measured); the check
+    # rejects most of those (the rest stay within the per-frame steps: 59 of 64,285 measured)
+    assert dec.implausible > 40 and wrong < 0.002 * 18000
+
+
+def test_a_corrected_frame_counts_toward_the_crc_burst_limit():
+    import serial as pyserial
+
+    port = pyserial.serial_for_url("loop://", timeout=0)
+    card = SerialCard("loop://", 921600, FIX, ser=port)
+    enc = FrameEncoder(FIX)
+    s = RawSample()
+    port.write(enc.encode(0, (0.1, 0.2, 0.3), (10, 20)))
+    card.fill(s)
+    assert not s.status & Status.FRAME_ERROR
+    b = bytearray(enc.encode(1, (0.1, 0.2, 0.3), (11, 20)))
+    b[9] ^= 0x04  # one flipped bit: repaired, and still flagged
+    port.write(bytes(b))
+    s.status = 0
+    card.fill(s)
+    assert s.encoder_counts.tolist() == [11, 20] and s.status & Status.FRAME_ERROR
+    assert card.stats()["corrected"] == 1
+    card.close()

@@ -37,6 +37,18 @@ def _command(log):
             "yaw-1hz", "--duration", DURATION_S, "--log", str(log)]
 
 
+def _handlers_installed(pid: int) -> bool:
+    """Whether the process catches SIGHUP: only hil.stop's handler does (Python itself catches
+    SIGINT from its first moments), so this tells whether our code is running yet."""
+    try:
+        status = open(f"/proc/{pid}/status").read()
+    except OSError:
+        return False
+    mask = next(int(line.split()[1], 16) for line in status.splitlines()
+                if line.startswith("SigCgt:"))
+    return bool(mask & (1 << (signal.SIGHUP - 1)))
+
+
 def _run_signalled(args):
     log, offset, signum = args
     proc = subprocess.Popen(_command(log), cwd=ROOT, stdout=subprocess.PIPE,
@@ -44,6 +56,7 @@ def _run_signalled(args):
     t0 = time.monotonic()
     time.sleep(offset)
     sent = None
+    ours = _handlers_installed(proc.pid)
     if proc.poll() is None:
         try:
             proc.send_signal(signum)
@@ -51,7 +64,7 @@ def _run_signalled(args):
         except ProcessLookupError:
             pass
     out, err = proc.communicate(timeout=120)
-    return {"log": log, "offset": offset, "signum": signum, "sent": sent,
+    return {"log": log, "offset": offset, "signum": signum, "sent": sent, "ours": ours,
             "after_signal_s": time.monotonic() - sent if sent else None,
             "rc": proc.returncode, "out": out, "err": err, "wall": time.monotonic() - t0}
 
@@ -67,19 +80,38 @@ def test_a_signal_at_any_moment_stops_safely_or_arms_nothing(tmp_path):
              (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)[i % 3]) for i in range(50)]
     with ThreadPoolExecutor(2) as pool:
         results = list(pool.map(_run_signalled, jobs))
-    outcomes = {0: 0, 3: 0, 130: 0}
+    outcomes = {0: 0, 3: 0, 130: 0, "default action": 0, "interpreter start-up": 0}
     for r in results:
         where = f"offset {r['offset']:.3f} s, {signal.Signals(r['signum']).name}: {r['err']}"
+        if not r["ours"] and not r["log"].exists():
+            # sent before the interpreter reached the first line of hil (its own start-up,
+            # ~20 ms): Python's or the OS's default action, with nothing of ours started
+            assert r["offset"] < 0.5 and r["out"] == "", where
+            assert r["rc"] in (-r["signum"], 1), where
+            outcomes["interpreter start-up"] += 1
+            continue
         assert "Traceback" not in r["err"], where
         partial = r["log"].with_name(r["log"].name + ".partial")
         assert not partial.exists(), where  # every log that was opened was finished
-        if r["rc"] == 0:  # only a run that had finished its loop when the signal came
+        if r["rc"] == -r["signum"]:
+            # the signal's default action: only where no Python code of ours runs - before the
+            # interpreter reached the entry point (nothing started), or in its finalization
+            # after the command had finished (which restores the default handlers)
+            if r["log"].exists():
+                assert "stabilization error std" in r["out"], where
+                assert read_run(r["log"])[1]["result"]["fault"] == "", where
+            else:
+                raise AssertionError(f"killed by the default action while hil ran: {where}")
+        elif r["rc"] == 0:  # only a run that had finished its loop when the signal came
             assert r["sent"] is None or r["after_signal_s"] < SWALLOWED_S, where
         elif r["rc"] == 3:
             ticks, meta = read_run(r["log"])
-            tick = ticks["/hil/tick"]
-            assert int(tick["status"][-1]) & SAFE, where  # the zeroing write is the last row
-            assert tick["az_command_v"][-1] == 0.0 and tick["el_command_v"][-1] == 0.0, where
+            if "/hil/tick" in ticks:  # (none when it stopped in the zeroing, outputs at 0 V)
+                tick = ticks["/hil/tick"]
+                assert int(tick["status"][-1]) & SAFE, where  # the zeroing write: last row
+                assert tick["az_command_v"][-1] == 0.0 and tick["el_command_v"][-1] == 0.0, where
+            else:
+                assert meta["result"]["ticks"] == "0", where
             assert "stopped by the operator" in meta["result"]["fault"], where
             assert meta["rig"]["outputs_at_stop_v"] == "[0.0, 0.0]", where
             assert len(r["err"].strip().splitlines()) == 1, where
@@ -88,8 +120,9 @@ def test_a_signal_at_any_moment_stops_safely_or_arms_nothing(tmp_path):
             assert "nothing was armed" in r["err"] or "interrupted" in r["err"], where
             if r["log"].exists():
                 read_run(r["log"])  # finished and readable
-        outcomes[r["rc"]] += 1
+        outcomes[r["rc"] if r["rc"] >= 0 else "default action"] += 1
     # the offsets cover start-up and the loop body: both stop paths are exercised
+    print("outcomes of the 50 signals:", outcomes)
     assert outcomes[3] >= 5 and outcomes[130] >= 5, outcomes
 
 

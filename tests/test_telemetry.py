@@ -126,6 +126,34 @@ def test_the_status_queryable_answers_during_the_run(live_run):
     assert running and running[-1]["alive"] and running[-1]["controller"] == "standard"
     assert running[-1]["ticks"] > 0 and running[-1]["profile"] == "yaw-1hz"
     assert statuses[-1]["state"] in ("running", "offline")  # the rig is gone after its run
+    # the rig's identity, so a stand-in answering on its key or port is visible
+    assert running[-1]["run_id"] == "t" and running[-1]["pid"] > 0 and running[-1]["host"]
+
+
+@pytest.mark.parametrize("stand_in", ["socket", "rig"])
+def test_a_taken_telemetry_port_is_refused_before_arming(tmp_path, stand_in):
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    if stand_in == "socket":  # any local process listening on the rig's port
+        holder = socket.socket()
+        holder.bind(("127.0.0.1", port))
+        holder.listen()
+    else:  # a second rig (a Zenoh peer) already on it
+        holder = zenoh.open(session_config(listen=endpoint))
+    rig = tmp_path / "rig.toml"
+    rig.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
+                   + f'\n[telemetry]\nenabled = true\nlisten = "{endpoint}"\n')
+    try:
+        res = subprocess.run([sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis",
+                              "az", "--profile", "yaw-1hz", "--duration", "5", "--realtime",
+                              "--no-fifo", "--log", str(tmp_path / "x.mcap")], cwd=ROOT,
+                             capture_output=True, text=True, timeout=120)
+    finally:
+        holder.close()
+    assert res.returncode == 2, res.stderr
+    assert "port is taken" in res.stderr and endpoint in res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x.mcap").exists()  # refused before anything was built
 
 
 def test_monitor_once_json_when_no_rig_is_there():

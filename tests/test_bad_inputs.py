@@ -1,0 +1,201 @@
+"""Hostile inputs (each once ended in a traceback): ``hil check`` rejects what ``hil run`` would
+crash on, and every command ends in exit 2 with one message naming the file - never a
+traceback (the commands run with HIL_DEBUG set, so an unexpected exception reaches the test)."""
+
+import math
+import os
+import random
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from hil.cli import main
+from tests.conftest import PROFILES
+
+SIM = PROFILES / "rigs" / "simulated.toml"
+BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
+
+
+def invoke(args):
+    res = CliRunner(env={"HIL_DEBUG": "1"}).invoke(main, [str(a) for a in args])
+    if res.exception is not None and not isinstance(res.exception, SystemExit):
+        raise AssertionError(f"traceback from hil {args}:\n{res.output}") from res.exception
+    return res
+
+
+def recorded(tmp_path, csv_text: str | bytes | None, name="rec", link=None) -> Path:
+    csv = tmp_path / f"{name}.csv"
+    if link:
+        csv.symlink_to(link)
+    elif isinstance(csv_text, bytes):
+        csv.write_bytes(csv_text)
+    else:
+        csv.write_text(csv_text)
+    prof = tmp_path / f"{name}.toml"
+    prof.write_text(f'name = "{name}"\nkind = "recorded"\nfile = "{csv.name}"\n')
+    return prof
+
+
+CSV_CASES = {
+    "missing column": ("t,yaw\n0,0\n1\n2,3\n", "line 3: 1 values"),
+    "nan": ("t,yaw\n0,0\n1,nan\n2,3\n", "finite"),
+    "text": ("t,yaw\n0,0\n1,abc\n2,3\n", "'abc' is not a number"),
+    "one row": ("t,yaw\n0,0\n", "at least two samples"),
+    "non-monotonic": ("t,yaw\n0,0\n2,1\n1,3\n", "must increase strictly"),
+    "100000 s in 2 rows": ("t,yaw\n0,0\n100000,1\n", "at most 3600"),
+    "binary": (bytes(range(256)) * 4, "not UTF-8"),
+    "no time column": ("yaw,pitch\n0,0\n1,1\n2,2\n", "one time column"),
+    "duplicate column": ("t,yaw,yaw\n0,0,0\n1,1,1\n2,2,2\n", "each once"),
+}
+
+
+@pytest.mark.parametrize("case", list(CSV_CASES))
+def test_bad_recordings_are_refused_by_check_and_run(tmp_path, case):
+    text, words = CSV_CASES[case]
+    prof = recorded(tmp_path, text)
+    for args in (["check", prof], ["run", "--axis", "az", "--profile", prof, "--duration", "2",
+                                   "--log", tmp_path / "x.mcap"]):
+        res = invoke(args)
+        assert res.exit_code == 2 and words in res.output, (args, res.output)
+    assert not (tmp_path / "x.mcap").exists()
+
+
+def test_a_recording_that_is_a_link_to_dev_zero_is_refused_without_reading_it(tmp_path):
+    prof = recorded(tmp_path, None, link="/dev/zero")
+    res = invoke(["check", prof])
+    assert res.exit_code == 2 and "not a regular file" in res.output
+
+
+@pytest.mark.parametrize("body, words", [
+    ('kind = "random"\nmotion = "yaw"\nband_hz = [0.2, 3.0]\nlength_s = 0.001\nrms_deg = 0.1\n',
+     "length_s"),
+    ('kind = "chirp"\nmotion = "yaw"\nf_start_hz = 1.0\nf_end_hz = 2.0\nsweep_s = 3e-5\n'
+     'amplitude_pp_deg = 0.1\n', "sweep_s"),
+    ('kind = "random"\nmotion = "yaw"\nband_hz = [0.2, 0.3]\nlength_s = 1.0\nrms_deg = 0.1\n',
+     "holds no frequency"),
+])
+def test_profiles_a_run_could_not_build_are_refused(tmp_path, body, words):
+    prof = tmp_path / "p.toml"
+    prof.write_text('name = "p"\n' + body)
+    for args in (["check", prof], ["run", "--axis", "az", "--profile", prof, "--duration", "2",
+                                   "--log", tmp_path / "x.mcap"]):
+        res = invoke(args)
+        assert res.exit_code == 2 and words in res.output, (args, res.output)
+
+
+@pytest.mark.parametrize("content, words", [
+    ("\ufeffkind = 1\n".encode("utf-16"), "not UTF-8"),
+    (os.urandom(64) + b"\xff", "not UTF-8"),
+    (("a = " + "[" * 3000 + "]" * 3000 + "\n").encode(), "nested too deeply"),
+    (b"kind = 'simulated'\nname = 'x'\n[axes\n", "not valid TOML"),
+    (b"", "field `kind`"),
+])
+def test_unreadable_rig_files(tmp_path, content, words):
+    rig = tmp_path / "rig.toml"
+    rig.write_bytes(content)
+    for args in (["check", rig], ["run", "--rig", rig, "--axis", "az", "--profile", "yaw-1hz"],
+                 ["design", "--rig", rig], ["identify", "sweep", "--rig", rig, "--axis", "az"]):
+        res = invoke(args)
+        assert res.exit_code == 2 and words in res.output, (args, res.output)
+
+
+def test_paths_that_are_folders_or_too_long(tmp_path):
+    long = tmp_path / ("x" * 300 + ".toml")
+    folder = tmp_path / "folder.toml"
+    folder.mkdir()
+    for args in (["check", long], ["check", folder], ["run", "--rig", long, "--axis", "az",
+                                                      "--profile", "yaw-1hz"],
+                 ["run", "--axis", "az", "--profile", "x" * 300],
+                 ["run", "--axis", "az", "--profile", folder],
+                 ["run", "--rig", folder, "--axis", "az", "--profile", "yaw-1hz"]):
+        res = invoke(args)
+        assert res.exit_code == 2, (args, res.output)
+
+
+def test_a_bench_sim_rig_with_a_real_port_is_refused(tmp_path):
+    rig = tmp_path / "bs.toml"
+    rig.write_text(BENCH_SIM.read_text().replace('port = "pty"', 'port = "/dev/ttyUSB0"'))
+    assert '"/dev/ttyUSB0"' in rig.read_text()
+    res = invoke(["check", rig])
+    assert res.exit_code == 2 and "serial.port" in res.output and "'pty'" in res.output
+
+
+def test_a_fault_this_rig_kind_cannot_inject_is_refused(tmp_path):
+    plan = tmp_path / "plan.toml"
+    plan.write_text('[[faults]]\nkind = "card_stopped"\nstart_s = 1.0\n')
+    res = invoke(["run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "2",
+                  "--faults", plan, "--log", tmp_path / "x.mcap"])
+    assert res.exit_code == 2 and "a simulated rig cannot inject it" in res.output
+    res = invoke(["check", plan, "--rig", SIM])
+    assert res.exit_code == 2 and "card_stopped" in res.output
+    assert invoke(["check", plan, "--rig", BENCH_SIM]).exit_code == 0
+
+
+def _log(tmp_path) -> Path:
+    log = tmp_path / "good.mcap"
+    assert invoke(["run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "2", "--log",
+                   log]).exit_code == 0
+    return log
+
+
+def test_hostile_logs_for_replay_and_salvage(tmp_path):
+    good = _log(tmp_path).read_bytes()
+    rng = random.Random(3)
+    flipped = bytearray(good)
+    for _ in range(8):
+        flipped[rng.randrange(200, len(good) - 200)] ^= 1 << rng.randrange(8)
+    cases = {"empty": b"", "random": os.urandom(4096), "truncated": good[: len(good) // 3],
+             "bit-flipped": bytes(flipped), "text": b"hello\n"}
+    for name, data in cases.items():
+        f = tmp_path / f"{name}.mcap"
+        f.write_bytes(data)
+        res = invoke(["replay", "--offline", f, "--out", tmp_path / f"{name}-out.mcap"])
+        assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1, (name, res.output)
+        res = invoke(["salvage", f, "--out", tmp_path / f"{name}-salvaged.mcap"])
+        if name == "truncated":  # what salvage is for: the complete chunks are kept
+            assert res.exit_code == 0 and "messages up to" in res.output, res.output
+            continue
+        if name == "bit-flipped" and res.exit_code == 0:  # the chunks before the damage
+            assert "CRCValidationError" in res.output or "Error" in res.output, res.output
+            continue
+        assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1, (name, res.output)
+        assert not (tmp_path / f"{name}-salvaged.mcap").exists()  # nothing written
+
+
+def test_a_replayed_log_with_non_finite_signals_is_refused(tmp_path):
+    import numpy as np
+
+    from hil import records as R
+    from hil.mcap_log import McapRunLog
+    from hil.mcap_read import read_run
+
+    src = _log(tmp_path)
+    ticks, meta = read_run(src)
+    from hil.replay import rows_of
+
+    rows = rows_of(ticks["/hil/tick"])
+    rows[500, R.GYRO_DPS + 1] = math.nan  # what a flipped exponent bit decodes to
+    bad = tmp_path / "nan.mcap"
+    log = McapRunLog(bad, meta["run"], with_truth=True)
+    log.consume(np.ascontiguousarray(rows))
+    for name in ("zeroing", "result"):
+        log.add_metadata(name, meta[name])
+    log.close()
+    res = invoke(["replay", "--offline", bad, "--out", tmp_path / "o.mcap"])
+    assert res.exit_code == 2 and "tick 500: gyro_dps is not finite" in res.output
+
+
+def test_an_unexpected_error_is_one_line_without_debug(tmp_path, monkeypatch):
+    import hil.run
+
+    def broken(req):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr("hil.cli.run_test", broken)
+    res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz"])
+    assert res.exit_code == 3 and "internal error" in res.output and "--debug" in res.output
+    assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
+    res = CliRunner().invoke(main, ["--debug", "run", "--axis", "az", "--profile", "yaw-1hz"])
+    assert isinstance(res.exception, ZeroDivisionError)  # --debug lets it through
+    assert hil.run.run_test is not broken

@@ -1,0 +1,214 @@
+"""Storage and processes: a log path that cannot be written is refused before arming; a disk
+that fills mid-run stops the run safely and names the file that holds the data; killed or
+group-signalled runs and campaigns leave no worker, no shared-memory ring and no unfinished
+log behind."""
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from hil.cli import main
+from hil.mcap_read import read_run
+from hil.recorder import SHM_PREFIX, remove_stale_rings
+from hil.rig import Status
+from tests.conftest import PROFILES, ROOT
+
+HIL = [sys.executable, "-m", "hil.entry_point"]
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A real 1 MB file system (tmpfs), as a full disk is met on a rig PC."""
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)],
+                      capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    yield mnt
+    subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+
+
+def _run(args, **kw):
+    return subprocess.run(HIL + args, cwd=ROOT, capture_output=True, text=True, timeout=300, **kw)
+
+
+@pytest.mark.parametrize("clock", [[], ["--realtime", "--no-fifo"]])
+def test_a_disk_that_fills_mid_run_stops_safely_and_names_the_partial(tiny_disk, clock):
+    log = tiny_disk / "run.mcap"  # a 20 s run logs ~5 MB: the disk fills after ~3 s
+    res = _run(["run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "20", "--json",
+                "--log", str(log), *clock])
+    assert res.returncode == 3, res.stderr
+    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    partial = tiny_disk / "run.mcap.partial"
+    assert not log.exists() and partial.exists()
+    assert str(partial) in res.stderr and "log finished" not in res.stderr
+    if not clock:  # the run's figures are still printed
+        assert json.loads(res.stdout)["fault"]
+    out = Path(str(tiny_disk.parent / "salvaged.mcap"))
+    sal = CliRunner().invoke(main, ["salvage", str(partial), "--out", str(out), "--json"])
+    assert sal.exit_code == 0, sal.output
+    assert json.loads(sal.output)["messages"] > 1000  # the ticks written before are kept
+    assert len(read_run(out)[0]["/hil/tick"]) == json.loads(sal.output)["messages"]
+
+
+def test_a_file_size_limit_stops_safely_too(tmp_path):
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (400_000, 400_000))  # ulimit -f
+
+    log = tmp_path / "run.mcap"
+    res = subprocess.run(HIL + ["run", "--axis", "az", "--profile", "yaw-1hz", "--duration",
+                                "10", "--log", str(log)], cwd=ROOT, capture_output=True,
+                         text=True, timeout=300, preexec_fn=limit)
+    assert res.returncode == 3, res.stderr
+    assert "Traceback" not in res.stderr and "run.mcap.partial" in res.stderr
+
+
+def test_an_unwritable_or_uncreatable_log_folder_is_refused_before_arming(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    mounted = not subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)],
+                                 capture_output=True).returncode
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    cases = [(blocker / "run.mcap", "cannot create the folder"),
+             (tmp_path, "is a directory"),
+             (tmp_path / ("n" * 300 + ".mcap"), "file name of 305 characters")]
+    if mounted:
+        cases.append((ro / "run.mcap", "cannot write"))
+    try:
+        for log, words in cases:
+            res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz",
+                                            "--duration", "2", "--log", str(log)])
+            assert res.exit_code == 2, (log, res.output)
+            assert words in res.output and "Traceback" not in res.output
+    finally:
+        if mounted:
+            subprocess.run(["umount", "-l", str(ro)], capture_output=True)
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for p in Path("/proc").iterdir():
+        if p.name.isdigit():
+            try:
+                stat = (p / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(p.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+CAMPAIGN = """name = "long"
+duration_s = 60.0
+settle_s = 1.0
+seeds = [1, 2]
+[[group]]
+axes = ["az"]
+controllers = ["standard", "sdf-lqr"]
+profiles = ["yaw-1hz", "yaw-2hz"]
+"""
+
+
+def _start_campaign(tmp_path, **kw):
+    camp = tmp_path / "long.toml"
+    camp.write_text(CAMPAIGN)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(HIL + ["campaign", str(camp), "--out", str(out), "--jobs", "2",
+                                   "--no-report"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # both workers are in a run: their logs are open
+        if len(list((out / "mcap").glob("*.partial"))) >= 2:
+            return proc, out
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError(f"the campaign did not start: {proc.stderr.read()}")
+
+
+def test_a_killed_campaign_leaves_no_worker_behind(tmp_path):
+    proc, out = _start_campaign(tmp_path)
+    workers = _children(proc.pid)  # the pool's workers (and multiprocessing's tracker)
+    assert len(workers) >= 2
+    proc.kill()  # SIGKILL: no chance to clean up in the runner itself
+    proc.wait()
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and any(_alive(w) for w in workers):
+        time.sleep(0.1)
+    assert not any(_alive(w) for w in workers), "a worker outlived its campaign"
+    assert not list((out / "mcap").glob("*.partial"))  # the runs in flight finished their logs
+
+
+def test_a_process_group_sigterm_stops_a_campaign_cleanly(tmp_path):
+    proc, out = _start_campaign(tmp_path, start_new_session=True)
+    os.killpg(proc.pid, signal.SIGTERM)  # what systemd sends to a service
+    _out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 3, err
+    assert "Traceback" not in err and "Error" not in err, err
+    assert "campaign stopped" in err
+    rows = json.loads((out / "results.json").read_text())["runs"]
+    assert rows and all(r["status"] == "aborted" for r in rows)
+    assert not list((out / "mcap").glob("*.partial"))
+    logged = [r for r in rows if r["mcap"]]  # the runs in flight (the others never started)
+    assert len(logged) >= 2
+    for r in logged:  # their logs are finished, the last row the safe state
+        topics = read_run(out / r["mcap"])[0]
+        if "/hil/tick" in topics:  # (none when it stopped during the zeroing at rest)
+            assert topics["/hil/tick"]["status"][-1] & int(Status.SAFE_STATE)
+    assert all("nothing was armed" in r["reason"] for r in rows if not r["mcap"])
+
+
+def _rings(pid: int) -> list[str]:
+    return [n for n in os.listdir("/dev/shm") if n.startswith(f"{SHM_PREFIX}{pid}-")]
+
+
+def test_a_killed_realtime_run_leaves_no_shared_memory(tmp_path):
+    log = tmp_path / "k.mcap"
+    proc = subprocess.Popen(HIL + ["run", "--axis", "az", "--profile", "yaw-1hz", "--duration",
+                                   "30", "--realtime", "--no-fifo", "--log", str(log)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    partial = tmp_path / "k.mcap.partial"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (partial.exists() and partial.stat().st_size):
+        time.sleep(0.05)
+    assert _rings(proc.pid)
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and (_rings(proc.pid) or not log.exists()):
+        time.sleep(0.1)
+    assert not _rings(proc.pid)  # the recorder unlinked it after finishing the log
+    assert log.exists()
+
+
+def test_a_ring_left_by_runs_killed_together_is_removed_at_the_next_start(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()  # a pid that is gone
+    name = f"{SHM_PREFIX}{dead.pid}-1-abcdef"
+    Path("/dev/shm", name).write_bytes(b"\0" * 4096)
+    mine = f"{SHM_PREFIX}{os.getpid()}-99-abcdef"
+    Path("/dev/shm", mine).write_bytes(b"\0" * 16)
+    try:
+        removed = remove_stale_rings()
+        assert name in removed and not Path("/dev/shm", name).exists()
+        assert Path("/dev/shm", mine).exists()  # a live run's ring is kept
+    finally:
+        for n in (name, mine):
+            Path("/dev/shm", n).unlink(missing_ok=True)
+
