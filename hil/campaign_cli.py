@@ -12,6 +12,7 @@ from rich.console import Console
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, SpinnerColumn, TextColumn,
                            TimeElapsedColumn, TimeRemainingColumn)
 
+from hil import stop as hil_stop
 from hil.campaign import load_campaign
 from hil.campaign_runner import (CampaignInterrupted, ResultStore, default_jobs, rows_summary,
                                  run_campaign)
@@ -124,11 +125,14 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
         if yes:
             return True
         display.stop()
-        try:
+        try:  # nothing is armed at the prompt: Ctrl-C answers it at once (as a no)
+            hil_stop.interruptible()
             return click.confirm(f"Arm {checked.rig.spec.name!r} and run {run.run_id}?",
                                  default=False, err=True)
-        except click.Abort:
+        except (click.Abort, KeyboardInterrupt):
             return False
+        finally:
+            hil_stop.flag_only()
 
     display = _Display(console, jobs)
     t0 = time.perf_counter()
