@@ -49,8 +49,8 @@ class BenchRig(RigLifecycle):
         self._late_seen = self.io.late_reads
         self.card.fill(sample)
         clock = self.tick_source
-        sample.tick = clock._tick
-        sample.t = clock._tick * clock.period
+        sample.tick = clock.tick
+        sample.t = clock.tick * clock.period
 
     def write(self, az_volts: float, el_volts: float) -> None:
         if self.state is not RigState.ACTIVE:

@@ -160,6 +160,8 @@ class DaqSampleClock:
     missed sample clock as a skipped tick.
     """
 
+    realtime = True  # the DAQ's sample clock: every tick has a deadline
+
     def __init__(self, io: NiDaqIO) -> None:
         self.io = io
         self.period = io.period
@@ -169,25 +171,25 @@ class DaqSampleClock:
         self.skipped = 0
         self.late_reads = 0
         self._origin = None
-        self._tick = -1
+        self.tick = -1
 
     def start(self) -> None:
         self._origin = None
-        self._tick = -1
+        self.tick = -1
 
     def wait(self) -> int:
         late = self.io.read()
         now = time.perf_counter_ns()
         if self._origin is None:
             self._origin = now
-            self._tick = 0
+            self.tick = 0
         else:
-            k = max(self._tick + 1, int(round((now - self._origin) / self._period_ns)))
-            self.skipped += k - self._tick - 1
-            self._tick = k
+            k = max(self.tick + 1, int(round((now - self._origin) / self._period_ns)))
+            self.skipped += k - self.tick - 1
+            self.tick = k
             self._origin = min(self._origin, now - k * self._period_ns)
         self.wake_ns = now
-        self.lateness_ns = now - (self._origin + self._tick * self._period_ns)
+        self.lateness_ns = now - (self._origin + self.tick * self._period_ns)
         if late:
             self.late_reads += 1
-        return self._tick
+        return self.tick

@@ -114,7 +114,7 @@ class SimulatedRig(RigLifecycle):
         """Load the compiled kernels before the wall clock starts (a first call loads them from
         numba's cache, tens of ms, which would otherwise be skipped ticks at the start)."""
         pl = self.plant
-        gd.tick(pl.state.copy(), pl.p, pl.params.bodies, pl._base, pl._table, pl.cmd.copy(),
+        gd.tick(pl.state.copy(), pl.p, pl.params.bodies, pl.base_packed, pl.base_table, pl.cmd.copy(),
                 pl.hist.copy(), pl.truth.copy(), pl.iv.copy(), pl.scratch.copy(), self._sens,
                 self._sp, self._noise.copy(), self._accel_buf.copy(), self._gyro_buf.copy())
 
@@ -186,7 +186,7 @@ class SimulatedRig(RigLifecycle):
         pl = self.plant
         pl.cmd[0] = self._torque[0] + self._extra_torque[0]
         pl.cmd[1] = self._torque[1] + self._extra_torque[1]
-        self._status = gd.tick(pl.state, pl.p, pl.params.bodies, pl._base, pl._table, pl.cmd,
+        self._status = gd.tick(pl.state, pl.p, pl.params.bodies, pl.base_packed, pl.base_table, pl.cmd,
                                pl.hist, pl.truth, pl.iv, pl.scratch, self._sens, self._sp,
                                self._noise, self._accel_buf, self._gyro_buf)
 

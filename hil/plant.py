@@ -127,8 +127,8 @@ class GimbalPlant:
         self.p[gd.P_T0] = base.start_s
         self.p[gd.P_TAB_DT] = base.table_dt
         self.base = base
-        self._base = base.packed()
-        self._table = base.table
+        self.base_packed = base.packed()
+        self.base_table = base.table
         self.substeps = substeps
         self.h = period / substeps
         self.p[gd.P_DT_STEP] = self.h
@@ -170,7 +170,7 @@ class GimbalPlant:
         cmd = self.cmd
         cmd[0] = tm_az
         cmd[1] = tm_el
-        gd.advance(self.state, self.p, self.params.bodies, self._base, self._table, cmd,
+        gd.advance(self.state, self.p, self.params.bodies, self.base_packed, self.base_table, cmd,
                    self.hist, self.truth, self.iv, self.scratch)
 
     @property

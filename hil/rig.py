@@ -89,9 +89,20 @@ class GroundTruth:
 
 @runtime_checkable
 class TickSource(Protocol):
-    """The clock that paces the loop. ``wait()`` returns when the next tick is due."""
+    """The clock that paces the loop. ``wait()`` returns when the next tick is due.
+
+    After each ``wait``: ``lateness_ns`` how late it returned after the tick's deadline,
+    ``wake_ns`` when (``time.perf_counter_ns``; 0 on a virtual clock), ``skipped`` the ticks
+    dropped so far, ``tick`` the index returned. ``realtime``: whether ticks have deadlines on
+    the wall clock (the scheduler counts overruns and stalls only then).
+    """
 
     period: float
+    realtime: bool
+    lateness_ns: int
+    wake_ns: int
+    skipped: int
+    tick: int
 
     def start(self) -> None: ...
 
@@ -175,21 +186,24 @@ class VirtualClock:
     late: ``lateness_ns`` and ``skipped`` stay 0.
     """
 
+    realtime = False
+
     def __init__(self, period: float, advance) -> None:
         self.period = period
         self._advance = advance
-        self._tick = -1
+        self.tick = -1
         self.lateness_ns = 0
+        self.wake_ns = 0
         self.skipped = 0
 
     def start(self) -> None:
-        self._tick = -1
+        self.tick = -1
 
     def wait(self) -> int:
-        if self._tick >= 0:
+        if self.tick >= 0:
             self._advance()
-        self._tick += 1
-        return self._tick
+        self.tick += 1
+        return self.tick
 
 
 class WallClock:
@@ -203,12 +217,14 @@ class WallClock:
     physics keeps real time. Never fatal here; the scheduler's overrun policy decides.
     """
 
+    realtime = True
+
     def __init__(self, period: float, advance=None, spin_s: float = 200e-6) -> None:
         self.period = period
         self._advance = advance
         self._period_ns = int(round(period * 1e9))
         self._spin_ns = int(spin_s * 1e9)
-        self._tick = -1
+        self.tick = -1
         self._deadline = 0
         self.late_ticks = 0
         self.lateness_ns = 0
@@ -216,15 +232,15 @@ class WallClock:
         self.skipped = 0
 
     def start(self) -> None:
-        self._tick = -1
+        self.tick = -1
         self._deadline = time.perf_counter_ns()
         self.late_ticks = 0
         self.skipped = 0
 
     def wait(self) -> int:
-        if self._tick < 0:
+        if self.tick < 0:
             self._deadline = time.perf_counter_ns()
-            self._tick = 0
+            self.tick = 0
             self.wake_ns = self._deadline
             self.lateness_ns = 0
             return 0
@@ -251,5 +267,5 @@ class WallClock:
         if self._advance is not None:
             for _ in range(step):
                 self._advance()
-        self._tick += step
-        return self._tick
+        self.tick += step
+        return self.tick

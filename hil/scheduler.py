@@ -146,7 +146,7 @@ class Scheduler:
         lat_a, comp_a = timing.lateness_ns, timing.compute_ns
         period_ns = timing.period_ns
         max_stall = self.max_stall_ns
-        wall = hasattr(clock, "wake_ns")
+        wall = clock.realtime
         now = time.perf_counter_ns
         n, k, k0, i, run_of_overruns = self.n_ticks, 0, -1, 0, 0
         sent = True  # the row holds nothing unlogged (after a tick's push, or none yet)

@@ -1,0 +1,71 @@
+"""The seams between layers: only the protocols cross them (no private attributes of another
+layer's objects, no probing with hasattr), and the kernels hand plain Python numbers to the
+pure-Python code above them."""
+
+import ast
+from pathlib import Path
+
+import numpy as np
+
+from hil.profiles import at_rest
+from hil.rig import RawSample, Rig, TickSource, VirtualClock, WallClock
+from hil.sensing import InertialSensing
+from tests.conftest import ROOT
+
+CLOCK_FIELDS = ("period", "realtime", "lateness_ns", "wake_ns", "skipped", "tick")
+
+
+def test_the_sensing_kernel_hands_python_floats_and_bools_downstream(sim_rig):
+    s = InertialSensing(sim_rig.spec)
+    x = RawSample()
+    x.gyro_dps[:] = [0.1, 0.2, 0.3]
+    x.encoder_counts[:] = [1000, 2000]
+    s.update(x, np.zeros(100))
+    for name in ("rate_az", "accel_az", "rate_el", "accel_el", "angle_az", "angle_el"):
+        assert type(getattr(s, name)) is float, name  # not numpy.float64
+    assert all(type(a) is float for a in s.alpha)
+    assert type(s.accel_valid_az) is bool and type(s.accel_valid_el) is bool
+
+
+def test_every_clock_and_rig_offers_what_the_scheduler_uses(sim_rig):
+    from drivers.nidaq import DaqSampleClock
+    from drivers.simulated import SimulatedRig
+
+    for clock in (VirtualClock(1e-3, lambda: None), WallClock(1e-3)):
+        assert isinstance(clock, TickSource)
+        assert all(hasattr(clock, f) for f in CLOCK_FIELDS)
+    assert VirtualClock(1e-3, lambda: None).realtime is False and WallClock(1e-3).realtime
+    assert DaqSampleClock.realtime is True
+    rig = SimulatedRig(sim_rig.spec, at_rest(), 1)
+    assert isinstance(rig, Rig) and rig.diagnostics() == {} and rig.last_volts == (0.0, 0.0)
+
+
+def _private_foreign_accesses(path: Path) -> list[str]:
+    """``obj._name`` where obj is not ``self``/``cls`` (another object's private attribute)."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") \
+                and not node.attr.startswith("__"):
+            base = node.value
+            if isinstance(base, ast.Name) and base.id in ("self", "cls"):
+                continue
+            if isinstance(base, ast.Call) and getattr(base.func, "id", None) == "super":
+                continue  # a subclass extending its own base's method
+            if isinstance(base, ast.Name) and base.id in ("os", "sys"):  # os._exit, sys._getframe
+                continue
+            out.append(f"{path.name}:{node.lineno} .{node.attr}")
+    return out
+
+
+def test_drivers_use_only_the_public_side_of_hil_objects():
+    found = [a for p in sorted((ROOT / "drivers").glob("*.py")) for a in _private_foreign_accesses(p)]
+    assert found == []
+
+
+def test_nothing_probes_a_rig_or_clock_with_hasattr():
+    for p in sorted((ROOT / "hil").rglob("*.py")):
+        tree = ast.parse(p.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "hasattr":
+                target = ast.unparse(node.args[0])
+                assert not any(w in target for w in ("rig", "clock")), f"{p.name}: {target}"
