@@ -295,7 +295,8 @@ def salvage_cmd(file, out_path, as_json):
     if as_json:
         click.echo(json.dumps(r))
     else:
-        click.echo(f"{r['output']}: {r['messages']} messages up to t = {r['last_log_time_s']} s "
+        click.echo(f"{r['output']}: {r['ticks']} ticks ({r['messages']} messages) up to t = "
+                   f"{r['last_log_time_s']} s "
                    f"(stopped by: {r['stopped_by']})")
 
 

@@ -1,6 +1,8 @@
 """The MCAP run log: a consumer of the per-tick record stream (one message per tick).
 
-One message per tick on ``/hil/tick`` (every field of the record). Messages are ros2msg schemas
+One message per tick on ``/hil/tick`` (every field of the record) and one on ``/hil/timing``
+(the tick's time, lateness and compute time: what this machine measured, kept apart so that the
+tick messages of the same seed are byte-identical). Messages are ros2msg schemas
 with CDR payloads (Foxglove plots them; encoding a whole block is
 one numpy structured-array copy, ~50x cheaper than JSON). Run metadata (rig file text, profile,
 controller, seed, package version, start time) is an MCAP metadata record named ``run``.
@@ -24,7 +26,8 @@ CDR_LE_HEADER = b"\x00\x01\x00\x00"
 _ARRAY = re.compile(r"^(\w+)\[(\d+)\]$")
 
 
-def _message_fields(fields: tuple[str, ...]) -> list[tuple[str, str, int, list[int]]]:
+def _message_fields(fields: tuple[str, ...], index: dict[str, int]
+                    ) -> list[tuple[str, str, int, list[int]]]:
     """Group ``x[i]`` names into arrays: (name, ros2 type, length (0 = scalar), record columns)."""
     out: list[tuple[str, str, int, list[int]]] = []
     for f in fields:
@@ -36,7 +39,7 @@ def _message_fields(fields: tuple[str, ...]) -> list[tuple[str, str, int, list[i
             typ = "uint32"
         else:
             typ = "float64"
-        col = R.INDEX[f]
+        col = index[f]
         if m and out and out[-1][0] == base:
             name, t, n, cols = out[-1]
             out[-1] = (name, t, n + 1, cols + [col])
@@ -51,10 +54,12 @@ _NUMPY = {"float64": "<f8", "int64": "<i8", "uint32": "<u4"}
 class TopicEncoder:
     """ros2msg schema text and a CDR encoder for one topic of the record."""
 
-    def __init__(self, topic: str, fields: tuple[str, ...]) -> None:
+    def __init__(self, topic: str, fields: tuple[str, ...], index: dict[str, int] = R.INDEX
+                 ) -> None:
+        """``index``: each field's column in the rows this topic is encoded from."""
         self.topic = topic
         self.schema_name = "hil_msgs/msg/" + "".join(p.capitalize() for p in re.split(r"[/_]", topic) if p)
-        spec = _message_fields(fields)
+        spec = _message_fields(fields, index)
         lines = []
         dtype = [("_cdr", "V4")]
         self._columns: list[tuple[str, list[int], str]] = []
@@ -85,6 +90,14 @@ def tick_encoder(with_truth: bool) -> TopicEncoder:
     return enc
 
 
+def timing_encoder() -> TopicEncoder:
+    """``/hil/timing``: t, lateness_us, compute_us of every tick (hil_msgs/msg/Timing)."""
+    enc = TopicEncoder(R.TIMING_TOPIC, R.TIMING_FIELDS,
+                       {f: i for i, f in enumerate(R.TIMING_FIELDS)})
+    enc.schema_name = "hil_msgs/msg/Timing"
+    return enc
+
+
 PARTIAL_SUFFIX = ".partial"
 CHUNK_BYTES = 256 * 1024  # ~0.6 s of ticks at 1 kHz: every finished chunk is on disk
 
@@ -109,6 +122,11 @@ class McapRunLog:
                                                 enc.schema_text.encode())
         channel_id = self.writer.register_channel(R.TICK_TOPIC, "cdr", schema_id)
         self._topics.append((enc, channel_id))
+        self._timing = timing_encoder()
+        schema_id = self.writer.register_schema(self._timing.schema_name, "ros2msg",
+                                                self._timing.schema_text.encode())
+        self._timing_channel = self.writer.register_channel(R.TIMING_TOPIC, "cdr", schema_id)
+        self._tseq = 0
         self.writer.add_metadata("run", metadata)
         self.messages = 0
         self._seq = 0
@@ -134,6 +152,21 @@ class McapRunLog:
             return
         try:
             self._consume(block)
+        except OSError as exc:
+            raise self._fail(exc) from None
+
+    def consume_timing(self, block: np.ndarray) -> None:
+        """The ticks' timing rows (t, lateness_us, compute_us) as ``/hil/timing`` messages."""
+        if self.failed:
+            return
+        try:
+            times = np.rint(block[:, 0] * 1e9).astype(np.int64).tolist()
+            payload = self._timing.encode(block)
+            size = self._timing.dtype.itemsize
+            add, ch, seq = self.writer.add_message, self._timing_channel, self._tseq
+            for i, t in enumerate(times):
+                add(ch, t, payload[i * size:(i + 1) * size], t, seq + i)
+            self._tseq += len(times)
         except OSError as exc:
             raise self._fail(exc) from None
 

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 from mcap.reader import make_reader
 
-from hil.mcap_log import tick_encoder
+from hil.mcap_log import tick_encoder, timing_encoder
 from hil.validation import ConfigError
 
-TICK_SCHEMAS = ("hil_msgs/msg/Tick", "hil_msgs/msg/TickNoTruth")
+LOG_SCHEMAS = ("hil_msgs/msg/Tick", "hil_msgs/msg/TickNoTruth", "hil_msgs/msg/Timing")
 
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -31,7 +31,7 @@ def read_run(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, dict[st
             fh.seek(0)
             reader = make_reader(fh, validate_crcs=True)
             for schema, channel, message in reader.iter_messages(log_time_order=False):
-                if schema is None or schema.name not in TICK_SCHEMAS:
+                if schema is None or schema.name not in LOG_SCHEMAS:
                     raise ConfigError(p, [f"topic {channel.topic}: schema "
                                           f"{schema.name if schema else None!r} is not a hil run "
                                           "log's"])
@@ -48,7 +48,8 @@ def read_run(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, dict[st
                               "`hil salvage` first"]) from None
     topics = {}
     for topic, parts in chunks.items():
-        enc = tick_encoder(with_truth=schemas[topic] == "hil_msgs/msg/Tick")
+        enc = (timing_encoder() if schemas[topic] == "hil_msgs/msg/Timing"
+               else tick_encoder(with_truth=schemas[topic] == "hil_msgs/msg/Tick"))
         if any(len(part) != enc.dtype.itemsize for part in parts):
             raise ConfigError(p, [f"topic {topic}: a message is not one {schemas[topic]}"])
         topics[topic] = np.frombuffer(b"".join(parts), dtype=enc.dtype)

@@ -28,8 +28,10 @@ happened.
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import os
+import queue
 import sys
 import time
 from multiprocessing import shared_memory
@@ -39,7 +41,7 @@ import numpy as np
 
 from hil import records as R
 
-H_WRITTEN, H_READ, H_CLOSED, H_READY, H_ABORT, H_CLOCK = 0, 1, 2, 3, 4, 5
+H_WRITTEN, H_READ, H_CLOSED, H_READY, H_ABORT, H_CLOCK, H_TWRITTEN, H_TREAD = range(8)
 HEADER = 8
 MAX_BATCH = 100  # rows the recorder takes at once (0.1 s at 1 kHz)
 # codes the recorder leaves in the abort cell for the loop's safety check (hil.safety)
@@ -92,14 +94,17 @@ class RecorderClient:
 
     def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool,
                  capacity: int = 16000, avoid_cpu: int | None = None,
-                 telemetry: tuple | None = None) -> None:
+                 telemetry: tuple | None = None, metric: tuple[str, float] | None = None
+                 ) -> None:
         """``capacity``: rows the ring holds (16 s at 1 kHz; a multiple of the record stream's
         1000-row blocks, so that ``take`` returns a view, not a copy, in the loop). ``avoid_cpu``: the CPU the loop is
         pinned to; the recorder runs on the others. ``telemetry``: (TelemetrySpec, status dict,
-        loop rate) to publish over Zenoh as well."""
+        loop rate) to publish over Zenoh as well. ``metric``: (axis, settle_s) of the run's
+        figure of merit, computed on the recorder's side (no periodic work on the loop's
+        thread); :attr:`summary` holds it after :meth:`close`."""
         self.path = Path(path)
         self.capacity = capacity
-        size = 8 * (HEADER + capacity * R.N_FIELDS)
+        size = 8 * (HEADER + capacity * (R.N_FIELDS + R.N_TIMING))
         remove_stale_rings()
         RecorderClient._count += 1
         self._shm = shared_memory.SharedMemory(
@@ -110,17 +115,22 @@ class RecorderClient:
         self._header = buf[:HEADER]
         self._header_bytes = self._shm.buf[:8 * HEADER]
         self._cells = self._header_bytes.cast("d")  # the per-tick counters, without numpy
-        self._ring = buf[HEADER:].reshape(capacity, R.N_FIELDS)
+        self._ring, self._tring = _rings(buf, capacity)
         self._rows = list(self._ring)  # one view per row, made once
+        self._trows = list(self._tring)
         self._written = 0
+        self._twritten = 0
+        self.summary: dict | None = None
         self._taken = 0
         self.dropped_rows = 0
         self._meta: list[tuple[str, dict[str, str]]] = []
         ctx = mp.get_context("spawn")
         self._control = ctx.Queue()
+        self._results = ctx.Queue()
         self._proc = ctx.Process(target=_recorder_main, daemon=True, name="hil-recorder",
                                  args=(self._shm.name, capacity, str(self.path), metadata,
-                                       with_truth, self._control, avoid_cpu, telemetry))
+                                       with_truth, self._control, avoid_cpu, telemetry, metric,
+                                       self._results))
         self._proc.start()
         self._closed = False
 
@@ -133,6 +143,15 @@ class RecorderClient:
         self._rows[w % self.capacity][:] = row
         self._written = w = w + 1
         self._cells[H_WRITTEN] = float(w)  # published after the row (x86-64 keeps store order)
+
+    def put_timing(self, trow: np.ndarray) -> None:
+        """The tick's timing row (t, lateness_us, compute_us), in its own ring."""
+        w = self._twritten
+        if w - self._cells[H_TREAD] >= self.capacity:
+            return  # its tick row was dropped too (the same ring size, read in step)
+        self._trows[w % self.capacity][:] = trow
+        self._twritten = w = w + 1
+        self._cells[H_TWRITTEN] = float(w)
 
     @property
     def messages(self) -> int:
@@ -189,7 +208,14 @@ class RecorderClient:
                                             "capacity_rows": str(self.capacity)}))
             self._control.put(self._meta)
             self._header[H_CLOSED] = 1.0
-            self._proc.join(timeout_s)
+            end = time.monotonic() + timeout_s
+            while self.summary is None and time.monotonic() < end:
+                try:  # the metric's summary comes before the child exits (get before join)
+                    self.summary = self._results.get(timeout=0.2)
+                except queue.Empty:
+                    if not self._proc.is_alive():
+                        break
+            self._proc.join(max(0.0, end - time.monotonic()))
             if self._proc.is_alive():
                 self._proc.kill()
                 raise RecorderError(f"the recorder of {self.path} did not finish in {timeout_s} s")
@@ -199,6 +225,8 @@ class RecorderClient:
             # a failure it signalled (disk full) already stopped the loop with that reason
         finally:
             self._control.close()
+            self._results.close()
+            self._trows.clear()
             self._cells.release()
             self._header_bytes.release()
             self._rows.clear()
@@ -206,8 +234,16 @@ class RecorderClient:
             self._shm.unlink()
 
 
+def _rings(buf: np.ndarray, capacity: int) -> tuple[np.ndarray, np.ndarray]:
+    """The tick ring and the timing ring behind the header of the shared buffer."""
+    a = HEADER + capacity * R.N_FIELDS
+    return (buf[HEADER:a].reshape(capacity, R.N_FIELDS),
+            buf[a:a + capacity * R.N_TIMING].reshape(capacity, R.N_TIMING))
+
+
 def _recorder_main(shm_name: str, capacity: int, path: str, metadata: dict,
-                   with_truth: bool, control, avoid_cpu: int | None, telemetry=None) -> None:
+                   with_truth: bool, control, avoid_cpu: int | None, telemetry=None,
+                   metric=None, results=None) -> None:
     import errno
     import signal
 
@@ -219,7 +255,8 @@ def _recorder_main(shm_name: str, capacity: int, path: str, metadata: dict,
     cell = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)[H_ABORT:H_ABORT + 1]
     code = 0
     try:
-        _record(shm, capacity, path, metadata, with_truth, control, avoid_cpu, telemetry)
+        _record(shm, capacity, path, metadata, with_truth, control, avoid_cpu, telemetry,
+                metric, results)
     except (OSError, R.LogWriteError) as exc:  # tell the loop: it stops safely with the reason
         full = getattr(exc, "errno", None) in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
         cell[0] = RECORDER_DISK_FULL if full else RECORDER_FAILED
@@ -235,8 +272,9 @@ def _recorder_main(shm_name: str, capacity: int, path: str, metadata: dict,
 
 
 def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,
-            control, avoid_cpu: int | None, telemetry) -> None:
+            control, avoid_cpu: int | None, telemetry, metric=None, results=None) -> None:
     from hil.mcap_log import McapRunLog
+    from hil.metrics import StabilizationMetric
 
     if avoid_cpu is not None:
         try:
@@ -248,7 +286,8 @@ def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,
 
     buf = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)
     h = buf[:HEADER]
-    ring = buf[HEADER:HEADER + capacity * R.N_FIELDS].reshape(capacity, R.N_FIELDS)
+    ring, tring = _rings(buf, capacity)
+    figure = StabilizationMetric(*metric) if metric else None
     log = McapRunLog(path, metadata, with_truth)
     pub = None
     if telemetry is not None:
@@ -264,24 +303,36 @@ def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,
     parent = os.getppid()
     orphaned = False
     anchored = False
-    read = 0
+    read = tread = 0
     while True:
-        written = int(h[H_WRITTEN])
-        if read < written:
+        closed = bool(h[H_CLOSED])
+        written, twritten = int(h[H_WRITTEN]), int(h[H_TWRITTEN])
+        # tick rows in step with their timing rows (pushed just after them); once the ring is
+        # closed, the rest (the safe-stop row has no timing)
+        ready = written if closed else min(written, twritten)
+        if read < ready:
             if not anchored and h[H_CLOCK]:
                 log.add_metadata("clock", {"tick0_unix_s": repr(float(h[H_CLOCK])),
                                            "tick_time": "t = tick * period since tick 0"})
                 anchored = True
             first = read % capacity  # a contiguous run of new rows, up to the ring's end
-            n = min(written - read, capacity - first, MAX_BATCH)
+            n = min(ready - read, capacity - first, MAX_BATCH)
             block = ring[first:first + n].copy()
+            m = max(0, min(n, twritten - tread))
+            timing = tring[first:first + m].copy()
             log.consume(block)
+            if m:
+                log.consume_timing(timing)
+            if figure is not None:
+                figure.consume(block)
             if pub is not None:
-                pub.publish(block)
+                pub.publish(block, timing)
             read += n
+            tread += m
             h[H_READ] = read
+            h[H_TREAD] = tread
             continue
-        if h[H_CLOSED] and int(h[H_WRITTEN]) == read:
+        if closed and int(h[H_WRITTEN]) == read:
             break
         if os.getppid() != parent:  # the run was killed: finish what it sent
             orphaned = True
@@ -296,10 +347,14 @@ def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,
         log.add_metadata("recorder", {"stopped_by": "the run's process died; every tick it "
                                       "handed over is here", "rows": str(log.messages)})
     else:
+        summary = figure.summary() if figure is not None else {}
         for name, data in control.get(timeout=30):
-            log.add_metadata(name, data)
-            if name == "result":
+            if name == "result":  # the figure of merit was computed here
+                data = {k: json.dumps(v) for k, v in summary.items()} | data
                 fault = data.get("fault") or None
+            log.add_metadata(name, data)
+        if results is not None:
+            results.put(summary)
     if pub is not None:
         pub.close("fault" if fault else "finished", fault)
     log.close()

@@ -35,11 +35,10 @@ LOOP_FIELDS = [
     # 0 = own law; the standard fallback: 1 = array invalid, 2 = bearing not driven (dob-ff)
     "az_controller_mode", "el_controller_mode",
 ]
-TIMING_FIELDS = ["lateness_us", "compute_us"]  # wake after the tick's deadline; read to write
 TRUTH_FIELDS = ["az_true_angle", "el_true_angle", "az_true_rate", "el_true_rate"]
 
 # status last: the only 4-byte field of the CDR message, so every float64 stays aligned
-FIELDS = tuple(RAW_FIELDS + LOOP_FIELDS + TIMING_FIELDS + TRUTH_FIELDS + ["status"])
+FIELDS = tuple(RAW_FIELDS + LOOP_FIELDS + TRUTH_FIELDS + ["status"])
 INDEX = {name: i for i, name in enumerate(FIELDS)}
 N_FIELDS = len(FIELDS)
 
@@ -49,10 +48,15 @@ GYRO_DPS = INDEX["gyro_dps[0]"]
 ENCODER = INDEX["encoder_counts[0]"]
 STATUS = INDEX["status"]
 LOOP0 = INDEX[LOOP_FIELDS[0]]
+LOOP_END = INDEX[TRUTH_FIELDS[0]]  # one past the loop's fields
 FUSED0 = INDEX["az_rate_fused"]  # the fused loop's own outputs follow in LOOP_FIELDS order
 TRUTH0 = INDEX[TRUTH_FIELDS[0]]
-LATENESS = INDEX["lateness_us"]
-COMPUTE = INDEX["compute_us"]
+
+# the machine's timing of each tick, on its own channel: the tick rows stay identical for the
+# same seed, rig and version (what a clock measures is not)
+TIMING_TOPIC = "/hil/timing"
+TIMING_FIELDS = ("t", "lateness_us", "compute_us")  # tick time; wake after its deadline; the
+N_TIMING = len(TIMING_FIELDS)  # loop thread's whole work for it, wake to after its push (us)
 
 INT_FIELDS = frozenset(_names("encoder_counts", 2))
 
@@ -76,6 +80,12 @@ class RecordConsumer(Protocol):
     def close(self) -> None: ...
 
 
+class TimingConsumer(Protocol):
+    def consume_timing(self, block: np.ndarray) -> None:
+        """Timing rows (n x N_TIMING: t, lateness_us, compute_us), one per tick, in order."""
+        ...
+
+
 class RecordStream:
     """Fixed-size blocks of per-tick rows handed to consumers when full (and on flush).
 
@@ -87,15 +97,21 @@ class RecordStream:
     """
 
     def __init__(self, consumers: list[RecordConsumer], block_rows: int = 1000,
-                 storage=None) -> None:
+                 storage=None, timing: list[TimingConsumer] = ()) -> None:
+        """``timing``: the consumers of the timing rows (``push_timing``), e.g. the log; with a
+        ``storage`` the timing rows go to it (``put_timing``)."""
         self.consumers = list(consumers)
+        self.timing = list(timing)
         self.storage = storage
         self.block = np.zeros((block_rows if storage is None else 0, N_FIELDS))
+        self.tblock = np.zeros((block_rows if storage is None else 0, N_TIMING))
         self.block_rows = block_rows
         self.fill = 0
+        self.tfill = 0
         self.rows_total = 0
         if storage is not None:
             self.push = self._push_to_storage  # type: ignore[method-assign]
+            self.push_timing = storage.put_timing  # type: ignore[method-assign]
             self._put = storage.put
 
     def push(self, row: np.ndarray) -> None:
@@ -105,12 +121,29 @@ class RecordStream:
             self.flush()
 
     def _push_to_storage(self, row: np.ndarray) -> None:
-        self._put(row)
+        self._put(row)  # the consumers of a storage (the log, the metric) are on its side
         self.fill += 1
-        if self.fill == self.block_rows:
+        if self.fill == self.block_rows and self.consumers:
             self.flush()
 
+    def push_timing(self, trow: np.ndarray) -> None:
+        self.tblock[self.tfill] = trow
+        self.tfill += 1
+        if self.tfill == self.block_rows:
+            self._flush_timing()
+
+    def _flush_timing(self) -> None:
+        if self.tfill:
+            part = self.tblock[: self.tfill]
+            self.tfill = 0
+            for c in self.timing:
+                c.consume_timing(part)
+
     def flush(self) -> None:
+        self._flush_timing()
+        if self.fill and self.storage is not None and not self.consumers:
+            self.rows_total += self.fill
+            self.fill = 0
         if self.fill:
             part = self.block[: self.fill] if self.storage is None else self.storage.take()
             failed: LogWriteError | None = None
@@ -131,7 +164,8 @@ class RecordStream:
             self.flush()
         except BaseException as exc:  # noqa: BLE001 - the remaining consumers must still close
             errors.append(exc)
-        for c in self.consumers + ([self.storage] if self.storage is not None else []):
+        for c in self.consumers + [c for c in self.timing if c not in self.consumers] + (
+                [self.storage] if self.storage is not None else []):
             try:
                 c.close()
             except BaseException as exc:  # noqa: BLE001

@@ -126,8 +126,6 @@ def replay_offline(path: Path | str, out: Path | str, controller: str | None = N
             sample.status = int(r[si])
             loop.step(sample, row)
             torque[k] = row[tq]
-            row[R.LATENESS] = 0.0
-            row[R.COMPUTE] = 0.0
             stream.push(row)
     finally:
         summary = metric.summary()

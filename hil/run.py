@@ -226,7 +226,8 @@ def run_test(req: RunRequest) -> RunResult:
                      spec.loop.rate_hz)
     try:
         log = (RecorderClient(log_path, meta, with_truth,
-                              avoid_cpu=loop_cpu(spec.loop.realtime), telemetry=telemetry)
+                              avoid_cpu=loop_cpu(spec.loop.realtime), telemetry=telemetry,
+                              metric=(req.axis, req.settle_s))
                if req.realtime else McapRunLog(log_path, meta, with_truth))
     except OSError as exc:
         rig.close()
@@ -234,8 +235,10 @@ def run_test(req: RunRequest) -> RunResult:
     except BaseException:
         rig.close()
         raise
-    stream = (R.RecordStream([metric], storage=log) if req.realtime
-              else R.RecordStream([log, metric]))
+    # on the wall clock the loop thread only puts rows into the recorder's rings: the log and
+    # the figure of merit are computed on the recorder's side, never periodically on the loop's
+    stream = (R.RecordStream([], storage=log) if req.realtime
+              else R.RecordStream([log, metric], timing=[log]))
     recorder = log if isinstance(log, RecorderClient) else None
     scheduler = Scheduler(rig, loop, stream, n_ticks,
                           SafetyMonitor(spec, recorder.abort_flag if recorder else None),
@@ -262,14 +265,16 @@ def run_test(req: RunRequest) -> RunResult:
     except (hil_stop.StopRequested, RecorderError) as exc:
         not_started = exc
     finally:
-        summary = metric.summary()
+        summary = metric.summary()  # (the recorder's, on the wall clock, after close)
         timing = scheduler.timing.summary()
         diagnostics = rig.diagnostics()
         try:
             try:
                 reason = (fault.reason if fault else str(not_started) if not_started else "")
-                log.add_metadata("result", {k: json.dumps(v) for k, v in summary.items()}
-                                 | {"ticks": str(scheduler.ticks_done), "fault": reason})
+                figures = {} if recorder is not None else {k: json.dumps(v)
+                                                            for k, v in summary.items()}
+                log.add_metadata("result", figures | {"ticks": str(scheduler.ticks_done),
+                                                      "fault": reason})
                 log.add_metadata("rig", {"diagnostics": json.dumps(diagnostics),
                                          "outputs_at_stop_v": json.dumps(rig.last_volts)})
                 log.add_metadata("timing", {k: json.dumps(v) for k, v in timing.items()}
@@ -288,6 +293,8 @@ def run_test(req: RunRequest) -> RunResult:
             close_error = exc  # the log could not be finished: say where its data is
         finally:
             rig.close()
+        if recorder is not None and recorder.summary:
+            summary = recorder.summary
     if not_started is not None:
         if isinstance(not_started, RecorderError):
             raise RunSetupError(f"{not_started}; {log_location(log_path)}") from None

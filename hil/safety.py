@@ -39,7 +39,7 @@ _STOP_REASONS = {1.0: "abort requested over Zenoh (hil/<rig>/command/abort)",
                  3.0: "the recorder process failed (see its error); the log is incomplete"}
 _ANGLE = (R.INDEX["az_angle_encoder"], R.INDEX["el_angle_encoder"])
 _TORQUE = (R.INDEX["az_torque"], R.INDEX["el_torque"])
-_LOOP0, _LOOP1 = R.LOOP0, R.LATENESS
+_LOOP0, _LOOP1 = R.LOOP0, R.LOOP_END
 
 
 @njit(cache=True)

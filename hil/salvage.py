@@ -17,6 +17,7 @@ from mcap.writer import CompressionType, Writer
 
 from hil.mcap_log import PARTIAL_SUFFIX
 from hil.mcap_read import MCAP_MAGIC
+from hil.records import TICK_TOPIC
 from hil.validation import ConfigError
 
 
@@ -31,7 +32,8 @@ def default_output(partial: Path) -> Path:
 
 
 def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
-    """Copy what is readable; returns {"output", "messages", "last_log_time_s", "stopped_by"}."""
+    """Copy what is readable; returns {"output", "messages" (every topic), "ticks" (of
+    ``/hil/tick``), "last_log_time_s" (the last tick's), "stopped_by"}."""
     src = Path(partial)
     dst = Path(out) if out else default_output(src)
     try:
@@ -46,7 +48,7 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
         raise ConfigError(dst, ["--out is the file being salvaged (allowed: another file)"])
     schemas: dict[int, int] = {}
     channels: dict[int, int] = {}
-    n, last_t, stopped = 0, None, "end of file"
+    n, ticks, last_t, stopped, tick_channel = 0, 0, None, "end of file", None
     tmp = dst.with_name(dst.name + ".tmp")
     with open(src, "rb") as fh, open(tmp, "wb") as oh:
         writer = Writer(oh, compression=CompressionType.ZSTD)
@@ -57,6 +59,8 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
                     schemas[record.id] = writer.register_schema(record.name, record.encoding,
                                                                 record.data)
                 elif isinstance(record, Channel):
+                    if record.topic == TICK_TOPIC:
+                        tick_channel = record.id
                     channels[record.id] = writer.register_channel(
                         record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
                         record.metadata)
@@ -64,7 +68,9 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
                     writer.add_message(channels[record.channel_id], record.log_time, record.data,
                                        record.publish_time, record.sequence)
                     n += 1
-                    last_t = record.log_time
+                    if record.channel_id == tick_channel:
+                        ticks += 1
+                        last_t = record.log_time
                 elif isinstance(record, Metadata):
                     writer.add_metadata(record.name, dict(record.metadata))
         except Exception as exc:  # noqa: BLE001 - the damage ends the readable part
@@ -77,6 +83,6 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
         raise ConfigError(src, [f"no complete chunk of messages ({stopped}): nothing to "
                                 "salvage; no file written"])
     tmp.replace(dst)
-    return {"output": str(dst), "messages": n,
+    return {"output": str(dst), "messages": n, "ticks": ticks,
             "last_log_time_s": last_t / 1e9 if last_t is not None else None,
             "stopped_by": stopped}

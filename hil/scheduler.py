@@ -3,7 +3,9 @@
 Before the loop, with the rig armed (outputs at zero), the offsets are zeroed by averaging
 ``zeroing_ticks`` samples at rest (3.2.2, 4.2). Per tick: wait for the rig's tick source, read
 the raw sample, compute, check the safety limits (:mod:`hil.safety`), write the torque
-commands, push the record row to the stream, and count lateness, compute time and overruns.
+commands, push the record row to the stream, and count lateness, compute time (wake to after
+the push: all the loop thread does for the tick) and overruns; the tick's timing goes to its
+own channel (``push_timing``), so the tick rows of the same seed are identical.
 Any exception (a driver fault, NaN guard), the operator's stop flag (SIGINT/SIGTERM/SIGHUP set
 it, :mod:`hil.stop`; read after every wait), a safety limit, a stall longer than
 ``safety.max_stall_ms`` or too many overruns in a row drives the outputs to zero at once,
@@ -137,9 +139,11 @@ class Scheduler:
         sample = RawSample()
         row = np.full(R.N_FIELDS, math.nan)
         truth = rig.ground_truth
-        tr, lat_col, comp_col = R.TRUTH0, R.LATENESS, R.COMPUTE
+        tr, t_col = R.TRUTH0, R.T
+        trow = np.zeros(R.N_TIMING)  # the tick's timing row (its own channel)
         clock = rig.tick_source
         wait, read, step, write, push = clock.wait, rig.read, loop.step, rig.write, stream.push
+        push_timing = stream.push_timing
         check = self.safety.check
         stop = self.stop
         timing = self.timing
@@ -180,7 +184,6 @@ class Scheduler:
                 sent = False
                 reason = check(sample, row)
                 if reason is not None:  # keep the tick that tripped it; write nothing
-                    row[lat_col] = late * 1e-3
                     raise SafetyStop(reason)
                 v_az, v_el = loop.volts_az, loop.volts_el
                 if v_az != v_az or v_el != v_el:  # NaN guard: never write a NaN command
@@ -192,14 +195,16 @@ class Scheduler:
                     row[tr + 1] = a[1]
                     row[tr + 2] = r[0]
                     row[tr + 3] = r[1]
-                comp = now() - woke
+                push(row)
+                sent = True
+                comp = now() - woke  # everything this thread did for the tick, its push too
                 lat_a[i] = late
                 comp_a[i] = comp
                 i += 1
-                row[lat_col] = late * 1e-3
-                row[comp_col] = comp * 1e-3
-                push(row)
-                sent = True
+                trow[0] = row[t_col]
+                trow[1] = late * 1e-3
+                trow[2] = comp * 1e-3
+                push_timing(trow)
                 if wall:  # virtual time has no deadline
                     skipped = clock.skipped - skipped0
                     stall = late + skipped * period_ns
@@ -246,7 +251,6 @@ class Scheduler:
             row[R.T] += period
         for col in _SAFE_ZERO:
             row[col] = 0.0
-        row[R.LATENESS] = row[R.COMPUTE] = 0.0
         row[R.STATUS] = float(int(row[R.STATUS]) | SAFE_STATE)
         try:
             self.stream.push(row)

@@ -34,7 +34,11 @@ FIELDS = ("t", "az_stabilization_error", "el_stabilization_error", "az_rate_fuse
           "el_rate_fused", "az_accel_fused", "el_accel_fused", "az_torque", "el_torque",
           "az_command_v", "el_command_v", "az_controller_mode", "el_controller_mode",
           "lateness_us", "compute_us", "status")
-_COLS = np.array([R.INDEX[f] for f in FIELDS])
+_TIMING = {"lateness_us": 1, "compute_us": 2}  # columns of the timing rows (hil.records)
+_TICK_AT = np.array([i for i, f in enumerate(FIELDS) if f not in _TIMING])
+_TICK_COLS = np.array([R.INDEX[f] for f in FIELDS if f not in _TIMING])
+_TIMING_AT = np.array([FIELDS.index(f) for f in _TIMING])
+_TIMING_COLS = np.array(list(_TIMING.values()))
 HEADER = struct.Struct("<4sHHIH")
 MAGIC, VERSION = b"HILT", 1
 LOOPBACK = "tcp/127.0.0.1"
@@ -76,13 +80,18 @@ class TelemetryPacker:
         self.seq = 0
         self.samples = 0
 
-    def pack(self, block: np.ndarray) -> list[bytes]:
+    def pack(self, block: np.ndarray, timing: np.ndarray | None = None) -> list[bytes]:
+        """Payloads completed by these tick rows; ``timing``: their timing rows (t, lateness,
+        compute; fewer rows or None: NaN for the rest)."""
         out = []
         start = (-self._phase) % self.every
-        rows = block[start::self.every]
+        idx = range(start, block.shape[0], self.every)
         self._phase = (self._phase + block.shape[0]) % self.every
-        for row in rows:
-            self._buf[self._n] = row[_COLS]
+        nt = 0 if timing is None else timing.shape[0]
+        for k in idx:
+            sample = self._buf[self._n]
+            sample[_TICK_AT] = block[k, _TICK_COLS]
+            sample[_TIMING_AT] = timing[k, _TIMING_COLS] if k < nt else np.nan
             self._n += 1
             self.samples += 1
             if self._n == self.batch:
@@ -149,8 +158,8 @@ class TelemetryPublisher:
     def event(self, kind: str, **info) -> None:
         self._events.put(json.dumps({"event": kind, "run_id": self.status.get("run_id")} | info))
 
-    def publish(self, block: np.ndarray) -> None:
-        for payload in self.packer.pack(block):
+    def publish(self, block: np.ndarray, timing: np.ndarray | None = None) -> None:
+        for payload in self.packer.pack(block, timing):
             self._pub.put(payload)
         if block.shape[0]:
             self.status["ticks"] = self.status.get("ticks", 0) + int(block.shape[0])

@@ -154,7 +154,7 @@ def test_hostile_logs_for_replay_and_salvage(tmp_path):
         assert res.exit_code == 2 and len(res.output.strip().splitlines()) == 1, (name, res.output)
         res = invoke(["salvage", f, "--out", tmp_path / f"{name}-salvaged.mcap"])
         if name == "truncated":  # what salvage is for: the complete chunks are kept
-            assert res.exit_code == 0 and "messages up to" in res.output, res.output
+            assert res.exit_code == 0 and "ticks (" in res.output, res.output
             continue
         if name == "bit-flipped" and res.exit_code == 0:  # the chunks before the damage
             assert "CRCValidationError" in res.output or "Error" in res.output, res.output

@@ -78,4 +78,5 @@ def test_the_foxglove_layout_plots_fields_that_the_log_has():
     for panel in panels.values():
         for path in panel["paths"]:
             topic, field = path["value"].rsplit(".", 1)
-            assert topic == R.TICK_TOPIC and field in R.FIELDS
+            assert (topic, field in R.FIELDS) == (R.TICK_TOPIC, True) or (
+                topic, field in R.TIMING_FIELDS) == (R.TIMING_TOPIC, True), path

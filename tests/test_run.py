@@ -50,7 +50,10 @@ def test_elevation_is_stabilized_better_than_azimuth(az_runs, tmp_path):
 
 def test_log_has_one_message_per_tick_and_the_run_metadata(az_runs):
     topics, meta = read_run(az_runs[0]["log"])
-    assert list(topics) == ["/hil/tick"] and len(topics["/hil/tick"]) == 20000
+    assert sorted(topics) == ["/hil/tick", "/hil/timing"] and len(topics["/hil/tick"]) == 20000
+    timing = topics["/hil/timing"]  # the machine's timing of every tick, same tick times
+    assert len(timing) == 20000 and (timing["t"] == topics["/hil/tick"]["t"]).all()
+    assert (timing["compute_us"] > 0).all() and (timing["lateness_us"] == 0).all()
     assert np.allclose(np.diff(topics["/hil/tick"]["t"]), 1e-3)
     run = meta["run"]
     for key in ("rig_toml", "profile", "controller", "seed", "package_version", "start_time_utc"):
@@ -61,19 +64,41 @@ def test_log_has_one_message_per_tick_and_the_run_metadata(az_runs):
     assert err.std() * 1e6 == pytest.approx(az_runs[0]["stabilization_std_urad"], rel=1e-9)
 
 
+def _tick_payload_digest(log) -> str:
+    import hashlib
+
+    from mcap.reader import make_reader
+
+    h = hashlib.sha256()
+    with open(log, "rb") as fh:
+        for _schema, channel, message in make_reader(fh).iter_messages(topics=["/hil/tick"]):
+            h.update(message.log_time.to_bytes(8, "little") + message.data)
+    return h.hexdigest()
+
+
 def test_same_seed_gives_byte_identical_payloads(az_runs):
-    from numpy.lib.recfunctions import repack_fields
-
-    from hil.records import TIMING_FIELDS
-
-    a, _ = read_run(az_runs[0]["log"])
-    b, _ = read_run(az_runs[1]["log"])
-    for topic in a:
-        # every field but the two that time this machine (lateness, compute time)
-        keep = [f for f in a[topic].dtype.names if f not in TIMING_FIELDS]
-        assert repack_fields(a[topic][keep]).tobytes() == repack_fields(b[topic][keep]).tobytes()
-        assert len(keep) == len(a[topic].dtype.names) - 2
+    # the whole /hil/tick channel, payload bytes and log times: the machine's timing is on
+    # /hil/timing, apart
+    assert _tick_payload_digest(az_runs[0]["log"]) == _tick_payload_digest(az_runs[1]["log"])
     assert az_runs[0]["stabilization_std_urad"] == az_runs[1]["stabilization_std_urad"]
+
+
+def test_same_seed_gives_the_same_tick_bytes_across_processes(tmp_path):
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    logs = [tmp_path / f"p{i}.mcap" for i in range(2)]
+    for log in logs:  # two interpreters: nothing shared but the files
+        res = subprocess.run([sys.executable, "-m", "hil.cli", "run", "--axis", "el",
+                              "--controller", "sdf-lqr", "--profile", "pitch-2hz", "--duration",
+                              "3", "--seed", "7", "--log", str(log)], cwd=ROOT,
+                             capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr
+    assert _tick_payload_digest(logs[0]) == _tick_payload_digest(logs[1])
+    t0, t1 = (read_run(log)[0]["/hil/timing"] for log in logs)
+    assert len(t0) == len(t1) == 3000 and not (t0["compute_us"] == t1["compute_us"]).all()
 
 
 class FailingRig(SimulatedRig):

@@ -156,7 +156,8 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
     r = salvage(partial)
     topics, meta = read_run(r["output"])  # the official reader accepts it
     ticks = topics["/hil/tick"]
-    assert len(ticks) == r["messages"] > 1000 and "salvage" in meta and "run" in meta
+    assert len(ticks) == r["ticks"] > 1000 and "salvage" in meta and "run" in meta
+    assert r["messages"] == len(ticks) + len(topics["/hil/timing"])
     t = ticks["t"]
     steps = t[1:] - t[:-1]
     assert (abs(steps - 1e-3) < 1e-9).mean() > 0.99  # contiguous (a skipped tick at most)
@@ -347,8 +348,9 @@ def test_the_first_paced_ticks_run_warm_code(tmp_path):
     res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz", "--duration",
                                     "2", "--realtime", "--no-fifo", "--log", str(log)])
     assert res.exit_code == 0, res.output
-    ticks = read_run(log)[0]["/hil/tick"]
-    first = ticks["compute_us"][:100]
+    topics = read_run(log)[0]
+    ticks = topics["/hil/tick"]
+    first = topics["/hil/timing"]["compute_us"][:100]
     assert first[0] < 5000 and first.max() < 5000, first[:5]
     t = ticks["t"][:100]
     assert (abs(t[1:] - t[:-1] - 1e-3) < 1e-9).all()  # no tick skipped in the first 100

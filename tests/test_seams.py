@@ -69,3 +69,44 @@ def test_nothing_probes_a_rig_or_clock_with_hasattr():
             if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "hasattr":
                 target = ast.unparse(node.args[0])
                 assert not any(w in target for w in ("rig", "clock")), f"{p.name}: {target}"
+
+
+def test_compute_time_covers_the_push_and_the_loop_thread_runs_no_consumer(sim_rig):
+    # a record storage whose put costs 400 us: the tick's compute time must include it (it
+    # is the loop thread's work), and a storage-backed stream hands no block to a consumer
+    import time
+
+    from drivers.simulated import SimulatedRig
+    from hil import records as R
+    from hil.fused_loop import FusedLoop
+    from hil.safety import SafetyMonitor
+    from hil.scheduler import Scheduler
+
+    class SlowStorage:
+        rows = 0
+        timing = []
+
+        def put(self, row):
+            end = time.perf_counter_ns() + 400_000
+            while time.perf_counter_ns() < end:
+                pass
+            SlowStorage.rows += 1
+
+        def put_timing(self, trow):
+            SlowStorage.timing.append(trow.copy())
+
+        def take(self):
+            raise AssertionError("the loop thread took a block for a consumer")
+
+        def close(self):
+            pass
+
+    rig = SimulatedRig(sim_rig.spec, at_rest(), 1)
+    stream = R.RecordStream([], storage=SlowStorage(), block_rows=10)
+    sched = Scheduler(rig, FusedLoop(sim_rig.spec), stream, 50, SafetyMonitor(sim_rig.spec))
+    sched.run()
+    stream.close()
+    comp = sched.timing.compute_ns[:50]
+    assert (comp >= 400_000).all()  # us: the push is inside the measured compute
+    assert SlowStorage.rows == 50 and len(SlowStorage.timing) == 50
+    assert all(t[2] >= 400 for t in SlowStorage.timing)  # and on the timing channel

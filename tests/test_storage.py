@@ -55,8 +55,8 @@ def test_a_disk_that_fills_mid_run_stops_safely_and_names_the_partial(tiny_disk,
     out = Path(str(tiny_disk.parent / "salvaged.mcap"))
     sal = CliRunner().invoke(main, ["salvage", str(partial), "--out", str(out), "--json"])
     assert sal.exit_code == 0, sal.output
-    assert json.loads(sal.output)["messages"] > 1000  # the ticks written before are kept
-    assert len(read_run(out)[0]["/hil/tick"]) == json.loads(sal.output)["messages"]
+    assert json.loads(sal.output)["ticks"] > 1000  # the ticks written before are kept
+    assert len(read_run(out)[0]["/hil/tick"]) == json.loads(sal.output)["ticks"]
 
 
 def test_a_file_size_limit_stops_safely_too(tmp_path):
