@@ -1,13 +1,13 @@
 """The bench rig: NI-DAQmx for the accelerometers and torque outputs (:mod:`drivers.nidaq`),
 the serial card for gyros and encoders (:mod:`drivers.serial_card`), paced by the NI input's
-sample clock. Satisfies :class:`hil.rig.Rig`; nothing above it knows it is hardware.
+sample clock. Satisfies :class:`hil.rig.interface.Rig`; nothing above it knows it is hardware.
 """
 
 from __future__ import annotations
 
-from hil.rig import RawSample, RigLifecycle, RigState, Status
-from hil.rigfile import RigFile
-from hil.serial_frames import FrameFormat
+from hil.rig.interface import RawSample, RigLifecycle, RigState, Status
+from hil.config.rigfile import RigFile
+from drivers.serial_frames import FrameFormat
 
 from drivers.nidaq import DaqSampleClock, NiDaqIO
 from drivers.serial_card import SerialCard

@@ -9,11 +9,11 @@ flipped in ``fraction`` of the bytes) to the software plant's faults.
 
 from __future__ import annotations
 
-from hil.faults import FaultPlan
-from hil.plant import BaseMotionArrays
-from hil.rig import RawSample, Status
-from hil.rigfile import RigFile
-from hil.serial_frames import FrameFormat
+from hil.config.faults import FaultPlan
+from hil.plant.model import BaseMotionArrays
+from hil.rig.interface import RawSample, Status
+from hil.config.rigfile import RigFile
+from drivers.serial_frames import FrameFormat
 
 from drivers.card_emulator import CardEmulator
 from drivers.serial_card import SerialCard

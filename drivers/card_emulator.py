@@ -15,7 +15,7 @@ import tty
 
 import numpy as np
 
-from hil.serial_frames import FrameEncoder, FrameFormat
+from drivers.serial_frames import FrameEncoder, FrameFormat
 
 
 class CardEmulator:

@@ -16,8 +16,8 @@ import time
 
 import serial
 
-from hil.rig import RawSample, Status
-from hil.serial_frames import FrameDecoder, FrameFormat
+from hil.rig.interface import RawSample, Status
+from drivers.serial_frames import FrameDecoder, FrameFormat
 
 _STALE = int(Status.GYRO_STALE | Status.ENCODER_STALE)
 _GYRO_BITS, _ENC_AZ, _ENC_EL = 0b111, 1 << 3, 1 << 4

@@ -1,6 +1,6 @@
-"""The software plant as a rig: :class:`SimulatedRig` satisfies :class:`hil.rig.Rig`.
+"""The software plant as a rig: :class:`SimulatedRig` satisfies :class:`hil.rig.interface.Rig`.
 
-Physics is :mod:`hil.plant` / :mod:`hil.gimbal_dynamics` (pure, numba); this adapter adds what
+Physics is :mod:`hil.plant.model` / :mod:`hil.plant.dynamics` (pure, numba); this adapter adds what
 hardware adds at its edges and produces what hardware produces: the +-10 V drive inputs
 quantized by a 16-bit DAC and turned into torque by the drive gain; twelve accelerometer voltages
 from the rigid-body kinematics of the array (eq. 2.10 with gravity, centripetal and tangential
@@ -8,7 +8,7 @@ terms) with true per-channel offsets, noise, +-5 g range and 16-bit ADC quantiza
 rates in deg/s with the thesis's noise, bandwidth and delay and their range; encoder counts at
 the rig file's resolution. It owns a virtual clock: each tick advances the physics by one
 period, so a run is tick for tick what real time would give, and a seed makes it reproducible
-bit for bit. Faults (:mod:`hil.faults`) are applied at this edge, as hardware would show them.
+bit for bit. Faults (:mod:`hil.config.faults`) are applied at this edge, as hardware would show them.
 """
 
 from __future__ import annotations
@@ -18,13 +18,13 @@ import time
 
 import numpy as np
 
-from hil.faults import FaultPlan
-from hil import gimbal_dynamics as gd
-from hil.kinematics import AccelerometerArray
-from hil.plant import BaseMotionArrays, GimbalPlant, PlantParameters
-from hil.rig import (GroundTruth, RawSample, RigLifecycle, RigState, Status, VirtualClock,
+from hil.config.faults import FaultPlan
+from hil.plant import dynamics as gd
+from hil.estimation.kinematics import AccelerometerArray
+from hil.plant.model import BaseMotionArrays, GimbalPlant, PlantParameters
+from hil.rig.interface import (GroundTruth, RawSample, RigLifecycle, RigState, Status, VirtualClock,
                      WallClock)
-from hil.rigfile import RigFile
+from hil.config.rigfile import RigFile
 from hil.units import deg2_to_rad2, deg_to_rad, g_to_mps2, rad_to_counts, volts_to_torque
 
 MAX_EXTRA_DELAY_S = 0.04

@@ -2,7 +2,7 @@
 assisted stabilization of a 2-DOF gimbal platform).
 
 Importing the package is instant (the version is looked up on first use), so the ``hil`` entry
-point installs its stop-signal handlers before anything slow runs (:mod:`hil.entry_point`).
+point installs its stop-signal handlers before anything slow runs (:mod:`hil.cli.entry`).
 """
 
 

@@ -2,7 +2,7 @@ from pathlib import Path
 
 import pytest
 
-from hil.rigfile import load_rig
+from hil.config.rigfile import load_rig
 
 ROOT = Path(__file__).resolve().parent.parent
 PROFILES = ROOT / "profiles"

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from hil.kinematics import AccelerometerArray, ArrayGeometryError, specific_force
-from hil.rigfile import thesis_placement
+from hil.estimation.kinematics import AccelerometerArray, ArrayGeometryError, specific_force
+from hil.config.rigfile import thesis_placement
 
 
 def random_rotation(rng):

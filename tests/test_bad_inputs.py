@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from hil.cli import main
+from hil.cli.main import main
 from tests.conftest import PROFILES
 
 SIM = PROFILES / "rigs" / "simulated.toml"
@@ -166,13 +166,13 @@ def test_hostile_logs_for_replay_and_salvage(tmp_path):
 def test_a_replayed_log_with_non_finite_signals_is_refused(tmp_path):
     import numpy as np
 
-    from hil import records as R
-    from hil.mcap_log import McapRunLog
-    from hil.mcap_read import read_run
+    from hil.record import layout as R
+    from hil.record.mcap_write import McapRunLog
+    from hil.record.mcap_read import read_run
 
     src = _log(tmp_path)
     ticks, meta = read_run(src)
-    from hil.replay import rows_of
+    from hil.loop.replay import rows_of
 
     rows = rows_of(ticks["/hil/tick"])
     rows[500, R.GYRO_DPS + 1] = math.nan  # what a flipped exponent bit decodes to
@@ -187,15 +187,15 @@ def test_a_replayed_log_with_non_finite_signals_is_refused(tmp_path):
 
 
 def test_an_unexpected_error_is_one_line_without_debug(tmp_path, monkeypatch):
-    import hil.run
+    import hil.loop.run
 
     def broken(req):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr("hil.cli.run_test", broken)
+    monkeypatch.setattr("hil.cli.main.run_test", broken)
     res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz"])
     assert res.exit_code == 3 and "internal error" in res.output and "--debug" in res.output
     assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
     res = CliRunner().invoke(main, ["--debug", "run", "--axis", "az", "--profile", "yaw-1hz"])
     assert isinstance(res.exception, ZeroDivisionError)  # --debug lets it through
-    assert hil.run.run_test is not broken
+    assert hil.loop.run.run_test is not broken

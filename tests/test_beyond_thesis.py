@@ -7,9 +7,9 @@ import re
 import pytest
 from click.testing import CliRunner
 
-from hil.campaign import load_campaign
-from hil.campaign_runner import run_campaign
-from hil.cli import main
+from hil.campaign.spec import load_campaign
+from hil.campaign.runner import run_campaign
+from hil.cli.main import main
 from tests.conftest import PROFILES
 
 CAMPAIGN = PROFILES / "campaigns" / "beyond-thesis.toml"

@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from hil.campaign import load_campaign
-from hil.campaign_runner import CampaignInterrupted, run_campaign
-from hil.cli import main
-from hil.mcap_read import read_run
-from hil.report import write_report
-from hil.validation import ConfigError
+from hil.campaign.spec import load_campaign
+from hil.campaign.runner import CampaignInterrupted, run_campaign
+from hil.cli.main import main
+from hil.record.mcap_read import read_run
+from hil.campaign.report import write_report
+from hil.config.validation import ConfigError
 from tests.conftest import PROFILES, ROOT
 
 CAMPAIGNS = PROFILES / "campaigns"
@@ -139,7 +139,7 @@ def test_killed_campaign_resumes_without_redoing_finished_runs(tmp_path):
     body = SMALL.format(duration=8.0)
     path = write_campaign(tmp_path, body)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "hil.cli", "campaign", str(path), "--out", str(out),
+    cmd = [sys.executable, "-m", "hil.cli.main", "campaign", str(path), "--out", str(out),
            "--jobs", "1", "--no-report"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     results = out / "results.json"
@@ -167,16 +167,16 @@ def test_killed_campaign_resumes_without_redoing_finished_runs(tmp_path):
 
 
 def test_a_failed_run_is_recorded_and_the_campaign_goes_on(tmp_path, monkeypatch):
-    import hil.run
+    import hil.loop.run
 
-    real = hil.run.run_test
+    real = hil.loop.run.run_test
 
     def flaky(req):
         if req.profile.name == "yaw-5hz":
             raise RuntimeError("driver fell over")
         return real(req)
 
-    monkeypatch.setattr(hil.run, "run_test", flaky)
+    monkeypatch.setattr(hil.loop.run, "run_test", flaky)
     checked = load_campaign(write_campaign(tmp_path, SMALL.format(duration=1.0)))
     rows = run_campaign(checked, tmp_path / "out", jobs=1)
     status = {r["run_id"]: (r["status"], r["reason"]) for r in rows}
@@ -222,13 +222,13 @@ def test_report_has_the_thesis_table_traces_and_bars(small_campaign):
 
 def test_ctrl_c_on_a_sequential_campaign_records_the_run_as_aborted_and_stops(tmp_path,
                                                                               monkeypatch):
-    import hil.run
+    import hil.loop.run
 
-    real = hil.run.run_test
+    real = hil.loop.run.run_test
     calls = []
 
-    from hil import stop as hil_stop
-    from hil.scheduler import LoopFault
+    from hil.rig import stop as hil_stop
+    from hil.loop.scheduler import LoopFault
 
     def interrupted(req):
         calls.append(req.profile.name)
@@ -237,7 +237,7 @@ def test_ctrl_c_on_a_sequential_campaign_records_the_run_as_aborted_and_stops(tm
             raise LoopFault("stopped by the operator (SIGINT)", 120)
         return real(req)
 
-    monkeypatch.setattr(hil.run, "run_test", interrupted)
+    monkeypatch.setattr(hil.loop.run, "run_test", interrupted)
     checked = load_campaign(write_campaign(tmp_path, SMALL.format(duration=1.0)))
     try:
         with pytest.raises(CampaignInterrupted):

@@ -6,9 +6,9 @@ from pathlib import Path
 
 from click.testing import CliRunner
 
-from hil.cli import main
-from hil.realtime import rt_budget_warning
-from hil.rig import VirtualClock, WallClock
+from hil.cli.main import main
+from hil.loop.realtime import rt_budget_warning
+from hil.rig.interface import VirtualClock, WallClock
 from tests.conftest import PROFILES
 
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from hil.cli import main
-from hil.controller_design import lte_filter
-from hil.mcap_read import read_run
+from hil.cli.main import main
+from hil.control.design import lte_filter
+from hil.record.mcap_read import read_run
 
 
 def test_lte_filter_is_the_thesis_butterworth(sim_rig):
@@ -82,7 +82,7 @@ def test_saturation_switches_to_standard_within_a_tick_without_a_torque_step(tmp
 
 
 def test_friction_feedforward_follows_the_bearing_and_knows_when_it_is_driven():
-    from hil.controllers import CoulombFrictionFeedforward
+    from hil.control.laws import CoulombFrictionFeedforward
 
     dt = 1e-3
     ff = CoulombFrictionFeedforward(0.14, band_radps=1e-3, lead_s=1e-3, engage_radps=0.01,
@@ -109,8 +109,8 @@ def test_with_friction_fed_forward_the_observer_estimates_only_the_models_error(
     """A rigid axis held still while its bearing slides at +0.2 rad/s (the base turning under
     it): the plant's friction is -0.14 N m; the model's 0.10 N m is fed forward, the observer
     gets the rest."""
-    from hil.controller_design import binomial_q
-    from hil.controllers import CoulombFrictionFeedforward, LoadTorqueController, StandardController
+    from hil.control.design import binomial_q
+    from hil.control.laws import CoulombFrictionFeedforward, LoadTorqueController, StandardController
 
     dt, J = 1e-3, 0.04
 

@@ -1,4 +1,4 @@
-"""Loop design and analysis (hil.loop_design, hil.controller_design) against the thesis (3.4)."""
+"""Loop design and analysis (hil.control.loop_model, hil.control.design) against the thesis (3.4)."""
 
 import json
 
@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from hil.cli import main
-from hil.controller_design import sdf_lqr_design
-from hil.loop_design import analyze, closed_loop_poles, friction_error_std, loop_response
-from hil.profiles import find_profile
-from hil.run import RunRequest, run_test
+from hil.cli.main import main
+from hil.control.design import sdf_lqr_design
+from hil.control.loop_model import analyze, closed_loop_poles, friction_error_std, loop_response
+from hil.config.profiles import find_profile
+from hil.loop.run import RunRequest, run_test
 
 
 @pytest.mark.parametrize("axis,thesis", [("az", (32.0, 4.5)), ("el", (37.0, 6.5))])

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hil.estimation import FusedRateFilter, RateKalmanFilter
+from hil.estimation.kalman import FusedRateFilter, RateKalmanFilter
 
 
 @pytest.mark.parametrize("rate_only", [False, True])

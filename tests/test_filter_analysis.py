@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from hil.cli import main
-from hil.estimation import FusedRateFilter
-from hil.filter_analysis import analyze, motion_response, output_variances, steady_state
+from hil.cli.main import main
+from hil.estimation.kalman import FusedRateFilter
+from hil.estimation.filter_analysis import analyze, motion_response, output_variances, steady_state
 
 
 def cli_json(*args):
@@ -107,7 +107,7 @@ def test_bad_option_is_refused():
 
 
 def test_no_step_or_q_convention_reproduces_all_four_thesis_figures():
-    from hil.filter_analysis import THESIS, convention_table
+    from hil.estimation.filter_analysis import THESIS, convention_table
 
     def close(v, ref):
         return abs(v / ref - 1) <= 0.05  # the 5 % of issue 3's acceptance

@@ -22,8 +22,8 @@ from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hil import stop as hil_stop
-from hil.cli import main
+from hil.rig import stop as hil_stop
+from hil.cli.main import main
 from tests.conftest import PROFILES
 
 EXAMPLES = int(os.environ.get("HIL_FUZZ_EXAMPLES", "130"))

@@ -7,8 +7,8 @@ import pytest
 from numpy.lib.recfunctions import repack_fields
 from click.testing import CliRunner
 
-from hil.cli import main
-from hil.mcap_read import read_run
+from hil.cli.main import main
+from hil.record.mcap_read import read_run
 
 from .conftest import PROFILES
 

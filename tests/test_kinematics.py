@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil import gimbal_dynamics as gd
-from hil.kinematics import AccelerometerArray, specific_force
-from hil.rigfile import thesis_placement
+from hil.plant import dynamics as gd
+from hil.estimation.kinematics import AccelerometerArray, specific_force
+from hil.config.rigfile import thesis_placement
 
 vec = st.lists(st.floats(-50, 50, allow_nan=False), min_size=3, max_size=3)
 

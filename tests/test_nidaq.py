@@ -22,9 +22,9 @@ from nidaqmx.constants import (AcquisitionType, Edge, FillMode, TerminalConfigur
 from nidaqmx.errors import DaqError, DaqWarning
 
 from drivers.bench import BenchRig
-from hil.rig import RawSample, Status
-from hil.rigfile import load_rig
-from hil.serial_frames import FrameEncoder, FrameFormat
+from hil.rig.interface import RawSample, Status
+from hil.config.rigfile import load_rig
+from drivers.serial_frames import FrameEncoder, FrameFormat
 from tests.conftest import PROFILES
 
 BENCH = PROFILES / "rigs" / "bench.toml"
@@ -179,8 +179,8 @@ def test_without_the_ni_driver_the_error_is_clear():
 @pytest.mark.skipif(not os.environ.get("HIL_NIDAQ_DEVICE"),
                     reason="needs a real NI device: set HIL_NIDAQ_DEVICE (and HIL_SERIAL_PORT)")
 def test_on_real_hardware(tmp_path):  # pragma: no cover - not on CI
-    from hil.profiles import find_profile
-    from hil.run import RunRequest, run_test
+    from hil.config.profiles import find_profile
+    from hil.loop.run import RunRequest, run_test
 
     rig = load_rig(BENCH)
     dev, port = os.environ["HIL_NIDAQ_DEVICE"], os.environ.get("HIL_SERIAL_PORT", "/dev/ttyS0")

@@ -5,7 +5,7 @@ import json
 import pytest
 from click.testing import CliRunner
 
-from hil.cli import main
+from hil.cli.main import main
 
 
 def test_identify_noise_recovers_the_configured_covariances(tmp_path):

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from hil.plant import BaseMotionArrays, GimbalPlant, PlantParameters
+from hil.plant.model import BaseMotionArrays, GimbalPlant, PlantParameters
 
 J_AZ = 0.031782 + 0.008195  # outer zz + inner zz: the 0.04 kg m^2 of 3.1.2.3
 
@@ -112,7 +112,7 @@ def test_elevation_at_45_deg_changes_the_azimuth_inertia_as_eq_2_84(sim_rig):
 
 
 def test_azimuth_rate_squared_term_of_eq_2_86(sim_rig):
-    from hil import gimbal_dynamics as gd
+    from hil.plant import dynamics as gd
 
     spec = plant_spec(sim_rig, diagonal=True, centred=True, gravity_mps2=0.0)
     eps, eta_dot = math.radians(30.0), 2.0
@@ -164,8 +164,8 @@ def test_unbalance_from_gravity_and_base_acceleration(sim_rig):
 
 
 def test_cogging_ripple_does_not_bias_the_friction_identification(sim_rig, tmp_path):
-    from hil.identify import identify_friction
-    from hil.rigfile import LoadedRig
+    from hil.identify.procedures import identify_friction
+    from hil.config.rigfile import LoadedRig
 
     pl = sim_rig.spec.plant
     spec = sim_rig.spec.model_copy(update={"plant": pl.model_copy(update={

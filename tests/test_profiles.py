@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from hil.base_motion import TABLE_DT
-from hil.platform import check_envelope, profile_peaks
-from hil.profiles import DisturbanceProfile, find_profile, load_profile, profile_files
+from hil.plant.base_motion import TABLE_DT
+from hil.config.envelope import check_envelope, profile_peaks
+from hil.config.profiles import DisturbanceProfile, find_profile, load_profile, profile_files
 from hil.units import DEG
-from hil.validation import ConfigError
+from hil.config.validation import ConfigError
 
 
 def test_every_shipped_profile_loads_and_builds_its_base_motion():
@@ -121,7 +121,7 @@ def test_the_plant_follows_the_table(sim_rig):
 
 
 def test_tabulated_profiles_are_checked_against_the_platform_envelope():
-    from hil.rigfile import load_rig
+    from hil.config.rigfile import load_rig
     from tests.conftest import PROFILES
 
     bench = load_rig(PROFILES / "rigs" / "bench.toml")

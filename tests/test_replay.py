@@ -10,10 +10,10 @@ import pytest
 import zenoh
 from click.testing import CliRunner
 
-from hil.cli import main
-from hil.mcap_read import read_run
-from hil.replay import replay_offline, replay_publish
-from hil.telemetry import decode, session_config
+from hil.cli.main import main
+from hil.record.mcap_read import read_run
+from hil.loop.replay import replay_offline, replay_publish
+from hil.record.telemetry import decode, session_config
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +69,7 @@ def test_republish_reaches_a_subscriber(recorded):
 
 
 def test_the_foxglove_layout_plots_fields_that_the_log_has():
-    from hil import records as R
+    from hil.record import layout as R
     from tests.conftest import ROOT
 
     layout = json.loads((ROOT / "tools" / "foxglove-layout.json").read_text())

@@ -5,9 +5,9 @@ import re
 import pytest
 from click.testing import CliRunner
 
-from hil.cli import main
-from hil.rigfile import load_rig
-from hil.validation import ConfigError
+from hil.cli.main import main
+from hil.config.rigfile import load_rig
+from hil.config.validation import ConfigError
 
 from .conftest import PROFILES
 

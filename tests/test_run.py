@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-import hil.run as run_module
+import hil.loop.run as run_module
 from drivers.simulated import SimulatedRig
-from hil.cli import main
-from hil.mcap_read import read_run
-from hil.rig import Status
-from hil.profiles import find_profile
-from hil.run import RunRequest, run_test
-from hil.scheduler import LoopFault
+from hil.cli.main import main
+from hil.record.mcap_read import read_run
+from hil.rig.interface import Status
+from hil.config.profiles import find_profile
+from hil.loop.run import RunRequest, run_test
+from hil.loop.scheduler import LoopFault
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def test_same_seed_gives_the_same_tick_bytes_across_processes(tmp_path):
 
     logs = [tmp_path / f"p{i}.mcap" for i in range(2)]
     for log in logs:  # two interpreters: nothing shared but the files
-        res = subprocess.run([sys.executable, "-m", "hil.cli", "run", "--axis", "el",
+        res = subprocess.run([sys.executable, "-m", "hil.cli.main", "run", "--axis", "el",
                               "--controller", "sdf-lqr", "--profile", "pitch-2hz", "--duration",
                               "3", "--seed", "7", "--log", str(log)], cwd=ROOT,
                              capture_output=True, text=True, timeout=300)

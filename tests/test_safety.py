@@ -10,8 +10,8 @@ import time
 import pytest
 from click.testing import CliRunner
 
-from hil.cli import main
-from hil.mcap_read import read_run
+from hil.cli.main import main
+from hil.record.mcap_read import read_run
 from tests.conftest import PROFILES, ROOT
 
 SIM = PROFILES / "rigs" / "simulated.toml"
@@ -114,7 +114,7 @@ def test_accelerometer_saturation_degrades_instead_of_stopping(tmp_path):
 
 def test_sigterm_stops_a_run_safely(tmp_path):
     log = tmp_path / "term.mcap"
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--axis", "az", "--profile",
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "--axis", "az", "--profile",
                              "yaw-1hz", "--duration", "30", "--realtime", "--no-fifo", "--log",
                              str(log)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
@@ -137,10 +137,10 @@ def test_sigterm_stops_a_run_safely(tmp_path):
 def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
     import os
 
-    from hil.salvage import salvage
+    from hil.record.salvage import salvage
 
     log = tmp_path / "k.mcap"
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--axis", "az", "--profile",
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "--axis", "az", "--profile",
                              "yaw-1hz", "--duration", "30", "--realtime", "--no-fifo", "--log",
                              str(log)], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
@@ -173,7 +173,7 @@ def test_a_full_log_disk_stops_the_run_with_that_reason(tmp_path):
     # the log's partial file is /dev/full: every write fails with ENOSPC, as on a full disk
     log = tmp_path / "full.mcap"
     (tmp_path / "full.mcap.partial").symlink_to("/dev/full")
-    res = subprocess.run([sys.executable, "-m", "hil.cli", "run", "--axis", "az", "--profile",
+    res = subprocess.run([sys.executable, "-m", "hil.cli.main", "run", "--axis", "az", "--profile",
                           "yaw-1hz", "--duration", "5", "--realtime", "--no-fifo", "--log",
                           str(log)], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode != 0
@@ -185,9 +185,9 @@ def test_a_full_log_disk_stops_the_run_with_that_reason(tmp_path):
 def test_the_recorder_cell_stops_the_loop_at_the_next_check(sim_rig, code, words):
     import numpy as np
 
-    from hil import records as R
-    from hil.rig import RawSample
-    from hil.safety import SafetyMonitor
+    from hil.record import layout as R
+    from hil.rig.interface import RawSample
+    from hil.loop.safety import SafetyMonitor
 
     cell = np.zeros(1)
     mon = SafetyMonitor(sim_rig.spec, cell)
@@ -209,12 +209,12 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
                      f'listen = "tcp/127.0.0.1:{port}"\n')
     sub = subprocess.Popen([sys.executable, "-c", (
         "import time, zenoh\n"
-        "from hil.telemetry import session_config\n"
+        "from hil.record.telemetry import session_config\n"
         f"s = zenoh.open(session_config(connect='tcp/127.0.0.1:{port}'))\n"
         "s.declare_subscriber('hil/frz/**', lambda x: None)\n"
         "time.sleep(120)\n")], cwd=ROOT)
     log = tmp_path / "frz.mcap"
-    run = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis",
+    run = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "--rig", str(rig), "--axis",
                             "az", "--profile", "yaw-1hz", "--duration", "9", "--realtime",
                             "--no-fifo", "--json", "--log", str(log)], cwd=ROOT,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -247,7 +247,7 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
 def test_a_loop_fault_crosses_a_process_boundary():
     import pickle
 
-    from hil.scheduler import LoopFault
+    from hil.loop.scheduler import LoopFault
 
     back = pickle.loads(pickle.dumps(LoopFault("over-speed on az", 1234)))
     assert (back.reason, back.tick) == ("over-speed on az", 1234)
@@ -329,10 +329,10 @@ def test_identification_runs_under_the_safety_monitor(tmp_path):
 
 def test_a_scheduler_cannot_be_built_without_a_safety_monitor(sim_rig):
     from drivers.simulated import SimulatedRig
-    from hil import records as R
-    from hil.fused_loop import FusedLoop
-    from hil.profiles import at_rest
-    from hil.scheduler import Scheduler
+    from hil.record import layout as R
+    from hil.loop.fused_loop import FusedLoop
+    from hil.config.profiles import at_rest
+    from hil.loop.scheduler import Scheduler
 
     rig = SimulatedRig(sim_rig.spec, at_rest(), 1)
     with pytest.raises(TypeError, match="SafetyMonitor"):

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.profiles import at_rest
-from hil.rig import RawSample, Rig, TickSource, VirtualClock, WallClock
-from hil.sensing import InertialSensing
+from hil.config.profiles import at_rest
+from hil.rig.interface import RawSample, Rig, TickSource, VirtualClock, WallClock
+from hil.estimation.sensing import InertialSensing
 from tests.conftest import ROOT
 
 CLOCK_FIELDS = ("period", "realtime", "lateness_ns", "wake_ns", "skipped", "tick")
@@ -77,10 +77,10 @@ def test_compute_time_covers_the_push_and_the_loop_thread_runs_no_consumer(sim_r
     import time
 
     from drivers.simulated import SimulatedRig
-    from hil import records as R
-    from hil.fused_loop import FusedLoop
-    from hil.safety import SafetyMonitor
-    from hil.scheduler import Scheduler
+    from hil.record import layout as R
+    from hil.loop.fused_loop import FusedLoop
+    from hil.loop.safety import SafetyMonitor
+    from hil.loop.scheduler import Scheduler
 
     class SlowStorage:
         rows = 0

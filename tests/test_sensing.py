@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from drivers.simulated import SimulatedRig
-from hil import records as R
-from hil.fused_loop import FusedLoop
-from hil.faults import Fault, FaultPlan
-from hil.profiles import at_rest, find_profile
-from hil.rig import RawSample, Status
-from hil.safety import SafetyMonitor
-from hil.scheduler import LoopFault, Scheduler, acquire_at_rest
-from hil.sensing import InertialSensing, OffsetZeroing
+from hil.record import layout as R
+from hil.loop.fused_loop import FusedLoop
+from hil.config.faults import Fault, FaultPlan
+from hil.config.profiles import at_rest, find_profile
+from hil.rig.interface import RawSample, Status
+from hil.loop.safety import SafetyMonitor
+from hil.loop.scheduler import LoopFault, Scheduler, acquire_at_rest
+from hil.estimation.sensing import InertialSensing, OffsetZeroing
 from hil.units import DEG
 
 
@@ -129,10 +129,10 @@ _PROBE = """
 import sys
 import numpy as np
 import hil
-from hil import records as R
-from hil.rig import RawSample
-from hil.rigfile import load_rig
-from hil.sensing import InertialSensing
+from hil.record import layout as R
+from hil.rig.interface import RawSample
+from hil.config.rigfile import load_rig
+from hil.estimation.sensing import InertialSensing
 assert hil.__file__.startswith(sys.argv[1]), hil.__file__
 spec = load_rig(sys.argv[2]).spec
 s = InertialSensing(spec)
@@ -146,7 +146,7 @@ print(row[R.INDEX["az_angle_encoder"]], row[R.INDEX["el_angle_encoder"]])
 
 def test_the_compiled_sensing_kernel_follows_a_changed_record_layout(tmp_path, sim_rig):
     # numba caches a kernel keyed on its own source file: a layout constant it read as a global
-    # from hil.records stayed baked in after records.py changed (the elevation angle landed in
+    # from hil.record.layout stayed baked in after layout.py changed (the elevation angle landed in
     # az_angle_encoder). A copy of the package, its cache warmed, then one field inserted.
     import os
     import shutil
@@ -171,8 +171,8 @@ def test_the_compiled_sensing_kernel_follows_a_changed_record_layout(tmp_path, s
     expected = [1000 * 2 * math.pi / spec.axes.az.encoder_counts_per_rev,
                 2000 * 2 * math.pi / spec.axes.el.encoder_counts_per_rev]
     assert probe() == pytest.approx(expected)  # and the kernel is now in the copy's cache
-    assert list((pkg / "hil" / "__pycache__").glob("sensing._sense*.nbi"))
-    records = pkg / "hil" / "records.py"
+    assert list((pkg / "hil" / "estimation" / "__pycache__").glob("sensing._sense*.nbi"))
+    records = pkg / "hil" / "record" / "layout.py"
     records.write_text(records.read_text().replace('RAW_FIELDS = (["t"]',
                                                    'RAW_FIELDS = (["t", "inserted"]', 1))
     assert "inserted" in records.read_text()

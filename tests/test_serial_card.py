@@ -10,10 +10,10 @@ from click.testing import CliRunner
 
 from drivers.card_emulator import CardEmulator
 from drivers.serial_card import SerialCard
-from hil.cli import main
-from hil.mcap_read import read_run
-from hil.rig import RawSample, Status
-from hil.serial_frames import FRAME_LEN, FrameDecoder, FrameEncoder, FrameFormat
+from hil.cli.main import main
+from hil.record.mcap_read import read_run
+from hil.rig.interface import RawSample, Status
+from drivers.serial_frames import FRAME_LEN, FrameDecoder, FrameEncoder, FrameFormat
 from tests.conftest import PROFILES
 
 FMT = FrameFormat()

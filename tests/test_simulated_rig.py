@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from drivers.simulated import SimulatedRig
-from hil.kinematics import AccelerometerArray
-from hil.profiles import at_rest, find_profile
-from hil.rig import RawSample, Rig, RigState, RigStateError, TickSource
-from hil.rigfile import LoadedRig
+from hil.estimation.kinematics import AccelerometerArray
+from hil.config.profiles import at_rest, find_profile
+from hil.rig.interface import RawSample, Rig, RigState, RigStateError, TickSource
+from hil.config.rigfile import LoadedRig
 from hil.units import DEG
 
 
@@ -118,7 +118,7 @@ def test_encoders_count_the_relative_angle(sim_rig):
 
 
 def test_unknown_rig_kind_has_no_driver(sim_rig):
-    from hil.rig_factory import NoDriverError, build_rig
+    from hil.rig.factory import NoDriverError, build_rig
 
     other = LoadedRig(sim_rig.path, sim_rig.spec.model_copy(update={"kind": "hexapod"}), "")
     with pytest.raises(NoDriverError, match="no driver installed"):
@@ -126,7 +126,7 @@ def test_unknown_rig_kind_has_no_driver(sim_rig):
 
 
 def test_base_translation_reaches_the_accelerometers(sim_rig):
-    from hil.plant import BaseMotionArrays
+    from hil.plant.model import BaseMotionArrays
 
     pl = sim_rig.spec.plant
     centred = {"cog_m": [0.0, 0.0, 0.0]}
@@ -149,7 +149,7 @@ def test_base_translation_reaches_the_accelerometers(sim_rig):
 
 
 def test_fault_toggles_stuck_noise_burst_delay_step(sim_rig):
-    from hil.faults import Fault, FaultPlan
+    from hil.config.faults import Fault, FaultPlan
 
     plan = FaultPlan(faults=[
         Fault(kind="channel_stuck", channel=0, start_s=0.1, end_s=0.2),

@@ -12,16 +12,16 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
-from hil import records as R
-from hil import stop as hil_stop
-from hil.fused_loop import FusedLoop
-from hil.mcap_read import read_run
-from hil.profiles import find_profile
-from hil.rig import Status
-from hil.run import RunRequest, run_test
-from hil.safety import SafetyMonitor
-from hil.scheduler import LoopFault, Scheduler
-from hil.stop import StopRequested
+from hil.record import layout as R
+from hil.rig import stop as hil_stop
+from hil.loop.fused_loop import FusedLoop
+from hil.record.mcap_read import read_run
+from hil.config.profiles import find_profile
+from hil.rig.interface import Status
+from hil.loop.run import RunRequest, run_test
+from hil.loop.safety import SafetyMonitor
+from hil.loop.scheduler import LoopFault, Scheduler
+from hil.rig.stop import StopRequested
 from tests.conftest import ROOT
 
 SAFE = int(Status.SAFE_STATE)
@@ -33,12 +33,12 @@ SWALLOWED_S = 1.0
 
 
 def _command(log):
-    return [sys.executable, "-m", "hil.entry_point", "run", "--axis", "az", "--profile",
+    return [sys.executable, "-m", "hil.cli.entry", "run", "--axis", "az", "--profile",
             "yaw-1hz", "--duration", DURATION_S, "--log", str(log)]
 
 
 def _handlers_installed(pid: int) -> bool:
-    """Whether the process catches SIGHUP: only hil.stop's handler does (Python itself catches
+    """Whether the process catches SIGHUP: only hil.rig.stop's handler does (Python itself catches
     SIGINT from its first moments), so this tells whether our code is running yet."""
     try:
         status = open(f"/proc/{pid}/status").read()
@@ -174,7 +174,7 @@ def test_a_flag_set_mid_run_stops_at_the_next_tick_and_logs_the_zeroing_write(si
 
 
 def test_a_safety_stop_logs_the_tripping_tick_with_zero_commands(sim_rig, tmp_path):
-    from hil.faults import FaultPlan
+    from hil.config.faults import FaultPlan
 
     plan = FaultPlan.model_validate({"faults": [{"kind": "encoder_jump", "axis": "el",
                                                  "offset_deg": 90.0, "start_s": 1.0}]})

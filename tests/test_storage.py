@@ -15,13 +15,13 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from hil.cli import main
-from hil.mcap_read import read_run
-from hil.recorder import SHM_PREFIX, remove_stale_rings
-from hil.rig import Status
+from hil.cli.main import main
+from hil.record.mcap_read import read_run
+from hil.record.recorder import SHM_PREFIX, remove_stale_rings
+from hil.rig.interface import Status
 from tests.conftest import PROFILES, ROOT
 
-HIL = [sys.executable, "-m", "hil.entry_point"]
+HIL = [sys.executable, "-m", "hil.cli.entry"]
 
 
 @pytest.fixture

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from hil import records as R
-from hil.monitor import open_session, query_status
-from hil.telemetry import FIELDS, TelemetryPacker, decode, session_config
+from hil.record import layout as R
+from hil.cli.monitor import open_session, query_status
+from hil.record.telemetry import FIELDS, TelemetryPacker, decode, session_config
 from tests.conftest import PROFILES, ROOT
 
 
@@ -40,8 +40,8 @@ def test_every_default_session_is_loopback_only_without_scouting():
 
 
 def test_the_rig_files_listen_on_loopback_only():
-    from hil.rigfile import load_rig
-    from hil.validation import ConfigError
+    from hil.config.rigfile import load_rig
+    from hil.config.validation import ConfigError
 
     for name in ("simulated", "bench", "bench-sim"):
         assert load_rig(PROFILES / "rigs" / f"{name}.toml").spec.telemetry.listen.startswith(
@@ -88,7 +88,7 @@ def live_run(tmp_path_factory):
                                    lambda s: got.append(decode(s.payload.to_bytes())))
     sub_session.declare_subscriber("hil/test/events",
                                    lambda s: events.append(json.loads(s.payload.to_bytes())))
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis",
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "--rig", str(rig), "--axis",
                              "az", "--profile", "yaw-1hz", "--duration", "6", "--realtime",
                              "--no-fifo", "--json", "--log", str(tmp / "t.mcap")], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -144,7 +144,7 @@ def test_a_taken_telemetry_port_is_refused_before_arming(tmp_path, stand_in):
     rig.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
                    + f'\n[telemetry]\nenabled = true\nlisten = "{endpoint}"\n')
     try:
-        res = subprocess.run([sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis",
+        res = subprocess.run([sys.executable, "-m", "hil.cli.main", "run", "--rig", str(rig), "--axis",
                               "az", "--profile", "yaw-1hz", "--duration", "5", "--realtime",
                               "--no-fifo", "--log", str(tmp_path / "x.mcap")], cwd=ROOT,
                              capture_output=True, text=True, timeout=120)
@@ -158,7 +158,7 @@ def test_a_taken_telemetry_port_is_refused_before_arming(tmp_path, stand_in):
 
 def test_monitor_once_json_when_no_rig_is_there():
     port = free_port()
-    res = subprocess.run([sys.executable, "-m", "hil.cli", "monitor", "--once", "--json",
+    res = subprocess.run([sys.executable, "-m", "hil.cli.main", "monitor", "--once", "--json",
                           "--rig-id", "nobody", "--connect", f"tcp/127.0.0.1:{port}"],
                          cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
@@ -169,7 +169,7 @@ def test_the_console_renders_in_a_pseudo_terminal():
     port = free_port()
     master, slave = pty.openpty()
     env = dict(os.environ, COLUMNS="120", LINES="30", TERM="xterm-256color")
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "monitor", "--rig-id", "x",
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "monitor", "--rig-id", "x",
                              "--connect", f"tcp/127.0.0.1:{port}", "--duration", "2"], cwd=ROOT,
                             stdin=slave, stdout=slave, stderr=slave, env=env)
     os.close(slave)
@@ -217,7 +217,7 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
     rig.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
                    + f'\n[telemetry]\nenabled = true\nrig_id = "sec"\nlisten = "{endpoint}"\n'
                      f'config_file = "{tmp_path / "rig.json5"}"\nabort = true\n')
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis",
+    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "--rig", str(rig), "--axis",
                              "az", "--profile", "yaw-1hz", "--duration", "20", "--realtime",
                              "--no-fifo", "--log", str(tmp_path / "s.mcap")], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -237,13 +237,13 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
             assert proc.poll() is None, f"{who} stopped the run"
         # hil abort with the viewer's credentials: not accepted, non-zero exit
         viewer = _client_config(tmp_path / "viewer.json5", endpoint, "viewer", "view-pass")
-        res = subprocess.run([sys.executable, "-m", "hil.cli", "abort", "--rig-id", "sec",
+        res = subprocess.run([sys.executable, "-m", "hil.cli.main", "abort", "--rig-id", "sec",
                               "--config", str(viewer), "--timeout", "3"], cwd=ROOT,
                              capture_output=True, text=True, timeout=60)
         assert res.returncode == 2 and "not accepted" in res.stderr, res.stderr
         assert query_status(operator, "sec", 0.5)["state"] == "running"
         op = _client_config(tmp_path / "op.json5", endpoint, "operator", "op-pass")
-        res = subprocess.run([sys.executable, "-m", "hil.cli", "abort", "--rig-id", "sec",
+        res = subprocess.run([sys.executable, "-m", "hil.cli.main", "abort", "--rig-id", "sec",
                               "--config", str(op)], cwd=ROOT, capture_output=True, text=True,
                              timeout=60)
         assert res.returncode == 0 and "abort accepted" in res.stdout, res.stderr

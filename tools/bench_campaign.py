@@ -33,7 +33,7 @@ def main() -> None:
     totals, runs_only = [], []
     for _ in range(args.repeat):
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "-m", "hil.cli", "campaign", args.campaign, "--out",
+            cmd = [sys.executable, "-m", "hil.cli.main", "campaign", args.campaign, "--out",
                    str(Path(tmp) / "out"), "--json"]
             if args.jobs:
                 cmd += ["--jobs", str(args.jobs)]

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from hil.estimation import FusedRateFilter, RateKalmanFilter
+from hil.estimation.kalman import FusedRateFilter, RateKalmanFilter
 
 
 def time_filter(make, ticks: int, rng) -> np.ndarray:

@@ -16,9 +16,9 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from hil.profiles import find_profile
-from hil.rigfile import load_rig
-from hil.run import RunRequest, run_test
+from hil.config.profiles import find_profile
+from hil.config.rigfile import load_rig
+from hil.loop.run import RunRequest, run_test
 
 ROOT = Path(__file__).resolve().parent.parent
 

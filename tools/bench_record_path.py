@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hil import records as R
-from hil.recorder import RecorderClient
-from hil.rigfile import TelemetrySpec
+from hil.record import layout as R
+from hil.record.recorder import RecorderClient
+from hil.config.rigfile import TelemetrySpec
 
 
 def one(ticks: int, tmp: Path, port: int) -> np.ndarray:

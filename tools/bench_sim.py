@@ -20,13 +20,13 @@ import tempfile
 from pathlib import Path
 
 from drivers.simulated import SimulatedRig
-from hil import records as R
-from hil.fused_loop import FusedLoop
-from hil.mcap_log import McapRunLog
-from hil.profiles import find_profile
-from hil.rigfile import load_rig
-from hil.safety import SafetyMonitor
-from hil.scheduler import Scheduler
+from hil.record import layout as R
+from hil.loop.fused_loop import FusedLoop
+from hil.record.mcap_write import McapRunLog
+from hil.config.profiles import find_profile
+from hil.config.rigfile import load_rig
+from hil.loop.safety import SafetyMonitor
+from hil.loop.scheduler import Scheduler
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import zenoh
 
-from hil.telemetry import decode, session_config
+from hil.record.telemetry import decode, session_config
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -44,7 +44,7 @@ def main() -> None:
         seqs = []
         session.declare_subscriber("hil/bench/telemetry/loop",
                                    lambda x: seqs.append(decode(x.payload.to_bytes())[0]))
-        cmd = [sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis", "az",
+        cmd = [sys.executable, "-m", "hil.cli.main", "run", "--rig", str(rig), "--axis", "az",
                "--profile", "yaw-1hz", "--duration", str(args.duration), "--realtime", "--json",
                "--log", str(Path(tmp) / "t.mcap")] + (["--no-fifo"] if args.no_fifo else [])
         res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)

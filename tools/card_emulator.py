@@ -17,10 +17,10 @@ from pathlib import Path
 
 from drivers.card_emulator import CardEmulator
 from drivers.simulated import SimulatedRig
-from hil.profiles import at_rest, find_profile
-from hil.rig import RawSample
-from hil.rigfile import load_rig
-from hil.serial_frames import FrameFormat
+from hil.config.profiles import at_rest, find_profile
+from hil.rig.interface import RawSample
+from hil.config.rigfile import load_rig
+from drivers.serial_frames import FrameFormat
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from hil.serial_frames import FrameDecoder, FrameEncoder, FrameFormat
+from drivers.serial_frames import FrameDecoder, FrameEncoder, FrameFormat
 
 
 def motion(n: int) -> list[tuple[tuple[float, float, float], tuple[int, int]]]:

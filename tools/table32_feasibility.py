@@ -5,7 +5,7 @@ The thesis keeps the load torque estimator's speed-loop gains equal to the stand
 (crossover rule kp = J w_c, ki = kp w_c / ri, kv = kp (w_c / rv)^2) on the rig's loop model, keeps
 those whose standard and lte margins are within +-6 deg / +-2 dB of the thesis's (3.4.1, 3.4.2),
 and scores each by the worst cell of the two rows, predicted from the loop model's response to
-the bearing's Coulomb square wave (hil.loop_design.friction_error_std: within 2 % of the
+the bearing's Coulomb square wave (hil.control.loop_model.friction_error_std: within 2 % of the
 simulated runs for the standard controller). Prints the best designs and how many put all ten
 cells within +-30 %.
 
@@ -22,11 +22,11 @@ import math
 import warnings
 from pathlib import Path
 
-from hil.controller_design import THESIS_MARGINS
-from hil.loop_design import analyze, friction_error_std
-from hil.rigfile import load_rig
-from hil.thesis_results import FREQUENCIES_HZ, REFERENCES
-from hil.tuning import standard_gains, with_values
+from hil.control.design import THESIS_MARGINS
+from hil.control.loop_model import analyze, friction_error_std
+from hil.config.rigfile import load_rig
+from hil.thesis import FREQUENCIES_HZ, REFERENCES
+from hil.control.tuning import standard_gains, with_values
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ("standard", "lte")

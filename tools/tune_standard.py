@@ -16,8 +16,8 @@ import argparse
 import math
 from pathlib import Path
 
-from hil.loop_design import analyze
-from hil.rigfile import PII2Gains, load_rig
+from hil.control.loop_model import analyze
+from hil.config.rigfile import PII2Gains, load_rig
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -1,0 +1,1 @@
+"""Test campaigns: their files, the runner and the report."""

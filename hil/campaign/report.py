@@ -1,0 +1,295 @@
+"""A campaign's report (``hil report DIR``): the thesis-style table, traces and bar charts.
+
+Reads ``results.json`` and the runs' MCAP logs of one campaign folder and writes
+``report.md`` with PNG plots under ``report/``, or one self-contained ``report.html`` (plots
+embedded). The table is Table 3.2/4.2's layout - axis x controller x frequency, urad - with
+the thesis's value and our ratio to it in each cell, the best controller of each column in
+bold, and a line per axis saying which controller wins and whether the thesis's ordering
+(sdf-lqr <= accel-loop < lte < standard) holds.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from hil.control.design import CONTROLLER_NAMES
+from hil.campaign.runner import read_results
+from hil.record.mcap_read import read_run
+from hil.record.layout import TICK_TOPIC
+from hil.thesis import REFERENCE_TITLES
+
+TRACE_S = 5.0
+AXIS_NAMES = {"az": "Azimuth", "el": "Elevation"}
+THESIS_ORDER = ("sdf-lqr", "accel-loop", "lte", "standard")
+
+
+_MD_SPECIAL = str.maketrans({c: "\\" + c for c in "\\`*_[]()#|!<>{}"})
+
+
+def _text(value) -> str:
+    """Text from a results file, safe inside the report's Markdown and HTML: HTML escaped, and
+    Markdown's own characters (emphasis, links, table pipes) taken literally."""
+    return html.escape(str(value), quote=True).translate(_MD_SPECIAL).replace("\n", " ")
+
+
+def _mean(values: list[float]) -> float | None:
+    v = [x for x in values if x is not None]
+    return float(np.mean(v)) if v else None
+
+
+def collect(rows: list[dict]) -> dict:
+    """{axis: {"freqs": [...], "cells": {(controller, f): (mean urad, thesis, n seeds)},
+    "other": {(controller, profile): mean urad}}} from the ok rows."""
+    out: dict = {}
+    acc = defaultdict(list)
+    thesis = {}
+    other = defaultdict(list)
+    for r in rows:
+        if r.get("status") != "ok":
+            continue
+        if r.get("profile_kind") == "sinusoid" and r.get("frequency_hz") is not None:
+            key = (r["axis"], r["controller"], float(r["frequency_hz"]))
+            acc[key].append(r["stabilization_std_urad"])
+            thesis[key] = r.get("thesis_urad")
+        else:
+            other[(r["axis"], r["controller"], r["profile"])].append(r["stabilization_std_urad"])
+    for (axis, ctl, f), vals in acc.items():
+        a = out.setdefault(axis, {"freqs": set(), "cells": {}, "other": {}})
+        a["freqs"].add(f)
+        a["cells"][(ctl, f)] = (_mean(vals), thesis[(axis, ctl, f)], len(vals))
+    for (axis, ctl, prof), vals in other.items():
+        a = out.setdefault(axis, {"freqs": set(), "cells": {}, "other": {}})
+        a["other"][(ctl, prof)] = _mean(vals)
+    for a in out.values():
+        a["freqs"] = sorted(a["freqs"])
+    return out
+
+
+def _controllers(cells: dict) -> list[str]:
+    present = {c for c, _ in cells}
+    return [c for c in CONTROLLER_NAMES if c in present]
+
+
+def verdicts(axis: str, data: dict) -> list[str]:
+    """Plain-language findings for one axis: the winner per frequency and the thesis ordering."""
+    cells, freqs = data["cells"], data["freqs"]
+    ctls = _controllers(cells)
+    lines = []
+    winners = []
+    for f in freqs:
+        vals = {c: cells[(c, f)][0] for c in ctls if (c, f) in cells}
+        if vals:
+            winners.append(min(vals, key=vals.get))
+    if winners:
+        if len(set(winners)) == 1:
+            lines.append(f"**{winners[0]}** has the lowest error at every frequency.")
+        else:
+            lines.append("Lowest error: " + ", ".join(f"{f:g} Hz {w}" for f, w in zip(freqs, winners)) + ".")
+    if all(c in ctls for c in THESIS_ORDER):
+        broken = []
+        for f in freqs:
+            v = [cells.get((c, f), (None,))[0] for c in THESIS_ORDER]
+            if None in v:
+                continue
+            # sdf-lqr <= accel-loop within 10 % (the acceptance's tie), strict after that
+            ok = v[0] <= v[1] * 1.10 and v[1] < v[2] < v[3]
+            if not ok:
+                broken.append(f"{f:g} Hz")
+        lines.append("The thesis's ordering sdf-lqr <= accel-loop < lte < standard "
+                     + ("holds at every frequency." if not broken else
+                        f"does not hold at {', '.join(broken)}."))
+    return lines
+
+
+def _table_md(axis: str, data: dict, ref_title: str | None) -> list[str]:
+    cells, freqs = data["cells"], data["freqs"]
+    ctls = _controllers(cells)
+    head = "| controller | " + " | ".join(f"{f:g} Hz" for f in freqs) + " |"
+    lines = [head, "|---|" + "---|" * len(freqs)]
+    best = {f: min((cells[(c, f)][0], c) for c in ctls if (c, f) in cells)[1] for f in freqs}
+    for c in ctls:
+        parts = []
+        for f in freqs:
+            if (c, f) not in cells:
+                parts.append("")
+                continue
+            v, t, _n = cells[(c, f)]
+            s = f"{v:.1f}"
+            if best[f] == c:
+                s = f"**{s}**"
+            if t:
+                s += f" ({t:g}, x{v / t:.2f})"
+            parts.append(s)
+        lines.append(f"| {_text(c)} | " + " | ".join(parts) + " |")
+    note = (f"urad; in brackets {ref_title} and our ratio to it; bold: the best controller."
+            if ref_title else "urad; bold: the best controller.")
+    return [f"### {AXIS_NAMES.get(axis, axis)}", "", *lines, "", note, ""]
+
+
+def _slug(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-." else "_" for ch in str(name))[:80]
+
+
+def _fig_bytes(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    return buf.getvalue()
+
+
+def bar_chart(axis: str, data: dict, ref_title: str | None) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cells, freqs = data["cells"], data["freqs"]
+    ctls = _controllers(cells)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    width = 0.8 / max(1, len(ctls))
+    x = np.arange(len(freqs))
+    for i, c in enumerate(ctls):
+        vals = [cells.get((c, f), (np.nan,))[0] for f in freqs]
+        ax.bar(x + (i - (len(ctls) - 1) / 2) * width, vals, width, label=c)
+        th = [cells.get((c, f), (None, None))[1] for f in freqs]
+        if any(t for t in th):
+            ax.plot(x + (i - (len(ctls) - 1) / 2) * width,
+                    [t if t else np.nan for t in th], "k_", markersize=12, mew=2,
+                    label="thesis" if i == 0 else None)
+    ax.set_xticks(x, [f"{f:g} Hz" for f in freqs])
+    ax.set_ylabel("std of stabilization error, urad")
+    ax.set_title(f"{AXIS_NAMES.get(axis, axis)}: stabilization error by controller"
+                 + (f" (black: {ref_title})" if ref_title else ""))
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    out = _fig_bytes(fig)
+    plt.close(fig)
+    return out
+
+
+def trace_figure(out_dir: Path, axis: str, controller: str, runs: list[dict]) -> bytes:
+    """5-second stabilization-error traces (Figs 3.31-3.46), one panel per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 1.6 * len(runs) + 0.6), squeeze=False)
+    for panel, r in zip(axes[:, 0], runs):
+        try:
+            ticks = read_run(out_dir / r["mcap"])[0][TICK_TOPIC]
+        except Exception as exc:  # noqa: BLE001 - a damaged log is named, not drawn
+            panel.set_title(f"{r['profile']}: log {r['mcap']} cannot be read "
+                            f"({type(exc).__name__})", fontsize=9)
+            continue
+        t = ticks["t"] - ticks["t"][0]
+        e = ticks[f"{axis}_stabilization_error"]
+        sel = (t >= r["settle_s"]) & (t < r["settle_s"] + TRACE_S)
+        panel.plot(t[sel], (e[sel] - e[t >= r["settle_s"]].mean()) * 1e6, lw=0.7)
+        panel.set_ylabel("urad")
+        panel.set_title(f"{r['profile']}: std {r['stabilization_std_urad']:.1f} urad", fontsize=9)
+        panel.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time, s")
+    fig.suptitle(f"{AXIS_NAMES.get(axis, axis)}, {controller}: stabilization error", fontsize=10)
+    fig.tight_layout()
+    out = _fig_bytes(fig)
+    plt.close(fig)
+    return out
+
+
+def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
+    """Write the report of a campaign folder; returns its path."""
+    out = Path(out_dir)
+    results = out / "results.json"
+    if not results.exists():
+        raise FileNotFoundError(f"no results.json (run `hil campaign ... --out {out}` first)")
+    doc = read_results(results)
+    camp, rows = doc["campaign"], doc["runs"]
+    ref_title = REFERENCE_TITLES.get(camp.get("reference") or "")
+    data = collect(rows)
+    images: list[tuple[str, str, bytes]] = []  # (file name, caption, png)
+    lines = [f"# Campaign {_text(camp['name'])}", "",
+             f"Rig {_text(camp.get('rig', '?'))} ({_text(camp.get('rig_kind', '?'))}); "
+             f"{len(rows)} of {_text(camp.get('runs_planned', '?'))} runs recorded, "
+             f"{sum(r['status'] == 'ok' for r in rows)} ok.", ""]
+    if data:
+        lines += ["## Stabilization error (std, urad)", ""]
+    for axis in sorted(data, key=lambda a: list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9):
+        a = data[axis]
+        if a["cells"]:
+            lines += _table_md(axis, a, ref_title)
+            lines += [f"- {v}" for v in verdicts(axis, a)] + [""]
+            name = f"bars-{axis}.png"
+            images.append((name, f"{AXIS_NAMES.get(axis, axis)}: error by controller and frequency",
+                           bar_chart(axis, a, ref_title)))
+            lines += [f"![{name}](report/{name})", ""]
+        if a["other"]:
+            lines += [f"### {AXIS_NAMES.get(axis, axis)}: other profiles", "",
+                      "| controller | profile | std, urad |", "|---|---|---|"]
+            for (c, prof), v in sorted(a["other"].items()):
+                lines.append(f"| {_text(c)} | {_text(prof)} | {v:.1f} |")
+            lines.append("")
+    bad = [r for r in rows if r["status"] != "ok"]
+    if bad:
+        lines += ["## Runs that did not complete", ""]
+        lines += [f"- {_text(r['run_id'])}: {_text(r['status'])} - {_text(r.get('reason', ''))}"
+                  for r in bad]
+        lines.append("")
+    lines += ["## Traces", "", f"{TRACE_S:g} seconds of stabilization error after the settling "
+              "time, per run (like the thesis's Figs 3.31-3.46).", ""]
+    groups = defaultdict(list)
+    for r in rows:
+        if r["status"] != "ok" or not isinstance(r.get("mcap"), str):
+            continue
+        log = out / r["mcap"]
+        if not log.is_file() or not log.resolve().is_relative_to(out.resolve()):
+            continue  # a log outside the campaign folder is not this report's to read
+        groups[(r["axis"], r["controller"])].append(r)
+    for (axis, ctl), runs in sorted(groups.items()):
+        runs.sort(key=lambda r: (r.get("frequency_hz") or 0.0, r["profile"], r["seed"]))
+        name = f"traces-{_slug(axis)}-{_slug(ctl)}.png"
+        images.append((name, f"{AXIS_NAMES.get(axis, axis)}, {ctl}",
+                       trace_figure(out, axis, ctl, runs)))
+        lines += [f"![{name}](report/{name})", ""]
+    ident = sorted((out / "identify").glob("*.png")) if (out / "identify").is_dir() else []
+    if ident:
+        lines += ["## Identification", ""]
+        for p in ident:
+            images.append((p.name, _text(p.stem), p.read_bytes()))
+            lines += [f"![{p.name}](report/{p.name})", ""]
+    if fmt == "md":
+        (out / "report").mkdir(exist_ok=True)
+        for name, _cap, png in images:
+            (out / "report" / name).write_bytes(png)
+        path = out / "report.md"
+        path.write_text("\n".join(lines) + "\n")
+        return path
+    path = out / "report.html"
+    path.write_text(_html(lines, {n: png for n, _c, png in images}))
+    return path
+
+
+def _html(md_lines: list[str], images: dict[str, bytes]) -> str:
+    """The Markdown report as one self-contained page (Python-Markdown, PNGs inlined)."""
+    import markdown
+
+    text = "\n".join(md_lines)
+    for name, png in images.items():
+        text = text.replace(f"(report/{name})",
+                            f"(data:image/png;base64,{base64.b64encode(png).decode()})")
+    md = markdown.Markdown(extensions=["tables"])
+    md.preprocessors.deregister("html_block")  # raw HTML from any file is shown, never run
+    md.inlinePatterns.deregister("html")
+    body = md.convert(text)
+    style = ("body{font-family:sans-serif;max-width:60em;margin:2em auto}table{border-collapse:"
+             "collapse}td,th{border:1px solid #ccc;padding:.2em .6em;text-align:right}"
+             "img{max-width:100%}")
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(md_lines[0][2:])}"
+            f"</title><style>{style}</style></head><body>{body}</body></html>\n")

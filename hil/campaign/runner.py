@@ -1,0 +1,360 @@
+"""Running a checked campaign: parallel on the software plant, one at a time on a bench.
+
+Every run is an independent job (:func:`execute_run`: a :class:`~hil.campaign.spec.CampaignRun` and
+an output folder in, one result row out), so any ``concurrent.futures.Executor`` can run them:
+a local process pool by default, or a distributed engine's executor (``dask.distributed``'s
+``Client.get_executor()``) for large sweeps. Results land in ``results.json`` and
+``results.csv`` as each run finishes (written whole, atomically), each run's MCAP log in
+``mcap/``; ``resume`` skips the runs already completed with the same parameters and rig file.
+A failed run is recorded with its reason and the campaign goes on. On a bench rig the runs go
+one after another in this process, each armed only after ``confirm()``; Ctrl-C stops the
+current run through the scheduler's safe path and leaves the completed ones recorded.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+from typing import Callable
+
+from hil.rig import stop as hil_stop
+from hil.campaign.spec import CampaignRun, CheckedCampaign, file_digest, reference_of
+from hil.thesis import thesis_value
+from hil.config.validation import ConfigError
+
+RESULTS_JSON = "results.json"
+RESULTS_CSV = "results.csv"
+CSV_FIELDS = ("run_id", "axis", "controller", "profile", "frequency_hz", "amplitude_pp_deg",
+              "seed", "duration_s", "stabilization_std_urad", "thesis_urad", "ratio", "status",
+              "reason", "wall_s", "mcap")
+
+
+class CampaignInterrupted(Exception):
+    """The operator stopped the campaign (Ctrl-C / SIGTERM); completed runs are recorded."""
+
+
+def default_jobs() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def execute_run(run: CampaignRun, out_dir: str) -> dict:
+    """Run one job and return its result row; never raises for a failed run (status 'failed'
+    with the reason). Called in worker processes: imports are local, arguments picklable."""
+    from hil.config.profiles import find_profile
+    from hil.config.rigfile import load_rig
+    from hil.loop.run import RunRequest, run_test
+    from hil.loop.scheduler import LoopFault
+
+    mcap = Path(out_dir) / "mcap" / f"{run.run_id}.mcap"
+    mcap.parent.mkdir(parents=True, exist_ok=True)
+    row = {"run_id": run.run_id, "axis": run.axis, "controller": run.controller,
+           "profile": run.profile_name, "seed": run.seed, "duration_s": run.duration_s,
+           "settle_s": run.settle_s, "mcap": str(mcap.relative_to(out_dir)),
+           "stabilization_std_urad": None, "status": "failed", "reason": ""}
+    t0 = time.perf_counter()
+    _IN_FLIGHT[0] = True
+    try:
+        hil_stop.check("before the run started")
+        profile = find_profile(run.profile)
+        summary = profile.summary()
+        row |= {"profile_kind": summary["kind"], "motion": summary["motion"],
+                "frequency_hz": summary["frequency_hz"],
+                "amplitude_pp_deg": summary["amplitude_pp"] if summary["amplitude_unit"] == "deg"
+                else None}
+        req = RunRequest(rig=load_rig(run.rig_path), profile=profile, axis=run.axis,
+                         controller=run.controller, duration_s=run.duration_s,
+                         settle_s=run.settle_s, seed=run.seed, log_path=mcap,
+                         allow_envelope=run.allow_envelope)
+        result = run_test(req)
+        row |= {"stabilization_std_urad": result.stabilization_std_urad,
+                "gyro_integral_std_urad": result.gyro_integral_std_urad,
+                "true_angle_std_urad": result.true_angle_std_urad,
+                "realtime_factor": result.realtime_factor, "events": result.events,
+                "status": "ok"}
+    except LoopFault as exc:
+        if hil_stop.requested():
+            row |= {"status": "aborted", "reason": f"{exc.reason}; outputs at 0 V"}
+        else:
+            row["reason"] = f"loop fault: {exc.reason}"
+    except hil_stop.StopRequested as exc:
+        row |= {"status": "aborted", "reason": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - a failed run is recorded, the campaign goes on
+        row["reason"] = f"{type(exc).__name__}: {exc}"
+    finally:
+        _IN_FLIGHT[0] = False
+    if not mcap.exists():
+        row["mcap"] = None  # stopped before its log was opened (or a setup error)
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+PR_SET_PDEATHSIG = 1
+
+
+def _worker_init(stop_cell, parent_pid: int) -> None:
+    """A campaign worker: the runner's stop flag is shared with it (the run in flight stops at
+    its next tick, safely), its own SIGINT/SIGTERM/SIGHUP set the same flag, and the kernel
+    sends it SIGTERM when the runner dies (``kill -9``): no worker outlives its campaign."""
+    hil_stop.install(memoryview(stop_cell).cast("B"))
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # pragma: no cover - not Linux
+        pass
+    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
+                     name="hil-parent-watch").start()
+
+
+_IN_FLIGHT = [False]
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """Backs up the kernel's death signal (and covers the runner dying before the prctl): when
+    the runner is gone, stop the run in flight through the flag, then leave - an idle pool
+    worker would otherwise wait for work forever."""
+    while os.getppid() == parent_pid:
+        time.sleep(0.5)
+    hil_stop.request()
+    deadline = time.monotonic() + 60
+    while _IN_FLIGHT[0] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os._exit(3)
+
+
+class ResultStore:
+    """results.json / results.csv of one output folder, rewritten whole after every run."""
+
+    def __init__(self, out_dir: Path, checked: CheckedCampaign) -> None:
+        self.out = out_dir
+        self.checked = checked
+        self.rig_digest = file_digest(checked.rig.path)
+        self.campaign_digest = file_digest(checked.path)
+        self.order = {r.run_id: i for i, r in enumerate(checked.runs)}
+        self.rows: dict[str, dict] = {}
+
+    def load_previous(self) -> dict[str, dict]:
+        """The rows of this folder's ``results.json`` (empty when there is none); a ConfigError
+        naming the file when it is not this campaign's (name and file digest) or not readable."""
+        path = self.out / RESULTS_JSON
+        if not path.exists():
+            return {}
+        data = read_results(path)
+        camp = data["campaign"]
+        mine = self.checked.campaign.name
+        if camp.get("name") != mine or camp.get("file_digest") != self.campaign_digest:
+            what = (f"campaign {camp.get('name')!r}" if camp.get("name") != mine
+                    else f"campaign {mine!r} from a different file (digest "
+                         f"{camp.get('file_digest')} != {self.campaign_digest})")
+            raise ConfigError(path, [f"holds the results of {what}; --resume completes only "
+                                     f"the same campaign file {self.checked.path} (allowed: "
+                                     "its own output folder; choose another --out)"])
+        return {row["run_id"]: row for row in data["runs"]}
+
+    def completed(self, previous: dict[str, dict], run: CampaignRun) -> dict | None:
+        row = previous.get(run.run_id)
+        if (row and row.get("status") == "ok" and row.get("key") == run.key(self.rig_digest)
+                and isinstance(row.get("mcap"), str) and (self.out / row["mcap"]).is_file()):
+            return row
+        return None
+
+    def record(self, run: CampaignRun, row: dict) -> None:
+        ref = reference_of(self.checked.campaign)
+        thesis = thesis_value(ref, run.axis, run.controller, row.get("frequency_hz"),
+                              row.get("amplitude_pp_deg"))
+        value = row.get("stabilization_std_urad")
+        row |= {"key": run.key(self.rig_digest), "thesis_urad": thesis,
+                "ratio": value / thesis if thesis and value is not None else None}
+        self.rows[run.run_id] = row
+        self.write()
+
+    def write(self) -> None:
+        camp = self.checked.campaign
+        rows = sorted(self.rows.values(), key=lambda r: self.order.get(r["run_id"], 1 << 30))
+        doc = {"campaign": {"name": camp.name, "file": str(self.checked.path),
+                            "file_digest": self.campaign_digest,
+                            "rig": str(self.checked.rig.path), "rig_kind": self.checked.rig.spec.kind,
+                            "reference": reference_of(camp), "runs_planned": len(self.order),
+                            "envelope_overrides": self.checked.envelope},
+               "runs": rows}
+        _atomic_write(self.out / RESULTS_JSON, json.dumps(doc, indent=1, default=str) + "\n")
+        with open(self.out / (RESULTS_CSV + ".tmp"), "w", newline="") as fh:
+            w = csv.DictWriter(fh, CSV_FIELDS, extrasaction="ignore", lineterminator="\n")
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_FIELDS})
+        os.replace(self.out / (RESULTS_CSV + ".tmp"), self.out / RESULTS_CSV)
+
+
+ROW_TEXT_FIELDS = ("run_id", "status", "axis", "controller", "profile")
+
+
+def read_results(path: Path) -> dict:
+    """A campaign's ``results.json``, checked for its shape; ConfigError naming the file when it
+    is truncated, corrupt or hand-edited out of shape."""
+    from hil.config.validation import read_text_file
+
+    text = read_text_file(path, 512 * 2**20, "results file")
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise ConfigError(path, [f"not a readable results file (truncated or corrupt JSON: "
+                                 f"{str(exc)[:120]}); results.csv and mcap/ hold the same runs"]
+                          ) from None
+    problems = []
+    if not isinstance(data, dict) or not isinstance(data.get("campaign"), dict) \
+            or not isinstance(data["campaign"].get("name"), str):
+        problems.append("field `campaign`: missing, not a table or without its name")
+    elif not isinstance(data.get("runs"), list):
+        problems.append("field `runs`: missing or not a list")
+    else:
+        for i, row in enumerate(data["runs"]):
+            if not isinstance(row, dict) or not all(
+                    isinstance(row.get(k), str) for k in ROW_TEXT_FIELDS):
+                problems.append(f"field `runs.{i}`: not a result row (needs the text fields "
+                                f"{', '.join(ROW_TEXT_FIELDS)})")
+                break
+            for key in ("stabilization_std_urad", "thesis_urad", "ratio", "frequency_hz",
+                        "wall_s", "settle_s", "duration_s", "seed"):
+                v = row.get(key)
+                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                      or v != v):
+                    problems.append(f"field `runs.{i}.{key}` = {v!r}: not a number")
+                    break
+            if not isinstance(row.get("mcap", ""), (str, type(None))):
+                problems.append(f"field `runs.{i}.mcap`: not a file name")
+            if problems:
+                break
+    if problems:
+        raise ConfigError(path, problems)
+    return data
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+Progress = Callable[[str, dict], None]
+"""on_event(kind, info): kind 'start' (total, skipped), 'run' (run_id, n) when a run starts
+(sequential only), 'done' (row, done, total), 'end'."""
+
+
+def run_campaign(checked: CheckedCampaign, out_dir: Path | str, jobs: int | None = None,
+                 resume: bool = False, confirm: Callable[[CampaignRun], bool] | None = None,
+                 executor: Executor | None = None, on_event: Progress | None = None) -> list[dict]:
+    """Run every not-yet-completed run of the campaign; returns all rows in campaign order."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    store = ResultStore(out, checked)
+    previous = store.load_previous()
+    if previous and not resume:
+        raise FileExistsError(f"{out} already holds {RESULTS_JSON}; pass --resume to complete "
+                              f"it, or choose another --out")
+    todo = []
+    for run in checked.runs:
+        done = store.completed(previous, run) if resume else None
+        if done is not None:
+            store.rows[run.run_id] = done
+        else:
+            todo.append(run)
+    store.write()
+    emit = on_event or (lambda kind, info: None)
+    emit("start", {"total": len(checked.runs), "skipped": len(checked.runs) - len(todo)})
+    bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
+    jobs = jobs or default_jobs()
+    if bench or (jobs == 1 and executor is None):
+        _sequential(todo, out, store, confirm if bench else None, emit)
+    else:
+        _parallel(todo, out, store, jobs, executor, emit)
+    emit("end", {})
+    return sorted(store.rows.values(), key=lambda r: store.order[r["run_id"]])
+
+
+def _sequential(todo, out, store, confirm, emit) -> None:
+    total = len(store.order)
+    for run in todo:
+        if hil_stop.requested():
+            raise CampaignInterrupted(f"stopped by the operator "
+                                      f"({hil_stop.signal_name(hil_stop.requested())})")
+        if confirm is not None and not confirm(run):
+            raise CampaignInterrupted(f"the operator declined {run.run_id}")
+        emit("run", {"run_id": run.run_id, "n": len(store.rows) + 1, "total": total})
+        row = execute_run(run, str(out))
+        store.record(run, row)
+        emit("done", {"row": row, "done": len(store.rows), "total": total})
+        if row["status"] == "aborted":
+            raise CampaignInterrupted(f"stopped during {run.run_id}")
+
+
+def _parallel(todo, out, store, jobs, executor, emit) -> None:
+    total = len(store.order)
+    own = executor is None
+    if own:
+        ctx = multiprocessing.get_context("spawn")
+        shared = ctx.RawArray("B", 1)  # the stop flag every worker reads
+        own_cell = hil_stop.cell()
+        shared[0] = own_cell[0]
+        hil_stop.install(memoryview(shared).cast("B"))
+        executor = ProcessPoolExecutor(max_workers=min(jobs, max(1, len(todo))),
+                                       mp_context=ctx, initializer=_worker_init,
+                                       initargs=(shared, os.getpid()))
+    pending: dict[Future, CampaignRun] = {}
+    try:
+        for run in todo:
+            pending[executor.submit(execute_run, run, str(out))] = run
+        while pending and not hil_stop.requested():
+            finished, _ = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                run = pending.pop(fut)
+                try:
+                    row = fut.result()
+                except BrokenProcessPool:
+                    raise CampaignInterrupted("a worker process died (killed from outside?); "
+                                              "the runs it held are not recorded") from None
+                store.record(run, row)
+                emit("done", {"row": store.rows[run.run_id], "done": len(store.rows),
+                              "total": total})
+        if hil_stop.requested():
+            _collect_in_flight(pending, store)
+            raise CampaignInterrupted(f"stopped by the operator "
+                                      f"({hil_stop.signal_name(hil_stop.requested())})")
+    finally:
+        if own:
+            executor.shutdown(wait=True, cancel_futures=True)
+            own_cell[0] = shared[0]
+            hil_stop.install(own_cell)
+
+
+def _collect_in_flight(pending: dict, store) -> None:
+    """After a stop: cancel the runs not started; record the ones in flight, which stop at
+    their next tick through the scheduler's safe path (their logs finished)."""
+    for fut in pending:
+        fut.cancel()
+    for fut, run in pending.items():
+        if fut.cancelled():
+            continue
+        try:
+            store.record(run, fut.result(timeout=120))
+        except Exception:  # noqa: BLE001 - a worker that died: nothing to record
+            pass
+
+
+def rows_summary(rows: list[dict]) -> dict:
+    return {"runs": len(rows), "ok": sum(r["status"] == "ok" for r in rows),
+            "failed": sum(r["status"] == "failed" for r in rows),
+            "aborted": sum(r["status"] == "aborted" for r in rows)}
+

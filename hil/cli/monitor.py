@@ -1,0 +1,146 @@
+"""``hil monitor``: the operator console, read-only, over Zenoh on loopback.
+
+``--once --json`` prints one status snapshot (the rig's ``status`` queryable and its liveliness
+token; ``{"state": "offline"}`` when no rig answers). Without it, a live terminal view (rich):
+per axis the stabilization error (a scrolling trace of the last 5 s and its running std, urad),
+rate and acceleration, torque as % of peak, the controller and profile, loop lateness and
+compute time, telemetry losses, and faults highlighted. The session keeps reconnecting, so the
+console may start before the run and outlives a rig restart.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import math
+import threading
+import time
+
+import numpy as np
+
+from hil.record.telemetry import decode, session_config
+
+SPARK = " ▁▂▃▄▅▆▇█"
+
+
+def open_session(connect: str, config_file=None):
+    import zenoh
+
+    conf = session_config(connect=connect, config_file=config_file)
+    return zenoh.open(conf)
+
+
+def query_status(session, rig_id: str, timeout_s: float = 2.0) -> dict:
+    status = None
+    for reply in session.get(f"hil/{rig_id}/status", timeout=timeout_s):
+        if reply.ok is not None:
+            status = json.loads(reply.ok.payload.to_bytes())
+            break
+    alive = any(r.ok is not None for r in
+                session.liveliness().get(f"hil/{rig_id}/alive", timeout=timeout_s))
+    if status is None:
+        return {"rig_id": rig_id, "state": "offline", "alive": alive}
+    return status | {"rig_id": rig_id, "alive": alive}
+
+
+class TelemetryView:
+    """What the console shows, fed by the telemetry subscriber (thread-safe enough: one writer)."""
+
+    def __init__(self, window_s: float = 5.0, rate_hz: float = 100.0) -> None:
+        n = int(window_s * rate_hz)
+        self.err = {a: collections.deque(maxlen=n) for a in ("az", "el")}
+        self.last = None
+        self.messages = 0
+        self.lost = 0
+        self._seq = None
+        self.events: collections.deque = collections.deque(maxlen=8)
+        self.lock = threading.Lock()
+
+    def on_telemetry(self, sample) -> None:
+        seq, rows = decode(sample.payload.to_bytes())
+        with self.lock:
+            if self._seq is not None and seq > self._seq + 1:
+                self.lost += seq - self._seq - 1
+            self._seq = seq
+            self.messages += 1
+            for r in rows:
+                self.err["az"].append(float(r["az_stabilization_error"]))
+                self.err["el"].append(float(r["el_stabilization_error"]))
+            self.last = rows[-1] if len(rows) else self.last
+
+    def on_event(self, sample) -> None:
+        with self.lock:
+            self.events.append(json.loads(sample.payload.to_bytes()))
+
+
+def _spark(values, width: int = 50) -> str:
+    if not values:
+        return ""
+    v = np.asarray(values)[-width * 2::2]
+    lo, hi = float(v.min()), float(v.max())
+    span = hi - lo or 1.0
+    return "".join(SPARK[int((x - lo) / span * (len(SPARK) - 1))] for x in v)
+
+
+def render(view: TelemetryView, status: dict):
+    from rich.table import Table
+    from rich.text import Text
+
+    who = (f" - run {status.get('run_id')} (pid {status.get('pid', '?')} on "
+           f"{status.get('host', '?')})" if status.get("run_id") else "")
+    t = Table(title=f"hil {status.get('rig_id')} - {status.get('state')} - "
+                    f"{status.get('controller', '?')} / {status.get('profile', '?')} / "
+                    f"{status.get('axis', '?')} - {status.get('elapsed_s', 0):.1f} s{who}",
+              expand=True)
+    for col in ("axis", "error trace (5 s)", "std urad", "rate deg/s", "accel deg/s^2",
+                "torque % peak"):
+        t.add_column(col)
+    with view.lock:
+        last = view.last
+        limits = status.get("torque_limit_nm", {"az": math.nan, "el": math.nan})
+        for axis in ("az", "el"):
+            e = list(view.err[axis])
+            std = float(np.std(e) * 1e6) if len(e) > 1 else math.nan
+            if last is not None:
+                rate = math.degrees(float(last[f"{axis}_rate_fused"]))
+                acc = math.degrees(float(last[f"{axis}_accel_fused"]))
+                pct = 100 * abs(float(last[f"{axis}_torque"])) / limits.get(axis, math.nan)
+            else:
+                rate = acc = pct = math.nan
+            style = "bold red" if pct >= 99 else ""
+            t.add_row(axis, _spark([x * 1e6 for x in e]), f"{std:.1f}", f"{rate:.2f}",
+                      f"{acc:.1f}", Text(f"{pct:.0f}", style=style))
+        lat = f"{float(last['lateness_us']):.0f}" if last is not None else "-"
+        comp = f"{float(last['compute_us']):.0f}" if last is not None else "-"
+        foot = (f"lateness {lat} us, compute {comp} us; telemetry messages {view.messages}, "
+                f"lost {view.lost}")
+        t.caption = foot
+        alarms = [e for e in view.events if e.get("event") == "fault"]
+        if alarms or status.get("fault"):
+            t.caption += f"  [bold red]FAULT: {(alarms[-1].get('reason') if alarms else status.get('fault'))}[/]"
+    return t
+
+
+def run_console(rig_id: str, connect: str, config_file=None, refresh_s: float = 0.25,
+                duration_s: float | None = None) -> None:
+    from rich.live import Live
+
+    session = open_session(connect, config_file)
+    view = TelemetryView()
+    session.declare_subscriber(f"hil/{rig_id}/telemetry/loop", view.on_telemetry)
+    session.declare_subscriber(f"hil/{rig_id}/events", view.on_event)
+    end = time.monotonic() + duration_s if duration_s else math.inf
+    status = {"rig_id": rig_id, "state": "offline"}
+    try:
+        with Live(render(view, status), refresh_per_second=4, screen=False) as live:
+            next_query = 0.0
+            while time.monotonic() < end:
+                if time.monotonic() >= next_query:
+                    status = query_status(session, rig_id, timeout_s=0.5)
+                    next_query = time.monotonic() + 1.0
+                live.update(render(view, status))
+                time.sleep(refresh_s)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        session.close()

@@ -1,0 +1,99 @@
+"""Fault injection plans for the software plant (data; ``hil check`` validates them).
+
+A plan is a TOML file with ``[[faults]]`` entries, each active from ``start_s`` to ``end_s``
+(loop time; no end = to the end of the run):
+
+- ``channel_stuck``: accelerometer ``channel`` holds the value it had when the fault began;
+- ``channel_dropped``: the channel reads 0 V (a broken wire);
+- ``channel_saturated``: the channel reads its positive range;
+- ``noise_burst``: the noise of ``signal`` ('accel' or 'gyro') is multiplied by ``factor``;
+- ``gyro_frame_loss``: no new gyro/encoder frame: the rates hold and the sample is flagged stale;
+- ``delay_step``: the gyro and accelerometer delays grow by ``delay_s``;
+- ``nan_value``: gyro ``channel`` (0-2) reads NaN (a broken conversion);
+- ``encoder_jump``: the ``axis`` encoder reads ``offset_deg`` more (over-angle, over-speed);
+- ``disturbance_torque``: ``torque_nm`` acts on the ``axis`` bearing (drives the command to
+  its limit);
+- ``driver_exception``: the rig's read raises (a driver failing);
+- ``compute_stall``: each tick's read takes ``stall_s`` longer (overruns on the wall clock);
+- ``card_stopped``: the serial card emulator stops sending frames (bench-sim rig);
+- ``card_corruption``: the emulator flips a bit in ``fraction`` of the bytes (bench-sim rig).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from hil.config.rigfile import StrictModel
+from hil.config.validation import ConfigError, load_model
+
+FaultKind = Literal["channel_stuck", "channel_dropped", "channel_saturated", "noise_burst",
+                    "gyro_frame_loss", "delay_step", "nan_value", "encoder_jump",
+                    "disturbance_torque", "driver_exception", "compute_stall", "card_stopped",
+                    "card_corruption"]
+
+
+class Fault(StrictModel):
+    kind: FaultKind
+    start_s: Annotated[float, Field(ge=0, le=86400)] = 0.0
+    end_s: float | None = Field(default=None, gt=0, le=86400)
+    channel: int | None = Field(default=None, ge=0, le=11)
+    signal: Literal["accel", "gyro"] | None = None
+    factor: Annotated[float, Field(gt=0, le=1e6)] = 10.0
+    delay_s: float | None = Field(default=None, gt=0, le=0.04)
+    axis: Literal["az", "el"] | None = None
+    offset_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
+    torque_nm: Annotated[float, Field(ge=-100, le=100)] = 0.0
+    stall_s: Annotated[float, Field(ge=0, le=1.0)] = 0.0
+    fraction: Annotated[float, Field(ge=0, le=1.0)] = 0.0
+
+    @model_validator(mode="after")
+    def _needs(self) -> Fault:
+        if self.kind.startswith("channel_") and self.channel is None:
+            raise ValueError(f"a {self.kind} fault needs channel (allowed: 0 to 11)")
+        if self.kind == "noise_burst" and self.signal is None:
+            raise ValueError("a noise_burst fault needs signal (allowed: 'accel' or 'gyro')")
+        if self.kind == "delay_step" and self.delay_s is None:
+            raise ValueError("a delay_step fault needs delay_s (allowed: > 0 and <= 0.04 s)")
+        if self.kind == "nan_value" and (self.channel is None or self.channel > 2):
+            raise ValueError("a nan_value fault needs channel (allowed: gyro 0 to 2)")
+        if self.kind in ("encoder_jump", "disturbance_torque") and self.axis is None:
+            raise ValueError(f"a {self.kind} fault needs axis (allowed: 'az' or 'el')")
+        if self.end_s is not None and self.end_s <= self.start_s:
+            raise ValueError(f"end_s = {self.end_s} is not after start_s = {self.start_s}")
+        return self
+
+    def active(self, t: float) -> bool:
+        return t >= self.start_s and (self.end_s is None or t < self.end_s)
+
+
+class FaultPlan(StrictModel):
+    faults: Annotated[list[Fault], Field(max_length=1000)] = []
+
+
+CARD_FAULTS = frozenset({"card_stopped", "card_corruption"})
+FAULTS_BY_RIG_KIND = {
+    "simulated": frozenset(FaultKind.__args__) - CARD_FAULTS,  # type: ignore[attr-defined]
+    "bench-sim": frozenset(FaultKind.__args__),  # type: ignore[attr-defined]
+    "bench": frozenset(),  # real hardware fails by itself: no injected faults
+}
+
+
+def check_rig_kind(plan: FaultPlan, rig_kind: str, path: Path | str) -> None:
+    """Refuse a fault the rig kind cannot produce (a plan silently half-ignored is a lie)."""
+    allowed = FAULTS_BY_RIG_KIND.get(rig_kind, frozenset())
+    problems = [f"field `faults.{i}.kind` = {f.kind!r}: a {rig_kind} rig cannot inject it "
+                f"(allowed on {rig_kind}: {', '.join(sorted(allowed)) or 'none'})"
+                for i, f in enumerate(plan.faults) if f.kind not in allowed]
+    if problems:
+        raise ConfigError(path, problems)
+
+
+def load_faults(path: Path | str, rig_kind: str | None = None) -> FaultPlan:
+    """A validated fault plan; with ``rig_kind``, also checked against what that rig can do."""
+    plan = load_model(FaultPlan, path)
+    if rig_kind is not None:
+        check_rig_kind(plan, rig_kind, path)
+    return plan

@@ -1,0 +1,552 @@
+"""Rig files (``profiles/rigs/*.toml``): the validated description of one rig.
+
+Units in the file are those an engineer reads off a data sheet or the thesis (deg/s, (deg/s)^2,
+V, counts); :mod:`hil.units` converts them where they are used. Every field is checked on load,
+unknown keys are refused, and a bad file is a :class:`hil.config.validation.ConfigError`.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Generic, Literal, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from hil.rig.interface import N_ACCEL_CHANNELS, N_GYROS
+from hil.config.validation import read_text_file, read_toml, validate
+
+BodyAxis = Literal["x", "y", "z"]
+AxisT = TypeVar("AxisT")
+
+
+class StrictModel(BaseModel):
+    """Every data file's tables: unknown keys refused, NaN and infinity refused in every number
+    (a NaN limit compares false and would switch its protection off)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class RealtimeSpec(StrictModel):
+    """How the wall-clock loop asks the OS for real time (each falls back with a warning)."""
+
+    fifo_priority: Annotated[int, Field(ge=0, le=99, description="SCHED_FIFO priority, 0 = off")] = 50
+    cpu: Annotated[int, Field(ge=-1, le=1023, description="CPU to pin to, -1 = the last one")] = -1
+    lock_memory: bool = True  # mlockall(MCL_CURRENT | MCL_FUTURE)
+    freeze_gc: bool = True  # gc.collect(); gc.freeze(); gc.disable() for the run
+    spin_us: Annotated[float, Field(ge=0, le=5000, description="busy-wait before each deadline")] = 200.0
+
+
+class LoopSpec(StrictModel):
+    rate_hz: Annotated[float, Field(gt=0, le=10000, description="control loop rate, Hz")] = 1000.0
+    # ticks in a row whose command came late (the drive holds the last one meanwhile)
+    max_consecutive_overruns: Annotated[int, Field(ge=1, le=100000)] = 20
+    realtime: RealtimeSpec = RealtimeSpec()
+
+
+class TelemetrySpec(StrictModel):
+    """Live telemetry over Zenoh (README: key space and payload). Loopback only unless
+    ``config_file`` (a Zenoh JSON5 config) says otherwise."""
+
+    enabled: bool = False
+    rig_id: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$")] = "gimbal"
+    listen: Annotated[str, Field(pattern=r"^tcp/127\.0\.0\.1:\d+$", description="loopback endpoint")] = "tcp/127.0.0.1:7447"
+    rate_hz: Annotated[float, Field(gt=0, le=1000)] = 100.0
+    batch: Annotated[int, Field(ge=1, le=40, description="samples per message (payload < 3 KB)")] = 10
+    config_file: str | None = None
+    # accept `abort` on hil/<rig_id>/command/abort: only with a config file that authenticates
+    # (user/password or TLS) and restricts the key by access control (profiles/zenoh/)
+    abort: bool = False
+
+    @model_validator(mode="after")
+    def _abort_needs_security(self) -> TelemetrySpec:
+        if self.abort and not self.config_file:
+            raise ValueError("abort = true needs config_file: a Zenoh config with authentication "
+                             "and access control (see profiles/zenoh/rig-secure.json5)")
+        return self
+
+
+class IdentificationSafety(StrictModel):
+    """Looser limits for ``hil identify`` (open-loop sweeps and constant-rate motion), each
+    replacing the run's limit of the same name when set."""
+
+    max_rate_dps: Annotated[float, Field(gt=0, le=10000)] | None = None
+    max_angle_deg: tuple[Annotated[float, Field(gt=0, le=100000)], Annotated[float, Field(gt=0, le=100000)]] | None = None
+    max_torque_at_limit_s: Annotated[float, Field(gt=0, le=3600)] | None = None
+
+
+class SafetySpec(StrictModel):
+    """Limits that send the loop to the safe state (outputs to zero within the tick)."""
+
+    max_stale_ticks: Annotated[int, Field(ge=1, le=100000, description="ticks without a fresh gyro/encoder frame")] = 5
+    max_frame_errors: Annotated[int, Field(ge=1, le=100000, description="ticks that lost a frame to a CRC error, within frame_error_window_ticks")] = 100
+    frame_error_window_ticks: Annotated[int, Field(ge=1, le=1000000)] = 1000
+    max_rate_dps: Annotated[float, Field(gt=0, le=10000, description="relative (gimbal to base) rate per axis, from the encoders")] = 200.0
+    max_angle_deg: Annotated[tuple[Annotated[float, Field(gt=0, le=100000)], Annotated[float, Field(gt=0, le=100000)]], Field(description="|relative angle| per axis (az, el)")] = (360.0, 60.0)
+    max_torque_at_limit_s: Annotated[float, Field(gt=0, le=3600, description="time a torque command may stay at its limit")] = 0.5
+    max_stall_ms: Annotated[float, Field(gt=0, le=10000, description="wall clock: longest one tick may be late, skipped or computing")] = 20.0
+    identification: IdentificationSafety = IdentificationSafety()
+
+    def for_identification(self) -> SafetySpec:
+        """These limits with the ``[safety.identification]`` overrides (``hil identify``)."""
+        return self.model_copy(update=self.identification.model_dump(exclude_none=True))
+
+
+class AxisSpec(StrictModel):
+    """One gimbal axis (thesis 3.1): rigid inertia, bearing friction, drive, encoder."""
+
+    inertia_kgm2: Annotated[float, Field(gt=0, le=100)]
+    coulomb_friction_nm: Annotated[float, Field(ge=0, le=100)]
+    stiction_nm: Annotated[float, Field(ge=0, le=100, description="break-away torque >= Coulomb")]
+    drive_gain_nm_per_v: Annotated[float, Field(gt=0, le=1000)]
+    output_limit_v: Annotated[float, Field(gt=0, le=10)]
+    encoder_counts_per_rev: Annotated[int, Field(gt=0, le=2**40)]
+
+    @model_validator(mode="after")
+    def _stiction_not_below_coulomb(self) -> AxisSpec:
+        if self.stiction_nm < self.coulomb_friction_nm:
+            raise ValueError(
+                f"stiction_nm = {self.stiction_nm} is below coulomb_friction_nm = "
+                f"{self.coulomb_friction_nm} (allowed: stiction_nm >= coulomb_friction_nm)"
+            )
+        return self
+
+
+class AxesSpec(StrictModel):
+    az: AxisSpec
+    el: AxisSpec
+
+
+class AccelSensorSpec(StrictModel):
+    """One triaxial accelerometer: position in elevation-body axes, and its axes' orientation."""
+
+    name: Annotated[str, Field(min_length=1)]
+    position_m: Annotated[list[float], Field(min_length=3, max_length=3)]
+    # rows: the sensor's own x, y, z axes expressed in body axes (identity when aligned)
+    orientation: Annotated[list[Annotated[list[float], Field(min_length=3, max_length=3)]],
+                           Field(min_length=3, max_length=3)] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0],
+                                                                 [0.0, 0.0, 1.0]]
+
+    @model_validator(mode="after")
+    def _orthonormal(self) -> AccelSensorSpec:
+        m = self.orientation
+        for i in range(3):
+            for j in range(3):
+                dot = sum(m[i][k] * m[j][k] for k in range(3))
+                if abs(dot - (1.0 if i == j else 0.0)) > 1e-6:
+                    raise ValueError(f"orientation of sensor {self.name!r} is not orthonormal "
+                                     "(allowed: a rotation matrix, rows = sensor axes in body axes)")
+        return self
+
+    def direction(self, axis: str) -> tuple[float, float, float]:
+        """The body-axes unit vector a channel of this sensor measures along."""
+        return tuple(self.orientation["xyz".index(axis)])
+
+
+class AccelChannelSpec(StrictModel):
+    sensor: Annotated[str, Field(min_length=1)]
+    axis: BodyAxis
+    scale_v_per_mps2: Annotated[float, Field(gt=0, le=10)]
+    bias_v: Annotated[float, Field(ge=-10, le=10)] = 0.0
+    daq_channel: str | None = None
+
+
+class AccelerometersSpec(StrictModel):
+    """The triaxial accelerometer array on the elevation body (thesis 2.1.3, 4.1.6)."""
+
+    range_g: Annotated[float, Field(gt=0, le=1000)]
+    # a channel at or beyond this fraction of its range counts as saturated (5.2)
+    saturation_fraction: Annotated[float, Field(gt=0, le=1)] = 0.98
+    sensors: Annotated[list[AccelSensorSpec], Field(min_length=4, max_length=4)]
+    channels: Annotated[
+        list[AccelChannelSpec],
+        Field(min_length=N_ACCEL_CHANNELS, max_length=N_ACCEL_CHANNELS),
+    ]
+
+    @model_validator(mode="after")
+    def _geometry(self) -> AccelerometersSpec:
+        names = [s.name for s in self.sensors]
+        if len(set(names)) != len(names):
+            raise ValueError(f"sensor names must be unique, got {names}")
+        pairs = [(c.sensor, c.axis) for c in self.channels]
+        for c in self.channels:
+            if c.sensor not in names:
+                raise ValueError(f"channel names unknown sensor {c.sensor!r} (allowed: {names})")
+        if len(set(pairs)) != len(pairs):
+            raise ValueError("each (sensor, axis) pair may appear in one channel only")
+        from hil.estimation.kinematics import AccelerometerArray, ArrayGeometryError
+
+        try:
+            AccelerometerArray.from_spec(self)
+        except ArrayGeometryError as exc:
+            raise ValueError(str(exc)) from None
+        return self
+
+
+def thesis_placement(spec: AccelerometersSpec) -> tuple[float, dict[tuple[str, str], int]]:
+    """Arm length r and channel index map of the thesis placement (eqs. 2.44-2.46).
+
+    One sensor at the origin O, one at r along each body axis, all aligned with the body; the
+    outer sensors must measure the two axes perpendicular to their arm. Returns r and
+    {(role, axis): channel index} with roles 'O', 'x', 'y', 'z' (P1, P2, P3 of the thesis);
+    raises ValueError saying what does not match.
+    """
+    identity = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    for s in spec.sensors:
+        if any(abs(s.orientation[i][j] - identity[i][j]) > 1e-12 for i in range(3) for j in range(3)):
+            raise ValueError(f"sensor {s.name!r} is not aligned with the body axes")
+    roles: dict[str, str] = {}
+    arm = None
+    for s in spec.sensors:
+        p = s.position_m
+        nonzero = [i for i, v in enumerate(p) if abs(v) > 1e-12]
+        if not nonzero:
+            roles[s.name] = "O"
+            continue
+        if len(nonzero) != 1 or p[nonzero[0]] <= 0:
+            raise ValueError(
+                f"sensor {s.name!r} at {p}: the thesis placement needs the centre sensor at the "
+                "origin and the others on the positive x, y and z axes"
+            )
+        r = p[nonzero[0]]
+        if arm is not None and not math.isclose(r, arm, rel_tol=1e-9):
+            raise ValueError(f"sensor {s.name!r}: arm {r} m differs from {arm} m (equal arms needed)")
+        arm = r
+        roles[s.name] = "xyz"[nonzero[0]]
+    if sorted(roles.values()) != ["O", "x", "y", "z"] or arm is None:
+        raise ValueError(f"sensors must be one at O and one on each of x, y, z; got {roles}")
+    index = {(roles[c.sensor], c.axis): i for i, c in enumerate(spec.channels)}
+    needed = [("O", "x"), ("O", "y"), ("O", "z"), ("x", "y"), ("x", "z"), ("y", "x"), ("y", "z"),
+              ("z", "x"), ("z", "y")]
+    missing = [f"{role}.{axis}" for role, axis in needed if (role, axis) not in index]
+    if missing:
+        raise ValueError(f"channels missing for eqs. 2.44-2.46: {', '.join(missing)}")
+    return arm, index
+
+
+class GyrosSpec(StrictModel):
+    """Three single-axis rate gyros on the elevation body (thesis 4.1.5)."""
+
+    range_dps: Annotated[float, Field(gt=0, le=10000)]
+    axes: Annotated[list[BodyAxis], Field(min_length=N_GYROS, max_length=N_GYROS)]
+
+    @model_validator(mode="after")
+    def _all_axes(self) -> GyrosSpec:
+        if sorted(self.axes) != ["x", "y", "z"]:
+            raise ValueError(f"gyro axes must be x, y and z once each, got {self.axes}")
+        return self
+
+
+class EstimatorSpec(StrictModel):
+    """Kalman filter of thesis 3.2.3 (``fused``) or 3.2.4 (``rate-only``), in degree units."""
+
+    kind: Literal["fused", "rate-only"] = "fused"
+    q_jerk_deg: Annotated[float, Field(gt=0, le=1e15, description="(deg/s^3)^2 per step")] = 1e9
+    r_rate_dps2: Annotated[float, Field(gt=0, le=1e6, description="(deg/s)^2")] = 0.0054
+    r_accel_dps2: Annotated[float, Field(gt=0, le=1e9, description="(deg/s^2)^2")] = 58.25
+
+
+class PII2Gains(StrictModel):
+    """Gains of eq. 2.106, (Kp s^2 + Ki s + Kv)/s^2 on the inertial rate error (SI)."""
+
+    kp: Annotated[float, Field(gt=0, le=1e6, description="N m per rad/s")]
+    ki: Annotated[float, Field(ge=0, le=1e9, description="N m per rad")]
+    kv: Annotated[float, Field(ge=0, le=1e12, description="N m per rad s")]
+
+
+class StandardControllerSpec(StrictModel):
+    az: PII2Gains
+    el: PII2Gains
+
+
+class LteSpec(StrictModel):
+    """Load torque estimator low-pass (3.4.2): Butterworth by scipy's order selection."""
+
+    passband_hz: Annotated[float, Field(gt=0, le=5000)] = 60.0
+    stopband_hz: Annotated[float, Field(gt=0, le=5000)] = 120.0
+    passband_ripple_db: Annotated[float, Field(gt=0, le=20)] = 3.0
+    stopband_attenuation_db: Annotated[float, Field(gt=0, le=200)] = 40.0
+
+    @model_validator(mode="after")
+    def _order(self) -> LteSpec:
+        if self.stopband_hz <= self.passband_hz:
+            raise ValueError(f"stopband_hz = {self.stopband_hz} must exceed passband_hz = "
+                             f"{self.passband_hz}")
+        return self
+
+
+class AccelNotch(StrictModel):
+    """A notch on an acceleration feedback at a structural resonance (0 Hz: none)."""
+
+    accel_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
+    accel_notch_q: Annotated[float, Field(gt=0, le=100)] = 2.0
+
+
+class PerAxis(StrictModel, Generic[AxisT]):
+    az: AxisT
+    el: AxisT
+
+
+class AccelLoopAxis(AccelNotch):
+    """Inner acceleration loop (2.4.3): electronic inertia Ka = inertia_ratio * J; the outer
+    PII2 is the standard design rescaled by (J + Ka)/(J Ka) so the rate loop keeps its shape."""
+
+    inertia_ratio: Annotated[float, Field(gt=0, le=100)]
+    inner_integral_hz: Annotated[float, Field(ge=0, le=1000)] = 5.0
+    outer_gain_scale: Annotated[float, Field(gt=0, le=10)] = 1.0
+
+
+AccelLoopSpec = PerAxis[AccelLoopAxis]
+
+
+class SdfLqrAxis(AccelNotch):
+    """Weights of the state-derivative LQR cost (2.132): angle, rate, acceleration, input, and
+    the integral of angle that makes the problem well posed (hil.control.design)."""
+
+    q_angle: Annotated[float, Field(ge=0, le=1e15, description="per rad^2")]
+    q_rate: Annotated[float, Field(ge=0, le=1e15, description="per (rad/s)^2")]
+    q_accel: Annotated[float, Field(ge=0, le=1e15, description="per (rad/s^2)^2")]
+    q_integral: Annotated[float, Field(gt=0, le=1e18, description="per (rad s)^2")]
+    r: Annotated[float, Field(gt=0, le=1e15, description="per (N m)^2")]
+    inertia_ratio: Annotated[float, Field(ge=0, le=100, description="K_alpha / J")] = 0.0
+
+
+SdfLqrSpec = PerAxis[SdfLqrAxis]
+
+
+class DobAxis(StrictModel):
+    """Disturbance observer with a binomial Q filter and an output notch (beyond the thesis)."""
+
+    q_filter_hz: Annotated[float, Field(gt=0, le=1000)]
+    q_order: Annotated[int, Field(ge=1, le=4)] = 2
+    gain_scale: Annotated[float, Field(gt=0, le=10)] = 1.0
+    output_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
+    output_notch_q: Annotated[float, Field(gt=0, le=100)] = 1.0
+
+
+DobSpec = PerAxis[DobAxis]
+
+
+class DobFfAxis(DobAxis):
+    """``dob`` plus the bearing's Coulomb friction fed forward from the encoder (beyond the thesis)."""
+
+    coulomb_nm: Annotated[float, Field(ge=0, le=100, description="friction torque fed forward")]
+    band_radps: Annotated[float, Field(gt=0, le=10, description="linear band of the sign")] = 1e-3
+    lead_s: Annotated[float, Field(ge=0, le=0.01, description="rate extrapolation")] = 1e-3
+    engage_radps: Annotated[float, Field(ge=0, le=10, description="bearing driven above")] = 0.01
+    hold_s: Annotated[float, Field(gt=0, le=60, description="decay of the held peak rate")] = 0.5
+
+
+DobFfSpec = PerAxis[DobFfAxis]
+
+
+class ControllersSpec(StrictModel):
+    standard: StandardControllerSpec
+    lte: LteSpec = LteSpec()
+    accel_loop: AccelLoopSpec | None = None
+    sdf_lqr: SdfLqrSpec | None = None
+    dob: DobSpec | None = None
+    dob_ff: DobFfSpec | None = None
+
+
+class ZeroingSpec(StrictModel):
+    """Offset removal at the start of each run by averaging at rest (3.2.2, 4.2)."""
+
+    duration_s: Annotated[float, Field(ge=0, le=600, description="0 disables zeroing")] = 1.0
+    accelerometers: bool = True
+    gyros: bool = True
+    max_rate_dps: Annotated[float, Field(gt=0, le=100, description="gyro RMS at rest")] = 0.5
+    max_encoder_deg: Annotated[float, Field(gt=0, le=10, description="encoder span at rest")] = 0.01
+
+
+Vector3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Tensor3 = Annotated[list[Vector3], Field(min_length=3, max_length=3)]
+
+
+def _check_tensor(name: str, t: list[list[float]]) -> None:
+    import numpy as np
+
+    m = np.array(t)
+    if not np.allclose(m, m.T, rtol=0, atol=1e-12):
+        raise ValueError(f"{name} is not symmetric (allowed: a symmetric inertia tensor)")
+    if np.linalg.eigvalsh(m).min() <= 0:
+        raise ValueError(f"{name} is not positive definite (allowed: positive principal inertias)")
+
+
+class GimbalBodySpec(StrictModel):
+    """One gimbal's mass properties, its compliance (3.3.6) and its motor's cogging (Fig 3.4)."""
+
+    mass_kg: Annotated[float, Field(gt=0, le=1000)]
+    cog_m: Vector3
+    inertia_kgm2: Tensor3 = Field(description="about the COG, body axes")
+    stiffness_nm_per_rad: Annotated[float, Field(ge=0, le=1e9, description="0 = rigid")] = 0.0
+    damping_nms_per_rad: Annotated[float, Field(ge=0, le=1e6)] = 0.0
+    cogging_nm: Annotated[float, Field(ge=0, le=100)] = 0.0
+    cogging_cycles_per_rev: Annotated[int, Field(ge=0, le=10000)] = 0
+
+    @model_validator(mode="after")
+    def _tensor(self) -> GimbalBodySpec:
+        _check_tensor("inertia_kgm2", self.inertia_kgm2)
+        return self
+
+
+class AzimuthBodySpec(GimbalBodySpec):
+    """The outer (azimuth) gimbal: what the azimuth motor moves but the elevation motor does not
+    (3.1.2.1), split into a motor side and the rest (which carries the sensors) by the compliance."""
+
+    motor_side_fraction: Annotated[float, Field(gt=0, lt=1)] = 0.4
+
+
+class ElevationBodySpec(GimbalBodySpec):
+    """The inner (elevation) gimbal with the inertial sensors (3.1.2.2) and a compliant appendage."""
+
+    appendage_fraction: Annotated[float, Field(gt=0, lt=1)] = 0.1
+
+
+class PlantSpec(StrictModel):
+    """Software-plant settings (simulated rigs only)."""
+
+    coupled: bool = True
+    substeps_per_tick: Annotated[int, Field(ge=1, le=200)] = 4
+    gravity_mps2: Annotated[float, Field(ge=0, le=20)] = 9.80665
+    initial_az_deg: Annotated[float, Field(ge=-180, le=180)] = 0.0
+    initial_el_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
+    azimuth: AzimuthBodySpec
+    elevation: ElevationBodySpec
+    drive_time_constant_s: Annotated[float, Field(ge=0, le=0.1)] = 1e-4
+    dac_bits: Annotated[int, Field(ge=0, le=32, description="0 = no quantization")] = 16
+    adc_bits: Annotated[int, Field(ge=0, le=32, description="0 = no quantization")] = 16
+    adc_range_v: Annotated[float, Field(gt=0, le=10)] = 10.0
+    gyro_noise_var_dps2: Annotated[float, Field(ge=0, le=100, description="(deg/s)^2")] = 0.0054
+    gyro_bandwidth_hz: Annotated[float, Field(ge=0, le=10000, description="0 = none")] = 0.0
+    # target covariance of the array's angular acceleration; per-channel noise follows from the
+    # array geometry and the ADC quantization
+    array_noise_var_dps2: Annotated[float, Field(ge=0, le=1e6, description="(deg/s^2)^2")] = 58.25
+    accel_offset_std_v: Annotated[float, Field(ge=0, le=1, description="true channel offsets")] = 0.0
+    gyro_delay_s: Annotated[float, Field(ge=0, le=0.05)] = 0.0015
+    accel_delay_s: Annotated[float, Field(ge=0, le=0.05)] = 0.0015
+
+
+class DaqSpec(StrictModel):
+    """NI-DAQmx device of the bench (thesis 4.1.8: NI 6031E)."""
+
+    device: Annotated[str, Field(min_length=1)]
+    ai_terminal: Literal["differential", "rse", "nrse", "pseudodifferential"] = "differential"
+    ai_range_v: Annotated[float, Field(gt=0, le=10)] = 10.0
+    ao_channels: Annotated[list[str], Field(min_length=2, max_length=2)]
+    ao_range_v: Annotated[float, Field(gt=0, le=10)] = 10.0
+    # hardware watchdog: the outputs go to 0 V if the loop stops resetting it (0 = none; not
+    # every device has one - the driver warns and goes on without)
+    watchdog_s: Annotated[float, Field(ge=0, le=10)] = 0.05
+    read_timeout_s: Annotated[float, Field(gt=0, le=10, description="longest wait for a sample clock")] = 0.1
+
+
+class FrameSpec(StrictModel):
+    """The card's frame format (docs/serial-card-protocol.md); defaults are the documented one."""
+
+    sync: Annotated[int, Field(ge=0, le=0xFFFF, description="sync word, sent in the byte order")] = 0xA55A
+    byte_order: Literal["little", "big"] = "little"
+    gyro_lsb_dps: Annotated[float, Field(gt=0, le=1.0, description="deg/s per count of the int32 rates")] = 1e-5
+    crc_init: Annotated[int, Field(ge=0, le=0xFFFF)] = 0xFFFF  # CRC-16/CCITT (poly 0x1021)
+    # repair a frame with one flipped bit from its CRC syndrome; a repaired frame must also be
+    # plausible (within the gyro range, and within these steps of the last frame)
+    correct_single_bit: bool = False
+    # 5 deg/s per 1 ms frame = 5000 deg/s^2: above the azimuth's torque-limited 3150 deg/s^2
+    # (2.2 N m / 0.04 kg m^2) plus a 10 Hz base motion's 200 deg/s^2
+    max_gyro_step_dps: Annotated[float, Field(gt=0, le=10000, description="largest gyro rate change between frames")] = 5.0
+    max_encoder_step_deg: Annotated[float, Field(gt=0, le=360, description="largest encoder change between frames")] = 1.0
+
+
+class SerialSpec(StrictModel):
+    """Gyro/encoder serial interface card (thesis 4.1.7)."""
+
+    port: Annotated[str, Field(min_length=1)]
+    baudrate: Annotated[int, Field(gt=0, le=20_000_000)] = 921600
+    frame: FrameSpec = FrameSpec()
+    read_timeout_s: Annotated[float, Field(ge=0, le=1.0, description="0: never block the loop; the bench-sim rig in virtual time waits for each tick's frame")] = 0.0
+
+
+class AxisEnvelope(StrictModel):
+    position: Annotated[list[float], Field(min_length=2, max_length=2,
+                                           description="[min, max]; deg or m")]
+    velocity: Annotated[float, Field(gt=0, description="deg/s or m/s")]
+    acceleration: Annotated[float, Field(gt=0, description="deg/s^2 or m/s^2")]
+
+
+class PlatformSpec(StrictModel):
+    """Motion-platform envelope (Table 4.1): rotations in degrees, translations in metres."""
+
+    yaw: AxisEnvelope
+    pitch: AxisEnvelope
+    roll: AxisEnvelope
+    surge: AxisEnvelope
+    sway: AxisEnvelope
+    heave: AxisEnvelope
+
+
+class RigFile(StrictModel):
+    """A rig: ``simulated`` (the software plant), ``bench`` (NI-DAQmx and the serial card) or
+    ``bench-sim`` (the software plant for the NI part, the serial path real through pyserial
+    and the card emulator on a pseudo-terminal)."""
+
+    kind: Literal["simulated", "bench", "bench-sim"]
+    name: Annotated[str, Field(min_length=1)]
+    loop: LoopSpec = LoopSpec()
+    axes: AxesSpec
+    accelerometers: AccelerometersSpec
+    gyros: GyrosSpec
+    estimator: EstimatorSpec = EstimatorSpec()
+    zeroing: ZeroingSpec = ZeroingSpec()
+    safety: SafetySpec = SafetySpec()
+    telemetry: TelemetrySpec = TelemetrySpec()
+    controllers: ControllersSpec
+    plant: PlantSpec | None = None
+    platform: PlatformSpec | None = None
+    daq: DaqSpec | None = None
+    serial: SerialSpec | None = None
+
+    @model_validator(mode="after")
+    def _sections_for_kind(self) -> RigFile:
+        need = {"simulated": ("plant",), "bench": ("daq", "serial"),
+                "bench-sim": ("plant", "serial")}[self.kind]
+        forbid = {"simulated": ("daq", "serial"), "bench": ("plant",), "bench-sim": ("daq",)}[self.kind]
+        for section in need:
+            if getattr(self, section) is None:
+                raise ValueError(f"a {self.kind} rig needs a [{section}] table")
+        for section in forbid:
+            if getattr(self, section) is not None:
+                raise ValueError(f"a {self.kind} rig takes no [{section}] table")
+        if self.kind == "bench-sim" and self.serial.port != "pty":
+            raise ValueError(f"serial.port = {self.serial.port!r}: a bench-sim rig creates its "
+                             "card emulator's pseudo-terminal (allowed: 'pty')")
+        if self.kind == "bench":
+            missing = [i for i, c in enumerate(self.accelerometers.channels) if not c.daq_channel]
+            if missing:
+                raise ValueError(f"a bench rig needs daq_channel on every accelerometer channel; "
+                                 f"missing on accelerometers.channels {missing}")
+        if self.plant is not None:
+            h = 1.0 / (self.loop.rate_hz * self.plant.substeps_per_tick)
+            for key in ("gyro_delay_s", "accel_delay_s"):
+                d = getattr(self.plant, key)
+                if abs(d / h - round(d / h)) > 1e-6:
+                    raise ValueError(
+                        f"plant.{key} = {d} is not a whole number of plant substeps of {h:g} s "
+                        "(allowed: multiples of 1/(loop.rate_hz * plant.substeps_per_tick))"
+                    )
+        return self
+
+
+class LoadedRig:
+    """A validated rig file together with where it came from and its exact text."""
+
+    def __init__(self, path: Path, spec: RigFile, text: str) -> None:
+        self.path = path
+        self.spec = spec
+        self.text = text
+
+
+def load_rig(path: Path | str) -> LoadedRig:
+    p = Path(path)
+    text = read_text_file(p, what="rig file")
+    spec = validate(RigFile, read_toml(p), p)
+    return LoadedRig(p, spec, text)

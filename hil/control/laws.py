@@ -1,0 +1,330 @@
+"""Control laws (pure, per axis): fused estimates in, torque out (thesis 2.4, 3.4).
+
+Every controller has ``step(rate, accel, accel_valid, rate_ref, rel_angle=...) -> torque`` on the
+fused inertial rate (rad/s) and acceleration (rad/s^2) and the bearing's encoder angle (rad, used
+only by friction compensation), with the torque limit (N m) and anti-windup by conditional
+integration: while the output is saturated, integrators do not integrate in the direction that
+drives it further into the limit. ``mode`` is 0 when the controller runs its own law, 1 when an
+acceleration-feedback controller has fallen back to the standard law because the array's
+acceleration is invalid (saturated channel, 5.2), and 2 when ``dob-ff`` runs the standard law
+because the base does not drive the bearing; every switch is bumpless (the controller taking
+over is initialised to the torque last written).
+
+- :class:`StandardController`: PII2 on the rate error (eq. 2.106).
+- :class:`LoadTorqueController`: standard + load torque estimator D = J alpha - Tm through a
+  low-pass filter, fed forward (2.4.2, eqs. 2.114-2.119).
+- :class:`AccelerationLoopController`: PII2 outer loop giving an acceleration reference, PI
+  inner loop on the measured acceleration (2.4.3, eqs. 2.120-2.122).
+- :class:`StateDerivativeController`: u = -(K_theta theta + K_omega omega + K_alpha alpha), the
+  state-derivative-feedback LQR of 2.4.4 (gains from :mod:`hil.control.design`).
+- ``dob``, beyond the thesis: :class:`LoadTorqueController` with a low-order binomial Q filter
+  instead of the 8th-order Butterworth and a notch on the torque command at the structural
+  resonance (Ohnishi's disturbance observer with Umeno and Hori's binomial Q filters).
+- ``dob-ff``, beyond the thesis: ``dob`` plus :class:`CoulombFrictionFeedforward`, the bearing's
+  Coulomb friction fed forward from the encoder, the observer left with the model's error.
+"""
+
+from __future__ import annotations
+
+
+class StandardController:
+    """PII2: u = Kp e + Ki int e + Kv int int e + bias, e = rate_ref - rate (eq. 2.106)."""
+
+    __slots__ = ("kp", "ki", "kv", "dt", "limit", "i1", "i2", "torque", "saturated", "mode")
+
+    def __init__(self, kp: float, ki: float, kv: float, dt: float, torque_limit: float) -> None:
+        self.kp, self.ki, self.kv, self.dt, self.limit = kp, ki, kv, dt, torque_limit
+        self.i1 = 0.0  # integral of the rate error, rad
+        self.i2 = 0.0  # double integral of the rate error, rad s
+        self.torque = 0.0
+        self.saturated = False
+        self.mode = 0
+
+    @classmethod
+    def from_gains(cls, gains, dt: float, torque_limit: float) -> StandardController:
+        return cls(gains.kp, gains.ki, gains.kv, dt, torque_limit)
+
+    def step(self, rate: float, accel: float = 0.0, accel_valid: bool = True,
+             rate_ref: float = 0.0, bias: float = 0.0, rel_angle: float = 0.0) -> float:
+        e = rate_ref - rate
+        dt = self.dt
+        i1 = self.i1 + e * dt
+        i2 = self.i2 + i1 * dt
+        u = self.kp * e + self.ki * i1 + self.kv * i2 + bias
+        lim = self.limit
+        if u > lim or u < -lim:
+            self.saturated = True
+            if (u > lim and e > 0.0) or (u < -lim and e < 0.0):
+                i1, i2 = self.i1, self.i2
+                u = self.kp * e + self.ki * i1 + self.kv * i2 + bias
+            u = lim if u > lim else (-lim if u < -lim else u)
+        else:
+            self.saturated = False
+        self.i1, self.i2 = i1, i2
+        self.torque = u
+        return u
+
+    def track(self, torque: float, rate: float, rate_ref: float = 0.0) -> None:
+        """Set the integral so that the next output continues from ``torque`` (bumpless)."""
+        e = rate_ref - rate
+        rest = torque - self.kp * e - self.kv * self.i2
+        if self.ki > 0.0:
+            self.i1 = rest / self.ki
+        elif self.kv > 0.0:
+            self.i2 = (torque - self.kp * e) / self.kv
+        self.torque = torque
+
+
+PII2RateController = StandardController  # the name issue 2 used
+
+
+class SOSFilter:
+    """A cascade of second-order sections (scipy's ``sos`` layout), direct form II transposed."""
+
+    __slots__ = ("sections", "state")
+
+    def __init__(self, sos) -> None:
+        self.sections = [tuple(float(v) for v in row) for row in sos]
+        self.state = [[0.0, 0.0] for _ in self.sections]
+
+    def step(self, x: float) -> float:
+        for (b0, b1, b2, _a0, a1, a2), z in zip(self.sections, self.state):
+            y = b0 * x + z[0]
+            z[0] = b1 * x - a1 * y + z[1]
+            z[1] = b2 * x - a2 * y
+            x = y
+        return x
+
+    def reset(self) -> None:
+        for z in self.state:
+            z[0] = z[1] = 0.0
+
+
+class CoulombFrictionFeedforward:
+    """T_ff = F_c sat(v^ / v_b): the bearing's Coulomb friction (3.1.3, part of eq. 2.92's D)
+    predicted from the encoder and fed forward (model-based friction compensation,
+    Armstrong-Helouvry, Dupont and Canudas de Wit, Automatica 30(7), 1994, section 5.2).
+
+    v is the bearing's relative rate from the encoder angle's backward difference, v^ = v + a
+    t_lead its extrapolation over the path's delay (the difference's half tick, the output
+    hold's half tick, the drive); the sign is softened to a linear band |v^| < v_b against
+    encoder quantization. ``driven`` says whether the base drives the bearing: the peak of |v|,
+    held and decaying with time constant ``hold_s``, is above ``engage_radps``. A bearing that is
+    not driven (the axis the base does not turn) creeps or sticks, and compensating its friction
+    removes the only damping it has at rest: with compensation a stuck bearing hunts (stick-slip
+    limit cycle), so the controller leaves it alone then. Pure: encoder angle in, torque out.
+    """
+
+    __slots__ = ("fc", "inv_band", "lead", "inv_dt", "engage", "decay", "level", "angle",
+                 "rate", "torque", "primed")
+
+    def __init__(self, coulomb_nm: float, band_radps: float, lead_s: float, engage_radps: float,
+                 hold_s: float, dt: float) -> None:
+        self.fc, self.inv_band, self.lead = coulomb_nm, 1.0 / band_radps, lead_s
+        self.inv_dt = 1.0 / dt
+        self.engage, self.decay = engage_radps, 1.0 - dt / hold_s
+        self.level = self.angle = self.rate = self.torque = 0.0
+        self.primed = False
+
+    @property
+    def driven(self) -> bool:
+        return self.level > self.engage
+
+    def step(self, angle: float) -> float:
+        if not self.primed:
+            self.angle, self.primed = angle, True
+        v = (angle - self.angle) * self.inv_dt
+        x = (v + (v - self.rate) * self.inv_dt * self.lead) * self.inv_band
+        self.angle, self.rate = angle, v
+        av = v if v > 0.0 else -v
+        level = self.level * self.decay
+        self.level = av if av > level else level
+        x = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+        self.torque = self.fc * x
+        return self.torque
+
+
+class _AccelerationFeedback:
+    """What the acceleration-feedback controllers share: the torque limit, the standard
+    controller they fall back to while the array is invalid, and an optional acceleration notch.
+    """
+
+    __slots__ = ("dt", "limit", "torque", "mode", "std", "notch")
+
+    def __init__(self, dt: float, torque_limit: float, std: StandardController,
+                 notch_sos=None) -> None:
+        self.dt, self.limit = dt, torque_limit
+        self.torque = 0.0
+        self.mode = 0
+        self.std = std
+        self.notch = SOSFilter(notch_sos) if notch_sos is not None else None
+
+    def _fallback(self, rate: float, rate_ref: float, mode: int = 1) -> float:
+        """The standard law, entered bumplessly from the torque last written (mode 1: the array
+        is invalid; mode 2: the bearing is not driven, ``dob-ff``)."""
+        if not self.mode:
+            self.std.track(self.torque, rate, rate_ref)
+        self.mode = mode
+        u = self.std.step(rate, rate_ref=rate_ref)
+        self.torque = u
+        return u
+
+
+def _notched(notch: SOSFilter | None, accel: float, valid: bool) -> float:
+    """The acceleration through an optional resonance notch (stepped even while invalid, with
+    zero input, so its state is continuous when the array returns)."""
+    return accel if notch is None else notch.step(accel if valid else 0.0)
+
+
+class LoadTorqueController(_AccelerationFeedback):
+    """Standard + load torque estimator (2.4.2): D^ = LPF(J_n alpha - G'_md T_m), u = u_std - D^.
+
+    J alpha = T_m + D on the axis (eq. 2.92 with D the disturbance, friction included). G'_md,
+    the modelled drive and measurement path (2.117), is the delay of the acceleration
+    measurement: the torque is taken ``delay_ticks`` ago (fractional delays interpolated), so
+    that the estimate compares the acceleration with the torque that caused it; without it the
+    estimator's own loop is unstable at the thesis's 60 Hz bandwidth. With the array invalid
+    the estimate is dropped and absorbed into the PII2's integral (bumpless); the filter
+    restarts from zero when the array is valid again.
+
+    With a :class:`CoulombFrictionFeedforward` (``dob-ff``) the command is u_std - D^ + T_ff and
+    the estimator compares the acceleration with the torque less T_ff, so that D^ estimates only
+    what the friction model misses: the disturbance left on the axis is (1 - Q)(D + T_ff), the
+    model's error high-passed, instead of (1 - Q) D.
+    """
+
+    __slots__ = ("inertia", "lpf", "estimate", "friction", "_past", "_n", "_frac")
+
+    def __init__(self, std: StandardController, inertia: float, sos,
+                 delay_ticks: float = 1.0, output_notch_sos=None,
+                 friction: CoulombFrictionFeedforward | None = None) -> None:
+        # the notch here acts on the torque command, at a structural resonance (dob)
+        super().__init__(std.dt, std.limit, std, output_notch_sos)
+        self.inertia = inertia
+        self.lpf = SOSFilter(sos)
+        self.estimate = 0.0
+        self.friction = friction
+        self._n = max(1, int(delay_ticks))
+        self._frac = delay_ticks - int(delay_ticks) if delay_ticks >= 1 else 0.0
+        self._past = [0.0] * (self._n + 2)  # _past[0] = last torque, _past[k] = k+1 ticks ago
+
+    def _delayed_torque(self) -> float:
+        p, n, f = self._past, self._n, self._frac
+        return (1.0 - f) * p[n - 1] + f * p[n]
+
+    def step(self, rate: float, accel: float, accel_valid: bool = True,
+             rate_ref: float = 0.0, rel_angle: float = 0.0) -> float:
+        fr = self.friction
+        ff = 0.0 if fr is None else fr.step(rel_angle)
+        driven = fr is None or fr.driven
+        if accel_valid and driven:
+            if self.mode:
+                self.mode = 0
+                self.lpf.reset()
+            self.estimate = self.lpf.step(self.inertia * accel - self._delayed_torque())
+            u = self.std.step(rate, rate_ref=rate_ref, bias=ff - self.estimate)
+        else:
+            self.estimate = 0.0
+            ff = 0.0
+            u = self._fallback(rate, rate_ref, 2 if accel_valid else 1)
+        if self.notch is not None:
+            u = self.notch.step(u)
+            lim = self.limit
+            u = lim if u > lim else (-lim if u < -lim else u)
+        self.torque = u
+        past = self._past
+        past.insert(0, u - ff)
+        past.pop()
+        return u
+
+
+class AccelerationLoopController(_AccelerationFeedback):
+    """PII2 outer loop -> acceleration reference; PI inner loop on the measured acceleration.
+
+    alpha_ref = kp e + ki int e + kv int int e (rad/s^2), u = Ka (alpha_ref - alpha) +
+    Kai int (alpha_ref - alpha) (eqs. 2.120-2.122: Ka is the "electronic inertia" added to J).
+    Falls back to the standard controller while the array is invalid.
+    """
+
+    __slots__ = ("kp", "ki", "kv", "ka", "kai", "i1", "i2", "ia")
+
+    def __init__(self, kp, ki, kv, ka, kai, dt, torque_limit, std: StandardController,
+                 notch_sos=None) -> None:
+        super().__init__(dt, torque_limit, std, notch_sos)
+        self.kp, self.ki, self.kv, self.ka, self.kai = kp, ki, kv, ka, kai
+        self.i1 = self.i2 = self.ia = 0.0
+
+    def step(self, rate: float, accel: float, accel_valid: bool = True,
+             rate_ref: float = 0.0, rel_angle: float = 0.0) -> float:
+        e = rate_ref - rate
+        dt = self.dt
+        accel = _notched(self.notch, accel, accel_valid)
+        if not accel_valid:
+            return self._fallback(rate, rate_ref)
+        i1 = self.i1 + e * dt
+        i2 = self.i2 + i1 * dt
+        a_ref = self.kp * e + self.ki * i1 + self.kv * i2
+        ea = a_ref - accel
+        if self.mode:  # back from the fallback: continue from the torque last written
+            self.mode = 0
+            self.ia = (self.torque - self.ka * ea) / self.kai if self.kai > 0.0 else 0.0
+        ia = self.ia + ea * dt
+        u = self.ka * ea + self.kai * ia
+        lim = self.limit
+        if u > lim or u < -lim:
+            if (u > 0.0) == (ea > 0.0):
+                i1, i2, ia = self.i1, self.i2, self.ia
+                a_ref = self.kp * e + self.ki * i1 + self.kv * i2
+                ea = a_ref - accel
+                u = self.ka * ea + self.kai * ia
+            u = lim if u > lim else (-lim if u < -lim else u)
+        self.i1, self.i2, self.ia = i1, i2, ia
+        self.torque = u
+        return u
+
+
+class StateDerivativeController(_AccelerationFeedback):
+    """u = -(k_int int theta + k_theta theta + k_omega omega + k_alpha alpha), theta =
+    int (omega - omega_ref): the state-derivative LQR of 2.4.4 in its well-posed form
+    (:mod:`hil.control.design`); k_alpha is the electronic inertia.
+
+    Falls back to the standard controller while the array is invalid; on return, the
+    integral state is set so that the torque continues (bumpless).
+    """
+
+    __slots__ = ("k_int", "k_theta", "k_omega", "k_alpha", "theta", "integral")
+
+    def __init__(self, k_int, k_theta, k_omega, k_alpha, dt, torque_limit,
+                 std: StandardController, notch_sos=None):
+        super().__init__(dt, torque_limit, std, notch_sos)
+        self.k_int, self.k_theta, self.k_omega, self.k_alpha = k_int, k_theta, k_omega, k_alpha
+        self.theta = 0.0
+        self.integral = 0.0
+
+    def step(self, rate: float, accel: float, accel_valid: bool = True,
+             rate_ref: float = 0.0, rel_angle: float = 0.0) -> float:
+        w = rate - rate_ref
+        dt = self.dt
+        accel = _notched(self.notch, accel, accel_valid)
+        theta = self.theta + w * dt
+        if not accel_valid:
+            self.theta = theta
+            self.integral += theta * dt
+            return self._fallback(rate, rate_ref)
+        if self.mode:  # back from the fallback: continue from the torque last written
+            self.mode = 0
+            self.integral = -(self.torque + self.k_theta * theta + self.k_omega * w
+                              + self.k_alpha * accel) / self.k_int
+        integral = self.integral + theta * dt
+        u = -(self.k_int * integral + self.k_theta * theta + self.k_omega * w
+              + self.k_alpha * accel)
+        lim = self.limit
+        if u > lim or u < -lim:
+            if (u > 0.0) == (-theta > 0.0):
+                integral = self.integral  # do not wind the integral further into the limit
+                u = -(self.k_int * integral + self.k_theta * theta + self.k_omega * w
+                      + self.k_alpha * accel)
+            u = lim if u > lim else (-lim if u < -lim else u)
+        self.theta, self.integral = theta, integral
+        self.torque = u
+        return u

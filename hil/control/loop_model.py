@@ -1,0 +1,441 @@
+"""The discrete control loop of one axis as a python-control model: margins, stability, stiffness.
+
+Everything in the loop is in the model, at the 1 kHz sample time:
+
+* plant: motor torque (after the drive's first-order lag) -> inertial rate of the sensor body,
+  the decoupled two-body model of each axis with its compliance (3.3.6), discretized with the
+  zero-order hold of the DAC (``c2d``, exact);
+* sensors: the gyro's bandwidth and transport delay (whole samples as z^-1), the array's
+  acceleration with its delay (whole samples, the half sample as a first-order Pade term);
+* the steady-state Kalman filter (3.2.3) as a discrete state-space system from [gyro rate,
+  array acceleration] to [rate, acceleration] estimates;
+* the controller as discrete transfer functions from the two estimates to torque,
+  u = -(C_w w^ + C_a a^), exactly as :mod:`hil.control.laws` computes it.
+
+The open loop is broken at the torque command, L = C_w S_w + C_a S_a; python-control gives its
+margins and the closed loop's poles (stable iff all inside the unit circle). The dynamic
+stiffness D/theta (2.108, 2.121) is (1 + L) / P_theta, P_theta the torque -> angle plant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from scipy import signal
+
+from hil.plant import dynamics as gd
+from hil.control.design import (
+    CONTROLLER_TABLES,
+    THESIS_MARGINS,
+    accel_loop_gains,
+    accel_notch,
+    dob_parts,
+    lte_delay_ticks,
+    lte_filter,
+    sdf_lqr_for,
+    torque_limit,
+)
+from hil.estimation.filter_analysis import steady_state
+from hil.thesis import FREQUENCIES_HZ
+
+
+def _plant_s(axis: str, spec) -> control.TransferFunction:
+    """Continuous torque -> sensor-body rate of the decoupled axis model (drive lag included)."""
+    s = control.tf("s")
+    pl = spec.plant
+    if pl is None:  # a bench rig: the identified rigid inertia
+        P = 1 / (getattr(spec.axes, axis).inertia_kgm2 * s)
+        return P
+    from hil.plant.model import PlantParameters
+
+    p = PlantParameters(spec).p
+    if axis == "az":
+        jm, jl, k, c = p[gd.P_J_AZ_M], p[gd.P_J_AZ_L], p[gd.P_K1], p[gd.P_C1]
+        P = 1 / ((jm + jl) * s) if k == 0 else (c * s + k) / (s * (jm * jl * s * s + (jm + jl) * (c * s + k)))
+    else:
+        jm, ja, k, c = p[gd.P_J_EL_M], p[gd.P_J_EL_A], p[gd.P_K3], p[gd.P_C3]
+        P = 1 / ((jm + ja) * s) if k == 0 else (ja * s * s + c * s + k) / (s * (jm * ja * s * s + (jm + ja) * (c * s + k)))
+    tau = pl.drive_time_constant_s
+    return P / (tau * s + 1) if tau > 0 else P
+
+
+def _delay(d: float, dt: float):
+    """(whole samples, fractional remainder in seconds)."""
+    n = int(math.floor(d / dt + 1e-9))
+    return n, d - n * dt
+
+
+def sensor_paths(axis: str, spec) -> tuple[control.StateSpace, control.TransferFunction]:
+    """Discrete torque -> [gyro rate, array acceleration] (one realization), and the continuous
+    torque -> rate plant."""
+    dt = 1.0 / spec.loop.rate_hz
+    P = _plant_s(axis, spec)
+    pl = spec.plant
+    gyro_delay = pl.gyro_delay_s if pl else 0.0015
+    accel_delay = pl.accel_delay_s if pl else 0.0015
+    bw = pl.gyro_bandwidth_hz if pl else 0.0
+    Pss = control.ss(P)
+    # the same states give the rate (C x) and its derivative, the acceleration (C A x + C B u)
+    both = control.ss(Pss.A, Pss.B, np.vstack([Pss.C, Pss.C @ Pss.A]),
+                      np.vstack([Pss.D, Pss.C @ Pss.B]))
+    ng, fg = _delay(gyro_delay, dt)
+    na, fa = _delay(accel_delay, dt)
+    one = control.tf([1.0], [1.0])
+    g_filter = control.tf([1.0], [1 / (2 * math.pi * bw), 1.0]) if bw else one
+    if fg > 1e-12:
+        g_filter = g_filter * control.tf([-fg / 2, 1], [fg / 2, 1])
+    a_filter = control.tf([-fa / 2, 1], [fa / 2, 1]) if fa > 1e-12 else one
+    out = control.append(control.ss(g_filter), control.ss(a_filter))
+    cont = control.series(both, out)
+    disc = control.c2d(cont, dt, "zoh")
+    zinv = control.ss(control.tf([1.0], [1.0, 0.0], dt))
+    delays = control.append(_power(zinv, ng, dt), _power(zinv, na, dt))
+    return control.series(disc, delays), P
+
+
+def _power(zinv, n: int, dt: float):
+    sys = control.ss([], [], [], [[1.0]], dt)
+    for _ in range(n):
+        sys = control.series(sys, zinv)
+    return sys
+
+
+def kalman_ss(spec) -> control.StateSpace:
+    """Steady-state Kalman filter: [gyro rate, array accel] -> [rate, accel] estimates."""
+    dt = 1.0 / spec.loop.rate_hz
+    est = spec.estimator
+    f = steady_state(dt, est.q_jerk_deg, est.r_rate_dps2, est.r_accel_dps2,
+                     rate_only=est.kind == "rate-only")
+    A, K = f.A, f.K
+    if f.rate_only:
+        K = np.hstack([K, np.zeros((3, 1))])
+    C = A[:2]
+    D = K[:2]
+    return control.ss(A, K, C, D, dt)
+
+
+def _pii2(kp: float, ki: float, kv: float, dt: float) -> control.StateSpace:
+    """kp + ki I + kv I^2, I = dt z / (z - 1) (x_k = x_{k-1} + e_k dt): minimal, 2 states."""
+    num = (kp * np.array([1.0, -2.0, 1.0]) + ki * dt * np.array([1.0, -1.0, 0.0])
+           + kv * dt * dt * np.array([1.0, 0.0, 0.0]))
+    return control.ss(control.tf(num, [1.0, -2.0, 1.0], dt))
+
+
+def _pi(ka: float, kai: float, dt: float) -> control.StateSpace:
+    return control.ss(control.tf(ka * np.array([1.0, -1.0]) + kai * dt * np.array([1.0, 0.0]),
+                                 [1.0, -1.0], dt))
+
+
+def _notch_ss(sos, dt: float) -> control.StateSpace:
+    if sos is None:
+        return control.ss([], [], [], [[1.0]], dt)
+    return control.ss(*signal.zpk2ss(*signal.sos2zpk(sos)), dt)
+
+
+def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
+    """The controller as one discrete state-space system, [w^, a^] -> u (u = -(...) inside).
+
+    Built with python-control's ``interconnect`` from the blocks the controller is made of,
+    so shared states are shared (no transfer-function algebra, which loses accuracy with the
+    estimator's 8th-order filter).
+    """
+    dt = 1.0 / spec.loop.rate_hz
+    std = gains or getattr(spec.controllers.standard, axis)
+    pii2 = _pii2(std.kp, std.ki, std.kv, dt)
+    if name == "standard":
+        C = control.ss(pii2.A, np.hstack([pii2.B, np.zeros((pii2.nstates, 1))]), -pii2.C,
+                       -np.hstack([pii2.D, [[0.0]]]), dt)
+        return C
+    if name in ("lte", "dob", "dob-ff"):
+        if name == "lte":
+            fsos, d, nsos = lte_filter(spec, dt), lte_delay_ticks(spec, dt), None
+        else:
+            dgains, fsos, d, nsos = dob_parts(spec, axis, dt, CONTROLLER_TABLES[name])
+            pii2 = _pii2(dgains.kp, dgains.ki, dgains.kv, dt)
+        F = control.ss(*signal.zpk2ss(*signal.sos2zpk(fsos)), dt)
+        N = _notch_ss(nsos, dt)
+        n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
+        den = np.zeros(n + 2)
+        den[0] = 1.0
+        D = control.ss(control.tf([1.0 - f, f], den, dt))
+        J = getattr(spec.axes, axis).inertia_kgm2
+        blocks = [
+            control.ss(pii2.A, pii2.B, pii2.C, pii2.D, dt, inputs="w", outputs="uc", name="C"),
+            control.ss(F.A, F.B, F.C, F.D, dt, inputs="fin", outputs="dhat", name="F"),
+            control.ss(D.A, D.B, D.C, D.D, dt, inputs="u", outputs="ud", name="D"),
+            control.ss([], [], [], [[J, -1.0]], dt, inputs=["a", "ud"], outputs="fin", name="s1"),
+            control.ss([], [], [], [[-1.0, -1.0]], dt, inputs=["uc", "dhat"], outputs="un",
+                       name="s2"),
+            control.ss(N.A, N.B, N.C, N.D, dt, inputs="un", outputs="u", name="N"),
+        ]
+        return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
+    if name == "accel-loop":
+        g = accel_loop_gains(spec, axis)
+        outer = _pii2(g.kp, g.ki, g.kv, dt)
+        inner = _pi(g.ka, g.kai, dt)
+        notch = _notch_ss(g.notch, dt)
+        blocks = [
+            control.ss(outer.A, outer.B, outer.C, outer.D, dt, inputs="w", outputs="aref", name="O"),
+            control.ss(notch.A, notch.B, notch.C, notch.D, dt, inputs="a", outputs="af", name="N"),
+            control.ss([], [], [], [[1.0, 1.0]], dt, inputs=["aref", "af"], outputs="e", name="s"),
+            control.ss(inner.A, inner.B, -inner.C, -inner.D, dt, inputs="e", outputs="u", name="I"),
+        ]
+        return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
+    if name == "sdf-lqr":
+        k = sdf_lqr_for(spec, axis).gains  # [k_int, k_theta, k_omega, k_alpha]
+        wcfg = getattr(spec.controllers.sdf_lqr, axis)
+        notch = _notch_ss(accel_notch(wcfg.accel_notch_hz, wcfg.accel_notch_q, dt), dt)
+        rate_part = _pii2(k[2], k[1], k[0], dt)  # k_omega + k_theta I + k_int I^2 on the rate
+        blocks = [
+            control.ss(rate_part.A, rate_part.B, rate_part.C, rate_part.D, dt, inputs="w",
+                       outputs="uw", name="R"),
+            control.ss(notch.A, notch.B, notch.C, notch.D, dt, inputs="a", outputs="af", name="N"),
+            control.ss([], [], [], [[-1.0, -k[3]]], dt, inputs=["uw", "af"], outputs="u", name="s"),
+        ]
+        return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
+    raise ValueError(f"unknown controller {name!r}")
+
+
+@dataclass
+class LoopAnalysis:
+    axis: str
+    controller: str
+    stable: bool
+    phase_margin_deg: float
+    gain_margin_db: float
+    crossover_hz: float
+    phase_crossover_hz: float
+    max_closed_loop_pole: float
+
+
+def margins_frd(resp: np.ndarray, w: np.ndarray) -> tuple[float, float, float, float]:
+    """(phase margin deg, gain margin, crossover rad/s, phase crossover rad/s) by python-control.
+
+    The loops here are conditionally stable (PII2: three integrators), so below the crossover
+    the phase passes -180 deg with |L| > 1 (a gain *reduction* margin). The margins reported,
+    as in the thesis, are the smallest phase margin over the gain crossovers and the gain margin
+    at the first phase crossover above the first gain crossover.
+    """
+    frd = control.frd(resp, w)
+    gms, pms, _sms, wpcs, wgcs, _wms = control.stability_margins(frd, returnall=True)
+    gms, pms, wpcs, wgcs = (np.atleast_1d(np.asarray(v, dtype=float))
+                            for v in (gms, pms, wpcs, wgcs))
+    if wgcs.size == 0:
+        return float("inf"), float("inf"), float("nan"), float("nan")
+    i = int(np.argmin(pms))
+    wgc, pm = float(wgcs[i]), float(pms[i])
+    first = float(np.min(wgcs))
+    above = [(wp, g) for wp, g in zip(wpcs, gms) if wp > first]
+    wpc, gm = min(above) if above else (float("nan"), float("inf"))
+    return pm, float(gm), wgc, float(wpc)
+
+
+_ESTIMATORS: dict[tuple, tuple[control.StateSpace, control.TransferFunction]] = {}
+
+
+def estimator_ss(axis: str, spec) -> tuple[control.StateSpace, control.TransferFunction]:
+    """torque -> [rate^, accel^]: plant, sensors and Kalman filter; and the continuous plant.
+
+    Kept per distinct (axis, loop rate, axes, plant, estimator) tables: a design report or a
+    gain search analyses many controllers on one plant."""
+    key = (axis, spec.loop.rate_hz, spec.axes.model_dump_json(),
+           spec.plant.model_dump_json() if spec.plant is not None else None,
+           spec.estimator.model_dump_json())
+    if key not in _ESTIMATORS:
+        meas, P = sensor_paths(axis, spec)
+        _ESTIMATORS[key] = (control.series(meas, kalman_ss(spec)), P)
+    return _ESTIMATORS[key]
+
+
+def loop_response(name: str, axis: str, spec, freq_hz: np.ndarray, gains=None) -> np.ndarray:
+    """The open loop at freq_hz, broken where the thesis breaks it (3.4).
+
+    Single-loop controllers (standard, sdf-lqr) at the torque command: L = -(C_w E_w + C_a E_a).
+    Cascades at the outer (speed) controller's output with the inner loop closed, which is how
+    the thesis's Figs 3.25-3.28 show the "controlled system": the load torque estimator's loop
+    (u = u_c - F (J a^ - D u)) and the inner acceleration loop (u = inner (a_ref - a^)).
+    """
+    est, _P = estimator_ss(axis, spec)
+    w = 2 * np.pi * freq_hz
+    E = est.frequency_response(w, squeeze=False).complex  # (2, 1, n): torque -> [rate^, accel^]
+    Ew, Ea = E[0, 0], E[1, 0]
+    dt = est.dt
+    if name in ("standard", "sdf-lqr"):
+        Cf = controller_ss(name, axis, spec, gains).frequency_response(w, squeeze=False).complex
+        return -(Cf[0, 0] * Ew + Cf[0, 1] * Ea)
+    std = gains or getattr(spec.controllers.standard, axis)
+    if name == "lte":
+        C = _pii2(std.kp, std.ki, std.kv, dt).frequency_response(w, squeeze=False).complex[0, 0]
+        _, h = signal.sosfreqz(lte_filter(spec, dt), worN=freq_hz, fs=1.0 / dt)
+        d = lte_delay_ticks(spec, dt)
+        n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
+        zi = np.exp(-1j * w * dt)
+        D = (1.0 - f) * zi ** n + f * zi ** (n + 1)
+        J = getattr(spec.axes, axis).inertia_kgm2
+        return C * Ew / (1.0 - h * D + h * J * Ea)
+    if name in ("dob", "dob-ff"):
+        dgains, q, d, notch = dob_parts(spec, axis, dt, CONTROLLER_TABLES[name])
+        C = _pii2(dgains.kp, dgains.ki, dgains.kv, dt).frequency_response(
+            w, squeeze=False).complex[0, 0]
+        h = signal.sosfreqz(q, worN=freq_hz, fs=1.0 / dt)[1]
+        N = signal.sosfreqz(notch, worN=freq_hz, fs=1.0 / dt)[1] if notch is not None else 1.0
+        n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
+        zi = np.exp(-1j * w * dt)
+        D = (1.0 - f) * zi ** n + f * zi ** (n + 1)
+        J = getattr(spec.axes, axis).inertia_kgm2
+        return C * Ew * N / (1.0 - N * h * D + N * h * J * Ea)
+    if name == "accel-loop":
+        g = accel_loop_gains(spec, axis)
+        outer = _pii2(g.kp, g.ki, g.kv, dt).frequency_response(w, squeeze=False).complex[0, 0]
+        inner = _pi(g.ka, g.kai, dt).frequency_response(w, squeeze=False).complex[0, 0]
+        notch = (signal.sosfreqz(g.notch, worN=freq_hz, fs=1.0 / dt)[1]
+                 if g.notch is not None else 1.0)
+        return outer * inner * Ew / (1.0 + inner * notch * Ea)
+    raise ValueError(f"unknown controller {name!r}")
+
+
+def closed_loop_poles(name: str, axis: str, spec, gains=None) -> np.ndarray:
+    est, _P = estimator_ss(axis, spec)
+    ctrl = controller_ss(name, axis, spec, gains)
+    # u = ctrl(est(u)): positive feedback of the series connection (the sign is inside ctrl)
+    loop = control.series(est, ctrl)
+    cl = control.feedback(loop, 1, sign=1)
+    return control.poles(cl)
+
+
+def analyze(name: str, axis: str, spec, gains=None) -> LoopAnalysis:
+    dt = 1.0 / spec.loop.rate_hz
+    freq = np.logspace(-1, np.log10(0.49 / dt), 6000)
+    resp = loop_response(name, axis, spec, freq, gains)
+    pm, gm, wgc, wpc = margins_frd(resp, 2 * np.pi * freq)
+    poles = np.abs(closed_loop_poles(name, axis, spec, gains))
+    max_pole = float(poles.max()) if poles.size else 0.0
+    return LoopAnalysis(
+        axis=axis, controller=name, stable=bool(max_pole < 1.0 - 1e-9),
+        phase_margin_deg=float(pm), gain_margin_db=float(20 * np.log10(gm)) if np.isfinite(gm) else float("inf"),
+        crossover_hz=float(wgc / (2 * np.pi)), phase_crossover_hz=float(wpc / (2 * np.pi)),
+        max_closed_loop_pole=max_pole)
+
+
+def stiffness(name: str, axis: str, spec, freq_hz: np.ndarray) -> np.ndarray:
+    """|D / theta| in N m/rad over frequency (2.108, 2.121): (1 + L_u) / P_theta, with L_u the
+    loop broken at the plant input (where the disturbance torque enters)."""
+    est, P = estimator_ss(axis, spec)
+    w = 2 * np.pi * freq_hz
+    E = est.frequency_response(w, squeeze=False).complex
+    Cf = controller_ss(name, axis, spec).frequency_response(w, squeeze=False).complex
+    L = -(Cf[0, 0] * E[0, 0] + Cf[0, 1] * E[1, 0])
+    Pw = np.asarray(P(1j * w)).reshape(-1)
+    return np.abs((1 + L) * 1j * w / Pw)
+
+
+def friction_error_std(name: str, axis: str, spec, base_hz: float) -> float:
+    """Predicted std (rad) of the stabilization error a sinusoidal base motion at base_hz causes
+    through the bearing's Coulomb friction, from the linear loop alone (3.5.3: the friction
+    torque keeps its size and changes direction twice a cycle, so it is a square wave of
+    amplitude F_c): odd harmonics 4 F_c / (pi k) at k base_hz, each divided by the dynamic
+    stiffness |D / theta| (2.108, 2.121) at its frequency, summed in power up to Nyquist.
+
+    Sensor noise, the stick phase at each reversal and nonlinear parts (saturation, the dob-ff
+    friction feedforward) are not in it; on the shipped rig it is within 2 % of the simulated
+    figure for the standard controller (tests/test_design.py).
+    """
+    fc = getattr(spec.axes, axis).coulomb_friction_nm
+    nyquist = 0.5 * spec.loop.rate_hz
+    k = np.arange(1, int(0.98 * nyquist / base_hz) + 1, 2, dtype=float)
+    amp = 4.0 * fc / (np.pi * k) / stiffness(name, axis, spec, base_hz * k)
+    return float(np.sqrt(0.5 * np.sum(amp * amp)))
+
+
+def design_report(spec, axes=("az", "el"), controllers=None) -> list[dict]:
+    """What `hil design --json` prints: one object per axis and controller."""
+    from hil.control.design import CONTROLLER_NAMES, CONTROLLER_TABLES, make_controller
+
+    rows = []
+    fallbacks: dict[tuple, LoopAnalysis] = {}  # lte, accel-loop, sdf-lqr share one standard law
+    for axis in axes:
+        for name in controllers or CONTROLLER_NAMES:
+            if getattr(spec.controllers, CONTROLLER_TABLES[name]) is None:
+                continue
+            a = analyze(name, axis, spec)
+            ctl = make_controller(name, axis, spec, 1.0 / spec.loop.rate_hz)
+            thesis = THESIS_MARGINS.get((axis, name), (None, None))
+            # the standard law the controller falls back to (array invalid; dob-ff: the bearing
+            # not driven) with the gains it falls back with
+            std = getattr(ctl, "std", None)
+            if std is None:
+                fb = a
+            else:
+                key = (axis, std.kp, std.ki, std.kv)
+                if key not in fallbacks:
+                    fallbacks[key] = analyze("standard", axis, spec, gains=std)
+                fb = fallbacks[key]
+            rows.append({
+                "axis": axis, "controller": name, "stable": a.stable,
+                "phase_margin_deg": a.phase_margin_deg, "gain_margin_db": a.gain_margin_db,
+                "crossover_hz": a.crossover_hz, "phase_crossover_hz": a.phase_crossover_hz,
+                "max_closed_loop_pole": a.max_closed_loop_pole,
+                "gains": _gains(ctl), "torque_limit_nm": torque_limit(spec, axis),
+                "thesis_phase_margin_deg": thesis[0], "thesis_gain_margin_db": thesis[1],
+                "fallback_phase_margin_deg": fb.phase_margin_deg,
+                "fallback_gain_margin_db": fb.gain_margin_db, "fallback_stable": fb.stable,
+                # the Table 3.1 frequencies; dob-ff's friction feedforward is not linear
+                "predicted_std_urad": None if name == "dob-ff" else {
+                    str(f): 1e6 * friction_error_std(name, axis, spec, f) for f in FREQUENCIES_HZ},
+            })
+    return rows
+
+
+def _gains(ctl) -> dict:
+    keys = ("kp", "ki", "kv", "ka", "kai", "k_theta", "k_omega", "k_alpha", "inertia")
+    out = {k: float(getattr(ctl, k)) for k in keys if hasattr(ctl, k)}
+    std = getattr(ctl, "std", None)
+    if std is not None and "kp" not in out:
+        out.update({f"standard_{k}": float(getattr(std, k)) for k in ("kp", "ki", "kv")})
+    return out
+
+
+def plot_design(spec, rows: list[dict], out_dir) -> None:
+    """Open-loop Bode plots (cf. Figs 3.23-3.30) and dynamic stiffness plots, one PNG each."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    dt = 1.0 / spec.loop.rate_hz
+    freq = np.logspace(0, np.log10(0.49 / dt), 800)
+    for r in rows:
+        axis, name = r["axis"], r["controller"]
+        L = loop_response(name, axis, spec, freq)
+        fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        ax[0].semilogx(freq, 20 * np.log10(np.abs(L)))
+        ax[0].axhline(0, color="grey", lw=0.5)
+        ax[0].set_ylabel("|L|, dB")
+        ax[0].set_title(f"{axis} {name}: open loop, PM {r['phase_margin_deg']:.1f} deg, "
+                        f"GM {r['gain_margin_db']:.1f} dB (thesis {r['thesis_phase_margin_deg']}"
+                        f" / {r['thesis_gain_margin_db']})")
+        ax[1].semilogx(freq, np.degrees(np.unwrap(np.angle(L))))
+        ax[1].axhline(-180, color="grey", lw=0.5)
+        ax[1].set_ylabel("phase, deg")
+        ax[1].set_xlabel("frequency, Hz")
+        for a in ax:
+            a.grid(True, which="both", lw=0.3)
+        fig.tight_layout()
+        fig.savefig(out / f"bode-{axis}-{name}.png", dpi=100)
+        plt.close(fig)
+        fig, a = plt.subplots(figsize=(8, 4))
+        a.loglog(freq, stiffness(name, axis, spec, freq))
+        a.set_xlabel("frequency, Hz")
+        a.set_ylabel("|D / theta|, N m/rad")
+        a.set_title(f"{axis} {name}: dynamic stiffness (eq. 2.108 / 2.121)")
+        a.grid(True, which="both", lw=0.3)
+        fig.tight_layout()
+        fig.savefig(out / f"stiffness-{axis}-{name}.png", dpi=100)
+        plt.close(fig)

@@ -1,0 +1,1 @@
+"""From raw signals to estimates (pure): the accelerometer array's kinematics, sensing, the Kalman filter and its analysis."""

@@ -1,0 +1,121 @@
+"""Kinematics of the accelerometer array (pure, no I/O): eq. 2.10 and its least-squares inverse.
+
+The gimbal's own kinematic chain (base yaw-pitch-roll, azimuth, elevation) lives with the plant
+in :mod:`hil.plant.dynamics`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def specific_force(w: tuple, a: tuple, f0: tuple, r: tuple) -> tuple[float, float, float]:
+    """Eq. 2.10 with gravity: f_P = f_O + alpha x r + omega x (omega x r), in body axes.
+
+    The reference form of what :func:`hil.plant.dynamics.read_sensors` computes per channel.
+    """
+    wx, wy, wz = w
+    ax, ay, az = a
+    rx, ry, rz = r
+    # omega x r
+    cx, cy, cz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+    return (
+        f0[0] + (ay * rz - az * ry) + (wy * cz - wz * cy),
+        f0[1] + (az * rx - ax * rz) + (wz * cx - wx * cz),
+        f0[2] + (ax * ry - ay * rx) + (wx * cy - wy * cx),
+    )
+
+
+class ArrayGeometryError(ValueError):
+    """An accelerometer array whose channels do not determine the angular acceleration."""
+
+
+UNKNOWNS = ("a0x", "a0y", "a0z", "alpha_x", "alpha_y", "alpha_z",
+            "s_xx", "s_yy", "s_zz", "s_xy", "s_xz", "s_yz")
+"""Unknowns of eq. 2.13 per array sample: specific force at the body origin, angular
+acceleration, and the symmetric W^2 = w w' - |w|^2 I (so s_xy = wx wy, s_xz = wx wz, ...)."""
+
+
+def design_matrix(positions: list, directions: list) -> np.ndarray:
+    """Rows of eq. 2.13 per channel: f = u.a0 + u.(alpha x r) + u.(W^2 r), linear in UNKNOWNS."""
+    rows = []
+    for r, u in zip(positions, directions):
+        rx, ry, rz = r
+        ux, uy, uz = u
+        rows.append([
+            ux, uy, uz,
+            ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux,  # u.(alpha x r) = alpha.(r x u)
+            ux * rx, uy * ry, uz * rz,
+            ux * ry + uy * rx, ux * rz + uz * rx, uy * rz + uz * ry,
+        ])
+    return np.array(rows, dtype=float)
+
+
+class AccelerometerArray:
+    """Angular acceleration from an array of triaxial accelerometers (eq. 2.13, least squares).
+
+    Any number >= 4 of sensors with any positions and orientations whose channels determine
+    the 12 unknowns of eq. 2.13 (:data:`UNKNOWNS`). The least-squares solution is one fixed
+    linear map, so ``solve`` is a 3 x N matrix product on the channel accelerations (m/s^2);
+    for the thesis placement it equals eqs. 2.44-2.46 divided by r (:meth:`thesis`).
+    ``affects[i]`` lists the channels that enter axis i of the solution (for validity, 5.2).
+    """
+
+    def __init__(self, positions: list, directions: list) -> None:
+        D = design_matrix(positions, directions)
+        if D.shape[0] < len(UNKNOWNS):
+            raise ArrayGeometryError(
+                f"{D.shape[0]} channels cannot determine the {len(UNKNOWNS)} unknowns of eq. 2.13")
+        sv = np.linalg.svd(D, compute_uv=False)
+        if sv[-1] < 1e-9 * sv[0]:
+            raise ArrayGeometryError(
+                "the accelerometer positions and directions do not determine the angular "
+                "acceleration (eq. 2.13 is rank deficient): use non-coplanar sensors")
+        self.design = D
+        self.pinv = np.linalg.pinv(D)
+        self.matrix = np.ascontiguousarray(self.pinv[3:6])
+        self.quadratic = np.ascontiguousarray(self.pinv[6:12])
+        self.affects = [tuple(np.nonzero(np.abs(self.matrix[i]) > 1e-12 * np.abs(self.matrix).max())[0])
+                        for i in range(3)]
+
+    @classmethod
+    def from_spec(cls, spec) -> AccelerometerArray:
+        sensors = {s.name: s for s in spec.sensors}
+        positions = [tuple(sensors[c.sensor].position_m) for c in spec.channels]
+        directions = [sensors[c.sensor].direction(c.axis) for c in spec.channels]
+        return cls(positions, directions)
+
+    def solve(self, accel_mps2: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Angular acceleration (rad/s^2, elevation-body axes) into ``out`` (length 3)."""
+        return np.dot(self.matrix, accel_mps2, out=out)
+
+    def rate_magnitudes(self, accel_mps2: np.ndarray) -> np.ndarray:
+        """|wx|, |wy|, |wz| from eqs. 2.47-2.49 (a = wy wz, b = wx wz, c = wx wy); NaN where a
+        product is too small to divide by. A cross-check against the gyros, sign-ambiguous."""
+        s = self.quadratic @ accel_mps2
+        a, b, c = s[5], s[4], s[3]
+        out = np.full(3, np.nan)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for i, (num, den) in enumerate(((b * c, a), (a * c, b), (a * b, c))):
+                if abs(den) > 1e-12 and num / den >= 0:
+                    out[i] = math.sqrt(num / den)
+        return out
+
+    @staticmethod
+    def thesis(arm_m: float, index: dict[tuple[str, str], int], n_channels: int = 12) -> np.ndarray:
+        """The 3 x N matrix of eqs. 2.44-2.46 divided by r, for the thesis placement."""
+        m = np.zeros((3, n_channels))
+        k = 0.5 / arm_m
+
+        def add(row: int, role: str, axis: str, sign: float) -> None:
+            m[row, index[(role, axis)]] += sign * k
+
+        # eq. 2.44: wx' = (aP2z - aOz - aP3y + aOy) / 2r
+        add(0, "y", "z", 1), add(0, "O", "z", -1), add(0, "z", "y", -1), add(0, "O", "y", 1)
+        # eq. 2.45: wy' = (aP3x - aOx - aP1z + aOz) / 2r
+        add(1, "z", "x", 1), add(1, "O", "x", -1), add(1, "x", "z", -1), add(1, "O", "z", 1)
+        # eq. 2.46: wz' = (aP1y - aOy - aP2x + aOx) / 2r
+        add(2, "x", "y", 1), add(2, "O", "y", -1), add(2, "y", "x", -1), add(2, "O", "x", 1)
+        return m

@@ -1,0 +1,321 @@
+"""Identification procedures on any rig (thesis 3.1, 3.2.1), through the rig interface.
+
+Noise: 20 s at rest, outputs at zero. Sweep: stepped-sine torque command, Bode of command ->
+array angular acceleration, inertia from the low-frequency gain. Friction: constant rate both
+ways under the standard controller. The loops run under the scheduler like any test, with
+the safety monitor on the rig file's ``[safety]`` limits as loosened by its
+``[safety.identification]`` table.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from scipy import signal
+
+from hil.record import layout as R
+from hil.loop.fused_loop import FusedLoop
+from hil.identify.noise import NoiseStats, analyze_signal, plot_noise
+from hil.config.profiles import at_rest
+from hil.rig.factory import build_rig
+from hil.config.rigfile import LoadedRig
+from hil.rig import stop as hil_stop
+from hil.loop.safety import SafetyMonitor
+from hil.loop.scheduler import LoopFault, SafetyStop, Scheduler, acquire_at_rest
+from hil.estimation.sensing import InertialSensing, OffsetZeroing
+from hil.units import DEG
+
+
+def identify_noise(rig_file: LoadedRig, duration_s: float, seed: int,
+                   out_dir: Path | None) -> list[NoiseStats]:
+    """Record the rig at rest and analyze the gyro rates and the array angular accelerations."""
+    spec = rig_file.spec
+    fs = spec.loop.rate_hz
+    n = int(round(duration_s * fs))
+    rig = build_rig(rig_file, at_rest(), seed)
+    sensing = InertialSensing(spec)
+    gyro = np.zeros((n, 3))
+    alpha = np.zeros((n, 3))
+    i = 0
+
+    def sink(sample) -> None:
+        nonlocal i
+        sensing.update(sample)
+        gyro[i] = sample.gyro_dps
+        alpha[i] = sensing.alpha
+        i += 1
+
+    hil_stop.check("before the rig was armed")
+    try:
+        rig.arm()
+        acquire_at_rest(rig, n, sink)
+    except BaseException as exc:  # noqa: BLE001 - outputs were at zero; say why in one line
+        rig.safe()
+        raise LoopFault(str(exc) if isinstance(exc, SafetyStop)
+                        else f"{type(exc).__name__}: {exc}", i) from exc
+    finally:
+        rig.safe()
+        rig.close()
+    alpha_deg = alpha / DEG
+    est = spec.estimator
+    results = []
+    for k, axis in enumerate("xyz"):
+        results.append(analyze_signal(f"gyro_{axis}", "deg/s", gyro[:, k], fs, est.r_rate_dps2))
+    for k, axis in enumerate("xyz"):
+        results.append(analyze_signal(f"alpha_{axis}", "deg/s^2", alpha_deg[:, k], fs,
+                                      est.r_accel_dps2))
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        series = {f"gyro_{a}": gyro[:, k] for k, a in enumerate("xyz")}
+        series.update({f"alpha_{a}": alpha_deg[:, k] for k, a in enumerate("xyz")})
+        for r in results:
+            plot_noise(out_dir / f"noise_{r.name}.png", r.name, r.unit, series[r.name], fs)
+    return results
+
+
+class AngleHold:
+    """A slow PID on one axis's encoder angle that keeps an open-loop procedure near where it
+    started: without it the unbalanced elevation (its COG above the axis, Fig 3.5: an inverted
+    pendulum of m g d = 0.13 N m/rad) falls under gravity and a sweep drifts past the
+    mechanical limits (measured here: 60 deg within 4 s). Its bandwidth (``hz``, default
+    1 Hz: a stiffness J w^2 = 0.46 N m/rad on the elevation) is a fifth of the sweep's lowest
+    frequency, and the
+    identification divides by the total command actually written, so it does not bias the
+    Bode plot; it only keeps the rig inside its safety limits."""
+
+    def __init__(self, inertia: float, dt: float, hz: float = 1.0) -> None:
+        w = 2 * math.pi * hz
+        self.kp, self.kd, self.ki = inertia * w * w, 2 * 0.7 * inertia * w, inertia * w ** 3 / 4
+        self.dt = dt
+        self.prev = math.nan
+        self.integral = 0.0
+
+    def torque(self, angle: float) -> float:
+        rate = 0.0 if self.prev != self.prev else (angle - self.prev) / self.dt
+        self.prev = angle
+        self.integral += angle * self.dt
+        return -(self.kp * angle + self.kd * rate + self.ki * self.integral)
+
+
+class SweepLoop(FusedLoop):
+    """Stepped-sine torque command on one axis (3.1.1), on top of a slow angle hold on both
+    axes (:class:`AngleHold`); ``command`` is the total command written to the swept axis.
+
+    The fused loop still runs (sensing, filters, record); only the command is replaced.
+    """
+
+    def __init__(self, spec, axis: str, freqs_hz: np.ndarray, amplitude_v: float,
+                 settle_s: float, measure_s: float) -> None:
+        super().__init__(spec)
+        self.axis = axis
+        self.freqs = freqs_hz
+        self.amplitude = amplitude_v
+        dt = self.dt
+        # per frequency: whole cycles for settling and for measuring
+        self.segments = []
+        k0 = 0
+        for f in freqs_hz:
+            n_settle = int(math.ceil(max(settle_s, 3.0 / f) * f) / f / dt)
+            n_meas = int(round(math.ceil(max(measure_s, 10.0 / f) * f) / f / dt))
+            self.segments.append((k0, k0 + n_settle, k0 + n_settle + n_meas, f))
+            k0 += n_settle + n_meas
+        self.n_ticks = k0
+        ax = spec.axes
+        self._gain = {"az": ax.az.drive_gain_nm_per_v, "el": ax.el.drive_gain_nm_per_v}
+        self._limit = {"az": ax.az.output_limit_v, "el": ax.el.output_limit_v}
+        self.hold = {a: AngleHold(getattr(ax, a).inertia_kgm2, dt, min(1.0, freqs_hz[0] / 5))
+                     for a in ("az", "el")}
+        self._k = 0
+        self._seg = 0
+        self.command = np.zeros(k0)
+
+    def step(self, s, row) -> None:
+        super().step(s, row)
+        k = self._k
+        while self._seg < len(self.segments) - 1 and k >= self.segments[self._seg][2]:
+            self._seg += 1
+        start, _, _, f = self.segments[self._seg]
+        sweep = self.amplitude * math.cos(2 * math.pi * f * (k - start) * self.dt)
+        volts = {}
+        for a, angle in (("az", self.sensing.angle_az), ("el", self.sensing.angle_el)):
+            v = self.hold[a].torque(angle) / self._gain[a] + (sweep if a == self.axis else 0.0)
+            lim = self._limit[a]
+            volts[a] = min(lim, max(-lim, v))
+        if k < self.n_ticks:
+            self.command[k] = volts[self.axis]
+        self._k = k + 1
+        self.volts_az, self.volts_el = volts["az"], volts["el"]
+        # the commands actually written, and the torques they ask for (the safety monitor's
+        # torque-at-limit check reads the torque)
+        i = R.FUSED0
+        row[i + 6], row[i + 7] = volts["az"], volts["el"]
+        row[i + 4], row[i + 5] = volts["az"] * self._gain["az"], volts["el"] * self._gain["el"]
+
+
+class AccelCapture:
+    """Record-stream consumer keeping the array's acceleration about one axis (deg/s^2)."""
+
+    def __init__(self, axis: str, n: int) -> None:
+        self._col = R.INDEX[f"{axis}_accel_measured"]
+        self.values = np.zeros(n)
+        self.count = 0
+
+    def consume(self, block: np.ndarray) -> None:
+        m = min(len(block), len(self.values) - self.count)
+        self.values[self.count:self.count + m] = block[:m, self._col] / DEG
+        self.count += m
+
+    def close(self) -> None:
+        pass
+
+
+def _run_procedure(rig_file: LoadedRig, loop, n_ticks: int, seed: int, consumers: list) -> None:
+    spec = rig_file.spec
+    zero_ticks = int(round(spec.zeroing.duration_s * spec.loop.rate_hz))
+    rig = build_rig(rig_file, at_rest(), seed)
+    stream = R.RecordStream(consumers)
+    zeroing = OffsetZeroing(spec, zero_ticks) if zero_ticks else None
+    safety = SafetyMonitor(spec, limits=spec.safety.for_identification())
+    try:
+        Scheduler(rig, loop, stream, n_ticks, safety, zeroing).run()
+    finally:
+        stream.close()
+        rig.close()
+
+
+def identify_sweep(rig_file: LoadedRig, axis: str, seed: int = 1, f_lo: float = 5.0,
+                   f_hi: float = 200.0, points: int = 120, amplitude_v: float = 2.0,
+                   plot: Path | None = None) -> dict:
+    """Bode of torque command -> array angular acceleration (3.1.1); inertia from its
+    low-frequency gain (3.1.2.3): J = drive gain * 57.296 / gain (deg/s^2 per command unit)."""
+    spec = rig_file.spec
+    freqs = np.logspace(math.log10(f_lo), math.log10(f_hi), points)
+    loop = SweepLoop(spec, axis, freqs, amplitude_v, settle_s=0.1, measure_s=0.25)
+    capture = AccelCapture(axis, loop.n_ticks)
+    _run_procedure(rig_file, loop, loop.n_ticks, seed, [capture])
+    dt = loop.dt
+    H = np.empty(len(freqs), dtype=complex)
+    for i, (_, m0, m1, f) in enumerate(loop.segments):
+        t = np.arange(m0, m1) * dt
+        ref = np.exp(-2j * np.pi * f * t)
+        H[i] = np.sum(capture.values[m0:m1] * ref) / np.sum(loop.command[m0:m1] * ref)
+    mag_db = 20 * np.log10(np.abs(H))
+    low = freqs <= 2.5 * f_lo
+    lf_db = float(np.mean(mag_db[low]))
+    lf_gain = 10 ** (lf_db / 20)
+    gain_nm_per_v = getattr(spec.axes, axis).drive_gain_nm_per_v
+    peaks, _ = signal.find_peaks(mag_db, prominence=0.5)
+    notches, _ = signal.find_peaks(-mag_db, prominence=0.5)
+    phase = np.unwrap(np.angle(H))
+    # the "monotonically increasing phase loss" of Fig. 3.2 is a delay: the slope of phase over
+    # frequency in the rigid band (below 40 Hz, under the first structural mode), 3.3.4
+    rigid = freqs <= 40.0
+    delay_s = float(-np.polyfit(2 * np.pi * freqs[rigid], phase[rigid], 1)[0]) if rigid.sum() > 2 else float("nan")
+    result = {
+        "axis": axis,
+        "low_freq_gain_db": lf_db,
+        "low_freq_gain": lf_gain,
+        "inertia_kgm2": gain_nm_per_v / (lf_gain * DEG),
+        "peaks_hz": [float(freqs[i]) for i in peaks],
+        "notches_hz": [float(freqs[i]) for i in notches],
+        "delay_ms": delay_s * 1e3,
+        "freq_hz": freqs.tolist(),
+        "mag_db": mag_db.tolist(),
+        "phase_deg": np.degrees(phase).tolist(),
+        "units": "command units (V, +-10 full torque) -> deg/s^2",
+    }
+    if plot is not None:
+        _plot_sweep(plot, result)
+        result["plot"] = str(plot)
+    return result
+
+
+def _plot_sweep(path: Path, r: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    ax[0].semilogx(r["freq_hz"], r["mag_db"])
+    ax[0].axhline(r["low_freq_gain_db"], color="grey", lw=0.5)
+    ax[0].set_ylabel("magnitude, dB (deg/s^2 per command unit)")
+    ax[0].set_title(f"{r['axis']}: torque command -> array angular acceleration (cf. Figs 3.2-3.3)")
+    ax[1].semilogx(r["freq_hz"], r["phase_deg"])
+    ax[1].set_ylabel("phase, deg")
+    ax[1].set_xlabel("frequency, Hz")
+    for a in ax:
+        a.grid(True, which="both", lw=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+class TorqueCapture:
+    """Record-stream consumer keeping one axis's commanded torque (N m) and encoder angle."""
+
+    def __init__(self, axis: str, n: int) -> None:
+        self._col = R.INDEX[f"{axis}_torque"]
+        self._angle = R.INDEX[f"{axis}_angle_encoder"]
+        self.values = np.zeros(n)
+        self.angles = np.zeros(n)
+        self.count = 0
+
+    def consume(self, block: np.ndarray) -> None:
+        m = min(len(block), len(self.values) - self.count)
+        self.values[self.count:self.count + m] = block[:m, self._col]
+        self.angles[self.count:self.count + m] = block[:m, self._angle]
+        self.count += m
+
+    def close(self) -> None:
+        pass
+
+
+class ConstantRateLoop(FusedLoop):
+    """The standard controller tracking +rate for the first half and -rate for the second."""
+
+    def __init__(self, spec, axis: str, rate_rad_s: float, n_ticks: int) -> None:
+        super().__init__(spec)
+        self.axis = axis
+        self.rate = rate_rad_s
+        self.half = n_ticks // 2
+        self._k = 0
+
+    def step(self, s, row) -> None:
+        ref = self.rate if self._k < self.half else -self.rate
+        if self.axis == "az":
+            self.rate_ref_az = ref
+        else:
+            self.rate_ref_el = ref
+        self._k += 1
+        super().step(s, row)
+
+
+def identify_friction(rig_file: LoadedRig, axis: str, seed: int = 1, rate_dps: float = 2.0,
+                      span_deg: float = 10.0, transient_s: float = 1.0) -> dict:
+    """Coulomb friction from constant-rate motion both ways (3.1.3): half the offset between the
+    torque-versus-angle traces, compared at the same angles over the span both legs cover, so
+    that position-dependent torques (unbalance, Fig 3.5; cogging, Fig 3.4) cancel."""
+    spec = rig_file.spec
+    leg_s = span_deg / rate_dps
+    n = int(round(2 * leg_s * spec.loop.rate_hz))
+    loop = ConstantRateLoop(spec, axis, rate_dps * DEG, n)
+    cap = TorqueCapture(axis, n)
+    _run_procedure(rig_file, loop, n, seed, [cap])
+    skip = int(transient_s * spec.loop.rate_hz)
+    fwd_t, fwd_a = cap.values[skip:loop.half], cap.angles[skip:loop.half]
+    bwd_t, bwd_a = cap.values[loop.half + skip:][::-1], cap.angles[loop.half + skip:][::-1]
+    lo, hi = max(fwd_a.min(), bwd_a.min()), min(fwd_a.max(), bwd_a.max())
+    if hi <= lo:
+        raise RuntimeError("friction identification: the two legs share no angle range")
+    grid = np.linspace(lo, hi, 200)
+    order_f, order_b = np.argsort(fwd_a), np.argsort(bwd_a)
+    t_fwd = np.interp(grid, fwd_a[order_f], fwd_t[order_f])
+    t_bwd = np.interp(grid, bwd_a[order_b], bwd_t[order_b])
+    friction = 0.5 * float(np.mean(t_fwd - t_bwd))
+    return {"axis": axis, "friction_nm": friction, "torque_forward_nm": float(np.mean(t_fwd)),
+            "torque_backward_nm": float(np.mean(t_bwd)), "rate_dps": rate_dps,
+            "span_deg": span_deg, "common_span_deg": float((hi - lo) / DEG)}

@@ -1,0 +1,339 @@
+"""One stabilization test: rig file + profile + controller + seed -> MCAP log and figure of merit."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import socket
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hil import __version__
+from hil.record import layout as R
+from hil.rig import stop as hil_stop
+from hil.control.design import CONTROLLER_NAMES, CONTROLLER_TABLES, torque_limit
+from hil.loop.fused_loop import FusedLoop
+from hil.record.mcap_write import PARTIAL_SUFFIX, McapRunLog
+from hil.config.envelope import EnvelopeExceeded, check_envelope
+from hil.record.metrics import StabilizationMetric
+from hil.config.faults import FaultPlan
+from hil.config.profiles import DisturbanceProfile
+from hil.rig.factory import build_rig
+from hil.loop.realtime import RealtimeSession, loop_cpu
+from hil.record.recorder import RecorderClient, RecorderError
+from hil.config.rigfile import LoadedRig
+from hil.loop.safety import SafetyMonitor
+from hil.loop.scheduler import LoopFault, Scheduler
+from hil.estimation.sensing import OffsetZeroing
+
+CONTROLLERS = CONTROLLER_NAMES
+
+
+@dataclass
+class RunRequest:
+    rig: LoadedRig
+    profile: DisturbanceProfile
+    axis: str
+    controller: str = "standard"
+    duration_s: float = 20.0
+    seed: int = 1
+    settle_s: float = 1.0
+    log_path: Path | None = None
+    faults: FaultPlan | None = None
+    allow_envelope: bool = False
+    realtime: bool = False  # wall clock (and SCHED_FIFO etc. as the rig file asks) instead of virtual time
+    fifo: bool = True
+    telemetry: bool = False  # publish over Zenoh (also when the rig file's [telemetry] enables it)
+
+    def __post_init__(self) -> None:
+        if self.axis not in ("az", "el"):
+            raise ValueError(f"axis = {self.axis!r}: allowed 'az' or 'el'")
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"controller = {self.controller!r}: allowed {', '.join(CONTROLLERS)}")
+        table = CONTROLLER_TABLES[self.controller]
+        if getattr(self.rig.spec.controllers, table) is None:
+            raise ValueError(f"controller = {self.controller!r} needs a [controllers.{table}] "
+                             f"table in {self.rig.path}")
+        if not 0 < self.duration_s <= 24 * 3600:
+            raise ValueError(f"duration = {self.duration_s} s: allowed > 0 and <= 86400 s")
+        if (self.telemetry or self.rig.spec.telemetry.enabled) and not self.realtime:
+            raise ValueError("telemetry is live data: it needs --realtime (the wall clock)")
+        if not 0 <= self.settle_s < self.duration_s:
+            raise ValueError(
+                f"settle = {self.settle_s} s: allowed >= 0 and < the duration ({self.duration_s} s)")
+
+
+@dataclass
+class RunResult:
+    axis: str
+    controller: str
+    profile: str
+    seed: int
+    ticks: int
+    duration_s: float
+    settle_s: float
+    stabilization_std_urad: float
+    gyro_integral_std_urad: float
+    true_angle_std_urad: float | None
+    log: str
+    wall_s: float
+    realtime_factor: float
+    fault: str | None = None
+    events: list = field(default_factory=list)
+    timing: dict = field(default_factory=dict)
+    realtime: dict | None = None
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d.update(d.pop("extra"))
+        return d
+
+
+def default_log_path(req: RunRequest) -> Path:
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{stamp}-{req.axis}-{req.controller}-{req.profile.name}-s{req.seed}.mcap"
+
+
+def run_metadata(req: RunRequest, n_ticks: int) -> dict[str, str]:
+    return {
+        "rig_file": str(req.rig.path),
+        "rig_toml": req.rig.text,
+        "rig_kind": req.rig.spec.kind,
+        "profile": req.profile.name,
+        "profile_json": json.dumps(req.profile.model_dump()),
+        "controller": req.controller,
+        "axis": req.axis,
+        "seed": str(req.seed),
+        "duration_s": repr(req.duration_s),
+        "settle_s": repr(req.settle_s),
+        "ticks": str(n_ticks),
+        "loop_rate_hz": repr(req.rig.spec.loop.rate_hz),
+        "package": "hil-gimbal",
+        "package_version": __version__,
+        "python": platform.python_version(),
+        "start_time_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+        "faults_json": json.dumps(req.faults.model_dump()) if req.faults else "",
+        "envelope_violations": "; ".join(check_envelope(req.profile, req.rig.spec.platform)),
+        "allow_envelope": str(req.allow_envelope),
+        "clock": "wall" if req.realtime else "virtual",
+    }
+
+
+class RunSetupError(ValueError):
+    """The run cannot start as asked (log path, telemetry port): nothing was built or armed."""
+
+
+def check_log_path(path: Path) -> None:
+    """Refuse a log path the run could not write, before anything is built (exit 2)."""
+    path = Path(path)
+    if len(path.name) + len(PARTIAL_SUFFIX) > 255:
+        raise RunSetupError(f"log {path}: file name of {len(path.name)} characters (allowed: "
+                            "up to 247, with the .partial suffix of the file being written)")
+    try:
+        is_dir = path.is_dir()
+    except OSError as exc:
+        raise RunSetupError(f"log {path}: {exc.strerror or exc}") from None
+    if is_dir:
+        raise RunSetupError(f"log {path}: is a directory (allowed: a file name)")
+    parent = path.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunSetupError(f"log {path}: cannot create the folder {parent} "
+                            f"({exc.strerror or exc})") from None
+    if not parent.is_dir():
+        raise RunSetupError(f"log {path}: {parent} is not a folder")
+    probe = parent / f".{path.name}.probe-{os.getpid()}"
+    try:
+        with open(probe, "wb") as fh:
+            fh.write(b"\0" * 4096)
+            fh.flush()
+            os.fsync(fh.fileno())
+    except OSError as exc:
+        raise RunSetupError(f"log {path}: cannot write in {parent} ({exc.strerror or exc})") from None
+    finally:
+        try:
+            probe.unlink()
+        except OSError:
+            pass
+
+
+def check_port_free(endpoint: str) -> None:
+    """Refuse a telemetry endpoint whose port another process listens on (a second rig, or a
+    stand-in that would answer the console as this rig)."""
+    host, _, port = endpoint.removeprefix("tcp/").rpartition(":")
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, int(port)))
+        except OSError as exc:
+            raise RunSetupError(
+                f"telemetry.listen = {endpoint!r}: the port is taken ({exc.strerror}); another "
+                "rig or process listens there (allowed: a free loopback port)") from None
+
+
+def log_location(log_path: Path) -> str:
+    """Which file holds a run's data: the finished log, or the ``.partial`` left for salvage."""
+    log_path = Path(log_path)
+    partial = log_path.with_name(log_path.name + PARTIAL_SUFFIX)
+    if log_path.exists():
+        return f"log finished: {log_path}"
+    if partial.exists():
+        return f"log not finished: the data is in {partial} (hil salvage {partial})"
+    return "no log was written"
+
+
+def run_test(req: RunRequest) -> RunResult:
+    """Run one test; the log is finished and the outputs are at zero whatever happens.
+
+    Raises :class:`RunSetupError` (nothing built), :class:`hil.rig.stop.StopRequested` (a stop
+    request before the rig was armed) or :class:`LoopFault` (stopped safely, ``.result`` set).
+    """
+    spec = req.rig.spec
+    violations = check_envelope(req.profile, spec.platform)
+    if violations and not req.allow_envelope:
+        raise EnvelopeExceeded(req.profile.name, violations)
+    n_ticks = int(round(req.duration_s * spec.loop.rate_hz))
+    log_path = Path(req.log_path or default_log_path(req))
+    check_log_path(log_path)
+    telemetry_on = req.telemetry or spec.telemetry.enabled
+    if telemetry_on and not spec.telemetry.config_file:
+        check_port_free(spec.telemetry.listen)
+    hil_stop.check("before the run was built")
+    zero_ticks = int(round(spec.zeroing.duration_s * spec.loop.rate_hz))
+    zeroing = OffsetZeroing(spec, zero_ticks) if zero_ticks else None
+    # the software plant's base starts moving when the loop starts, after zeroing at rest
+    start_s = zero_ticks / spec.loop.rate_hz
+    motion = req.profile.base_arrays().delayed(start_s)
+    rig = build_rig(req.rig, motion, req.seed, req.faults, start_s, realtime=req.realtime)
+    loop = FusedLoop(spec, req.controller)
+    metric = StabilizationMetric(req.axis, req.settle_s)
+    # on the wall clock the log is written by another process (hil.record.recorder): the loop never
+    # waits for the MCAP writer's chunk compression; in virtual time it is written inline
+    meta, with_truth = run_metadata(req, n_ticks), rig.ground_truth is not None
+    telemetry = None
+    if telemetry_on:
+        telemetry = (spec.telemetry, {"run_id": log_path.stem, "controller": req.controller,
+                                      "profile": req.profile.name, "axis": req.axis,
+                                      "rig": spec.name, "pid": os.getpid(),
+                                      "host": platform.node(), "duration_s": req.duration_s,
+                                      "torque_limit_nm": {a: torque_limit(spec, a)
+                                                          for a in ("az", "el")}},
+                     spec.loop.rate_hz)
+    try:
+        log = (RecorderClient(log_path, meta, with_truth,
+                              avoid_cpu=loop_cpu(spec.loop.realtime), telemetry=telemetry,
+                              metric=(req.axis, req.settle_s))
+               if req.realtime else McapRunLog(log_path, meta, with_truth))
+    except OSError as exc:
+        rig.close()
+        raise RunSetupError(f"log {log_path}: cannot open ({exc.strerror or exc})") from None
+    except BaseException:
+        rig.close()
+        raise
+    # on the wall clock the loop thread only puts rows into the recorder's rings: the log and
+    # the figure of merit are computed on the recorder's side, never periodically on the loop's
+    stream = (R.RecordStream([], storage=log) if req.realtime
+              else R.RecordStream([log, metric], timing=[log]))
+    recorder = log if isinstance(log, RecorderClient) else None
+    scheduler = Scheduler(rig, loop, stream, n_ticks,
+                          SafetyMonitor(spec, recorder.abort_flag if recorder else None),
+                          zeroing, spec.loop.max_consecutive_overruns,
+                          recorder.clock_cell if recorder else None,
+                          max_stall_s=spec.safety.max_stall_ms * 1e-3)
+    fault: LoopFault | None = None
+    not_started: BaseException | None = None
+    rt_report = None
+    close_error = None
+    try:
+        if recorder is not None:
+            recorder.wait_ready(stop=hil_stop.cell())
+            if telemetry is not None:
+                _sleep_unless_stopped(0.5)  # a waiting console's connect retry (<= 0.5 s)
+        if req.realtime:
+            with RealtimeSession(spec.loop.realtime, fifo=req.fifo,
+                                 period_s=1.0 / spec.loop.rate_hz) as rt_report:
+                scheduler.run()
+        else:
+            scheduler.run()
+    except LoopFault as exc:
+        fault = exc
+    except (hil_stop.StopRequested, RecorderError) as exc:
+        not_started = exc
+    finally:
+        summary = metric.summary()  # (the recorder's, on the wall clock, after close)
+        timing = scheduler.timing.summary()
+        diagnostics = rig.diagnostics()
+        try:
+            try:
+                reason = (fault.reason if fault else str(not_started) if not_started else "")
+                figures = {} if recorder is not None else {k: json.dumps(v)
+                                                            for k, v in summary.items()}
+                log.add_metadata("result", figures | {"ticks": str(scheduler.ticks_done),
+                                                      "fault": reason})
+                log.add_metadata("rig", {"diagnostics": json.dumps(diagnostics),
+                                         "outputs_at_stop_v": json.dumps(rig.last_volts)})
+                log.add_metadata("timing", {k: json.dumps(v) for k, v in timing.items()}
+                                 | {"clock": "wall" if req.realtime else "virtual",
+                                    "realtime": json.dumps(rt_report.as_dict() if rt_report
+                                                           else None)})
+                log.add_metadata("events", {f"{i:04d}": f"t={t:.3f} s {axis}: {what}"
+                                            for i, (t, axis, what) in enumerate(loop.events)})
+                log.add_metadata("zeroing", {
+                    "samples": str(zero_ticks),
+                    "accel_offset_v": json.dumps(loop.sensing.accel_offset_v.tolist()),
+                    "gyro_offset_dps": json.dumps(loop.sensing.gyro_offset_dps)})
+            finally:
+                stream.close()
+        except (OSError, R.LogWriteError, RecorderError) as exc:
+            close_error = exc  # the log could not be finished: say where its data is
+        finally:
+            rig.close()
+        if recorder is not None and recorder.summary:
+            summary = recorder.summary
+    if not_started is not None:
+        if isinstance(not_started, RecorderError):
+            raise RunSetupError(f"{not_started}; {log_location(log_path)}") from None
+        raise not_started
+    if close_error is not None and fault is None:
+        fault = LoopFault(f"the log could not be finished ({close_error})",
+                          scheduler.ticks_done)
+    wall = scheduler.wall_s
+    sim_s = scheduler.ticks_done / spec.loop.rate_hz
+    result = RunResult(
+        axis=req.axis,
+        controller=req.controller,
+        profile=req.profile.name,
+        seed=req.seed,
+        ticks=scheduler.ticks_done,
+        duration_s=req.duration_s,
+        settle_s=req.settle_s,
+        stabilization_std_urad=summary["stabilization_std_urad"],
+        gyro_integral_std_urad=summary["gyro_integral_std_urad"],
+        true_angle_std_urad=summary["true_angle_std_urad"],
+        log=str(log_path) if log_path.exists() else str(
+            log_path.with_name(log_path.name + PARTIAL_SUFFIX)),
+        wall_s=wall,
+        realtime_factor=sim_s / wall if wall > 0 else float("inf"),
+        fault=fault.reason if fault else None,
+        events=[f"t={t:.3f} s {axis}: {what}" for t, axis, what in loop.events],
+        timing=timing,
+        realtime=rt_report.as_dict() if rt_report else None,
+        extra={"rig": diagnostics} if diagnostics else {},
+    )
+    if fault is not None:
+        fault.result = result  # type: ignore[attr-defined]
+        fault.log_state = log_location(log_path)  # type: ignore[attr-defined]
+        raise fault
+    return result
+
+
+def _sleep_unless_stopped(seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        hil_stop.check("before the rig was armed")
+        time.sleep(0.02)

@@ -1,0 +1,269 @@
+"""The scheduler: the only owner of the loop. Thin layer around the pure :class:`FusedLoop`.
+
+Before the loop, with the rig armed (outputs at zero), the offsets are zeroed by averaging
+``zeroing_ticks`` samples at rest (3.2.2, 4.2). Per tick: wait for the rig's tick source, read
+the raw sample, compute, check the safety limits (:mod:`hil.loop.safety`), write the torque
+commands, push the record row to the stream, and count lateness, compute time (wake to after
+the push: all the loop thread does for the tick) and overruns; the tick's timing goes to its
+own channel (``push_timing``), so the tick rows of the same seed are identical.
+Any exception (a driver fault, NaN guard), the operator's stop flag (SIGINT/SIGTERM/SIGHUP set
+it, :mod:`hil.rig.stop`; read after every wait), a safety limit, a stall longer than
+``safety.max_stall_ms`` or too many overruns in a row drives the outputs to zero at once,
+without writing that tick's command; the zeroing write is logged as a last row (status
+``SAFE_STATE``), the stream is flushed so no recorded tick is lost, and the caller closes the
+consumers (the log is always finished properly). A stop requested before arming arms nothing.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+
+import numpy as np
+
+from hil.record import layout as R
+from hil.rig import stop as hil_stop
+from hil.rig.interface import RawSample, Rig, RigState, Status
+from hil.estimation.sensing import OffsetZeroing
+
+
+def acquire_at_rest(rig: Rig, n: int, sink, sample: RawSample | None = None,
+                    stop=None) -> None:
+    """Read ``n`` ticks from an armed rig (outputs held at zero), handing each sample to ``sink``.
+
+    Used for offset zeroing and noise identification; the caller arms the rig and handles faults.
+    ``stop``: the stop flag (:func:`hil.rig.stop.cell`), checked every tick (:class:`OperatorStop`).
+    """
+    if rig.state is not RigState.ARMED:
+        raise RuntimeError(f"acquire_at_rest needs an armed rig, not {rig.state.value}")
+    sample = sample or RawSample()
+    stop = stop if stop is not None else hil_stop.cell()
+    wait, read = rig.tick_source.wait, rig.read
+    for _ in range(n):
+        wait()
+        if stop[0]:
+            raise OperatorStop(stop[0])
+        read(sample)
+        rig.write(0.0, 0.0)
+        sink(sample)
+
+
+SAFE_STATE = int(Status.SAFE_STATE)
+_SAFE_ZERO = tuple(R.INDEX[f] for f in ("az_command_v", "el_command_v", "az_torque", "el_torque"))
+
+
+class LoopFault(RuntimeError):
+    """The loop stopped before its last tick; ``reason`` is the one-line explanation."""
+
+    def __init__(self, reason: str, tick: int) -> None:
+        super().__init__(f"run stopped at tick {tick}: {reason}")
+        self.reason = reason
+        self.tick = tick
+
+    def __reduce__(self):  # picklable, so a worker process (or a Dask/Ray worker) can return it
+        return (type(self), (self.reason, self.tick))
+
+
+class TimingStats:
+    """Per-tick lateness and compute time (preallocated), and the overrun count.
+
+    An overrun is a tick whose command was written after the next tick was due (lateness +
+    compute > period) or a tick the clock skipped. ``summary()`` gives p50/p99/p99.9/max in us.
+    """
+
+    def __init__(self, n_ticks: int, period: float) -> None:
+        self.lateness_ns = np.zeros(n_ticks, dtype=np.int64)
+        self.compute_ns = np.zeros(n_ticks, dtype=np.int64)
+        self.n = 0
+        self.period_ns = int(round(period * 1e9))
+        self.overruns = 0
+        self.skipped = 0
+
+    def summary(self) -> dict:
+        n = max(self.n, 1)
+        lat = self.lateness_ns[:self.n] / 1e3
+        comp = self.compute_ns[:self.n] / 1e3
+        out = {"ticks_timed": self.n, "overruns": self.overruns, "skipped_ticks": self.skipped,
+               "overruns_per_1e4": 1e4 * self.overruns / n}
+        for name, x in (("lateness", lat), ("compute", comp)):
+            if x.size:
+                p50, p99, p999 = np.percentile(x, [50, 99, 99.9])
+                out |= {f"{name}_p50_us": float(p50), f"{name}_p99_us": float(p99),
+                        f"{name}_p99_9_us": float(p999), f"{name}_max_us": float(x.max())}
+        return out
+
+
+class Scheduler:
+    def __init__(self, rig: Rig, loop, stream: R.RecordStream, n_ticks: int, safety,
+                 zeroing: OffsetZeroing | None = None, max_consecutive_overruns: int = 5,
+                 clock_anchor: np.ndarray | None = None, max_stall_s: float = 0.02,
+                 stop=None) -> None:
+        """``safety``: the :class:`hil.loop.safety.SafetyMonitor` checked every tick (required: no
+        procedure drives a rig without one). ``max_stall_s``: on the wall clock, the longest a
+        single tick may be late, skipped or computing before the run stops safely.
+        ``clock_anchor``: a one-element array set to the wall-clock time (Unix s) of tick 0
+        when the rig is armed (the recorder logs it). ``stop``: the operator stop flag
+        (default :func:`hil.rig.stop.cell`), read before arming and every tick."""
+        if safety is None:
+            raise TypeError("Scheduler needs a SafetyMonitor: no procedure drives a rig without one")
+        self.rig = rig
+        self.loop = loop
+        self.stream = stream
+        self.n_ticks = n_ticks
+        self.zeroing = zeroing
+        self.safety = safety
+        self.max_overruns = max_consecutive_overruns
+        self.max_stall_ns = int(max_stall_s * 1e9)
+        self.clock_anchor = clock_anchor
+        self.stop = stop if stop is not None else hil_stop.cell()
+        self.ticks_done = 0
+        self.wall_s = 0.0
+        self.armed = False
+        self.fault: LoopFault | None = None
+        self.timing = TimingStats(n_ticks, rig.tick_source.period)
+
+    def warm(self) -> None:
+        """Load every compiled kernel on the tick's path (sensing, filters, controller, safety)
+        now, on copies, so the first paced tick runs warm code."""
+        row = np.zeros(R.N_FIELDS)
+        copy.deepcopy(self.loop).step(RawSample(), row)
+        copy.deepcopy(self.safety).check(RawSample(), row)
+
+    def run(self) -> None:
+        """Run until tick ``n_ticks``; raises :class:`LoopFault` after the safe state on any
+        failure: an exception (driver, NaN guard), an operator stop (SIGINT/SIGTERM flag), a
+        safety limit, a stall or ``max_consecutive_overruns`` overruns in a row. A stop request
+        seen before the rig is armed raises :class:`hil.rig.stop.StopRequested` instead."""
+        rig, loop, stream = self.rig, self.loop, self.stream
+        sample = RawSample()
+        row = np.full(R.N_FIELDS, math.nan)
+        truth = rig.ground_truth
+        tr, t_col = R.TRUTH0, R.T
+        trow = np.zeros(R.N_TIMING)  # the tick's timing row (its own channel)
+        clock = rig.tick_source
+        wait, read, step, write, push = clock.wait, rig.read, loop.step, rig.write, stream.push
+        push_timing = stream.push_timing
+        check = self.safety.check
+        stop = self.stop
+        timing = self.timing
+        lat_a, comp_a = timing.lateness_ns, timing.compute_ns
+        period_ns = timing.period_ns
+        max_stall = self.max_stall_ns
+        wall = clock.realtime
+        now = time.perf_counter_ns
+        n, k, k0, i, run_of_overruns = self.n_ticks, 0, -1, 0, 0
+        sent = True  # the row holds nothing unlogged (after a tick's push, or none yet)
+        t0 = time.perf_counter()
+        self.warm()
+        if stop[0]:
+            raise hil_stop.StopRequested(stop[0], "before the rig was armed")
+        try:
+            rig.arm()
+            self.armed = True
+            if self.clock_anchor is not None:
+                self.clock_anchor[0] = time.time()
+            if self.zeroing is not None:
+                acquire_at_rest(rig, self.zeroing.n_samples, self.zeroing.add, sample, stop)
+                loop.sensing.set_offsets(*self.zeroing.result())
+            rig.activate()
+            skipped0 = clock.skipped
+            k0 = -1
+            while True:
+                k = wait()
+                if k0 < 0:
+                    k0 = k  # zeroing used the clock's first ticks
+                if stop[0]:
+                    raise OperatorStop(stop[0])
+                if k - k0 >= n:
+                    break
+                woke = clock.wake_ns if wall else now()
+                late = clock.lateness_ns
+                read(sample)
+                step(sample, row)
+                sent = False
+                reason = check(sample, row)
+                if reason is not None:  # keep the tick that tripped it; write nothing
+                    raise SafetyStop(reason)
+                v_az, v_el = loop.volts_az, loop.volts_el
+                if v_az != v_az or v_el != v_el:  # NaN guard: never write a NaN command
+                    raise FloatingPointError("NaN torque command")
+                write(v_az, v_el)
+                if truth is not None:
+                    a, r = truth.angle, truth.rate
+                    row[tr] = a[0]
+                    row[tr + 1] = a[1]
+                    row[tr + 2] = r[0]
+                    row[tr + 3] = r[1]
+                push(row)
+                sent = True
+                comp = now() - woke  # everything this thread did for the tick, its push too
+                lat_a[i] = late
+                comp_a[i] = comp
+                i += 1
+                trow[0] = row[t_col]
+                trow[1] = late * 1e-3
+                trow[2] = comp * 1e-3
+                push_timing(trow)
+                if wall:  # virtual time has no deadline
+                    skipped = clock.skipped - skipped0
+                    stall = late + skipped * period_ns
+                    if stall > max_stall or comp > max_stall:
+                        raise SafetyStop(
+                            f"the loop stalled {max(stall, comp) / 1e6:.1f} ms in one tick "
+                            f"(safety.max_stall_ms = {max_stall / 1e6:g})")
+                    if late + comp > period_ns or skipped:
+                        timing.overruns += 1 + skipped
+                        timing.skipped += skipped
+                        skipped0 = clock.skipped
+                        run_of_overruns += 1
+                        if run_of_overruns >= self.max_overruns:
+                            raise SafetyStop(f"{run_of_overruns} consecutive overruns "
+                                             f"(loop.max_consecutive_overruns = {self.max_overruns})")
+                    else:
+                        run_of_overruns = 0
+            self.ticks_done = n
+        except BaseException as exc:  # noqa: BLE001 - any failure ends in the safe state
+            rig.safe()
+            self.ticks_done = max(0, k - k0) if k0 >= 0 else 0
+            if isinstance(exc, (SafetyStop, R.LogWriteError)):
+                reason = str(exc)
+            elif isinstance(exc, KeyboardInterrupt):
+                reason = "interrupted by the operator (KeyboardInterrupt)"
+            else:
+                reason = f"{type(exc).__name__}: {exc}"
+            self._push_safe_row(row, sent, clock.period)
+            self.fault = LoopFault(reason, self.ticks_done)
+            raise self.fault from exc
+        finally:
+            timing.n = i
+            self.wall_s = time.perf_counter() - t0
+            rig.safe()
+            stream.flush()
+
+    def _push_safe_row(self, row: np.ndarray, sent: bool, period: float) -> None:
+        """Log the zeroing write as its own last row: at the tick that tripped (its signals kept,
+        its command never written) or one period after the last logged tick; commands and
+        torques 0, status ``SAFE_STATE``, so a reader of the log alone sees the safe state."""
+        if row[R.T] != row[R.T]:
+            return  # no tick was logged: the outputs were never anything but 0 V
+        if sent:
+            row[R.T] += period
+        for col in _SAFE_ZERO:
+            row[col] = 0.0
+        row[R.STATUS] = float(int(row[R.STATUS]) | SAFE_STATE)
+        try:
+            self.stream.push(row)
+        except R.LogWriteError:
+            pass  # the log failed already: the fault says so
+
+
+class SafetyStop(RuntimeError):
+    """A safety limit or the overrun policy stopped the loop (hil.loop.safety)."""
+
+
+class OperatorStop(SafetyStop):
+    """The operator's stop flag (SIGINT/SIGTERM/SIGHUP, :mod:`hil.rig.stop`) was seen by the loop."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"stopped by the operator ({hil_stop.signal_name(int(signum))})")

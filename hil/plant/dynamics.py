@@ -1,0 +1,564 @@
+"""Coupled 2-DOF gimbal on a 6-DOF base: numba kernels of the software plant (pure, no I/O).
+
+The gimbal is a serial chain of four rigid bodies through the axes' centre O (thesis 2.2, 3.3.6):
+
+    base --[0: azimuth bearing, z]--> Am --[1: azimuth compliance, z]--> Al
+         --[2: elevation bearing, y]--> E --[3: elevation compliance, y]--> Ea
+
+Am is the azimuth motor side, Al the rest of the azimuth (outer) gimbal, which carries the
+elevation; E the elevation (inner) gimbal with the inertial sensors, Ea its compliant appendage.
+Joints 0 and 2 carry the motor torque, Coulomb friction with stiction and optional cogging;
+joints 1 and 3 a spring and damper, or are locked (rigid axis). The equations of motion are
+Kane's form of the Newton-Euler equations (2.55-2.58) of all bodies with full inertia tensors,
+centre-of-gravity offsets, gravity and the base's rotation (yaw-pitch-roll, 2.50-2.52) and
+linear acceleration: M(q) q'' + h(q, q', base) = tau. The inertia coupling M_IO3 (2.84) and the
+eta'^2 term (2.86) are entries of M and h; the uncoupled per-axis plants (2.92, 2.98) are the
+limit of diagonal tensors, centred masses, zero elevation and single-axis base motion (tested),
+and ``coupled = 0`` selects them explicitly.
+
+Integration: semi-implicit Euler at the substep (0.25 ms by default), friction by a stick/slip
+state per bearing: a sliding bearing whose relative rate changes sign sticks at zero; a stuck
+bearing is a constraint q'' = 0 whose holding torque, solved with the dynamics, is compared with
+the stiction torque (break-away in the direction the net torque pushes). The drive is a
+first-order lag on the DAC-quantized command.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+N_JOINTS = 4
+BEARINGS = (0, 2)
+# history row: gyro-filtered body rate (3), body rate (3), body angular acceleration (3),
+# specific force at O in body axes (3), all of the elevation body E
+HIST = 12
+
+# parameter vector layout (float64), built by hil.plant.model.PlantParameters
+P_G, P_DT_DRIVE, P_COUPLED, P_GYRO_TAU = 0, 1, 2, 3
+P_FC0, P_FS0, P_FC2, P_FS2 = 4, 5, 6, 7
+P_K1, P_C1, P_K3, P_C3 = 8, 9, 10, 11
+P_LOCK1, P_LOCK3 = 12, 13
+P_COG_A0, P_COG_N0, P_COG_A2, P_COG_N2 = 14, 15, 16, 17
+P_J_AZ_M, P_J_AZ_L, P_J_EL_M, P_J_EL_A = 18, 19, 20, 21  # decoupled-model inertias
+P_T0 = 22  # base motion start time
+P_DT_STEP = 23  # substep length, s
+P_TAB_DT = 24  # sample interval of the tabulated base motion (0: none)
+N_PARAMS = 25
+SCRATCH = 385  # float64 work space of advance()
+# integer vector: substeps, history head, gyro lag, accel lag, gyro axes (3)
+I_NSUB, I_HEAD, I_GLAG, I_ALAG, I_GAX = 0, 1, 2, 3, 4
+# sensor parameters: per channel [position (3), direction (3), scale, bias_v, offset_v]
+S_NOISE, S_RANGE, S_ADC_LSB, S_ADC_RANGE, S_GYRO_STD, S_GYRO_RANGE = 0, 1, 2, 3, 4, 5
+
+
+@njit(cache=True, error_model="numpy")
+def base_motion(t, amp, omega, phase, t0, table, tab_dt, out):
+    """6-DOF base position/rate/acceleration: sums of sines plus a tabulated part.
+
+    amp/omega/phase: (6, K) for [yaw, pitch, roll, x, y, z]; out (3, 6): rows value, rate, accel.
+    Still before t0; each DOF is sum_k A sin(w (t - t0) + phi) - A sin(phi) (starts at zero).
+    table: (3, 6, N) value/rate/acceleration sampled every tab_dt from t0 (chirps, random and
+    recorded motion), linearly interpolated and held at its last sample; tab_dt = 0: none.
+    """
+    for d in range(6):
+        out[0, d] = 0.0
+        out[1, d] = 0.0
+        out[2, d] = 0.0
+    if t < t0:
+        return
+    tt = t - t0
+    for d in range(6):
+        for k in range(amp.shape[1]):
+            a = amp[d, k]
+            if a == 0.0:
+                continue
+            w = omega[d, k]
+            arg = w * tt + phase[d, k]
+            s = math.sin(arg)
+            c = math.cos(arg)
+            out[0, d] += a * (s - math.sin(phase[d, k]))
+            out[1, d] += a * w * c
+            out[2, d] -= a * w * w * s
+    if tab_dt > 0.0:
+        n = table.shape[2]
+        x = tt / tab_dt
+        i = int(x)
+        if i >= n - 1:
+            i = n - 2
+            f = 1.0
+        else:
+            f = x - i
+        for r in range(3):
+            for d in range(6):
+                out[r, d] += table[r, d, i] + f * (table[r, d, i + 1] - table[r, d, i])
+
+
+@njit(cache=True, error_model="numpy")
+def _rot(axis, angle, out):
+    c = math.cos(angle)
+    s = math.sin(angle)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = 0.0
+    if axis == 2:  # z
+        out[0, 0] = c
+        out[0, 1] = -s
+        out[1, 0] = s
+        out[1, 1] = c
+        out[2, 2] = 1.0
+    elif axis == 1:  # y
+        out[0, 0] = c
+        out[0, 2] = s
+        out[1, 1] = 1.0
+        out[2, 0] = -s
+        out[2, 2] = c
+    else:  # x
+        out[0, 0] = 1.0
+        out[1, 1] = c
+        out[1, 2] = -s
+        out[2, 1] = s
+        out[2, 2] = c
+
+
+@njit(cache=True, error_model="numpy")
+def _mm(A, B, out):
+    """out = A B for 3x3 (explicit: BLAS calls cost more than the arithmetic here)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@njit(cache=True, error_model="numpy")
+def _mv(A, v, out):
+    for i in range(3):
+        out[i] = A[i, 0] * v[0] + A[i, 1] * v[1] + A[i, 2] * v[2]
+
+
+@njit(cache=True, error_model="numpy")
+def _cross(a, b, out):
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@njit(cache=True, error_model="numpy")
+def base_state(bm, R_B, w_B, a_B, a_O):
+    """Base orientation (earth from base), angular velocity and acceleration (earth axes), and
+    the linear acceleration of O, from ``bm`` = base_motion output."""
+    _base_state(bm, R_B, w_B, a_B, a_O, np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)))
+
+
+@njit(cache=True, error_model="numpy")
+def _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy):
+    psi, th, ph = bm[0, 0], bm[0, 1], bm[0, 2]
+    dps, dth, dph = bm[1, 0], bm[1, 1], bm[1, 2]
+    ddps, ddth, ddph = bm[2, 0], bm[2, 1], bm[2, 2]
+    sth, cth = math.sin(th), math.cos(th)
+    sph, cph = math.sin(ph), math.cos(ph)
+    p = dph - dps * sth
+    q = dth * cph + dps * cth * sph
+    r = -dth * sph + dps * cth * cph
+    pd = ddph - ddps * sth - dps * dth * cth
+    qd = (ddth * cph - dth * dph * sph + ddps * cth * sph - dps * dth * sth * sph
+          + dps * dph * cth * cph)
+    rd = (-ddth * sph - dth * dph * cph + ddps * cth * cph - dps * dth * sth * cph
+          - dps * dph * cth * sph)
+    _rot(2, psi, Rz)
+    _rot(1, th, Ry)
+    _mm(Rz, Ry, Rzy)
+    _rot(0, ph, Ry)
+    _mm(Rzy, Ry, R_B)
+    for i in range(3):
+        w_B[i] = R_B[i, 0] * p + R_B[i, 1] * q + R_B[i, 2] * r
+        a_B[i] = R_B[i, 0] * pd + R_B[i, 1] * qd + R_B[i, 2] * rd
+        a_O[i] = bm[2, 3 + i]
+
+
+JOINT_AXIS = np.array([2, 2, 1, 1])  # z, z, y, y in the parent body's axes
+
+
+@njit(cache=True, error_model="numpy")
+def chain_kinematics(q, qd, R_B, w_B, a_B, R, u, w, a0):
+    """Body orientations R[i], joint axes u[j] (earth), body rates w[i], and the body angular
+    accelerations a0[i] that the rates alone produce (q'' = 0)."""
+    Rj = np.empty((3, 3))
+    tmp = np.empty(3)
+    _chain(q, qd, R_B, w_B, a_B, R, u, w, a0, Rj, tmp)
+
+
+@njit(cache=True, error_model="numpy")
+def _chain(q, qd, R_B, w_B, a_B, R, u, w, a0, Rj, tmp):
+    Rp = R_B
+    wp = w_B
+    ap = a_B
+    for i in range(N_JOINTS):
+        ax = JOINT_AXIS[i]
+        for k in range(3):
+            u[i, k] = Rp[k, ax]
+        _rot(ax, q[i], Rj)
+        _mm(Rp, Rj, R[i])
+        for k in range(3):
+            w[i, k] = wp[k] + u[i, k] * qd[i]
+        _cross(wp, u[i], tmp)
+        for k in range(3):
+            a0[i, k] = ap[k] + tmp[k] * qd[i]
+        Rp = R[i]
+        wp = w[i]
+        ap = a0[i]
+
+
+@njit(cache=True, error_model="numpy")
+def mass_and_bias(q, qd, R_B, w_B, a_B, a_O, g, mass, cog, inertia, M, h, R, u, w, a0, c):
+    """Kane's equations of the chain: M (4x4) and h (4) with M q'' + h = tau."""
+    ws = workspace()
+    _mass_and_bias(q, qd, R_B, w_B, a_B, a_O, g, mass, cog, inertia, M, h, R, u, w, a0, c, ws)
+
+
+@njit(cache=True, error_model="numpy")
+def workspace():
+    return (np.empty((N_JOINTS, 3, 3)), np.empty((N_JOINTS, N_JOINTS, 3)), np.empty(3),
+            np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty((N_JOINTS, 3)),
+            np.empty((3, 3)), np.empty((3, 3)), np.empty(3))
+
+
+@njit(cache=True, error_model="numpy")
+def _mass_and_bias(q, qd, R_B, w_B, a_B, a_O, g, mass, cog, inertia, M, h, R, u, w, a0, c, ws):
+    Iw, V, acog, t1, t2, Iw_w, Ia, Iu, RI, Rj, tmp = ws
+    _chain(q, qd, R_B, w_B, a_B, R, u, w, a0, Rj, tmp)
+    for i in range(N_JOINTS):
+        Ri = R[i]
+        _mm(Ri, inertia[i], RI)
+        for a in range(3):
+            for b in range(3):
+                Iw[i, a, b] = RI[a, 0] * Ri[b, 0] + RI[a, 1] * Ri[b, 1] + RI[a, 2] * Ri[b, 2]
+        for k in range(3):
+            c[i, k] = Ri[k, 0] * cog[i, 0] + Ri[k, 1] * cog[i, 1] + Ri[k, 2] * cog[i, 2]
+        for j in range(i + 1):
+            _cross(u[j], c[i], V[i, j])
+    for j in range(N_JOINTS):
+        h[j] = 0.0
+        for k in range(N_JOINTS):
+            M[j, k] = 0.0
+    for i in range(N_JOINTS):
+        # COG acceleration with q'' = 0, minus gravity (earth z up)
+        _cross(a0[i], c[i], t1)
+        _cross(w[i], c[i], t2)
+        _cross(w[i], t2, acog)
+        for k in range(3):
+            acog[k] += t1[k] + a_O[k]
+        acog[2] += g
+        # Euler: I alpha0 + w x I w
+        _mv(Iw[i], w[i], Iw_w)
+        _cross(w[i], Iw_w, t2)
+        _mv(Iw[i], a0[i], Ia)
+        for k in range(3):
+            t2[k] += Ia[k]
+        for jj in range(i + 1):
+            _mv(Iw[i], u[jj], Iu[jj])
+        for j in range(i + 1):
+            hj = 0.0
+            for k in range(3):
+                hj += mass[i] * V[i, j, k] * acog[k] + u[j, k] * t2[k]
+            h[j] += hj
+            for jj in range(i + 1):
+                mj = 0.0
+                for k in range(3):
+                    mj += mass[i] * V[i, j, k] * V[i, jj, k] + u[j, k] * Iu[jj, k]
+                M[j, jj] += mj
+
+
+@njit(cache=True, error_model="numpy")
+def decoupled_mass_and_bias(q, qd, R_B, w_B, a_B, p, M, h, R, u, w, a0):
+    """Uncoupled per-axis plants (2.92, 2.98) with the two-body compliance of each axis.
+
+    Azimuth: J_m (eta_m'' + c_az') = tau_0 - spring, J_l (eta_m'' + d_a'' + c_az') = spring, with
+    c_az' the base's inertial acceleration about the azimuth axis and the elevation lumped into
+    J_l. Elevation likewise on the azimuth body's acceleration about the elevation axis.
+    """
+    Rj = np.empty((3, 3))
+    tmp = np.empty(3)
+    _decoupled(q, qd, R_B, w_B, a_B, p, M, h, R, u, w, a0, Rj, tmp)
+
+
+@njit(cache=True, error_model="numpy")
+def _decoupled(q, qd, R_B, w_B, a_B, p, M, h, R, u, w, a0, Rj, tmp):
+    _chain(q, qd, R_B, w_B, a_B, R, u, w, a0, Rj, tmp)
+    for j in range(N_JOINTS):
+        h[j] = 0.0
+        for k in range(N_JOINTS):
+            M[j, k] = 0.0
+    jm, jl, em, ea = p[P_J_AZ_M], p[P_J_AZ_L], p[P_J_EL_M], p[P_J_EL_A]
+    # carrier accelerations about the axes (rates-only part of the chain's accelerations)
+    caz = a0[0, 0] * u[0, 0] + a0[0, 1] * u[0, 1] + a0[0, 2] * u[0, 2]
+    cel = a0[2, 0] * u[2, 0] + a0[2, 1] * u[2, 1] + a0[2, 2] * u[2, 2]
+    # generalized coordinates: joint 1 is the twist relative to joint 0, so the load side's
+    # acceleration is q0'' + q1''; same for 2, 3
+    M[0, 0] = jm + jl
+    M[0, 1] = jl
+    M[1, 0] = jl
+    M[1, 1] = jl
+    M[2, 2] = em + ea
+    M[2, 3] = ea
+    M[3, 2] = ea
+    M[3, 3] = ea
+    h[0] = (jm + jl) * caz
+    h[1] = jl * caz
+    h[2] = (em + ea) * cel
+    h[3] = ea * cel
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_constrained(M, rhs, fixed, qdd, sol):
+    """q'' with q''_j = 0 for fixed joints; returns nothing, fills qdd."""
+    idx, A, b = sol
+    n = 0
+    for j in range(N_JOINTS):
+        qdd[j] = 0.0
+        if not fixed[j]:
+            idx[n] = j
+            n += 1
+    if n == 0:
+        return
+    for r in range(n):
+        b[r] = rhs[idx[r]]
+        for s in range(n):
+            A[r, s] = M[idx[r], idx[s]]
+    # Gaussian elimination without pivoting: A is a principal block of the symmetric positive
+    # definite mass matrix (a LAPACK call costs more than the arithmetic at this size)
+    for k in range(n):
+        piv = A[k, k]
+        for r in range(k + 1, n):
+            f = A[r, k] / piv
+            for s in range(k, n):
+                A[r, s] -= f * A[k, s]
+            b[r] -= f * b[k]
+    for r in range(n - 1, -1, -1):
+        acc = b[r]
+        for s in range(r + 1, n):
+            acc -= A[r, s] * qdd[idx[s]]
+        qdd[idx[r]] = acc / A[r, r]
+
+
+@njit(cache=True, error_model="numpy")
+def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
+    """Integrate one tick of ``iv[I_NSUB]`` substeps; the history head moves in ``iv``.
+
+    state: [t, q(4), qd(4), stuck0, stuck2, Tm0, Tm2, gyro filter (3)] (16 values).
+    bodies: (4, 13) [mass, cog (3), inertia (9)] of Am, Al, E, Ea. base: (3, 6, K) amplitudes,
+    angular frequencies and phases of the base DOFs; table: its tabulated part (see
+    :func:`base_motion`). cmd: the DAC-quantized torques (2).
+    truth: [az angle, el angle, az rate, el rate] inertial, updated in place. scratch: float64
+    work space of SCRATCH values (no allocation per call); iv[8:12] is integer work space.
+    """
+    n_sub = iv[I_NSUB]
+    h = p[P_DT_STEP]
+    mass = bodies[:, 0]
+    cog = bodies[:, 1:4]
+    sc = scratch
+    inertia = sc[0:36].reshape((4, 3, 3))
+    for i in range(4):
+        for a in range(3):
+            for b in range(3):
+                inertia[i, a, b] = bodies[i, 4 + 3 * a + b]
+    amp, omega, phase, t0, tab_dt = base[0], base[1], base[2], p[P_T0], p[P_TAB_DT]
+    hist_head = iv[I_HEAD]
+    q = sc[36:40]
+    qd = sc[40:44]
+    q[:] = state[1:5]
+    qd[:] = state[5:9]
+    bm = sc[44:62].reshape((3, 6))
+    R_B = sc[62:71].reshape((3, 3))
+    w_B = sc[71:74]
+    a_B = sc[74:77]
+    a_O = sc[77:80]
+    M = sc[80:96].reshape((4, 4))
+    hb = sc[96:100]
+    R = sc[100:136].reshape((4, 3, 3))
+    u = sc[136:148].reshape((4, 3))
+    w = sc[148:160].reshape((4, 3))
+    a0 = sc[160:172].reshape((4, 3))
+    c = sc[172:184].reshape((4, 3))
+    tau = sc[184:188]
+    rhs = sc[188:192]
+    qdd = sc[192:196]
+    alpha = sc[196:199]
+    wE = sc[199:202]
+    fixed = sc[202:206]
+    Rz = sc[206:215].reshape((3, 3))
+    Ry = sc[215:224].reshape((3, 3))
+    Rzy = sc[224:233].reshape((3, 3))
+    ws = (sc[233:269].reshape((4, 3, 3)), sc[269:317].reshape((4, 4, 3)), sc[317:320],
+          sc[320:323], sc[323:326], sc[326:329], sc[329:332], sc[332:344].reshape((4, 3)),
+          sc[344:353].reshape((3, 3)), sc[353:362].reshape((3, 3)), sc[362:365])
+    sol = (iv[8:12], sc[365:381].reshape((4, 4)), sc[381:385])
+    g = p[P_G]
+    kd = 1.0 - math.exp(-h / p[P_DT_DRIVE]) if p[P_DT_DRIVE] > 0.0 else 1.0
+    kg = 1.0 - math.exp(-h / p[P_GYRO_TAU]) if p[P_GYRO_TAU] > 0.0 else 1.0
+    fc = (p[P_FC0], p[P_FC2])
+    fs = (p[P_FS0], p[P_FS2])
+    bearings = (0, 2)
+    t = state[0]
+    for _ in range(n_sub):
+        # drive: first-order lag on the commanded torque
+        state[11] += (cmd[0] - state[11]) * kd
+        state[12] += (cmd[1] - state[12]) * kd
+        # the base at the substep's midpoint (midpoint rule: second order in h for the carrier)
+        base_motion(t + 0.5 * h, amp, omega, phase, t0, table, tab_dt, bm)
+        _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy)
+        if p[P_COUPLED] > 0.5:
+            _mass_and_bias(q, qd, R_B, w_B, a_B, a_O, g, mass, cog, inertia, M, hb, R, u, w, a0,
+                           c, ws)
+        else:
+            _decoupled(q, qd, R_B, w_B, a_B, p, M, hb, R, u, w, a0, ws[9], ws[10])
+        # joint torques without friction
+        tau[0] = state[11]
+        tau[2] = state[12]
+        if p[P_COG_A0] != 0.0:  # cogging ripple (Fig 3.4)
+            tau[0] += p[P_COG_A0] * math.sin(p[P_COG_N0] * q[0])
+        if p[P_COG_A2] != 0.0:
+            tau[2] += p[P_COG_A2] * math.sin(p[P_COG_N2] * q[2])
+        tau[1] = -p[P_K1] * q[1] - p[P_C1] * qd[1]
+        tau[3] = -p[P_K3] * q[3] - p[P_C3] * qd[3]
+        fixed[1] = p[P_LOCK1] > 0.5
+        fixed[3] = p[P_LOCK3] > 0.5
+        # friction: sliding bearings get -Fc sign(q'); stuck ones are constraints
+        fr0 = 0.0
+        fr2 = 0.0
+        for b in range(2):
+            j = bearings[b]
+            fixed[j] = state[9 + b] > 0.5
+            if not fixed[j]:
+                f = -fc[b] if qd[j] > 0.0 else fc[b]
+                if b == 0:
+                    fr0 = f
+                else:
+                    fr2 = f
+        for _it in range(3):
+            for j in range(4):
+                rhs[j] = tau[j] - hb[j]
+            rhs[0] += fr0
+            rhs[2] += fr2
+            _solve_constrained(M, rhs, fixed, qdd, sol)
+            changed = False
+            for b in range(2):
+                j = bearings[b]
+                if fixed[j] and state[9 + b] > 0.5:
+                    # torque the bearing must hold: (M q'' + h - tau)_j
+                    need = hb[j] - tau[j]
+                    for k in range(4):
+                        need += M[j, k] * qdd[k]
+                    if abs(need) > fs[b]:
+                        state[9 + b] = 0.0
+                        fixed[j] = False
+                        f = fc[b] if need > 0.0 else -fc[b]
+                        if b == 0:
+                            fr0 = f
+                        else:
+                            fr2 = f
+                        changed = True
+            if not changed:
+                break
+        # semi-implicit Euler with stick detection at reversal
+        for j in range(4):
+            if fixed[j]:
+                qd[j] = 0.0
+                continue
+            v_old = qd[j]
+            v_new = v_old + qdd[j] * h
+            if (j == 0 or j == 2) and v_old != 0.0 and v_old * v_new <= 0.0:
+                v_new = 0.0
+                state[9 + (0 if j == 0 else 1)] = 1.0
+            qd[j] = v_new
+            q[j] += v_new * h
+        t += h
+        # sensor body E (index 2) at the end of the substep: kinematics with the base and the
+        # joints at t + h; angular acceleration with the substep's joint accelerations
+        base_motion(t, amp, omega, phase, t0, table, tab_dt, bm)
+        _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy)
+        _chain(q, qd, R_B, w_B, a_B, R, u, w, a0, ws[9], ws[10])
+        RE = R[2]
+        for k in range(3):
+            wE[k] = w[2, k]
+            alpha[k] = a0[2, k] + u[0, k] * qdd[0] + u[1, k] * qdd[1] + u[2, k] * qdd[2]
+        row = hist[hist_head]
+        for k in range(3):
+            wb = RE[0, k] * wE[0] + RE[1, k] * wE[1] + RE[2, k] * wE[2]
+            state[13 + k] += (wb - state[13 + k]) * kg
+            row[k] = state[13 + k]
+            row[3 + k] = wb
+            row[6 + k] = RE[0, k] * alpha[0] + RE[1, k] * alpha[1] + RE[2, k] * alpha[2]
+            row[9 + k] = RE[0, k] * a_O[0] + RE[1, k] * a_O[1] + RE[2, k] * (a_O[2] + g)
+        hist_head = (hist_head + 1) % hist.shape[0]
+        # ground truth: inertial rates of the sensor body about the azimuth and elevation axes
+        raz = wE[0] * u[0, 0] + wE[1] * u[0, 1] + wE[2] * u[0, 2]
+        rel = wE[0] * u[2, 0] + wE[1] * u[2, 1] + wE[2] * u[2, 2]
+        truth[0] += 0.5 * (truth[2] + raz) * h
+        truth[1] += 0.5 * (truth[3] + rel) * h
+        truth[2] = raz
+        truth[3] = rel
+    state[0] = t
+    state[1:5] = q
+    state[5:9] = qd
+    iv[I_HEAD] = hist_head
+
+
+@njit(cache=True, error_model="numpy")
+def read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps):
+    """Raw accelerometer volts and gyro deg/s from the delayed history (eq. 2.10 per sensor).
+
+    sens: (channels, 9) [position (3), direction (3), scale, bias_v, true offset_v];
+    sp: [channel noise std, range (m/s^2), ADC LSB (V), ADC range (V), gyro noise std (deg/s),
+    gyro range (deg/s)]. Returns status bits (gyro saturation). The accelerometer output ends
+    at its range; the ADC quantizes within +-range.
+    """
+    n_hist = hist.shape[0]
+    head = iv[I_HEAD]
+    status = 0
+    gyro_std, gyro_range = sp[S_GYRO_STD], sp[S_GYRO_RANGE]
+    gr = hist[(head - 1 - iv[I_GLAG]) % n_hist]
+    for i in range(3):
+        v = gr[iv[I_GAX + i]] * 57.29577951308232 + gyro_std * noise[12 + i]
+        if v > gyro_range:
+            v = gyro_range
+            status |= 2
+        elif v < -gyro_range:
+            v = -gyro_range
+            status |= 2
+        gyro_dps[i] = v
+    ar = hist[(head - 1 - iv[I_ALAG]) % n_hist]
+    wx, wy, wz = ar[3], ar[4], ar[5]
+    ax, ay, az = ar[6], ar[7], ar[8]
+    noise_std, accel_range = sp[S_NOISE], sp[S_RANGE]
+    adc_lsb, adc_range = sp[S_ADC_LSB], sp[S_ADC_RANGE]
+    for ch in range(accel_v.shape[0]):
+        rx, ry, rz = sens[ch, 0], sens[ch, 1], sens[ch, 2]
+        cx, cy, cz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+        fx = ar[9] + (ay * rz - az * ry) + (wy * cz - wz * cy)
+        fy = ar[10] + (az * rx - ax * rz) + (wz * cx - wx * cz)
+        fz = ar[11] + (ax * ry - ay * rx) + (wx * cy - wy * cx)
+        f = sens[ch, 3] * fx + sens[ch, 4] * fy + sens[ch, 5] * fz
+        f += noise_std * noise[ch]
+        if f > accel_range:
+            f = accel_range
+        elif f < -accel_range:
+            f = -accel_range
+        v = sens[ch, 7] + sens[ch, 8] + sens[ch, 6] * f
+        if adc_lsb > 0.0:
+            if v > adc_range:
+                v = adc_range
+            elif v < -adc_range:
+                v = -adc_range
+            v = math.floor(v / adc_lsb + 0.5) * adc_lsb
+        accel_v[ch] = v
+    return status
+
+
+@njit(cache=True, error_model="numpy")
+def tick(state, p, bodies, base, table, cmd, hist, truth, iv, scratch, sens, sp, noise, accel_v,
+         gyro_dps):
+    """One tick of physics followed by the sensor sample at its end (one call per tick)."""
+    advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch)
+    return read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps)

@@ -1,0 +1,211 @@
+"""The MCAP run log: a consumer of the per-tick record stream (one message per tick).
+
+One message per tick on ``/hil/tick`` (every field of the record) and one on ``/hil/timing``
+(the tick's time, lateness and compute time: what this machine measured, kept apart so that the
+tick messages of the same seed are byte-identical). Messages are ros2msg schemas
+with CDR payloads (Foxglove plots them; encoding a whole block is
+one numpy structured-array copy, ~50x cheaper than JSON). Run metadata (rig file text, profile,
+controller, seed, package version, start time) is an MCAP metadata record named ``run``.
+Message log times are the rig's clock (virtual time on the software plant), so the same seed
+gives byte-identical payloads and times.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from hil import __version__
+from hil.record import layout as R
+
+CDR_LE_HEADER = b"\x00\x01\x00\x00"
+_ARRAY = re.compile(r"^(\w+)\[(\d+)\]$")
+
+
+def _message_fields(fields: tuple[str, ...], index: dict[str, int]
+                    ) -> list[tuple[str, str, int, list[int]]]:
+    """Group ``x[i]`` names into arrays: (name, ros2 type, length (0 = scalar), record columns)."""
+    out: list[tuple[str, str, int, list[int]]] = []
+    for f in fields:
+        m = _ARRAY.match(f)
+        base = m.group(1) if m else f
+        if f in R.INT_FIELDS:
+            typ = "int64"
+        elif f == "status":
+            typ = "uint32"
+        else:
+            typ = "float64"
+        col = index[f]
+        if m and out and out[-1][0] == base:
+            name, t, n, cols = out[-1]
+            out[-1] = (name, t, n + 1, cols + [col])
+        else:
+            out.append((base, typ, 1 if m else 0, [col]))
+    return out
+
+
+_NUMPY = {"float64": "<f8", "int64": "<i8", "uint32": "<u4"}
+
+
+class TopicEncoder:
+    """ros2msg schema text and a CDR encoder for one topic of the record."""
+
+    def __init__(self, topic: str, fields: tuple[str, ...], index: dict[str, int] = R.INDEX
+                 ) -> None:
+        """``index``: each field's column in the rows this topic is encoded from."""
+        self.topic = topic
+        self.schema_name = "hil_msgs/msg/" + "".join(p.capitalize() for p in re.split(r"[/_]", topic) if p)
+        spec = _message_fields(fields, index)
+        lines = []
+        dtype = [("_cdr", "V4")]
+        self._columns: list[tuple[str, list[int], str]] = []
+        for name, typ, n, cols in spec:
+            lines.append(f"{typ}[{n}] {name}" if n else f"{typ} {name}")
+            dtype.append((name, _NUMPY[typ], (n,)) if n else (name, _NUMPY[typ]))
+            self._columns.append((name, cols, typ))
+        # CDR aligns each primitive to its size from the payload start; 8-byte fields come first
+        # and the only 4-byte field (status) last, so the packed layout is the aligned one.
+        self.schema_text = "\n".join(lines) + "\n"
+        self.dtype = np.dtype(dtype)
+
+    def encode(self, block: np.ndarray) -> bytes:
+        msgs = np.zeros(block.shape[0], dtype=self.dtype)
+        msgs["_cdr"] = np.frombuffer(CDR_LE_HEADER, dtype="V4")[0]
+        for name, cols, typ in self._columns:
+            data = block[:, cols] if len(cols) > 1 else block[:, cols[0]]
+            if typ == "float64":
+                msgs[name] = data
+            else:
+                msgs[name] = np.rint(data).astype(_NUMPY[typ])
+        return msgs.tobytes()
+
+
+def tick_encoder(with_truth: bool) -> TopicEncoder:
+    enc = TopicEncoder(R.TICK_TOPIC, R.TICK_FIELDS if with_truth else R.TICK_FIELDS_NO_TRUTH)
+    enc.schema_name = "hil_msgs/msg/Tick" if with_truth else "hil_msgs/msg/TickNoTruth"
+    return enc
+
+
+def timing_encoder() -> TopicEncoder:
+    """``/hil/timing``: t, lateness_us, compute_us of every tick (hil_msgs/msg/Timing)."""
+    enc = TopicEncoder(R.TIMING_TOPIC, R.TIMING_FIELDS,
+                       {f: i for i, f in enumerate(R.TIMING_FIELDS)})
+    enc.schema_name = "hil_msgs/msg/Timing"
+    return enc
+
+
+PARTIAL_SUFFIX = ".partial"
+CHUNK_BYTES = 256 * 1024  # ~0.6 s of ticks at 1 kHz: every finished chunk is on disk
+
+
+class McapRunLog:
+    """One run's MCAP log. Written to ``NAME.mcap.partial``, chunk by chunk (a chunk holds
+    ~0.6 s of ticks at 1 kHz and the file is flushed after every block, so at most about a
+    second is in memory), and renamed to ``NAME.mcap`` when it is finished - after a clean run
+    or a fault alike. A killed run leaves the ``.partial`` file; ``hil salvage`` turns it into
+    a valid, indexed MCAP holding every finished chunk."""
+
+    def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
+        self._fh = open(self.partial, "wb")
+        self.writer = Writer(self._fh, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+        self.writer.start(profile="", library=f"hil {__version__}")
+        self._topics: list[tuple[TopicEncoder, int]] = []
+        enc = tick_encoder(with_truth)
+        schema_id = self.writer.register_schema(enc.schema_name, "ros2msg",
+                                                enc.schema_text.encode())
+        channel_id = self.writer.register_channel(R.TICK_TOPIC, "cdr", schema_id)
+        self._topics.append((enc, channel_id))
+        self._timing = timing_encoder()
+        schema_id = self.writer.register_schema(self._timing.schema_name, "ros2msg",
+                                                self._timing.schema_text.encode())
+        self._timing_channel = self.writer.register_channel(R.TIMING_TOPIC, "cdr", schema_id)
+        self._tseq = 0
+        self.writer.add_metadata("run", metadata)
+        self.messages = 0
+        self._seq = 0
+        self._closed = False
+        self.failed: str | None = None
+
+    def _fail(self, exc: OSError) -> R.LogWriteError:
+        """Stop writing after a failed write (the writer's state is unknown): the ``.partial``
+        file keeps every chunk flushed before, for ``hil salvage``."""
+        self.failed = exc.strerror or str(exc)
+        self.errno = exc.errno
+        try:
+            self._fh.close()
+        except OSError:
+            pass
+        err = R.LogWriteError(f"cannot write the log ({self.failed}); every tick before is "
+                              f"in {self.partial} (hil salvage {self.partial})")
+        err.errno = exc.errno  # type: ignore[attr-defined]
+        return err
+
+    def consume(self, block: np.ndarray) -> None:
+        if self.failed:
+            return
+        try:
+            self._consume(block)
+        except OSError as exc:
+            raise self._fail(exc) from None
+
+    def consume_timing(self, block: np.ndarray) -> None:
+        """The ticks' timing rows (t, lateness_us, compute_us) as ``/hil/timing`` messages."""
+        if self.failed:
+            return
+        try:
+            times = np.rint(block[:, 0] * 1e9).astype(np.int64).tolist()
+            payload = self._timing.encode(block)
+            size = self._timing.dtype.itemsize
+            add, ch, seq = self.writer.add_message, self._timing_channel, self._tseq
+            for i, t in enumerate(times):
+                add(ch, t, payload[i * size:(i + 1) * size], t, seq + i)
+            self._tseq += len(times)
+        except OSError as exc:
+            raise self._fail(exc) from None
+
+    def _consume(self, block: np.ndarray) -> None:
+        times = np.rint(block[:, R.T] * 1e9).astype(np.int64).tolist()
+        n = len(times)
+        for enc, channel_id in self._topics:
+            payload = enc.encode(block)
+            size = enc.dtype.itemsize
+            add = self.writer.add_message
+            seq = self._seq
+            for i in range(n):
+                t = times[i]
+                add(channel_id, t, payload[i * size:(i + 1) * size], t, seq + i)
+            self.messages += n
+        self._seq += n
+        self._fh.flush()
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        if self.failed:
+            return
+        try:
+            self.writer.add_metadata(name, data)
+        except OSError as exc:
+            raise self._fail(exc) from None
+
+    def close(self) -> None:
+        """Finish the file and rename it; after a failed write, leave the ``.partial`` and
+        raise :class:`hil.record.layout.LogWriteError` saying where the data is."""
+        if self._closed:
+            return
+        self._closed = True
+        if not self.failed:
+            try:
+                self.writer.finish()
+                self._fh.close()
+            except OSError as exc:
+                raise self._fail(exc) from None
+            os.replace(self.partial, self.path)
+            return
+        raise R.LogWriteError(f"the log was not finished ({self.failed}); every tick written "
+                              f"is in {self.partial} (hil salvage {self.partial})")

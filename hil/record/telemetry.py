@@ -1,0 +1,175 @@
+"""Live telemetry over Zenoh: loopback-only session configs, the decimated payload, and the
+publisher that runs in the recorder process (never on the loop's path).
+
+Key space (``<rig>`` is ``telemetry.rig_id``):
+
+- ``hil/<rig>/telemetry/loop``: decimated tick samples (``rate_hz``, default 100 Hz), ``batch``
+  samples per message (default 10: 10 messages/s of 744 bytes), congestion control DROP;
+- ``hil/<rig>/status``: queryable, JSON {state, run_id, pid, host, controller, profile, axis,
+  elapsed_s, ticks, fault} (pid and host: the rig's identity, so a stand-in is visible);
+- ``hil/<rig>/alive``: liveliness token while a run is live;
+- ``hil/<rig>/events``: JSON run events {event: start | stop | fault, run_id, t, reason};
+- ``hil/<rig>/command/abort``: the only remote command (go to the safe state), a queryable
+  declared only when ``telemetry.abort`` is on, which needs a config file with authentication
+  and access control; otherwise nothing answers on command keys. The rig replies
+  ``{"accepted": true, "state": "stopping", run_id, pid, host}`` once the loop's abort flag is
+  set, so ``hil abort`` reports success only when the rig confirmed it.
+
+Payload of ``telemetry/loop`` (little-endian): header ``<4sHHIH`` = magic ``b"HILT"``, version
+1, number of fields F, message sequence number, number of samples N; then N x F float32 in the
+order of :data:`FIELDS` (SI: s, rad, rad/s, rad/s^2, N m, V; lateness and compute in us).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from hil.record import layout as R
+
+FIELDS = ("t", "az_stabilization_error", "el_stabilization_error", "az_rate_fused",
+          "el_rate_fused", "az_accel_fused", "el_accel_fused", "az_torque", "el_torque",
+          "az_command_v", "el_command_v", "az_controller_mode", "el_controller_mode",
+          "lateness_us", "compute_us", "status")
+_TIMING = {"lateness_us": 1, "compute_us": 2}  # columns of the timing rows (hil.record.layout)
+_TICK_AT = np.array([i for i, f in enumerate(FIELDS) if f not in _TIMING])
+_TICK_COLS = np.array([R.INDEX[f] for f in FIELDS if f not in _TIMING])
+_TIMING_AT = np.array([FIELDS.index(f) for f in _TIMING])
+_TIMING_COLS = np.array(list(_TIMING.values()))
+HEADER = struct.Struct("<4sHHIH")
+MAGIC, VERSION = b"HILT", 1
+LOOPBACK = "tcp/127.0.0.1"
+
+
+def session_config(listen: str | None = None, connect: str | None = None,
+                   config_file: str | Path | None = None):
+    """A Zenoh peer config: multicast and gossip scouting off, endpoints on loopback only;
+    a user's config file replaces all of it (it is theirs to open up)."""
+    import zenoh
+
+    if config_file:
+        return zenoh.Config.from_file(str(config_file))
+    for ep in (listen, connect):
+        if ep is not None and not ep.startswith(LOOPBACK + ":"):
+            raise ValueError(f"endpoint {ep!r}: allowed {LOOPBACK}:PORT (loopback) unless a "
+                             "config file is given")
+    c = zenoh.Config()
+    c.insert_json5("mode", '"peer"')
+    c.insert_json5("scouting/multicast/enabled", "false")
+    c.insert_json5("scouting/gossip/enabled", "false")
+    c.insert_json5("listen/endpoints", json.dumps([listen] if listen else []))
+    c.insert_json5("connect/endpoints", json.dumps([connect] if connect else []))
+    if connect:  # a console started before the rig finds it within ~0.2 s of its listening
+        c.insert_json5("connect/retry", '{"period_init_ms": 100, "period_max_ms": 500, '
+                                        '"period_increase_factor": 1.5}')
+    return c
+
+
+class TelemetryPacker:
+    """Decimates record blocks to ``rate_hz`` and packs ``batch`` samples per payload."""
+
+    def __init__(self, loop_rate_hz: float, rate_hz: float, batch: int) -> None:
+        self.every = max(1, int(round(loop_rate_hz / rate_hz)))
+        self.batch = batch
+        self._buf = np.zeros((batch, len(FIELDS)), dtype="<f4")
+        self._n = 0
+        self._phase = 0
+        self.seq = 0
+        self.samples = 0
+
+    def pack(self, block: np.ndarray, timing: np.ndarray | None = None) -> list[bytes]:
+        """Payloads completed by these tick rows; ``timing``: their timing rows (t, lateness,
+        compute; fewer rows or None: NaN for the rest)."""
+        out = []
+        start = (-self._phase) % self.every
+        idx = range(start, block.shape[0], self.every)
+        self._phase = (self._phase + block.shape[0]) % self.every
+        nt = 0 if timing is None else timing.shape[0]
+        for k in idx:
+            sample = self._buf[self._n]
+            sample[_TICK_AT] = block[k, _TICK_COLS]
+            sample[_TIMING_AT] = timing[k, _TIMING_COLS] if k < nt else np.nan
+            self._n += 1
+            self.samples += 1
+            if self._n == self.batch:
+                out.append(self._payload())
+        return out
+
+    def flush(self) -> list[bytes]:
+        return [self._payload()] if self._n else []
+
+    def _payload(self) -> bytes:
+        head = HEADER.pack(MAGIC, VERSION, len(FIELDS), self.seq & 0xFFFFFFFF, self._n)
+        body = self._buf[:self._n].tobytes()
+        self.seq += 1
+        self._n = 0
+        return head + body
+
+
+def decode(payload: bytes) -> tuple[int, np.ndarray]:
+    """(sequence number, structured array of the samples) of one telemetry payload."""
+    magic, version, nf, seq, n = HEADER.unpack_from(payload)
+    if magic != MAGIC or version != VERSION or nf != len(FIELDS):
+        raise ValueError(f"not a hil telemetry v{VERSION} payload ({magic!r}, v{version}, {nf})")
+    dt = np.dtype([(f, "<f4") for f in FIELDS])
+    return seq, np.frombuffer(payload, dtype=dt, count=n, offset=HEADER.size)
+
+
+class TelemetryPublisher:
+    """The rig's Zenoh side: telemetry, status queryable, liveliness token, run events."""
+
+    def __init__(self, cfg, status: dict, loop_rate_hz: float, on_abort=None) -> None:
+        import zenoh
+
+        self.zenoh = zenoh
+        self.prefix = f"hil/{cfg.rig_id}"
+        self.session = zenoh.open(session_config(listen=cfg.listen, config_file=cfg.config_file))
+        self.status = dict(status)
+        self.packer = TelemetryPacker(loop_rate_hz, cfg.rate_hz, cfg.batch)
+        self._pub = self.session.declare_publisher(
+            f"{self.prefix}/telemetry/loop", congestion_control=zenoh.CongestionControl.DROP)
+        self._events = self.session.declare_publisher(
+            f"{self.prefix}/events", congestion_control=zenoh.CongestionControl.DROP)
+        self._queryable = self.session.declare_queryable(f"{self.prefix}/status", self._answer)
+        self._token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
+        self.loop_rate_hz = loop_rate_hz
+        self._abort = None
+        self._on_abort = on_abort
+        if cfg.abort and on_abort is not None:  # the only remote command; off by default
+            self._abort = self.session.declare_queryable(f"{self.prefix}/command/abort",
+                                                         self._abort_query)
+
+    def _answer(self, query) -> None:
+        query.reply(query.key_expr, json.dumps(self.status))
+
+    def _abort_query(self, query) -> None:
+        """The abort command is a query, so the sender learns that it was accepted: the reply
+        comes after the flag the loop reads on its next tick is set (access control decides
+        who may send the query; nobody else gets a reply)."""
+        self._on_abort()
+        query.reply(query.key_expr, json.dumps({"accepted": True, "state": "stopping",
+                                                "run_id": self.status.get("run_id"),
+                                                "pid": self.status.get("pid"),
+                                                "host": self.status.get("host")}))
+
+    def event(self, kind: str, **info) -> None:
+        self._events.put(json.dumps({"event": kind, "run_id": self.status.get("run_id")} | info))
+
+    def publish(self, block: np.ndarray, timing: np.ndarray | None = None) -> None:
+        for payload in self.packer.pack(block, timing):
+            self._pub.put(payload)
+        if block.shape[0]:
+            self.status["ticks"] = self.status.get("ticks", 0) + int(block.shape[0])
+            self.status["elapsed_s"] = self.status["ticks"] / self.loop_rate_hz
+
+    def close(self, state: str, fault: str | None = None) -> None:
+        for payload in self.packer.flush():
+            self._pub.put(payload)
+        self.status["state"] = state
+        self.status["fault"] = fault
+        self.event("fault" if fault else "stop", reason=fault)
+        self._token.undeclare()
+        self.session.close()
