@@ -13,16 +13,11 @@ from typing import Any, TypeVar
 import annotated_types
 import pydantic
 
+from hil.errors import ConfigError
+
+__all__ = ["ConfigError", "load_model", "read_text_file", "read_toml", "validate"]
+
 M = TypeVar("M", bound=pydantic.BaseModel)
-
-
-class ConfigError(ValueError):
-    """A data file that cannot be used. ``str()`` is the full, multi-line operator message."""
-
-    def __init__(self, path: Path | str, problems: list[str]) -> None:
-        self.path = str(path)
-        self.problems = problems
-        super().__init__("\n".join(f"{self.path}: {p}" for p in problems))
 
 
 MAX_FILE_BYTES = 4 * 2**20

@@ -8,7 +8,7 @@ import numpy as np
 from mcap.reader import make_reader
 
 from hil.record.mcap_write import tick_encoder, timing_encoder
-from hil.config.validation import ConfigError
+from hil.errors import ConfigError
 
 LOG_SCHEMAS = ("hil_msgs/msg/Tick", "hil_msgs/msg/TickNoTruth", "hil_msgs/msg/Timing")
 

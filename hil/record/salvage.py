@@ -18,7 +18,7 @@ from mcap.writer import CompressionType, Writer
 from hil.record.mcap_write import PARTIAL_SUFFIX
 from hil.record.mcap_read import MCAP_MAGIC
 from hil.record.layout import TICK_TOPIC
-from hil.config.validation import ConfigError
+from hil.errors import ConfigError
 
 
 def default_output(partial: Path) -> Path:

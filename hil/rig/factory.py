@@ -8,8 +8,12 @@ from __future__ import annotations
 
 from importlib.metadata import entry_points
 
+from typing import TYPE_CHECKING
+
 from hil.rig.interface import Rig
-from hil.config.rigfile import LoadedRig
+
+if TYPE_CHECKING:  # only the type: the rig layer sits below the file loaders
+    from hil.config.rigfile import LoadedRig
 
 
 class NoDriverError(RuntimeError):
