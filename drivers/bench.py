@@ -24,8 +24,13 @@ class BenchRig(RigLifecycle):
         self.io = NiDaqIO(spec)
         self.tick_source = DaqSampleClock(self.io)
         ser = spec.serial
-        self._serial_args = (ser.port, ser.baudrate, FrameFormat.from_rig(spec),
-                             ser.read_timeout_s, serial_port)
+        self._serial_args = (
+            ser.port,
+            ser.baudrate,
+            FrameFormat.from_rig(spec),
+            ser.read_timeout_s,
+            serial_port,
+        )
         self.card: SerialCard | None = None
         lim = (spec.axes.az.output_limit_v, spec.axes.el.output_limit_v)
         self._limit = lim
@@ -77,15 +82,24 @@ class BenchRig(RigLifecycle):
             self._enter_closed()
 
     def diagnostics(self) -> dict:
-        d = {"late_reads": self.io.late_reads, "skipped_ticks": self.tick_source.skipped,
-             "warnings": list(self.io.warnings)}
+        d = {
+            "late_reads": self.io.late_reads,
+            "skipped_ticks": self.tick_source.skipped,
+            "warnings": list(self.io.warnings),
+        }
         if self.card is not None:
             d["serial"] = self.card.stats()
         return d
 
 
-def build_bench_rig(spec: RigFile, base_motion=None, seed: int = 0, faults=None,
-                    loop_start_s: float = 0.0, realtime: bool = True) -> BenchRig:
+def build_bench_rig(
+    spec: RigFile,
+    base_motion=None,
+    seed: int = 0,
+    faults=None,
+    loop_start_s: float = 0.0,
+    realtime: bool = True,
+) -> BenchRig:
     """Entry point ``hil.rigs: bench``: base motion, seed and fault plans are the software
     plant's; the bench's base is the motion platform, run by its own controller."""
     return BenchRig(spec)

@@ -23,18 +23,28 @@ _SIM_STALE = int(Status.GYRO_STALE | Status.ENCODER_STALE)
 
 
 class BenchSimRig(SimulatedRig):
-    def __init__(self, spec: RigFile, base: BaseMotionArrays, seed: int,
-                 faults: FaultPlan | None = None, loop_start_s: float = 0.0,
-                 realtime: bool = False) -> None:
+    def __init__(
+        self,
+        spec: RigFile,
+        base: BaseMotionArrays,
+        seed: int,
+        faults: FaultPlan | None = None,
+        loop_start_s: float = 0.0,
+        realtime: bool = False,
+    ) -> None:
         super().__init__(spec, base, seed, faults, loop_start_s, realtime)
         ser = spec.serial
         fmt = FrameFormat.from_rig(spec)
         if ser.port != "pty":
-            raise ValueError(f"serial.port = {ser.port!r}: a bench-sim rig creates its card "
-                             "emulator's pseudo-terminal (allowed: 'pty')")
+            raise ValueError(
+                f"serial.port = {ser.port!r}: a bench-sim rig creates its card "
+                "emulator's pseudo-terminal (allowed: 'pty')"
+            )
         self.emulator = CardEmulator(fmt, seed=seed)
         self.card = SerialCard(self.emulator.port, ser.baudrate, fmt, ser.read_timeout_s)
-        self._card_faults = [f for f in self.faults if f.kind in ("card_stopped", "card_corruption")]
+        self._card_faults = [
+            f for f in self.faults if f.kind in ("card_stopped", "card_corruption")
+        ]
 
     def _send_frame(self) -> None:
         if self._card_faults:
@@ -66,9 +76,14 @@ class BenchSimRig(SimulatedRig):
     def diagnostics(self) -> dict:
         """The serial path's counters for the run summary and the log."""
         e = self.emulator
-        return {"serial": self.card.stats(),
-                "emulator": {"sent": e.sent, "dropped": e.dropped,
-                             "corrupted_bytes": e.corrupted_bytes}}
+        return {
+            "serial": self.card.stats(),
+            "emulator": {
+                "sent": e.sent,
+                "dropped": e.dropped,
+                "corrupted_bytes": e.corrupted_bytes,
+            },
+        }
 
     def close(self) -> None:
         try:
@@ -78,8 +93,13 @@ class BenchSimRig(SimulatedRig):
             self.emulator.close()
 
 
-def build_bench_sim_rig(spec: RigFile, base: BaseMotionArrays, seed: int,
-                        faults: FaultPlan | None = None, loop_start_s: float = 0.0,
-                        realtime: bool = False) -> BenchSimRig:
+def build_bench_sim_rig(
+    spec: RigFile,
+    base: BaseMotionArrays,
+    seed: int,
+    faults: FaultPlan | None = None,
+    loop_start_s: float = 0.0,
+    realtime: bool = False,
+) -> BenchSimRig:
     """Entry point ``hil.rigs: bench-sim`` (see pyproject.toml)."""
     return BenchSimRig(spec, base, seed, faults, loop_start_s, realtime)

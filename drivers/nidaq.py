@@ -29,8 +29,12 @@ import warnings
 import numpy as np
 
 LATE_WARNINGS = (209800, 209801, 209802)
-_TERMINALS = {"differential": "DIFF", "rse": "RSE", "nrse": "NRSE",
-              "pseudodifferential": "PSEUDO_DIFF"}
+_TERMINALS = {
+    "differential": "DIFF",
+    "rse": "RSE",
+    "nrse": "NRSE",
+    "pseudodifferential": "PSEUDO_DIFF",
+}
 
 
 class NiDaqIO:
@@ -42,8 +46,9 @@ class NiDaqIO:
         self.daq = spec.daq
         self.period = 1.0 / spec.loop.rate_hz
         self.ai_names = [c.daq_channel for c in spec.accelerometers.channels]
-        self.ao_names = [f"{self.daq.device}/{c}" if "/" not in c else c
-                         for c in self.daq.ao_channels]
+        self.ao_names = [
+            f"{self.daq.device}/{c}" if "/" not in c else c for c in self.daq.ao_channels
+        ]
         self.accel_v = np.zeros(len(self.ai_names))
         self._out = np.zeros(2)
         self.ai = self.ao = self.watchdog = None
@@ -67,16 +72,21 @@ class NiDaqIO:
         term = getattr(TerminalConfiguration, _TERMINALS[d.ai_terminal])
         self.ai = self.nidaqmx.Task("hil-ai")
         for name in self.ai_names:
-            self.ai.ai_channels.add_ai_voltage_chan(name, terminal_config=term,
-                                                    min_val=-d.ai_range_v, max_val=d.ai_range_v,
-                                                    units=VoltageUnits.VOLTS)
-        self.ai.timing.cfg_samp_clk_timing(self.spec.loop.rate_hz,
-                                           sample_mode=AcquisitionType.HW_TIMED_SINGLE_POINT)
+            self.ai.ai_channels.add_ai_voltage_chan(
+                name,
+                terminal_config=term,
+                min_val=-d.ai_range_v,
+                max_val=d.ai_range_v,
+                units=VoltageUnits.VOLTS,
+            )
+        self.ai.timing.cfg_samp_clk_timing(
+            self.spec.loop.rate_hz, sample_mode=AcquisitionType.HW_TIMED_SINGLE_POINT
+        )
         self.ao = self.nidaqmx.Task("hil-ao")
         for name in self.ao_names:
-            self.ao.ao_channels.add_ao_voltage_chan(name, min_val=-d.ao_range_v,
-                                                    max_val=d.ao_range_v,
-                                                    units=VoltageUnits.VOLTS)
+            self.ao.ao_channels.add_ao_voltage_chan(
+                name, min_val=-d.ao_range_v, max_val=d.ao_range_v, units=VoltageUnits.VOLTS
+            )
         self.reader = AnalogMultiChannelReader(self.ai.in_stream)
         self.reader.verify_array_shape = False
         self.writer = AnalogMultiChannelWriter(self.ao.out_stream, auto_start=True)
@@ -95,15 +105,23 @@ class NiDaqIO:
 
         try:
             wd = WatchdogTask(self.daq.device, "hil-watchdog", timeout=self.daq.watchdog_s)
-            wd.cfg_watchdog_ao_expir_states([
-                AOExpirationState(physical_channel=name, expiration_state=0.0,
-                                  output_type=WatchdogAOExpirState.VOLTAGE)
-                for name in self.ao_names])
+            wd.cfg_watchdog_ao_expir_states(
+                [
+                    AOExpirationState(
+                        physical_channel=name,
+                        expiration_state=0.0,
+                        output_type=WatchdogAOExpirState.VOLTAGE,
+                    )
+                    for name in self.ao_names
+                ]
+            )
             wd.start()
             self.watchdog = wd
         except DaqError as exc:
-            self.warnings.append(f"no hardware watchdog on {self.daq.device} ({exc}); a crash "
-                                 "leaves the last command on the drives")
+            self.warnings.append(
+                f"no hardware watchdog on {self.daq.device} ({exc}); a crash "
+                "leaves the last command on the drives"
+            )
 
     def read(self) -> bool:
         """Wait for the next sample clock and read the 12 voltages; True if the read was late."""

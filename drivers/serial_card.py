@@ -24,8 +24,14 @@ _GYRO_BITS, _ENC_AZ, _ENC_EL = 0b111, 1 << 3, 1 << 4
 
 
 class SerialCard:
-    def __init__(self, port: str, baudrate: int, fmt: FrameFormat, read_timeout_s: float = 0.0,
-                 ser: serial.SerialBase | None = None) -> None:
+    def __init__(
+        self,
+        port: str,
+        baudrate: int,
+        fmt: FrameFormat,
+        read_timeout_s: float = 0.0,
+        ser: serial.SerialBase | None = None,
+    ) -> None:
         self.ser = ser or serial.serial_for_url(port, baudrate, timeout=0)
         self.decoder = FrameDecoder(fmt)
         self.read_timeout_s = read_timeout_s
@@ -76,10 +82,15 @@ class SerialCard:
 
     def stats(self) -> dict:
         d = self.decoder
-        return {"frames": d.frames, "crc_errors": d.crc_errors, "corrected": d.corrected,
-                "implausible": d.implausible,
-                "garbage_bytes": d.garbage_bytes,
-                "sequence_gaps": d.sequence_gaps, "stale_ticks": self.stale_ticks}
+        return {
+            "frames": d.frames,
+            "crc_errors": d.crc_errors,
+            "corrected": d.corrected,
+            "implausible": d.implausible,
+            "garbage_bytes": d.garbage_bytes,
+            "sequence_gaps": d.sequence_gaps,
+            "stale_ticks": self.stale_ticks,
+        }
 
     def close(self) -> None:
         self.ser.close()

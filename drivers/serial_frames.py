@@ -49,20 +49,38 @@ class FrameFormat:
     max_encoder_step_counts: tuple[int, int] = (0, 0)  # largest count change per frame (az, el)
 
     @classmethod
-    def from_spec(cls, frame, gyro_range_dps: float = 375.0,
-                  counts_per_rev: tuple[int, int] | None = None) -> FrameFormat:
+    def from_spec(
+        cls, frame, gyro_range_dps: float = 375.0, counts_per_rev: tuple[int, int] | None = None
+    ) -> FrameFormat:
         """From a rig file's ``serial.frame`` table, the gyros' range and the encoders'
         resolution (for the largest encoder step per frame)."""
-        steps = (0, 0) if counts_per_rev is None else tuple(
-            max(1, int(math.ceil(frame.max_encoder_step_deg / 360.0 * c))) for c in counts_per_rev)
-        return cls(frame.sync, frame.byte_order, frame.gyro_lsb_dps, frame.crc_init,
-                   frame.correct_single_bit, gyro_range_dps, frame.max_gyro_step_dps, steps)
+        steps = (
+            (0, 0)
+            if counts_per_rev is None
+            else tuple(
+                max(1, int(math.ceil(frame.max_encoder_step_deg / 360.0 * c)))
+                for c in counts_per_rev
+            )
+        )
+        return cls(
+            frame.sync,
+            frame.byte_order,
+            frame.gyro_lsb_dps,
+            frame.crc_init,
+            frame.correct_single_bit,
+            gyro_range_dps,
+            frame.max_gyro_step_dps,
+            steps,
+        )
 
     @classmethod
     def from_rig(cls, spec) -> FrameFormat:
         ax = spec.axes
-        return cls.from_spec(spec.serial.frame, spec.gyros.range_dps,
-                             (ax.az.encoder_counts_per_rev, ax.el.encoder_counts_per_rev))
+        return cls.from_spec(
+            spec.serial.frame,
+            spec.gyros.range_dps,
+            (ax.az.encoder_counts_per_rev, ax.el.encoder_counts_per_rev),
+        )
 
     @property
     def prefix(self) -> str:
@@ -78,8 +96,13 @@ class Frame:
 
     __slots__ = ("seq", "gyro_dps", "encoder_counts", "status")
 
-    def __init__(self, seq: int, gyro_dps: tuple[float, float, float],
-                 encoder_counts: tuple[int, int], status: int) -> None:
+    def __init__(
+        self,
+        seq: int,
+        gyro_dps: tuple[float, float, float],
+        encoder_counts: tuple[int, int],
+        status: int,
+    ) -> None:
         self.seq = seq
         self.gyro_dps = gyro_dps
         self.encoder_counts = encoder_counts
@@ -94,9 +117,16 @@ class FrameEncoder:
 
     def encode(self, seq: int, gyro_dps, encoder_counts, status: int = 0) -> bytes:
         lsb = self.fmt.gyro_lsb_dps
-        body = self._body.pack(seq & 0xFFFF, *(int(round(g / lsb)) for g in gyro_dps),
-                               int(encoder_counts[0]), int(encoder_counts[1]), status & 0xFFFF)
-        return self.fmt.sync_bytes + body + self._crc.pack(binascii.crc_hqx(body, self.fmt.crc_init))
+        body = self._body.pack(
+            seq & 0xFFFF,
+            *(int(round(g / lsb)) for g in gyro_dps),
+            int(encoder_counts[0]),
+            int(encoder_counts[1]),
+            status & 0xFFFF,
+        )
+        return (
+            self.fmt.sync_bytes + body + self._crc.pack(binascii.crc_hqx(body, self.fmt.crc_init))
+        )
 
 
 class FrameDecoder:
@@ -128,8 +158,7 @@ class FrameDecoder:
         (a CRC-16 also passes some 4-bit errors: measured 2 in 64,285 such frames)."""
         return not status & ~STATUS_BITS and all(abs(x) <= self._max_g for x in g)
 
-    def _plausible(self, seq: int, g: tuple[int, int, int], ea: int, ee: int,
-                   status: int) -> bool:
+    def _plausible(self, seq: int, g: tuple[int, int, int], ea: int, ee: int, status: int) -> bool:
         """Whether a corrected frame's fields could have come from the card (module doc)."""
         if not self._in_range(g, status):
             return False
@@ -141,8 +170,10 @@ class FrameDecoder:
         last = self._last
         if any(abs(x - y) > self._max_dg * step for x, y in zip(g, last[:3])):
             return False
-        return (abs(ea - last[3]) <= self._max_de[0] * step
-                and abs(ee - last[4]) <= self._max_de[1] * step)
+        return (
+            abs(ea - last[3]) <= self._max_de[0] * step
+            and abs(ee - last[4]) <= self._max_de[1] * step
+        )
 
     def _correct(self, body: bytes, crc: int) -> bytes | None:
         """The body with its one flipped bit undone, or None (not a single-bit error)."""
@@ -173,7 +204,7 @@ class FrameDecoder:
             if n - j < FRAME_LEN:
                 i = j
                 break
-            body = bytes(buf[j + 2:j + 26])
+            body = bytes(buf[j + 2 : j + 26])
             (crc,) = self._crc.unpack_from(buf, j + 26)
             if binascii.crc_hqx(body, self.fmt.crc_init) != crc:
                 self.crc_errors += 1
@@ -204,7 +235,7 @@ class FrameDecoder:
         del buf[:i]
         if len(buf) > self._max:  # never grows without bound on a stream of garbage
             self.garbage_bytes += len(buf) - FRAME_LEN
-            del buf[:len(buf) - FRAME_LEN]
+            del buf[: len(buf) - FRAME_LEN]
         return out
 
 

@@ -22,8 +22,15 @@ from hil.config.faults import FaultPlan
 from hil.plant import dynamics as gd
 from hil.estimation.kinematics import AccelerometerArray
 from hil.plant.model import BaseMotionArrays, GimbalPlant, PlantParameters
-from hil.rig.interface import (GroundTruth, RawSample, RigLifecycle, RigState, Status, VirtualClock,
-                     WallClock)
+from hil.rig.interface import (
+    GroundTruth,
+    RawSample,
+    RigLifecycle,
+    RigState,
+    Status,
+    VirtualClock,
+    WallClock,
+)
 from hil.config.rigfile import RigFile
 from hil.units import deg2_to_rad2, deg_to_rad, g_to_mps2, rad_to_counts, volts_to_torque
 
@@ -32,9 +39,15 @@ _SAMPLE_FAULTS = ("nan_value", "encoder_jump", "driver_exception", "compute_stal
 
 
 class SimulatedRig(RigLifecycle):
-    def __init__(self, spec: RigFile, base: BaseMotionArrays, seed: int,
-                 faults: FaultPlan | None = None, loop_start_s: float = 0.0,
-                 realtime: bool = False) -> None:
+    def __init__(
+        self,
+        spec: RigFile,
+        base: BaseMotionArrays,
+        seed: int,
+        faults: FaultPlan | None = None,
+        loop_start_s: float = 0.0,
+        realtime: bool = False,
+    ) -> None:
         super().__init__()
         pl = spec.plant
         period = 1.0 / spec.loop.rate_hz
@@ -44,11 +57,19 @@ class SimulatedRig(RigLifecycle):
         self._gyro_lag = int(round(pl.gyro_delay_s / h))
         self._accel_lag = int(round(pl.accel_delay_s / h))
         history = max(self._gyro_lag, self._accel_lag) + int(MAX_EXTRA_DELAY_S / h) + 2
-        self.plant = GimbalPlant(PlantParameters(spec), base, pl.substeps_per_tick, period,
-                                 history, (deg_to_rad(pl.initial_az_deg),
-                                           deg_to_rad(pl.initial_el_deg)))
-        self.tick_source = (WallClock(period, self._advance, spec.loop.realtime.spin_us * 1e-6)
-                            if realtime else VirtualClock(period, self._advance))
+        self.plant = GimbalPlant(
+            PlantParameters(spec),
+            base,
+            pl.substeps_per_tick,
+            period,
+            history,
+            (deg_to_rad(pl.initial_az_deg), deg_to_rad(pl.initial_el_deg)),
+        )
+        self.tick_source = (
+            WallClock(period, self._advance, spec.loop.realtime.spin_us * 1e-6)
+            if realtime
+            else VirtualClock(period, self._advance)
+        )
         self._realtime = realtime
         self._planned_t0 = float(self.plant.p[gd.P_T0])
         if realtime:  # the base stays still until the loop is activated (see activate)
@@ -65,10 +86,17 @@ class SimulatedRig(RigLifecycle):
         # true offsets of this unit (what zeroing removes), drawn once from the seed
         self._offset_v = self._rng.standard_normal(n) * pl.accel_offset_std_v
         self._accel_range = g_to_mps2(acc.range_g)
-        self._sens = np.ascontiguousarray(np.column_stack([
-            np.array([sensors[c.sensor].position_m for c in acc.channels], float),
-            np.array([sensors[c.sensor].direction(c.axis) for c in acc.channels], float),
-            self._scale, self._bias_v, self._offset_v]))
+        self._sens = np.ascontiguousarray(
+            np.column_stack(
+                [
+                    np.array([sensors[c.sensor].position_m for c in acc.channels], float),
+                    np.array([sensors[c.sensor].direction(c.axis) for c in acc.channels], float),
+                    self._scale,
+                    self._bias_v,
+                    self._offset_v,
+                ]
+            )
+        )
         sp = np.zeros(6)
         sp[gd.S_NOISE] = self._channel_noise(spec)
         sp[gd.S_RANGE] = self._accel_range
@@ -80,7 +108,7 @@ class SimulatedRig(RigLifecycle):
         iv = self.plant.iv
         iv[gd.I_GLAG] = self._gyro_lag
         iv[gd.I_ALAG] = self._accel_lag
-        iv[gd.I_GAX:gd.I_GAX + 3] = ["xyz".index(a) for a in spec.gyros.axes]
+        iv[gd.I_GAX : gd.I_GAX + 3] = ["xyz".index(a) for a in spec.gyros.axes]
         self._accel_buf = np.zeros(n)
         self._gyro_buf = np.zeros(3)
         self._status = 0
@@ -114,9 +142,23 @@ class SimulatedRig(RigLifecycle):
         """Load the compiled kernels before the wall clock starts (a first call loads them from
         numba's cache, tens of ms, which would otherwise be skipped ticks at the start)."""
         pl = self.plant
-        gd.tick(pl.state.copy(), pl.p, pl.params.bodies, pl.base_packed, pl.base_table, pl.cmd.copy(),
-                pl.hist.copy(), pl.truth.copy(), pl.iv.copy(), pl.scratch.copy(), self._sens,
-                self._sp, self._noise.copy(), self._accel_buf.copy(), self._gyro_buf.copy())
+        gd.tick(
+            pl.state.copy(),
+            pl.p,
+            pl.params.bodies,
+            pl.base_packed,
+            pl.base_table,
+            pl.cmd.copy(),
+            pl.hist.copy(),
+            pl.truth.copy(),
+            pl.iv.copy(),
+            pl.scratch.copy(),
+            self._sens,
+            self._sp,
+            self._noise.copy(),
+            self._accel_buf.copy(),
+            self._gyro_buf.copy(),
+        )
 
     def arm(self) -> None:
         if self._realtime:
@@ -176,8 +218,15 @@ class SimulatedRig(RigLifecycle):
 
     def _sample_now(self) -> None:
         self._draw_noise()
-        self._status = gd.read_sensors(self.plant.hist, self.plant.iv, self._sens, self._sp,
-                                       self._noise, self._accel_buf, self._gyro_buf)
+        self._status = gd.read_sensors(
+            self.plant.hist,
+            self.plant.iv,
+            self._sens,
+            self._sp,
+            self._noise,
+            self._accel_buf,
+            self._gyro_buf,
+        )
 
     def _advance(self) -> None:
         """One tick of physics with the held command, then the sensors at its end."""
@@ -186,9 +235,23 @@ class SimulatedRig(RigLifecycle):
         pl = self.plant
         pl.cmd[0] = self._torque[0] + self._extra_torque[0]
         pl.cmd[1] = self._torque[1] + self._extra_torque[1]
-        self._status = gd.tick(pl.state, pl.p, pl.params.bodies, pl.base_packed, pl.base_table, pl.cmd,
-                               pl.hist, pl.truth, pl.iv, pl.scratch, self._sens, self._sp,
-                               self._noise, self._accel_buf, self._gyro_buf)
+        self._status = gd.tick(
+            pl.state,
+            pl.p,
+            pl.params.bodies,
+            pl.base_packed,
+            pl.base_table,
+            pl.cmd,
+            pl.hist,
+            pl.truth,
+            pl.iv,
+            pl.scratch,
+            self._sens,
+            self._sp,
+            self._noise,
+            self._accel_buf,
+            self._gyro_buf,
+        )
 
     def _encoder_counts(self) -> tuple[int, int]:
         """The encoders' readings of the bearings' relative angles now."""
@@ -262,13 +325,18 @@ class SimulatedRig(RigLifecycle):
             elif f.kind == "channel_dropped":
                 sample.accel_v[ch] = 0.0
             else:
-                sample.accel_v[ch] = (self._bias_v[ch] + self._offset_v[ch]
-                                      + self._scale[ch] * self._accel_range)
+                sample.accel_v[ch] = (
+                    self._bias_v[ch] + self._offset_v[ch] + self._scale[ch] * self._accel_range
+                )
 
 
-def build_simulated_rig(spec: RigFile, base: BaseMotionArrays, seed: int,
-                        faults: FaultPlan | None = None, loop_start_s: float = 0.0,
-                        realtime: bool = False) -> SimulatedRig:
+def build_simulated_rig(
+    spec: RigFile,
+    base: BaseMotionArrays,
+    seed: int,
+    faults: FaultPlan | None = None,
+    loop_start_s: float = 0.0,
+    realtime: bool = False,
+) -> SimulatedRig:
     """Entry point ``hil.rigs: simulated`` (see pyproject.toml)."""
     return SimulatedRig(spec, base, seed, faults, loop_start_s, realtime)
-

@@ -24,20 +24,29 @@ _T42 = {
 
 
 def _table(rows: dict) -> dict[tuple[str, str, float], float]:
-    return {(axis, ctl, f): float(v)
-            for axis, per in rows.items()
-            for ctl, vals in zip(THESIS_CONTROLLERS, per)
-            for f, v in zip(FREQUENCIES_HZ, vals)}
+    return {
+        (axis, ctl, f): float(v)
+        for axis, per in rows.items()
+        for ctl, vals in zip(THESIS_CONTROLLERS, per)
+        for f, v in zip(FREQUENCIES_HZ, vals)
+    }
 
 
 REFERENCES = {"table-3.2": _table(_T32), "table-4.2": _table(_T42)}
 """{reference name: {(axis, controller, frequency_hz): urad}}."""
-REFERENCE_TITLES = {"table-3.2": "thesis Table 3.2 (simulation)",
-                    "table-4.2": "thesis Table 4.2 (experiment)"}
+REFERENCE_TITLES = {
+    "table-3.2": "thesis Table 3.2 (simulation)",
+    "table-4.2": "thesis Table 4.2 (experiment)",
+}
 
 
-def thesis_value(reference: str | None, axis: str, controller: str,
-                 frequency_hz: float | None, amplitude_pp_deg: float | None) -> float | None:
+def thesis_value(
+    reference: str | None,
+    axis: str,
+    controller: str,
+    frequency_hz: float | None,
+    amplitude_pp_deg: float | None,
+) -> float | None:
     """The thesis's figure for a run, when the run is one of Table 3.1's (same frequency and
     amplitude to 1e-6) and the reference has it; None otherwise."""
     if reference not in REFERENCES or frequency_hz is None or amplitude_pp_deg is None:

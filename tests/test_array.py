@@ -26,8 +26,9 @@ def channels(positions, rotations):
 
 
 def measure(pos, dirs, w, a, f0):
-    return np.array([np.dot(u, specific_force(tuple(w), tuple(a), tuple(f0), r))
-                     for r, u in zip(pos, dirs)])
+    return np.array(
+        [np.dot(u, specific_force(tuple(w), tuple(a), tuple(f0), r)) for r, u in zip(pos, dirs)]
+    )
 
 
 @settings(max_examples=150, deadline=None)

@@ -54,8 +54,10 @@ CSV_CASES = {
 def test_bad_recordings_are_refused_by_check_and_run(tmp_path, case):
     text, words = CSV_CASES[case]
     prof = recorded(tmp_path, text)
-    for args in (["check", prof], ["run", "--axis", "az", "--profile", prof, "--duration", "2",
-                                   "--log", tmp_path / "x.mcap"]):
+    for args in (
+        ["check", prof],
+        ["run", "--axis", "az", "--profile", prof, "--duration", "2", "--log", tmp_path / "x.mcap"],
+    ):
         res = invoke(args)
         assert res.exit_code == 2 and words in res.output, (args, res.output)
     assert not (tmp_path / "x.mcap").exists()
@@ -67,35 +69,54 @@ def test_a_recording_that_is_a_link_to_dev_zero_is_refused_without_reading_it(tm
     assert res.exit_code == 2 and "not a regular file" in res.output
 
 
-@pytest.mark.parametrize("body, words", [
-    ('kind = "random"\nmotion = "yaw"\nband_hz = [0.2, 3.0]\nlength_s = 0.001\nrms_deg = 0.1\n',
-     "length_s"),
-    ('kind = "chirp"\nmotion = "yaw"\nf_start_hz = 1.0\nf_end_hz = 2.0\nsweep_s = 3e-5\n'
-     'amplitude_pp_deg = 0.1\n', "sweep_s"),
-    ('kind = "random"\nmotion = "yaw"\nband_hz = [0.2, 0.3]\nlength_s = 1.0\nrms_deg = 0.1\n',
-     "holds no frequency"),
-])
+@pytest.mark.parametrize(
+    "body, words",
+    [
+        (
+            'kind = "random"\nmotion = "yaw"\nband_hz = [0.2, 3.0]\nlength_s = 0.001\nrms_deg = 0.1\n',
+            "length_s",
+        ),
+        (
+            'kind = "chirp"\nmotion = "yaw"\nf_start_hz = 1.0\nf_end_hz = 2.0\nsweep_s = 3e-5\n'
+            "amplitude_pp_deg = 0.1\n",
+            "sweep_s",
+        ),
+        (
+            'kind = "random"\nmotion = "yaw"\nband_hz = [0.2, 0.3]\nlength_s = 1.0\nrms_deg = 0.1\n',
+            "holds no frequency",
+        ),
+    ],
+)
 def test_profiles_a_run_could_not_build_are_refused(tmp_path, body, words):
     prof = tmp_path / "p.toml"
     prof.write_text('name = "p"\n' + body)
-    for args in (["check", prof], ["run", "--axis", "az", "--profile", prof, "--duration", "2",
-                                   "--log", tmp_path / "x.mcap"]):
+    for args in (
+        ["check", prof],
+        ["run", "--axis", "az", "--profile", prof, "--duration", "2", "--log", tmp_path / "x.mcap"],
+    ):
         res = invoke(args)
         assert res.exit_code == 2 and words in res.output, (args, res.output)
 
 
-@pytest.mark.parametrize("content, words", [
-    ("\ufeffkind = 1\n".encode("utf-16"), "not UTF-8"),
-    (os.urandom(64) + b"\xff", "not UTF-8"),
-    (("a = " + "[" * 3000 + "]" * 3000 + "\n").encode(), "nested too deeply"),
-    (b"kind = 'simulated'\nname = 'x'\n[axes\n", "not valid TOML"),
-    (b"", "field `kind`"),
-])
+@pytest.mark.parametrize(
+    "content, words",
+    [
+        ("\ufeffkind = 1\n".encode("utf-16"), "not UTF-8"),
+        (os.urandom(64) + b"\xff", "not UTF-8"),
+        (("a = " + "[" * 3000 + "]" * 3000 + "\n").encode(), "nested too deeply"),
+        (b"kind = 'simulated'\nname = 'x'\n[axes\n", "not valid TOML"),
+        (b"", "field `kind`"),
+    ],
+)
 def test_unreadable_rig_files(tmp_path, content, words):
     rig = tmp_path / "rig.toml"
     rig.write_bytes(content)
-    for args in (["check", rig], ["run", "--rig", rig, "--axis", "az", "--profile", "yaw-1hz"],
-                 ["design", "--rig", rig], ["identify", "sweep", "--rig", rig, "--axis", "az"]):
+    for args in (
+        ["check", rig],
+        ["run", "--rig", rig, "--axis", "az", "--profile", "yaw-1hz"],
+        ["design", "--rig", rig],
+        ["identify", "sweep", "--rig", rig, "--axis", "az"],
+    ):
         res = invoke(args)
         assert res.exit_code == 2 and words in res.output, (args, res.output)
 
@@ -104,11 +125,14 @@ def test_paths_that_are_folders_or_too_long(tmp_path):
     long = tmp_path / ("x" * 300 + ".toml")
     folder = tmp_path / "folder.toml"
     folder.mkdir()
-    for args in (["check", long], ["check", folder], ["run", "--rig", long, "--axis", "az",
-                                                      "--profile", "yaw-1hz"],
-                 ["run", "--axis", "az", "--profile", "x" * 300],
-                 ["run", "--axis", "az", "--profile", folder],
-                 ["run", "--rig", folder, "--axis", "az", "--profile", "yaw-1hz"]):
+    for args in (
+        ["check", long],
+        ["check", folder],
+        ["run", "--rig", long, "--axis", "az", "--profile", "yaw-1hz"],
+        ["run", "--axis", "az", "--profile", "x" * 300],
+        ["run", "--axis", "az", "--profile", folder],
+        ["run", "--rig", folder, "--axis", "az", "--profile", "yaw-1hz"],
+    ):
         res = invoke(args)
         assert res.exit_code == 2, (args, res.output)
 
@@ -124,8 +148,21 @@ def test_a_bench_sim_rig_with_a_real_port_is_refused(tmp_path):
 def test_a_fault_this_rig_kind_cannot_inject_is_refused(tmp_path):
     plan = tmp_path / "plan.toml"
     plan.write_text('[[faults]]\nkind = "card_stopped"\nstart_s = 1.0\n')
-    res = invoke(["run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "2",
-                  "--faults", plan, "--log", tmp_path / "x.mcap"])
+    res = invoke(
+        [
+            "run",
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "2",
+            "--faults",
+            plan,
+            "--log",
+            tmp_path / "x.mcap",
+        ]
+    )
     assert res.exit_code == 2 and "a simulated rig cannot inject it" in res.output
     res = invoke(["check", plan, "--rig", SIM])
     assert res.exit_code == 2 and "card_stopped" in res.output
@@ -134,8 +171,12 @@ def test_a_fault_this_rig_kind_cannot_inject_is_refused(tmp_path):
 
 def _log(tmp_path) -> Path:
     log = tmp_path / "good.mcap"
-    assert invoke(["run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "2", "--log",
-                   log]).exit_code == 0
+    assert (
+        invoke(
+            ["run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "2", "--log", log]
+        ).exit_code
+        == 0
+    )
     return log
 
 
@@ -145,8 +186,13 @@ def test_hostile_logs_for_replay_and_salvage(tmp_path):
     flipped = bytearray(good)
     for _ in range(8):
         flipped[rng.randrange(200, len(good) - 200)] ^= 1 << rng.randrange(8)
-    cases = {"empty": b"", "random": os.urandom(4096), "truncated": good[: len(good) // 3],
-             "bit-flipped": bytes(flipped), "text": b"hello\n"}
+    cases = {
+        "empty": b"",
+        "random": os.urandom(4096),
+        "truncated": good[: len(good) // 3],
+        "bit-flipped": bytes(flipped),
+        "text": b"hello\n",
+    }
     for name, data in cases.items():
         f = tmp_path / f"{name}.mcap"
         f.write_bytes(data)

@@ -16,8 +16,11 @@ CAMPAIGN = PROFILES / "campaigns" / "beyond-thesis.toml"
 
 
 def _cells(rows):
-    return {(r["axis"], r["controller"], r["frequency_hz"]): r["stabilization_std_urad"]
-            for r in rows if r["status"] == "ok"}
+    return {
+        (r["axis"], r["controller"], r["frequency_hz"]): r["stabilization_std_urad"]
+        for r in rows
+        if r["status"] == "ok"
+    }
 
 
 def _beats(cells):
@@ -64,14 +67,16 @@ def test_dob_ff_still_wins_when_the_plant_has_30_percent_more_friction(tmp_path)
     text = (PROFILES / "rigs" / "simulated.toml").read_text()
     for old in ("0.140", "0.011"):
         new = f"{float(old) * 1.3:.4f}"
-        text, n = re.subn(rf"^(coulomb_friction_nm|stiction_nm) = {old}", rf"\1 = {new}",
-                          text, flags=re.M)
+        text, n = re.subn(
+            rf"^(coulomb_friction_nm|stiction_nm) = {old}", rf"\1 = {new}", text, flags=re.M
+        )
         assert n == 2
     rig = tmp_path / "rig.toml"
     rig.write_text(text)
     camp = tmp_path / CAMPAIGN.name  # without dob: the two controllers compared
-    camp.write_text(CAMPAIGN.read_text().replace('["sdf-lqr", "dob", "dob-ff"]',
-                                                 '["sdf-lqr", "dob-ff"]'))
+    camp.write_text(
+        CAMPAIGN.read_text().replace('["sdf-lqr", "dob", "dob-ff"]', '["sdf-lqr", "dob-ff"]')
+    )
     rows = run_campaign(load_campaign(camp, rig_override=rig), tmp_path / "out", jobs=2)
     assert len(rows) == 20
     assert not _beats(_cells(rows)), _beats(_cells(rows))

@@ -28,7 +28,7 @@ def write_campaign(tmp_path, body: str, name: str = "c") -> Path:
     return p
 
 
-SMALL = '''rig = "simulated"
+SMALL = """rig = "simulated"
 duration_s = {duration}
 settle_s = 0.5
 reference = "table-3.2"
@@ -40,7 +40,7 @@ profiles = ["yaw-1hz", "yaw-5hz"]
 axes = ["el"]
 controllers = ["standard"]
 profiles = ["pitch-1hz"]
-'''
+"""
 
 
 def test_shipped_campaigns_check():
@@ -54,18 +54,36 @@ def test_shipped_campaigns_check():
     assert len(load_campaign(CAMPAIGNS / "smoke.toml").runs) == 8
 
 
-@pytest.mark.parametrize("body, field, words", [
-    ('[[group]]\naxes = ["az"]\ncontrollers = ["standard", "pid"]\nprofiles = ["yaw-1hz"]\n',
-     "group.0.controllers.1", "standard"),
-    ('duration_s = -3\n[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n',
-     "duration_s", "> 0"),
-    ('[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz", "nope"]\n',
-     "group.0.profiles.1", "no profile named 'nope'"),
-    ('rig = "bench"\n[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n',
-     "group.0.profiles.0", "platform.yaw.acceleration"),
-    ('settle_s = 30\n[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n',
-     "settle_s", "below duration_s"),
-])
+@pytest.mark.parametrize(
+    "body, field, words",
+    [
+        (
+            '[[group]]\naxes = ["az"]\ncontrollers = ["standard", "pid"]\nprofiles = ["yaw-1hz"]\n',
+            "group.0.controllers.1",
+            "standard",
+        ),
+        (
+            'duration_s = -3\n[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n',
+            "duration_s",
+            "> 0",
+        ),
+        (
+            '[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz", "nope"]\n',
+            "group.0.profiles.1",
+            "no profile named 'nope'",
+        ),
+        (
+            'rig = "bench"\n[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n',
+            "group.0.profiles.0",
+            "platform.yaw.acceleration",
+        ),
+        (
+            'settle_s = 30\n[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n',
+            "settle_s",
+            "below duration_s",
+        ),
+    ],
+)
 def test_bad_campaigns_fail_naming_file_and_field(tmp_path, body, field, words):
     path = write_campaign(tmp_path, body)
     with pytest.raises(ConfigError) as exc:
@@ -88,8 +106,9 @@ def small_campaign(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("camp")
     path = write_campaign(tmp, SMALL.format(duration=2.0))
     out = tmp / "out"
-    res = CliRunner().invoke(main, ["campaign", str(path), "--out", str(out), "--jobs", "2",
-                                    "--json"])
+    res = CliRunner().invoke(
+        main, ["campaign", str(path), "--out", str(out), "--jobs", "2", "--json"]
+    )
     assert res.exit_code == 0, res.output
     return path, out, json.loads(res.stdout)
 
@@ -105,11 +124,21 @@ def test_campaign_runs_in_parallel_and_records_every_run(small_campaign):
     doc = json.loads((out / "results.json").read_text())
     runs = doc["runs"]
     assert [r["run_id"] for r in runs] == [
-        "az-standard-yaw-1hz-seed1", "az-standard-yaw-5hz-seed1", "az-lte-yaw-1hz-seed1",
-        "az-lte-yaw-5hz-seed1", "el-standard-pitch-1hz-seed1"]
+        "az-standard-yaw-1hz-seed1",
+        "az-standard-yaw-5hz-seed1",
+        "az-lte-yaw-1hz-seed1",
+        "az-lte-yaw-5hz-seed1",
+        "el-standard-pitch-1hz-seed1",
+    ]
     for r in runs:
-        for key in ("axis", "controller", "frequency_hz", "amplitude_pp_deg",
-                    "stabilization_std_urad", "status"):
+        for key in (
+            "axis",
+            "controller",
+            "frequency_hz",
+            "amplitude_pp_deg",
+            "stabilization_std_urad",
+            "status",
+        ):
             assert r[key] is not None, key
         assert r["status"] == "ok" and r["stabilization_std_urad"] > 0
         topics, meta = read_run(out / r["mcap"])  # each run's log reads back
@@ -124,8 +153,10 @@ def test_the_same_campaign_gives_the_same_numbers(small_campaign, tmp_path):
     path, out, _ = small_campaign
     checked = load_campaign(path)
     rows = run_campaign(checked, tmp_path / "again", jobs=1)  # sequential, in this process
-    first = {r["run_id"]: r["stabilization_std_urad"] for r in
-             json.loads((out / "results.json").read_text())["runs"]}
+    first = {
+        r["run_id"]: r["stabilization_std_urad"]
+        for r in json.loads((out / "results.json").read_text())["runs"]
+    }
     assert {r["run_id"]: r["stabilization_std_urad"] for r in rows} == first  # bit for bit
 
 
@@ -139,8 +170,18 @@ def test_killed_campaign_resumes_without_redoing_finished_runs(tmp_path):
     body = SMALL.format(duration=8.0)
     path = write_campaign(tmp_path, body)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "hil.cli.main", "campaign", str(path), "--out", str(out),
-           "--jobs", "1", "--no-report"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "hil.cli.main",
+        "campaign",
+        str(path),
+        "--out",
+        str(out),
+        "--jobs",
+        "1",
+        "--no-report",
+    ]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     results = out / "results.json"
     deadline = time.monotonic() + 120
@@ -156,8 +197,9 @@ def test_killed_campaign_resumes_without_redoing_finished_runs(tmp_path):
     proc.wait()
     before = {r["run_id"]: r for r in json.loads(results.read_text())["runs"]}
     assert 2 <= len(before) < 5
-    res = subprocess.run(cmd + ["--resume", "--json"], cwd=ROOT, capture_output=True, text=True,
-                         timeout=300)
+    res = subprocess.run(
+        cmd + ["--resume", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
     assert res.returncode == 0, res.stderr
     after = {r["run_id"]: r for r in json.loads(results.read_text())["runs"]}
     assert len(after) == 5 and all(r["status"] == "ok" for r in after.values())
@@ -187,8 +229,10 @@ def test_a_failed_run_is_recorded_and_the_campaign_goes_on(tmp_path, monkeypatch
 
 
 def test_bench_campaign_asks_before_arming_and_stops_when_declined(tmp_path):
-    body = ('rig = "bench"\nallow_envelope = true\n[[group]]\naxes = ["az"]\n'
-            'controllers = ["standard"]\nprofiles = ["yaw-1hz", "yaw-2hz"]\n')
+    body = (
+        'rig = "bench"\nallow_envelope = true\n[[group]]\naxes = ["az"]\n'
+        'controllers = ["standard"]\nprofiles = ["yaw-1hz", "yaw-2hz"]\n'
+    )
     checked = load_campaign(write_campaign(tmp_path, body))
     asked = []
 
@@ -220,8 +264,9 @@ def test_report_has_the_thesis_table_traces_and_bars(small_campaign):
     assert res.exit_code == 0 and "report.html" in res.output
 
 
-def test_ctrl_c_on_a_sequential_campaign_records_the_run_as_aborted_and_stops(tmp_path,
-                                                                              monkeypatch):
+def test_ctrl_c_on_a_sequential_campaign_records_the_run_as_aborted_and_stops(
+    tmp_path, monkeypatch
+):
     import hil.loop.run
 
     real = hil.loop.run.run_test
@@ -245,7 +290,10 @@ def test_ctrl_c_on_a_sequential_campaign_records_the_run_as_aborted_and_stops(tm
     finally:
         hil_stop.clear()
     rows = json.loads((tmp_path / "out" / "results.json").read_text())["runs"]
-    assert [(r["profile"], r["status"]) for r in rows] == [("yaw-1hz", "ok"), ("yaw-5hz", "aborted")]
+    assert [(r["profile"], r["status"]) for r in rows] == [
+        ("yaw-1hz", "ok"),
+        ("yaw-5hz", "aborted"),
+    ]
     assert calls == ["yaw-1hz", "yaw-5hz"]  # nothing ran after the interrupt
 
 
@@ -269,15 +317,15 @@ def test_resume_refuses_another_campaigns_folder_and_deletes_nothing(small_campa
     edited = tmp_path / "edited"
     edited.mkdir()
     same_name = write_campaign(edited, SMALL.format(duration=3.0))
-    res = CliRunner().invoke(main, ["campaign", str(same_name), "--out", str(folder),
-                                    "--resume"])
+    res = CliRunner().invoke(main, ["campaign", str(same_name), "--out", str(folder), "--resume"])
     assert res.exit_code == 2 and "different file" in res.output, res.output
     assert (folder / "results.json").read_text() == before
 
 
 @pytest.mark.parametrize("damage", ["truncate", "garbage", "not-a-list", "bad-row", "nan"])
-def test_a_damaged_results_file_fails_resume_and_report_with_one_line(small_campaign, tmp_path,
-                                                                      damage):
+def test_a_damaged_results_file_fails_resume_and_report_with_one_line(
+    small_campaign, tmp_path, damage
+):
     path, out, _ = small_campaign
     folder = _copy_folder(out, tmp_path)
     results = folder / "results.json"
@@ -296,8 +344,11 @@ def test_a_damaged_results_file_fails_resume_and_report_with_one_line(small_camp
     else:
         doc["runs"][0]["stabilization_std_urad"] = "lots"
         results.write_text(json.dumps(doc))
-    for args in (["campaign", str(path), "--out", str(folder), "--resume"],
-                 ["report", str(folder)], ["report", str(folder), "--format", "html"]):
+    for args in (
+        ["campaign", str(path), "--out", str(folder), "--resume"],
+        ["report", str(folder)],
+        ["report", str(folder), "--format", "html"],
+    ):
         res = CliRunner().invoke(main, args)
         assert res.exit_code == 2, (args, res.output)
         assert "results.json" in res.output and "Traceback" not in res.output

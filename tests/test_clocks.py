@@ -63,10 +63,13 @@ def test_a_realtime_run_reports_the_throttling_its_spin_would_meet(tmp_path):
     text = (PROFILES / "rigs" / "simulated.toml").read_text()
     # the throttled loop stalls ~50 ms a second: this test is about the warning, so the stall
     # limit (which stops such a run, tests/test_safety.py) is raised above what it stalls
-    rig.write_text(text.replace("rate_hz = 1000.0", "rate_hz = 1000.0\n\n[loop.realtime]\n"
-                                "spin_us = 1000", 1) + "\n[safety]\nmax_stall_ms = 500\n")
-    res = CliRunner().invoke(main, ["bench", "realtime", "--duration", "1", "--rig", str(rig),
-                                    "--json"])
+    rig.write_text(
+        text.replace("rate_hz = 1000.0", "rate_hz = 1000.0\n\n[loop.realtime]\nspin_us = 1000", 1)
+        + "\n[safety]\nmax_stall_ms = 500\n"
+    )
+    res = CliRunner().invoke(
+        main, ["bench", "realtime", "--duration", "1", "--rig", str(rig), "--json"]
+    )
     assert res.exit_code == 0, res.output
     out = json.loads(res.output.strip().splitlines()[-1])
     runtime = int(Path("/proc/sys/kernel/sched_rt_runtime_us").read_text())

@@ -25,9 +25,23 @@ def test_lte_filter_is_the_thesis_butterworth(sim_rig):
 def test_lte_beats_standard_at_1hz_azimuth(tmp_path):
     out = {}
     for name in ("standard", "lte"):
-        res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz",
-                                        "--controller", name, "--duration", "10", "--json",
-                                        "--log", str(tmp_path / f"{name}.mcap")])
+        res = CliRunner().invoke(
+            main,
+            [
+                "run",
+                "--axis",
+                "az",
+                "--profile",
+                "yaw-1hz",
+                "--controller",
+                name,
+                "--duration",
+                "10",
+                "--json",
+                "--log",
+                str(tmp_path / f"{name}.mcap"),
+            ],
+        )
         assert res.exit_code == 0, res.output
         out[name] = json.loads(res.output)["stabilization_std_urad"]
     assert out["lte"] < out["standard"]  # the thesis's order (Table 3.2: 22 < 31)
@@ -36,9 +50,25 @@ def test_lte_beats_standard_at_1hz_azimuth(tmp_path):
 def test_the_four_controllers_order_as_the_thesis_at_1hz_azimuth(tmp_path):
     std = {}
     for name in ("standard", "lte", "accel-loop", "sdf-lqr"):
-        res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz",
-                                        "--controller", name, "--duration", "20", "--seed", "1",
-                                        "--json", "--log", str(tmp_path / f"{name}.mcap")])
+        res = CliRunner().invoke(
+            main,
+            [
+                "run",
+                "--axis",
+                "az",
+                "--profile",
+                "yaw-1hz",
+                "--controller",
+                name,
+                "--duration",
+                "20",
+                "--seed",
+                "1",
+                "--json",
+                "--log",
+                str(tmp_path / f"{name}.mcap"),
+            ],
+        )
         assert res.exit_code == 0, res.output
         std[name] = json.loads(res.output)["stabilization_std_urad"]
     # Table 3.2, azimuth, 1 Hz: 14 <= 16 < 22 < 31 urad
@@ -46,16 +76,32 @@ def test_the_four_controllers_order_as_the_thesis_at_1hz_azimuth(tmp_path):
 
 
 @pytest.mark.parametrize("controller", ["lte", "accel-loop", "sdf-lqr", "dob", "dob-ff"])
-def test_saturation_switches_to_standard_within_a_tick_without_a_torque_step(tmp_path,
-                                                                             controller):
+def test_saturation_switches_to_standard_within_a_tick_without_a_torque_step(tmp_path, controller):
     plan = tmp_path / "sat.toml"
     # P1.y (channel 4 of the shipped rig) feeds alpha_z, the azimuth's acceleration
-    plan.write_text('[[faults]]\nkind = "channel_saturated"\nchannel = 4\nstart_s = 2.0\n'
-                    'end_s = 3.0\n')
+    plan.write_text(
+        '[[faults]]\nkind = "channel_saturated"\nchannel = 4\nstart_s = 2.0\nend_s = 3.0\n'
+    )
     log = tmp_path / "c.mcap"
-    res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz", "--controller",
-                                    controller, "--duration", "4", "--faults", str(plan),
-                                    "--json", "--log", str(log)])
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--controller",
+            controller,
+            "--duration",
+            "4",
+            "--faults",
+            str(plan),
+            "--json",
+            "--log",
+            str(log),
+        ],
+    )
     assert res.exit_code == 0, res.output
     topics, meta = read_run(log)
     tick = topics["/hil/tick"]
@@ -85,15 +131,16 @@ def test_friction_feedforward_follows_the_bearing_and_knows_when_it_is_driven():
     from hil.control.laws import CoulombFrictionFeedforward
 
     dt = 1e-3
-    ff = CoulombFrictionFeedforward(0.14, band_radps=1e-3, lead_s=1e-3, engage_radps=0.01,
-                                    hold_s=0.5, dt=dt)
+    ff = CoulombFrictionFeedforward(
+        0.14, band_radps=1e-3, lead_s=1e-3, engage_radps=0.01, hold_s=0.5, dt=dt
+    )
     angle = 0.0
     for _ in range(10):  # sliding at +0.05 rad/s: the whole Coulomb torque, same sign
         angle += 0.05 * dt
         t = ff.step(angle)
     assert t == pytest.approx(0.14) and ff.driven
     angle += 0.5e-3 * dt  # inside the band: proportional (0.5e-3 / 1e-3), lead of a
-    t = ff.step(angle)    # decelerating bearing included: v^ = v + (v - v_prev) lead / dt
+    t = ff.step(angle)  # decelerating bearing included: v^ = v + (v - v_prev) lead / dt
     v, v_prev = 0.5e-3, 0.05
     assert t == pytest.approx(0.14 * max(-1.0, min(1.0, (v + (v - v_prev)) / 1e-3)))
     # at rest the held peak decays as exp(-t / 0.5 s): below 0.01 rad/s after 0.5 ln 5 = 0.80 s
@@ -110,7 +157,11 @@ def test_with_friction_fed_forward_the_observer_estimates_only_the_models_error(
     it): the plant's friction is -0.14 N m; the model's 0.10 N m is fed forward, the observer
     gets the rest."""
     from hil.control.design import binomial_q
-    from hil.control.laws import CoulombFrictionFeedforward, LoadTorqueController, StandardController
+    from hil.control.laws import (
+        CoulombFrictionFeedforward,
+        LoadTorqueController,
+        StandardController,
+    )
 
     dt, J = 1e-3, 0.04
 
@@ -124,6 +175,7 @@ def test_with_friction_fed_forward_the_observer_estimates_only_the_models_error(
             w += accel * dt
             torque = ctl.step(w, accel, True, 0.0, rel_angle=rel)
         return ctl
+
     plain = settle(None)
     assert plain.estimate == pytest.approx(-0.14, abs=2e-3)  # dob: the whole friction
     fed = settle(CoulombFrictionFeedforward(0.10, 1e-3, 0.0, 0.01, 0.5, dt))
@@ -136,8 +188,23 @@ def test_with_friction_fed_forward_the_observer_estimates_only_the_models_error(
 def test_dob_ff_leaves_a_bearing_the_base_does_not_turn_to_the_standard_law(tmp_path):
     # pitch motion turns the elevation bearing, not the azimuth one
     log = tmp_path / "p.mcap"
-    res = CliRunner().invoke(main, ["run", "--axis", "el", "--profile", "pitch-1hz", "--controller",
-                                    "dob-ff", "--duration", "3", "--json", "--log", str(log)])
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--axis",
+            "el",
+            "--profile",
+            "pitch-1hz",
+            "--controller",
+            "dob-ff",
+            "--duration",
+            "3",
+            "--json",
+            "--log",
+            str(log),
+        ],
+    )
     assert res.exit_code == 0, res.output
     tick = read_run(log)[0]["/hil/tick"]
     t = tick["t"] - tick["t"][0]

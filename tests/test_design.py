@@ -40,15 +40,17 @@ def test_closed_loop_poles_inside_the_unit_circle(sim_rig):
 
 def test_sdf_lqr_formulation_realizes_the_optimal_closed_loop():
     J = 0.04
-    d = sdf_lqr_design(J, q_angle=1e6, q_rate=1e2, q_accel=1e-3, q_integral=1e7, r=1.0,
-                       inertia_ratio=0.5)
+    d = sdf_lqr_design(
+        J, q_angle=1e6, q_rate=1e2, q_accel=1e-3, q_integral=1e7, r=1.0, inertia_ratio=0.5
+    )
     k = d.gains  # u = -(k_int x1 + k_theta x2 + k_omega x3 + k_alpha alpha)
     # on the nominal plant alpha = u / J: u (1 + k_alpha/J) = -k[:3] x, so the realized state
     # feedback is k[:3] / (1 + k_alpha/J), which must be the LQR's K_x
     assert np.allclose(k[:3] / (1 + k[3] / J), d.k_x, rtol=1e-12)
     realized = d.A - d.B @ (k[:3] / (1 + k[3] / J))[None, :]
-    assert np.allclose(np.sort_complex(np.linalg.eigvals(realized)), np.sort_complex(d.poles),
-                       rtol=1e-9)
+    assert np.allclose(
+        np.sort_complex(np.linalg.eigvals(realized)), np.sort_complex(d.poles), rtol=1e-9
+    )
     # weights change the gains
     d2 = sdf_lqr_design(J, q_angle=1e7, q_rate=1e2, q_accel=1e-3, q_integral=1e7, r=1.0)
     assert not np.allclose(d2.k_x, d.k_x)
@@ -68,14 +70,22 @@ def test_sdf_lqr_matches_the_analytic_single_axis_solution():
 
 
 def test_design_command_reports_and_plots(tmp_path):
-    res = CliRunner().invoke(main, ["design", "--controller", "standard", "--json",
-                                    "--plot", str(tmp_path)])
+    res = CliRunner().invoke(
+        main, ["design", "--controller", "standard", "--json", "--plot", str(tmp_path)]
+    )
     assert res.exit_code == 0, res.output
     rows = json.loads(res.output)
     assert {(r["axis"], r["controller"]) for r in rows} == {("az", "standard"), ("el", "standard")}
     for r in rows:
-        for key in ("stable", "phase_margin_deg", "gain_margin_db", "crossover_hz", "gains",
-                    "thesis_phase_margin_deg", "thesis_gain_margin_db"):
+        for key in (
+            "stable",
+            "phase_margin_deg",
+            "gain_margin_db",
+            "crossover_hz",
+            "gains",
+            "thesis_phase_margin_deg",
+            "thesis_gain_margin_db",
+        ):
             assert key in r
         assert r["stable"]
     assert (tmp_path / "bode-az-standard.png").stat().st_size > 10000
@@ -100,9 +110,24 @@ def test_all_eight_thesis_designs_are_stable_with_the_thesis_margins():
 
 def test_tune_meets_the_targets_and_writes_a_valid_rig(tmp_path):
     out = tmp_path / "tuned.toml"
-    res = CliRunner().invoke(main, ["design", "--tune", "--axis", "az", "--controller",
-                                    "standard", "--pm", "35", "--gm", "6", "--write", str(out),
-                                    "--json"])
+    res = CliRunner().invoke(
+        main,
+        [
+            "design",
+            "--tune",
+            "--axis",
+            "az",
+            "--controller",
+            "standard",
+            "--pm",
+            "35",
+            "--gm",
+            "6",
+            "--write",
+            str(out),
+            "--json",
+        ],
+    )
     assert res.exit_code == 0, res.output
     r = json.loads(res.output)[0]
     assert r["stable"] and r["phase_margin_deg"] >= 35 and r["gain_margin_db"] >= 6
@@ -112,13 +137,18 @@ def test_tune_meets_the_targets_and_writes_a_valid_rig(tmp_path):
     assert "# Standard PII2 controller" in out.read_text()  # comments kept
 
 
-@pytest.mark.parametrize("axis,controller,profile", [("az", "standard", "yaw-1hz"),
-                                                     ("el", "standard", "pitch-5hz")])
-def test_friction_error_prediction_agrees_with_the_simulated_run(sim_rig, axis, controller,
-                                                                 profile):
+@pytest.mark.parametrize(
+    "axis,controller,profile", [("az", "standard", "yaw-1hz"), ("el", "standard", "pitch-5hz")]
+)
+def test_friction_error_prediction_agrees_with_the_simulated_run(
+    sim_rig, axis, controller, profile
+):
     prof = find_profile(profile)
-    sim = run_test(RunRequest(rig=sim_rig, profile=prof, axis=axis, controller=controller,
-                              duration_s=20, seed=1)).stabilization_std_urad
+    sim = run_test(
+        RunRequest(
+            rig=sim_rig, profile=prof, axis=axis, controller=controller, duration_s=20, seed=1
+        )
+    ).stabilization_std_urad
     pred = 1e6 * friction_error_std(controller, axis, sim_rig.spec, prof.frequency_hz)
     # the prediction is the loop's linear response to the Coulomb square wave alone; the run
     # adds sensor noise (about 1 urad in quadrature), the stick phase at each reversal and the

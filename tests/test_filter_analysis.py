@@ -20,8 +20,15 @@ def cli_json(*args):
 
 def test_fused_filter_reproduces_the_thesis_acceleration_variance():
     r = cli_json("--q", "1e9", "--r-rate", "0.0054", "--r-accel", "58.25")
-    for key in ("rate_var", "accel_var", "rate_bw_3db_hz", "rate_bw_90deg_hz", "accel_bw_3db_hz",
-                "accel_bw_90deg_hz", "dt"):
+    for key in (
+        "rate_var",
+        "accel_var",
+        "rate_bw_3db_hz",
+        "rate_bw_90deg_hz",
+        "accel_bw_3db_hz",
+        "accel_bw_90deg_hz",
+        "dt",
+    ):
         assert key in r
     assert r["dt"] == 2e-4  # the thesis's 5 kHz step reproduces its figures
     # within 5 % of the thesis's 38.64 (issue 3's acceptance)
@@ -51,11 +58,14 @@ def test_fused_filter_has_the_higher_bandwidth_at_equal_output_noise():
     assert fused["accel_bandwidth_hz"] > 10 * ro_accel["accel_bandwidth_hz"]
 
 
-@pytest.mark.parametrize("dt,q,r_rate,r_accel,rate_only", [
-    (1e-3, 1e9, 0.0054, 58.25, False),
-    (5e-4, 3e7, 0.02, 10.0, False),
-    (2e-3, 2e4, 0.001, 1.0, True),
-])
+@pytest.mark.parametrize(
+    "dt,q,r_rate,r_accel,rate_only",
+    [
+        (1e-3, 1e9, 0.0054, 58.25, False),
+        (5e-4, 3e7, 0.02, 10.0, False),
+        (2e-3, 2e4, 0.001, 1.0, True),
+    ],
+)
 def test_any_dt_q_r_gives_what_the_discrete_filter_gives(dt, q, r_rate, r_accel, rate_only):
     """The analytic variances and responses against the running hot-path filter itself."""
     f = steady_state(dt, q, r_rate, None if rate_only else r_accel, rate_only)
@@ -114,8 +124,12 @@ def test_no_step_or_q_convention_reproduces_all_four_thesis_figures():
 
     rows = convention_table()
     keys = ("fused_rate_var", "fused_accel_var", "rate_only_accel_var", "rate_only_rate_var")
-    thesis = (THESIS["fused_rate_var"], THESIS["fused_accel_var"], THESIS["rate_only_accel_var"],
-              THESIS["rate_only_rate_var"])
+    thesis = (
+        THESIS["fused_rate_var"],
+        THESIS["fused_accel_var"],
+        THESIS["rate_only_accel_var"],
+        THESIS["rate_only_rate_var"],
+    )
     hits = [[close(r[k], t) for k, t in zip(keys, thesis)] for r in rows]
     assert not any(all(h) for h in hits)
     # Q per step at 0.2 ms reproduces the other three (the docstring's claim)

@@ -30,9 +30,16 @@ EXAMPLES = int(os.environ.get("HIL_FUZZ_EXAMPLES", "130"))
 RUN_BUDGET_S = 20.0
 SOURCES = {
     "rig": [PROFILES / "rigs" / f"{n}.toml" for n in ("simulated", "bench-sim", "bench")],
-    "profile": [PROFILES / "disturbances" / f"{n}.toml" for n in
-                ("yaw-1hz", "ship-motion-sines", "yaw-chirp-1-20hz", "yaw-random-0.2-3hz",
-                 "recorded-vehicle-yaw-pitch")],
+    "profile": [
+        PROFILES / "disturbances" / f"{n}.toml"
+        for n in (
+            "yaw-1hz",
+            "ship-motion-sines",
+            "yaw-chirp-1-20hz",
+            "yaw-random-0.2-3hz",
+            "recorded-vehicle-yaw-pitch",
+        )
+    ],
     "campaign": [PROFILES / "campaigns" / f"{n}.toml" for n in ("smoke", "thesis-simulation")],
 }
 FAULTS = """
@@ -57,17 +64,33 @@ delay_s = 0.002
 start_s = 0.1
 """
 LEAVES = {
-    "nan": math.nan, "inf": math.inf, "-inf": -math.inf, "huge": 1e300, "negative": -1.0,
-    "zero": 0, "tiny": 1e-300, "big-int": 2**62, "string": "x", "empty-string": "",
-    "true": True, "list": [1.0, 2.0], "empty-list": [], "table": {"a": 1},
+    "nan": math.nan,
+    "inf": math.inf,
+    "-inf": -math.inf,
+    "huge": 1e300,
+    "negative": -1.0,
+    "zero": 0,
+    "tiny": 1e-300,
+    "big-int": 2**62,
+    "string": "x",
+    "empty-string": "",
+    "true": True,
+    "list": [1.0, 2.0],
+    "empty-list": [],
+    "table": {"a": 1},
 }
 COUNT = {"cases": 0, "runs": 0}
 
 
 def _paths(node, prefix=()):
     """Every (path) to a value in the document: table keys and list indices."""
-    items = node.items() if isinstance(node, dict) else enumerate(node) \
-        if isinstance(node, list) else ()
+    items = (
+        node.items()
+        if isinstance(node, dict)
+        else enumerate(node)
+        if isinstance(node, list)
+        else ()
+    )
     for k, v in items:
         yield prefix + (k,)
         yield from _paths(v, prefix + (k,))
@@ -83,14 +106,21 @@ def _parent(doc, path):
 def mutations(draw, base: dict):
     doc = copy.deepcopy(base)
     if draw(st.integers(0, 9)) < 4:  # near-valid: one number scaled, as a mistyped value is
-        paths = [p for p in _paths(doc) if isinstance(_parent(doc, p)[p[-1]], (int, float))
-                 and not isinstance(_parent(doc, p)[p[-1]], bool)]
+        paths = [
+            p
+            for p in _paths(doc)
+            if isinstance(_parent(doc, p)[p[-1]], (int, float))
+            and not isinstance(_parent(doc, p)[p[-1]], bool)
+        ]
         if paths:
             path = draw(st.sampled_from(paths))
             parent, key = _parent(doc, path), path[-1]
             factor = draw(st.sampled_from([0.5, 0.9, 1.1, 2.0, 10.0]))
-            parent[key] = parent[key] * factor if isinstance(parent[key], float) \
+            parent[key] = (
+                parent[key] * factor
+                if isinstance(parent[key], float)
                 else int(parent[key] * factor)
+            )
             return doc
     for _ in range(draw(st.integers(1, 3))):
         paths = list(_paths(doc))
@@ -102,12 +132,16 @@ def mutations(draw, base: dict):
         numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
         # half the mutations keep a number a number (scaled, sign flipped): odd but often
         # valid plants, limits and profiles, so the 1 s runs see them too
-        op = draw(st.sampled_from(["scale"] * 8 + ["delete", "duplicate"] + list(LEAVES))
-                  if numeric else st.sampled_from(["delete", "duplicate"] + list(LEAVES)))
+        op = draw(
+            st.sampled_from(["scale"] * 8 + ["delete", "duplicate"] + list(LEAVES))
+            if numeric
+            else st.sampled_from(["delete", "duplicate"] + list(LEAVES))
+        )
         if op == "scale":
             factor = draw(st.sampled_from([0.0, 0.01, 0.5, 2.0, 10.0, 1000.0, -1.0]))
-            parent[key] = type(value)(value * factor) if isinstance(value, float) \
-                else int(value * factor)
+            parent[key] = (
+                type(value)(value * factor) if isinstance(value, float) else int(value * factor)
+            )
         elif op == "delete":
             del parent[key]
         elif op == "duplicate":
@@ -154,8 +188,9 @@ def _case(kind: str, source: Path, doc: dict, work: Path) -> None:
         shutil.copytree(source.parent / "recorded", work / "recorded")
     target = work / (source.name if kind != "faults" else "plan.toml")
     _write(doc, target)
-    check = _invoke(["check", str(target)] + (["--rig", str(SOURCES["rig"][0])]
-                                             if kind == "faults" else []))
+    check = _invoke(
+        ["check", str(target)] + (["--rig", str(SOURCES["rig"][0])] if kind == "faults" else [])
+    )
     if check.exit_code != 0 or kind == "campaign":
         return
     COUNT["runs"] += 1
@@ -169,19 +204,28 @@ def _case(kind: str, source: Path, doc: dict, work: Path) -> None:
         _invoke(run + ["--profile", "yaw-1hz", "--faults", str(target)])
 
 
-FUZZ = settings(max_examples=EXAMPLES, deadline=None, derandomize="HIL_FUZZ_EXAMPLES" not in os.environ,
-                suppress_health_check=list(HealthCheck), database=None)
+FUZZ = settings(
+    max_examples=EXAMPLES,
+    deadline=None,
+    derandomize="HIL_FUZZ_EXAMPLES" not in os.environ,
+    suppress_health_check=list(HealthCheck),
+    database=None,
+)
 
 
 @pytest.mark.parametrize("kind", ["rig", "profile", "campaign", "faults"])
 def test_mutated_files_end_in_exit_0_2_or_3(kind, tmp_path):
-    bases = ([tomllib.loads(FAULTS)] if kind == "faults"
-             else [tomllib.loads(p.read_text()) for p in SOURCES[kind]])
+    bases = (
+        [tomllib.loads(FAULTS)]
+        if kind == "faults"
+        else [tomllib.loads(p.read_text()) for p in SOURCES[kind]]
+    )
     sources = [tmp_path / "plan.toml"] if kind == "faults" else SOURCES[kind]
 
     @FUZZ
-    @given(st.integers(0, len(bases) - 1).flatmap(
-        lambda i: st.tuples(st.just(i), mutations(bases[i]))))
+    @given(
+        st.integers(0, len(bases) - 1).flatmap(lambda i: st.tuples(st.just(i), mutations(bases[i])))
+    )
     def fuzz(case):
         i, doc = case
         _case(kind, sources[i], doc, tmp_path / "case")

@@ -46,8 +46,9 @@ def test_friction_identification_recovers_the_thesis_values(axis, friction):
 
 def test_profile_beyond_the_envelope_is_reported_and_refused(tmp_path):
     bench = PROFILES / "rigs" / "bench.toml"
-    res = CliRunner().invoke(main, ["check", "--rig", str(bench),
-                                    str(PROFILES / "disturbances" / "yaw-1hz.toml")])
+    res = CliRunner().invoke(
+        main, ["check", "--rig", str(bench), str(PROFILES / "disturbances" / "yaw-1hz.toml")]
+    )
     assert res.exit_code == 2
     assert "yaw acceleration peak 187.5 deg/s^2 beyond +-140 deg/s^2" in res.output
     # a simulated rig with the same envelope refuses to run it, and runs it with the override
@@ -55,8 +56,19 @@ def test_profile_beyond_the_envelope_is_reported_and_refused(tmp_path):
     envelope = bench.read_text().split("[platform]", 1)[1].split("[daq]", 1)[0]
     rig = tmp_path / "sim-platform.toml"
     rig.write_text(sim + "\n[platform]" + envelope)
-    args = ["run", "--rig", str(rig), "--axis", "az", "--profile", "yaw-1hz", "--duration", "2",
-            "--log", str(tmp_path / "r.mcap")]
+    args = [
+        "run",
+        "--rig",
+        str(rig),
+        "--axis",
+        "az",
+        "--profile",
+        "yaw-1hz",
+        "--duration",
+        "2",
+        "--log",
+        str(tmp_path / "r.mcap"),
+    ]
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 2 and "platform.yaw.acceleration" in res.output
     assert not (tmp_path / "r.mcap").exists()  # refused before anything ran
@@ -67,8 +79,10 @@ def test_profile_beyond_the_envelope_is_reported_and_refused(tmp_path):
     # a profile inside the envelope passes the check (every Table 3.1 profile exceeds Table 4.1
     # somewhere: even 0.5 Hz at 20 deg p-p peaks at 31.4 deg/s against 30)
     slow = tmp_path / "yaw-slow.toml"
-    slow.write_text('name = "yaw-slow"\nkind = "sinusoid"\nmotion = "yaw"\nfrequency_hz = 0.2\n'
-                    'amplitude_pp_deg = 10.0\n')
+    slow.write_text(
+        'name = "yaw-slow"\nkind = "sinusoid"\nmotion = "yaw"\nfrequency_hz = 0.2\n'
+        "amplitude_pp_deg = 10.0\n"
+    )
     res = CliRunner().invoke(main, ["check", "--rig", str(bench), str(slow)])
     assert res.exit_code == 0 and "inside" in res.output
 
@@ -77,8 +91,19 @@ def test_same_seed_same_file_hash_of_the_raw_signals(tmp_path):
     hashes = []
     for name in ("a", "b"):
         log = tmp_path / f"{name}.mcap"
-        cli_json("run", "--axis", "el", "--profile", "pitch-2hz", "--duration", "3", "--seed", "9",
-                 "--log", str(log))
+        cli_json(
+            "run",
+            "--axis",
+            "el",
+            "--profile",
+            "pitch-2hz",
+            "--duration",
+            "3",
+            "--seed",
+            "9",
+            "--log",
+            str(log),
+        )
         topics, _ = read_run(log)
         tick = topics["/hil/tick"]
         raw = repack_fields(tick[["t", "accel_v", "gyro_dps", "encoder_counts", "status"]])
@@ -88,14 +113,27 @@ def test_same_seed_same_file_hash_of_the_raw_signals(tmp_path):
 
 def test_fault_plan_is_applied_and_checked(tmp_path):
     plan = tmp_path / "faults.toml"
-    plan.write_text('[[faults]]\nkind = "channel_dropped"\nchannel = 4\nstart_s = 0.5\n'
-                    'end_s = 1.0\n\n[[faults]]\nkind = "gyro_frame_loss"\nstart_s = 1.2\n'
-                    'end_s = 1.2035\n')  # 4 stale ticks: below safety.max_stale_ticks = 5
+    plan.write_text(
+        '[[faults]]\nkind = "channel_dropped"\nchannel = 4\nstart_s = 0.5\n'
+        'end_s = 1.0\n\n[[faults]]\nkind = "gyro_frame_loss"\nstart_s = 1.2\n'
+        "end_s = 1.2035\n"
+    )  # 4 stale ticks: below safety.max_stale_ticks = 5
     res = CliRunner().invoke(main, ["check", str(plan)])
     assert res.exit_code == 0 and "2 faults" in res.output
     log = tmp_path / "f.mcap"
-    cli_json("run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "2", "--faults",
-             str(plan), "--log", str(log))
+    cli_json(
+        "run",
+        "--axis",
+        "az",
+        "--profile",
+        "yaw-1hz",
+        "--duration",
+        "2",
+        "--faults",
+        str(plan),
+        "--log",
+        str(log),
+    )
     tick = read_run(log)[0]["/hil/tick"]
     t = tick["t"] - tick["t"][0]
     dropped = (t >= 0.5) & (t < 1.0)

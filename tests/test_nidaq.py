@@ -17,8 +17,15 @@ import serial
 
 import nidaqmx
 from nidaqmx._base_interpreter import BaseInterpreter
-from nidaqmx.constants import (AcquisitionType, Edge, FillMode, TerminalConfiguration,
-                               VoltageUnits, WatchdogAOExpirState, WDTTaskAction)
+from nidaqmx.constants import (
+    AcquisitionType,
+    Edge,
+    FillMode,
+    TerminalConfiguration,
+    VoltageUnits,
+    WatchdogAOExpirState,
+    WDTTaskAction,
+)
 from nidaqmx.errors import DaqError, DaqWarning
 
 from drivers.bench import BenchRig
@@ -64,14 +71,32 @@ def test_arming_configures_the_channels_timing_outputs_and_watchdog(interpreter,
     rig.arm()
     ai = calls_named(interpreter, "create_ai_voltage_chan")
     assert [c.args for c in ai] == [
-        ("task:hil-ai", f"Dev1/ai{i}", "", TerminalConfiguration.DIFF.value, -10.0, 10.0,
-         VoltageUnits.VOLTS.value, "") for i in range(12)]
+        (
+            "task:hil-ai",
+            f"Dev1/ai{i}",
+            "",
+            TerminalConfiguration.DIFF.value,
+            -10.0,
+            10.0,
+            VoltageUnits.VOLTS.value,
+            "",
+        )
+        for i in range(12)
+    ]
     (timing,) = calls_named(interpreter, "cfg_samp_clk_timing")
-    assert timing.args == ("task:hil-ai", 1000.0, "", Edge.RISING.value,
-                           AcquisitionType.HW_TIMED_SINGLE_POINT.value, 1000)
+    assert timing.args == (
+        "task:hil-ai",
+        1000.0,
+        "",
+        Edge.RISING.value,
+        AcquisitionType.HW_TIMED_SINGLE_POINT.value,
+        1000,
+    )
     ao = calls_named(interpreter, "create_ao_voltage_chan")
-    assert [c.args[:5] for c in ao] == [("task:hil-ao", "Dev1/ao0", "", -10.0, 10.0),
-                                        ("task:hil-ao", "Dev1/ao1", "", -10.0, 10.0)]
+    assert [c.args[:5] for c in ao] == [
+        ("task:hil-ao", "Dev1/ao0", "", -10.0, 10.0),
+        ("task:hil-ao", "Dev1/ao1", "", -10.0, 10.0),
+    ]
     (wd,) = calls_named(interpreter, "create_watchdog_timer_task_ex")
     assert wd.args == ("Dev1", "hil-watchdog", 0.05)
     (expir,) = calls_named(interpreter, "cfg_watchdog_ao_expir_states")
@@ -82,8 +107,11 @@ def test_arming_configures_the_channels_timing_outputs_and_watchdog(interpreter,
     names = [c[0] for c in interpreter.mock_calls]
     first_write = names.index("write_analog_f64")
     assert interpreter.mock_calls[first_write].args[5].tolist() == [0.0, 0.0]
-    starts = [i for i, c in enumerate(interpreter.mock_calls)
-              if c[0] == "start_task" and c.args == ("task:hil-ai",)]
+    starts = [
+        i
+        for i, c in enumerate(interpreter.mock_calls)
+        if c[0] == "start_task" and c.args == ("task:hil-ai",)
+    ]
     assert starts and first_write < starts[0]
     rig.close()
 
@@ -122,7 +150,10 @@ def test_stop_writes_zero_before_stopping_and_clearing(interpreter, bench):
     stops = [i for i, n in enumerate(names) if n in ("stop_task", "clear_task")]
     assert stops and min(stops) > last_write
     assert {c.args[0] for c in calls_named(interpreter, "clear_task")} == {
-        "task:hil-ai", "task:hil-ao", "task:wd"}
+        "task:hil-ai",
+        "task:hil-ao",
+        "task:wd",
+    }
     assert rig.last_volts == (0.0, 0.0)
 
 
@@ -144,8 +175,10 @@ def test_a_late_read_is_flagged_not_fatal(interpreter, bench):
     def late(handle, n, timeout, fill, data):
         data[:] = 1.0
         import warnings
-        warnings.warn(DaqWarning("Read did not complete before the arrival of the next sample "
-                                 "clock", 209800))
+
+        warnings.warn(
+            DaqWarning("Read did not complete before the arrival of the next sample clock", 209800)
+        )
         return 1
 
     rig.arm()
@@ -160,7 +193,8 @@ def test_a_late_read_is_flagged_not_fatal(interpreter, bench):
 
 def test_a_device_without_a_watchdog_gets_a_warning(interpreter, bench):
     interpreter.create_watchdog_timer_task_ex.side_effect = DaqError(
-        "watchdog not supported", -200452)
+        "watchdog not supported", -200452
+    )
     rig, _port, _spec = bench
     rig.arm()
     assert any("no hardware watchdog" in w for w in rig.diagnostics()["warnings"])
@@ -176,8 +210,10 @@ def test_without_the_ni_driver_the_error_is_clear():
 
 
 @pytest.mark.hardware
-@pytest.mark.skipif(not os.environ.get("HIL_NIDAQ_DEVICE"),
-                    reason="needs a real NI device: set HIL_NIDAQ_DEVICE (and HIL_SERIAL_PORT)")
+@pytest.mark.skipif(
+    not os.environ.get("HIL_NIDAQ_DEVICE"),
+    reason="needs a real NI device: set HIL_NIDAQ_DEVICE (and HIL_SERIAL_PORT)",
+)
 def test_on_real_hardware(tmp_path):  # pragma: no cover - not on CI
     from hil.config.profiles import find_profile
     from hil.loop.run import RunRequest, run_test
@@ -187,7 +223,14 @@ def test_on_real_hardware(tmp_path):  # pragma: no cover - not on CI
     text = rig.text.replace("Dev1", dev).replace('"/dev/ttyS0"', f'"{port}"')
     path = tmp_path / "bench.toml"
     path.write_text(text)
-    res = run_test(RunRequest(rig=load_rig(path), profile=find_profile("yaw-1hz"), axis="az",
-                              duration_s=2.0, log_path=tmp_path / "hw.mcap",
-                              allow_envelope=True))
+    res = run_test(
+        RunRequest(
+            rig=load_rig(path),
+            profile=find_profile("yaw-1hz"),
+            axis="az",
+            duration_s=2.0,
+            log_path=tmp_path / "hw.mcap",
+            allow_envelope=True,
+        )
+    )
     assert res.ticks == 2000

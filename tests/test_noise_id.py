@@ -9,8 +9,9 @@ from hil.cli.main import main
 
 
 def test_identify_noise_recovers_the_configured_covariances(tmp_path):
-    res = CliRunner().invoke(main, ["identify", "noise", "--duration", "20", "--out",
-                                    str(tmp_path), "--json"])
+    res = CliRunner().invoke(
+        main, ["identify", "noise", "--duration", "20", "--out", str(tmp_path), "--json"]
+    )
     assert res.exit_code == 0, res.output
     signals = {s["name"]: s for s in json.loads(res.output)["signals"]}
     for axis in "xyz":

@@ -22,15 +22,22 @@ def plant_spec(sim_rig, coupled=True, diagonal=False, rigid=True, centred=False,
         upd_az["stiffness_nm_per_rad"] = upd_el["stiffness_nm_per_rad"] = 0.0
     if centred:
         upd_az["cog_m"] = upd_el["cog_m"] = [0.0, 0.0, 0.0]
-    pl = pl.model_copy(update={"coupled": coupled, "drive_time_constant_s": 0.0,
-                               "azimuth": az.model_copy(update=upd_az),
-                               "elevation": el.model_copy(update=upd_el), **extra})
+    pl = pl.model_copy(
+        update={
+            "coupled": coupled,
+            "drive_time_constant_s": 0.0,
+            "azimuth": az.model_copy(update=upd_az),
+            "elevation": el.model_copy(update=upd_el),
+            **extra,
+        }
+    )
     return sim_rig.spec.model_copy(update={"plant": pl})
 
 
 def make(spec, base=None, initial=(0.0, 0.0), substeps=2):
-    return GimbalPlant(PlantParameters(spec), base or BaseMotionArrays([]), substeps, 1e-3, 8,
-                       initial)
+    return GimbalPlant(
+        PlantParameters(spec), base or BaseMotionArrays([]), substeps, 1e-3, 8, initial
+    )
 
 
 def yaw(amp, freq):
@@ -73,9 +80,17 @@ def test_axis_sticks_at_reversal_and_stays(sim_rig):
 
 
 def test_frictionless_axis_keeps_its_inertial_rate_while_the_base_yaws(sim_rig):
-    spec = sim_rig.spec.model_copy(update={"axes": sim_rig.spec.axes.model_copy(update={
-        "az": sim_rig.spec.axes.az.model_copy(update={"coulomb_friction_nm": 0.0,
-                                                       "stiction_nm": 0.0})})})
+    spec = sim_rig.spec.model_copy(
+        update={
+            "axes": sim_rig.spec.axes.model_copy(
+                update={
+                    "az": sim_rig.spec.axes.az.model_copy(
+                        update={"coulomb_friction_nm": 0.0, "stiction_nm": 0.0}
+                    )
+                }
+            )
+        }
+    )
     amp, w = 0.1, 2 * math.pi
     p = make(plant_spec(sim_rig.__class__(sim_rig.path, spec, "")), yaw(amp, 1.0))
     for _ in range(2250):
@@ -122,12 +137,26 @@ def test_azimuth_rate_squared_term_of_eq_2_86(sim_rig):
     M, h = np.empty((4, 4)), np.empty(4)
     R_B, w_B, a_B, a_O = np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3)
     work = [np.empty((4, 3, 3))] + [np.empty((4, 3)) for _ in range(4)]
-    gd.mass_and_bias(p.q.copy(), p.qd.copy(), R_B, w_B, a_B, a_O, 0.0, p.params.mass,
-                     p.params.cog, p.params.inertia, M, h, *work)
+    gd.mass_and_bias(
+        p.q.copy(),
+        p.qd.copy(),
+        R_B,
+        w_B,
+        a_B,
+        a_O,
+        0.0,
+        p.params.mass,
+        p.params.cog,
+        p.params.inertia,
+        M,
+        h,
+        *work,
+    )
     el = np.diag(spec.plant.elevation.inertia_kgm2)
     # eq. 2.81: J_I2 eps'' + eta'^2 sin eps cos eps (J_I3 - J_I1) = T
-    assert h[2] == pytest.approx(eta_dot**2 * math.sin(eps) * math.cos(eps) * (el[2] - el[0]),
-                                 rel=1e-12)
+    assert h[2] == pytest.approx(
+        eta_dot**2 * math.sin(eps) * math.cos(eps) * (el[2] - el[0]), rel=1e-12
+    )
 
 
 def test_uncoupled_plants_are_the_limit_of_the_coupled_one(sim_rig):
@@ -153,7 +182,10 @@ def test_unbalance_from_gravity_and_base_acceleration(sim_rig):
         p = make(spec, initial=(0.0, math.radians(deg)))
         for _ in range(200):
             p.advance(0.0, 0.0)
-        assert bool(p.q[2] == math.radians(deg)) is holds, (deg, m_d * 9.81 * math.sin(math.radians(deg)))
+        assert bool(p.q[2] == math.radians(deg)) is holds, (
+            deg,
+            m_d * 9.81 * math.sin(math.radians(deg)),
+        )
     # base surge acceleration a: torque m d a about the elevation axis (0.011 / m_d = 0.81 m/s^2)
     for accel, holds in ((0.5, True), (2.0, False)):
         w = 2 * math.pi * 1.0
@@ -168,9 +200,17 @@ def test_cogging_ripple_does_not_bias_the_friction_identification(sim_rig, tmp_p
     from hil.config.rigfile import LoadedRig
 
     pl = sim_rig.spec.plant
-    spec = sim_rig.spec.model_copy(update={"plant": pl.model_copy(update={
-        "azimuth": pl.azimuth.model_copy(update={"cogging_nm": 0.03,
-                                                  "cogging_cycles_per_rev": 360})})})
+    spec = sim_rig.spec.model_copy(
+        update={
+            "plant": pl.model_copy(
+                update={
+                    "azimuth": pl.azimuth.model_copy(
+                        update={"cogging_nm": 0.03, "cogging_cycles_per_rev": 360}
+                    )
+                }
+            )
+        }
+    )
     r = identify_friction(LoadedRig(sim_rig.path, spec, ""), "az")
     # the ripple (+-0.03 N m, one period per degree: Fig 3.4's fluctuating traces) cancels
     # between the legs compared at equal angles; 10 % as in issue 4's acceptance

@@ -24,8 +24,16 @@ def test_every_shipped_profile_loads_and_builds_its_base_motion():
 
 
 def test_linear_chirp_sweeps_its_instantaneous_frequency():
-    p = DisturbanceProfile(name="c", kind="chirp", motion="yaw", f_start_hz=1.0, f_end_hz=9.0,
-                           sweep_s=8.0, amplitude_pp_deg=2.0, taper_s=0.5)
+    p = DisturbanceProfile(
+        name="c",
+        kind="chirp",
+        motion="yaw",
+        f_start_hz=1.0,
+        f_end_hz=9.0,
+        sweep_s=8.0,
+        amplitude_pp_deg=2.0,
+        taper_s=0.5,
+    )
     pos, vel, acc = p.tables()["yaw"]
     t = np.arange(pos.size) * TABLE_DT
     # at mid-sweep (t = 4 s) the instantaneous frequency is 5 Hz: |acc| / |pos| peaks ~ (2 pi 5)^2
@@ -38,8 +46,16 @@ def test_linear_chirp_sweeps_its_instantaneous_frequency():
 
 
 def test_log_chirp_and_the_rate_and_acceleration_are_derivatives_of_the_position():
-    p = DisturbanceProfile(name="c", kind="chirp", motion="pitch", f_start_hz=0.5, f_end_hz=10.0,
-                           sweep_s=10.0, law="log", amplitude_pp_deg=1.0)
+    p = DisturbanceProfile(
+        name="c",
+        kind="chirp",
+        motion="pitch",
+        f_start_hz=0.5,
+        f_end_hz=10.0,
+        sweep_s=10.0,
+        law="log",
+        amplitude_pp_deg=1.0,
+    )
     pos, vel, acc = p.tables()["pitch"]
     # trapezoid integration of the tabulated rate gives the position back to 1e-3 of its range
     # (the trapezoid rule's own error at 1 ms is (w h)^2 / 12 = 3.3e-4 at 10 Hz)
@@ -50,8 +66,15 @@ def test_log_chirp_and_the_rate_and_acceleration_are_derivatives_of_the_position
 
 
 def test_random_profile_is_band_limited_reproducible_and_has_its_rms():
-    kw = dict(name="r", kind="random", motion="yaw", rms_deg=0.5, band_hz=(1.0, 4.0),
-              length_s=40.0, taper_s=0.0)
+    kw = dict(
+        name="r",
+        kind="random",
+        motion="yaw",
+        rms_deg=0.5,
+        band_hz=(1.0, 4.0),
+        length_s=40.0,
+        taper_s=0.0,
+    )
     a = DisturbanceProfile(**kw, seed=3).tables()["yaw"][0]
     b = DisturbanceProfile(**kw, seed=3).tables()["yaw"][0]
     c = DisturbanceProfile(**kw, seed=4).tables()["yaw"][0]
@@ -70,8 +93,9 @@ def test_recorded_profile_reads_a_csv_and_differentiates_it(tmp_path):
         fh.write("# a comment line\ntime_s,pitch_deg,z_m\n")
         for ti in t:
             fh.write(f"{ti:.4f},{2.0 * math.sin(2 * math.pi * f * ti):.6f},0.001\n")
-    (tmp_path / "rec.toml").write_text('name = "rec"\nkind = "recorded"\nfile = "rec.csv"\n'
-                                       'taper_s = 0.0\n')
+    (tmp_path / "rec.toml").write_text(
+        'name = "rec"\nkind = "recorded"\nfile = "rec.csv"\ntaper_s = 0.0\n'
+    )
     prof = load_profile(tmp_path / "rec.toml")
     tables = prof.tables()
     assert set(tables) == {"pitch", "heave"}
@@ -87,10 +111,13 @@ def test_recorded_profile_reads_a_csv_and_differentiates_it(tmp_path):
     assert peaks["pitch"][3] == pytest.approx(2 * w * w / DEG * DEG, rel=0.02)
 
 
-@pytest.mark.parametrize("header, problem", [
-    ("time_s,pitch_deg,wobble", "unknown: wobble"),
-    ("pitch_deg,yaw_deg", "one time column"),
-])
+@pytest.mark.parametrize(
+    "header, problem",
+    [
+        ("time_s,pitch_deg,wobble", "unknown: wobble"),
+        ("pitch_deg,yaw_deg", "one time column"),
+    ],
+)
 def test_bad_recording_names_the_file_and_the_column(tmp_path, header, problem):
     (tmp_path / "bad.csv").write_text(header + "\n0,1,2\n1,2,3\n")
     (tmp_path / "bad.toml").write_text('name = "bad"\nkind = "recorded"\nfile = "bad.csv"\n')
@@ -100,8 +127,9 @@ def test_bad_recording_names_the_file_and_the_column(tmp_path, header, problem):
 
 
 def test_missing_fields_of_a_chirp_are_named(tmp_path):
-    (tmp_path / "c.toml").write_text('name = "c"\nkind = "chirp"\nmotion = "yaw"\n'
-                                     'f_start_hz = 1.0\namplitude_pp_deg = 1.0\n')
+    (tmp_path / "c.toml").write_text(
+        'name = "c"\nkind = "chirp"\nmotion = "yaw"\nf_start_hz = 1.0\namplitude_pp_deg = 1.0\n'
+    )
     with pytest.raises(ConfigError) as exc:
         load_profile(tmp_path / "c.toml")
     assert "c.toml" in str(exc.value) and "f_end_hz" in str(exc.value)

@@ -19,9 +19,23 @@ from hil.record.telemetry import decode, session_config
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     log = tmp_path_factory.mktemp("rp") / "run.mcap"
-    res = CliRunner().invoke(main, ["run", "--axis", "el", "--controller", "accel-loop",
-                                    "--profile", "pitch-2hz", "--duration", "4", "--json",
-                                    "--log", str(log)])
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--axis",
+            "el",
+            "--controller",
+            "accel-loop",
+            "--profile",
+            "pitch-2hz",
+            "--duration",
+            "4",
+            "--json",
+            "--log",
+            str(log),
+        ],
+    )
     assert res.exit_code == 0, res.output
     return log, json.loads(res.output)
 
@@ -60,7 +74,9 @@ def test_republish_reaches_a_subscriber(recorded):
     th = threading.Thread(target=publish)
     th.start()
     sub = zenoh.open(session_config(connect=endpoint))
-    sub.declare_subscriber("hil/rp/telemetry/loop", lambda x: got.append(decode(x.payload.to_bytes())))
+    sub.declare_subscriber(
+        "hil/rp/telemetry/loop", lambda x: got.append(decode(x.payload.to_bytes()))
+    )
     th.join(60)
     time.sleep(0.3)
     sub.close()
@@ -79,4 +95,6 @@ def test_the_foxglove_layout_plots_fields_that_the_log_has():
         for path in panel["paths"]:
             topic, field = path["value"].rsplit(".", 1)
             assert (topic, field in R.FIELDS) == (R.TICK_TOPIC, True) or (
-                topic, field in R.TIMING_FIELDS) == (R.TIMING_TOPIC, True), path
+                topic,
+                field in R.TIMING_FIELDS,
+            ) == (R.TIMING_TOPIC, True), path

@@ -30,15 +30,39 @@ def mutate(tmp_path, pattern, replacement, name="rig.toml"):
 
 
 CASES = [
-    ("negative inertia", r"inertia_kgm2 = 0\.04", "inertia_kgm2 = -0.04",
-     "axes.az.inertia_kgm2", "-0.04", "> 0 and <= 100"),
+    (
+        "negative inertia",
+        r"inertia_kgm2 = 0\.04",
+        "inertia_kgm2 = -0.04",
+        "axes.az.inertia_kgm2",
+        "-0.04",
+        "> 0 and <= 100",
+    ),
     ("unknown key", r"^\[loop\]", "[loop]\nspeed = 3", "loop.speed", "unknown key", "rate_hz"),
-    ("11 channels", r'^  \{ sensor = "P3", axis = "z".*\n', "", "accelerometers.channels",
-     "11 entries", "exactly 12 entries"),
-    ("13 channels", r'^(  \{ sensor = "P3", axis = "z".*\n)', r"\1\1", "accelerometers.channels",
-     "13 entries", "exactly 12 entries"),
-    ("output over 10 V", r"output_limit_v = 10\.0", "output_limit_v = 12.5",
-     "axes.az.output_limit_v", "12.5", "<= 10"),
+    (
+        "11 channels",
+        r'^  \{ sensor = "P3", axis = "z".*\n',
+        "",
+        "accelerometers.channels",
+        "11 entries",
+        "exactly 12 entries",
+    ),
+    (
+        "13 channels",
+        r'^(  \{ sensor = "P3", axis = "z".*\n)',
+        r"\1\1",
+        "accelerometers.channels",
+        "13 entries",
+        "exactly 12 entries",
+    ),
+    (
+        "output over 10 V",
+        r"output_limit_v = 10\.0",
+        "output_limit_v = 12.5",
+        "axes.az.output_limit_v",
+        "12.5",
+        "<= 10",
+    ),
 ]
 
 
@@ -52,15 +76,20 @@ def test_bad_rig_file_names_file_field_value_and_range(tmp_path, case):
     assert str(path) in msg and f"`{field}`" in msg and value in msg and allowed in msg
     result = CliRunner().invoke(main, ["check", str(path)])
     assert result.exit_code == 2
-    result = CliRunner().invoke(main, ["run", "--rig", str(path), "--axis", "az",
-                                       "--profile", "yaw-1hz", "--duration", "0.1"])
+    result = CliRunner().invoke(
+        main,
+        ["run", "--rig", str(path), "--axis", "az", "--profile", "yaw-1hz", "--duration", "0.1"],
+    )
     assert result.exit_code == 2 and field in result.output
 
 
 def test_bad_profile_file_is_refused(tmp_path):
     path = tmp_path / "yaw-1hz.toml"
-    path.write_text((PROFILES / "disturbances" / "yaw-1hz.toml").read_text()
-                    .replace("frequency_hz = 1.0", "frequency_hz = -1.0"))
+    path.write_text(
+        (PROFILES / "disturbances" / "yaw-1hz.toml")
+        .read_text()
+        .replace("frequency_hz = 1.0", "frequency_hz = -1.0")
+    )
     result = CliRunner().invoke(main, ["check", str(path)])
     assert result.exit_code == 2
     assert "frequency_hz" in result.output and "-1.0" in result.output and "> 0" in result.output

@@ -22,9 +22,25 @@ def az_runs(tmp_path_factory):
     runner = CliRunner()
     results = []
     for name in ("a.mcap", "b.mcap"):
-        res = runner.invoke(main, ["run", "--axis", "az", "--controller", "standard", "--profile",
-                                   "yaw-1hz", "--duration", "20", "--seed", "1", "--json",
-                                   "--log", str(out / name)])
+        res = runner.invoke(
+            main,
+            [
+                "run",
+                "--axis",
+                "az",
+                "--controller",
+                "standard",
+                "--profile",
+                "yaw-1hz",
+                "--duration",
+                "20",
+                "--seed",
+                "1",
+                "--json",
+                "--log",
+                str(out / name),
+            ],
+        )
         assert res.exit_code == 0, res.output
         results.append(json.loads(res.output))
     return results
@@ -40,8 +56,23 @@ def test_azimuth_standard_1hz_matches_the_thesis(az_runs):
 
 
 def test_elevation_is_stabilized_better_than_azimuth(az_runs, tmp_path):
-    res = CliRunner().invoke(main, ["run", "--axis", "el", "--profile", "pitch-1hz", "--duration",
-                                    "20", "--seed", "1", "--json", "--log", str(tmp_path / "e.mcap")])
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--axis",
+            "el",
+            "--profile",
+            "pitch-1hz",
+            "--duration",
+            "20",
+            "--seed",
+            "1",
+            "--json",
+            "--log",
+            str(tmp_path / "e.mcap"),
+        ],
+    )
     assert res.exit_code == 0, res.output
     el = json.loads(res.output)
     # the thesis's reason (3.5.3): elevation's friction-to-inertia ratio is ~1 vs 3.5
@@ -58,7 +89,11 @@ def test_log_has_one_message_per_tick_and_the_run_metadata(az_runs):
     run = meta["run"]
     for key in ("rig_toml", "profile", "controller", "seed", "package_version", "start_time_utc"):
         assert run[key]
-    assert run["profile"] == "yaw-1hz" and run["seed"] == "1" and "kind = \"simulated\"" in run["rig_toml"]
+    assert (
+        run["profile"] == "yaw-1hz"
+        and run["seed"] == "1"
+        and 'kind = "simulated"' in run["rig_toml"]
+    )
     # the logged error reproduces the reported figure (settle 1 s = first 1000 ticks)
     err = topics["/hil/tick"]["az_stabilization_error"][1000:]
     assert err.std() * 1e6 == pytest.approx(az_runs[0]["stabilization_std_urad"], rel=1e-9)
@@ -91,10 +126,30 @@ def test_same_seed_gives_the_same_tick_bytes_across_processes(tmp_path):
 
     logs = [tmp_path / f"p{i}.mcap" for i in range(2)]
     for log in logs:  # two interpreters: nothing shared but the files
-        res = subprocess.run([sys.executable, "-m", "hil.cli.main", "run", "--axis", "el",
-                              "--controller", "sdf-lqr", "--profile", "pitch-2hz", "--duration",
-                              "3", "--seed", "7", "--log", str(log)], cwd=ROOT,
-                             capture_output=True, text=True, timeout=300)
+        res = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "hil.cli.main",
+                "run",
+                "--axis",
+                "el",
+                "--controller",
+                "sdf-lqr",
+                "--profile",
+                "pitch-2hz",
+                "--duration",
+                "3",
+                "--seed",
+                "7",
+                "--log",
+                str(log),
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert res.returncode == 0, res.stderr
     assert _tick_payload_digest(logs[0]) == _tick_payload_digest(logs[1])
     t0, t1 = (read_run(log)[0]["/hil/timing"] for log in logs)
@@ -121,8 +176,9 @@ def test_fault_drives_outputs_to_zero_and_keeps_every_recorded_tick(sim_rig, tmp
 
     monkeypatch.setattr(run_module, "build_rig", build)
     log = tmp_path / "fault.mcap"
-    req = RunRequest(rig=sim_rig, profile=find_profile("yaw-1hz"), axis="az", duration_s=5,
-                     log_path=log)
+    req = RunRequest(
+        rig=sim_rig, profile=find_profile("yaw-1hz"), axis="az", duration_s=5, log_path=log
+    )
     with pytest.raises(LoopFault, match="serial card stopped answering") as info:
         run_test(req)
     assert rigs[0].last_volts == (0.0, 0.0)

@@ -22,9 +22,26 @@ def run_with(tmp_path, fault: str, rig=SIM, extra=(), duration="4"):
     plan = tmp_path / "plan.toml"
     plan.write_text("[[faults]]\n" + fault)
     log = tmp_path / "f.mcap"
-    res = CliRunner().invoke(main, ["run", "--rig", str(rig), "--axis", "az", "--profile",
-                                    "yaw-1hz", "--duration", duration, "--json", "--log",
-                                    str(log), "--faults", str(plan), *extra])
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--rig",
+            str(rig),
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            duration,
+            "--json",
+            "--log",
+            str(log),
+            "--faults",
+            str(plan),
+            *extra,
+        ],
+    )
     return res, log
 
 
@@ -53,8 +70,9 @@ def test_crc_error_burst(tmp_path):
     # stale frames would trip first (5 in a row); with that limit relaxed the CRC limit acts
     rig = tmp_path / "rig.toml"
     rig.write_text(BENCH_SIM.read_text() + "\n[safety]\nmax_stale_ticks = 1000\n")
-    res, log = run_with(tmp_path, 'kind = "card_corruption"\nfraction = 0.05\nstart_s = 2.0\n',
-                        rig=rig)
+    res, log = run_with(
+        tmp_path, 'kind = "card_corruption"\nfraction = 0.05\nstart_s = 2.0\n', rig=rig
+    )
     # 5 % of bytes loses 41 % of the frames even with single-bit correction: more than 100
     # lost-frame ticks (safety.max_frame_errors) about 0.25 s after 2 s
     ticks = tripped(res, log, "serial CRC errors")
@@ -68,21 +86,24 @@ def test_nan_in_the_loop(tmp_path):
 
 
 def test_over_angle(tmp_path):
-    res, log = run_with(tmp_path, 'kind = "encoder_jump"\naxis = "el"\noffset_deg = 75\n'
-                        'start_s = 2.0\n')
+    res, log = run_with(
+        tmp_path, 'kind = "encoder_jump"\naxis = "el"\noffset_deg = 75\nstart_s = 2.0\n'
+    )
     tripped(res, log, "el over-angle", at_s=2.0)
 
 
 def test_over_speed(tmp_path):
-    res, log = run_with(tmp_path, 'kind = "encoder_jump"\naxis = "az"\noffset_deg = 5\n'
-                        'start_s = 2.0\n')
+    res, log = run_with(
+        tmp_path, 'kind = "encoder_jump"\naxis = "az"\noffset_deg = 5\nstart_s = 2.0\n'
+    )
     tripped(res, log, "az over-speed", at_s=2.0)
 
 
 def test_torque_at_the_limit_too_long(tmp_path):
     # 9.5 N m against the azimuth's 9.3 N m: the command saturates and stays there
-    res, log = run_with(tmp_path, 'kind = "disturbance_torque"\naxis = "az"\ntorque_nm = 9.5\n'
-                        'start_s = 2.0\n')
+    res, log = run_with(
+        tmp_path, 'kind = "disturbance_torque"\naxis = "az"\ntorque_nm = 9.5\nstart_s = 2.0\n'
+    )
     ticks = tripped(res, log, "az torque at its limit")
     t = ticks["t"] - ticks["t"][0]
     assert 2.5 < t[-1] < 2.6  # 0.5 s at the limit (safety.max_torque_at_limit_s) after it began
@@ -96,8 +117,12 @@ def test_driver_exception(tmp_path):
 
 
 def test_repeated_overruns_on_the_wall_clock(tmp_path):
-    res, log = run_with(tmp_path, 'kind = "compute_stall"\nstall_s = 0.0015\nstart_s = 1.0\n',
-                        extra=("--realtime", "--no-fifo"), duration="3")
+    res, log = run_with(
+        tmp_path,
+        'kind = "compute_stall"\nstall_s = 0.0015\nstart_s = 1.0\n',
+        extra=("--realtime", "--no-fifo"),
+        duration="3",
+    )
     ticks = tripped(res, log, "20 consecutive overruns")
     t = ticks["t"] - ticks["t"][0]
     assert 1.0 < t[-1] < 1.2
@@ -105,8 +130,11 @@ def test_repeated_overruns_on_the_wall_clock(tmp_path):
 
 def test_accelerometer_saturation_degrades_instead_of_stopping(tmp_path):
     # P1.y (channel 4) feeds alpha_z, the azimuth's acceleration (issue 5's degraded mode)
-    res, log = run_with(tmp_path, 'kind = "channel_saturated"\nchannel = 4\nstart_s = 2.0\n'
-                        'end_s = 2.5\n', extra=("--controller", "sdf-lqr"))
+    res, log = run_with(
+        tmp_path,
+        'kind = "channel_saturated"\nchannel = 4\nstart_s = 2.0\nend_s = 2.5\n',
+        extra=("--controller", "sdf-lqr"),
+    )
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     assert out["fault"] is None and any("fallback to standard" in e for e in out["events"])
@@ -114,15 +142,35 @@ def test_accelerometer_saturation_degrades_instead_of_stopping(tmp_path):
 
 def test_sigterm_stops_a_run_safely(tmp_path):
     log = tmp_path / "term.mcap"
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "--axis", "az", "--profile",
-                             "yaw-1hz", "--duration", "30", "--realtime", "--no-fifo", "--log",
-                             str(log)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "hil.cli.main",
+            "run",
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "30",
+            "--realtime",
+            "--no-fifo",
+            "--log",
+            str(log),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     # start-up (imports, the recorder process, 1 s zeroing) takes 3-10 s on a loaded 2-core VM:
     # signal once the log holds its first flushed chunk (256 KB, ~0.6 s of ticks)
     partial = tmp_path / "term.mcap.partial"
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and (not partial.exists() or partial.stat().st_size < 300_000):
+    while time.monotonic() < deadline and (
+        not partial.exists() or partial.stat().st_size < 300_000
+    ):
         time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
@@ -140,13 +188,33 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
     from hil.record.salvage import salvage
 
     log = tmp_path / "k.mcap"
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "--axis", "az", "--profile",
-                             "yaw-1hz", "--duration", "30", "--realtime", "--no-fifo", "--log",
-                             str(log)], cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "hil.cli.main",
+            "run",
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "30",
+            "--realtime",
+            "--no-fifo",
+            "--log",
+            str(log),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     partial = tmp_path / "k.mcap.partial"
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not partial.exists() or partial.stat().st_size < 600_000):
+    while time.monotonic() < deadline and (
+        not partial.exists() or partial.stat().st_size < 600_000
+    ):
         time.sleep(0.01)  # until the run has logged a second or two
     time.sleep(0.5)
     os.killpg(proc.pid, signal.SIGKILL)  # the run and its recorder process, no clean-up at all
@@ -173,15 +241,36 @@ def test_a_full_log_disk_stops_the_run_with_that_reason(tmp_path):
     # the log's partial file is /dev/full: every write fails with ENOSPC, as on a full disk
     log = tmp_path / "full.mcap"
     (tmp_path / "full.mcap.partial").symlink_to("/dev/full")
-    res = subprocess.run([sys.executable, "-m", "hil.cli.main", "run", "--axis", "az", "--profile",
-                          "yaw-1hz", "--duration", "5", "--realtime", "--no-fifo", "--log",
-                          str(log)], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hil.cli.main",
+            "run",
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "5",
+            "--realtime",
+            "--no-fifo",
+            "--log",
+            str(log),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode != 0
     assert "disk is full" in res.stderr  # before arming, or mid-run through the safe path
 
 
-@pytest.mark.parametrize("code, words", [(1.0, "abort requested"), (2.0, "disk is full"),
-                                          (3.0, "recorder process failed")])
+@pytest.mark.parametrize(
+    "code, words",
+    [(1.0, "abort requested"), (2.0, "disk is full"), (3.0, "recorder process failed")],
+)
 def test_the_recorder_cell_stops_the_loop_at_the_next_check(sim_rig, code, words):
     import numpy as np
 
@@ -204,20 +293,51 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     rig = tmp_path / "rig.toml"
-    rig.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
-                   + f'\n[telemetry]\nenabled = true\nrig_id = "frz"\n'
-                     f'listen = "tcp/127.0.0.1:{port}"\n')
-    sub = subprocess.Popen([sys.executable, "-c", (
-        "import time, zenoh\n"
-        "from hil.record.telemetry import session_config\n"
-        f"s = zenoh.open(session_config(connect='tcp/127.0.0.1:{port}'))\n"
-        "s.declare_subscriber('hil/frz/**', lambda x: None)\n"
-        "time.sleep(120)\n")], cwd=ROOT)
+    rig.write_text(
+        (PROFILES / "rigs" / "simulated.toml").read_text()
+        + f'\n[telemetry]\nenabled = true\nrig_id = "frz"\n'
+        f'listen = "tcp/127.0.0.1:{port}"\n'
+    )
+    sub = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            (
+                "import time, zenoh\n"
+                "from hil.record.telemetry import session_config\n"
+                f"s = zenoh.open(session_config(connect='tcp/127.0.0.1:{port}'))\n"
+                "s.declare_subscriber('hil/frz/**', lambda x: None)\n"
+                "time.sleep(120)\n"
+            ),
+        ],
+        cwd=ROOT,
+    )
     log = tmp_path / "frz.mcap"
-    run = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "--rig", str(rig), "--axis",
-                            "az", "--profile", "yaw-1hz", "--duration", "9", "--realtime",
-                            "--no-fifo", "--json", "--log", str(log)], cwd=ROOT,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "hil.cli.main",
+            "run",
+            "--rig",
+            str(rig),
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "9",
+            "--realtime",
+            "--no-fifo",
+            "--json",
+            "--log",
+            str(log),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         time.sleep(4.0)
         sub.send_signal(signal.SIGSTOP)  # a console frozen for 5 s while the rig publishes
@@ -257,8 +377,12 @@ def test_a_loop_fault_crosses_a_process_boundary():
 def test_one_long_stall_stops_a_wall_clock_run(tmp_path):
     # one tick's read takes 0.3 s (a stall under CPU load measured 272 ms): not a run of
     # consecutive overruns, but the drives held a stale command for 300 ms
-    res, log = run_with(tmp_path, 'kind = "compute_stall"\nstall_s = 0.3\nstart_s = 1.0\n'
-                        'end_s = 1.001\n', extra=("--realtime", "--no-fifo"), duration="3")
+    res, log = run_with(
+        tmp_path,
+        'kind = "compute_stall"\nstall_s = 0.3\nstart_s = 1.0\nend_s = 1.001\n',
+        extra=("--realtime", "--no-fifo"),
+        duration="3",
+    )
     ticks = tripped(res, log, "the loop stalled")
     assert "safety.max_stall_ms = 20" in res.output
     t = ticks["t"] - ticks["t"][0]
@@ -269,20 +393,27 @@ def test_the_stall_limit_is_the_rig_files(tmp_path):
     # a limit above the stall: the run goes on (the limit is data, not a constant)
     rig = tmp_path / "rig.toml"
     rig.write_text(SIM.read_text() + "\n[safety]\nmax_stall_ms = 2000\n")
-    res, _log = run_with(tmp_path, 'kind = "compute_stall"\nstall_s = 0.3\nstart_s = 1.0\n'
-                         'end_s = 1.001\n', rig=rig, extra=("--realtime", "--no-fifo"),
-                         duration="2")
+    res, _log = run_with(
+        tmp_path,
+        'kind = "compute_stall"\nstall_s = 0.3\nstart_s = 1.0\nend_s = 1.001\n',
+        rig=rig,
+        extra=("--realtime", "--no-fifo"),
+        duration="2",
+    )
     assert "the loop stalled" not in res.output
 
 
-@pytest.mark.parametrize("table, field, value", [
-    ("safety", "max_angle_deg", "[nan, nan]"),
-    ("safety", "max_rate_dps", "inf"),
-    ("safety", "max_stall_ms", "nan"),
-    ("controllers.standard.az", "kp", "nan"),
-    ("plant", "gyro_noise_var_dps2", "inf"),
-    ("zeroing", "max_rate_dps", "-inf"),
-])
+@pytest.mark.parametrize(
+    "table, field, value",
+    [
+        ("safety", "max_angle_deg", "[nan, nan]"),
+        ("safety", "max_rate_dps", "inf"),
+        ("safety", "max_stall_ms", "nan"),
+        ("controllers.standard.az", "kp", "nan"),
+        ("plant", "gyro_noise_var_dps2", "inf"),
+        ("zeroing", "max_rate_dps", "-inf"),
+    ],
+)
 def test_nan_and_infinity_are_refused_in_every_limit_and_gain(tmp_path, table, field, value):
     import tomllib
 
@@ -300,15 +431,27 @@ def test_nan_and_infinity_are_refused_in_every_limit_and_gain(tmp_path, table, f
     assert "finite" in res.output
 
 
-@pytest.mark.parametrize("kind, text", [
-    ("profile", 'name = "p"\nkind = "sinusoid"\nmotion = "yaw"\nfrequency_hz = nan\n'
-                'amplitude_pp_deg = 0.5\n'),
-    ("profile", 'name = "p"\nkind = "sines"\n[[components]]\nmotion = "yaw"\n'
-                'frequency_hz = 1.0\namplitude_pp = inf\n'),
-    ("faults", '[[faults]]\nkind = "encoder_jump"\naxis = "az"\noffset_deg = nan\n'),
-    ("campaign", 'name = "p"\nduration_s = nan\n[[group]]\naxes = ["az"]\n'
-                 'controllers = ["standard"]\nprofiles = ["yaw-1hz"]\n'),
-])
+@pytest.mark.parametrize(
+    "kind, text",
+    [
+        (
+            "profile",
+            'name = "p"\nkind = "sinusoid"\nmotion = "yaw"\nfrequency_hz = nan\n'
+            "amplitude_pp_deg = 0.5\n",
+        ),
+        (
+            "profile",
+            'name = "p"\nkind = "sines"\n[[components]]\nmotion = "yaw"\n'
+            "frequency_hz = 1.0\namplitude_pp = inf\n",
+        ),
+        ("faults", '[[faults]]\nkind = "encoder_jump"\naxis = "az"\noffset_deg = nan\n'),
+        (
+            "campaign",
+            'name = "p"\nduration_s = nan\n[[group]]\naxes = ["az"]\n'
+            'controllers = ["standard"]\nprofiles = ["yaw-1hz"]\n',
+        ),
+    ],
+)
 def test_nan_is_refused_in_profiles_faults_and_campaigns(tmp_path, kind, text):
     f = tmp_path / "p.toml"
     f.write_text(text)
@@ -320,8 +463,21 @@ def test_identification_runs_under_the_safety_monitor(tmp_path):
     # the sweep drives the azimuth open loop; with a tight angle limit it must trip, safely
     rig = tmp_path / "rig.toml"
     rig.write_text(SIM.read_text() + "\n[safety.identification]\nmax_angle_deg = [0.001, 60.0]\n")
-    res = CliRunner().invoke(main, ["identify", "sweep", "--rig", str(rig), "--axis", "az",
-                                    "--points", "10", "--plot", str(tmp_path / "s.png")])
+    res = CliRunner().invoke(
+        main,
+        [
+            "identify",
+            "sweep",
+            "--rig",
+            str(rig),
+            "--axis",
+            "az",
+            "--points",
+            "10",
+            "--plot",
+            str(tmp_path / "s.png"),
+        ],
+    )
     assert res.exit_code == 3, res.output
     assert "az over-angle" in res.output and "safety.max_angle_deg = 0.001" in res.output
     assert "Traceback" not in res.output
@@ -345,8 +501,22 @@ def test_the_first_paced_ticks_run_warm_code(tmp_path):
     # computed 9-23 ms (safety's kernel loading) and skipped 8-22 ticks. Bound: 5 ms, a
     # quarter of the cold cost and far above a warm tick (~0.1 ms) plus this VM's stalls.
     log = tmp_path / "warm.mcap"
-    res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz", "--duration",
-                                    "2", "--realtime", "--no-fifo", "--log", str(log)])
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "2",
+            "--realtime",
+            "--no-fifo",
+            "--log",
+            str(log),
+        ],
+    )
     assert res.exit_code == 0, res.output
     topics = read_run(log)[0]
     ticks = topics["/hil/tick"]

@@ -44,8 +44,11 @@ def _private_foreign_accesses(path: Path) -> list[str]:
     """``obj._name`` where obj is not ``self``/``cls`` (another object's private attribute)."""
     out = []
     for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Attribute) and node.attr.startswith("_") \
-                and not node.attr.startswith("__"):
+        if (
+            isinstance(node, ast.Attribute)
+            and node.attr.startswith("_")
+            and not node.attr.startswith("__")
+        ):
             base = node.value
             if isinstance(base, ast.Name) and base.id in ("self", "cls"):
                 continue
@@ -58,7 +61,9 @@ def _private_foreign_accesses(path: Path) -> list[str]:
 
 
 def test_drivers_use_only_the_public_side_of_hil_objects():
-    found = [a for p in sorted((ROOT / "drivers").glob("*.py")) for a in _private_foreign_accesses(p)]
+    found = [
+        a for p in sorted((ROOT / "drivers").glob("*.py")) for a in _private_foreign_accesses(p)
+    ]
     assert found == []
 
 

@@ -26,8 +26,9 @@ def test_saturated_channel_invalidates_the_affected_axes_in_the_same_tick(sim_ri
     spec = sim_rig.spec
     channels = spec.accelerometers.channels
     p1y = next(i for i, c in enumerate(channels) if c.sensor == "P1" and c.axis == "y")
-    plan = FaultPlan(faults=[Fault(kind="channel_saturated", channel=p1y, start_s=0.0095,
-                                   end_s=0.0105)])
+    plan = FaultPlan(
+        faults=[Fault(kind="channel_saturated", channel=p1y, start_s=0.0095, end_s=0.0105)]
+    )
     rig = SimulatedRig(spec, at_rest(), 1, plan)
     loop = FusedLoop(spec)
     rig.arm()
@@ -87,19 +88,32 @@ def test_zeroing_is_refused_while_the_platform_moves(sim_rig):
 def test_zeroing_succeeds_when_the_motion_starts_after_it(sim_rig):
     spec = sim_rig.spec
     rig = SimulatedRig(spec, find_profile("yaw-1hz").base_arrays().delayed(1.0), 1)
-    sched = Scheduler(rig, FusedLoop(spec), R.RecordStream([]), 100, SafetyMonitor(spec),
-                      OffsetZeroing(spec, 1000))
+    sched = Scheduler(
+        rig,
+        FusedLoop(spec),
+        R.RecordStream([]),
+        100,
+        SafetyMonitor(spec),
+        OffsetZeroing(spec, 1000),
+    )
     sched.run()
     assert sched.ticks_done == 100
 
 
 def test_azimuth_rate_is_rotated_through_the_elevation_angle(sim_rig):
-    spec = spec_with(sim_rig, initial_el_deg=30.0, gyro_noise_var_dps2=0.0, gyro_bandwidth_hz=0.0,
-                     array_noise_var_dps2=0.0, adc_bits=0, accel_offset_std_v=0.0,
-                     gyro_delay_s=0.0015, gravity_mps2=0.0,
-                     azimuth=sim_rig.spec.plant.azimuth.model_copy(update={"stiffness_nm_per_rad": 0.0}),
-                     elevation=sim_rig.spec.plant.elevation.model_copy(
-                         update={"stiffness_nm_per_rad": 0.0}))
+    spec = spec_with(
+        sim_rig,
+        initial_el_deg=30.0,
+        gyro_noise_var_dps2=0.0,
+        gyro_bandwidth_hz=0.0,
+        array_noise_var_dps2=0.0,
+        adc_bits=0,
+        accel_offset_std_v=0.0,
+        gyro_delay_s=0.0015,
+        gravity_mps2=0.0,
+        azimuth=sim_rig.spec.plant.azimuth.model_copy(update={"stiffness_nm_per_rad": 0.0}),
+        elevation=sim_rig.spec.plant.elevation.model_copy(update={"stiffness_nm_per_rad": 0.0}),
+    )
     prof = find_profile("yaw-1hz")
     rig = SimulatedRig(spec, prof.base_arrays(), 1)
     sensing = InertialSensing(spec)
@@ -162,18 +176,27 @@ def test_the_compiled_sensing_kernel_follows_a_changed_record_layout(tmp_path, s
     rig = str(ROOT / "profiles" / "rigs" / "simulated.toml")
 
     def probe():
-        out = subprocess.run([sys.executable, "-c", _PROBE, str(pkg), rig], env=env, cwd=tmp_path,
-                             capture_output=True, text=True, timeout=300)
+        out = subprocess.run(
+            [sys.executable, "-c", _PROBE, str(pkg), rig],
+            env=env,
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert out.returncode == 0, out.stderr
         return [float(v) for v in out.stdout.split()]
 
     spec = sim_rig.spec
-    expected = [1000 * 2 * math.pi / spec.axes.az.encoder_counts_per_rev,
-                2000 * 2 * math.pi / spec.axes.el.encoder_counts_per_rev]
+    expected = [
+        1000 * 2 * math.pi / spec.axes.az.encoder_counts_per_rev,
+        2000 * 2 * math.pi / spec.axes.el.encoder_counts_per_rev,
+    ]
     assert probe() == pytest.approx(expected)  # and the kernel is now in the copy's cache
     assert list((pkg / "hil" / "estimation" / "__pycache__").glob("sensing._sense*.nbi"))
     records = pkg / "hil" / "record" / "layout.py"
-    records.write_text(records.read_text().replace('RAW_FIELDS = (["t"]',
-                                                   'RAW_FIELDS = (["t", "inserted"]', 1))
+    records.write_text(
+        records.read_text().replace('RAW_FIELDS = (["t"]', 'RAW_FIELDS = (["t", "inserted"]', 1)
+    )
     assert "inserted" in records.read_text()
     assert probe() == pytest.approx(expected)

@@ -24,8 +24,9 @@ BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
 
 def frames(n, fmt=FMT, start=0):
     enc = FrameEncoder(fmt)
-    return [enc.encode(start + i, (0.01 * i, -0.02 * i, 1.5), (1000 + i, -7 - i), 0)
-            for i in range(n)]
+    return [
+        enc.encode(start + i, (0.01 * i, -0.02 * i, 1.5), (1000 + i, -7 - i), 0) for i in range(n)
+    ]
 
 
 @pytest.mark.parametrize("order", ["little", "big"])
@@ -35,19 +36,30 @@ def test_round_trip_in_either_byte_order(order):
     assert all(len(f) == FRAME_LEN for f in raw)
     out = FrameDecoder(fmt).feed(b"".join(raw))
     assert [f.seq for f in out] == [0, 1, 2]
-    assert out[2].gyro_dps == pytest.approx((0.02, -0.04, 1.5)) and out[2].encoder_counts == (1002, -9)
+    assert out[2].gyro_dps == pytest.approx((0.02, -0.04, 1.5)) and out[2].encoder_counts == (
+        1002,
+        -9,
+    )
 
 
 def test_resynchronizes_after_garbage_and_corruption_and_counts_it():
     raw = frames(10)
     bad = bytearray(raw[3])
     bad[10] ^= 0x41  # two flipped bits: the CRC rejects it (one would be corrected)
-    stream = b"\x00\x5a\xa5junk" + raw[0] + raw[1] + b"\xa5" + raw[2] + bytes(bad) + b"".join(raw[4:8]) \
-        + raw[9]  # frame 8 lost
+    stream = (
+        b"\x00\x5a\xa5junk"
+        + raw[0]
+        + raw[1]
+        + b"\xa5"
+        + raw[2]
+        + bytes(bad)
+        + b"".join(raw[4:8])
+        + raw[9]
+    )  # frame 8 lost
     dec = FrameDecoder(FMT)
     got = []
     for i in range(0, len(stream), 7):  # arriving in pieces
-        got += dec.feed(stream[i:i + 7])
+        got += dec.feed(stream[i : i + 7])
     assert [f.seq for f in got] == [0, 1, 2, 4, 5, 6, 7, 9]
     assert dec.crc_errors >= 1 and dec.sequence_gaps == 2 and dec.garbage_bytes >= 7
 
@@ -83,9 +95,9 @@ def test_a_million_random_bytes_never_raise_nor_give_a_frame_with_a_bad_crc():
     pos = 0
     for i, f in enumerate(valid):
         take = int(rng.integers(0, 9000))
-        stream += noise[pos:pos + take]
+        stream += noise[pos : pos + take]
         pos += take
-        stream += f if i % 5 else f[:int(rng.integers(1, FRAME_LEN))]
+        stream += f if i % 5 else f[: int(rng.integers(1, FRAME_LEN))]
     stream += noise[pos:]
     stream = bytes(stream)
     strict = FrameFormat(correct_single_bit=False)  # here: only exact CRC-valid windows
@@ -93,10 +105,10 @@ def test_a_million_random_bytes_never_raise_nor_give_a_frame_with_a_bad_crc():
     enc = FrameEncoder(strict)
     got = []
     for i in range(0, len(stream), 4096):
-        got += dec.feed(stream[i:i + 4096])
+        got += dec.feed(stream[i : i + 4096])
     corrected = FrameDecoder(FIX)
     for i in range(0, len(stream), 4096):  # with correction on: never raises, frames CRC-valid
-        for f in corrected.feed(stream[i:i + 4096]):
+        for f in corrected.feed(stream[i : i + 4096]):
             frame = enc.encode(f.seq, f.gyro_dps, f.encoder_counts, f.status)
             assert FrameDecoder(strict).feed(frame)
     # every frame yielded is a 28-byte window of the input whose CRC checks: re-encoding its
@@ -125,7 +137,11 @@ def test_the_driver_reads_the_emulator_through_a_real_pty():
         assert s.gyro_dps[0] == 4.0
         s.status = 0
         card.fill(s)  # nothing new: previous values kept, flagged stale
-        assert s.gyro_dps[0] == 4.0 and s.status & Status.GYRO_STALE and s.status & Status.ENCODER_STALE
+        assert (
+            s.gyro_dps[0] == 4.0
+            and s.status & Status.GYRO_STALE
+            and s.status & Status.ENCODER_STALE
+        )
         assert card.stats()["frames"] == 6 and card.stats()["stale_ticks"] == 1
     finally:
         card.close()
@@ -134,9 +150,24 @@ def test_the_driver_reads_the_emulator_through_a_real_pty():
 
 def run_bench_sim(tmp_path, *extra, rig=BENCH_SIM, duration="10"):
     log = tmp_path / "bs.mcap"
-    res = CliRunner().invoke(main, ["run", "--rig", str(rig), "--axis", "az", "--profile",
-                                    "yaw-1hz", "--duration", duration, "--json", "--log",
-                                    str(log), *extra])
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--rig",
+            str(rig),
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            duration,
+            "--json",
+            "--log",
+            str(log),
+            *extra,
+        ],
+    )
     out = json.loads(res.stdout.splitlines()[0]) if res.stdout.strip() else None
     return res, out, log
 
@@ -157,9 +188,12 @@ def test_bench_sim_survives_one_percent_corrupted_bytes(tmp_path):
     # frames count toward the CRC-burst limit like lost ones (a repair is a guess): a rig that
     # accepts such a link says so with a limit above its ~25 % of error ticks.
     rig = tmp_path / "rig.toml"
-    rig.write_text(BENCH_SIM.read_text().replace("[serial.frame]", "[serial.frame]\n"
-                                                  "correct_single_bit = true", 1)
-                   + "\n[safety]\nmax_frame_errors = 400\n")
+    rig.write_text(
+        BENCH_SIM.read_text().replace(
+            "[serial.frame]", "[serial.frame]\ncorrect_single_bit = true", 1
+        )
+        + "\n[safety]\nmax_frame_errors = 400\n"
+    )
     assert "correct_single_bit = true" in rig.read_text()
     plan = tmp_path / "corrupt.toml"
     plan.write_text('[[faults]]\nkind = "card_corruption"\nfraction = 0.01\n')
@@ -172,8 +206,9 @@ def test_bench_sim_survives_one_percent_corrupted_bytes(tmp_path):
     gyro = read_run(log)[0]["/hil/tick"]["gyro_dps"]
     assert abs(gyro).max() < 375  # no repaired frame outside the gyro's range was used
     # the default limits stop the same link: 25 % of ticks with errors > 100 per 1000
-    res, out, _ = run_bench_sim(tmp_path, "--faults", str(plan),
-                                rig=_with_frame(tmp_path, "correct_single_bit = true"))
+    res, out, _ = run_bench_sim(
+        tmp_path, "--faults", str(plan), rig=_with_frame(tmp_path, "correct_single_bit = true")
+    )
     assert res.exit_code == 3 and "serial CRC errors" in res.output
 
 
@@ -205,7 +240,7 @@ def test_correction_accepts_no_frame_from_random_bytes_and_only_plausible_ones()
     dec = FrameDecoder(FIX)
     got = []
     for i in range(0, len(noise), 4096):
-        got += dec.feed(noise[i:i + 4096])
+        got += dec.feed(noise[i : i + 4096])
     assert got == [] and dec.corrected == 0
     # frames of a smooth motion, every one but each 10th with 3 flipped bits (beyond what
     # correction is for): whatever is accepted is inside the range and the per-frame steps
@@ -225,8 +260,10 @@ def test_correction_accepts_no_frame_from_random_bytes_and_only_plausible_ones()
         if last is not None and i % 10:  # a repaired frame, checked against the one before
             step = (f.seq - last.seq) & 0xFFFF
             assert 1 <= step <= 16
-            assert all(abs(a - b) <= FIX.max_gyro_step_dps * step + 1e-9
-                       for a, b in zip(f.gyro_dps, last.gyro_dps))
+            assert all(
+                abs(a - b) <= FIX.max_gyro_step_dps * step + 1e-9
+                for a, b in zip(f.gyro_dps, last.gyro_dps)
+            )
         last = f
     wrong = sum(1 for i, f in accepted if i % 10)
     # about 0.7 % of 3-bit damage hits a single-bit syndrome (456 of 64,285 measured); the check

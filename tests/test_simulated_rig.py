@@ -89,8 +89,14 @@ def test_noise_levels_match_the_thesis_covariances(sim_rig):
 
 def test_gyro_sees_the_base_motion_1p5_ms_late(sim_rig):
     rigid = sim_rig.spec.plant.azimuth.model_copy(update={"stiffness_nm_per_rad": 0.0})
-    rig = make(sim_rig, profile="yaw-1hz", gyro_noise_var_dps2=0.0, gyro_bandwidth_hz=0.0,
-               gyro_delay_s=0.0015, azimuth=rigid)
+    rig = make(
+        sim_rig,
+        profile="yaw-1hz",
+        gyro_noise_var_dps2=0.0,
+        gyro_bandwidth_hz=0.0,
+        gyro_delay_s=0.0015,
+        azimuth=rigid,
+    )
     rig.arm()
     samples = collect(rig, 300)
     prof = find_profile("yaw-1hz")
@@ -130,10 +136,20 @@ def test_base_translation_reaches_the_accelerometers(sim_rig):
 
     pl = sim_rig.spec.plant
     centred = {"cog_m": [0.0, 0.0, 0.0]}
-    spec = sim_rig.spec.model_copy(update={"plant": pl.model_copy(update={
-        "array_noise_var_dps2": 0.0, "adc_bits": 0, "accel_offset_std_v": 0.0,
-        "gravity_mps2": 0.0, "azimuth": pl.azimuth.model_copy(update=centred),
-        "elevation": pl.elevation.model_copy(update=centred)})})
+    spec = sim_rig.spec.model_copy(
+        update={
+            "plant": pl.model_copy(
+                update={
+                    "array_noise_var_dps2": 0.0,
+                    "adc_bits": 0,
+                    "accel_offset_std_v": 0.0,
+                    "gravity_mps2": 0.0,
+                    "azimuth": pl.azimuth.model_copy(update=centred),
+                    "elevation": pl.elevation.model_copy(update=centred),
+                }
+            )
+        }
+    )
     # surge 0.1 m amplitude at 2 Hz: with centred masses nothing turns, and every x channel
     # reads the base acceleration 1.5 ms late (the accelerometer delay)
     w = 2 * math.pi * 2.0
@@ -151,11 +167,13 @@ def test_base_translation_reaches_the_accelerometers(sim_rig):
 def test_fault_toggles_stuck_noise_burst_delay_step(sim_rig):
     from hil.config.faults import Fault, FaultPlan
 
-    plan = FaultPlan(faults=[
-        Fault(kind="channel_stuck", channel=0, start_s=0.1, end_s=0.2),
-        Fault(kind="noise_burst", signal="gyro", factor=100.0, start_s=0.3, end_s=0.4),
-        Fault(kind="delay_step", delay_s=0.005, start_s=0.5),
-    ])
+    plan = FaultPlan(
+        faults=[
+            Fault(kind="channel_stuck", channel=0, start_s=0.1, end_s=0.2),
+            Fault(kind="noise_burst", signal="gyro", factor=100.0, start_s=0.3, end_s=0.4),
+            Fault(kind="delay_step", delay_s=0.005, start_s=0.5),
+        ]
+    )
     rig = SimulatedRig(sim_rig.spec, find_profile("yaw-1hz").base_arrays(), 1, plan)
     clean = SimulatedRig(sim_rig.spec, find_profile("yaw-1hz").base_arrays(), 1)
     for r in (rig, clean):

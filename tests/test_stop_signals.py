@@ -33,8 +33,20 @@ SWALLOWED_S = 1.0
 
 
 def _command(log):
-    return [sys.executable, "-m", "hil.cli.entry", "run", "--axis", "az", "--profile",
-            "yaw-1hz", "--duration", DURATION_S, "--log", str(log)]
+    return [
+        sys.executable,
+        "-m",
+        "hil.cli.entry",
+        "run",
+        "--axis",
+        "az",
+        "--profile",
+        "yaw-1hz",
+        "--duration",
+        DURATION_S,
+        "--log",
+        str(log),
+    ]
 
 
 def _handlers_installed(pid: int) -> bool:
@@ -44,15 +56,17 @@ def _handlers_installed(pid: int) -> bool:
         status = open(f"/proc/{pid}/status").read()
     except OSError:
         return False
-    mask = next(int(line.split()[1], 16) for line in status.splitlines()
-                if line.startswith("SigCgt:"))
+    mask = next(
+        int(line.split()[1], 16) for line in status.splitlines() if line.startswith("SigCgt:")
+    )
     return bool(mask & (1 << (signal.SIGHUP - 1)))
 
 
 def _run_signalled(args):
     log, offset, signum = args
-    proc = subprocess.Popen(_command(log), cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        _command(log), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     t0 = time.monotonic()
     time.sleep(offset)
     sent = None
@@ -64,20 +78,36 @@ def _run_signalled(args):
         except ProcessLookupError:
             pass
     out, err = proc.communicate(timeout=120)
-    return {"log": log, "offset": offset, "signum": signum, "sent": sent, "ours": ours,
-            "after_signal_s": time.monotonic() - sent if sent else None,
-            "rc": proc.returncode, "out": out, "err": err, "wall": time.monotonic() - t0}
+    return {
+        "log": log,
+        "offset": offset,
+        "signum": signum,
+        "sent": sent,
+        "ours": ours,
+        "after_signal_s": time.monotonic() - sent if sent else None,
+        "rc": proc.returncode,
+        "out": out,
+        "err": err,
+        "wall": time.monotonic() - t0,
+    }
 
 
 def test_a_signal_at_any_moment_stops_safely_or_arms_nothing(tmp_path):
     t0 = time.monotonic()
-    ref = subprocess.run(_command(tmp_path / "ref.mcap"), cwd=ROOT, capture_output=True,
-                         text=True, timeout=300)
+    ref = subprocess.run(
+        _command(tmp_path / "ref.mcap"), cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
     assert ref.returncode == 0, ref.stderr
     total = time.monotonic() - t0
     rng = random.Random(13)
-    jobs = [(tmp_path / f"s{i}.mcap", rng.uniform(0.0, total * 1.05),
-             (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)[i % 3]) for i in range(50)]
+    jobs = [
+        (
+            tmp_path / f"s{i}.mcap",
+            rng.uniform(0.0, total * 1.05),
+            (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)[i % 3],
+        )
+        for i in range(50)
+    ]
     with ThreadPoolExecutor(2) as pool:
         results = list(pool.map(_run_signalled, jobs))
     outcomes = {0: 0, 3: 0, 130: 0, "default action": 0, "interpreter start-up": 0}
@@ -162,8 +192,14 @@ def test_a_flag_set_mid_run_stops_at_the_next_tick_and_logs_the_zeroing_write(si
             if s.tick == 700:
                 flag[0] = signal.SIGINT
 
-    sched = Scheduler(rig, Stopper(spec, "sdf-lqr"), R.RecordStream([Keep()]), 5000,
-                      SafetyMonitor(spec), stop=flag)
+    sched = Scheduler(
+        rig,
+        Stopper(spec, "sdf-lqr"),
+        R.RecordStream([Keep()]),
+        5000,
+        SafetyMonitor(spec),
+        stop=flag,
+    )
     with pytest.raises(LoopFault, match=r"stopped by the operator \(SIGINT\)"):
         sched.run()
     log = np.concatenate(rows)
@@ -176,10 +212,17 @@ def test_a_flag_set_mid_run_stops_at_the_next_tick_and_logs_the_zeroing_write(si
 def test_a_safety_stop_logs_the_tripping_tick_with_zero_commands(sim_rig, tmp_path):
     from hil.config.faults import FaultPlan
 
-    plan = FaultPlan.model_validate({"faults": [{"kind": "encoder_jump", "axis": "el",
-                                                 "offset_deg": 90.0, "start_s": 1.0}]})
-    req = RunRequest(rig=sim_rig, profile=find_profile("yaw-1hz"), axis="az", duration_s=3,
-                     log_path=tmp_path / "trip.mcap", faults=plan)
+    plan = FaultPlan.model_validate(
+        {"faults": [{"kind": "encoder_jump", "axis": "el", "offset_deg": 90.0, "start_s": 1.0}]}
+    )
+    req = RunRequest(
+        rig=sim_rig,
+        profile=find_profile("yaw-1hz"),
+        axis="az",
+        duration_s=3,
+        log_path=tmp_path / "trip.mcap",
+        faults=plan,
+    )
     with pytest.raises(LoopFault, match="over-angle"):
         run_test(req)
     tick = read_run(tmp_path / "trip.mcap")[0]["/hil/tick"]
@@ -191,8 +234,15 @@ def test_a_stop_request_before_arming_builds_nothing(sim_rig, tmp_path):
     hil_stop.request(signal.SIGTERM)
     try:
         with pytest.raises(StopRequested, match="SIGTERM"):
-            run_test(RunRequest(rig=sim_rig, profile=find_profile("yaw-1hz"), axis="az",
-                                duration_s=2, log_path=tmp_path / "x.mcap"))
+            run_test(
+                RunRequest(
+                    rig=sim_rig,
+                    profile=find_profile("yaw-1hz"),
+                    axis="az",
+                    duration_s=2,
+                    log_path=tmp_path / "x.mcap",
+                )
+            )
     finally:
         hil_stop.clear()
     assert not (tmp_path / "x.mcap").exists() and not (tmp_path / "x.mcap.partial").exists()

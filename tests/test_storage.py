@@ -29,8 +29,9 @@ def tiny_disk(tmp_path):
     """A real 1 MB file system (tmpfs), as a full disk is met on a rig PC."""
     mnt = tmp_path / "mnt"
     mnt.mkdir()
-    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)],
-                      capture_output=True).returncode:
+    if subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)], capture_output=True
+    ).returncode:
         pytest.skip("cannot mount a tmpfs here (needs root)")
     yield mnt
     subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
@@ -43,8 +44,21 @@ def _run(args, **kw):
 @pytest.mark.parametrize("clock", [[], ["--realtime", "--no-fifo"]])
 def test_a_disk_that_fills_mid_run_stops_safely_and_names_the_partial(tiny_disk, clock):
     log = tiny_disk / "run.mcap"  # a 20 s run logs ~5 MB: the disk fills after ~3 s
-    res = _run(["run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "20", "--json",
-                "--log", str(log), *clock])
+    res = _run(
+        [
+            "run",
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "20",
+            "--json",
+            "--log",
+            str(log),
+            *clock,
+        ]
+    )
     assert res.returncode == 3, res.stderr
     assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
     partial = tiny_disk / "run.mcap.partial"
@@ -64,9 +78,15 @@ def test_a_file_size_limit_stops_safely_too(tmp_path):
         resource.setrlimit(resource.RLIMIT_FSIZE, (400_000, 400_000))  # ulimit -f
 
     log = tmp_path / "run.mcap"
-    res = subprocess.run(HIL + ["run", "--axis", "az", "--profile", "yaw-1hz", "--duration",
-                                "10", "--log", str(log)], cwd=ROOT, capture_output=True,
-                         text=True, timeout=300, preexec_fn=limit)
+    res = subprocess.run(
+        HIL
+        + ["run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "10", "--log", str(log)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=limit,
+    )
     assert res.returncode == 3, res.stderr
     assert "Traceback" not in res.stderr and "run.mcap.partial" in res.stderr
 
@@ -74,19 +94,34 @@ def test_a_file_size_limit_stops_safely_too(tmp_path):
 def test_an_unwritable_or_uncreatable_log_folder_is_refused_before_arming(tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()
-    mounted = not subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)],
-                                 capture_output=True).returncode
+    mounted = not subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)], capture_output=True
+    ).returncode
     blocker = tmp_path / "a-file"
     blocker.write_text("x")
-    cases = [(blocker / "run.mcap", "cannot create the folder"),
-             (tmp_path, "is a directory"),
-             (tmp_path / ("n" * 300 + ".mcap"), "file name of 305 characters")]
+    cases = [
+        (blocker / "run.mcap", "cannot create the folder"),
+        (tmp_path, "is a directory"),
+        (tmp_path / ("n" * 300 + ".mcap"), "file name of 305 characters"),
+    ]
     if mounted:
         cases.append((ro / "run.mcap", "cannot write"))
     try:
         for log, words in cases:
-            res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz",
-                                            "--duration", "2", "--log", str(log)])
+            res = CliRunner().invoke(
+                main,
+                [
+                    "run",
+                    "--axis",
+                    "az",
+                    "--profile",
+                    "yaw-1hz",
+                    "--duration",
+                    "2",
+                    "--log",
+                    str(log),
+                ],
+            )
             assert res.exit_code == 2, (log, res.output)
             assert words in res.output and "Traceback" not in res.output
     finally:
@@ -130,9 +165,14 @@ def _start_campaign(tmp_path, **kw):
     camp = tmp_path / "long.toml"
     camp.write_text(CAMPAIGN)
     out = tmp_path / "out"
-    proc = subprocess.Popen(HIL + ["campaign", str(camp), "--out", str(out), "--jobs", "2",
-                                   "--no-report"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+    proc = subprocess.Popen(
+        HIL + ["campaign", str(camp), "--out", str(out), "--jobs", "2", "--no-report"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:  # both workers are in a run: their logs are open
         if len(list((out / "mcap").glob("*.partial"))) >= 2:
@@ -180,9 +220,25 @@ def _rings(pid: int) -> list[str]:
 
 def test_a_killed_realtime_run_leaves_no_shared_memory(tmp_path):
     log = tmp_path / "k.mcap"
-    proc = subprocess.Popen(HIL + ["run", "--axis", "az", "--profile", "yaw-1hz", "--duration",
-                                   "30", "--realtime", "--no-fifo", "--log", str(log)],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        HIL
+        + [
+            "run",
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "30",
+            "--realtime",
+            "--no-fifo",
+            "--log",
+            str(log),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     partial = tmp_path / "k.mcap.partial"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not (partial.exists() and partial.stat().st_size):
@@ -211,4 +267,3 @@ def test_a_ring_left_by_runs_killed_together_is_removed_at_the_next_start(tmp_pa
     finally:
         for n in (name, mine):
             Path("/dev/shm", n).unlink(missing_ok=True)
-

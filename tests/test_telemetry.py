@@ -26,12 +26,15 @@ def free_port() -> int:
 
 
 def test_every_default_session_is_loopback_only_without_scouting():
-    for conf in (session_config(listen="tcp/127.0.0.1:7447"),
-                 session_config(connect="tcp/127.0.0.1:7447")):
+    for conf in (
+        session_config(listen="tcp/127.0.0.1:7447"),
+        session_config(connect="tcp/127.0.0.1:7447"),
+    ):
         assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
         assert json.loads(conf.get_json("scouting/gossip/enabled")) is False
         eps = json.loads(conf.get_json("listen/endpoints")) + json.loads(
-            conf.get_json("connect/endpoints"))
+            conf.get_json("connect/endpoints")
+        )
         assert eps and all(e.startswith("tcp/127.0.0.1:") for e in eps)
     with pytest.raises(ValueError, match="loopback"):
         session_config(listen="tcp/0.0.0.0:7447")
@@ -45,11 +48,14 @@ def test_the_rig_files_listen_on_loopback_only():
 
     for name in ("simulated", "bench", "bench-sim"):
         assert load_rig(PROFILES / "rigs" / f"{name}.toml").spec.telemetry.listen.startswith(
-            "tcp/127.0.0.1:")
+            "tcp/127.0.0.1:"
+        )
     bad = ROOT / "tests" / "_bad_tele.toml"
     try:
-        bad.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
-                       + '\n[telemetry]\nlisten = "tcp/0.0.0.0:7447"\n')
+        bad.write_text(
+            (PROFILES / "rigs" / "simulated.toml").read_text()
+            + '\n[telemetry]\nlisten = "tcp/0.0.0.0:7447"\n'
+        )
         with pytest.raises(ConfigError, match="telemetry.listen"):
             load_rig(bad)
     finally:
@@ -78,20 +84,45 @@ def live_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("tele")
     port = free_port()
     rig = tmp / "rig.toml"
-    rig.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
-                   + f'\n[telemetry]\nenabled = true\nrig_id = "test"\n'
-                     f'listen = "tcp/127.0.0.1:{port}"\n')
+    rig.write_text(
+        (PROFILES / "rigs" / "simulated.toml").read_text()
+        + f'\n[telemetry]\nenabled = true\nrig_id = "test"\n'
+        f'listen = "tcp/127.0.0.1:{port}"\n'
+    )
     endpoint = f"tcp/127.0.0.1:{port}"
     sub_session = zenoh.open(session_config(connect=endpoint))
     got, events = [], []
-    sub_session.declare_subscriber("hil/test/telemetry/loop",
-                                   lambda s: got.append(decode(s.payload.to_bytes())))
-    sub_session.declare_subscriber("hil/test/events",
-                                   lambda s: events.append(json.loads(s.payload.to_bytes())))
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "--rig", str(rig), "--axis",
-                             "az", "--profile", "yaw-1hz", "--duration", "6", "--realtime",
-                             "--no-fifo", "--json", "--log", str(tmp / "t.mcap")], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sub_session.declare_subscriber(
+        "hil/test/telemetry/loop", lambda s: got.append(decode(s.payload.to_bytes()))
+    )
+    sub_session.declare_subscriber(
+        "hil/test/events", lambda s: events.append(json.loads(s.payload.to_bytes()))
+    )
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "hil.cli.main",
+            "run",
+            "--rig",
+            str(rig),
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "6",
+            "--realtime",
+            "--no-fifo",
+            "--json",
+            "--log",
+            str(tmp / "t.mcap"),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     statuses = []
     deadline = time.monotonic() + 60
     while proc.poll() is None and time.monotonic() < deadline:
@@ -141,13 +172,35 @@ def test_a_taken_telemetry_port_is_refused_before_arming(tmp_path, stand_in):
     else:  # a second rig (a Zenoh peer) already on it
         holder = zenoh.open(session_config(listen=endpoint))
     rig = tmp_path / "rig.toml"
-    rig.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
-                   + f'\n[telemetry]\nenabled = true\nlisten = "{endpoint}"\n')
+    rig.write_text(
+        (PROFILES / "rigs" / "simulated.toml").read_text()
+        + f'\n[telemetry]\nenabled = true\nlisten = "{endpoint}"\n'
+    )
     try:
-        res = subprocess.run([sys.executable, "-m", "hil.cli.main", "run", "--rig", str(rig), "--axis",
-                              "az", "--profile", "yaw-1hz", "--duration", "5", "--realtime",
-                              "--no-fifo", "--log", str(tmp_path / "x.mcap")], cwd=ROOT,
-                             capture_output=True, text=True, timeout=120)
+        res = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "hil.cli.main",
+                "run",
+                "--rig",
+                str(rig),
+                "--axis",
+                "az",
+                "--profile",
+                "yaw-1hz",
+                "--duration",
+                "5",
+                "--realtime",
+                "--no-fifo",
+                "--log",
+                str(tmp_path / "x.mcap"),
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     finally:
         holder.close()
     assert res.returncode == 2, res.stderr
@@ -158,9 +211,24 @@ def test_a_taken_telemetry_port_is_refused_before_arming(tmp_path, stand_in):
 
 def test_monitor_once_json_when_no_rig_is_there():
     port = free_port()
-    res = subprocess.run([sys.executable, "-m", "hil.cli.main", "monitor", "--once", "--json",
-                          "--rig-id", "nobody", "--connect", f"tcp/127.0.0.1:{port}"],
-                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "hil.cli.main",
+            "monitor",
+            "--once",
+            "--json",
+            "--rig-id",
+            "nobody",
+            "--connect",
+            f"tcp/127.0.0.1:{port}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout) == {"rig_id": "nobody", "state": "offline", "alive": False}
 
@@ -169,9 +237,25 @@ def test_the_console_renders_in_a_pseudo_terminal():
     port = free_port()
     master, slave = pty.openpty()
     env = dict(os.environ, COLUMNS="120", LINES="30", TERM="xterm-256color")
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "monitor", "--rig-id", "x",
-                             "--connect", f"tcp/127.0.0.1:{port}", "--duration", "2"], cwd=ROOT,
-                            stdin=slave, stdout=slave, stderr=slave, env=env)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "hil.cli.main",
+            "monitor",
+            "--rig-id",
+            "x",
+            "--connect",
+            f"tcp/127.0.0.1:{port}",
+            "--duration",
+            "2",
+        ],
+        cwd=ROOT,
+        stdin=slave,
+        stdout=slave,
+        stderr=slave,
+        env=env,
+    )
     os.close(slave)
     text = b""
     deadline = time.monotonic() + 60
@@ -199,7 +283,9 @@ def client(endpoint: str, user: str | None = None, password: str | None = None):
 def _client_config(path, endpoint, user, password):
     text = (PROFILES / "zenoh" / "operator.json5").read_text()
     text = text.replace("tcp/127.0.0.1:7447", endpoint).replace(
-        'user: "operator", password: "change-me-operator"', f'user: "{user}", password: "{password}"')
+        'user: "operator", password: "change-me-operator"',
+        f'user: "{user}", password: "{password}"',
+    )
     path.write_text(text)
     return path
 
@@ -211,16 +297,39 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
     creds.write_text("operator:op-pass\nviewer:view-pass\n")
     secure = (PROFILES / "zenoh" / "rig-secure.json5").read_text()
     secure = secure.replace("tcp/127.0.0.1:7447", endpoint).replace(
-        "profiles/zenoh/credentials.example.txt", str(creds))
+        "profiles/zenoh/credentials.example.txt", str(creds)
+    )
     (tmp_path / "rig.json5").write_text(secure)
     rig = tmp_path / "rig.toml"
-    rig.write_text((PROFILES / "rigs" / "simulated.toml").read_text()
-                   + f'\n[telemetry]\nenabled = true\nrig_id = "sec"\nlisten = "{endpoint}"\n'
-                     f'config_file = "{tmp_path / "rig.json5"}"\nabort = true\n')
-    proc = subprocess.Popen([sys.executable, "-m", "hil.cli.main", "run", "--rig", str(rig), "--axis",
-                             "az", "--profile", "yaw-1hz", "--duration", "20", "--realtime",
-                             "--no-fifo", "--log", str(tmp_path / "s.mcap")], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    rig.write_text(
+        (PROFILES / "rigs" / "simulated.toml").read_text()
+        + f'\n[telemetry]\nenabled = true\nrig_id = "sec"\nlisten = "{endpoint}"\n'
+        f'config_file = "{tmp_path / "rig.json5"}"\nabort = true\n'
+    )
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "hil.cli.main",
+            "run",
+            "--rig",
+            str(rig),
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "20",
+            "--realtime",
+            "--no-fifo",
+            "--log",
+            str(tmp_path / "s.mcap"),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     operator = client(endpoint, "operator", "op-pass")
     try:
         deadline = time.monotonic() + 60
@@ -237,15 +346,34 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
             assert proc.poll() is None, f"{who} stopped the run"
         # hil abort with the viewer's credentials: not accepted, non-zero exit
         viewer = _client_config(tmp_path / "viewer.json5", endpoint, "viewer", "view-pass")
-        res = subprocess.run([sys.executable, "-m", "hil.cli.main", "abort", "--rig-id", "sec",
-                              "--config", str(viewer), "--timeout", "3"], cwd=ROOT,
-                             capture_output=True, text=True, timeout=60)
+        res = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "hil.cli.main",
+                "abort",
+                "--rig-id",
+                "sec",
+                "--config",
+                str(viewer),
+                "--timeout",
+                "3",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert res.returncode == 2 and "not accepted" in res.stderr, res.stderr
         assert query_status(operator, "sec", 0.5)["state"] == "running"
         op = _client_config(tmp_path / "op.json5", endpoint, "operator", "op-pass")
-        res = subprocess.run([sys.executable, "-m", "hil.cli.main", "abort", "--rig-id", "sec",
-                              "--config", str(op)], cwd=ROOT, capture_output=True, text=True,
-                             timeout=60)
+        res = subprocess.run(
+            [sys.executable, "-m", "hil.cli.main", "abort", "--rig-id", "sec", "--config", str(op)],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert res.returncode == 0 and "abort accepted" in res.stdout, res.stderr
         out, err = proc.communicate(timeout=60)
     finally:

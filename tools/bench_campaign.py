@@ -33,8 +33,16 @@ def main() -> None:
     totals, runs_only = [], []
     for _ in range(args.repeat):
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "-m", "hil.cli.main", "campaign", args.campaign, "--out",
-                   str(Path(tmp) / "out"), "--json"]
+            cmd = [
+                sys.executable,
+                "-m",
+                "hil.cli.main",
+                "campaign",
+                args.campaign,
+                "--out",
+                str(Path(tmp) / "out"),
+                "--json",
+            ]
             if args.jobs:
                 cmd += ["--jobs", str(args.jobs)]
             if args.no_report:
@@ -46,15 +54,23 @@ def main() -> None:
                 sys.exit(f"campaign failed ({res.returncode}): {res.stderr[-2000:]}")
             summary = json.loads(res.stdout)["summary"]
             runs_only.append(summary["wall_s"])
-    out = {"campaign": Path(args.campaign).stem, "runs": summary["runs"], "repeat": args.repeat,
-           "median_wall_s": statistics.median(totals), "min_wall_s": min(totals),
-           "max_wall_s": max(totals), "median_runs_wall_s": statistics.median(runs_only)}
+    out = {
+        "campaign": Path(args.campaign).stem,
+        "runs": summary["runs"],
+        "repeat": args.repeat,
+        "median_wall_s": statistics.median(totals),
+        "min_wall_s": min(totals),
+        "max_wall_s": max(totals),
+        "median_runs_wall_s": statistics.median(runs_only),
+    }
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"{out['campaign']}: {out['runs']} runs, wall {out['median_wall_s']:.1f} s median "
-              f"({out['min_wall_s']:.1f}-{out['max_wall_s']:.1f}, {args.repeat} runs) end to end; "
-              f"runs alone {out['median_runs_wall_s']:.1f} s")
+        print(
+            f"{out['campaign']}: {out['runs']} runs, wall {out['median_wall_s']:.1f} s median "
+            f"({out['min_wall_s']:.1f}-{out['max_wall_s']:.1f}, {args.repeat} runs) end to end; "
+            f"runs alone {out['median_runs_wall_s']:.1f} s"
+        )
 
 
 if __name__ == "__main__":

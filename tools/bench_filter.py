@@ -65,7 +65,9 @@ def main() -> None:
         return
     for name in makers:
         f = figures[name]
-        print(f"{name:>9}: median {f['median_us']:6.2f} us, p99 {f['p99_us']:6.2f} us per axis per tick")
+        print(
+            f"{name:>9}: median {f['median_us']:6.2f} us, p99 {f['p99_us']:6.2f} us per axis per tick"
+        )
     print(f"hot path is {figures['speedup_median']:.1f}x faster (median of {args.repeat} runs)")
 
 

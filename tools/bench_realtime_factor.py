@@ -36,8 +36,14 @@ def main() -> None:
     walls = []
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.repeat):
-            req = RunRequest(rig=rig, profile=profile, axis=args.axis, duration_s=args.duration,
-                             seed=1, log_path=Path(tmp) / f"bench{i}.mcap")
+            req = RunRequest(
+                rig=rig,
+                profile=profile,
+                axis=args.axis,
+                duration_s=args.duration,
+                seed=1,
+                log_path=Path(tmp) / f"bench{i}.mcap",
+            )
             walls.append(run_test(req).wall_s)
     med = statistics.median(walls)
     out = {
@@ -53,10 +59,12 @@ def main() -> None:
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"{args.duration:g} s {args.axis} run on the simulated rig, {args.repeat} repeats: "
-              f"wall median {med:.2f} s (min {min(walls):.2f}, max {max(walls):.2f}) -> "
-              f"real-time factor {out['realtime_factor_median']:.1f}x, "
-              f"{out['per_tick_us_median']:.0f} us per tick")
+        print(
+            f"{args.duration:g} s {args.axis} run on the simulated rig, {args.repeat} repeats: "
+            f"wall median {med:.2f} s (min {min(walls):.2f}, max {max(walls):.2f}) -> "
+            f"real-time factor {out['realtime_factor_median']:.1f}x, "
+            f"{out['per_tick_us_median']:.0f} us per tick"
+        )
 
 
 if __name__ == "__main__":

@@ -29,8 +29,11 @@ from hil.config.rigfile import TelemetrySpec
 
 
 def one(ticks: int, tmp: Path, port: int) -> np.ndarray:
-    tele = (TelemetrySpec(enabled=True, rig_id="bench", listen=f"tcp/127.0.0.1:{port}"),
-            {"run_id": "bench"}, 1000.0)
+    tele = (
+        TelemetrySpec(enabled=True, rig_id="bench", listen=f"tcp/127.0.0.1:{port}"),
+        {"run_id": "bench"},
+        1000.0,
+    )
     cpu = max(os.sched_getaffinity(0))
     os.sched_setaffinity(0, {cpu})  # as a wall-clock run: the loop pinned, the recorder not there
     rec = RecorderClient(tmp / "b.mcap", {"run": "bench"}, True, telemetry=tele, avoid_cpu=cpu)
@@ -71,14 +74,22 @@ def main() -> None:
             c = one(args.ticks, Path(tmp), 17900 + i)
         stats.append(np.percentile(c, [50, 99, 99.9, 100]))
     med = np.median(np.array(stats), axis=0)
-    out = {"ticks": args.ticks, "repeat": args.repeat, "push_p50_us": med[0],
-           "push_p99_us": med[1], "push_p99_9_us": med[2], "push_max_us": med[3]}
+    out = {
+        "ticks": args.ticks,
+        "repeat": args.repeat,
+        "push_p50_us": med[0],
+        "push_p99_us": med[1],
+        "push_p99_9_us": med[2],
+        "push_max_us": med[3],
+    }
     if args.json:
         print(json.dumps(out))
     else:
-        print(f"loop-side record + publish cost per tick (median of {args.repeat} runs of "
-              f"{args.ticks} ticks): p50 {med[0]:.2f} us, p99 {med[1]:.2f} us, "
-              f"p99.9 {med[2]:.1f} us, max {med[3]:.1f} us")
+        print(
+            f"loop-side record + publish cost per tick (median of {args.repeat} runs of "
+            f"{args.ticks} ticks): p50 {med[0]:.2f} us, p99 {med[1]:.2f} us, "
+            f"p99.9 {med[2]:.1f} us, max {med[3]:.1f} us"
+        )
 
 
 if __name__ == "__main__":

@@ -35,8 +35,9 @@ def one_run(spec, profile, duration: float, log_path: Path | None) -> float:
     rig = SimulatedRig(spec, profile.base_arrays(), 1)
     consumers = [McapRunLog(log_path, {"bench": "1"}, with_truth=True)] if log_path else []
     stream = R.RecordStream(consumers)
-    sched = Scheduler(rig, FusedLoop(spec), stream, int(duration * spec.loop.rate_hz),
-                      SafetyMonitor(spec))
+    sched = Scheduler(
+        rig, FusedLoop(spec), stream, int(duration * spec.loop.rate_hz), SafetyMonitor(spec)
+    )
     sched.run()
     stream.close()
     return sched.wall_s
@@ -54,23 +55,31 @@ def main() -> None:
     spec = load_rig(args.rig).spec
     profile = find_profile("yaw-1hz")
     one_run(spec, profile, 0.1, None)  # JIT warm-up (numba cache load or compile)
-    out = {"duration_s": args.duration, "repeats": args.repeat,
-           "substeps_per_tick": spec.plant.substeps_per_tick, "coupled": spec.plant.coupled}
+    out = {
+        "duration_s": args.duration,
+        "repeats": args.repeat,
+        "substeps_per_tick": spec.plant.substeps_per_tick,
+        "coupled": spec.plant.coupled,
+    }
     with tempfile.TemporaryDirectory() as tmp:
         for label, log in (("rig_and_loop", None), ("with_mcap_log", Path(tmp) / "b.mcap")):
             walls = [one_run(spec, profile, args.duration, log) for _ in range(args.repeat)]
             med = statistics.median(walls)
-            out[label] = {"realtime_factor_median": args.duration / med,
-                          "realtime_factor_min": args.duration / max(walls),
-                          "per_tick_us_median": med / (args.duration * spec.loop.rate_hz) * 1e6}
+            out[label] = {
+                "realtime_factor_median": args.duration / med,
+                "realtime_factor_min": args.duration / max(walls),
+                "per_tick_us_median": med / (args.duration * spec.loop.rate_hz) * 1e6,
+            }
     if args.json:
         print(json.dumps(out))
         return
     for label in ("rig_and_loop", "with_mcap_log"):
         f = out[label]
-        print(f"{label:>14}: {f['realtime_factor_median']:5.1f}x real time (median of "
-              f"{args.repeat}; worst {f['realtime_factor_min']:.1f}x), "
-              f"{f['per_tick_us_median']:.1f} us per tick, one core")
+        print(
+            f"{label:>14}: {f['realtime_factor_median']:5.1f}x real time (median of "
+            f"{args.repeat}; worst {f['realtime_factor_min']:.1f}x), "
+            f"{f['per_tick_us_median']:.1f} us per tick, one core"
+        )
 
 
 if __name__ == "__main__":

@@ -29,7 +29,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rig", default=str(ROOT / "profiles/rigs/bench-sim.toml"))
     ap.add_argument("--profile", default=None)
-    ap.add_argument("--corrupt", type=float, default=0.0, help="fraction of bytes with a bit flipped")
+    ap.add_argument(
+        "--corrupt", type=float, default=0.0, help="fraction of bytes with a bit flipped"
+    )
     ap.add_argument("--duration", type=float, default=0.0, help="seconds (0: until Ctrl-C)")
     args = ap.parse_args()
     spec = load_rig(args.rig).spec

@@ -9,7 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-OUT = Path(__file__).resolve().parent.parent / "profiles/disturbances/recorded/vehicle-yaw-pitch.csv"
+OUT = (
+    Path(__file__).resolve().parent.parent / "profiles/disturbances/recorded/vehicle-yaw-pitch.csv"
+)
 
 
 def main() -> None:

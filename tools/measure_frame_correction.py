@@ -58,8 +58,13 @@ def measure(fmt: FrameFormat, truth, kind: str, seed: int, plausible: bool = Tru
                 wrong += 1
                 worst = max(worst, err)
     bad = sum(1 for i in range(len(truth)) if i % 10)
-    return {"damaged": bad, "accepted": accepted, "wrong": wrong, "worst_gyro_error_dps": worst,
-            "implausible_rejected": dec.implausible}
+    return {
+        "damaged": bad,
+        "accepted": accepted,
+        "wrong": wrong,
+        "worst_gyro_error_dps": worst,
+        "implausible_rejected": dec.implausible,
+    }
 
 
 def main() -> None:
@@ -69,17 +74,22 @@ def main() -> None:
     args = ap.parse_args()
     truth = motion(args.frames)
     on = FrameFormat(correct_single_bit=True, max_encoder_step_counts=(56_889, 20_480))
-    print(f"{'damage':<8} {'decoder':<26} {'damaged':>8} {'accepted':>9} {'wrong':>6} "
-          f"{'worst dps':>10}")
+    print(
+        f"{'damage':<8} {'decoder':<26} {'damaged':>8} {'accepted':>9} {'wrong':>6} "
+        f"{'worst dps':>10}"
+    )
     for kind in ("1", "2", "3", "4", "6", "random"):
-        for name, fmt, plausible in (("correction + plausibility", on, True),
-                                     ("correction alone", on, False),
-                                     ("no correction", dataclasses.replace(
-                                         on, correct_single_bit=False), True)):
+        for name, fmt, plausible in (
+            ("correction + plausibility", on, True),
+            ("correction alone", on, False),
+            ("no correction", dataclasses.replace(on, correct_single_bit=False), True),
+        ):
             r = measure(fmt, truth, kind, args.seed, plausible)
-            print(f"{kind + (' bit' if kind != 'random' else ''):<8} {name:<26} "
-                  f"{r['damaged']:>8} {r['accepted']:>9} {r['wrong']:>6} "
-                  f"{r['worst_gyro_error_dps']:>10.3g}")
+            print(
+                f"{kind + (' bit' if kind != 'random' else ''):<8} {name:<26} "
+                f"{r['damaged']:>8} {r['accepted']:>9} {r['wrong']:>6} "
+                f"{r['worst_gyro_error_dps']:>10.3g}"
+            )
 
 
 if __name__ == "__main__":

@@ -66,14 +66,18 @@ def main() -> None:
         found.append((worst, (fc, ri, rv), r))
     found.sort(key=lambda x: x[0])
     within = sum(1 for w, _, _ in found if w <= math.log(1.3))
-    print(f"{args.axis}: {len(grid)} PII2 designs, {len(found)} with both rows' margins within "
-          f"+-6 deg / +-2 dB, {within} with all ten cells within +-30 % of Table 3.2")
-    for worst, (fc, ri, rv), r in found[:args.top]:
+    print(
+        f"{args.axis}: {len(grid)} PII2 designs, {len(found)} with both rows' margins within "
+        f"+-6 deg / +-2 dB, {within} with all ten cells within +-30 % of Table 3.2"
+    )
+    for worst, (fc, ri, rv), r in found[: args.top]:
         print(f"  fc {fc} Hz, ri {ri}, rv {rv}: worst cell x{math.exp(worst):.2f}")
         for name in ROWS:
             pm, gm, ratios = r[name]
-            print(f"    {name:<9} PM {pm:5.1f} GM {gm:4.1f}  ours/thesis "
-                  + " ".join(f"{x:4.2f}" for x in ratios))
+            print(
+                f"    {name:<9} PM {pm:5.1f} GM {gm:4.1f}  ours/thesis "
+                + " ".join(f"{x:4.2f}" for x in ratios)
+            )
 
 
 if __name__ == "__main__":

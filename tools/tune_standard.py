@@ -38,12 +38,16 @@ def main() -> None:
     for axis in ("az", "el"):
         inertia = getattr(spec.axes, axis).inertia_kgm2
         fc = args.fc_az if axis == "az" else args.fc_el
-        for label, gains in (("rig file", getattr(spec.controllers.standard, axis)),
-                             (f"design fc={fc:g} Hz", design(inertia, fc))):
+        for label, gains in (
+            ("rig file", getattr(spec.controllers.standard, axis)),
+            (f"design fc={fc:g} Hz", design(inertia, fc)),
+        ):
             a = analyze("standard", axis, spec, gains)
-            print(f"{axis} {label:>18}: kp={gains.kp:.6g} ki={gains.ki:.6g} kv={gains.kv:.6g}  "
-                  f"PM {a.phase_margin_deg:.1f} deg  GM {a.gain_margin_db:.1f} dB  "
-                  f"crossover {a.crossover_hz:.1f} Hz  {'stable' if a.stable else 'UNSTABLE'}")
+            print(
+                f"{axis} {label:>18}: kp={gains.kp:.6g} ki={gains.ki:.6g} kv={gains.kv:.6g}  "
+                f"PM {a.phase_margin_deg:.1f} deg  GM {a.gain_margin_db:.1f} dB  "
+                f"crossover {a.crossover_hz:.1f} Hz  {'stable' if a.stable else 'UNSTABLE'}"
+            )
 
 
 if __name__ == "__main__":

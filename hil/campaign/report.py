@@ -91,7 +91,9 @@ def verdicts(axis: str, data: dict) -> list[str]:
         if len(set(winners)) == 1:
             lines.append(f"**{winners[0]}** has the lowest error at every frequency.")
         else:
-            lines.append("Lowest error: " + ", ".join(f"{f:g} Hz {w}" for f, w in zip(freqs, winners)) + ".")
+            lines.append(
+                "Lowest error: " + ", ".join(f"{f:g} Hz {w}" for f, w in zip(freqs, winners)) + "."
+            )
     if all(c in ctls for c in THESIS_ORDER):
         broken = []
         for f in freqs:
@@ -102,9 +104,14 @@ def verdicts(axis: str, data: dict) -> list[str]:
             ok = v[0] <= v[1] * 1.10 and v[1] < v[2] < v[3]
             if not ok:
                 broken.append(f"{f:g} Hz")
-        lines.append("The thesis's ordering sdf-lqr <= accel-loop < lte < standard "
-                     + ("holds at every frequency." if not broken else
-                        f"does not hold at {', '.join(broken)}."))
+        lines.append(
+            "The thesis's ordering sdf-lqr <= accel-loop < lte < standard "
+            + (
+                "holds at every frequency."
+                if not broken
+                else f"does not hold at {', '.join(broken)}."
+            )
+        )
     return lines
 
 
@@ -128,8 +135,11 @@ def _table_md(axis: str, data: dict, ref_title: str | None) -> list[str]:
                 s += f" ({t:g}, x{v / t:.2f})"
             parts.append(s)
         lines.append(f"| {_text(c)} | " + " | ".join(parts) + " |")
-    note = (f"urad; in brackets {ref_title} and our ratio to it; bold: the best controller."
-            if ref_title else "urad; bold: the best controller.")
+    note = (
+        f"urad; in brackets {ref_title} and our ratio to it; bold: the best controller."
+        if ref_title
+        else "urad; bold: the best controller."
+    )
     return [f"### {AXIS_NAMES.get(axis, axis)}", "", *lines, "", note, ""]
 
 
@@ -159,13 +169,20 @@ def bar_chart(axis: str, data: dict, ref_title: str | None) -> bytes:
         ax.bar(x + (i - (len(ctls) - 1) / 2) * width, vals, width, label=c)
         th = [cells.get((c, f), (None, None))[1] for f in freqs]
         if any(t for t in th):
-            ax.plot(x + (i - (len(ctls) - 1) / 2) * width,
-                    [t if t else np.nan for t in th], "k_", markersize=12, mew=2,
-                    label="thesis" if i == 0 else None)
+            ax.plot(
+                x + (i - (len(ctls) - 1) / 2) * width,
+                [t if t else np.nan for t in th],
+                "k_",
+                markersize=12,
+                mew=2,
+                label="thesis" if i == 0 else None,
+            )
     ax.set_xticks(x, [f"{f:g} Hz" for f in freqs])
     ax.set_ylabel("std of stabilization error, urad")
-    ax.set_title(f"{AXIS_NAMES.get(axis, axis)}: stabilization error by controller"
-                 + (f" (black: {ref_title})" if ref_title else ""))
+    ax.set_title(
+        f"{AXIS_NAMES.get(axis, axis)}: stabilization error by controller"
+        + (f" (black: {ref_title})" if ref_title else "")
+    )
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
@@ -186,8 +203,9 @@ def trace_figure(out_dir: Path, axis: str, controller: str, runs: list[dict]) ->
         try:
             ticks = read_run(out_dir / r["mcap"])[0][TICK_TOPIC]
         except Exception as exc:  # noqa: BLE001 - a damaged log is named, not drawn
-            panel.set_title(f"{r['profile']}: log {r['mcap']} cannot be read "
-                            f"({type(exc).__name__})", fontsize=9)
+            panel.set_title(
+                f"{r['profile']}: log {r['mcap']} cannot be read ({type(exc).__name__})", fontsize=9
+            )
             continue
         t = ticks["t"] - ticks["t"][0]
         e = ticks[f"{axis}_stabilization_error"]
@@ -215,10 +233,14 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
     ref_title = REFERENCE_TITLES.get(camp.get("reference") or "")
     data = collect(rows)
     images: list[tuple[str, str, bytes]] = []  # (file name, caption, png)
-    lines = [f"# Campaign {_text(camp['name'])}", "",
-             f"Rig {_text(camp.get('rig', '?'))} ({_text(camp.get('rig_kind', '?'))}); "
-             f"{len(rows)} of {_text(camp.get('runs_planned', '?'))} runs recorded, "
-             f"{sum(r['status'] == 'ok' for r in rows)} ok.", ""]
+    lines = [
+        f"# Campaign {_text(camp['name'])}",
+        "",
+        f"Rig {_text(camp.get('rig', '?'))} ({_text(camp.get('rig_kind', '?'))}); "
+        f"{len(rows)} of {_text(camp.get('runs_planned', '?'))} runs recorded, "
+        f"{sum(r['status'] == 'ok' for r in rows)} ok.",
+        "",
+    ]
     if data:
         lines += ["## Stabilization error (std, urad)", ""]
     for axis in sorted(data, key=lambda a: list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9):
@@ -227,23 +249,39 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
             lines += _table_md(axis, a, ref_title)
             lines += [f"- {v}" for v in verdicts(axis, a)] + [""]
             name = f"bars-{axis}.png"
-            images.append((name, f"{AXIS_NAMES.get(axis, axis)}: error by controller and frequency",
-                           bar_chart(axis, a, ref_title)))
+            images.append(
+                (
+                    name,
+                    f"{AXIS_NAMES.get(axis, axis)}: error by controller and frequency",
+                    bar_chart(axis, a, ref_title),
+                )
+            )
             lines += [f"![{name}](report/{name})", ""]
         if a["other"]:
-            lines += [f"### {AXIS_NAMES.get(axis, axis)}: other profiles", "",
-                      "| controller | profile | std, urad |", "|---|---|---|"]
+            lines += [
+                f"### {AXIS_NAMES.get(axis, axis)}: other profiles",
+                "",
+                "| controller | profile | std, urad |",
+                "|---|---|---|",
+            ]
             for (c, prof), v in sorted(a["other"].items()):
                 lines.append(f"| {_text(c)} | {_text(prof)} | {v:.1f} |")
             lines.append("")
     bad = [r for r in rows if r["status"] != "ok"]
     if bad:
         lines += ["## Runs that did not complete", ""]
-        lines += [f"- {_text(r['run_id'])}: {_text(r['status'])} - {_text(r.get('reason', ''))}"
-                  for r in bad]
+        lines += [
+            f"- {_text(r['run_id'])}: {_text(r['status'])} - {_text(r.get('reason', ''))}"
+            for r in bad
+        ]
         lines.append("")
-    lines += ["## Traces", "", f"{TRACE_S:g} seconds of stabilization error after the settling "
-              "time, per run (like the thesis's Figs 3.31-3.46).", ""]
+    lines += [
+        "## Traces",
+        "",
+        f"{TRACE_S:g} seconds of stabilization error after the settling "
+        "time, per run (like the thesis's Figs 3.31-3.46).",
+        "",
+    ]
     groups = defaultdict(list)
     for r in rows:
         if r["status"] != "ok" or not isinstance(r.get("mcap"), str):
@@ -255,8 +293,9 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
     for (axis, ctl), runs in sorted(groups.items()):
         runs.sort(key=lambda r: (r.get("frequency_hz") or 0.0, r["profile"], r["seed"]))
         name = f"traces-{_slug(axis)}-{_slug(ctl)}.png"
-        images.append((name, f"{AXIS_NAMES.get(axis, axis)}, {ctl}",
-                       trace_figure(out, axis, ctl, runs)))
+        images.append(
+            (name, f"{AXIS_NAMES.get(axis, axis)}, {ctl}", trace_figure(out, axis, ctl, runs))
+        )
         lines += [f"![{name}](report/{name})", ""]
     ident = sorted((out / "identify").glob("*.png")) if (out / "identify").is_dir() else []
     if ident:
@@ -282,14 +321,19 @@ def _html(md_lines: list[str], images: dict[str, bytes]) -> str:
 
     text = "\n".join(md_lines)
     for name, png in images.items():
-        text = text.replace(f"(report/{name})",
-                            f"(data:image/png;base64,{base64.b64encode(png).decode()})")
+        text = text.replace(
+            f"(report/{name})", f"(data:image/png;base64,{base64.b64encode(png).decode()})"
+        )
     md = markdown.Markdown(extensions=["tables"])
     md.preprocessors.deregister("html_block")  # raw HTML from any file is shown, never run
     md.inlinePatterns.deregister("html")
     body = md.convert(text)
-    style = ("body{font-family:sans-serif;max-width:60em;margin:2em auto}table{border-collapse:"
-             "collapse}td,th{border:1px solid #ccc;padding:.2em .6em;text-align:right}"
-             "img{max-width:100%}")
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(md_lines[0][2:])}"
-            f"</title><style>{style}</style></head><body>{body}</body></html>\n")
+    style = (
+        "body{font-family:sans-serif;max-width:60em;margin:2em auto}table{border-collapse:"
+        "collapse}td,th{border:1px solid #ccc;padding:.2em .6em;text-align:right}"
+        "img{max-width:100%}"
+    )
+    return (
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(md_lines[0][2:])}"
+        f"</title><style>{style}</style></head><body>{body}</body></html>\n"
+    )

@@ -32,9 +32,23 @@ from hil.config.validation import ConfigError
 
 RESULTS_JSON = "results.json"
 RESULTS_CSV = "results.csv"
-CSV_FIELDS = ("run_id", "axis", "controller", "profile", "frequency_hz", "amplitude_pp_deg",
-              "seed", "duration_s", "stabilization_std_urad", "thesis_urad", "ratio", "status",
-              "reason", "wall_s", "mcap")
+CSV_FIELDS = (
+    "run_id",
+    "axis",
+    "controller",
+    "profile",
+    "frequency_hz",
+    "amplitude_pp_deg",
+    "seed",
+    "duration_s",
+    "stabilization_std_urad",
+    "thesis_urad",
+    "ratio",
+    "status",
+    "reason",
+    "wall_s",
+    "mcap",
+)
 
 
 class CampaignInterrupted(Exception):
@@ -58,30 +72,53 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
 
     mcap = Path(out_dir) / "mcap" / f"{run.run_id}.mcap"
     mcap.parent.mkdir(parents=True, exist_ok=True)
-    row = {"run_id": run.run_id, "axis": run.axis, "controller": run.controller,
-           "profile": run.profile_name, "seed": run.seed, "duration_s": run.duration_s,
-           "settle_s": run.settle_s, "mcap": str(mcap.relative_to(out_dir)),
-           "stabilization_std_urad": None, "status": "failed", "reason": ""}
+    row = {
+        "run_id": run.run_id,
+        "axis": run.axis,
+        "controller": run.controller,
+        "profile": run.profile_name,
+        "seed": run.seed,
+        "duration_s": run.duration_s,
+        "settle_s": run.settle_s,
+        "mcap": str(mcap.relative_to(out_dir)),
+        "stabilization_std_urad": None,
+        "status": "failed",
+        "reason": "",
+    }
     t0 = time.perf_counter()
     _IN_FLIGHT[0] = True
     try:
         hil_stop.check("before the run started")
         profile = find_profile(run.profile)
         summary = profile.summary()
-        row |= {"profile_kind": summary["kind"], "motion": summary["motion"],
-                "frequency_hz": summary["frequency_hz"],
-                "amplitude_pp_deg": summary["amplitude_pp"] if summary["amplitude_unit"] == "deg"
-                else None}
-        req = RunRequest(rig=load_rig(run.rig_path), profile=profile, axis=run.axis,
-                         controller=run.controller, duration_s=run.duration_s,
-                         settle_s=run.settle_s, seed=run.seed, log_path=mcap,
-                         allow_envelope=run.allow_envelope)
+        row |= {
+            "profile_kind": summary["kind"],
+            "motion": summary["motion"],
+            "frequency_hz": summary["frequency_hz"],
+            "amplitude_pp_deg": summary["amplitude_pp"]
+            if summary["amplitude_unit"] == "deg"
+            else None,
+        }
+        req = RunRequest(
+            rig=load_rig(run.rig_path),
+            profile=profile,
+            axis=run.axis,
+            controller=run.controller,
+            duration_s=run.duration_s,
+            settle_s=run.settle_s,
+            seed=run.seed,
+            log_path=mcap,
+            allow_envelope=run.allow_envelope,
+        )
         result = run_test(req)
-        row |= {"stabilization_std_urad": result.stabilization_std_urad,
-                "gyro_integral_std_urad": result.gyro_integral_std_urad,
-                "true_angle_std_urad": result.true_angle_std_urad,
-                "realtime_factor": result.realtime_factor, "events": result.events,
-                "status": "ok"}
+        row |= {
+            "stabilization_std_urad": result.stabilization_std_urad,
+            "gyro_integral_std_urad": result.gyro_integral_std_urad,
+            "true_angle_std_urad": result.true_angle_std_urad,
+            "realtime_factor": result.realtime_factor,
+            "events": result.events,
+            "status": "ok",
+        }
     except LoopFault as exc:
         if hil_stop.requested():
             row |= {"status": "aborted", "reason": f"{exc.reason}; outputs at 0 V"}
@@ -114,8 +151,9 @@ def _worker_init(stop_cell, parent_pid: int) -> None:
         libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     except (OSError, AttributeError):  # pragma: no cover - not Linux
         pass
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
-                     name="hil-parent-watch").start()
+    threading.Thread(
+        target=_watch_parent, args=(parent_pid,), daemon=True, name="hil-parent-watch"
+    ).start()
 
 
 _IN_FLIGHT = [False]
@@ -155,40 +193,64 @@ class ResultStore:
         camp = data["campaign"]
         mine = self.checked.campaign.name
         if camp.get("name") != mine or camp.get("file_digest") != self.campaign_digest:
-            what = (f"campaign {camp.get('name')!r}" if camp.get("name") != mine
-                    else f"campaign {mine!r} from a different file (digest "
-                         f"{camp.get('file_digest')} != {self.campaign_digest})")
-            raise ConfigError(path, [f"holds the results of {what}; --resume completes only "
-                                     f"the same campaign file {self.checked.path} (allowed: "
-                                     "its own output folder; choose another --out)"])
+            what = (
+                f"campaign {camp.get('name')!r}"
+                if camp.get("name") != mine
+                else f"campaign {mine!r} from a different file (digest "
+                f"{camp.get('file_digest')} != {self.campaign_digest})"
+            )
+            raise ConfigError(
+                path,
+                [
+                    f"holds the results of {what}; --resume completes only "
+                    f"the same campaign file {self.checked.path} (allowed: "
+                    "its own output folder; choose another --out)"
+                ],
+            )
         return {row["run_id"]: row for row in data["runs"]}
 
     def completed(self, previous: dict[str, dict], run: CampaignRun) -> dict | None:
         row = previous.get(run.run_id)
-        if (row and row.get("status") == "ok" and row.get("key") == run.key(self.rig_digest)
-                and isinstance(row.get("mcap"), str) and (self.out / row["mcap"]).is_file()):
+        if (
+            row
+            and row.get("status") == "ok"
+            and row.get("key") == run.key(self.rig_digest)
+            and isinstance(row.get("mcap"), str)
+            and (self.out / row["mcap"]).is_file()
+        ):
             return row
         return None
 
     def record(self, run: CampaignRun, row: dict) -> None:
         ref = reference_of(self.checked.campaign)
-        thesis = thesis_value(ref, run.axis, run.controller, row.get("frequency_hz"),
-                              row.get("amplitude_pp_deg"))
+        thesis = thesis_value(
+            ref, run.axis, run.controller, row.get("frequency_hz"), row.get("amplitude_pp_deg")
+        )
         value = row.get("stabilization_std_urad")
-        row |= {"key": run.key(self.rig_digest), "thesis_urad": thesis,
-                "ratio": value / thesis if thesis and value is not None else None}
+        row |= {
+            "key": run.key(self.rig_digest),
+            "thesis_urad": thesis,
+            "ratio": value / thesis if thesis and value is not None else None,
+        }
         self.rows[run.run_id] = row
         self.write()
 
     def write(self) -> None:
         camp = self.checked.campaign
         rows = sorted(self.rows.values(), key=lambda r: self.order.get(r["run_id"], 1 << 30))
-        doc = {"campaign": {"name": camp.name, "file": str(self.checked.path),
-                            "file_digest": self.campaign_digest,
-                            "rig": str(self.checked.rig.path), "rig_kind": self.checked.rig.spec.kind,
-                            "reference": reference_of(camp), "runs_planned": len(self.order),
-                            "envelope_overrides": self.checked.envelope},
-               "runs": rows}
+        doc = {
+            "campaign": {
+                "name": camp.name,
+                "file": str(self.checked.path),
+                "file_digest": self.campaign_digest,
+                "rig": str(self.checked.rig.path),
+                "rig_kind": self.checked.rig.spec.kind,
+                "reference": reference_of(camp),
+                "runs_planned": len(self.order),
+                "envelope_overrides": self.checked.envelope,
+            },
+            "runs": rows,
+        }
         _atomic_write(self.out / RESULTS_JSON, json.dumps(doc, indent=1, default=str) + "\n")
         with open(self.out / (RESULTS_CSV + ".tmp"), "w", newline="") as fh:
             w = csv.DictWriter(fh, CSV_FIELDS, extrasaction="ignore", lineterminator="\n")
@@ -210,27 +272,46 @@ def read_results(path: Path) -> dict:
     try:
         data = json.loads(text)
     except (json.JSONDecodeError, RecursionError) as exc:
-        raise ConfigError(path, [f"not a readable results file (truncated or corrupt JSON: "
-                                 f"{str(exc)[:120]}); results.csv and mcap/ hold the same runs"]
-                          ) from None
+        raise ConfigError(
+            path,
+            [
+                f"not a readable results file (truncated or corrupt JSON: "
+                f"{str(exc)[:120]}); results.csv and mcap/ hold the same runs"
+            ],
+        ) from None
     problems = []
-    if not isinstance(data, dict) or not isinstance(data.get("campaign"), dict) \
-            or not isinstance(data["campaign"].get("name"), str):
+    if (
+        not isinstance(data, dict)
+        or not isinstance(data.get("campaign"), dict)
+        or not isinstance(data["campaign"].get("name"), str)
+    ):
         problems.append("field `campaign`: missing, not a table or without its name")
     elif not isinstance(data.get("runs"), list):
         problems.append("field `runs`: missing or not a list")
     else:
         for i, row in enumerate(data["runs"]):
             if not isinstance(row, dict) or not all(
-                    isinstance(row.get(k), str) for k in ROW_TEXT_FIELDS):
-                problems.append(f"field `runs.{i}`: not a result row (needs the text fields "
-                                f"{', '.join(ROW_TEXT_FIELDS)})")
+                isinstance(row.get(k), str) for k in ROW_TEXT_FIELDS
+            ):
+                problems.append(
+                    f"field `runs.{i}`: not a result row (needs the text fields "
+                    f"{', '.join(ROW_TEXT_FIELDS)})"
+                )
                 break
-            for key in ("stabilization_std_urad", "thesis_urad", "ratio", "frequency_hz",
-                        "wall_s", "settle_s", "duration_s", "seed"):
+            for key in (
+                "stabilization_std_urad",
+                "thesis_urad",
+                "ratio",
+                "frequency_hz",
+                "wall_s",
+                "settle_s",
+                "duration_s",
+                "seed",
+            ):
                 v = row.get(key)
-                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
-                                      or v != v):
+                if v is not None and (
+                    isinstance(v, bool) or not isinstance(v, (int, float)) or v != v
+                ):
                     problems.append(f"field `runs.{i}.{key}` = {v!r}: not a number")
                     break
             if not isinstance(row.get("mcap", ""), (str, type(None))):
@@ -253,17 +334,25 @@ Progress = Callable[[str, dict], None]
 (sequential only), 'done' (row, done, total), 'end'."""
 
 
-def run_campaign(checked: CheckedCampaign, out_dir: Path | str, jobs: int | None = None,
-                 resume: bool = False, confirm: Callable[[CampaignRun], bool] | None = None,
-                 executor: Executor | None = None, on_event: Progress | None = None) -> list[dict]:
+def run_campaign(
+    checked: CheckedCampaign,
+    out_dir: Path | str,
+    jobs: int | None = None,
+    resume: bool = False,
+    confirm: Callable[[CampaignRun], bool] | None = None,
+    executor: Executor | None = None,
+    on_event: Progress | None = None,
+) -> list[dict]:
     """Run every not-yet-completed run of the campaign; returns all rows in campaign order."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     store = ResultStore(out, checked)
     previous = store.load_previous()
     if previous and not resume:
-        raise FileExistsError(f"{out} already holds {RESULTS_JSON}; pass --resume to complete "
-                              f"it, or choose another --out")
+        raise FileExistsError(
+            f"{out} already holds {RESULTS_JSON}; pass --resume to complete "
+            f"it, or choose another --out"
+        )
     todo = []
     for run in checked.runs:
         done = store.completed(previous, run) if resume else None
@@ -288,8 +377,9 @@ def _sequential(todo, out, store, confirm, emit) -> None:
     total = len(store.order)
     for run in todo:
         if hil_stop.requested():
-            raise CampaignInterrupted(f"stopped by the operator "
-                                      f"({hil_stop.signal_name(hil_stop.requested())})")
+            raise CampaignInterrupted(
+                f"stopped by the operator ({hil_stop.signal_name(hil_stop.requested())})"
+            )
         if confirm is not None and not confirm(run):
             raise CampaignInterrupted(f"the operator declined {run.run_id}")
         emit("run", {"run_id": run.run_id, "n": len(store.rows) + 1, "total": total})
@@ -309,9 +399,12 @@ def _parallel(todo, out, store, jobs, executor, emit) -> None:
         own_cell = hil_stop.cell()
         shared[0] = own_cell[0]
         hil_stop.install(memoryview(shared).cast("B"))
-        executor = ProcessPoolExecutor(max_workers=min(jobs, max(1, len(todo))),
-                                       mp_context=ctx, initializer=_worker_init,
-                                       initargs=(shared, os.getpid()))
+        executor = ProcessPoolExecutor(
+            max_workers=min(jobs, max(1, len(todo))),
+            mp_context=ctx,
+            initializer=_worker_init,
+            initargs=(shared, os.getpid()),
+        )
     pending: dict[Future, CampaignRun] = {}
     try:
         for run in todo:
@@ -323,15 +416,19 @@ def _parallel(todo, out, store, jobs, executor, emit) -> None:
                 try:
                     row = fut.result()
                 except BrokenProcessPool:
-                    raise CampaignInterrupted("a worker process died (killed from outside?); "
-                                              "the runs it held are not recorded") from None
+                    raise CampaignInterrupted(
+                        "a worker process died (killed from outside?); "
+                        "the runs it held are not recorded"
+                    ) from None
                 store.record(run, row)
-                emit("done", {"row": store.rows[run.run_id], "done": len(store.rows),
-                              "total": total})
+                emit(
+                    "done", {"row": store.rows[run.run_id], "done": len(store.rows), "total": total}
+                )
         if hil_stop.requested():
             _collect_in_flight(pending, store)
-            raise CampaignInterrupted(f"stopped by the operator "
-                                      f"({hil_stop.signal_name(hil_stop.requested())})")
+            raise CampaignInterrupted(
+                f"stopped by the operator ({hil_stop.signal_name(hil_stop.requested())})"
+            )
     finally:
         if own:
             executor.shutdown(wait=True, cancel_futures=True)
@@ -354,7 +451,9 @@ def _collect_in_flight(pending: dict, store) -> None:
 
 
 def rows_summary(rows: list[dict]) -> dict:
-    return {"runs": len(rows), "ok": sum(r["status"] == "ok" for r in rows),
-            "failed": sum(r["status"] == "failed" for r in rows),
-            "aborted": sum(r["status"] == "aborted" for r in rows)}
-
+    return {
+        "runs": len(rows),
+        "ok": sum(r["status"] == "ok" for r in rows),
+        "failed": sum(r["status"] == "failed" for r in rows),
+        "aborted": sum(r["status"] == "aborted" for r in rows),
+    }

@@ -78,11 +78,18 @@ class Campaign(StrictModel):
                 for controller in g.controllers:
                     for profile in g.profiles:
                         for seed in self.seeds:
-                            out.append(CampaignRun(
-                                axis=axis, controller=controller, profile=profile, seed=seed,
-                                duration_s=g.duration_s or self.duration_s,
-                                settle_s=self.settle_s if g.settle_s is None else g.settle_s,
-                                rig_path=rig, allow_envelope=self.allow_envelope))
+                            out.append(
+                                CampaignRun(
+                                    axis=axis,
+                                    controller=controller,
+                                    profile=profile,
+                                    seed=seed,
+                                    duration_s=g.duration_s or self.duration_s,
+                                    settle_s=self.settle_s if g.settle_s is None else g.settle_s,
+                                    rig_path=rig,
+                                    allow_envelope=self.allow_envelope,
+                                )
+                            )
         return out
 
 
@@ -148,8 +155,10 @@ def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> C
         for j, ctl in enumerate(g.controllers):
             table = CONTROLLER_TABLES[ctl]
             if getattr(rig.spec.controllers, table) is None:
-                problems.append(f"field `group.{i}.controllers.{j}` = {ctl!r}: the rig file "
-                                f"{rig_path} has no [controllers.{table}] table")
+                problems.append(
+                    f"field `group.{i}.controllers.{j}` = {ctl!r}: the rig file "
+                    f"{rig_path} has no [controllers.{table}] table"
+                )
         for j, name in enumerate(g.profiles):
             ref = name
             if name.endswith(".toml") and not Path(name).is_absolute():
@@ -159,8 +168,11 @@ def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> C
                 prof.check_readable()
                 violations = check_envelope(prof, rig.spec.platform)
             except ConfigError as exc:
-                problems.append(f"field `group.{i}.profiles.{j}` = {name!r}: "
-                                + "; ".join(exc.problems) + f" ({exc.path})")
+                problems.append(
+                    f"field `group.{i}.profiles.{j}` = {name!r}: "
+                    + "; ".join(exc.problems)
+                    + f" ({exc.path})"
+                )
                 continue
             if violations:
                 if camp.allow_envelope:
@@ -168,14 +180,19 @@ def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> C
                 else:
                     problems.append(
                         f"field `group.{i}.profiles.{j}` = {name!r}: outside the motion platform "
-                        f"envelope of {rig_path}: " + "; ".join(violations)
-                        + " (allowed: inside [platform]; set allow_envelope = true to run anyway)")
+                        f"envelope of {rig_path}: "
+                        + "; ".join(violations)
+                        + " (allowed: inside [platform]; set allow_envelope = true to run anyway)"
+                    )
     if problems:
         raise ConfigError(p, problems)
     runs = camp.runs()
-    runs = [r if not r.profile.endswith(".toml") or Path(r.profile).is_absolute()
-            else CampaignRun(**(asdict(r) | {"profile": str((p.parent / r.profile).resolve())}))
-            for r in runs]
+    runs = [
+        r
+        if not r.profile.endswith(".toml") or Path(r.profile).is_absolute()
+        else CampaignRun(**(asdict(r) | {"profile": str((p.parent / r.profile).resolve())}))
+        for r in runs
+    ]
     ids = [r.run_id for r in runs]
     dupes = sorted({i for i in ids if ids.count(i) > 1})
     if dupes:

@@ -9,13 +9,25 @@ from pathlib import Path
 
 import click
 from rich.console import Console
-from rich.progress import (BarColumn, MofNCompleteColumn, Progress, SpinnerColumn, TextColumn,
-                           TimeElapsedColumn, TimeRemainingColumn)
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    SpinnerColumn,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 
 from hil.rig import stop as hil_stop
 from hil.campaign.spec import load_campaign
-from hil.campaign.runner import (CampaignInterrupted, ResultStore, default_jobs, rows_summary,
-                                 run_campaign)
+from hil.campaign.runner import (
+    CampaignInterrupted,
+    ResultStore,
+    default_jobs,
+    rows_summary,
+    run_campaign,
+)
 from hil.config.validation import ConfigError
 
 EXIT_BAD_INPUT = 2
@@ -50,24 +62,36 @@ class _Display:
                 self.console.print(f"resume: {info['skipped']} of {self.total} runs already done")
             if self.console.is_terminal:
                 self.progress = Progress(
-                    SpinnerColumn(), TextColumn("run"), MofNCompleteColumn(), BarColumn(),
-                    TextColumn("{task.description}"), TimeElapsedColumn(), TextColumn("ETA"),
-                    TimeRemainingColumn(), console=self.console, transient=False)
+                    SpinnerColumn(),
+                    TextColumn("run"),
+                    MofNCompleteColumn(),
+                    BarColumn(),
+                    TextColumn("{task.description}"),
+                    TimeElapsedColumn(),
+                    TextColumn("ETA"),
+                    TimeRemainingColumn(),
+                    console=self.console,
+                    transient=False,
+                )
                 self.progress.start()
-                self.task = self.progress.add_task(f"{self.jobs} in parallel" if self.jobs > 1
-                                                   else "", total=self.total,
-                                                   completed=info["skipped"])
+                self.task = self.progress.add_task(
+                    f"{self.jobs} in parallel" if self.jobs > 1 else "",
+                    total=self.total,
+                    completed=info["skipped"],
+                )
         elif kind == "run":
             if self.progress:
                 self.progress.update(self.task, description=info["run_id"])
             else:
-                self.console.print(f"[{info['n']}/{info['total']}] running {info['run_id']}",
-                                   highlight=False)
+                self.console.print(
+                    f"[{info['n']}/{info['total']}] running {info['run_id']}", highlight=False
+                )
         elif kind == "done":
             line = f"[{info['done']}/{info['total']}] {_row_line(info['row'])}"
             if self.progress:
-                self.progress.update(self.task, completed=info["done"],
-                                     description=f"last: {info['row']['run_id']}")
+                self.progress.update(
+                    self.task, completed=info["done"], description=f"last: {info['row']['run_id']}"
+                )
                 self.progress.console.print(line, highlight=False)
             else:
                 self.console.print(line, highlight=False)
@@ -82,16 +106,35 @@ class _Display:
 
 @click.command("campaign")
 @click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Run on this rig file instead of the campaign's.")
-@click.option("--jobs", type=click.IntRange(min=1, max=256), default=None,
-              help="Parallel runs on the software plant (default: all cores). Bench: always 1.")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Output folder (default: runs/<campaign name>/<start time>).")
+@click.option(
+    "--rig",
+    "rig_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Run on this rig file instead of the campaign's.",
+)
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1, max=256),
+    default=None,
+    help="Parallel runs on the software plant (default: all cores). Bench: always 1.",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Output folder (default: runs/<campaign name>/<start time>).",
+)
 @click.option("--resume", is_flag=True, help="Complete an interrupted campaign in --out.")
 @click.option("--yes", is_flag=True, help="Bench: arm the rig without asking before each run.")
-@click.option("--report/--no-report", "make_report", default=True, show_default=True,
-              help="Write the Markdown report into the output folder at the end.")
+@click.option(
+    "--report/--no-report",
+    "make_report",
+    default=True,
+    show_default=True,
+    help="Write the Markdown report into the output folder at the end.",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print every run's result as JSON.")
 def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_json):
     """Run a test campaign: profiles x controllers x axes x seeds, then its report.
@@ -114,12 +157,17 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
     bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
     jobs = 1 if bench else (jobs or default_jobs())
     console = Console(stderr=True)
-    console.print(f"campaign {checked.campaign.name!r}: {len(checked.runs)} runs on "
-                  f"{checked.rig.path} ({checked.rig.spec.kind}), {jobs} at a time -> {out}",
-                  highlight=False)
+    console.print(
+        f"campaign {checked.campaign.name!r}: {len(checked.runs)} runs on "
+        f"{checked.rig.path} ({checked.rig.spec.kind}), {jobs} at a time -> {out}",
+        highlight=False,
+    )
     for name, violations in checked.envelope.items():
-        console.print(f"note: {name} exceeds the platform envelope (allow_envelope): "
-                      + "; ".join(violations), highlight=False)
+        console.print(
+            f"note: {name} exceeds the platform envelope (allow_envelope): "
+            + "; ".join(violations),
+            highlight=False,
+        )
 
     def confirm(run) -> bool:
         if yes:
@@ -127,8 +175,9 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
         display.stop()
         try:  # nothing is armed at the prompt: Ctrl-C answers it at once (as a no)
             hil_stop.interruptible()
-            return click.confirm(f"Arm {checked.rig.spec.name!r} and run {run.run_id}?",
-                                 default=False, err=True)
+            return click.confirm(
+                f"Arm {checked.rig.spec.name!r} and run {run.run_id}?", default=False, err=True
+            )
         except (click.Abort, KeyboardInterrupt):
             return False
         finally:
@@ -138,16 +187,25 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
     t0 = time.perf_counter()
     code = 0
     try:
-        rows = run_campaign(checked, out, jobs=jobs, resume=resume,
-                            confirm=confirm if bench else None, on_event=display)
+        rows = run_campaign(
+            checked,
+            out,
+            jobs=jobs,
+            resume=resume,
+            confirm=confirm if bench else None,
+            on_event=display,
+        )
     except FileExistsError as exc:
         display.stop()
         click.echo(str(exc), err=True)
         sys.exit(EXIT_BAD_INPUT)
     except CampaignInterrupted as exc:
         display.stop()
-        click.echo(f"campaign stopped: {exc}; completed runs are in {out}/results.json "
-                   f"(rerun with --resume)", err=True)
+        click.echo(
+            f"campaign stopped: {exc}; completed runs are in {out}/results.json "
+            f"(rerun with --resume)",
+            err=True,
+        )
         sys.exit(EXIT_INTERRUPTED)
     finally:
         display.stop()
@@ -164,16 +222,24 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
     if as_json:
         click.echo(json.dumps({"summary": summary, "runs": rows}, default=str))
     else:
-        click.echo(f"{summary['ok']} of {summary['runs']} runs ok, {summary['failed']} failed, "
-                   f"{wall:.1f} s wall; results in {out}/results.json"
-                   + (f", report {report_path}" if report_path else ""))
+        click.echo(
+            f"{summary['ok']} of {summary['runs']} runs ok, {summary['failed']} failed, "
+            f"{wall:.1f} s wall; results in {out}/results.json"
+            + (f", report {report_path}" if report_path else "")
+        )
     sys.exit(code)
 
 
 @click.command("report")
 @click.argument("out_dir", type=click.Path(file_okay=False, exists=True, path_type=Path))
-@click.option("--format", "fmt", type=click.Choice(["md", "html"]), default="md",
-              show_default=True, help="Markdown with PNG files, or one self-contained HTML file.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["md", "html"]),
+    default="md",
+    show_default=True,
+    help="Markdown with PNG files, or one self-contained HTML file.",
+)
 def report_cmd(out_dir, fmt):
     """Write a campaign's report: the Table 3.2/4.2-style comparison with the thesis, a
     5-second stabilization-error trace per run and a bar chart per axis."""

@@ -36,8 +36,9 @@ def query_status(session, rig_id: str, timeout_s: float = 2.0) -> dict:
         if reply.ok is not None:
             status = json.loads(reply.ok.payload.to_bytes())
             break
-    alive = any(r.ok is not None for r in
-                session.liveliness().get(f"hil/{rig_id}/alive", timeout=timeout_s))
+    alive = any(
+        r.ok is not None for r in session.liveliness().get(f"hil/{rig_id}/alive", timeout=timeout_s)
+    )
     if status is None:
         return {"rig_id": rig_id, "state": "offline", "alive": alive}
     return status | {"rig_id": rig_id, "alive": alive}
@@ -76,7 +77,7 @@ class TelemetryView:
 def _spark(values, width: int = 50) -> str:
     if not values:
         return ""
-    v = np.asarray(values)[-width * 2::2]
+    v = np.asarray(values)[-width * 2 :: 2]
     lo, hi = float(v.min()), float(v.max())
     span = hi - lo or 1.0
     return "".join(SPARK[int((x - lo) / span * (len(SPARK) - 1))] for x in v)
@@ -86,14 +87,25 @@ def render(view: TelemetryView, status: dict):
     from rich.table import Table
     from rich.text import Text
 
-    who = (f" - run {status.get('run_id')} (pid {status.get('pid', '?')} on "
-           f"{status.get('host', '?')})" if status.get("run_id") else "")
-    t = Table(title=f"hil {status.get('rig_id')} - {status.get('state')} - "
-                    f"{status.get('controller', '?')} / {status.get('profile', '?')} / "
-                    f"{status.get('axis', '?')} - {status.get('elapsed_s', 0):.1f} s{who}",
-              expand=True)
-    for col in ("axis", "error trace (5 s)", "std urad", "rate deg/s", "accel deg/s^2",
-                "torque % peak"):
+    who = (
+        f" - run {status.get('run_id')} (pid {status.get('pid', '?')} on {status.get('host', '?')})"
+        if status.get("run_id")
+        else ""
+    )
+    t = Table(
+        title=f"hil {status.get('rig_id')} - {status.get('state')} - "
+        f"{status.get('controller', '?')} / {status.get('profile', '?')} / "
+        f"{status.get('axis', '?')} - {status.get('elapsed_s', 0):.1f} s{who}",
+        expand=True,
+    )
+    for col in (
+        "axis",
+        "error trace (5 s)",
+        "std urad",
+        "rate deg/s",
+        "accel deg/s^2",
+        "torque % peak",
+    ):
         t.add_column(col)
     with view.lock:
         last = view.last
@@ -108,12 +120,20 @@ def render(view: TelemetryView, status: dict):
             else:
                 rate = acc = pct = math.nan
             style = "bold red" if pct >= 99 else ""
-            t.add_row(axis, _spark([x * 1e6 for x in e]), f"{std:.1f}", f"{rate:.2f}",
-                      f"{acc:.1f}", Text(f"{pct:.0f}", style=style))
+            t.add_row(
+                axis,
+                _spark([x * 1e6 for x in e]),
+                f"{std:.1f}",
+                f"{rate:.2f}",
+                f"{acc:.1f}",
+                Text(f"{pct:.0f}", style=style),
+            )
         lat = f"{float(last['lateness_us']):.0f}" if last is not None else "-"
         comp = f"{float(last['compute_us']):.0f}" if last is not None else "-"
-        foot = (f"lateness {lat} us, compute {comp} us; telemetry messages {view.messages}, "
-                f"lost {view.lost}")
+        foot = (
+            f"lateness {lat} us, compute {comp} us; telemetry messages {view.messages}, "
+            f"lost {view.lost}"
+        )
         t.caption = foot
         alarms = [e for e in view.events if e.get("event") == "fault"]
         if alarms or status.get("fault"):
@@ -121,8 +141,13 @@ def render(view: TelemetryView, status: dict):
     return t
 
 
-def run_console(rig_id: str, connect: str, config_file=None, refresh_s: float = 0.25,
-                duration_s: float | None = None) -> None:
+def run_console(
+    rig_id: str,
+    connect: str,
+    config_file=None,
+    refresh_s: float = 0.25,
+    duration_s: float | None = None,
+) -> None:
     from rich.live import Live
 
     session = open_session(connect, config_file)

@@ -18,9 +18,11 @@ from hil.units import DEG
 class EnvelopeExceeded(ValueError):
     def __init__(self, profile: str, violations: list[str]) -> None:
         self.violations = violations
-        super().__init__(f"profile {profile!r} exceeds the motion platform's envelope: "
-                         + "; ".join(violations)
-                         + " (run anyway with --allow-envelope)")
+        super().__init__(
+            f"profile {profile!r} exceeds the motion platform's envelope: "
+            + "; ".join(violations)
+            + " (run anyway with --allow-envelope)"
+        )
 
 
 def profile_peaks(profile: DisturbanceProfile, duration_s: float | None = None) -> dict:
@@ -54,8 +56,12 @@ def profile_peaks(profile: DisturbanceProfile, duration_s: float | None = None) 
 
 def _peaks(pos, vel, acc, dof: int) -> tuple[float, float, float, float]:
     scale = 1.0 / DEG if dof < 3 else 1.0
-    return (float(pos.min()) * scale, float(pos.max()) * scale, float(np.abs(vel).max()) * scale,
-            float(np.abs(acc).max()) * scale)
+    return (
+        float(pos.min()) * scale,
+        float(pos.max()) * scale,
+        float(np.abs(vel).max()) * scale,
+        float(np.abs(acc).max()) * scale,
+    )
 
 
 def check_envelope(profile: DisturbanceProfile, platform) -> list[str]:
@@ -68,12 +74,18 @@ def check_envelope(profile: DisturbanceProfile, platform) -> list[str]:
         unit = "deg" if motion in MOTIONS[:3] else "m"
         p_lo, p_hi = lim.position
         if lo < p_lo - 1e-9 or hi > p_hi + 1e-9:
-            violations.append(f"{motion} position {lo:.3g}..{hi:.3g} {unit} beyond "
-                              f"{p_lo:g}..{p_hi:g} {unit} (platform.{motion}.position)")
+            violations.append(
+                f"{motion} position {lo:.3g}..{hi:.3g} {unit} beyond "
+                f"{p_lo:g}..{p_hi:g} {unit} (platform.{motion}.position)"
+            )
         if vel > lim.velocity * (1 + 1e-9):
-            violations.append(f"{motion} rate peak {vel:.4g} {unit}/s beyond +-{lim.velocity:g} "
-                              f"{unit}/s (platform.{motion}.velocity)")
+            violations.append(
+                f"{motion} rate peak {vel:.4g} {unit}/s beyond +-{lim.velocity:g} "
+                f"{unit}/s (platform.{motion}.velocity)"
+            )
         if acc > lim.acceleration * (1 + 1e-9):
-            violations.append(f"{motion} acceleration peak {acc:.4g} {unit}/s^2 beyond "
-                              f"+-{lim.acceleration:g} {unit}/s^2 (platform.{motion}.acceleration)")
+            violations.append(
+                f"{motion} acceleration peak {acc:.4g} {unit}/s^2 beyond "
+                f"+-{lim.acceleration:g} {unit}/s^2 (platform.{motion}.acceleration)"
+            )
     return violations

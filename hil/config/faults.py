@@ -29,10 +29,21 @@ from pydantic import Field, model_validator
 from hil.config.rigfile import StrictModel
 from hil.config.validation import ConfigError, load_model
 
-FaultKind = Literal["channel_stuck", "channel_dropped", "channel_saturated", "noise_burst",
-                    "gyro_frame_loss", "delay_step", "nan_value", "encoder_jump",
-                    "disturbance_torque", "driver_exception", "compute_stall", "card_stopped",
-                    "card_corruption"]
+FaultKind = Literal[
+    "channel_stuck",
+    "channel_dropped",
+    "channel_saturated",
+    "noise_burst",
+    "gyro_frame_loss",
+    "delay_step",
+    "nan_value",
+    "encoder_jump",
+    "disturbance_torque",
+    "driver_exception",
+    "compute_stall",
+    "card_stopped",
+    "card_corruption",
+]
 
 
 class Fault(StrictModel):
@@ -84,9 +95,12 @@ FAULTS_BY_RIG_KIND = {
 def check_rig_kind(plan: FaultPlan, rig_kind: str, path: Path | str) -> None:
     """Refuse a fault the rig kind cannot produce (a plan silently half-ignored is a lie)."""
     allowed = FAULTS_BY_RIG_KIND.get(rig_kind, frozenset())
-    problems = [f"field `faults.{i}.kind` = {f.kind!r}: a {rig_kind} rig cannot inject it "
-                f"(allowed on {rig_kind}: {', '.join(sorted(allowed)) or 'none'})"
-                for i, f in enumerate(plan.faults) if f.kind not in allowed]
+    problems = [
+        f"field `faults.{i}.kind` = {f.kind!r}: a {rig_kind} rig cannot inject it "
+        f"(allowed on {rig_kind}: {', '.join(sorted(allowed)) or 'none'})"
+        for i, f in enumerate(plan.faults)
+        if f.kind not in allowed
+    ]
     if problems:
         raise ConfigError(path, problems)
 

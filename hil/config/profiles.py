@@ -33,17 +33,34 @@ Motion = Literal["yaw", "pitch", "roll", "surge", "sway", "heave"]
 class SineComponent(StrictModel):
     motion: Motion
     frequency_hz: Annotated[float, Field(gt=0, le=200)]
-    amplitude_pp: Annotated[float, Field(gt=0, le=100,
-                                         description="peak-to-peak; deg for rotations, m for translations")]
+    amplitude_pp: Annotated[
+        float,
+        Field(gt=0, le=100, description="peak-to-peak; deg for rotations, m for translations"),
+    ]
     phase_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
 
 
 KINDS = ("sinusoid", "sines", "chirp", "random", "recorded")
 CSV_COLUMNS = {  # recorded-motion CSV header -> DOF; rotations in degrees, translations in metres
-    "yaw": "yaw", "yaw_deg": "yaw", "pitch": "pitch", "pitch_deg": "pitch", "roll": "roll",
-    "roll_deg": "roll", "x": "surge", "x_m": "surge", "surge": "surge", "surge_m": "surge",
-    "y": "sway", "y_m": "sway", "sway": "sway", "sway_m": "sway", "z": "heave", "z_m": "heave",
-    "heave": "heave", "heave_m": "heave"}
+    "yaw": "yaw",
+    "yaw_deg": "yaw",
+    "pitch": "pitch",
+    "pitch_deg": "pitch",
+    "roll": "roll",
+    "roll_deg": "roll",
+    "x": "surge",
+    "x_m": "surge",
+    "surge": "surge",
+    "surge_m": "surge",
+    "y": "sway",
+    "y_m": "sway",
+    "sway": "sway",
+    "sway_m": "sway",
+    "z": "heave",
+    "z_m": "heave",
+    "heave": "heave",
+    "heave_m": "heave",
+}
 TIME_COLUMNS = ("t", "time", "time_s", "t_s")
 MAX_CSV_BYTES = 64 * 2**20
 MAX_RECORDING_S = 3600.0
@@ -68,8 +85,12 @@ class DisturbanceProfile(StrictModel):
     kind: Literal["sinusoid", "sines", "chirp", "random", "recorded"]
     motion: Motion | None = None
     frequency_hz: float | None = Field(default=None, gt=0, le=200)
-    amplitude_pp_deg: float | None = Field(default=None, gt=0, le=90, description="peak-to-peak, degrees")
-    amplitude_pp_m: float | None = Field(default=None, gt=0, le=10, description="peak-to-peak, metres")
+    amplitude_pp_deg: float | None = Field(
+        default=None, gt=0, le=90, description="peak-to-peak, degrees"
+    )
+    amplitude_pp_m: float | None = Field(
+        default=None, gt=0, le=10, description="peak-to-peak, metres"
+    )
     phase_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
     components: list[SineComponent] = []
     f_start_hz: float | None = Field(default=None, gt=0, le=200)
@@ -78,7 +99,9 @@ class DisturbanceProfile(StrictModel):
     law: Literal["linear", "log"] = "linear"
     rms_deg: float | None = Field(default=None, gt=0, le=45)
     rms_m: float | None = Field(default=None, gt=0, le=5)
-    band_hz: tuple[Annotated[float, Field(ge=0, le=200)], Annotated[float, Field(gt=0, le=200)]] | None = None
+    band_hz: (
+        tuple[Annotated[float, Field(ge=0, le=200)], Annotated[float, Field(gt=0, le=200)]] | None
+    ) = None
     length_s: float | None = Field(default=None, ge=1.0, le=3600)
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
     file: str | None = None
@@ -89,9 +112,13 @@ class DisturbanceProfile(StrictModel):
 
     @model_validator(mode="after")
     def _shape(self) -> DisturbanceProfile:
-        needs = {"sinusoid": ("motion", "frequency_hz"), "chirp": ("motion", "f_start_hz",
-                 "f_end_hz", "sweep_s"), "random": ("motion", "band_hz", "length_s"),
-                 "recorded": ("file",), "sines": ()}[self.kind]
+        needs = {
+            "sinusoid": ("motion", "frequency_hz"),
+            "chirp": ("motion", "f_start_hz", "f_end_hz", "sweep_s"),
+            "random": ("motion", "band_hz", "length_s"),
+            "recorded": ("file",),
+            "sines": (),
+        }[self.kind]
         missing = [f for f in needs if getattr(self, f) is None]
         if missing:
             raise ValueError(f"a {self.kind} profile needs {', '.join(missing)}")
@@ -107,7 +134,9 @@ class DisturbanceProfile(StrictModel):
             if not rot and self.rms_m is None:
                 raise ValueError(f"a {self.motion} random profile needs rms_m")
             if self.band_hz[0] >= self.band_hz[1]:
-                raise ValueError(f"band_hz = {list(self.band_hz)}: allowed [low, high] with low < high")
+                raise ValueError(
+                    f"band_hz = {list(self.band_hz)}: allowed [low, high] with low < high"
+                )
         if self.kind == "sines" and not self.components:
             raise ValueError("a sines profile needs at least one entry in components")
         if self.kind != "sines" and self.components:
@@ -121,8 +150,14 @@ class DisturbanceProfile(StrictModel):
         if self.kind != "sinusoid":
             return []
         amp = self.amplitude_pp_deg if self.motion in ROTATIONS else self.amplitude_pp_m
-        return [SineComponent(motion=self.motion, frequency_hz=self.frequency_hz,
-                              amplitude_pp=amp, phase_deg=self.phase_deg)]
+        return [
+            SineComponent(
+                motion=self.motion,
+                frequency_hz=self.frequency_hz,
+                amplitude_pp=amp,
+                phase_deg=self.phase_deg,
+            )
+        ]
 
     def tables(self) -> dict[str, np.ndarray]:
         """{motion: (3, N) SI value/rate/acceleration every TABLE_DT} of the tabulated kinds."""
@@ -130,16 +165,24 @@ class DisturbanceProfile(StrictModel):
         scale = DEG if rot else 1.0
         if self.kind == "chirp":
             amp = 0.5 * (self.amplitude_pp_deg if rot else self.amplitude_pp_m) * scale
-            return {self.motion: chirp_table(amp, self.f_start_hz, self.f_end_hz, self.sweep_s,
-                                             self.law, self.taper_s)}
+            return {
+                self.motion: chirp_table(
+                    amp, self.f_start_hz, self.f_end_hz, self.sweep_s, self.law, self.taper_s
+                )
+            }
         if self.kind == "random":
             rms = (self.rms_deg if rot else self.rms_m) * scale
-            return {self.motion: random_table(rms, self.band_hz, self.length_s, self.seed,
-                                              self.taper_s)}
+            return {
+                self.motion: random_table(rms, self.band_hz, self.length_s, self.seed, self.taper_s)
+            }
         if self.kind == "recorded":
             t, columns = self.read_recording()
-            return {m: recorded_table(t, v * (DEG if m in ROTATIONS else 1.0), self.lowpass_hz,
-                                      self.taper_s) for m, v in columns.items()}
+            return {
+                m: recorded_table(
+                    t, v * (DEG if m in ROTATIONS else 1.0), self.lowpass_hz, self.taper_s
+                )
+                for m, v in columns.items()
+            }
         return {}
 
     def recording_path(self) -> Path:
@@ -155,11 +198,15 @@ class DisturbanceProfile(StrictModel):
         try:
             text = read_text_file(path, MAX_CSV_BYTES, "CSV file")
         except ConfigError as exc:
-            raise ConfigError(src, [f"field `file` = {self.file!r}: {p}" for p in exc.problems]
-                              ) from None
+            raise ConfigError(
+                src, [f"field `file` = {self.file!r}: {p}" for p in exc.problems]
+            ) from None
         try:
-            rows = [(n, r) for n, r in enumerate(csv.reader(text.splitlines()), start=1)
-                    if r and not r[0].lstrip().startswith("#")]
+            rows = [
+                (n, r)
+                for n, r in enumerate(csv.reader(text.splitlines()), start=1)
+                if r and not r[0].lstrip().startswith("#")
+            ]
         except csv.Error as exc:
             raise ConfigError(path, [f"not a CSV file: {exc}"]) from None
         if len(rows) < 3:
@@ -168,34 +215,53 @@ class DisturbanceProfile(StrictModel):
         tcols = [i for i, h in enumerate(header) if h in TIME_COLUMNS]
         unknown = [h for h in header if h not in CSV_COLUMNS and h not in TIME_COLUMNS]
         if len(tcols) != 1 or unknown or len(set(header)) != len(header):
-            raise ConfigError(path, [f"header {rows[0][1]}: allowed one time column "
-                                     f"({', '.join(TIME_COLUMNS)}) and any of "
-                                     f"{', '.join(sorted(set(CSV_COLUMNS)))}, each once"
-                                     + (f"; unknown: {', '.join(unknown)}" if unknown else "")])
+            raise ConfigError(
+                path,
+                [
+                    f"header {rows[0][1]}: allowed one time column "
+                    f"({', '.join(TIME_COLUMNS)}) and any of "
+                    f"{', '.join(sorted(set(CSV_COLUMNS)))}, each once"
+                    + (f"; unknown: {', '.join(unknown)}" if unknown else "")
+                ],
+            )
         data = np.empty((len(rows) - 1, len(header)))
         for k, (line, r) in enumerate(rows[1:]):
             if len(r) != len(header):
-                raise ConfigError(path, [f"line {line}: {len(r)} values (allowed: "
-                                         f"{len(header)}, one per header column)"])
+                raise ConfigError(
+                    path,
+                    [
+                        f"line {line}: {len(r)} values (allowed: "
+                        f"{len(header)}, one per header column)"
+                    ],
+                )
             for j, x in enumerate(r):
                 try:
                     v = float(x)
                 except ValueError:
-                    raise ConfigError(path, [f"line {line}, column {header[j]}: {x!r} is not "
-                                             "a number"]) from None
+                    raise ConfigError(
+                        path, [f"line {line}, column {header[j]}: {x!r} is not a number"]
+                    ) from None
                 if not math.isfinite(v):
-                    raise ConfigError(path, [f"line {line}, column {header[j]}: {x!r} "
-                                             "(allowed: a finite number)"])
+                    raise ConfigError(
+                        path, [f"line {line}, column {header[j]}: {x!r} (allowed: a finite number)"]
+                    )
                 data[k, j] = v
         t = data[:, tcols[0]]
         dt = np.diff(t)
         if not (dt > 0).all():
             bad = int(np.argmin(dt > 0)) + 1
-            raise ConfigError(path, [f"column {header[tcols[0]]}: must increase strictly "
-                                     f"(line {rows[bad + 1][0]})"])
+            raise ConfigError(
+                path,
+                [f"column {header[tcols[0]]}: must increase strictly (line {rows[bad + 1][0]})"],
+            )
         if t[-1] - t[0] > MAX_RECORDING_S:
-            raise ConfigError(path, [f"column {header[tcols[0]]}: spans {t[-1] - t[0]:g} s "
-                                     f"(allowed: at most {MAX_RECORDING_S} s)"])
+            raise ConfigError(
+                path,
+                [
+                    f"column {header[tcols[0]]}: spans {t[-1] - t[0]:g} s "
+                    f"(allowed: at most {MAX_RECORDING_S} s)"
+                ],
+            )
         columns = {CSV_COLUMNS[h]: data[:, i] for i, h in enumerate(header) if h in CSV_COLUMNS}
         if not columns:
             raise ConfigError(path, ["no motion column"])
@@ -211,8 +277,9 @@ class DisturbanceProfile(StrictModel):
         except ConfigError:
             raise
         except (ValueError, ArithmeticError, MemoryError) as exc:
-            raise ConfigError(self._source or self.name, [f"cannot build the motion: {exc}"]
-                              ) from None
+            raise ConfigError(
+                self._source or self.name, [f"cannot build the motion: {exc}"]
+            ) from None
 
     def base_arrays(self) -> BaseMotionArrays:
         """The profile in SI for the software plant (rad for rotations, m for translations)."""
@@ -220,8 +287,9 @@ class DisturbanceProfile(StrictModel):
         for c in self.sines():
             dof = MOTIONS.index(c.motion)
             scale = DEG if dof < 3 else 1.0
-            comps.append((dof, 0.5 * c.amplitude_pp * scale, 2 * math.pi * c.frequency_hz,
-                          c.phase_deg * DEG))
+            comps.append(
+                (dof, 0.5 * c.amplitude_pp * scale, 2 * math.pi * c.frequency_hz, c.phase_deg * DEG)
+            )
         tables = self.tables()
         if not tables:
             return BaseMotionArrays(comps)
@@ -229,8 +297,8 @@ class DisturbanceProfile(StrictModel):
         table = np.zeros((3, 6, n))
         for motion, v in tables.items():
             d = MOTIONS.index(motion)
-            table[:, d, :v.shape[1]] = v
-            table[0, d, v.shape[1]:] = v[0, -1]
+            table[:, d, : v.shape[1]] = v
+            table[0, d, v.shape[1] :] = v[0, -1]
         return BaseMotionArrays(comps, table=table, table_dt=TABLE_DT)
 
     def motions(self) -> list[str]:
@@ -245,8 +313,11 @@ class DisturbanceProfile(StrictModel):
         amplitude in the motion's unit (sinusoids and chirps; None otherwise)."""
         first = self.sines()[0] if self.kind == "sinusoid" else None
         motions = self.motions()
-        amp = first.amplitude_pp if first else (
-            (self.amplitude_pp_deg or self.amplitude_pp_m) if self.kind == "chirp" else None)
+        amp = (
+            first.amplitude_pp
+            if first
+            else ((self.amplitude_pp_deg or self.amplitude_pp_m) if self.kind == "chirp" else None)
+        )
         return {
             "name": self.name,
             "kind": self.kind,

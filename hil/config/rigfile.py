@@ -30,11 +30,15 @@ class StrictModel(BaseModel):
 class RealtimeSpec(StrictModel):
     """How the wall-clock loop asks the OS for real time (each falls back with a warning)."""
 
-    fifo_priority: Annotated[int, Field(ge=0, le=99, description="SCHED_FIFO priority, 0 = off")] = 50
+    fifo_priority: Annotated[
+        int, Field(ge=0, le=99, description="SCHED_FIFO priority, 0 = off")
+    ] = 50
     cpu: Annotated[int, Field(ge=-1, le=1023, description="CPU to pin to, -1 = the last one")] = -1
     lock_memory: bool = True  # mlockall(MCL_CURRENT | MCL_FUTURE)
     freeze_gc: bool = True  # gc.collect(); gc.freeze(); gc.disable() for the run
-    spin_us: Annotated[float, Field(ge=0, le=5000, description="busy-wait before each deadline")] = 200.0
+    spin_us: Annotated[
+        float, Field(ge=0, le=5000, description="busy-wait before each deadline")
+    ] = 200.0
 
 
 class LoopSpec(StrictModel):
@@ -50,9 +54,13 @@ class TelemetrySpec(StrictModel):
 
     enabled: bool = False
     rig_id: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_\-]+$")] = "gimbal"
-    listen: Annotated[str, Field(pattern=r"^tcp/127\.0\.0\.1:\d+$", description="loopback endpoint")] = "tcp/127.0.0.1:7447"
+    listen: Annotated[
+        str, Field(pattern=r"^tcp/127\.0\.0\.1:\d+$", description="loopback endpoint")
+    ] = "tcp/127.0.0.1:7447"
     rate_hz: Annotated[float, Field(gt=0, le=1000)] = 100.0
-    batch: Annotated[int, Field(ge=1, le=40, description="samples per message (payload < 3 KB)")] = 10
+    batch: Annotated[
+        int, Field(ge=1, le=40, description="samples per message (payload < 3 KB)")
+    ] = 10
     config_file: str | None = None
     # accept `abort` on hil/<rig_id>/command/abort: only with a config file that authenticates
     # (user/password or TLS) and restricts the key by access control (profiles/zenoh/)
@@ -61,8 +69,10 @@ class TelemetrySpec(StrictModel):
     @model_validator(mode="after")
     def _abort_needs_security(self) -> TelemetrySpec:
         if self.abort and not self.config_file:
-            raise ValueError("abort = true needs config_file: a Zenoh config with authentication "
-                             "and access control (see profiles/zenoh/rig-secure.json5)")
+            raise ValueError(
+                "abort = true needs config_file: a Zenoh config with authentication "
+                "and access control (see profiles/zenoh/rig-secure.json5)"
+            )
         return self
 
 
@@ -71,20 +81,49 @@ class IdentificationSafety(StrictModel):
     replacing the run's limit of the same name when set."""
 
     max_rate_dps: Annotated[float, Field(gt=0, le=10000)] | None = None
-    max_angle_deg: tuple[Annotated[float, Field(gt=0, le=100000)], Annotated[float, Field(gt=0, le=100000)]] | None = None
+    max_angle_deg: (
+        tuple[Annotated[float, Field(gt=0, le=100000)], Annotated[float, Field(gt=0, le=100000)]]
+        | None
+    ) = None
     max_torque_at_limit_s: Annotated[float, Field(gt=0, le=3600)] | None = None
 
 
 class SafetySpec(StrictModel):
     """Limits that send the loop to the safe state (outputs to zero within the tick)."""
 
-    max_stale_ticks: Annotated[int, Field(ge=1, le=100000, description="ticks without a fresh gyro/encoder frame")] = 5
-    max_frame_errors: Annotated[int, Field(ge=1, le=100000, description="ticks that lost a frame to a CRC error, within frame_error_window_ticks")] = 100
+    max_stale_ticks: Annotated[
+        int, Field(ge=1, le=100000, description="ticks without a fresh gyro/encoder frame")
+    ] = 5
+    max_frame_errors: Annotated[
+        int,
+        Field(
+            ge=1,
+            le=100000,
+            description="ticks that lost a frame to a CRC error, within frame_error_window_ticks",
+        ),
+    ] = 100
     frame_error_window_ticks: Annotated[int, Field(ge=1, le=1000000)] = 1000
-    max_rate_dps: Annotated[float, Field(gt=0, le=10000, description="relative (gimbal to base) rate per axis, from the encoders")] = 200.0
-    max_angle_deg: Annotated[tuple[Annotated[float, Field(gt=0, le=100000)], Annotated[float, Field(gt=0, le=100000)]], Field(description="|relative angle| per axis (az, el)")] = (360.0, 60.0)
-    max_torque_at_limit_s: Annotated[float, Field(gt=0, le=3600, description="time a torque command may stay at its limit")] = 0.5
-    max_stall_ms: Annotated[float, Field(gt=0, le=10000, description="wall clock: longest one tick may be late, skipped or computing")] = 20.0
+    max_rate_dps: Annotated[
+        float,
+        Field(
+            gt=0, le=10000, description="relative (gimbal to base) rate per axis, from the encoders"
+        ),
+    ] = 200.0
+    max_angle_deg: Annotated[
+        tuple[Annotated[float, Field(gt=0, le=100000)], Annotated[float, Field(gt=0, le=100000)]],
+        Field(description="|relative angle| per axis (az, el)"),
+    ] = (360.0, 60.0)
+    max_torque_at_limit_s: Annotated[
+        float, Field(gt=0, le=3600, description="time a torque command may stay at its limit")
+    ] = 0.5
+    max_stall_ms: Annotated[
+        float,
+        Field(
+            gt=0,
+            le=10000,
+            description="wall clock: longest one tick may be late, skipped or computing",
+        ),
+    ] = 20.0
     identification: IdentificationSafety = IdentificationSafety()
 
     def for_identification(self) -> SafetySpec:
@@ -123,9 +162,10 @@ class AccelSensorSpec(StrictModel):
     name: Annotated[str, Field(min_length=1)]
     position_m: Annotated[list[float], Field(min_length=3, max_length=3)]
     # rows: the sensor's own x, y, z axes expressed in body axes (identity when aligned)
-    orientation: Annotated[list[Annotated[list[float], Field(min_length=3, max_length=3)]],
-                           Field(min_length=3, max_length=3)] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0],
-                                                                 [0.0, 0.0, 1.0]]
+    orientation: Annotated[
+        list[Annotated[list[float], Field(min_length=3, max_length=3)]],
+        Field(min_length=3, max_length=3),
+    ] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
 
     @model_validator(mode="after")
     def _orthonormal(self) -> AccelSensorSpec:
@@ -134,8 +174,10 @@ class AccelSensorSpec(StrictModel):
             for j in range(3):
                 dot = sum(m[i][k] * m[j][k] for k in range(3))
                 if abs(dot - (1.0 if i == j else 0.0)) > 1e-6:
-                    raise ValueError(f"orientation of sensor {self.name!r} is not orthonormal "
-                                     "(allowed: a rotation matrix, rows = sensor axes in body axes)")
+                    raise ValueError(
+                        f"orientation of sensor {self.name!r} is not orthonormal "
+                        "(allowed: a rotation matrix, rows = sensor axes in body axes)"
+                    )
         return self
 
     def direction(self, axis: str) -> tuple[float, float, float]:
@@ -193,7 +235,9 @@ def thesis_placement(spec: AccelerometersSpec) -> tuple[float, dict[tuple[str, s
     """
     identity = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     for s in spec.sensors:
-        if any(abs(s.orientation[i][j] - identity[i][j]) > 1e-12 for i in range(3) for j in range(3)):
+        if any(
+            abs(s.orientation[i][j] - identity[i][j]) > 1e-12 for i in range(3) for j in range(3)
+        ):
             raise ValueError(f"sensor {s.name!r} is not aligned with the body axes")
     roles: dict[str, str] = {}
     arm = None
@@ -210,14 +254,25 @@ def thesis_placement(spec: AccelerometersSpec) -> tuple[float, dict[tuple[str, s
             )
         r = p[nonzero[0]]
         if arm is not None and not math.isclose(r, arm, rel_tol=1e-9):
-            raise ValueError(f"sensor {s.name!r}: arm {r} m differs from {arm} m (equal arms needed)")
+            raise ValueError(
+                f"sensor {s.name!r}: arm {r} m differs from {arm} m (equal arms needed)"
+            )
         arm = r
         roles[s.name] = "xyz"[nonzero[0]]
     if sorted(roles.values()) != ["O", "x", "y", "z"] or arm is None:
         raise ValueError(f"sensors must be one at O and one on each of x, y, z; got {roles}")
     index = {(roles[c.sensor], c.axis): i for i, c in enumerate(spec.channels)}
-    needed = [("O", "x"), ("O", "y"), ("O", "z"), ("x", "y"), ("x", "z"), ("y", "x"), ("y", "z"),
-              ("z", "x"), ("z", "y")]
+    needed = [
+        ("O", "x"),
+        ("O", "y"),
+        ("O", "z"),
+        ("x", "y"),
+        ("x", "z"),
+        ("y", "x"),
+        ("y", "z"),
+        ("z", "x"),
+        ("z", "y"),
+    ]
     missing = [f"{role}.{axis}" for role, axis in needed if (role, axis) not in index]
     if missing:
         raise ValueError(f"channels missing for eqs. 2.44-2.46: {', '.join(missing)}")
@@ -270,8 +325,9 @@ class LteSpec(StrictModel):
     @model_validator(mode="after")
     def _order(self) -> LteSpec:
         if self.stopband_hz <= self.passband_hz:
-            raise ValueError(f"stopband_hz = {self.stopband_hz} must exceed passband_hz = "
-                             f"{self.passband_hz}")
+            raise ValueError(
+                f"stopband_hz = {self.stopband_hz} must exceed passband_hz = {self.passband_hz}"
+            )
         return self
 
 
@@ -422,7 +478,9 @@ class PlantSpec(StrictModel):
     # target covariance of the array's angular acceleration; per-channel noise follows from the
     # array geometry and the ADC quantization
     array_noise_var_dps2: Annotated[float, Field(ge=0, le=1e6, description="(deg/s^2)^2")] = 58.25
-    accel_offset_std_v: Annotated[float, Field(ge=0, le=1, description="true channel offsets")] = 0.0
+    accel_offset_std_v: Annotated[float, Field(ge=0, le=1, description="true channel offsets")] = (
+        0.0
+    )
     gyro_delay_s: Annotated[float, Field(ge=0, le=0.05)] = 0.0015
     accel_delay_s: Annotated[float, Field(ge=0, le=0.05)] = 0.0015
 
@@ -438,23 +496,33 @@ class DaqSpec(StrictModel):
     # hardware watchdog: the outputs go to 0 V if the loop stops resetting it (0 = none; not
     # every device has one - the driver warns and goes on without)
     watchdog_s: Annotated[float, Field(ge=0, le=10)] = 0.05
-    read_timeout_s: Annotated[float, Field(gt=0, le=10, description="longest wait for a sample clock")] = 0.1
+    read_timeout_s: Annotated[
+        float, Field(gt=0, le=10, description="longest wait for a sample clock")
+    ] = 0.1
 
 
 class FrameSpec(StrictModel):
     """The card's frame format (docs/serial-card-protocol.md); defaults are the documented one."""
 
-    sync: Annotated[int, Field(ge=0, le=0xFFFF, description="sync word, sent in the byte order")] = 0xA55A
+    sync: Annotated[
+        int, Field(ge=0, le=0xFFFF, description="sync word, sent in the byte order")
+    ] = 0xA55A
     byte_order: Literal["little", "big"] = "little"
-    gyro_lsb_dps: Annotated[float, Field(gt=0, le=1.0, description="deg/s per count of the int32 rates")] = 1e-5
+    gyro_lsb_dps: Annotated[
+        float, Field(gt=0, le=1.0, description="deg/s per count of the int32 rates")
+    ] = 1e-5
     crc_init: Annotated[int, Field(ge=0, le=0xFFFF)] = 0xFFFF  # CRC-16/CCITT (poly 0x1021)
     # repair a frame with one flipped bit from its CRC syndrome; a repaired frame must also be
     # plausible (within the gyro range, and within these steps of the last frame)
     correct_single_bit: bool = False
     # 5 deg/s per 1 ms frame = 5000 deg/s^2: above the azimuth's torque-limited 3150 deg/s^2
     # (2.2 N m / 0.04 kg m^2) plus a 10 Hz base motion's 200 deg/s^2
-    max_gyro_step_dps: Annotated[float, Field(gt=0, le=10000, description="largest gyro rate change between frames")] = 5.0
-    max_encoder_step_deg: Annotated[float, Field(gt=0, le=360, description="largest encoder change between frames")] = 1.0
+    max_gyro_step_dps: Annotated[
+        float, Field(gt=0, le=10000, description="largest gyro rate change between frames")
+    ] = 5.0
+    max_encoder_step_deg: Annotated[
+        float, Field(gt=0, le=360, description="largest encoder change between frames")
+    ] = 1.0
 
 
 class SerialSpec(StrictModel):
@@ -463,12 +531,20 @@ class SerialSpec(StrictModel):
     port: Annotated[str, Field(min_length=1)]
     baudrate: Annotated[int, Field(gt=0, le=20_000_000)] = 921600
     frame: FrameSpec = FrameSpec()
-    read_timeout_s: Annotated[float, Field(ge=0, le=1.0, description="0: never block the loop; the bench-sim rig in virtual time waits for each tick's frame")] = 0.0
+    read_timeout_s: Annotated[
+        float,
+        Field(
+            ge=0,
+            le=1.0,
+            description="0: never block the loop; the bench-sim rig in virtual time waits for each tick's frame",
+        ),
+    ] = 0.0
 
 
 class AxisEnvelope(StrictModel):
-    position: Annotated[list[float], Field(min_length=2, max_length=2,
-                                           description="[min, max]; deg or m")]
+    position: Annotated[
+        list[float], Field(min_length=2, max_length=2, description="[min, max]; deg or m")
+    ]
     velocity: Annotated[float, Field(gt=0, description="deg/s or m/s")]
     acceleration: Annotated[float, Field(gt=0, description="deg/s^2 or m/s^2")]
 
@@ -507,9 +583,14 @@ class RigFile(StrictModel):
 
     @model_validator(mode="after")
     def _sections_for_kind(self) -> RigFile:
-        need = {"simulated": ("plant",), "bench": ("daq", "serial"),
-                "bench-sim": ("plant", "serial")}[self.kind]
-        forbid = {"simulated": ("daq", "serial"), "bench": ("plant",), "bench-sim": ("daq",)}[self.kind]
+        need = {
+            "simulated": ("plant",),
+            "bench": ("daq", "serial"),
+            "bench-sim": ("plant", "serial"),
+        }[self.kind]
+        forbid = {"simulated": ("daq", "serial"), "bench": ("plant",), "bench-sim": ("daq",)}[
+            self.kind
+        ]
         for section in need:
             if getattr(self, section) is None:
                 raise ValueError(f"a {self.kind} rig needs a [{section}] table")
@@ -517,13 +598,17 @@ class RigFile(StrictModel):
             if getattr(self, section) is not None:
                 raise ValueError(f"a {self.kind} rig takes no [{section}] table")
         if self.kind == "bench-sim" and self.serial.port != "pty":
-            raise ValueError(f"serial.port = {self.serial.port!r}: a bench-sim rig creates its "
-                             "card emulator's pseudo-terminal (allowed: 'pty')")
+            raise ValueError(
+                f"serial.port = {self.serial.port!r}: a bench-sim rig creates its "
+                "card emulator's pseudo-terminal (allowed: 'pty')"
+            )
         if self.kind == "bench":
             missing = [i for i, c in enumerate(self.accelerometers.channels) if not c.daq_channel]
             if missing:
-                raise ValueError(f"a bench rig needs daq_channel on every accelerometer channel; "
-                                 f"missing on accelerometers.channels {missing}")
+                raise ValueError(
+                    f"a bench rig needs daq_channel on every accelerometer channel; "
+                    f"missing on accelerometers.channels {missing}"
+                )
         if self.plant is not None:
             h = 1.0 / (self.loop.rate_hz * self.plant.substeps_per_tick)
             for key in ("gyro_delay_s", "accel_delay_s"):

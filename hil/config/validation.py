@@ -34,8 +34,9 @@ def read_text_file(path: Path | str, max_bytes: int = MAX_FILE_BYTES, what: str 
         if p.is_dir():
             raise ConfigError(p, [f"is a folder (allowed: a {what})"])
         if not p.is_file():
-            raise ConfigError(p, [f"is not a regular file (allowed: a {what}, not a device "
-                                  "or pipe)"])
+            raise ConfigError(
+                p, [f"is not a regular file (allowed: a {what}, not a device or pipe)"]
+            )
         size = p.stat().st_size
         if size > max_bytes:
             raise ConfigError(p, [f"{size} bytes (allowed: a {what} of at most {max_bytes})"])
@@ -44,13 +45,15 @@ def read_text_file(path: Path | str, max_bytes: int = MAX_FILE_BYTES, what: str 
     except OSError as exc:
         raise ConfigError(p, [f"cannot read: {exc.strerror or exc}"]) from None
     if len(data) > max_bytes:
-        raise ConfigError(p, [f"more than {max_bytes} bytes (allowed: a {what} of at most "
-                              f"{max_bytes})"])
+        raise ConfigError(
+            p, [f"more than {max_bytes} bytes (allowed: a {what} of at most {max_bytes})"]
+        )
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ConfigError(p, [f"not UTF-8 text (byte {exc.start}: {exc.reason}); allowed: "
-                              "a UTF-8 text file"]) from None
+        raise ConfigError(
+            p, [f"not UTF-8 text (byte {exc.start}: {exc.reason}); allowed: a UTF-8 text file"]
+        ) from None
 
 
 def read_toml(path: Path | str) -> dict[str, Any]:
@@ -152,10 +155,16 @@ def _allowed_range(model: type[pydantic.BaseModel], loc: tuple) -> str:
         return ""
     parts: list[str] = []
     lo = hi = None
-    lengths = {type(m).__name__: m for m in info.metadata
-               if isinstance(m, (annotated_types.MinLen, annotated_types.MaxLen))}
-    if ("MinLen" in lengths and "MaxLen" in lengths
-            and lengths["MinLen"].min_length == lengths["MaxLen"].max_length):
+    lengths = {
+        type(m).__name__: m
+        for m in info.metadata
+        if isinstance(m, (annotated_types.MinLen, annotated_types.MaxLen))
+    }
+    if (
+        "MinLen" in lengths
+        and "MaxLen" in lengths
+        and lengths["MinLen"].min_length == lengths["MaxLen"].max_length
+    ):
         parts.append(f"exactly {lengths['MinLen'].min_length} entries")
         lengths = {}
     for meta in info.metadata:

@@ -46,13 +46,23 @@ from hil.control.laws import (
 
 CONTROLLER_NAMES = ("standard", "lte", "accel-loop", "sdf-lqr", "dob", "dob-ff")
 # the [controllers.<table>] each name is designed from (all start from [controllers.standard])
-CONTROLLER_TABLES = {"standard": "standard", "lte": "standard", "accel-loop": "accel_loop",
-                     "sdf-lqr": "sdf_lqr", "dob": "dob", "dob-ff": "dob_ff"}
+CONTROLLER_TABLES = {
+    "standard": "standard",
+    "lte": "standard",
+    "accel-loop": "accel_loop",
+    "sdf-lqr": "sdf_lqr",
+    "dob": "dob",
+    "dob-ff": "dob_ff",
+}
 THESIS_MARGINS = {  # (phase margin deg, gain margin dB), 3.4 and rig-parameters.md
-    ("az", "standard"): (32.0, 4.5), ("el", "standard"): (37.0, 6.5),
-    ("az", "lte"): (30.0, 4.5), ("el", "lte"): (40.0, 7.0),
-    ("az", "accel-loop"): (45.0, 4.5), ("el", "accel-loop"): (50.0, 5.0),
-    ("az", "sdf-lqr"): (24.0, 3.0), ("el", "sdf-lqr"): (25.0, 3.0),
+    ("az", "standard"): (32.0, 4.5),
+    ("el", "standard"): (37.0, 6.5),
+    ("az", "lte"): (30.0, 4.5),
+    ("el", "lte"): (40.0, 7.0),
+    ("az", "accel-loop"): (45.0, 4.5),
+    ("el", "accel-loop"): (50.0, 5.0),
+    ("az", "sdf-lqr"): (24.0, 3.0),
+    ("el", "sdf-lqr"): (25.0, 3.0),
 }
 BEYOND_MARGINS = (30.0, 6.0)  # what the beyond-the-thesis controller must keep (issue 5)
 
@@ -66,8 +76,9 @@ def lte_filter(spec, dt: float) -> np.ndarray:
     """The load torque estimator's Butterworth low-pass (3.4.2) as second-order sections."""
     c = spec.controllers.lte
     fs = 1.0 / dt
-    order, wn = signal.buttord(c.passband_hz, c.stopband_hz, c.passband_ripple_db,
-                               c.stopband_attenuation_db, fs=fs)
+    order, wn = signal.buttord(
+        c.passband_hz, c.stopband_hz, c.passband_ripple_db, c.stopband_attenuation_db, fs=fs
+    )
     return signal.butter(order, wn, fs=fs, output="sos")
 
 
@@ -105,10 +116,15 @@ def dob_parts(spec, axis: str, dt: float, table: str = "dob"):
     (``table="dob_ff"``: of ``dob-ff``)."""
     cfg = getattr(getattr(spec.controllers, table), axis)
     std = getattr(spec.controllers.standard, axis)
-    gains = type(std)(kp=std.kp * cfg.gain_scale, ki=std.ki * cfg.gain_scale,
-                      kv=std.kv * cfg.gain_scale)
-    return (gains, binomial_q(cfg.q_filter_hz, cfg.q_order, dt), lte_delay_ticks(spec, dt),
-            accel_notch(cfg.output_notch_hz, cfg.output_notch_q, dt))
+    gains = type(std)(
+        kp=std.kp * cfg.gain_scale, ki=std.ki * cfg.gain_scale, kv=std.kv * cfg.gain_scale
+    )
+    return (
+        gains,
+        binomial_q(cfg.q_filter_hz, cfg.q_order, dt),
+        lte_delay_ticks(spec, dt),
+        accel_notch(cfg.output_notch_hz, cfg.output_notch_q, dt),
+    )
 
 
 @dataclass
@@ -128,10 +144,14 @@ def accel_loop_gains(spec, axis: str) -> AccelLoopGains:
     std = getattr(spec.controllers.standard, axis)
     ka = cfg.inertia_ratio * J
     scale = cfg.outer_gain_scale * (J + ka) / (J * ka)
-    return AccelLoopGains(std.kp * scale, std.ki * scale, std.kv * scale, ka,
-                          ka * 2 * np.pi * cfg.inner_integral_hz,
-                          accel_notch(cfg.accel_notch_hz, cfg.accel_notch_q,
-                                      1.0 / spec.loop.rate_hz))
+    return AccelLoopGains(
+        std.kp * scale,
+        std.ki * scale,
+        std.kv * scale,
+        ka,
+        ka * 2 * np.pi * cfg.inner_integral_hz,
+        accel_notch(cfg.accel_notch_hz, cfg.accel_notch_q, 1.0 / spec.loop.rate_hz),
+    )
 
 
 @dataclass
@@ -150,8 +170,15 @@ class SdfLqrDesign:
         return np.append(scale * self.k_x, self.k_alpha)
 
 
-def sdf_lqr_design(inertia: float, q_angle: float, q_rate: float, q_accel: float,
-                   q_integral: float, r: float, inertia_ratio: float = 0.0) -> SdfLqrDesign:
+def sdf_lqr_design(
+    inertia: float,
+    q_angle: float,
+    q_rate: float,
+    q_accel: float,
+    q_integral: float,
+    r: float,
+    inertia_ratio: float = 0.0,
+) -> SdfLqrDesign:
     """The well-posed state-derivative LQR of this module's docstring (python-control's lqr)."""
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
     B = np.array([[0.0], [0.0], [1.0 / inertia]])
@@ -165,8 +192,15 @@ def sdf_lqr_design(inertia: float, q_angle: float, q_rate: float, q_accel: float
 
 def sdf_lqr_for(spec, axis: str) -> SdfLqrDesign:
     w = getattr(spec.controllers.sdf_lqr, axis)
-    return sdf_lqr_design(getattr(spec.axes, axis).inertia_kgm2, w.q_angle, w.q_rate, w.q_accel,
-                          w.q_integral, w.r, w.inertia_ratio)
+    return sdf_lqr_design(
+        getattr(spec.axes, axis).inertia_kgm2,
+        w.q_angle,
+        w.q_rate,
+        w.q_accel,
+        w.q_integral,
+        w.r,
+        w.inertia_ratio,
+    )
 
 
 def make_controller(name: str, axis: str, spec, dt: float):
@@ -176,8 +210,12 @@ def make_controller(name: str, axis: str, spec, dt: float):
     if name == "standard":
         return std
     if name == "lte":
-        return LoadTorqueController(std, getattr(spec.axes, axis).inertia_kgm2,
-                                    lte_filter(spec, dt), lte_delay_ticks(spec, dt))
+        return LoadTorqueController(
+            std,
+            getattr(spec.axes, axis).inertia_kgm2,
+            lte_filter(spec, dt),
+            lte_delay_ticks(spec, dt),
+        )
     if name == "accel-loop":
         if spec.controllers.accel_loop is None:
             raise ValueError("controller 'accel-loop' needs a [controllers.accel_loop] table")
@@ -188,8 +226,16 @@ def make_controller(name: str, axis: str, spec, dt: float):
             raise ValueError("controller 'sdf-lqr' needs a [controllers.sdf_lqr] table")
         k = sdf_lqr_for(spec, axis).gains
         w = getattr(spec.controllers.sdf_lqr, axis)
-        return StateDerivativeController(k[0], k[1], k[2], k[3], dt, limit, std,
-                                         accel_notch(w.accel_notch_hz, w.accel_notch_q, dt))
+        return StateDerivativeController(
+            k[0],
+            k[1],
+            k[2],
+            k[3],
+            dt,
+            limit,
+            std,
+            accel_notch(w.accel_notch_hz, w.accel_notch_q, dt),
+        )
     if name in ("dob", "dob-ff"):
         table = CONTROLLER_TABLES[name]
         if getattr(spec.controllers, table) is None:
@@ -198,9 +244,15 @@ def make_controller(name: str, axis: str, spec, dt: float):
         friction = None
         if name == "dob-ff":
             cfg = getattr(spec.controllers.dob_ff, axis)
-            friction = CoulombFrictionFeedforward(cfg.coulomb_nm, cfg.band_radps, cfg.lead_s,
-                                                  cfg.engage_radps, cfg.hold_s, dt)
-        return LoadTorqueController(StandardController.from_gains(gains, dt, limit),
-                                    getattr(spec.axes, axis).inertia_kgm2, q, delay, notch,
-                                    friction)
+            friction = CoulombFrictionFeedforward(
+                cfg.coulomb_nm, cfg.band_radps, cfg.lead_s, cfg.engage_radps, cfg.hold_s, dt
+            )
+        return LoadTorqueController(
+            StandardController.from_gains(gains, dt, limit),
+            getattr(spec.axes, axis).inertia_kgm2,
+            q,
+            delay,
+            notch,
+            friction,
+        )
     raise ValueError(f"controller = {name!r}: allowed {', '.join(CONTROLLER_NAMES)}")

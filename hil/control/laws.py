@@ -44,8 +44,15 @@ class StandardController:
     def from_gains(cls, gains, dt: float, torque_limit: float) -> StandardController:
         return cls(gains.kp, gains.ki, gains.kv, dt, torque_limit)
 
-    def step(self, rate: float, accel: float = 0.0, accel_valid: bool = True,
-             rate_ref: float = 0.0, bias: float = 0.0, rel_angle: float = 0.0) -> float:
+    def step(
+        self,
+        rate: float,
+        accel: float = 0.0,
+        accel_valid: bool = True,
+        rate_ref: float = 0.0,
+        bias: float = 0.0,
+        rel_angle: float = 0.0,
+    ) -> float:
         e = rate_ref - rate
         dt = self.dt
         i1 = self.i1 + e * dt
@@ -115,11 +122,29 @@ class CoulombFrictionFeedforward:
     limit cycle), so the controller leaves it alone then. Pure: encoder angle in, torque out.
     """
 
-    __slots__ = ("fc", "inv_band", "lead", "inv_dt", "engage", "decay", "level", "angle",
-                 "rate", "torque", "primed")
+    __slots__ = (
+        "fc",
+        "inv_band",
+        "lead",
+        "inv_dt",
+        "engage",
+        "decay",
+        "level",
+        "angle",
+        "rate",
+        "torque",
+        "primed",
+    )
 
-    def __init__(self, coulomb_nm: float, band_radps: float, lead_s: float, engage_radps: float,
-                 hold_s: float, dt: float) -> None:
+    def __init__(
+        self,
+        coulomb_nm: float,
+        band_radps: float,
+        lead_s: float,
+        engage_radps: float,
+        hold_s: float,
+        dt: float,
+    ) -> None:
         self.fc, self.inv_band, self.lead = coulomb_nm, 1.0 / band_radps, lead_s
         self.inv_dt = 1.0 / dt
         self.engage, self.decay = engage_radps, 1.0 - dt / hold_s
@@ -151,8 +176,9 @@ class _AccelerationFeedback:
 
     __slots__ = ("dt", "limit", "torque", "mode", "std", "notch")
 
-    def __init__(self, dt: float, torque_limit: float, std: StandardController,
-                 notch_sos=None) -> None:
+    def __init__(
+        self, dt: float, torque_limit: float, std: StandardController, notch_sos=None
+    ) -> None:
         self.dt, self.limit = dt, torque_limit
         self.torque = 0.0
         self.mode = 0
@@ -195,9 +221,15 @@ class LoadTorqueController(_AccelerationFeedback):
 
     __slots__ = ("inertia", "lpf", "estimate", "friction", "_past", "_n", "_frac")
 
-    def __init__(self, std: StandardController, inertia: float, sos,
-                 delay_ticks: float = 1.0, output_notch_sos=None,
-                 friction: CoulombFrictionFeedforward | None = None) -> None:
+    def __init__(
+        self,
+        std: StandardController,
+        inertia: float,
+        sos,
+        delay_ticks: float = 1.0,
+        output_notch_sos=None,
+        friction: CoulombFrictionFeedforward | None = None,
+    ) -> None:
         # the notch here acts on the torque command, at a structural resonance (dob)
         super().__init__(std.dt, std.limit, std, output_notch_sos)
         self.inertia = inertia
@@ -212,8 +244,14 @@ class LoadTorqueController(_AccelerationFeedback):
         p, n, f = self._past, self._n, self._frac
         return (1.0 - f) * p[n - 1] + f * p[n]
 
-    def step(self, rate: float, accel: float, accel_valid: bool = True,
-             rate_ref: float = 0.0, rel_angle: float = 0.0) -> float:
+    def step(
+        self,
+        rate: float,
+        accel: float,
+        accel_valid: bool = True,
+        rate_ref: float = 0.0,
+        rel_angle: float = 0.0,
+    ) -> float:
         fr = self.friction
         ff = 0.0 if fr is None else fr.step(rel_angle)
         driven = fr is None or fr.driven
@@ -248,14 +286,21 @@ class AccelerationLoopController(_AccelerationFeedback):
 
     __slots__ = ("kp", "ki", "kv", "ka", "kai", "i1", "i2", "ia")
 
-    def __init__(self, kp, ki, kv, ka, kai, dt, torque_limit, std: StandardController,
-                 notch_sos=None) -> None:
+    def __init__(
+        self, kp, ki, kv, ka, kai, dt, torque_limit, std: StandardController, notch_sos=None
+    ) -> None:
         super().__init__(dt, torque_limit, std, notch_sos)
         self.kp, self.ki, self.kv, self.ka, self.kai = kp, ki, kv, ka, kai
         self.i1 = self.i2 = self.ia = 0.0
 
-    def step(self, rate: float, accel: float, accel_valid: bool = True,
-             rate_ref: float = 0.0, rel_angle: float = 0.0) -> float:
+    def step(
+        self,
+        rate: float,
+        accel: float,
+        accel_valid: bool = True,
+        rate_ref: float = 0.0,
+        rel_angle: float = 0.0,
+    ) -> float:
         e = rate_ref - rate
         dt = self.dt
         accel = _notched(self.notch, accel, accel_valid)
@@ -294,15 +339,30 @@ class StateDerivativeController(_AccelerationFeedback):
 
     __slots__ = ("k_int", "k_theta", "k_omega", "k_alpha", "theta", "integral")
 
-    def __init__(self, k_int, k_theta, k_omega, k_alpha, dt, torque_limit,
-                 std: StandardController, notch_sos=None):
+    def __init__(
+        self,
+        k_int,
+        k_theta,
+        k_omega,
+        k_alpha,
+        dt,
+        torque_limit,
+        std: StandardController,
+        notch_sos=None,
+    ):
         super().__init__(dt, torque_limit, std, notch_sos)
         self.k_int, self.k_theta, self.k_omega, self.k_alpha = k_int, k_theta, k_omega, k_alpha
         self.theta = 0.0
         self.integral = 0.0
 
-    def step(self, rate: float, accel: float, accel_valid: bool = True,
-             rate_ref: float = 0.0, rel_angle: float = 0.0) -> float:
+    def step(
+        self,
+        rate: float,
+        accel: float,
+        accel_valid: bool = True,
+        rate_ref: float = 0.0,
+        rel_angle: float = 0.0,
+    ) -> float:
         w = rate - rate_ref
         dt = self.dt
         accel = _notched(self.notch, accel, accel_valid)
@@ -313,17 +373,24 @@ class StateDerivativeController(_AccelerationFeedback):
             return self._fallback(rate, rate_ref)
         if self.mode:  # back from the fallback: continue from the torque last written
             self.mode = 0
-            self.integral = -(self.torque + self.k_theta * theta + self.k_omega * w
-                              + self.k_alpha * accel) / self.k_int
+            self.integral = (
+                -(self.torque + self.k_theta * theta + self.k_omega * w + self.k_alpha * accel)
+                / self.k_int
+            )
         integral = self.integral + theta * dt
-        u = -(self.k_int * integral + self.k_theta * theta + self.k_omega * w
-              + self.k_alpha * accel)
+        u = -(
+            self.k_int * integral + self.k_theta * theta + self.k_omega * w + self.k_alpha * accel
+        )
         lim = self.limit
         if u > lim or u < -lim:
             if (u > 0.0) == (-theta > 0.0):
                 integral = self.integral  # do not wind the integral further into the limit
-                u = -(self.k_int * integral + self.k_theta * theta + self.k_omega * w
-                      + self.k_alpha * accel)
+                u = -(
+                    self.k_int * integral
+                    + self.k_theta * theta
+                    + self.k_omega * w
+                    + self.k_alpha * accel
+                )
             u = lim if u > lim else (-lim if u < -lim else u)
         self.theta, self.integral = theta, integral
         self.torque = u

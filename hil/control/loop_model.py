@@ -54,10 +54,18 @@ def _plant_s(axis: str, spec) -> control.TransferFunction:
     p = PlantParameters(spec).p
     if axis == "az":
         jm, jl, k, c = p[gd.P_J_AZ_M], p[gd.P_J_AZ_L], p[gd.P_K1], p[gd.P_C1]
-        P = 1 / ((jm + jl) * s) if k == 0 else (c * s + k) / (s * (jm * jl * s * s + (jm + jl) * (c * s + k)))
+        P = (
+            1 / ((jm + jl) * s)
+            if k == 0
+            else (c * s + k) / (s * (jm * jl * s * s + (jm + jl) * (c * s + k)))
+        )
     else:
         jm, ja, k, c = p[gd.P_J_EL_M], p[gd.P_J_EL_A], p[gd.P_K3], p[gd.P_C3]
-        P = 1 / ((jm + ja) * s) if k == 0 else (ja * s * s + c * s + k) / (s * (jm * ja * s * s + (jm + ja) * (c * s + k)))
+        P = (
+            1 / ((jm + ja) * s)
+            if k == 0
+            else (ja * s * s + c * s + k) / (s * (jm * ja * s * s + (jm + ja) * (c * s + k)))
+        )
     tau = pl.drive_time_constant_s
     return P / (tau * s + 1) if tau > 0 else P
 
@@ -79,8 +87,9 @@ def sensor_paths(axis: str, spec) -> tuple[control.StateSpace, control.TransferF
     bw = pl.gyro_bandwidth_hz if pl else 0.0
     Pss = control.ss(P)
     # the same states give the rate (C x) and its derivative, the acceleration (C A x + C B u)
-    both = control.ss(Pss.A, Pss.B, np.vstack([Pss.C, Pss.C @ Pss.A]),
-                      np.vstack([Pss.D, Pss.C @ Pss.B]))
+    both = control.ss(
+        Pss.A, Pss.B, np.vstack([Pss.C, Pss.C @ Pss.A]), np.vstack([Pss.D, Pss.C @ Pss.B])
+    )
     ng, fg = _delay(gyro_delay, dt)
     na, fa = _delay(accel_delay, dt)
     one = control.tf([1.0], [1.0])
@@ -107,8 +116,9 @@ def kalman_ss(spec) -> control.StateSpace:
     """Steady-state Kalman filter: [gyro rate, array accel] -> [rate, accel] estimates."""
     dt = 1.0 / spec.loop.rate_hz
     est = spec.estimator
-    f = steady_state(dt, est.q_jerk_deg, est.r_rate_dps2, est.r_accel_dps2,
-                     rate_only=est.kind == "rate-only")
+    f = steady_state(
+        dt, est.q_jerk_deg, est.r_rate_dps2, est.r_accel_dps2, rate_only=est.kind == "rate-only"
+    )
     A, K = f.A, f.K
     if f.rate_only:
         K = np.hstack([K, np.zeros((3, 1))])
@@ -119,14 +129,18 @@ def kalman_ss(spec) -> control.StateSpace:
 
 def _pii2(kp: float, ki: float, kv: float, dt: float) -> control.StateSpace:
     """kp + ki I + kv I^2, I = dt z / (z - 1) (x_k = x_{k-1} + e_k dt): minimal, 2 states."""
-    num = (kp * np.array([1.0, -2.0, 1.0]) + ki * dt * np.array([1.0, -1.0, 0.0])
-           + kv * dt * dt * np.array([1.0, 0.0, 0.0]))
+    num = (
+        kp * np.array([1.0, -2.0, 1.0])
+        + ki * dt * np.array([1.0, -1.0, 0.0])
+        + kv * dt * dt * np.array([1.0, 0.0, 0.0])
+    )
     return control.ss(control.tf(num, [1.0, -2.0, 1.0], dt))
 
 
 def _pi(ka: float, kai: float, dt: float) -> control.StateSpace:
-    return control.ss(control.tf(ka * np.array([1.0, -1.0]) + kai * dt * np.array([1.0, 0.0]),
-                                 [1.0, -1.0], dt))
+    return control.ss(
+        control.tf(ka * np.array([1.0, -1.0]) + kai * dt * np.array([1.0, 0.0]), [1.0, -1.0], dt)
+    )
 
 
 def _notch_ss(sos, dt: float) -> control.StateSpace:
@@ -146,8 +160,13 @@ def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
     std = gains or getattr(spec.controllers.standard, axis)
     pii2 = _pii2(std.kp, std.ki, std.kv, dt)
     if name == "standard":
-        C = control.ss(pii2.A, np.hstack([pii2.B, np.zeros((pii2.nstates, 1))]), -pii2.C,
-                       -np.hstack([pii2.D, [[0.0]]]), dt)
+        C = control.ss(
+            pii2.A,
+            np.hstack([pii2.B, np.zeros((pii2.nstates, 1))]),
+            -pii2.C,
+            -np.hstack([pii2.D, [[0.0]]]),
+            dt,
+        )
         return C
     if name in ("lte", "dob", "dob-ff"):
         if name == "lte":
@@ -167,8 +186,9 @@ def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
             control.ss(F.A, F.B, F.C, F.D, dt, inputs="fin", outputs="dhat", name="F"),
             control.ss(D.A, D.B, D.C, D.D, dt, inputs="u", outputs="ud", name="D"),
             control.ss([], [], [], [[J, -1.0]], dt, inputs=["a", "ud"], outputs="fin", name="s1"),
-            control.ss([], [], [], [[-1.0, -1.0]], dt, inputs=["uc", "dhat"], outputs="un",
-                       name="s2"),
+            control.ss(
+                [], [], [], [[-1.0, -1.0]], dt, inputs=["uc", "dhat"], outputs="un", name="s2"
+            ),
             control.ss(N.A, N.B, N.C, N.D, dt, inputs="un", outputs="u", name="N"),
         ]
         return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
@@ -178,7 +198,9 @@ def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
         inner = _pi(g.ka, g.kai, dt)
         notch = _notch_ss(g.notch, dt)
         blocks = [
-            control.ss(outer.A, outer.B, outer.C, outer.D, dt, inputs="w", outputs="aref", name="O"),
+            control.ss(
+                outer.A, outer.B, outer.C, outer.D, dt, inputs="w", outputs="aref", name="O"
+            ),
             control.ss(notch.A, notch.B, notch.C, notch.D, dt, inputs="a", outputs="af", name="N"),
             control.ss([], [], [], [[1.0, 1.0]], dt, inputs=["aref", "af"], outputs="e", name="s"),
             control.ss(inner.A, inner.B, -inner.C, -inner.D, dt, inputs="e", outputs="u", name="I"),
@@ -190,8 +212,16 @@ def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
         notch = _notch_ss(accel_notch(wcfg.accel_notch_hz, wcfg.accel_notch_q, dt), dt)
         rate_part = _pii2(k[2], k[1], k[0], dt)  # k_omega + k_theta I + k_int I^2 on the rate
         blocks = [
-            control.ss(rate_part.A, rate_part.B, rate_part.C, rate_part.D, dt, inputs="w",
-                       outputs="uw", name="R"),
+            control.ss(
+                rate_part.A,
+                rate_part.B,
+                rate_part.C,
+                rate_part.D,
+                dt,
+                inputs="w",
+                outputs="uw",
+                name="R",
+            ),
             control.ss(notch.A, notch.B, notch.C, notch.D, dt, inputs="a", outputs="af", name="N"),
             control.ss([], [], [], [[-1.0, -k[3]]], dt, inputs=["uw", "af"], outputs="u", name="s"),
         ]
@@ -221,8 +251,9 @@ def margins_frd(resp: np.ndarray, w: np.ndarray) -> tuple[float, float, float, f
     """
     frd = control.frd(resp, w)
     gms, pms, _sms, wpcs, wgcs, _wms = control.stability_margins(frd, returnall=True)
-    gms, pms, wpcs, wgcs = (np.atleast_1d(np.asarray(v, dtype=float))
-                            for v in (gms, pms, wpcs, wgcs))
+    gms, pms, wpcs, wgcs = (
+        np.atleast_1d(np.asarray(v, dtype=float)) for v in (gms, pms, wpcs, wgcs)
+    )
     if wgcs.size == 0:
         return float("inf"), float("inf"), float("nan"), float("nan")
     i = int(np.argmin(pms))
@@ -241,9 +272,13 @@ def estimator_ss(axis: str, spec) -> tuple[control.StateSpace, control.TransferF
 
     Kept per distinct (axis, loop rate, axes, plant, estimator) tables: a design report or a
     gain search analyses many controllers on one plant."""
-    key = (axis, spec.loop.rate_hz, spec.axes.model_dump_json(),
-           spec.plant.model_dump_json() if spec.plant is not None else None,
-           spec.estimator.model_dump_json())
+    key = (
+        axis,
+        spec.loop.rate_hz,
+        spec.axes.model_dump_json(),
+        spec.plant.model_dump_json() if spec.plant is not None else None,
+        spec.estimator.model_dump_json(),
+    )
     if key not in _ESTIMATORS:
         meas, P = sensor_paths(axis, spec)
         _ESTIMATORS[key] = (control.series(meas, kalman_ss(spec)), P)
@@ -273,26 +308,30 @@ def loop_response(name: str, axis: str, spec, freq_hz: np.ndarray, gains=None) -
         d = lte_delay_ticks(spec, dt)
         n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
         zi = np.exp(-1j * w * dt)
-        D = (1.0 - f) * zi ** n + f * zi ** (n + 1)
+        D = (1.0 - f) * zi**n + f * zi ** (n + 1)
         J = getattr(spec.axes, axis).inertia_kgm2
         return C * Ew / (1.0 - h * D + h * J * Ea)
     if name in ("dob", "dob-ff"):
         dgains, q, d, notch = dob_parts(spec, axis, dt, CONTROLLER_TABLES[name])
-        C = _pii2(dgains.kp, dgains.ki, dgains.kv, dt).frequency_response(
-            w, squeeze=False).complex[0, 0]
+        C = (
+            _pii2(dgains.kp, dgains.ki, dgains.kv, dt)
+            .frequency_response(w, squeeze=False)
+            .complex[0, 0]
+        )
         h = signal.sosfreqz(q, worN=freq_hz, fs=1.0 / dt)[1]
         N = signal.sosfreqz(notch, worN=freq_hz, fs=1.0 / dt)[1] if notch is not None else 1.0
         n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
         zi = np.exp(-1j * w * dt)
-        D = (1.0 - f) * zi ** n + f * zi ** (n + 1)
+        D = (1.0 - f) * zi**n + f * zi ** (n + 1)
         J = getattr(spec.axes, axis).inertia_kgm2
         return C * Ew * N / (1.0 - N * h * D + N * h * J * Ea)
     if name == "accel-loop":
         g = accel_loop_gains(spec, axis)
         outer = _pii2(g.kp, g.ki, g.kv, dt).frequency_response(w, squeeze=False).complex[0, 0]
         inner = _pi(g.ka, g.kai, dt).frequency_response(w, squeeze=False).complex[0, 0]
-        notch = (signal.sosfreqz(g.notch, worN=freq_hz, fs=1.0 / dt)[1]
-                 if g.notch is not None else 1.0)
+        notch = (
+            signal.sosfreqz(g.notch, worN=freq_hz, fs=1.0 / dt)[1] if g.notch is not None else 1.0
+        )
         return outer * inner * Ew / (1.0 + inner * notch * Ea)
     raise ValueError(f"unknown controller {name!r}")
 
@@ -314,10 +353,15 @@ def analyze(name: str, axis: str, spec, gains=None) -> LoopAnalysis:
     poles = np.abs(closed_loop_poles(name, axis, spec, gains))
     max_pole = float(poles.max()) if poles.size else 0.0
     return LoopAnalysis(
-        axis=axis, controller=name, stable=bool(max_pole < 1.0 - 1e-9),
-        phase_margin_deg=float(pm), gain_margin_db=float(20 * np.log10(gm)) if np.isfinite(gm) else float("inf"),
-        crossover_hz=float(wgc / (2 * np.pi)), phase_crossover_hz=float(wpc / (2 * np.pi)),
-        max_closed_loop_pole=max_pole)
+        axis=axis,
+        controller=name,
+        stable=bool(max_pole < 1.0 - 1e-9),
+        phase_margin_deg=float(pm),
+        gain_margin_db=float(20 * np.log10(gm)) if np.isfinite(gm) else float("inf"),
+        crossover_hz=float(wgc / (2 * np.pi)),
+        phase_crossover_hz=float(wpc / (2 * np.pi)),
+        max_closed_loop_pole=max_pole,
+    )
 
 
 def stiffness(name: str, axis: str, spec, freq_hz: np.ndarray) -> np.ndarray:
@@ -373,19 +417,32 @@ def design_report(spec, axes=("az", "el"), controllers=None) -> list[dict]:
                 if key not in fallbacks:
                     fallbacks[key] = analyze("standard", axis, spec, gains=std)
                 fb = fallbacks[key]
-            rows.append({
-                "axis": axis, "controller": name, "stable": a.stable,
-                "phase_margin_deg": a.phase_margin_deg, "gain_margin_db": a.gain_margin_db,
-                "crossover_hz": a.crossover_hz, "phase_crossover_hz": a.phase_crossover_hz,
-                "max_closed_loop_pole": a.max_closed_loop_pole,
-                "gains": _gains(ctl), "torque_limit_nm": torque_limit(spec, axis),
-                "thesis_phase_margin_deg": thesis[0], "thesis_gain_margin_db": thesis[1],
-                "fallback_phase_margin_deg": fb.phase_margin_deg,
-                "fallback_gain_margin_db": fb.gain_margin_db, "fallback_stable": fb.stable,
-                # the Table 3.1 frequencies; dob-ff's friction feedforward is not linear
-                "predicted_std_urad": None if name == "dob-ff" else {
-                    str(f): 1e6 * friction_error_std(name, axis, spec, f) for f in FREQUENCIES_HZ},
-            })
+            rows.append(
+                {
+                    "axis": axis,
+                    "controller": name,
+                    "stable": a.stable,
+                    "phase_margin_deg": a.phase_margin_deg,
+                    "gain_margin_db": a.gain_margin_db,
+                    "crossover_hz": a.crossover_hz,
+                    "phase_crossover_hz": a.phase_crossover_hz,
+                    "max_closed_loop_pole": a.max_closed_loop_pole,
+                    "gains": _gains(ctl),
+                    "torque_limit_nm": torque_limit(spec, axis),
+                    "thesis_phase_margin_deg": thesis[0],
+                    "thesis_gain_margin_db": thesis[1],
+                    "fallback_phase_margin_deg": fb.phase_margin_deg,
+                    "fallback_gain_margin_db": fb.gain_margin_db,
+                    "fallback_stable": fb.stable,
+                    # the Table 3.1 frequencies; dob-ff's friction feedforward is not linear
+                    "predicted_std_urad": None
+                    if name == "dob-ff"
+                    else {
+                        str(f): 1e6 * friction_error_std(name, axis, spec, f)
+                        for f in FREQUENCIES_HZ
+                    },
+                }
+            )
     return rows
 
 
@@ -418,9 +475,11 @@ def plot_design(spec, rows: list[dict], out_dir) -> None:
         ax[0].semilogx(freq, 20 * np.log10(np.abs(L)))
         ax[0].axhline(0, color="grey", lw=0.5)
         ax[0].set_ylabel("|L|, dB")
-        ax[0].set_title(f"{axis} {name}: open loop, PM {r['phase_margin_deg']:.1f} deg, "
-                        f"GM {r['gain_margin_db']:.1f} dB (thesis {r['thesis_phase_margin_deg']}"
-                        f" / {r['thesis_gain_margin_db']})")
+        ax[0].set_title(
+            f"{axis} {name}: open loop, PM {r['phase_margin_deg']:.1f} deg, "
+            f"GM {r['gain_margin_db']:.1f} dB (thesis {r['thesis_phase_margin_deg']}"
+            f" / {r['thesis_gain_margin_db']})"
+        )
         ax[1].semilogx(freq, np.degrees(np.unwrap(np.angle(L))))
         ax[1].axhline(-180, color="grey", lw=0.5)
         ax[1].set_ylabel("phase, deg")

@@ -49,13 +49,20 @@ def with_values(spec, table: str, axis: str, **values):
     c = spec.controllers
     current = getattr(c, table)
     new_axis = getattr(current, axis).model_copy(update=values)
-    return spec.model_copy(update={"controllers": c.model_copy(update={
-        table: current.model_copy(update={axis: new_axis})})})
+    return spec.model_copy(
+        update={
+            "controllers": c.model_copy(update={table: current.model_copy(update={axis: new_axis})})
+        }
+    )
 
 
 # each controller's design knob and its search range (sdf-lqr: set from the bandwidth below)
-_KNOBS = {"accel-loop": ("inertia_ratio", 0.01, 3.0), "sdf-lqr": ("q_integral", None, None),
-          "dob": ("q_filter_hz", 5.0, 400.0), "dob-ff": ("q_filter_hz", 5.0, 400.0)}
+_KNOBS = {
+    "accel-loop": ("inertia_ratio", 0.01, 3.0),
+    "sdf-lqr": ("q_integral", None, None),
+    "dob": ("q_filter_hz", 5.0, 400.0),
+    "dob-ff": ("q_filter_hz", 5.0, 400.0),
+}
 TUNABLE = ("standard", *_KNOBS)
 """The controllers `hil design --tune` tunes by default (lte has no gain of its own)."""
 
@@ -64,9 +71,11 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
     """(the tuned values, the rig spec with them) for one axis and controller."""
     J = getattr(spec.axes, axis).inertia_kgm2
     if name in ("standard", "lte"):
+
         def ok(fc):
             trial = with_values(spec, "standard", axis, **standard_gains(J, fc))
             return _meets(name, axis, trial, pm, gm)
+
         fc = _bisect(ok, 5.0, 150.0)
         if fc is None:
             raise ValueError(f"{axis} {name}: no design frequency meets PM {pm} / GM {gm}")
@@ -84,14 +93,18 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
 
         def ok(hz):
             return _meets(name, axis, with_values(spec, table, axis, q_integral=q_of(hz)), pm, gm)
+
         hz = _bisect(ok, 2.0, 150.0)
         if hz is None:
             raise ValueError(f"{axis} {name}: no bandwidth meets PM {pm} / GM {gm}")
-        return ({"q_integral": q_of(hz), "bandwidth_hz": hz},
-                with_values(spec, table, axis, q_integral=q_of(hz)))
+        return (
+            {"q_integral": q_of(hz), "bandwidth_hz": hz},
+            with_values(spec, table, axis, q_integral=q_of(hz)),
+        )
 
     def ok(x):
         return _meets(name, axis, with_values(spec, table, axis, **{knob: x}), pm, gm)
+
     x = _bisect(ok, lo, hi)
     if x is None:
         raise ValueError(f"{axis} {name}: no {knob} meets PM {pm} / GM {gm}")

@@ -34,9 +34,17 @@ import numpy as np
 import scipy.linalg
 
 
-THESIS = {"fused_rate_var": 0.00022, "fused_accel_var": 38.64, "rate_only_accel_var": 38.6,
-          "rate_only_rate_var": 0.00022, "q_fused": 1e9, "q_rate_only_accel": 125000.0,
-          "q_rate_only_rate": 750.0, "r_rate": 0.0054, "r_accel": 58.25}
+THESIS = {
+    "fused_rate_var": 0.00022,
+    "fused_accel_var": 38.64,
+    "rate_only_accel_var": 38.6,
+    "rate_only_rate_var": 0.00022,
+    "q_fused": 1e9,
+    "q_rate_only_accel": 125000.0,
+    "q_rate_only_rate": 750.0,
+    "r_rate": 0.0054,
+    "r_accel": 58.25,
+}
 THESIS_DT = 2e-4
 
 
@@ -62,8 +70,9 @@ class SteadyStateFilter:
         return (np.eye(3) - self.K @ self.H) @ self.F
 
 
-def steady_state(dt: float, q: float, r_rate: float, r_accel: float | None,
-                 rate_only: bool = False) -> SteadyStateFilter:
+def steady_state(
+    dt: float, q: float, r_rate: float, r_accel: float | None, rate_only: bool = False
+) -> SteadyStateFilter:
     """Converged gain of the filter (units as given: use degree units for thesis numbers)."""
     F, H = reduced_model(dt, rate_only)
     Q = np.zeros((3, 3))
@@ -100,7 +109,9 @@ def motion_response(f: SteadyStateFilter, freq_hz: np.ndarray) -> tuple[np.ndarr
     return rate, accel
 
 
-def measurement_responses(f: SteadyStateFilter, freq_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def measurement_responses(
+    f: SteadyStateFilter, freq_hz: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(rate estimate per unit gyro input, rate estimate per unit array acceleration input)."""
     A, K = f.A, f.K
     z = np.exp(2j * np.pi * freq_hz * f.dt)
@@ -177,17 +188,20 @@ def analyze(dt: float, q: float, r_rate: float, r_accel: float, rate_only: bool 
 def thesis_comparison(res: dict) -> dict:
     """The thesis's figures beside an :func:`analyze` result, where the settings are the thesis's."""
     t = THESIS
-    thesis_r = (res["r_rate"] == t["r_rate"]
-                and (res["r_accel"] is None or res["r_accel"] == t["r_accel"]))
+    thesis_r = res["r_rate"] == t["r_rate"] and (
+        res["r_accel"] is None or res["r_accel"] == t["r_accel"]
+    )
     if not thesis_r:
         return {}
     if res["filter"] == "fused" and res["q"] == t["q_fused"]:
         out = {"thesis_rate_var": t["fused_rate_var"], "thesis_accel_var": t["fused_accel_var"]}
         if res["dt"] == THESIS_DT:
-            out["note"] = ("the acceleration figure is reproduced at the thesis's 0.2 ms step; its "
-                           "fused rate figure 0.00022 is twice ours, which splits evenly between "
-                           "gyro and array noise, and no step or Q convention reproduces it "
-                           "together with the other three figures (see hil.estimation.filter_analysis)")
+            out["note"] = (
+                "the acceleration figure is reproduced at the thesis's 0.2 ms step; its "
+                "fused rate figure 0.00022 is twice ours, which splits evenly between "
+                "gyro and array noise, and no step or Q convention reproduces it "
+                "together with the other three figures (see hil.estimation.filter_analysis)"
+            )
         return out
     if res["filter"] == "rate-only" and res["q"] == t["q_rate_only_accel"]:
         return {"thesis_accel_var": t["rate_only_accel_var"]}
@@ -202,14 +216,25 @@ def convention_table() -> list[dict]:
     t = THESIS
     for dt in (1e-3, 5e-4, 2e-4):
         for conv, scale in (("per step", 1.0), ("per second (q*dt)", dt)):
-            fused = output_variances(steady_state(dt, t["q_fused"] * scale, t["r_rate"], t["r_accel"]))
-            ro_a = output_variances(steady_state(dt, t["q_rate_only_accel"] * scale, t["r_rate"],
-                                                 None, True))[1]
-            ro_r = output_variances(steady_state(dt, t["q_rate_only_rate"] * scale, t["r_rate"],
-                                                 None, True))[0]
-            rows.append({"dt": dt, "q_convention": conv, "fused_rate_var": fused[0],
-                         "fused_accel_var": fused[1], "rate_only_accel_var": ro_a,
-                         "rate_only_rate_var": ro_r})
+            fused = output_variances(
+                steady_state(dt, t["q_fused"] * scale, t["r_rate"], t["r_accel"])
+            )
+            ro_a = output_variances(
+                steady_state(dt, t["q_rate_only_accel"] * scale, t["r_rate"], None, True)
+            )[1]
+            ro_r = output_variances(
+                steady_state(dt, t["q_rate_only_rate"] * scale, t["r_rate"], None, True)
+            )[0]
+            rows.append(
+                {
+                    "dt": dt,
+                    "q_convention": conv,
+                    "fused_rate_var": fused[0],
+                    "fused_accel_var": fused[1],
+                    "rate_only_accel_var": ro_a,
+                    "rate_only_rate_var": ro_r,
+                }
+            )
     return rows
 
 

@@ -46,8 +46,14 @@ def constant_jerk_model(dt: float) -> tuple[np.ndarray, np.ndarray]:
 class RateKalmanFilter:
     """Reference filter for one axis (filterpy ``KalmanFilter``, SI units)."""
 
-    def __init__(self, dt: float, q_jerk_deg: float, r_rate_dps2: float, r_accel_dps2: float,
-                 rate_only: bool = False):
+    def __init__(
+        self,
+        dt: float,
+        q_jerk_deg: float,
+        r_rate_dps2: float,
+        r_accel_dps2: float,
+        rate_only: bool = False,
+    ):
         F, H = constant_jerk_model(dt)
         self.rate_only = rate_only
         kf = KalmanFilter(dim_x=4, dim_z=1 if rate_only else 2)
@@ -67,8 +73,13 @@ class RateKalmanFilter:
 
     @classmethod
     def from_spec(cls, dt: float, spec) -> RateKalmanFilter:
-        return cls(dt, spec.q_jerk_deg, spec.r_rate_dps2, spec.r_accel_dps2,
-                   rate_only=spec.kind == "rate-only")
+        return cls(
+            dt,
+            spec.q_jerk_deg,
+            spec.r_rate_dps2,
+            spec.r_accel_dps2,
+            rate_only=spec.kind == "rate-only",
+        )
 
     def step(self, rate_meas: float, accel_meas: float, accel_valid: bool = True) -> None:
         """One predict/update (eqs. 2.101-2.105); estimates in ``rate`` and ``accel``."""
@@ -160,18 +171,45 @@ class FusedRateFilter:
 
     __slots__ = ("x", "rate", "accel")
 
-    def __init__(self, dt: float, q_jerk_deg: float, r_rate_dps2: float, r_accel_dps2: float,
-                 rate_only: bool = False):
-        self.x = np.array([dt, dt * dt / 2.0, deg2_to_rad2(q_jerk_deg), deg2_to_rad2(r_rate_dps2),
-                           deg2_to_rad2(r_accel_dps2), 1.0 if rate_only else 0.0, 0.0, 0.0, 0.0,
-                           P0[1], 0.0, 0.0, P0[2], 0.0, P0[3]])
+    def __init__(
+        self,
+        dt: float,
+        q_jerk_deg: float,
+        r_rate_dps2: float,
+        r_accel_dps2: float,
+        rate_only: bool = False,
+    ):
+        self.x = np.array(
+            [
+                dt,
+                dt * dt / 2.0,
+                deg2_to_rad2(q_jerk_deg),
+                deg2_to_rad2(r_rate_dps2),
+                deg2_to_rad2(r_accel_dps2),
+                1.0 if rate_only else 0.0,
+                0.0,
+                0.0,
+                0.0,
+                P0[1],
+                0.0,
+                0.0,
+                P0[2],
+                0.0,
+                P0[3],
+            ]
+        )
         self.rate = 0.0
         self.accel = 0.0
 
     @classmethod
     def from_spec(cls, dt: float, spec) -> FusedRateFilter:
-        return cls(dt, spec.q_jerk_deg, spec.r_rate_dps2, spec.r_accel_dps2,
-                   rate_only=spec.kind == "rate-only")
+        return cls(
+            dt,
+            spec.q_jerk_deg,
+            spec.r_rate_dps2,
+            spec.r_accel_dps2,
+            rate_only=spec.kind == "rate-only",
+        )
 
     def step(self, rate_meas: float, accel_meas: float, accel_valid: bool = True) -> None:
         self.rate, self.accel = _fused_step(self.x, rate_meas, accel_meas, accel_valid)

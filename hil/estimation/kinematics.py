@@ -32,8 +32,20 @@ class ArrayGeometryError(ValueError):
     """An accelerometer array whose channels do not determine the angular acceleration."""
 
 
-UNKNOWNS = ("a0x", "a0y", "a0z", "alpha_x", "alpha_y", "alpha_z",
-            "s_xx", "s_yy", "s_zz", "s_xy", "s_xz", "s_yz")
+UNKNOWNS = (
+    "a0x",
+    "a0y",
+    "a0z",
+    "alpha_x",
+    "alpha_y",
+    "alpha_z",
+    "s_xx",
+    "s_yy",
+    "s_zz",
+    "s_xy",
+    "s_xz",
+    "s_yz",
+)
 """Unknowns of eq. 2.13 per array sample: specific force at the body origin, angular
 acceleration, and the symmetric W^2 = w w' - |w|^2 I (so s_xy = wx wy, s_xz = wx wz, ...)."""
 
@@ -44,12 +56,22 @@ def design_matrix(positions: list, directions: list) -> np.ndarray:
     for r, u in zip(positions, directions):
         rx, ry, rz = r
         ux, uy, uz = u
-        rows.append([
-            ux, uy, uz,
-            ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux,  # u.(alpha x r) = alpha.(r x u)
-            ux * rx, uy * ry, uz * rz,
-            ux * ry + uy * rx, ux * rz + uz * rx, uy * rz + uz * ry,
-        ])
+        rows.append(
+            [
+                ux,
+                uy,
+                uz,
+                ry * uz - rz * uy,
+                rz * ux - rx * uz,
+                rx * uy - ry * ux,  # u.(alpha x r) = alpha.(r x u)
+                ux * rx,
+                uy * ry,
+                uz * rz,
+                ux * ry + uy * rx,
+                ux * rz + uz * rx,
+                uy * rz + uz * ry,
+            ]
+        )
     return np.array(rows, dtype=float)
 
 
@@ -67,18 +89,22 @@ class AccelerometerArray:
         D = design_matrix(positions, directions)
         if D.shape[0] < len(UNKNOWNS):
             raise ArrayGeometryError(
-                f"{D.shape[0]} channels cannot determine the {len(UNKNOWNS)} unknowns of eq. 2.13")
+                f"{D.shape[0]} channels cannot determine the {len(UNKNOWNS)} unknowns of eq. 2.13"
+            )
         sv = np.linalg.svd(D, compute_uv=False)
         if sv[-1] < 1e-9 * sv[0]:
             raise ArrayGeometryError(
                 "the accelerometer positions and directions do not determine the angular "
-                "acceleration (eq. 2.13 is rank deficient): use non-coplanar sensors")
+                "acceleration (eq. 2.13 is rank deficient): use non-coplanar sensors"
+            )
         self.design = D
         self.pinv = np.linalg.pinv(D)
         self.matrix = np.ascontiguousarray(self.pinv[3:6])
         self.quadratic = np.ascontiguousarray(self.pinv[6:12])
-        self.affects = [tuple(np.nonzero(np.abs(self.matrix[i]) > 1e-12 * np.abs(self.matrix).max())[0])
-                        for i in range(3)]
+        self.affects = [
+            tuple(np.nonzero(np.abs(self.matrix[i]) > 1e-12 * np.abs(self.matrix).max())[0])
+            for i in range(3)
+        ]
 
     @classmethod
     def from_spec(cls, spec) -> AccelerometerArray:

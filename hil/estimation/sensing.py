@@ -26,18 +26,45 @@ from hil.estimation.kinematics import AccelerometerArray
 from hil.rig.interface import RawSample, Status
 from hil.units import DEG, counts_to_rad, g_to_mps2, rad_per_count
 
+
 def kernel_layout() -> np.ndarray:
     """The record columns and status bits :func:`_sense` uses, passed as an argument: numba's
     cache keys a compiled kernel on its own source file only, so constants it read from
     :mod:`hil.record.layout` or :mod:`hil.rig.interface` as globals would stay baked in after those change."""
-    return np.array([R.ACCEL_V, R.GYRO_DPS, R.ENCODER, R.LOOP0, int(Status.ACCEL_SATURATED),
-                     int(Status.ALPHA_X_INVALID), int(Status.ALPHA_Y_INVALID),
-                     int(Status.ALPHA_Z_INVALID)], dtype=np.int64)
+    return np.array(
+        [
+            R.ACCEL_V,
+            R.GYRO_DPS,
+            R.ENCODER,
+            R.LOOP0,
+            int(Status.ACCEL_SATURATED),
+            int(Status.ALPHA_X_INVALID),
+            int(Status.ALPHA_Y_INVALID),
+            int(Status.ALPHA_Z_INVALID),
+        ],
+        dtype=np.int64,
+    )
 
 
 @njit(cache=True)
-def _sense(accel_v, gyro_dps, enc, status, bias_v, zero_v, inv_scale, limit, matrix, masks,
-           gyro_index, gyro_offset, rpc, out, row, layout):
+def _sense(
+    accel_v,
+    gyro_dps,
+    enc,
+    status,
+    bias_v,
+    zero_v,
+    inv_scale,
+    limit,
+    matrix,
+    masks,
+    gyro_index,
+    gyro_offset,
+    rpc,
+    out,
+    row,
+    layout,
+):
     """The numeric core of :meth:`InertialSensing.update` (one call per tick). ``layout``:
     :func:`kernel_layout` (record columns of the raw signals and the loop's first field, and
     the status bits of saturation and of each invalid angular-acceleration axis)."""
@@ -127,8 +154,12 @@ class InertialSensing:
         self._masks = np.array([np.isin(np.arange(n), self.array.affects[i]) for i in range(3)])
         self._gyro_index = np.array([spec.gyros.axes.index(a) for a in ("x", "y", "z")])
         self._gyro_offset = np.zeros(3)  # deg/s, zeroing result
-        self._rpc = np.array([rad_per_count(spec.axes.az.encoder_counts_per_rev),
-                              rad_per_count(spec.axes.el.encoder_counts_per_rev)])
+        self._rpc = np.array(
+            [
+                rad_per_count(spec.axes.az.encoder_counts_per_rev),
+                rad_per_count(spec.axes.el.encoder_counts_per_rev),
+            ]
+        )
         self._out = np.zeros(11)
         self._layout = kernel_layout()
         self._scratch_row = np.zeros(R.N_FIELDS)
@@ -158,14 +189,39 @@ class InertialSensing:
         written into it as well.
         """
         out = self._out
-        s.status = _sense(s.accel_v, s.gyro_dps, s.encoder_counts, s.status, self._bias_v,
-                          self._zero_v, self._inv_scale, self._limit, self._matrix, self._masks,
-                          self._gyro_index, self._gyro_offset, self._rpc, out,
-                          self._scratch_row if row is None else row, self._layout)
+        s.status = _sense(
+            s.accel_v,
+            s.gyro_dps,
+            s.encoder_counts,
+            s.status,
+            self._bias_v,
+            self._zero_v,
+            self._inv_scale,
+            self._limit,
+            self._matrix,
+            self._masks,
+            self._gyro_index,
+            self._gyro_offset,
+            self._rpc,
+            out,
+            self._scratch_row if row is None else row,
+            self._layout,
+        )
         # Python floats and bools across the kernel boundary: numpy scalars cost the pure-Python
         # controllers twice as much per operation (measured 2.8 us a step against 1.3 us)
-        (self.rate_az, self.accel_az, self.rate_el, self.accel_el, valid_az, valid_el, ax, ay,
-         az, self.angle_az, self.angle_el) = out.tolist()
+        (
+            self.rate_az,
+            self.accel_az,
+            self.rate_el,
+            self.accel_el,
+            valid_az,
+            valid_el,
+            ax,
+            ay,
+            az,
+            self.angle_az,
+            self.angle_el,
+        ) = out.tolist()
         self.accel_valid_az = valid_az > 0.5
         self.accel_valid_el = valid_el > 0.5
         self.alpha = (ax, ay, az)
@@ -219,13 +275,17 @@ class OffsetZeroing:
                 raise ZeroingRefused(
                     f"zeroing refused: the rig is moving (gyro {axis} varies by {value:.3g} deg/s "
                     f"RMS over {n} samples; allowed at rest: <= {self.max_rate_dps:g} deg/s, "
-                    "field zeroing.max_rate_dps). Stop the motion platform and run again.")
+                    "field zeroing.max_rate_dps). Stop the motion platform and run again."
+                )
         for k, name in enumerate(("azimuth", "elevation")):
             span = counts_to_rad(np.ptp(self._enc[:n, k]), self._cpr[k])
             if span > self.max_encoder_rad:
                 raise ZeroingRefused(
                     f"zeroing refused: the {name} axis moved {span / DEG:.3g} deg during zeroing "
-                    f"(allowed: <= {self.max_encoder_rad / DEG:g} deg, field zeroing.max_encoder_deg)")
+                    f"(allowed: <= {self.max_encoder_rad / DEG:g} deg, field zeroing.max_encoder_deg)"
+                )
         accel = self._accel[:n].mean(axis=0) - self._bias_v
-        return (accel if self.accelerometers else np.zeros_like(accel),
-                gyro.mean(axis=0) if self.gyros else np.zeros(3))
+        return (
+            accel if self.accelerometers else np.zeros_like(accel),
+            gyro.mean(axis=0) if self.gyros else np.zeros(3),
+        )

@@ -38,8 +38,9 @@ class NoiseStats:
         return d
 
 
-def analyze_signal(name: str, unit: str, x: np.ndarray, fs: float,
-                   expected_variance: float | None = None) -> NoiseStats:
+def analyze_signal(
+    name: str, unit: str, x: np.ndarray, fs: float, expected_variance: float | None = None
+) -> NoiseStats:
     x = np.asarray(x, dtype=float)
     f, pxx = signal.welch(x - x.mean(), fs=fs, nperseg=min(1024, len(x)))
     band = pxx[1:-1]  # drop DC and Nyquist bins

@@ -28,8 +28,9 @@ from hil.estimation.sensing import InertialSensing, OffsetZeroing
 from hil.units import DEG
 
 
-def identify_noise(rig_file: LoadedRig, duration_s: float, seed: int,
-                   out_dir: Path | None) -> list[NoiseStats]:
+def identify_noise(
+    rig_file: LoadedRig, duration_s: float, seed: int, out_dir: Path | None
+) -> list[NoiseStats]:
     """Record the rig at rest and analyze the gyro rates and the array angular accelerations."""
     spec = rig_file.spec
     fs = spec.loop.rate_hz
@@ -53,8 +54,9 @@ def identify_noise(rig_file: LoadedRig, duration_s: float, seed: int,
         acquire_at_rest(rig, n, sink)
     except BaseException as exc:  # noqa: BLE001 - outputs were at zero; say why in one line
         rig.safe()
-        raise LoopFault(str(exc) if isinstance(exc, SafetyStop)
-                        else f"{type(exc).__name__}: {exc}", i) from exc
+        raise LoopFault(
+            str(exc) if isinstance(exc, SafetyStop) else f"{type(exc).__name__}: {exc}", i
+        ) from exc
     finally:
         rig.safe()
         rig.close()
@@ -64,8 +66,9 @@ def identify_noise(rig_file: LoadedRig, duration_s: float, seed: int,
     for k, axis in enumerate("xyz"):
         results.append(analyze_signal(f"gyro_{axis}", "deg/s", gyro[:, k], fs, est.r_rate_dps2))
     for k, axis in enumerate("xyz"):
-        results.append(analyze_signal(f"alpha_{axis}", "deg/s^2", alpha_deg[:, k], fs,
-                                      est.r_accel_dps2))
+        results.append(
+            analyze_signal(f"alpha_{axis}", "deg/s^2", alpha_deg[:, k], fs, est.r_accel_dps2)
+        )
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         series = {f"gyro_{a}": gyro[:, k] for k, a in enumerate("xyz")}
@@ -87,7 +90,7 @@ class AngleHold:
 
     def __init__(self, inertia: float, dt: float, hz: float = 1.0) -> None:
         w = 2 * math.pi * hz
-        self.kp, self.kd, self.ki = inertia * w * w, 2 * 0.7 * inertia * w, inertia * w ** 3 / 4
+        self.kp, self.kd, self.ki = inertia * w * w, 2 * 0.7 * inertia * w, inertia * w**3 / 4
         self.dt = dt
         self.prev = math.nan
         self.integral = 0.0
@@ -106,8 +109,15 @@ class SweepLoop(FusedLoop):
     The fused loop still runs (sensing, filters, record); only the command is replaced.
     """
 
-    def __init__(self, spec, axis: str, freqs_hz: np.ndarray, amplitude_v: float,
-                 settle_s: float, measure_s: float) -> None:
+    def __init__(
+        self,
+        spec,
+        axis: str,
+        freqs_hz: np.ndarray,
+        amplitude_v: float,
+        settle_s: float,
+        measure_s: float,
+    ) -> None:
         super().__init__(spec)
         self.axis = axis
         self.freqs = freqs_hz
@@ -125,8 +135,10 @@ class SweepLoop(FusedLoop):
         ax = spec.axes
         self._gain = {"az": ax.az.drive_gain_nm_per_v, "el": ax.el.drive_gain_nm_per_v}
         self._limit = {"az": ax.az.output_limit_v, "el": ax.el.output_limit_v}
-        self.hold = {a: AngleHold(getattr(ax, a).inertia_kgm2, dt, min(1.0, freqs_hz[0] / 5))
-                     for a in ("az", "el")}
+        self.hold = {
+            a: AngleHold(getattr(ax, a).inertia_kgm2, dt, min(1.0, freqs_hz[0] / 5))
+            for a in ("az", "el")
+        }
         self._k = 0
         self._seg = 0
         self.command = np.zeros(k0)
@@ -164,7 +176,7 @@ class AccelCapture:
 
     def consume(self, block: np.ndarray) -> None:
         m = min(len(block), len(self.values) - self.count)
-        self.values[self.count:self.count + m] = block[:m, self._col] / DEG
+        self.values[self.count : self.count + m] = block[:m, self._col] / DEG
         self.count += m
 
     def close(self) -> None:
@@ -185,9 +197,16 @@ def _run_procedure(rig_file: LoadedRig, loop, n_ticks: int, seed: int, consumers
         rig.close()
 
 
-def identify_sweep(rig_file: LoadedRig, axis: str, seed: int = 1, f_lo: float = 5.0,
-                   f_hi: float = 200.0, points: int = 120, amplitude_v: float = 2.0,
-                   plot: Path | None = None) -> dict:
+def identify_sweep(
+    rig_file: LoadedRig,
+    axis: str,
+    seed: int = 1,
+    f_lo: float = 5.0,
+    f_hi: float = 200.0,
+    points: int = 120,
+    amplitude_v: float = 2.0,
+    plot: Path | None = None,
+) -> dict:
     """Bode of torque command -> array angular acceleration (3.1.1); inertia from its
     low-frequency gain (3.1.2.3): J = drive gain * 57.296 / gain (deg/s^2 per command unit)."""
     spec = rig_file.spec
@@ -212,7 +231,11 @@ def identify_sweep(rig_file: LoadedRig, axis: str, seed: int = 1, f_lo: float = 
     # the "monotonically increasing phase loss" of Fig. 3.2 is a delay: the slope of phase over
     # frequency in the rigid band (below 40 Hz, under the first structural mode), 3.3.4
     rigid = freqs <= 40.0
-    delay_s = float(-np.polyfit(2 * np.pi * freqs[rigid], phase[rigid], 1)[0]) if rigid.sum() > 2 else float("nan")
+    delay_s = (
+        float(-np.polyfit(2 * np.pi * freqs[rigid], phase[rigid], 1)[0])
+        if rigid.sum() > 2
+        else float("nan")
+    )
     result = {
         "axis": axis,
         "low_freq_gain_db": lf_db,
@@ -266,8 +289,8 @@ class TorqueCapture:
 
     def consume(self, block: np.ndarray) -> None:
         m = min(len(block), len(self.values) - self.count)
-        self.values[self.count:self.count + m] = block[:m, self._col]
-        self.angles[self.count:self.count + m] = block[:m, self._angle]
+        self.values[self.count : self.count + m] = block[:m, self._col]
+        self.angles[self.count : self.count + m] = block[:m, self._angle]
         self.count += m
 
     def close(self) -> None:
@@ -294,8 +317,14 @@ class ConstantRateLoop(FusedLoop):
         super().step(s, row)
 
 
-def identify_friction(rig_file: LoadedRig, axis: str, seed: int = 1, rate_dps: float = 2.0,
-                      span_deg: float = 10.0, transient_s: float = 1.0) -> dict:
+def identify_friction(
+    rig_file: LoadedRig,
+    axis: str,
+    seed: int = 1,
+    rate_dps: float = 2.0,
+    span_deg: float = 10.0,
+    transient_s: float = 1.0,
+) -> dict:
     """Coulomb friction from constant-rate motion both ways (3.1.3): half the offset between the
     torque-versus-angle traces, compared at the same angles over the span both legs cover, so
     that position-dependent torques (unbalance, Fig 3.5; cogging, Fig 3.4) cancel."""
@@ -306,8 +335,8 @@ def identify_friction(rig_file: LoadedRig, axis: str, seed: int = 1, rate_dps: f
     cap = TorqueCapture(axis, n)
     _run_procedure(rig_file, loop, n, seed, [cap])
     skip = int(transient_s * spec.loop.rate_hz)
-    fwd_t, fwd_a = cap.values[skip:loop.half], cap.angles[skip:loop.half]
-    bwd_t, bwd_a = cap.values[loop.half + skip:][::-1], cap.angles[loop.half + skip:][::-1]
+    fwd_t, fwd_a = cap.values[skip : loop.half], cap.angles[skip : loop.half]
+    bwd_t, bwd_a = cap.values[loop.half + skip :][::-1], cap.angles[loop.half + skip :][::-1]
     lo, hi = max(fwd_a.min(), bwd_a.min()), min(fwd_a.max(), bwd_a.max())
     if hi <= lo:
         raise RuntimeError("friction identification: the two legs share no angle range")
@@ -316,6 +345,12 @@ def identify_friction(rig_file: LoadedRig, axis: str, seed: int = 1, rate_dps: f
     t_fwd = np.interp(grid, fwd_a[order_f], fwd_t[order_f])
     t_bwd = np.interp(grid, bwd_a[order_b], bwd_t[order_b])
     friction = 0.5 * float(np.mean(t_fwd - t_bwd))
-    return {"axis": axis, "friction_nm": friction, "torque_forward_nm": float(np.mean(t_fwd)),
-            "torque_backward_nm": float(np.mean(t_bwd)), "rate_dps": rate_dps,
-            "span_deg": span_deg, "common_span_deg": float((hi - lo) / DEG)}
+    return {
+        "axis": axis,
+        "friction_nm": friction,
+        "torque_forward_nm": float(np.mean(t_fwd)),
+        "torque_backward_nm": float(np.mean(t_bwd)),
+        "rate_dps": rate_dps,
+        "span_deg": span_deg,
+        "common_span_deg": float((hi - lo) / DEG),
+    }

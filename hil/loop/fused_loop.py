@@ -31,9 +31,11 @@ from hil.units import torque_to_volts
 
 
 # what a controller mode switch is logged as (hil.control.laws: the mode after the switch)
-_SWITCH = ("back to {}: array acceleration valid, bearing driven",
-           "fallback to standard: array acceleration invalid",
-           "fallback to standard: bearing not driven by the base (no friction compensation)")
+_SWITCH = (
+    "back to {}: array acceleration valid, bearing driven",
+    "fallback to standard: array acceleration invalid",
+    "fallback to standard: bearing not driven by the base (no friction compensation)",
+)
 
 
 class FusedLoop:
@@ -77,10 +79,12 @@ class FusedLoop:
         self.gyro_int_el += rate_el * dt
         ctl_az, ctl_el = self.ctl_az, self.ctl_el
         mode_az, mode_el = ctl_az.mode, ctl_el.mode
-        t_az = ctl_az.step(w_az, kf_az.accel, m.accel_valid_az, self.rate_ref_az,
-                           rel_angle=m.angle_az)
-        t_el = ctl_el.step(w_el, kf_el.accel, m.accel_valid_el, self.rate_ref_el,
-                           rel_angle=m.angle_el)
+        t_az = ctl_az.step(
+            w_az, kf_az.accel, m.accel_valid_az, self.rate_ref_az, rel_angle=m.angle_az
+        )
+        t_el = ctl_el.step(
+            w_el, kf_el.accel, m.accel_valid_el, self.rate_ref_el, rel_angle=m.angle_el
+        )
         if ctl_az.mode != mode_az or ctl_el.mode != mode_el:
             self._log_switch(s.t, mode_az, mode_el)
         v_az = torque_to_volts(t_az, self._gain_az)

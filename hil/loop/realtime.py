@@ -16,11 +16,15 @@ import os
 from dataclasses import dataclass, field
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
-RT_RUNTIME, RT_PERIOD = "/proc/sys/kernel/sched_rt_runtime_us", "/proc/sys/kernel/sched_rt_period_us"
+RT_RUNTIME, RT_PERIOD = (
+    "/proc/sys/kernel/sched_rt_runtime_us",
+    "/proc/sys/kernel/sched_rt_period_us",
+)
 
 
-def rt_budget_warning(spin_us: float, period_s: float, runtime_us: int, rt_period_us: int
-                      ) -> str | None:
+def rt_budget_warning(
+    spin_us: float, period_s: float, runtime_us: int, rt_period_us: int
+) -> str | None:
     """Why a SCHED_FIFO loop that busy-waits spin_us of each period_s would be throttled, or None.
 
     Linux lets real-time tasks run runtime_us of every rt_period_us (sched_rt_runtime_us, 950000 of
@@ -35,10 +39,12 @@ def rt_budget_warning(spin_us: float, period_s: float, runtime_us: int, rt_perio
     if busy < budget - 0.05:  # the tick's compute needs the rest
         return None
     stall_ms = (rt_period_us - runtime_us) / 1000.0
-    return (f"spin_us = {spin_us:g} busy-waits {busy:.0%} of each tick, beyond the kernel's "
-            f"real-time budget of {budget:.0%} (kernel.sched_rt_runtime_us = {runtime_us}): the "
-            f"loop will stall ~{stall_ms:.0f} ms every {rt_period_us / 1e6:g} s; lower spin_us or "
-            "set kernel.sched_rt_runtime_us = -1")
+    return (
+        f"spin_us = {spin_us:g} busy-waits {busy:.0%} of each tick, beyond the kernel's "
+        f"real-time budget of {budget:.0%} (kernel.sched_rt_runtime_us = {runtime_us}): the "
+        f"loop will stall ~{stall_ms:.0f} ms every {rt_period_us / 1e6:g} s; lower spin_us or "
+        "set kernel.sched_rt_runtime_us = -1"
+    )
 
 
 def _read_int(path: str) -> int | None:
@@ -59,9 +65,14 @@ class RealtimeReport:
     warnings: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
-        return {"fifo": self.fifo, "fifo_priority": self.priority, "cpu": self.cpu,
-                "memory_locked": self.memory_locked, "gc_frozen": self.gc_frozen,
-                "warnings": list(self.warnings)}
+        return {
+            "fifo": self.fifo,
+            "fifo_priority": self.priority,
+            "cpu": self.cpu,
+            "memory_locked": self.memory_locked,
+            "gc_frozen": self.gc_frozen,
+            "warnings": list(self.warnings),
+        }
 
 
 def loop_cpu(cfg) -> int | None:
@@ -107,12 +118,15 @@ class RealtimeSession:
                         rep.warnings.append(msg)
             except (AttributeError, PermissionError, OSError) as exc:
                 self._old_policy = None
-                rep.warnings.append(f"SCHED_FIFO {cfg.fifo_priority} refused ({exc}); running "
-                                    "at normal priority: expect ms-scale lateness")
+                rep.warnings.append(
+                    f"SCHED_FIFO {cfg.fifo_priority} refused ({exc}); running "
+                    "at normal priority: expect ms-scale lateness"
+                )
         if cfg.lock_memory:
             try:
-                self._libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6",
-                                         use_errno=True)
+                self._libc = ctypes.CDLL(
+                    ctypes.util.find_library("c") or "libc.so.6", use_errno=True
+                )
                 if self._libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
                     raise OSError(ctypes.get_errno(), os.strerror(ctypes.get_errno()))
                 rep.memory_locked = True

@@ -42,7 +42,7 @@ def rows_of(ticks: np.ndarray) -> np.ndarray:
             continue
         col = ticks[base]
         if col.ndim == 2:
-            i = int(name[name.index("[") + 1:-1])
+            i = int(name[name.index("[") + 1 : -1])
             out[:, R.INDEX[name]] = col[:, i]
         else:
             out[:, R.INDEX[name]] = col
@@ -60,8 +60,9 @@ def load_logged_run(path: Path | str) -> tuple[np.ndarray, dict, RigFile]:
     run = meta.get("run", {})
     missing = [k for k in RUN_KEYS if k not in run]
     if missing:
-        raise ConfigError(path, [f"metadata `run`: missing {', '.join(missing)} (not a hil "
-                                 "run log)"])
+        raise ConfigError(
+            path, [f"metadata `run`: missing {', '.join(missing)} (not a hil run log)"]
+        )
     where = f"{path} (metadata run.rig_toml)"
     try:
         data = tomllib.loads(run["rig_toml"])
@@ -69,25 +70,36 @@ def load_logged_run(path: Path | str) -> tuple[np.ndarray, dict, RigFile]:
         raise ConfigError(where, [f"not valid TOML: {exc}"]) from None
     spec = validate(RigFile, data, where)
     if run["axis"] not in ("az", "el") or run["controller"] not in CONTROLLER_NAMES:
-        raise ConfigError(path, [f"metadata `run`: axis {run['axis']!r} / controller "
-                                 f"{run['controller']!r} unknown"])
+        raise ConfigError(
+            path,
+            [f"metadata `run`: axis {run['axis']!r} / controller {run['controller']!r} unknown"],
+        )
     try:
         settle = float(run["settle_s"])
     except ValueError:
         settle = math.nan
     if not 0 <= settle < 1e6:
-        raise ConfigError(path, [f"metadata `run.settle_s` = {run['settle_s']!r}: allowed a "
-                                 "number >= 0"])
+        raise ConfigError(
+            path, [f"metadata `run.settle_s` = {run['settle_s']!r}: allowed a number >= 0"]
+        )
     ticks = topics.get(R.TICK_TOPIC)
     if ticks is None or len(ticks) == 0:
         raise ConfigError(path, [f"no {R.TICK_TOPIC} message: nothing to replay"])
     raw = [ticks[f] for f in ("t", "accel_v", "gyro_dps", "encoder_counts")]
     for name, col in zip(("t", "accel_v", "gyro_dps", "encoder_counts"), raw):
-        bad = ~np.isfinite(col.astype(float)) if col.ndim == 1 else \
-            ~np.isfinite(col.astype(float)).all(axis=1)
+        bad = (
+            ~np.isfinite(col.astype(float))
+            if col.ndim == 1
+            else ~np.isfinite(col.astype(float)).all(axis=1)
+        )
         if bad.any():
-            raise ConfigError(path, [f"tick {int(np.argmax(bad))}: {name} is not finite (a "
-                                     "damaged log; allowed: finite raw signals)"])
+            raise ConfigError(
+                path,
+                [
+                    f"tick {int(np.argmax(bad))}: {name} is not finite (a "
+                    "damaged log; allowed: finite raw signals)"
+                ],
+            )
     if len(ticks) > 1 and not (np.diff(ticks["t"]) >= 0).all():
         raise ConfigError(path, ["tick times go backwards (a damaged log)"])
     return ticks, meta, spec
@@ -101,12 +113,16 @@ def replay_offline(path: Path | str, out: Path | str, controller: str | None = N
     loop = FusedLoop(spec, controller)
     z = meta.get("zeroing", {})
     if "accel_offset_v" in z:
-        loop.sensing.set_offsets(np.array(json.loads(z["accel_offset_v"])),
-                                 json.loads(z["gyro_offset_dps"]))
+        loop.sensing.set_offsets(
+            np.array(json.loads(z["accel_offset_v"])), json.loads(z["gyro_offset_dps"])
+        )
     axis, settle = run["axis"], float(run["settle_s"])
     metric = StabilizationMetric(axis, settle)
-    log = McapRunLog(out, dict(run) | {"replay_of": str(path), "controller": controller,
-                                       "replay": "offline"}, with_truth=False)
+    log = McapRunLog(
+        out,
+        dict(run) | {"replay_of": str(path), "controller": controller, "replay": "offline"},
+        with_truth=False,
+    )
     stream = R.RecordStream([log, metric])
     sample = RawSample()
     row = np.full(R.N_FIELDS, np.nan)
@@ -120,9 +136,9 @@ def replay_offline(path: Path | str, out: Path | str, controller: str | None = N
             r = src[k]
             sample.t = r[ti]
             sample.tick = k
-            sample.accel_v[:] = r[ai:ai + 12]
-            sample.gyro_dps[:] = r[gi:gi + 3]
-            sample.encoder_counts[:] = r[ei:ei + 2].astype(np.int64)
+            sample.accel_v[:] = r[ai : ai + 12]
+            sample.gyro_dps[:] = r[gi : gi + 3]
+            sample.encoder_counts[:] = r[ei : ei + 2].astype(np.int64)
             sample.status = int(r[si])
             loop.step(sample, row)
             torque[k] = row[tq]
@@ -135,27 +151,43 @@ def replay_offline(path: Path | str, out: Path | str, controller: str | None = N
     recorded.consume(src)
     keep = src[:, ti] - src[0, ti] >= settle
     rec_torque = src[:, tq]
-    return {"log": str(out), "controller": controller, "axis": axis,
-            "recorded_controller": run["controller"], "ticks": len(src),
-            "stabilization_std_urad": summary["stabilization_std_urad"],
-            "recorded_stabilization_std_urad": recorded.summary()["stabilization_std_urad"],
-            "torque_rms_nm": float(np.sqrt(np.mean(torque[keep] ** 2))),
-            "recorded_torque_rms_nm": float(np.sqrt(np.mean(rec_torque[keep] ** 2))),
-            "torque_difference_rms_nm": float(np.sqrt(np.mean((torque - rec_torque)[keep] ** 2)))}
+    return {
+        "log": str(out),
+        "controller": controller,
+        "axis": axis,
+        "recorded_controller": run["controller"],
+        "ticks": len(src),
+        "stabilization_std_urad": summary["stabilization_std_urad"],
+        "recorded_stabilization_std_urad": recorded.summary()["stabilization_std_urad"],
+        "torque_rms_nm": float(np.sqrt(np.mean(torque[keep] ** 2))),
+        "recorded_torque_rms_nm": float(np.sqrt(np.mean(rec_torque[keep] ** 2))),
+        "torque_difference_rms_nm": float(np.sqrt(np.mean((torque - rec_torque)[keep] ** 2))),
+    }
 
 
-def replay_publish(path: Path | str, speed: float = 1.0, rig_id: str | None = None,
-                   listen: str | None = None) -> dict:
+def replay_publish(
+    path: Path | str, speed: float = 1.0, rig_id: str | None = None, listen: str | None = None
+) -> dict:
     """Republish the log's ticks as live telemetry at ``speed`` x real time."""
     from hil.record.telemetry import TelemetryPublisher
 
     ticks, meta, spec = load_logged_run(path)
-    cfg = spec.telemetry.model_copy(update={k: v for k, v in
-                                            (("rig_id", rig_id), ("listen", listen)) if v})
+    cfg = spec.telemetry.model_copy(
+        update={k: v for k, v in (("rig_id", rig_id), ("listen", listen)) if v}
+    )
     run = meta["run"]
-    pub = TelemetryPublisher(cfg, {"state": "replay", "run_id": Path(path).stem,
-                                   "controller": run["controller"], "profile": run["profile"],
-                                   "axis": run["axis"], "rig": spec.name}, spec.loop.rate_hz)
+    pub = TelemetryPublisher(
+        cfg,
+        {
+            "state": "replay",
+            "run_id": Path(path).stem,
+            "controller": run["controller"],
+            "profile": run["profile"],
+            "axis": run["axis"],
+            "rig": spec.name,
+        },
+        spec.loop.rate_hz,
+    )
     rows = rows_of(ticks)
     pub.event("start", replay_of=str(path))
     step = max(1, int(spec.loop.rate_hz / 10))  # 100 ms of ticks per publish
@@ -166,8 +198,11 @@ def replay_publish(path: Path | str, speed: float = 1.0, rig_id: str | None = No
             delay = due - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            pub.publish(rows[k:k + step])
+            pub.publish(rows[k : k + step])
     finally:
         pub.close("finished")
-    return {"messages": pub.packer.seq, "samples": pub.packer.samples,
-            "wall_s": time.monotonic() - t0}
+    return {
+        "messages": pub.packer.seq,
+        "samples": pub.packer.samples,
+        "wall_s": time.monotonic() - t0,
+    }

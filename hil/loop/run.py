@@ -44,7 +44,9 @@ class RunRequest:
     log_path: Path | None = None
     faults: FaultPlan | None = None
     allow_envelope: bool = False
-    realtime: bool = False  # wall clock (and SCHED_FIFO etc. as the rig file asks) instead of virtual time
+    realtime: bool = (
+        False  # wall clock (and SCHED_FIFO etc. as the rig file asks) instead of virtual time
+    )
     fifo: bool = True
     telemetry: bool = False  # publish over Zenoh (also when the rig file's [telemetry] enables it)
 
@@ -55,15 +57,18 @@ class RunRequest:
             raise ValueError(f"controller = {self.controller!r}: allowed {', '.join(CONTROLLERS)}")
         table = CONTROLLER_TABLES[self.controller]
         if getattr(self.rig.spec.controllers, table) is None:
-            raise ValueError(f"controller = {self.controller!r} needs a [controllers.{table}] "
-                             f"table in {self.rig.path}")
+            raise ValueError(
+                f"controller = {self.controller!r} needs a [controllers.{table}] "
+                f"table in {self.rig.path}"
+            )
         if not 0 < self.duration_s <= 24 * 3600:
             raise ValueError(f"duration = {self.duration_s} s: allowed > 0 and <= 86400 s")
         if (self.telemetry or self.rig.spec.telemetry.enabled) and not self.realtime:
             raise ValueError("telemetry is live data: it needs --realtime (the wall clock)")
         if not 0 <= self.settle_s < self.duration_s:
             raise ValueError(
-                f"settle = {self.settle_s} s: allowed >= 0 and < the duration ({self.duration_s} s)")
+                f"settle = {self.settle_s} s: allowed >= 0 and < the duration ({self.duration_s} s)"
+            )
 
 
 @dataclass
@@ -131,8 +136,10 @@ def check_log_path(path: Path) -> None:
     """Refuse a log path the run could not write, before anything is built (exit 2)."""
     path = Path(path)
     if len(path.name) + len(PARTIAL_SUFFIX) > 255:
-        raise RunSetupError(f"log {path}: file name of {len(path.name)} characters (allowed: "
-                            "up to 247, with the .partial suffix of the file being written)")
+        raise RunSetupError(
+            f"log {path}: file name of {len(path.name)} characters (allowed: "
+            "up to 247, with the .partial suffix of the file being written)"
+        )
     try:
         is_dir = path.is_dir()
     except OSError as exc:
@@ -143,8 +150,9 @@ def check_log_path(path: Path) -> None:
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise RunSetupError(f"log {path}: cannot create the folder {parent} "
-                            f"({exc.strerror or exc})") from None
+        raise RunSetupError(
+            f"log {path}: cannot create the folder {parent} ({exc.strerror or exc})"
+        ) from None
     if not parent.is_dir():
         raise RunSetupError(f"log {path}: {parent} is not a folder")
     probe = parent / f".{path.name}.probe-{os.getpid()}"
@@ -154,7 +162,9 @@ def check_log_path(path: Path) -> None:
             fh.flush()
             os.fsync(fh.fileno())
     except OSError as exc:
-        raise RunSetupError(f"log {path}: cannot write in {parent} ({exc.strerror or exc})") from None
+        raise RunSetupError(
+            f"log {path}: cannot write in {parent} ({exc.strerror or exc})"
+        ) from None
     finally:
         try:
             probe.unlink()
@@ -173,7 +183,8 @@ def check_port_free(endpoint: str) -> None:
         except OSError as exc:
             raise RunSetupError(
                 f"telemetry.listen = {endpoint!r}: the port is taken ({exc.strerror}); another "
-                "rig or process listens there (allowed: a free loopback port)") from None
+                "rig or process listens there (allowed: a free loopback port)"
+            ) from None
 
 
 def log_location(log_path: Path) -> str:
@@ -217,18 +228,34 @@ def run_test(req: RunRequest) -> RunResult:
     meta, with_truth = run_metadata(req, n_ticks), rig.ground_truth is not None
     telemetry = None
     if telemetry_on:
-        telemetry = (spec.telemetry, {"run_id": log_path.stem, "controller": req.controller,
-                                      "profile": req.profile.name, "axis": req.axis,
-                                      "rig": spec.name, "pid": os.getpid(),
-                                      "host": platform.node(), "duration_s": req.duration_s,
-                                      "torque_limit_nm": {a: torque_limit(spec, a)
-                                                          for a in ("az", "el")}},
-                     spec.loop.rate_hz)
+        telemetry = (
+            spec.telemetry,
+            {
+                "run_id": log_path.stem,
+                "controller": req.controller,
+                "profile": req.profile.name,
+                "axis": req.axis,
+                "rig": spec.name,
+                "pid": os.getpid(),
+                "host": platform.node(),
+                "duration_s": req.duration_s,
+                "torque_limit_nm": {a: torque_limit(spec, a) for a in ("az", "el")},
+            },
+            spec.loop.rate_hz,
+        )
     try:
-        log = (RecorderClient(log_path, meta, with_truth,
-                              avoid_cpu=loop_cpu(spec.loop.realtime), telemetry=telemetry,
-                              metric=(req.axis, req.settle_s))
-               if req.realtime else McapRunLog(log_path, meta, with_truth))
+        log = (
+            RecorderClient(
+                log_path,
+                meta,
+                with_truth,
+                avoid_cpu=loop_cpu(spec.loop.realtime),
+                telemetry=telemetry,
+                metric=(req.axis, req.settle_s),
+            )
+            if req.realtime
+            else McapRunLog(log_path, meta, with_truth)
+        )
     except OSError as exc:
         rig.close()
         raise RunSetupError(f"log {log_path}: cannot open ({exc.strerror or exc})") from None
@@ -237,14 +264,23 @@ def run_test(req: RunRequest) -> RunResult:
         raise
     # on the wall clock the loop thread only puts rows into the recorder's rings: the log and
     # the figure of merit are computed on the recorder's side, never periodically on the loop's
-    stream = (R.RecordStream([], storage=log) if req.realtime
-              else R.RecordStream([log, metric], timing=[log]))
+    stream = (
+        R.RecordStream([], storage=log)
+        if req.realtime
+        else R.RecordStream([log, metric], timing=[log])
+    )
     recorder = log if isinstance(log, RecorderClient) else None
-    scheduler = Scheduler(rig, loop, stream, n_ticks,
-                          SafetyMonitor(spec, recorder.abort_flag if recorder else None),
-                          zeroing, spec.loop.max_consecutive_overruns,
-                          recorder.clock_cell if recorder else None,
-                          max_stall_s=spec.safety.max_stall_ms * 1e-3)
+    scheduler = Scheduler(
+        rig,
+        loop,
+        stream,
+        n_ticks,
+        SafetyMonitor(spec, recorder.abort_flag if recorder else None),
+        zeroing,
+        spec.loop.max_consecutive_overruns,
+        recorder.clock_cell if recorder else None,
+        max_stall_s=spec.safety.max_stall_ms * 1e-3,
+    )
     fault: LoopFault | None = None
     not_started: BaseException | None = None
     rt_report = None
@@ -255,8 +291,9 @@ def run_test(req: RunRequest) -> RunResult:
             if telemetry is not None:
                 _sleep_unless_stopped(0.5)  # a waiting console's connect retry (<= 0.5 s)
         if req.realtime:
-            with RealtimeSession(spec.loop.realtime, fifo=req.fifo,
-                                 period_s=1.0 / spec.loop.rate_hz) as rt_report:
+            with RealtimeSession(
+                spec.loop.realtime, fifo=req.fifo, period_s=1.0 / spec.loop.rate_hz
+            ) as rt_report:
                 scheduler.run()
         else:
             scheduler.run()
@@ -270,23 +307,43 @@ def run_test(req: RunRequest) -> RunResult:
         diagnostics = rig.diagnostics()
         try:
             try:
-                reason = (fault.reason if fault else str(not_started) if not_started else "")
-                figures = {} if recorder is not None else {k: json.dumps(v)
-                                                            for k, v in summary.items()}
-                log.add_metadata("result", figures | {"ticks": str(scheduler.ticks_done),
-                                                      "fault": reason})
-                log.add_metadata("rig", {"diagnostics": json.dumps(diagnostics),
-                                         "outputs_at_stop_v": json.dumps(rig.last_volts)})
-                log.add_metadata("timing", {k: json.dumps(v) for k, v in timing.items()}
-                                 | {"clock": "wall" if req.realtime else "virtual",
-                                    "realtime": json.dumps(rt_report.as_dict() if rt_report
-                                                           else None)})
-                log.add_metadata("events", {f"{i:04d}": f"t={t:.3f} s {axis}: {what}"
-                                            for i, (t, axis, what) in enumerate(loop.events)})
-                log.add_metadata("zeroing", {
-                    "samples": str(zero_ticks),
-                    "accel_offset_v": json.dumps(loop.sensing.accel_offset_v.tolist()),
-                    "gyro_offset_dps": json.dumps(loop.sensing.gyro_offset_dps)})
+                reason = fault.reason if fault else str(not_started) if not_started else ""
+                figures = (
+                    {} if recorder is not None else {k: json.dumps(v) for k, v in summary.items()}
+                )
+                log.add_metadata(
+                    "result", figures | {"ticks": str(scheduler.ticks_done), "fault": reason}
+                )
+                log.add_metadata(
+                    "rig",
+                    {
+                        "diagnostics": json.dumps(diagnostics),
+                        "outputs_at_stop_v": json.dumps(rig.last_volts),
+                    },
+                )
+                log.add_metadata(
+                    "timing",
+                    {k: json.dumps(v) for k, v in timing.items()}
+                    | {
+                        "clock": "wall" if req.realtime else "virtual",
+                        "realtime": json.dumps(rt_report.as_dict() if rt_report else None),
+                    },
+                )
+                log.add_metadata(
+                    "events",
+                    {
+                        f"{i:04d}": f"t={t:.3f} s {axis}: {what}"
+                        for i, (t, axis, what) in enumerate(loop.events)
+                    },
+                )
+                log.add_metadata(
+                    "zeroing",
+                    {
+                        "samples": str(zero_ticks),
+                        "accel_offset_v": json.dumps(loop.sensing.accel_offset_v.tolist()),
+                        "gyro_offset_dps": json.dumps(loop.sensing.gyro_offset_dps),
+                    },
+                )
             finally:
                 stream.close()
         except (OSError, R.LogWriteError, RecorderError) as exc:
@@ -300,8 +357,7 @@ def run_test(req: RunRequest) -> RunResult:
             raise RunSetupError(f"{not_started}; {log_location(log_path)}") from None
         raise not_started
     if close_error is not None and fault is None:
-        fault = LoopFault(f"the log could not be finished ({close_error})",
-                          scheduler.ticks_done)
+        fault = LoopFault(f"the log could not be finished ({close_error})", scheduler.ticks_done)
     wall = scheduler.wall_s
     sim_s = scheduler.ticks_done / spec.loop.rate_hz
     result = RunResult(
@@ -315,8 +371,9 @@ def run_test(req: RunRequest) -> RunResult:
         stabilization_std_urad=summary["stabilization_std_urad"],
         gyro_integral_std_urad=summary["gyro_integral_std_urad"],
         true_angle_std_urad=summary["true_angle_std_urad"],
-        log=str(log_path) if log_path.exists() else str(
-            log_path.with_name(log_path.name + PARTIAL_SUFFIX)),
+        log=str(log_path)
+        if log_path.exists()
+        else str(log_path.with_name(log_path.name + PARTIAL_SUFFIX)),
         wall_s=wall,
         realtime_factor=sim_s / wall if wall > 0 else float("inf"),
         fault=fault.reason if fault else None,

@@ -33,10 +33,12 @@ from hil.units import DEG
 _STALE = int(Status.GYRO_STALE | Status.ENCODER_STALE)
 _FRAME_ERROR = int(Status.FRAME_ERROR)
 _ENC_STALE = int(Status.ENCODER_STALE)
-_STOP_REASONS = {1.0: "abort requested over Zenoh (hil/<rig>/command/abort)",
-                 2.0: "the log's disk is full (or its file size limit reached): the recorder "
-                      "cannot write (nothing lost before it)",
-                 3.0: "the recorder process failed (see its error); the log is incomplete"}
+_STOP_REASONS = {
+    1.0: "abort requested over Zenoh (hil/<rig>/command/abort)",
+    2.0: "the log's disk is full (or its file size limit reached): the recorder "
+    "cannot write (nothing lost before it)",
+    3.0: "the recorder process failed (see its error); the log is incomplete",
+}
 _ANGLE = (R.INDEX["az_angle_encoder"], R.INDEX["el_angle_encoder"])
 _TORQUE = (R.INDEX["az_torque"], R.INDEX["el_torque"])
 _LOOP0, _LOOP1 = R.LOOP0, R.LOOP_END
@@ -90,8 +92,10 @@ class SafetyMonitor:
         if status & _STALE:
             self.stale += 1
             if self.stale >= self.max_stale:
-                return (f"no fresh gyro/encoder frame for {self.stale} ticks "
-                        f"(safety.max_stale_ticks = {self.max_stale})")
+                return (
+                    f"no fresh gyro/encoder frame for {self.stale} ticks "
+                    f"(safety.max_stale_ticks = {self.max_stale})"
+                )
         else:
             self.stale = 0
         err = 1 if status & _FRAME_ERROR else 0
@@ -100,28 +104,36 @@ class SafetyMonitor:
         w[self.head] = err
         self.head = (self.head + 1) % w.shape[0]
         if self.errors > self.max_errors:
-            return (f"serial CRC errors on {self.errors} of the last {w.shape[0]} ticks "
-                    f"(safety.max_frame_errors = {self.max_errors})")
+            return (
+                f"serial CRC errors on {self.errors} of the last {w.shape[0]} ticks "
+                f"(safety.max_frame_errors = {self.max_errors})"
+            )
         if not _all_finite(row, _LOOP0, _LOOP1, sample.accel_v, sample.gyro_dps):
             return "NaN or infinity in the loop (sensor value or computed state)"
         fresh = not status & _ENC_STALE  # held encoder values say nothing about speed
         for i, axis in enumerate(("az", "el")):
             a = row[_ANGLE[i]]
             if abs(a) > self.max_angle[i]:
-                return (f"{axis} over-angle: {a / DEG:.2f} deg relative to the base "
-                        f"(safety.max_angle_deg = {self.max_angle[i] / DEG:g})")
+                return (
+                    f"{axis} over-angle: {a / DEG:.2f} deg relative to the base "
+                    f"(safety.max_angle_deg = {self.max_angle[i] / DEG:g})"
+                )
             if fresh:
                 # since the last fresh sample: more than one period after skipped or stale ticks
                 prev, elapsed = self.prev_angle[i], sample.t - self.prev_t[i]
                 self.prev_angle[i], self.prev_t[i] = a, sample.t
                 if prev == prev and elapsed > 0 and abs(a - prev) > self.max_rate * elapsed:
-                    return (f"{axis} over-speed: {abs(a - prev) / elapsed / DEG:.1f} deg/s "
-                            f"relative to the base (safety.max_rate_dps = {self.max_rate / DEG:g})")
+                    return (
+                        f"{axis} over-speed: {abs(a - prev) / elapsed / DEG:.1f} deg/s "
+                        f"relative to the base (safety.max_rate_dps = {self.max_rate / DEG:g})"
+                    )
             if abs(row[_TORQUE[i]]) >= self.limit[i]:
                 self.at_limit[i] += 1
                 if self.at_limit[i] > self.max_at_limit:
-                    return (f"{axis} torque at its limit for {self.at_limit[i] * self.dt:.3f} s "
-                            f"(safety.max_torque_at_limit_s = {self.max_at_limit * self.dt:g})")
+                    return (
+                        f"{axis} torque at its limit for {self.at_limit[i] * self.dt:.3f} s "
+                        f"(safety.max_torque_at_limit_s = {self.max_at_limit * self.dt:g})"
+                    )
             else:
                 self.at_limit[i] = 0
         return None

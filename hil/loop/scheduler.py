@@ -28,8 +28,7 @@ from hil.rig.interface import RawSample, Rig, RigState, Status
 from hil.estimation.sensing import OffsetZeroing
 
 
-def acquire_at_rest(rig: Rig, n: int, sink, sample: RawSample | None = None,
-                    stop=None) -> None:
+def acquire_at_rest(rig: Rig, n: int, sink, sample: RawSample | None = None, stop=None) -> None:
     """Read ``n`` ticks from an armed rig (outputs held at zero), handing each sample to ``sink``.
 
     Used for offset zeroing and noise identification; the caller arms the rig and handles faults.
@@ -82,23 +81,40 @@ class TimingStats:
 
     def summary(self) -> dict:
         n = max(self.n, 1)
-        lat = self.lateness_ns[:self.n] / 1e3
-        comp = self.compute_ns[:self.n] / 1e3
-        out = {"ticks_timed": self.n, "overruns": self.overruns, "skipped_ticks": self.skipped,
-               "overruns_per_1e4": 1e4 * self.overruns / n}
+        lat = self.lateness_ns[: self.n] / 1e3
+        comp = self.compute_ns[: self.n] / 1e3
+        out = {
+            "ticks_timed": self.n,
+            "overruns": self.overruns,
+            "skipped_ticks": self.skipped,
+            "overruns_per_1e4": 1e4 * self.overruns / n,
+        }
         for name, x in (("lateness", lat), ("compute", comp)):
             if x.size:
                 p50, p99, p999 = np.percentile(x, [50, 99, 99.9])
-                out |= {f"{name}_p50_us": float(p50), f"{name}_p99_us": float(p99),
-                        f"{name}_p99_9_us": float(p999), f"{name}_max_us": float(x.max())}
+                out |= {
+                    f"{name}_p50_us": float(p50),
+                    f"{name}_p99_us": float(p99),
+                    f"{name}_p99_9_us": float(p999),
+                    f"{name}_max_us": float(x.max()),
+                }
         return out
 
 
 class Scheduler:
-    def __init__(self, rig: Rig, loop, stream: R.RecordStream, n_ticks: int, safety,
-                 zeroing: OffsetZeroing | None = None, max_consecutive_overruns: int = 5,
-                 clock_anchor: np.ndarray | None = None, max_stall_s: float = 0.02,
-                 stop=None) -> None:
+    def __init__(
+        self,
+        rig: Rig,
+        loop,
+        stream: R.RecordStream,
+        n_ticks: int,
+        safety,
+        zeroing: OffsetZeroing | None = None,
+        max_consecutive_overruns: int = 5,
+        clock_anchor: np.ndarray | None = None,
+        max_stall_s: float = 0.02,
+        stop=None,
+    ) -> None:
         """``safety``: the :class:`hil.loop.safety.SafetyMonitor` checked every tick (required: no
         procedure drives a rig without one). ``max_stall_s``: on the wall clock, the longest a
         single tick may be late, skipped or computing before the run stops safely.
@@ -106,7 +122,9 @@ class Scheduler:
         when the rig is armed (the recorder logs it). ``stop``: the operator stop flag
         (default :func:`hil.rig.stop.cell`), read before arming and every tick."""
         if safety is None:
-            raise TypeError("Scheduler needs a SafetyMonitor: no procedure drives a rig without one")
+            raise TypeError(
+                "Scheduler needs a SafetyMonitor: no procedure drives a rig without one"
+            )
         self.rig = rig
         self.loop = loop
         self.stream = stream
@@ -211,15 +229,18 @@ class Scheduler:
                     if stall > max_stall or comp > max_stall:
                         raise SafetyStop(
                             f"the loop stalled {max(stall, comp) / 1e6:.1f} ms in one tick "
-                            f"(safety.max_stall_ms = {max_stall / 1e6:g})")
+                            f"(safety.max_stall_ms = {max_stall / 1e6:g})"
+                        )
                     if late + comp > period_ns or skipped:
                         timing.overruns += 1 + skipped
                         timing.skipped += skipped
                         skipped0 = clock.skipped
                         run_of_overruns += 1
                         if run_of_overruns >= self.max_overruns:
-                            raise SafetyStop(f"{run_of_overruns} consecutive overruns "
-                                             f"(loop.max_consecutive_overruns = {self.max_overruns})")
+                            raise SafetyStop(
+                                f"{run_of_overruns} consecutive overruns "
+                                f"(loop.max_consecutive_overruns = {self.max_overruns})"
+                            )
                     else:
                         run_of_overruns = 0
             self.ticks_done = n

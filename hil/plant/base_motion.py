@@ -27,7 +27,7 @@ def _taper(n: int, dt: float, taper_s: float) -> np.ndarray:
     if m > 0:
         ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(m) / m)
         w[:m] = ramp
-        w[n - m:] = ramp[::-1]
+        w[n - m :] = ramp[::-1]
     return w
 
 
@@ -37,8 +37,14 @@ def _table(pos_fine: np.ndarray, dt: float) -> np.ndarray:
     return np.stack([pos_fine, vel, acc])[:, ::_FINE].copy()
 
 
-def chirp_table(amplitude: float, f_start_hz: float, f_end_hz: float, sweep_s: float,
-                law: str = "linear", taper_s: float = 0.5) -> np.ndarray:
+def chirp_table(
+    amplitude: float,
+    f_start_hz: float,
+    f_end_hz: float,
+    sweep_s: float,
+    law: str = "linear",
+    taper_s: float = 0.5,
+) -> np.ndarray:
     """A swept sine of half-amplitude ``amplitude`` from f_start to f_end over sweep_s
     (instantaneous frequency linear or exponential in time), tapered at both ends."""
     dt = TABLE_DT / _FINE
@@ -57,8 +63,9 @@ def chirp_table(amplitude: float, f_start_hz: float, f_end_hz: float, sweep_s: f
     return _table(pos, dt)
 
 
-def random_table(rms: float, band_hz: tuple[float, float], length_s: float, seed: int,
-                 taper_s: float = 0.5) -> np.ndarray:
+def random_table(
+    rms: float, band_hz: tuple[float, float], length_s: float, seed: int, taper_s: float = 0.5
+) -> np.ndarray:
     """Gaussian motion with a flat spectrum inside ``band_hz`` and nothing outside, scaled to
     ``rms`` over the untapered part; reproducible from ``seed`` (numpy PCG64)."""
     dt = TABLE_DT / _FINE
@@ -76,8 +83,9 @@ def random_table(rms: float, band_hz: tuple[float, float], length_s: float, seed
     return _table(pos - pos[0], dt)
 
 
-def recorded_table(time_s: np.ndarray, value: np.ndarray, lowpass_hz: float | None,
-                   taper_s: float = 0.5) -> np.ndarray:
+def recorded_table(
+    time_s: np.ndarray, value: np.ndarray, lowpass_hz: float | None, taper_s: float = 0.5
+) -> np.ndarray:
     """A recorded trajectory (strictly increasing times, any spacing) resampled by a cubic
     spline, optionally low-pass filtered (zero-phase Butterworth, 4th order) before it is
     differentiated, taken relative to its first sample and tapered at both ends."""

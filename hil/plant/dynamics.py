@@ -162,10 +162,20 @@ def _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy):
     q = dth * cph + dps * cth * sph
     r = -dth * sph + dps * cth * cph
     pd = ddph - ddps * sth - dps * dth * cth
-    qd = (ddth * cph - dth * dph * sph + ddps * cth * sph - dps * dth * sth * sph
-          + dps * dph * cth * cph)
-    rd = (-ddth * sph - dth * dph * cph + ddps * cth * cph - dps * dth * sth * cph
-          - dps * dph * cth * sph)
+    qd = (
+        ddth * cph
+        - dth * dph * sph
+        + ddps * cth * sph
+        - dps * dth * sth * sph
+        + dps * dph * cth * cph
+    )
+    rd = (
+        -ddth * sph
+        - dth * dph * cph
+        + ddps * cth * cph
+        - dps * dth * sth * cph
+        - dps * dph * cth * sph
+    )
     _rot(2, psi, Rz)
     _rot(1, th, Ry)
     _mm(Rz, Ry, Rzy)
@@ -219,9 +229,19 @@ def mass_and_bias(q, qd, R_B, w_B, a_B, a_O, g, mass, cog, inertia, M, h, R, u, 
 
 @njit(cache=True, error_model="numpy")
 def workspace():
-    return (np.empty((N_JOINTS, 3, 3)), np.empty((N_JOINTS, N_JOINTS, 3)), np.empty(3),
-            np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty((N_JOINTS, 3)),
-            np.empty((3, 3)), np.empty((3, 3)), np.empty(3))
+    return (
+        np.empty((N_JOINTS, 3, 3)),
+        np.empty((N_JOINTS, N_JOINTS, 3)),
+        np.empty(3),
+        np.empty(3),
+        np.empty(3),
+        np.empty(3),
+        np.empty(3),
+        np.empty((N_JOINTS, 3)),
+        np.empty((3, 3)),
+        np.empty((3, 3)),
+        np.empty(3),
+    )
 
 
 @njit(cache=True, error_model="numpy")
@@ -390,9 +410,19 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
     Rz = sc[206:215].reshape((3, 3))
     Ry = sc[215:224].reshape((3, 3))
     Rzy = sc[224:233].reshape((3, 3))
-    ws = (sc[233:269].reshape((4, 3, 3)), sc[269:317].reshape((4, 4, 3)), sc[317:320],
-          sc[320:323], sc[323:326], sc[326:329], sc[329:332], sc[332:344].reshape((4, 3)),
-          sc[344:353].reshape((3, 3)), sc[353:362].reshape((3, 3)), sc[362:365])
+    ws = (
+        sc[233:269].reshape((4, 3, 3)),
+        sc[269:317].reshape((4, 4, 3)),
+        sc[317:320],
+        sc[320:323],
+        sc[323:326],
+        sc[326:329],
+        sc[329:332],
+        sc[332:344].reshape((4, 3)),
+        sc[344:353].reshape((3, 3)),
+        sc[353:362].reshape((3, 3)),
+        sc[362:365],
+    )
     sol = (iv[8:12], sc[365:381].reshape((4, 4)), sc[381:385])
     g = p[P_G]
     kd = 1.0 - math.exp(-h / p[P_DT_DRIVE]) if p[P_DT_DRIVE] > 0.0 else 1.0
@@ -409,8 +439,9 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
         base_motion(t + 0.5 * h, amp, omega, phase, t0, table, tab_dt, bm)
         _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy)
         if p[P_COUPLED] > 0.5:
-            _mass_and_bias(q, qd, R_B, w_B, a_B, a_O, g, mass, cog, inertia, M, hb, R, u, w, a0,
-                           c, ws)
+            _mass_and_bias(
+                q, qd, R_B, w_B, a_B, a_O, g, mass, cog, inertia, M, hb, R, u, w, a0, c, ws
+            )
         else:
             _decoupled(q, qd, R_B, w_B, a_B, p, M, hb, R, u, w, a0, ws[9], ws[10])
         # joint torques without friction
@@ -557,8 +588,9 @@ def read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps):
 
 
 @njit(cache=True, error_model="numpy")
-def tick(state, p, bodies, base, table, cmd, hist, truth, iv, scratch, sens, sp, noise, accel_v,
-         gyro_dps):
+def tick(
+    state, p, bodies, base, table, cmd, hist, truth, iv, scratch, sens, sp, noise, accel_v, gyro_dps
+):
     """One tick of physics followed by the sensor sample at its end (one call per tick)."""
     advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch)
     return read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps)

@@ -25,8 +25,13 @@ class BaseMotionArrays:
     every ``table_dt`` seconds from ``start_s``, interpolated linearly, held after its end.
     """
 
-    def __init__(self, components: list[tuple[int, float, float, float]], start_s: float = 0.0,
-                 table: np.ndarray | None = None, table_dt: float = 0.0):
+    def __init__(
+        self,
+        components: list[tuple[int, float, float, float]],
+        start_s: float = 0.0,
+        table: np.ndarray | None = None,
+        table_dt: float = 0.0,
+    ):
         """components: (dof index, amplitude (rad or m), angular frequency (rad/s), phase (rad))."""
         k = max(1, max((sum(1 for c in components if c[0] == d) for d in range(6)), default=1))
         self.amp = np.zeros((6, k))
@@ -57,8 +62,9 @@ class BaseMotionArrays:
     def sample(self, t: float) -> np.ndarray:
         """(3, 6): value, rate, acceleration of each DOF at t."""
         out = np.zeros((3, 6))
-        gd.base_motion(t, self.amp, self.omega, self.phase, self.start_s, self.table,
-                       self.table_dt, out)
+        gd.base_motion(
+            t, self.amp, self.omega, self.phase, self.start_s, self.table, self.table_dt, out
+        )
         return out
 
     def active_dofs(self) -> list[int]:
@@ -88,12 +94,14 @@ class PlantParameters:
         f_e = el.appendage_fraction
         J_am, J_al = _split_tensor(J_O, f_a)
         J_ea, J_e = _split_tensor(J_I, f_e)
-        self.mass = np.array([az.mass_kg * f_a, az.mass_kg * (1 - f_a), el.mass_kg * (1 - f_e),
-                              el.mass_kg * f_e])
+        self.mass = np.array(
+            [az.mass_kg * f_a, az.mass_kg * (1 - f_a), el.mass_kg * (1 - f_e), el.mass_kg * f_e]
+        )
         self.cog = np.array([az.cog_m, az.cog_m, el.cog_m, el.cog_m], dtype=float)
         self.inertia = np.array([J_am, J_al, J_e, J_ea])
-        self.bodies = np.ascontiguousarray(np.column_stack(
-            [self.mass, self.cog, self.inertia.reshape(4, 9)]))
+        self.bodies = np.ascontiguousarray(
+            np.column_stack([self.mass, self.cog, self.inertia.reshape(4, 9)])
+        )
         p = np.zeros(gd.N_PARAMS)
         p[gd.P_DT_STEP] = 1.0 / (spec.loop.rate_hz * pl.substeps_per_tick)
         p[gd.P_G] = pl.gravity_mps2
@@ -120,8 +128,15 @@ class PlantParameters:
 class GimbalPlant:
     """State and one-tick advance of the coupled gimbal; a history for delayed sensors."""
 
-    def __init__(self, params: PlantParameters, base: BaseMotionArrays, substeps: int,
-                 period: float, history_len: int, initial_rad: tuple[float, float] = (0.0, 0.0)):
+    def __init__(
+        self,
+        params: PlantParameters,
+        base: BaseMotionArrays,
+        substeps: int,
+        period: float,
+        history_len: int,
+        initial_rad: tuple[float, float] = (0.0, 0.0),
+    ):
         self.params = params
         self.p = params.p.copy()
         self.p[gd.P_T0] = base.start_s
@@ -170,8 +185,18 @@ class GimbalPlant:
         cmd = self.cmd
         cmd[0] = tm_az
         cmd[1] = tm_el
-        gd.advance(self.state, self.p, self.params.bodies, self.base_packed, self.base_table, cmd,
-                   self.hist, self.truth, self.iv, self.scratch)
+        gd.advance(
+            self.state,
+            self.p,
+            self.params.bodies,
+            self.base_packed,
+            self.base_table,
+            cmd,
+            self.hist,
+            self.truth,
+            self.iv,
+            self.scratch,
+        )
 
     @property
     def hist_head(self) -> int:
@@ -183,13 +208,36 @@ class GimbalPlant:
         h = np.empty(4)
         R_B, w_B, a_B, a_O = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
         gd.base_state(self.base.sample(self.t), R_B, w_B, a_B, a_O)
-        R, u, w, a0, c = (np.empty((4, 3, 3)), np.empty((4, 3)), np.empty((4, 3)),
-                          np.empty((4, 3)), np.empty((4, 3)))
+        R, u, w, a0, c = (
+            np.empty((4, 3, 3)),
+            np.empty((4, 3)),
+            np.empty((4, 3)),
+            np.empty((4, 3)),
+            np.empty((4, 3)),
+        )
         pr = self.params
         if pr.p[gd.P_COUPLED] > 0.5:
-            gd.mass_and_bias(self.q.copy(), self.qd.copy(), R_B, w_B, a_B, a_O, pr.p[gd.P_G],
-                             pr.mass, pr.cog, pr.inertia, M, h, R, u, w, a0, c)
+            gd.mass_and_bias(
+                self.q.copy(),
+                self.qd.copy(),
+                R_B,
+                w_B,
+                a_B,
+                a_O,
+                pr.p[gd.P_G],
+                pr.mass,
+                pr.cog,
+                pr.inertia,
+                M,
+                h,
+                R,
+                u,
+                w,
+                a0,
+                c,
+            )
         else:
-            gd.decoupled_mass_and_bias(self.q.copy(), self.qd.copy(), R_B, w_B, a_B, self.p, M,
-                                       h, R, u, w, a0)
+            gd.decoupled_mass_and_bias(
+                self.q.copy(), self.qd.copy(), R_B, w_B, a_B, self.p, M, h, R, u, w, a0
+            )
         return M

@@ -20,20 +20,32 @@ def _names(prefix: str, n: int) -> list[str]:
     return [f"{prefix}[{i}]" for i in range(n)]
 
 
-RAW_FIELDS = (["t"] + _names("accel_v", 12) + _names("gyro_dps", 3)
-              + _names("encoder_counts", 2))
+RAW_FIELDS = ["t"] + _names("accel_v", 12) + _names("gyro_dps", 3) + _names("encoder_counts", 2)
 LOOP_FIELDS = [
-    "alpha_array_x", "alpha_array_y", "alpha_array_z",  # rad/s^2, eqs. 2.44-2.46, before filtering
-    "az_rate_measured", "az_accel_measured",  # rad/s, rad/s^2, rotated into the azimuth axis
-    "el_rate_measured", "el_accel_measured",
-    "az_angle_encoder", "el_angle_encoder",  # rad, relative (gimbal to base)
-    "az_rate_fused", "az_accel_fused", "el_rate_fused", "el_accel_fused",  # Kalman estimates
-    "az_torque", "el_torque",  # N m, controller output after the limit
-    "az_command_v", "el_command_v",  # V, written to the drives
-    "az_stabilization_error", "el_stabilization_error",  # rad, integral of the fused rate (3.5)
-    "az_gyro_integral", "el_gyro_integral",  # rad, integral of the raw gyro rate (diagnostic)
+    "alpha_array_x",
+    "alpha_array_y",
+    "alpha_array_z",  # rad/s^2, eqs. 2.44-2.46, before filtering
+    "az_rate_measured",
+    "az_accel_measured",  # rad/s, rad/s^2, rotated into the azimuth axis
+    "el_rate_measured",
+    "el_accel_measured",
+    "az_angle_encoder",
+    "el_angle_encoder",  # rad, relative (gimbal to base)
+    "az_rate_fused",
+    "az_accel_fused",
+    "el_rate_fused",
+    "el_accel_fused",  # Kalman estimates
+    "az_torque",
+    "el_torque",  # N m, controller output after the limit
+    "az_command_v",
+    "el_command_v",  # V, written to the drives
+    "az_stabilization_error",
+    "el_stabilization_error",  # rad, integral of the fused rate (3.5)
+    "az_gyro_integral",
+    "el_gyro_integral",  # rad, integral of the raw gyro rate (diagnostic)
     # 0 = own law; the standard fallback: 1 = array invalid, 2 = bearing not driven (dob-ff)
-    "az_controller_mode", "el_controller_mode",
+    "az_controller_mode",
+    "el_controller_mode",
 ]
 TRUTH_FIELDS = ["az_true_angle", "el_true_angle", "az_true_rate", "el_true_rate"]
 
@@ -96,8 +108,13 @@ class RecordStream:
     storage is closed with the consumers.
     """
 
-    def __init__(self, consumers: list[RecordConsumer], block_rows: int = 1000,
-                 storage=None, timing: list[TimingConsumer] = ()) -> None:
+    def __init__(
+        self,
+        consumers: list[RecordConsumer],
+        block_rows: int = 1000,
+        storage=None,
+        timing: list[TimingConsumer] = (),
+    ) -> None:
         """``timing``: the consumers of the timing rows (``push_timing``), e.g. the log; with a
         ``storage`` the timing rows go to it (``put_timing``)."""
         self.consumers = list(consumers)
@@ -164,8 +181,11 @@ class RecordStream:
             self.flush()
         except BaseException as exc:  # noqa: BLE001 - the remaining consumers must still close
             errors.append(exc)
-        for c in self.consumers + [c for c in self.timing if c not in self.consumers] + (
-                [self.storage] if self.storage is not None else []):
+        for c in (
+            self.consumers
+            + [c for c in self.timing if c not in self.consumers]
+            + ([self.storage] if self.storage is not None else [])
+        ):
             try:
                 c.close()
             except BaseException as exc:  # noqa: BLE001

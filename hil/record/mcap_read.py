@@ -32,9 +32,14 @@ def read_run(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, dict[st
             reader = make_reader(fh, validate_crcs=True)
             for schema, channel, message in reader.iter_messages(log_time_order=False):
                 if schema is None or schema.name not in LOG_SCHEMAS:
-                    raise ConfigError(p, [f"topic {channel.topic}: schema "
-                                          f"{schema.name if schema else None!r} is not a hil run "
-                                          "log's"])
+                    raise ConfigError(
+                        p,
+                        [
+                            f"topic {channel.topic}: schema "
+                            f"{schema.name if schema else None!r} is not a hil run "
+                            "log's"
+                        ],
+                    )
                 chunks.setdefault(channel.topic, []).append(message.data)
                 schemas[channel.topic] = schema.name
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
@@ -43,13 +48,21 @@ def read_run(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, dict[st
     except OSError as exc:
         raise ConfigError(p, [f"cannot read ({exc.strerror or exc})"]) from None
     except Exception as exc:  # noqa: BLE001 - the mcap reader's many errors for a damaged file
-        raise ConfigError(p, [f"not a readable MCAP log ({type(exc).__name__}: "
-                              f"{str(exc)[:160]}); a killed run's NAME.mcap.partial needs "
-                              "`hil salvage` first"]) from None
+        raise ConfigError(
+            p,
+            [
+                f"not a readable MCAP log ({type(exc).__name__}: "
+                f"{str(exc)[:160]}); a killed run's NAME.mcap.partial needs "
+                "`hil salvage` first"
+            ],
+        ) from None
     topics = {}
     for topic, parts in chunks.items():
-        enc = (timing_encoder() if schemas[topic] == "hil_msgs/msg/Timing"
-               else tick_encoder(with_truth=schemas[topic] == "hil_msgs/msg/Tick"))
+        enc = (
+            timing_encoder()
+            if schemas[topic] == "hil_msgs/msg/Timing"
+            else tick_encoder(with_truth=schemas[topic] == "hil_msgs/msg/Tick")
+        )
         if any(len(part) != enc.dtype.itemsize for part in parts):
             raise ConfigError(p, [f"topic {topic}: a message is not one {schemas[topic]}"])
         topics[topic] = np.frombuffer(b"".join(parts), dtype=enc.dtype)

@@ -26,8 +26,9 @@ CDR_LE_HEADER = b"\x00\x01\x00\x00"
 _ARRAY = re.compile(r"^(\w+)\[(\d+)\]$")
 
 
-def _message_fields(fields: tuple[str, ...], index: dict[str, int]
-                    ) -> list[tuple[str, str, int, list[int]]]:
+def _message_fields(
+    fields: tuple[str, ...], index: dict[str, int]
+) -> list[tuple[str, str, int, list[int]]]:
     """Group ``x[i]`` names into arrays: (name, ros2 type, length (0 = scalar), record columns)."""
     out: list[tuple[str, str, int, list[int]]] = []
     for f in fields:
@@ -54,11 +55,14 @@ _NUMPY = {"float64": "<f8", "int64": "<i8", "uint32": "<u4"}
 class TopicEncoder:
     """ros2msg schema text and a CDR encoder for one topic of the record."""
 
-    def __init__(self, topic: str, fields: tuple[str, ...], index: dict[str, int] = R.INDEX
-                 ) -> None:
+    def __init__(
+        self, topic: str, fields: tuple[str, ...], index: dict[str, int] = R.INDEX
+    ) -> None:
         """``index``: each field's column in the rows this topic is encoded from."""
         self.topic = topic
-        self.schema_name = "hil_msgs/msg/" + "".join(p.capitalize() for p in re.split(r"[/_]", topic) if p)
+        self.schema_name = "hil_msgs/msg/" + "".join(
+            p.capitalize() for p in re.split(r"[/_]", topic) if p
+        )
         spec = _message_fields(fields, index)
         lines = []
         dtype = [("_cdr", "V4")]
@@ -92,8 +96,9 @@ def tick_encoder(with_truth: bool) -> TopicEncoder:
 
 def timing_encoder() -> TopicEncoder:
     """``/hil/timing``: t, lateness_us, compute_us of every tick (hil_msgs/msg/Timing)."""
-    enc = TopicEncoder(R.TIMING_TOPIC, R.TIMING_FIELDS,
-                       {f: i for i, f in enumerate(R.TIMING_FIELDS)})
+    enc = TopicEncoder(
+        R.TIMING_TOPIC, R.TIMING_FIELDS, {f: i for i, f in enumerate(R.TIMING_FIELDS)}
+    )
     enc.schema_name = "hil_msgs/msg/Timing"
     return enc
 
@@ -118,13 +123,15 @@ class McapRunLog:
         self.writer.start(profile="", library=f"hil {__version__}")
         self._topics: list[tuple[TopicEncoder, int]] = []
         enc = tick_encoder(with_truth)
-        schema_id = self.writer.register_schema(enc.schema_name, "ros2msg",
-                                                enc.schema_text.encode())
+        schema_id = self.writer.register_schema(
+            enc.schema_name, "ros2msg", enc.schema_text.encode()
+        )
         channel_id = self.writer.register_channel(R.TICK_TOPIC, "cdr", schema_id)
         self._topics.append((enc, channel_id))
         self._timing = timing_encoder()
-        schema_id = self.writer.register_schema(self._timing.schema_name, "ros2msg",
-                                                self._timing.schema_text.encode())
+        schema_id = self.writer.register_schema(
+            self._timing.schema_name, "ros2msg", self._timing.schema_text.encode()
+        )
         self._timing_channel = self.writer.register_channel(R.TIMING_TOPIC, "cdr", schema_id)
         self._tseq = 0
         self.writer.add_metadata("run", metadata)
@@ -142,8 +149,10 @@ class McapRunLog:
             self._fh.close()
         except OSError:
             pass
-        err = R.LogWriteError(f"cannot write the log ({self.failed}); every tick before is "
-                              f"in {self.partial} (hil salvage {self.partial})")
+        err = R.LogWriteError(
+            f"cannot write the log ({self.failed}); every tick before is "
+            f"in {self.partial} (hil salvage {self.partial})"
+        )
         err.errno = exc.errno  # type: ignore[attr-defined]
         return err
 
@@ -165,7 +174,7 @@ class McapRunLog:
             size = self._timing.dtype.itemsize
             add, ch, seq = self.writer.add_message, self._timing_channel, self._tseq
             for i, t in enumerate(times):
-                add(ch, t, payload[i * size:(i + 1) * size], t, seq + i)
+                add(ch, t, payload[i * size : (i + 1) * size], t, seq + i)
             self._tseq += len(times)
         except OSError as exc:
             raise self._fail(exc) from None
@@ -180,7 +189,7 @@ class McapRunLog:
             seq = self._seq
             for i in range(n):
                 t = times[i]
-                add(channel_id, t, payload[i * size:(i + 1) * size], t, seq + i)
+                add(channel_id, t, payload[i * size : (i + 1) * size], t, seq + i)
             self.messages += n
         self._seq += n
         self._fh.flush()
@@ -207,5 +216,7 @@ class McapRunLog:
                 raise self._fail(exc) from None
             os.replace(self.partial, self.path)
             return
-        raise R.LogWriteError(f"the log was not finished ({self.failed}); every tick written "
-                              f"is in {self.partial} (hil salvage {self.partial})")
+        raise R.LogWriteError(
+            f"the log was not finished ({self.failed}); every tick written "
+            f"is in {self.partial} (hil salvage {self.partial})"
+        )

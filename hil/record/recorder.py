@@ -77,7 +77,7 @@ def remove_stale_rings(shm_dir: str = "/dev/shm") -> list[str]:
         if not name.startswith(SHM_PREFIX):
             continue
         try:
-            pid = int(name[len(SHM_PREFIX):].split("-")[0])
+            pid = int(name[len(SHM_PREFIX) :].split("-")[0])
         except ValueError:
             continue
         if pid != os.getpid() and not _pid_alive(pid):
@@ -92,10 +92,16 @@ def remove_stale_rings(shm_dir: str = "/dev/shm") -> list[str]:
 class RecorderClient:
     _count = 0
 
-    def __init__(self, path: Path | str, metadata: dict[str, str], with_truth: bool,
-                 capacity: int = 16000, avoid_cpu: int | None = None,
-                 telemetry: tuple | None = None, metric: tuple[str, float] | None = None
-                 ) -> None:
+    def __init__(
+        self,
+        path: Path | str,
+        metadata: dict[str, str],
+        with_truth: bool,
+        capacity: int = 16000,
+        avoid_cpu: int | None = None,
+        telemetry: tuple | None = None,
+        metric: tuple[str, float] | None = None,
+    ) -> None:
         """``capacity``: rows the ring holds (16 s at 1 kHz; a multiple of the record stream's
         1000-row blocks, so that ``take`` returns a view, not a copy, in the loop). ``avoid_cpu``: the CPU the loop is
         pinned to; the recorder runs on the others. ``telemetry``: (TelemetrySpec, status dict,
@@ -109,11 +115,13 @@ class RecorderClient:
         RecorderClient._count += 1
         self._shm = shared_memory.SharedMemory(
             name=f"{SHM_PREFIX}{os.getpid()}-{RecorderClient._count}-{os.urandom(3).hex()}",
-            create=True, size=size)
+            create=True,
+            size=size,
+        )
         buf = np.ndarray((size // 8,), dtype=np.float64, buffer=self._shm.buf)
         buf[:] = 0.0
         self._header = buf[:HEADER]
-        self._header_bytes = self._shm.buf[:8 * HEADER]
+        self._header_bytes = self._shm.buf[: 8 * HEADER]
         self._cells = self._header_bytes.cast("d")  # the per-tick counters, without numpy
         self._ring, self._tring = _rings(buf, capacity)
         self._rows = list(self._ring)  # one view per row, made once
@@ -127,10 +135,23 @@ class RecorderClient:
         ctx = mp.get_context("spawn")
         self._control = ctx.Queue()
         self._results = ctx.Queue()
-        self._proc = ctx.Process(target=_recorder_main, daemon=True, name="hil-recorder",
-                                 args=(self._shm.name, capacity, str(self.path), metadata,
-                                       with_truth, self._control, avoid_cpu, telemetry, metric,
-                                       self._results))
+        self._proc = ctx.Process(
+            target=_recorder_main,
+            daemon=True,
+            name="hil-recorder",
+            args=(
+                self._shm.name,
+                capacity,
+                str(self.path),
+                metadata,
+                with_truth,
+                self._control,
+                avoid_cpu,
+                telemetry,
+                metric,
+                self._results,
+            ),
+        )
         self._proc.start()
         self._closed = False
 
@@ -165,18 +186,18 @@ class RecorderClient:
         self._taken = b
         i, n = a % cap, b - a
         if i + n <= cap:
-            return self._ring[i:i + n]
-        return np.concatenate((self._ring[i:], self._ring[:n - (cap - i)]))
+            return self._ring[i : i + n]
+        return np.concatenate((self._ring[i:], self._ring[: n - (cap - i)]))
 
     @property
     def clock_cell(self) -> np.ndarray:
         """A one-element view the scheduler sets to the wall-clock time of tick 0."""
-        return self._header[H_CLOCK:H_CLOCK + 1]
+        return self._header[H_CLOCK : H_CLOCK + 1]
 
     @property
     def abort_flag(self) -> np.ndarray:
         """A one-element view the loop reads every tick: non-zero = abort requested remotely."""
-        return self._header[H_ABORT:H_ABORT + 1]
+        return self._header[H_ABORT : H_ABORT + 1]
 
     def wait_ready(self, timeout_s: float = 30.0, stop=None) -> None:
         """Block (before the loop starts) until the recorder has its outputs open; ``stop``
@@ -188,10 +209,15 @@ class RecorderClient:
             if stop is not None and stop[0]:
                 raise StopRequested(stop[0], "while the recorder started")
             if not self._proc.is_alive():
-                why = ("its disk is full" if self._header[H_ABORT] == RECORDER_DISK_FULL
-                       else f"exit code {self._proc.exitcode}")
-                raise RecorderError(f"the recorder of {self.path} failed before the run "
-                                    f"started ({why}); nothing was armed")
+                why = (
+                    "its disk is full"
+                    if self._header[H_ABORT] == RECORDER_DISK_FULL
+                    else f"exit code {self._proc.exitcode}"
+                )
+                raise RecorderError(
+                    f"the recorder of {self.path} failed before the run "
+                    f"started ({why}); nothing was armed"
+                )
             if time.monotonic() > end:
                 raise RecorderError(f"the recorder of {self.path} was not ready in {timeout_s} s")
             time.sleep(0.005)
@@ -204,8 +230,12 @@ class RecorderClient:
             return
         self._closed = True
         try:
-            self._meta.append(("recorder", {"dropped_rows": str(self.dropped_rows),
-                                            "capacity_rows": str(self.capacity)}))
+            self._meta.append(
+                (
+                    "recorder",
+                    {"dropped_rows": str(self.dropped_rows), "capacity_rows": str(self.capacity)},
+                )
+            )
             self._control.put(self._meta)
             self._header[H_CLOSED] = 1.0
             end = time.monotonic() + timeout_s
@@ -220,8 +250,9 @@ class RecorderClient:
                 self._proc.kill()
                 raise RecorderError(f"the recorder of {self.path} did not finish in {timeout_s} s")
             if self._proc.exitcode != 0 and not self._header[H_ABORT]:
-                raise RecorderError(f"the recorder of {self.path} exited with code "
-                                    f"{self._proc.exitcode}")
+                raise RecorderError(
+                    f"the recorder of {self.path} exited with code {self._proc.exitcode}"
+                )
             # a failure it signalled (disk full) already stopped the loop with that reason
         finally:
             self._control.close()
@@ -237,13 +268,24 @@ class RecorderClient:
 def _rings(buf: np.ndarray, capacity: int) -> tuple[np.ndarray, np.ndarray]:
     """The tick ring and the timing ring behind the header of the shared buffer."""
     a = HEADER + capacity * R.N_FIELDS
-    return (buf[HEADER:a].reshape(capacity, R.N_FIELDS),
-            buf[a:a + capacity * R.N_TIMING].reshape(capacity, R.N_TIMING))
+    return (
+        buf[HEADER:a].reshape(capacity, R.N_FIELDS),
+        buf[a : a + capacity * R.N_TIMING].reshape(capacity, R.N_TIMING),
+    )
 
 
-def _recorder_main(shm_name: str, capacity: int, path: str, metadata: dict,
-                   with_truth: bool, control, avoid_cpu: int | None, telemetry=None,
-                   metric=None, results=None) -> None:
+def _recorder_main(
+    shm_name: str,
+    capacity: int,
+    path: str,
+    metadata: dict,
+    with_truth: bool,
+    control,
+    avoid_cpu: int | None,
+    telemetry=None,
+    metric=None,
+    results=None,
+) -> None:
     import errno
     import signal
 
@@ -252,11 +294,21 @@ def _recorder_main(shm_name: str, capacity: int, path: str, metadata: dict,
     for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(s, signal.SIG_IGN)
     shm = shared_memory.SharedMemory(name=shm_name)
-    cell = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)[H_ABORT:H_ABORT + 1]
+    cell = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)[H_ABORT : H_ABORT + 1]
     code = 0
     try:
-        _record(shm, capacity, path, metadata, with_truth, control, avoid_cpu, telemetry,
-                metric, results)
+        _record(
+            shm,
+            capacity,
+            path,
+            metadata,
+            with_truth,
+            control,
+            avoid_cpu,
+            telemetry,
+            metric,
+            results,
+        )
     except (OSError, R.LogWriteError) as exc:  # tell the loop: it stops safely with the reason
         full = getattr(exc, "errno", None) in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
         cell[0] = RECORDER_DISK_FULL if full else RECORDER_FAILED
@@ -271,8 +323,18 @@ def _recorder_main(shm_name: str, capacity: int, path: str, metadata: dict,
         sys.exit(code)  # the run's one line says why; no traceback from this process
 
 
-def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,
-            control, avoid_cpu: int | None, telemetry, metric=None, results=None) -> None:
+def _record(
+    shm,
+    capacity: int,
+    path: str,
+    metadata: dict,
+    with_truth: bool,
+    control,
+    avoid_cpu: int | None,
+    telemetry,
+    metric=None,
+    results=None,
+) -> None:
     from hil.record.mcap_write import McapRunLog
     from hil.record.metrics import StabilizationMetric
 
@@ -294,6 +356,7 @@ def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,
         from hil.record.telemetry import TelemetryPublisher
 
         cfg, status, rate = telemetry
+
         def abort() -> None:
             h[H_ABORT] = ABORT_REQUESTED  # read by the loop's safety check on its next tick
 
@@ -312,14 +375,19 @@ def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,
         ready = written if closed else min(written, twritten)
         if read < ready:
             if not anchored and h[H_CLOCK]:
-                log.add_metadata("clock", {"tick0_unix_s": repr(float(h[H_CLOCK])),
-                                           "tick_time": "t = tick * period since tick 0"})
+                log.add_metadata(
+                    "clock",
+                    {
+                        "tick0_unix_s": repr(float(h[H_CLOCK])),
+                        "tick_time": "t = tick * period since tick 0",
+                    },
+                )
                 anchored = True
             first = read % capacity  # a contiguous run of new rows, up to the ring's end
             n = min(ready - read, capacity - first, MAX_BATCH)
-            block = ring[first:first + n].copy()
+            block = ring[first : first + n].copy()
             m = max(0, min(n, twritten - tread))
-            timing = tring[first:first + m].copy()
+            timing = tring[first : first + m].copy()
             log.consume(block)
             if m:
                 log.consume_timing(timing)
@@ -344,8 +412,13 @@ def _record(shm, capacity: int, path: str, metadata: dict, with_truth: bool,
             shm.unlink()
         except OSError:
             pass
-        log.add_metadata("recorder", {"stopped_by": "the run's process died; every tick it "
-                                      "handed over is here", "rows": str(log.messages)})
+        log.add_metadata(
+            "recorder",
+            {
+                "stopped_by": "the run's process died; every tick it handed over is here",
+                "rows": str(log.messages),
+            },
+        )
     else:
         summary = figure.summary() if figure is not None else {}
         for name, data in control.get(timeout=30):

@@ -42,8 +42,9 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
     except OSError as exc:
         raise ConfigError(src, [f"cannot read ({exc.strerror or exc})"]) from None
     if head != MCAP_MAGIC:
-        raise ConfigError(src, ["not an MCAP file (no MCAP magic at its start): nothing to "
-                                "salvage"])
+        raise ConfigError(
+            src, ["not an MCAP file (no MCAP magic at its start): nothing to salvage"]
+        )
     if dst.resolve() == src.resolve():
         raise ConfigError(dst, ["--out is the file being salvaged (allowed: another file)"])
     schemas: dict[int, int] = {}
@@ -56,17 +57,26 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
         try:
             for record in StreamReader(fh, validate_crcs=True).records:
                 if isinstance(record, Schema):
-                    schemas[record.id] = writer.register_schema(record.name, record.encoding,
-                                                                record.data)
+                    schemas[record.id] = writer.register_schema(
+                        record.name, record.encoding, record.data
+                    )
                 elif isinstance(record, Channel):
                     if record.topic == TICK_TOPIC:
                         tick_channel = record.id
                     channels[record.id] = writer.register_channel(
-                        record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
-                        record.metadata)
+                        record.topic,
+                        record.message_encoding,
+                        schemas.get(record.schema_id, 0),
+                        record.metadata,
+                    )
                 elif isinstance(record, Message) and record.channel_id in channels:
-                    writer.add_message(channels[record.channel_id], record.log_time, record.data,
-                                       record.publish_time, record.sequence)
+                    writer.add_message(
+                        channels[record.channel_id],
+                        record.log_time,
+                        record.data,
+                        record.publish_time,
+                        record.sequence,
+                    )
                     n += 1
                     if record.channel_id == tick_channel:
                         ticks += 1
@@ -75,14 +85,20 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
                     writer.add_metadata(record.name, dict(record.metadata))
         except Exception as exc:  # noqa: BLE001 - the damage ends the readable part
             stopped = f"{type(exc).__name__}: {exc}"[:200]
-        writer.add_metadata("salvage", {"source": str(src), "messages": str(n),
-                                        "stopped_by": stopped})
+        writer.add_metadata(
+            "salvage", {"source": str(src), "messages": str(n), "stopped_by": stopped}
+        )
         writer.finish()
     if n == 0:
         tmp.unlink()
-        raise ConfigError(src, [f"no complete chunk of messages ({stopped}): nothing to "
-                                "salvage; no file written"])
+        raise ConfigError(
+            src, [f"no complete chunk of messages ({stopped}): nothing to salvage; no file written"]
+        )
     tmp.replace(dst)
-    return {"output": str(dst), "messages": n, "ticks": ticks,
-            "last_log_time_s": last_t / 1e9 if last_t is not None else None,
-            "stopped_by": stopped}
+    return {
+        "output": str(dst),
+        "messages": n,
+        "ticks": ticks,
+        "last_log_time_s": last_t / 1e9 if last_t is not None else None,
+        "stopped_by": stopped,
+    }

@@ -30,10 +30,24 @@ import numpy as np
 
 from hil.record import layout as R
 
-FIELDS = ("t", "az_stabilization_error", "el_stabilization_error", "az_rate_fused",
-          "el_rate_fused", "az_accel_fused", "el_accel_fused", "az_torque", "el_torque",
-          "az_command_v", "el_command_v", "az_controller_mode", "el_controller_mode",
-          "lateness_us", "compute_us", "status")
+FIELDS = (
+    "t",
+    "az_stabilization_error",
+    "el_stabilization_error",
+    "az_rate_fused",
+    "el_rate_fused",
+    "az_accel_fused",
+    "el_accel_fused",
+    "az_torque",
+    "el_torque",
+    "az_command_v",
+    "el_command_v",
+    "az_controller_mode",
+    "el_controller_mode",
+    "lateness_us",
+    "compute_us",
+    "status",
+)
 _TIMING = {"lateness_us": 1, "compute_us": 2}  # columns of the timing rows (hil.record.layout)
 _TICK_AT = np.array([i for i, f in enumerate(FIELDS) if f not in _TIMING])
 _TICK_COLS = np.array([R.INDEX[f] for f in FIELDS if f not in _TIMING])
@@ -44,8 +58,9 @@ MAGIC, VERSION = b"HILT", 1
 LOOPBACK = "tcp/127.0.0.1"
 
 
-def session_config(listen: str | None = None, connect: str | None = None,
-                   config_file: str | Path | None = None):
+def session_config(
+    listen: str | None = None, connect: str | None = None, config_file: str | Path | None = None
+):
     """A Zenoh peer config: multicast and gossip scouting off, endpoints on loopback only;
     a user's config file replaces all of it (it is theirs to open up)."""
     import zenoh
@@ -54,8 +69,9 @@ def session_config(listen: str | None = None, connect: str | None = None,
         return zenoh.Config.from_file(str(config_file))
     for ep in (listen, connect):
         if ep is not None and not ep.startswith(LOOPBACK + ":"):
-            raise ValueError(f"endpoint {ep!r}: allowed {LOOPBACK}:PORT (loopback) unless a "
-                             "config file is given")
+            raise ValueError(
+                f"endpoint {ep!r}: allowed {LOOPBACK}:PORT (loopback) unless a config file is given"
+            )
     c = zenoh.Config()
     c.insert_json5("mode", '"peer"')
     c.insert_json5("scouting/multicast/enabled", "false")
@@ -63,8 +79,10 @@ def session_config(listen: str | None = None, connect: str | None = None,
     c.insert_json5("listen/endpoints", json.dumps([listen] if listen else []))
     c.insert_json5("connect/endpoints", json.dumps([connect] if connect else []))
     if connect:  # a console started before the rig finds it within ~0.2 s of its listening
-        c.insert_json5("connect/retry", '{"period_init_ms": 100, "period_max_ms": 500, '
-                                        '"period_increase_factor": 1.5}')
+        c.insert_json5(
+            "connect/retry",
+            '{"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}',
+        )
     return c
 
 
@@ -103,7 +121,7 @@ class TelemetryPacker:
 
     def _payload(self) -> bytes:
         head = HEADER.pack(MAGIC, VERSION, len(FIELDS), self.seq & 0xFFFFFFFF, self._n)
-        body = self._buf[:self._n].tobytes()
+        body = self._buf[: self._n].tobytes()
         self.seq += 1
         self._n = 0
         return head + body
@@ -130,17 +148,20 @@ class TelemetryPublisher:
         self.status = dict(status)
         self.packer = TelemetryPacker(loop_rate_hz, cfg.rate_hz, cfg.batch)
         self._pub = self.session.declare_publisher(
-            f"{self.prefix}/telemetry/loop", congestion_control=zenoh.CongestionControl.DROP)
+            f"{self.prefix}/telemetry/loop", congestion_control=zenoh.CongestionControl.DROP
+        )
         self._events = self.session.declare_publisher(
-            f"{self.prefix}/events", congestion_control=zenoh.CongestionControl.DROP)
+            f"{self.prefix}/events", congestion_control=zenoh.CongestionControl.DROP
+        )
         self._queryable = self.session.declare_queryable(f"{self.prefix}/status", self._answer)
         self._token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
         self.loop_rate_hz = loop_rate_hz
         self._abort = None
         self._on_abort = on_abort
         if cfg.abort and on_abort is not None:  # the only remote command; off by default
-            self._abort = self.session.declare_queryable(f"{self.prefix}/command/abort",
-                                                         self._abort_query)
+            self._abort = self.session.declare_queryable(
+                f"{self.prefix}/command/abort", self._abort_query
+            )
 
     def _answer(self, query) -> None:
         query.reply(query.key_expr, json.dumps(self.status))
@@ -150,10 +171,18 @@ class TelemetryPublisher:
         comes after the flag the loop reads on its next tick is set (access control decides
         who may send the query; nobody else gets a reply)."""
         self._on_abort()
-        query.reply(query.key_expr, json.dumps({"accepted": True, "state": "stopping",
-                                                "run_id": self.status.get("run_id"),
-                                                "pid": self.status.get("pid"),
-                                                "host": self.status.get("host")}))
+        query.reply(
+            query.key_expr,
+            json.dumps(
+                {
+                    "accepted": True,
+                    "state": "stopping",
+                    "run_id": self.status.get("run_id"),
+                    "pid": self.status.get("pid"),
+                    "host": self.status.get("host"),
+                }
+            ),
+        )
 
     def event(self, kind: str, **info) -> None:
         self._events.put(json.dumps({"event": kind, "run_id": self.status.get("run_id")} | info))

@@ -24,8 +24,14 @@ def available_kinds() -> list[str]:
     return sorted(ep.name for ep in entry_points(group="hil.rigs"))
 
 
-def build_rig(rig: LoadedRig, base_motion, seed: int, faults=None, loop_start_s: float = 0.0,
-              realtime: bool = False) -> Rig:
+def build_rig(
+    rig: LoadedRig,
+    base_motion,
+    seed: int,
+    faults=None,
+    loop_start_s: float = 0.0,
+    realtime: bool = False,
+) -> Rig:
     """A rig of the file's kind. ``base_motion`` drives the software plant's base, ``seed`` its
     noise, ``faults`` (a :class:`hil.config.faults.FaultPlan`) what it does wrong on purpose, timed from
     ``loop_start_s``; ``realtime`` paces a software plant by the wall clock instead of virtual
