@@ -17,8 +17,9 @@ point mode the read itself waits for the next sample clock, so :class:`DaqSample
 tick source, and a read that could not complete before the following sample clock surfaces as
 ``DaqWarning`` 209800 (and missed clocks as 209801/209802): while the tasks are open a warnings
 filter turns ``DaqWarning`` into an exception (set once, no per-tick cost when on time), which
-the read catches and counts as a late tick; the data of a late read is still complete. Lateness in us is estimated from the host
-clock: wake time minus the earliest wake seen for that tick of the grid.
+the read catches and counts as a late tick; the data of a late read is still complete.
+Lateness in us is estimated from the host clock: wake time minus the earliest wake seen for
+that tick of the grid.
 """
 
 from __future__ import annotations

@@ -6,8 +6,9 @@ the bench-sim rig uses in virtual time), decodes them, and writes the newest fra
 and encoder counts into the raw sample; without a fresh frame the previous values stay and the
 sample is flagged ``GYRO_STALE | ENCODER_STALE``; a frame lost to a CRC error since the last
 tick flags ``FRAME_ERROR``, and so does a frame repaired by single-bit correction (a repair is
-a plausible guess, so it counts toward the CRC-burst limit like a loss). The counters (CRC errors, garbage bytes, sequence gaps, stale ticks) are the
-decoder's and this object's, for the run summary.
+a plausible guess, so it counts toward the CRC-burst limit like a loss). The counters (CRC
+errors, garbage bytes, sequence gaps, stale ticks) are the decoder's and this object's, for the
+run summary.
 """
 
 from __future__ import annotations

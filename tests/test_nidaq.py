@@ -177,7 +177,8 @@ def test_a_late_read_is_flagged_not_fatal(interpreter, bench):
         import warnings
 
         warnings.warn(
-            DaqWarning("Read did not complete before the arrival of the next sample clock", 209800)
+            DaqWarning("Read did not complete before the arrival of the next sample clock", 209800),
+            stacklevel=2,
         )
         return 1
 

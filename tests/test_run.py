@@ -106,7 +106,7 @@ def _tick_payload_digest(log) -> str:
 
     h = hashlib.sha256()
     with open(log, "rb") as fh:
-        for _schema, channel, message in make_reader(fh).iter_messages(topics=["/hil/tick"]):
+        for _schema, _channel, message in make_reader(fh).iter_messages(topics=["/hil/tick"]):
             h.update(message.log_time.to_bytes(8, "little") + message.data)
     return h.hexdigest()
 

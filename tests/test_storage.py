@@ -19,7 +19,7 @@ from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.record.recorder import SHM_PREFIX, remove_stale_rings
 from hil.rig.interface import Status
-from tests.conftest import PROFILES, ROOT
+from tests.conftest import ROOT
 
 HIL = [sys.executable, "-m", "hil.cli.entry"]
 

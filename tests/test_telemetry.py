@@ -14,7 +14,7 @@ import pytest
 import zenoh
 
 from hil.record import layout as R
-from hil.cli.monitor import open_session, query_status
+from hil.cli.monitor import query_status
 from hil.record.telemetry import FIELDS, TelemetryPacker, decode, session_config
 from tests.conftest import PROFILES, ROOT
 

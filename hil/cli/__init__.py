@@ -1,1 +1,2 @@
-"""The operator CLI (click); importing this package is instant (the entry point installs the stop-signal handlers first)."""
+"""The operator CLI (click); importing this package is instant (the entry point installs the stop-
+signal handlers first)."""

@@ -64,7 +64,6 @@ THESIS_MARGINS = {  # (phase margin deg, gain margin dB), 3.4 and rig-parameters
     ("az", "sdf-lqr"): (24.0, 3.0),
     ("el", "sdf-lqr"): (25.0, 3.0),
 }
-BEYOND_MARGINS = (30.0, 6.0)  # what the beyond-the-thesis controller must keep (issue 5)
 
 
 def torque_limit(spec, axis: str) -> float:

@@ -82,9 +82,6 @@ class StandardController:
         self.torque = torque
 
 
-PII2RateController = StandardController  # the name issue 2 used
-
-
 class SOSFilter:
     """A cascade of second-order sections (scipy's ``sos`` layout), direct form II transposed."""
 

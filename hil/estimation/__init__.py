@@ -1,1 +1,2 @@
-"""From raw signals to estimates (pure): the accelerometer array's kinematics, sensing, the Kalman filter and its analysis."""
+"""From raw signals to estimates (pure): the accelerometer array's kinematics, sensing, the Kalman
+filter and its analysis."""

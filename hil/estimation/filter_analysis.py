@@ -109,23 +109,6 @@ def motion_response(f: SteadyStateFilter, freq_hz: np.ndarray) -> tuple[np.ndarr
     return rate, accel
 
 
-def measurement_responses(
-    f: SteadyStateFilter, freq_hz: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """(rate estimate per unit gyro input, rate estimate per unit array acceleration input)."""
-    A, K = f.A, f.K
-    z = np.exp(2j * np.pi * freq_hz * f.dt)
-    from_rate = np.empty(len(freq_hz), dtype=complex)
-    from_accel = np.zeros(len(freq_hz), dtype=complex)
-    eye = np.eye(3)
-    for i in range(len(freq_hz)):
-        X = z[i] * np.linalg.solve(z[i] * eye - A, K)
-        from_rate[i] = X[0, 0]
-        if not f.rate_only:
-            from_accel[i] = X[0, 1]
-    return from_rate, from_accel
-
-
 def bandwidths(freq_hz: np.ndarray, response: np.ndarray) -> tuple[float | None, float | None]:
     """Lowest frequencies (Hz) where |H| falls below -3 dB and where the phase passes -90 deg.
 

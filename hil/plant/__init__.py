@@ -1,1 +1,2 @@
-"""The software plant's physics (pure): the gimbal dynamics kernels, the plant model and tabulated base motion."""
+"""The software plant's physics (pure): the gimbal dynamics kernels, the plant model and tabulated
+base motion."""

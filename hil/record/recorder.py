@@ -357,8 +357,8 @@ def _record(
 
         cfg, status, rate = telemetry
 
-        def abort() -> None:
-            h[H_ABORT] = ABORT_REQUESTED  # read by the loop's safety check on its next tick
+        def abort(header=h) -> None:  # the header, bound now (h is deleted at the end)
+            header[H_ABORT] = ABORT_REQUESTED  # read by the loop's safety check next tick
 
         pub = TelemetryPublisher(cfg, status | {"state": "running"}, rate, abort)
         pub.event("start")
