@@ -18,20 +18,17 @@ from typing import Annotated, Literal
 
 from pydantic import Field, PrivateAttr, model_validator
 
-from hil.control.design import CONTROLLER_NAMES, CONTROLLER_TABLES
+from hil.control.design import ControllerName, missing_table
 from hil.config.envelope import check_envelope
 from hil.config.profiles import find_profile, profiles_dir
 from hil.config.rigfile import LoadedRig, StrictModel, load_rig
 from hil.thesis import REFERENCES
 from hil.config.validation import ConfigError, load_model
 
-Controller = Literal["standard", "lte", "accel-loop", "sdf-lqr", "dob", "dob-ff"]
-assert set(Controller.__args__) == set(CONTROLLER_NAMES)  # type: ignore[attr-defined]
-
 
 class CampaignGroup(StrictModel):
     axes: Annotated[list[Literal["az", "el"]], Field(min_length=1)]
-    controllers: Annotated[list[Controller], Field(min_length=1)]
+    controllers: Annotated[list[ControllerName], Field(min_length=1)]
     profiles: Annotated[list[Annotated[str, Field(min_length=1)]], Field(min_length=1)]
     duration_s: Annotated[float, Field(gt=0, le=86400)] | None = None
     settle_s: Annotated[float, Field(ge=0, le=86400)] | None = None
@@ -153,11 +150,10 @@ def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> C
     envelope: dict[str, list[str]] = {}
     for i, g in enumerate(camp.group):
         for j, ctl in enumerate(g.controllers):
-            table = CONTROLLER_TABLES[ctl]
-            if getattr(rig.spec.controllers, table) is None:
+            why = missing_table(rig.spec, ctl)
+            if why:
                 problems.append(
-                    f"field `group.{i}.controllers.{j}` = {ctl!r}: the rig file "
-                    f"{rig_path} has no [controllers.{table}] table"
+                    f"field `group.{i}.controllers.{j}` = {ctl!r}: the rig file {rig_path}: {why}"
                 )
         for j, name in enumerate(g.profiles):
             ref = name

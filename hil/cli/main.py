@@ -39,7 +39,7 @@ from hil.config.profiles import (
     profile_files,
     profiles_dir,
 )
-from hil.rig.factory import NoDriverError
+from hil.rig.factory import NoDriverError, available_kinds
 from hil.config.rigfile import RigFile, load_rig
 from hil.loop.run import CONTROLLERS, RunRequest, RunSetupError, run_test
 from hil.loop.scheduler import LoopFault
@@ -446,7 +446,7 @@ def salvage_cmd(file, out_path, as_json):
 
 
 def _classify(data: dict) -> str:
-    if "axes" in data or data.get("kind") in ("simulated", "bench", "bench-sim"):
+    if "axes" in data or data.get("kind") in available_kinds():  # the drivers' entry points
         return "rig"
     if "group" in data:
         return "campaign"
@@ -587,7 +587,7 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_js
     import warnings
 
     from hil.control.loop_model import design_report, plot_design
-    from hil.control.design import CONTROLLER_TABLES
+    from hil.control.design import CONTROLLER_TABLES, missing_table
     from hil.control.tuning import TUNABLE, tune as tune_one, write_rig
 
     rig = _rig_or_exit(rig_path)
@@ -601,7 +601,7 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_js
             if tune:
                 for ax in axes:
                     for name in names or TUNABLE:
-                        if getattr(spec.controllers, CONTROLLER_TABLES[name]) is None:
+                        if missing_table(spec, name):
                             continue
                         values, spec = tune_one(spec, ax, name, pm, gm)
                         updates.append((CONTROLLER_TABLES[name], ax, values))

@@ -33,6 +33,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import control
+from typing import Literal, get_args
+
 import numpy as np
 from scipy import signal
 
@@ -44,7 +46,8 @@ from hil.control.laws import (
     StateDerivativeController,
 )
 
-CONTROLLER_NAMES = ("standard", "lte", "accel-loop", "sdf-lqr", "dob", "dob-ff")
+ControllerName = Literal["standard", "lte", "accel-loop", "sdf-lqr", "dob", "dob-ff"]
+CONTROLLER_NAMES: tuple[str, ...] = get_args(ControllerName)
 # the [controllers.<table>] each name is designed from (all start from [controllers.standard])
 CONTROLLER_TABLES = {
     "standard": "standard",
@@ -202,8 +205,22 @@ def sdf_lqr_for(spec, axis: str) -> SdfLqrDesign:
     )
 
 
+def missing_table(spec, name: str) -> str | None:
+    """Why the rig file cannot build controller ``name`` - its ``[controllers.X]`` table is
+    missing - or None. The one check of it (runs, campaigns, tuning, design)."""
+    table = CONTROLLER_TABLES[name]
+    if getattr(spec.controllers, table) is None:
+        return f"controller {name!r} needs a [controllers.{table}] table"
+    return None
+
+
 def make_controller(name: str, axis: str, spec, dt: float):
     """A per-axis controller of :mod:`hil.control.laws` by name, from the rig file."""
+    if name not in CONTROLLER_TABLES:
+        raise ValueError(f"controller = {name!r}: allowed {', '.join(CONTROLLER_NAMES)}")
+    why = missing_table(spec, name)
+    if why:
+        raise ValueError(why)
     limit = torque_limit(spec, axis)
     std = StandardController.from_gains(getattr(spec.controllers.standard, axis), dt, limit)
     if name == "standard":
@@ -216,13 +233,9 @@ def make_controller(name: str, axis: str, spec, dt: float):
             lte_delay_ticks(spec, dt),
         )
     if name == "accel-loop":
-        if spec.controllers.accel_loop is None:
-            raise ValueError("controller 'accel-loop' needs a [controllers.accel_loop] table")
         g = accel_loop_gains(spec, axis)
         return AccelerationLoopController(g.kp, g.ki, g.kv, g.ka, g.kai, dt, limit, std, g.notch)
     if name == "sdf-lqr":
-        if spec.controllers.sdf_lqr is None:
-            raise ValueError("controller 'sdf-lqr' needs a [controllers.sdf_lqr] table")
         k = sdf_lqr_for(spec, axis).gains
         w = getattr(spec.controllers.sdf_lqr, axis)
         return StateDerivativeController(
@@ -236,10 +249,7 @@ def make_controller(name: str, axis: str, spec, dt: float):
             accel_notch(w.accel_notch_hz, w.accel_notch_q, dt),
         )
     if name in ("dob", "dob-ff"):
-        table = CONTROLLER_TABLES[name]
-        if getattr(spec.controllers, table) is None:
-            raise ValueError(f"controller {name!r} needs a [controllers.{table}] table")
-        gains, q, delay, notch = dob_parts(spec, axis, dt, table)
+        gains, q, delay, notch = dob_parts(spec, axis, dt, CONTROLLER_TABLES[name])
         friction = None
         if name == "dob-ff":
             cfg = getattr(spec.controllers.dob_ff, axis)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import tomlkit
 
-from hil.control.design import CONTROLLER_TABLES
+from hil.control.design import CONTROLLER_TABLES, missing_table
 from hil.control.loop_model import analyze
 
 
@@ -83,8 +83,9 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
         return {"design_hz": fc, **values}, with_values(spec, "standard", axis, **values)
     table = CONTROLLER_TABLES[name]
     knob, lo, hi = _KNOBS[name]
-    if getattr(spec.controllers, table) is None:
-        raise ValueError(f"controller {name!r} needs a [controllers.{table}] table to tune")
+    why = missing_table(spec, name)
+    if why:
+        raise ValueError(f"{why} to tune")
     if name == "sdf-lqr":  # bandwidth of the Butterworth pattern, (q_int/(r J^2))^(1/6)
         r = getattr(spec.controllers.sdf_lqr, axis).r
 

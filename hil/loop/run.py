@@ -14,7 +14,7 @@ from pathlib import Path
 from hil import __version__
 from hil.record import layout as R
 from hil.rig import stop as hil_stop
-from hil.control.design import CONTROLLER_NAMES, CONTROLLER_TABLES, torque_limit
+from hil.control.design import CONTROLLER_NAMES, missing_table, torque_limit
 from hil.loop.fused_loop import FusedLoop
 from hil.record.mcap_write import PARTIAL_SUFFIX, McapRunLog
 from hil.config.envelope import EnvelopeExceeded, check_envelope
@@ -55,12 +55,9 @@ class RunRequest:
             raise ValueError(f"axis = {self.axis!r}: allowed 'az' or 'el'")
         if self.controller not in CONTROLLERS:
             raise ValueError(f"controller = {self.controller!r}: allowed {', '.join(CONTROLLERS)}")
-        table = CONTROLLER_TABLES[self.controller]
-        if getattr(self.rig.spec.controllers, table) is None:
-            raise ValueError(
-                f"controller = {self.controller!r} needs a [controllers.{table}] "
-                f"table in {self.rig.path}"
-            )
+        why = missing_table(self.rig.spec, self.controller)
+        if why:
+            raise ValueError(f"{why} in {self.rig.path}")
         if not 0 < self.duration_s <= 24 * 3600:
             raise ValueError(f"duration = {self.duration_s} s: allowed > 0 and <= 86400 s")
         if (self.telemetry or self.rig.spec.telemetry.enabled) and not self.realtime:
