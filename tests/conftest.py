@@ -11,3 +11,72 @@ PROFILES = ROOT / "profiles"
 @pytest.fixture(scope="session")
 def sim_rig():
     return load_rig(PROFILES / "rigs" / "simulated.toml")
+
+
+class RowKeeper:
+    """A record-stream consumer that keeps every row (for tests)."""
+
+    def __init__(self) -> None:
+        self.blocks: list = []
+
+    def consume(self, block) -> None:
+        self.blocks.append(block.copy())
+
+    def close(self) -> None:
+        pass
+
+    def array(self):
+        import numpy as np
+
+        return np.concatenate(self.blocks) if self.blocks else np.zeros((0, 0))
+
+
+@pytest.fixture
+def closed_loop(sim_rig):
+    """The fused loop on the software plant, built directly (no CLI, no files): what
+    ``hil run`` assembles, as a function (controller, profile, duration_s, seed, axis,
+    settle_s, spec) -> (record rows, the figure of merit's summary). Like bluesky's ``RE``
+    fixture: tests of controllers and of the scheduler call this, not the command line."""
+    from drivers.simulated import SimulatedRig
+    from hil.config.profiles import find_profile
+    from hil.estimation.sensing import OffsetZeroing
+    from hil.loop.fused_loop import FusedLoop
+    from hil.loop.safety import SafetyMonitor
+    from hil.loop.scheduler import Scheduler
+    from hil.record.layout import RecordStream
+    from hil.record.metrics import StabilizationMetric
+
+    def run(
+        controller="standard",
+        profile="yaw-1hz",
+        duration_s=10.0,
+        seed=1,
+        axis="az",
+        settle_s=1.0,
+        spec=None,
+    ):
+        spec = spec or sim_rig.spec
+        rate = spec.loop.rate_hz
+        zero = int(round(spec.zeroing.duration_s * rate))
+        start_s = zero / rate
+        rig = SimulatedRig(
+            spec, find_profile(profile).base_arrays().delayed(start_s), seed, None, start_s
+        )
+        metric, rows = StabilizationMetric(axis, settle_s), RowKeeper()
+        stream = RecordStream([metric, rows])
+        sched = Scheduler(
+            rig,
+            FusedLoop(spec, controller),
+            stream,
+            int(round(duration_s * rate)),
+            SafetyMonitor(spec),
+            OffsetZeroing(spec, zero) if zero else None,
+        )
+        try:
+            sched.run()
+        finally:
+            stream.close()
+            rig.close()
+        return rows.array(), metric.summary()
+
+    return run

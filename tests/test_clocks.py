@@ -1,6 +1,8 @@
 """Tick sources: virtual time advances the plant per tick; the wall clock uses absolute deadlines."""
 
 import json
+
+import pytest
 import time
 from pathlib import Path
 
@@ -20,6 +22,7 @@ def test_virtual_clock_advances_once_per_tick_after_the_first():
     assert ticks == [0, 1, 2, 3, 4] and len(calls) == 4
 
 
+@pytest.mark.realtime
 def test_wall_clock_never_runs_ahead_of_its_absolute_deadlines():
     calls = []
     clock = WallClock(2e-3, lambda: calls.append(time.perf_counter()))
@@ -33,6 +36,7 @@ def test_wall_clock_never_runs_ahead_of_its_absolute_deadlines():
     assert k >= 25 and len(calls) == k  # physics advanced once per elapsed tick, skipped or not
 
 
+@pytest.mark.realtime
 def test_wall_clock_skips_missed_ticks_and_keeps_the_physics_in_real_time():
     calls = []
     clock = WallClock(2e-3, lambda: calls.append(1))
@@ -58,6 +62,7 @@ def test_a_spin_beyond_the_kernels_real_time_budget_is_named():
     assert rt_budget_warning(1000, 1e-3, -1, 1000000) is None  # no limit
 
 
+@pytest.mark.realtime
 def test_a_realtime_run_reports_the_throttling_its_spin_would_meet(tmp_path):
     rig = tmp_path / "spin.toml"
     text = (PROFILES / "rigs" / "simulated.toml").read_text()

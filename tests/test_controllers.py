@@ -22,57 +22,46 @@ def test_lte_filter_is_the_thesis_butterworth(sim_rig):
     assert 2 * len(sos) == 8
 
 
-def test_lte_beats_standard_at_1hz_azimuth(tmp_path):
-    out = {}
-    for name in ("standard", "lte"):
-        res = CliRunner().invoke(
-            main,
-            [
-                "run",
-                "--axis",
-                "az",
-                "--profile",
-                "yaw-1hz",
-                "--controller",
-                name,
-                "--duration",
-                "10",
-                "--json",
-                "--log",
-                str(tmp_path / f"{name}.mcap"),
-            ],
-        )
-        assert res.exit_code == 0, res.output
-        out[name] = json.loads(res.output)["stabilization_std_urad"]
+def test_lte_beats_standard_at_1hz_azimuth(closed_loop):
+    out = {
+        name: closed_loop(name, "yaw-1hz", 10.0)[1]["stabilization_std_urad"]
+        for name in ("standard", "lte")
+    }
     assert out["lte"] < out["standard"]  # the thesis's order (Table 3.2: 22 < 31)
 
 
-def test_the_four_controllers_order_as_the_thesis_at_1hz_azimuth(tmp_path):
-    std = {}
-    for name in ("standard", "lte", "accel-loop", "sdf-lqr"):
-        res = CliRunner().invoke(
-            main,
-            [
-                "run",
-                "--axis",
-                "az",
-                "--profile",
-                "yaw-1hz",
-                "--controller",
-                name,
-                "--duration",
-                "20",
-                "--seed",
-                "1",
-                "--json",
-                "--log",
-                str(tmp_path / f"{name}.mcap"),
-            ],
-        )
-        assert res.exit_code == 0, res.output
-        std[name] = json.loads(res.output)["stabilization_std_urad"]
+def test_the_four_controllers_order_as_the_thesis_at_1hz_azimuth(closed_loop):
+    std = {
+        name: closed_loop(name, "yaw-1hz", 20.0, seed=1)[1]["stabilization_std_urad"]
+        for name in ("standard", "lte", "accel-loop", "sdf-lqr")
+    }
     # Table 3.2, azimuth, 1 Hz: 14 <= 16 < 22 < 31 urad
     assert std["sdf-lqr"] <= std["accel-loop"] < std["lte"] < std["standard"], std
+
+
+def test_the_direct_loop_is_what_hil_run_assembles(closed_loop, tmp_path):
+    # the fixture and the command give the same figure, to the last bit
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--axis",
+            "el",
+            "--profile",
+            "pitch-2hz",
+            "--controller",
+            "sdf-lqr",
+            "--duration",
+            "5",
+            "--json",
+            "--log",
+            str(tmp_path / "x.mcap"),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    rows, summary = closed_loop("sdf-lqr", "pitch-2hz", 5.0, axis="el")
+    assert summary["stabilization_std_urad"] == json.loads(res.output)["stabilization_std_urad"]
+    assert len(rows) == 5000
 
 
 @pytest.mark.parametrize("controller", ["lte", "accel-loop", "sdf-lqr", "dob", "dob-ff"])

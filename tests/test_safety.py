@@ -116,6 +116,7 @@ def test_driver_exception(tmp_path):
     assert t[-1] == pytest.approx(1.999, abs=1.5e-3)  # the read of 2.0 s raised
 
 
+@pytest.mark.realtime
 def test_repeated_overruns_on_the_wall_clock(tmp_path):
     res, log = run_with(
         tmp_path,
@@ -182,6 +183,7 @@ def test_sigterm_stops_a_run_safely(tmp_path):
     assert len(topics["/hil/tick"]) > 100
 
 
+@pytest.mark.realtime
 def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
     import os
 
@@ -286,6 +288,7 @@ def test_the_recorder_cell_stops_the_loop_at_the_next_check(sim_rig, code, words
     assert words in mon.check(RawSample(), row)
 
 
+@pytest.mark.realtime
 def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
     import socket
 
@@ -374,6 +377,7 @@ def test_a_loop_fault_crosses_a_process_boundary():
     assert str(back) == "run stopped at tick 1234: over-speed on az"
 
 
+@pytest.mark.realtime
 def test_one_long_stall_stops_a_wall_clock_run(tmp_path):
     # one tick's read takes 0.3 s (a stall under CPU load measured 272 ms): not a run of
     # consecutive overruns, but the drives held a stale command for 300 ms
@@ -389,6 +393,7 @@ def test_one_long_stall_stops_a_wall_clock_run(tmp_path):
     assert 0.999 <= t[-1] < 1.5  # stopped at the stalled tick, not at the end of the run
 
 
+@pytest.mark.realtime
 def test_the_stall_limit_is_the_rig_files(tmp_path):
     # a limit above the stall: the run goes on (the limit is data, not a constant)
     rig = tmp_path / "rig.toml"

@@ -137,6 +137,7 @@ def live_run(tmp_path_factory):
     return proc.returncode, out, err, got, events, statuses, endpoint
 
 
+@pytest.mark.realtime
 def test_an_independent_subscriber_receives_the_decimated_telemetry(live_run):
     code, out, err, got, events, statuses, _ = live_run
     assert code == 0, err  # it was sent abort on every status poll: not enabled, not heard
