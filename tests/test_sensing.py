@@ -196,7 +196,7 @@ def test_the_compiled_sensing_kernel_follows_a_changed_record_layout(tmp_path, s
     assert list((pkg / "hil" / "estimation" / "__pycache__").glob("sensing._sense*.nbi"))
     records = pkg / "hil" / "record" / "layout.py"
     records.write_text(
-        records.read_text().replace('RAW_FIELDS = (["t"]', 'RAW_FIELDS = (["t", "inserted"]', 1)
+        records.read_text().replace('RAW_FIELDS = ["t"]', 'RAW_FIELDS = ["t", "inserted"]', 1)
     )
     assert "inserted" in records.read_text()
     assert probe() == pytest.approx(expected)

@@ -85,7 +85,7 @@ def verdicts(axis: str, data: dict) -> list[str]:
     for f in freqs:
         vals = {c: cells[(c, f)][0] for c in ctls if (c, f) in cells}
         if vals:
-            winners.append(min(vals, key=vals.get))
+            winners.append(min(vals, key=lambda c: vals[c]))
     if winners:
         if len(set(winners)) == 1:
             lines.append(f"**{winners[0]}** has the lowest error at every frequency.")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from typing import Any
 import sys
 import time
 from pathlib import Path
@@ -52,8 +53,8 @@ class _Display:
     def __init__(self, console: Console, jobs: int) -> None:
         self.console = console
         self.jobs = jobs
-        self.progress = None
-        self.task = None
+        self.progress: Progress | None = None
+        self.task: Any = None  # rich's TaskID once the progress bar exists
 
     def __call__(self, kind: str, info: dict) -> None:
         if kind == "start":

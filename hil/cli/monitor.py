@@ -49,11 +49,13 @@ class TelemetryView:
 
     def __init__(self, window_s: float = 5.0, rate_hz: float = 100.0) -> None:
         n = int(window_s * rate_hz)
-        self.err = {a: collections.deque(maxlen=n) for a in ("az", "el")}
+        self.err: dict[str, collections.deque[float]] = {
+            a: collections.deque(maxlen=n) for a in ("az", "el")
+        }
         self.last = None
         self.messages = 0
         self.lost = 0
-        self._seq = None
+        self._seq: int | None = None
         self.events: collections.deque = collections.deque(maxlen=8)
         self.lock = threading.Lock()
 

@@ -12,7 +12,7 @@ import csv
 import math
 import os
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, TypeVar
 
 import numpy as np
 from pydantic import Field, PrivateAttr, model_validator
@@ -23,6 +23,7 @@ from hil.config.rigfile import StrictModel
 from hil.units import DEG
 from hil.config.validation import ConfigError, load_model, read_text_file
 
+T = TypeVar("T")
 MOTIONS = ("yaw", "pitch", "roll", "surge", "sway", "heave")
 """Base DOFs in the plant's order: rotations about the axes' centre, then translations."""
 ROTATIONS = MOTIONS[:3]
@@ -64,6 +65,12 @@ CSV_COLUMNS = {  # recorded-motion CSV header -> DOF; rotations in degrees, tran
 TIME_COLUMNS = ("t", "time", "time_s", "t_s")
 MAX_CSV_BYTES = 64 * 2**20
 MAX_RECORDING_S = 3600.0
+
+
+def _given(value: T | None) -> T:
+    """A field the profile's kind requires: present once the model validated (``_shape``)."""
+    assert value is not None, "a field its kind requires is missing (validated on load)"
+    return value
 
 
 class DisturbanceProfile(StrictModel):
@@ -133,10 +140,9 @@ class DisturbanceProfile(StrictModel):
                 raise ValueError(f"a {self.motion} random profile needs rms_deg")
             if not rot and self.rms_m is None:
                 raise ValueError(f"a {self.motion} random profile needs rms_m")
-            if self.band_hz[0] >= self.band_hz[1]:
-                raise ValueError(
-                    f"band_hz = {list(self.band_hz)}: allowed [low, high] with low < high"
-                )
+            band = _given(self.band_hz)
+            if band[0] >= band[1]:
+                raise ValueError(f"band_hz = {list(band)}: allowed [low, high] with low < high")
         if self.kind == "sines" and not self.components:
             raise ValueError("a sines profile needs at least one entry in components")
         if self.kind != "sines" and self.components:
@@ -152,9 +158,9 @@ class DisturbanceProfile(StrictModel):
         amp = self.amplitude_pp_deg if self.motion in ROTATIONS else self.amplitude_pp_m
         return [
             SineComponent(
-                motion=self.motion,
-                frequency_hz=self.frequency_hz,
-                amplitude_pp=amp,
+                motion=_given(self.motion),
+                frequency_hz=_given(self.frequency_hz),
+                amplitude_pp=_given(amp),
                 phase_deg=self.phase_deg,
             )
         ]
@@ -164,17 +170,22 @@ class DisturbanceProfile(StrictModel):
         rot = self.motion in ROTATIONS
         scale = DEG if rot else 1.0
         if self.kind == "chirp":
-            amp = 0.5 * (self.amplitude_pp_deg if rot else self.amplitude_pp_m) * scale
-            return {
-                self.motion: chirp_table(
-                    amp, self.f_start_hz, self.f_end_hz, self.sweep_s, self.law, self.taper_s
-                )
-            }
+            amp = 0.5 * _given(self.amplitude_pp_deg if rot else self.amplitude_pp_m) * scale
+            table = chirp_table(
+                amp,
+                _given(self.f_start_hz),
+                _given(self.f_end_hz),
+                _given(self.sweep_s),
+                self.law,
+                self.taper_s,
+            )
+            return {_given(self.motion): table}
         if self.kind == "random":
-            rms = (self.rms_deg if rot else self.rms_m) * scale
-            return {
-                self.motion: random_table(rms, self.band_hz, self.length_s, self.seed, self.taper_s)
-            }
+            rms = _given(self.rms_deg if rot else self.rms_m) * scale
+            table = random_table(
+                rms, _given(self.band_hz), _given(self.length_s), self.seed, self.taper_s
+            )
+            return {_given(self.motion): table}
         if self.kind == "recorded":
             t, columns = self.read_recording()
             return {
@@ -186,7 +197,7 @@ class DisturbanceProfile(StrictModel):
         return {}
 
     def recording_path(self) -> Path:
-        p = Path(self.file)
+        p = Path(_given(self.file))
         if not p.is_absolute() and self._source is not None:
             p = self._source.parent / p
         return p
@@ -306,7 +317,7 @@ class DisturbanceProfile(StrictModel):
             return sorted({c.motion for c in self.components}, key=MOTIONS.index)
         if self.kind == "recorded":
             return sorted(self.read_recording()[1], key=MOTIONS.index)
-        return [self.motion]
+        return [_given(self.motion)]
 
     def summary(self) -> dict:
         """Name, kind, motion(s), frequency (sinusoids; None otherwise) and peak-to-peak

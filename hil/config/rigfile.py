@@ -182,7 +182,8 @@ class AccelSensorSpec(StrictModel):
 
     def direction(self, axis: str) -> tuple[float, float, float]:
         """The body-axes unit vector a channel of this sensor measures along."""
-        return tuple(self.orientation["xyz".index(axis)])
+        x, y, z = self.orientation["xyz".index(axis)]
+        return (x, y, z)
 
 
 class AccelChannelSpec(StrictModel):
@@ -225,7 +226,7 @@ class AccelerometersSpec(StrictModel):
         return self
 
 
-def thesis_placement(spec: AccelerometersSpec) -> tuple[float, dict[tuple[str, str], int]]:
+def thesis_placement(spec: AccelerometersSpec) -> tuple[float, dict[tuple[str, BodyAxis], int]]:
     """Arm length r and channel index map of the thesis placement (eqs. 2.44-2.46).
 
     One sensor at the origin O, one at r along each body axis, all aligned with the body; the
@@ -597,7 +598,7 @@ class RigFile(StrictModel):
         for section in forbid:
             if getattr(self, section) is not None:
                 raise ValueError(f"a {self.kind} rig takes no [{section}] table")
-        if self.kind == "bench-sim" and self.serial.port != "pty":
+        if self.kind == "bench-sim" and self.serial is not None and self.serial.port != "pty":
             raise ValueError(
                 f"serial.port = {self.serial.port!r}: a bench-sim rig creates its "
                 "card emulator's pseudo-terminal (allowed: 'pty')"

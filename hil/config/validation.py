@@ -71,7 +71,9 @@ def validate(model: type[M], data: dict[str, Any], path: Path | str) -> M:
     try:
         return model.model_validate(data)
     except pydantic.ValidationError as exc:
-        raise ConfigError(path, [_describe(model, err) for err in exc.errors()[:50]]) from None
+        raise ConfigError(
+            path, [_describe(model, dict(err)) for err in exc.errors()[:50]]
+        ) from None
     except RecursionError:
         raise ConfigError(path, ["nested too deeply to validate"]) from None
 
@@ -154,8 +156,9 @@ def _allowed_range(model: type[pydantic.BaseModel], loc: tuple) -> str:
     if info is None:
         return ""
     parts: list[str] = []
-    lo = hi = None
-    lengths = {
+    lo: str | None = None
+    hi: str | None = None
+    lengths: dict[str, Any] = {
         type(m).__name__: m
         for m in info.metadata
         if isinstance(m, (annotated_types.MinLen, annotated_types.MaxLen))
@@ -183,12 +186,12 @@ def _allowed_range(model: type[pydantic.BaseModel], loc: tuple) -> str:
     if lo and hi:
         parts.insert(0, f"{lo} and {hi}")
     elif lo or hi:
-        parts.insert(0, lo or hi)
+        parts.insert(0, lo or hi or "")
     choices = getattr(info.annotation, "__args__", None)
     if getattr(info.annotation, "__origin__", None) is not None and str(info.annotation).startswith(
         "typing.Literal"
     ):
-        parts.append("one of " + ", ".join(repr(c) for c in choices))
+        parts.append("one of " + ", ".join(repr(c) for c in choices or ()))
     if info.description:
         parts.append(info.description)
     return "; ".join(parts)

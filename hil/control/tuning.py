@@ -57,9 +57,9 @@ def with_values(spec, table: str, axis: str, **values):
 
 
 # each controller's design knob and its search range (sdf-lqr: set from the bandwidth below)
-_KNOBS = {
+_KNOBS: dict[str, tuple[str, float, float]] = {  # (knob, low, high); sdf-lqr searches a bandwidth
     "accel-loop": ("inertia_ratio", 0.01, 3.0),
-    "sdf-lqr": ("q_integral", None, None),
+    "sdf-lqr": ("q_integral", 2.0, 150.0),
     "dob": ("q_filter_hz", 5.0, 400.0),
     "dob-ff": ("q_filter_hz", 5.0, 400.0),
 }
@@ -92,10 +92,10 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
         def q_of(hz):
             return (2 * math.pi * hz) ** 6 * J * J * r
 
-        def ok(hz):
+        def ok_sdf(hz):
             return _meets(name, axis, with_values(spec, table, axis, q_integral=q_of(hz)), pm, gm)
 
-        hz = _bisect(ok, 2.0, 150.0)
+        hz = _bisect(ok_sdf, 2.0, 150.0)
         if hz is None:
             raise ValueError(f"{axis} {name}: no bandwidth meets PM {pm} / GM {gm}")
         return (
@@ -103,10 +103,10 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
             with_values(spec, table, axis, q_integral=q_of(hz)),
         )
 
-    def ok(x):
+    def ok_knob(x):
         return _meets(name, axis, with_values(spec, table, axis, **{knob: x}), pm, gm)
 
-    x = _bisect(ok, lo, hi)
+    x = _bisect(ok_knob, lo, hi)
     if x is None:
         raise ValueError(f"{axis} {name}: no {knob} meets PM {pm} / GM {gm}")
     return {knob: x}, with_values(spec, table, axis, **{knob: x})

@@ -177,7 +177,10 @@ def thesis_comparison(res: dict) -> dict:
     if not thesis_r:
         return {}
     if res["filter"] == "fused" and res["q"] == t["q_fused"]:
-        out = {"thesis_rate_var": t["fused_rate_var"], "thesis_accel_var": t["fused_accel_var"]}
+        out: dict[str, float | str] = {
+            "thesis_rate_var": t["fused_rate_var"],
+            "thesis_accel_var": t["fused_accel_var"],
+        }
         if res["dt"] == THESIS_DT:
             out["note"] = (
                 "the acceleration figure is reproduced at the thesis's 0.2 ms step; its "

@@ -138,10 +138,14 @@ class AccelerometerArray:
         def add(row: int, role: str, axis: str, sign: float) -> None:
             m[row, index[(role, axis)]] += sign * k
 
-        # eq. 2.44: wx' = (aP2z - aOz - aP3y + aOy) / 2r
-        add(0, "y", "z", 1), add(0, "O", "z", -1), add(0, "z", "y", -1), add(0, "O", "y", 1)
-        # eq. 2.45: wy' = (aP3x - aOx - aP1z + aOz) / 2r
-        add(1, "z", "x", 1), add(1, "O", "x", -1), add(1, "x", "z", -1), add(1, "O", "z", 1)
-        # eq. 2.46: wz' = (aP1y - aOy - aP2x + aOx) / 2r
-        add(2, "x", "y", 1), add(2, "O", "y", -1), add(2, "y", "x", -1), add(2, "O", "x", 1)
+        terms = (
+            # eq. 2.44: wx' = (aP2z - aOz - aP3y + aOy) / 2r
+            (0, "y", "z", 1), (0, "O", "z", -1), (0, "z", "y", -1), (0, "O", "y", 1),
+            # eq. 2.45: wy' = (aP3x - aOx - aP1z + aOz) / 2r
+            (1, "z", "x", 1), (1, "O", "x", -1), (1, "x", "z", -1), (1, "O", "z", 1),
+            # eq. 2.46: wz' = (aP1y - aOy - aP2x + aOx) / 2r
+            (2, "x", "y", 1), (2, "O", "y", -1), (2, "y", "x", -1), (2, "O", "x", 1),
+        )  # fmt: skip
+        for row, role, axis, sign in terms:
+            add(row, role, axis, sign)
         return m

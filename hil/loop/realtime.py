@@ -92,16 +92,18 @@ class RealtimeSession:
         self.period_s = period_s
         self.want_fifo = fifo and cfg.fifo_priority > 0
         self.report = RealtimeReport()
-        self._old_policy = None
-        self._old_affinity = None
+        self._old_policy: tuple[int, os.sched_param] | None = None
+        self._old_affinity: set[int] | None = None
         self._gc_was_enabled = gc.isenabled()
-        self._libc = None
+        self._libc: ctypes.CDLL | None = None
 
     def __enter__(self) -> RealtimeReport:
         rep, cfg = self.report, self.cfg
         try:
             self._old_affinity = set(os.sched_getaffinity(0))
             cpu = loop_cpu(cfg)
+            if cpu is None:
+                raise ValueError("no CPU to pin to")
             os.sched_setaffinity(0, {cpu})
             rep.cpu = cpu
         except (AttributeError, OSError, ValueError) as exc:

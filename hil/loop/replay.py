@@ -38,7 +38,7 @@ def rows_of(ticks: np.ndarray) -> np.ndarray:
     out = np.full((len(ticks), R.N_FIELDS), np.nan)
     for name in R.FIELDS:
         base = name.split("[")[0]
-        if base not in ticks.dtype.names:
+        if base not in (ticks.dtype.names or ()):
             continue
         col = ticks[base]
         if col.ndim == 2:

@@ -261,12 +261,12 @@ def run_test(req: RunRequest) -> RunResult:
         raise
     # on the wall clock the loop thread only puts rows into the recorder's rings: the log and
     # the figure of merit are computed on the recorder's side, never periodically on the loop's
-    stream = (
-        R.RecordStream([], storage=log)
-        if req.realtime
-        else R.RecordStream([log, metric], timing=[log])
-    )
     recorder = log if isinstance(log, RecorderClient) else None
+    stream = (
+        R.RecordStream([], storage=recorder)
+        if recorder is not None
+        else R.RecordStream([log, metric], timing=[log])  # type: ignore[list-item]
+    )
     scheduler = Scheduler(
         rig,
         loop,

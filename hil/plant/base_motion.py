@@ -49,6 +49,7 @@ def chirp_table(
     (instantaneous frequency linear or exponential in time), tapered at both ends."""
     dt = TABLE_DT / _FINE
     t = np.arange(int(round(sweep_s / dt)) + 1) * dt
+    phase: np.ndarray
     if law == "linear":
         phase = 2 * np.pi * (f_start_hz * t + 0.5 * (f_end_hz - f_start_hz) * t * t / sweep_s)
     elif law == "log":

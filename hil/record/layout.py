@@ -11,6 +11,7 @@ says int64 and ``STATUS`` (uint32, last).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol
 
 import numpy as np
@@ -113,7 +114,7 @@ class RecordStream:
         consumers: list[RecordConsumer],
         block_rows: int = 1000,
         storage=None,
-        timing: list[TimingConsumer] = (),
+        timing: Sequence[TimingConsumer] = (),
     ) -> None:
         """``timing``: the consumers of the timing rows (``push_timing``), e.g. the log; with a
         ``storage`` the timing rows go to it (``put_timing``)."""

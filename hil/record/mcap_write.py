@@ -65,7 +65,7 @@ class TopicEncoder:
         )
         spec = _message_fields(fields, index)
         lines = []
-        dtype = [("_cdr", "V4")]
+        dtype: list[tuple] = [("_cdr", "V4")]
         self._columns: list[tuple[str, list[int], str]] = []
         for name, typ, n, cols in spec:
             lines.append(f"{typ}[{n}] {name}" if n else f"{typ} {name}")

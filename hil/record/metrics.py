@@ -62,6 +62,8 @@ class StabilizationMetric:
     def consume(self, block: np.ndarray) -> None:
         if self.start_t is None and len(block):
             self.start_t = float(block[0, R.T])
+        if self.start_t is None:
+            return
         keep = block[:, R.T] >= self.start_t + self.settle_s - 1e-9
         keep &= (block[:, R.STATUS].astype(np.int64) & SAFE_STATE) == 0  # the safe-stop row
         rows = block[keep]

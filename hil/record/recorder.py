@@ -68,7 +68,7 @@ def _pid_alive(pid: int) -> bool:
 def remove_stale_rings(shm_dir: str = "/dev/shm") -> list[str]:
     """Unlink the rings of runs whose process and recorder both died (``kill -9`` of both):
     each ring is named after the run's pid, so one whose pid is gone is nobody's."""
-    removed = []
+    removed: list[str] = []
     try:
         names = os.listdir(shm_dir)
     except OSError:
@@ -121,7 +121,9 @@ class RecorderClient:
         buf = np.ndarray((size // 8,), dtype=np.float64, buffer=self._shm.buf)
         buf[:] = 0.0
         self._header = buf[:HEADER]
-        self._header_bytes = self._shm.buf[: 8 * HEADER]
+        shared = self._shm.buf
+        assert shared is not None  # created above
+        self._header_bytes = shared[: 8 * HEADER]
         self._cells = self._header_bytes.cast("d")  # the per-tick counters, without numpy
         self._ring, self._tring = _rings(buf, capacity)
         self._rows = list(self._ring)  # one view per row, made once

@@ -109,7 +109,9 @@ class TelemetryPacker:
         for k in idx:
             sample = self._buf[self._n]
             sample[_TICK_AT] = block[k, _TICK_COLS]
-            sample[_TIMING_AT] = timing[k, _TIMING_COLS] if k < nt else np.nan
+            sample[_TIMING_AT] = (
+                timing[k, _TIMING_COLS] if timing is not None and k < nt else np.nan
+            )
             self._n += 1
             self.samples += 1
             if self._n == self.batch:

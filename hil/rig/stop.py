@@ -15,9 +15,10 @@ on a signal also raises ``KeyboardInterrupt`` there, which the CLI turns into on
 from __future__ import annotations
 
 import signal
+from typing import Any
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-_state = {"cell": bytearray(1), "raise": False}
+_state: dict[str, Any] = {"cell": bytearray(1), "raise": False}
 
 
 class StopRequested(Exception):
