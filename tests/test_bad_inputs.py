@@ -238,7 +238,7 @@ def test_an_unexpected_error_is_one_line_without_debug(tmp_path, monkeypatch):
     def broken(req):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr("hil.cli.main.run_test", broken)
+    monkeypatch.setattr("hil.cli.run.run_test", broken)
     res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz"])
     assert res.exit_code == 3 and "internal error" in res.output and "--debug" in res.output
     assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1

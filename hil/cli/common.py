@@ -1,0 +1,43 @@
+"""What every command shares: the exit codes, the one-line failure, the default rig file."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from hil.config.profiles import (
+    profiles_dir,
+)
+from hil.config.rigfile import load_rig
+from hil.config.validation import ConfigError
+
+
+EXIT_BAD_INPUT = 2
+EXIT_FAULT = 3
+EXIT_STOPPED_BEFORE_ARMING = 130
+RIG_COMMANDS = frozenset({"run", "campaign", "identify", "bench"})
+"""Commands that drive a rig: a signal only sets the stop flag there (hil.rig.stop)."""
+
+
+def fail(message: str, code: int = EXIT_BAD_INPUT) -> None:
+    click.echo(message, err=True)
+    sys.exit(code)
+
+
+def one_line(exc: BaseException) -> str:
+    text = str(exc).strip() or type(exc).__name__
+    return text if len(text) < 4000 else text[:4000] + " ..."
+
+
+def default_rig_path() -> Path:
+    return profiles_dir() / "rigs" / "simulated.toml"
+
+
+def rig_or_exit(rig_path: Path | None):
+    """The rig file (default: the simulated rig), or exit 2 with the validation message."""
+    try:
+        return load_rig(rig_path or default_rig_path())
+    except ConfigError as exc:
+        fail(str(exc))

@@ -1,0 +1,153 @@
+"""``hil check`` and ``hil profiles``: the data files, validated and listed without touching hardware."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from hil.config.faults import FaultPlan, check_rig_kind
+from hil.config.envelope import check_envelope
+from hil.campaign.spec import load_campaign
+from hil.config.profiles import (
+    KINDS as PROFILE_KINDS,
+    DisturbanceProfile,
+    load_profile,
+    profile_files,
+)
+from hil.rig.factory import available_kinds
+from hil.config.rigfile import RigFile, load_rig
+from hil.config.validation import ConfigError, read_toml, validate
+from hil.cli.common import (
+    EXIT_BAD_INPUT,
+    fail,
+    default_rig_path,
+)
+
+
+def _classify(data: dict) -> str:
+    if "axes" in data or data.get("kind") in available_kinds():  # the drivers' entry points
+        return "rig"
+    if "group" in data:
+        return "campaign"
+    if data.get("kind") in PROFILE_KINDS:
+        return "profile"
+    if "faults" in data:
+        return "faults"
+    return "unknown"
+
+
+@click.command()
+@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--rig",
+    "rig_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Rig whose motion-platform envelope profiles are checked against.",
+)
+def check(files, rig_path):
+    """Validate rig, profile, campaign and fault files without touching any hardware.
+
+    Profiles are also checked against the motion-platform envelope of --rig (default: the
+    simulated rig, which has none); an excess is reported and counts as a failure. A campaign
+    is dry-run: its rig (or --rig), controllers, profiles and envelope, every run listed.
+    """
+    bad = 0
+    platform = None
+    try:
+        envelope_rig = load_rig(rig_path or default_rig_path())
+        platform = envelope_rig.spec.platform
+    except ConfigError as exc:
+        click.echo(str(exc), err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    for path in files:
+        try:
+            data = read_toml(path)
+            kind = _classify(data)
+            if kind == "rig":
+                spec = validate(RigFile, data, path)
+                click.echo(f"ok  {path}: {spec.kind} rig {spec.name!r}")
+            elif kind == "profile":
+                prof = load_profile(path)
+                prof.check_readable()  # reads its recording / draws its motion as a run would
+                violations = check_envelope(prof, platform)
+                if violations:
+                    bad += 1
+                    click.echo(
+                        f"{path}: profile {prof.name!r} exceeds the motion platform of "
+                        f"{envelope_rig.path}:",
+                        err=True,
+                    )
+                    for v in violations:
+                        click.echo(f"  - {v}", err=True)
+                else:
+                    where = f" (inside {envelope_rig.path}'s envelope)" if platform else ""
+                    click.echo(f"ok  {path}: {prof.kind} profile {prof.name!r}{where}")
+            elif kind == "campaign":
+                checked = load_campaign(path, rig_path)
+                click.echo(
+                    f"ok  {path}: campaign {checked.campaign.name!r}, "
+                    f"{len(checked.runs)} runs on {checked.rig.path} "
+                    f"({checked.rig.spec.kind})"
+                )
+                for name, violations in checked.envelope.items():
+                    click.echo(
+                        f"    note: {name} exceeds the platform envelope (allowed by "
+                        f"allow_envelope): " + "; ".join(violations)
+                    )
+            elif kind == "faults":
+                plan = validate(FaultPlan, data, path)
+                if rig_path is not None:  # what that rig kind can inject
+                    check_rig_kind(plan, envelope_rig.spec.kind, path)
+                click.echo(f"ok  {path}: fault plan with {len(plan.faults)} faults")
+            else:
+                raise ConfigError(
+                    path,
+                    [
+                        "field `kind`: missing or unknown; a rig file has "
+                        "kind = 'simulated' | 'bench', a profile kind = "
+                        f"{' | '.join(repr(k) for k in PROFILE_KINDS)}, a "
+                        "campaign [[group]], a fault plan [[faults]]"
+                    ],
+                )
+        except ConfigError as exc:
+            bad += 1
+            click.echo(str(exc), err=True)
+    if bad:
+        sys.exit(EXIT_BAD_INPUT)
+
+
+@click.command("profiles")
+@click.option("--json", "as_json", is_flag=True)
+def list_profiles(as_json):
+    """List the shipped disturbance profiles."""
+    rows = []
+    try:
+        for path in profile_files():
+            prof: DisturbanceProfile = load_profile(path)
+            rows.append(prof.summary())
+    except ConfigError as exc:
+        fail(str(exc))
+    if as_json:
+        out = [
+            {
+                "name": r["name"],
+                "kind": r["kind"],
+                "motion": r["motion"],
+                "frequency": r["frequency_hz"],
+                "amplitude": r["amplitude_pp"],
+                "frequency_unit": "Hz",
+                "amplitude_unit": f"{r['amplitude_unit']} peak-to-peak",
+            }
+            for r in rows
+        ]
+        click.echo(json.dumps(out))
+        return
+    click.echo(f"{'name':<28} {'kind':<9} {'motion':<22} {'freq Hz':>8} {'amp p-p':>12}")
+    for r in rows:
+        freq = "" if r["frequency_hz"] is None else f"{r['frequency_hz']:g}"
+        amp = "" if r["amplitude_pp"] is None else f"{r['amplitude_pp']:g} {r['amplitude_unit']}"
+        click.echo(f"{r['name']:<28} {r['kind']:<9} {r['motion']:<22} {freq:>8} {amp:>12}")

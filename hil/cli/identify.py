@@ -1,0 +1,132 @@
+"""``hil identify``: the identification procedures on a rig."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from hil.identify.procedures import identify_friction, identify_noise, identify_sweep
+from hil.cli.common import (
+    rig_or_exit,
+)
+
+
+@click.group("identify")
+def identify_group() -> None:
+    """Identification procedures on a rig (thesis 3.1, 3.2.1)."""
+
+
+@identify_group.command("noise")
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option(
+    "--duration",
+    type=click.FloatRange(min=0.5, max=3600),
+    default=20.0,
+    show_default=True,
+    help="Seconds at rest.",
+)
+@click.option("--seed", type=int, default=1, show_default=True)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("runs/noise"),
+    show_default=True,
+    help="Folder for the PNG plots.",
+)
+@click.option("--json", "as_json", is_flag=True)
+def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
+    """Noise covariance, periodogram, whiteness and Gaussianity of the sensors at rest (3.2.1)."""
+    rig = rig_or_exit(rig_path)
+    results = identify_noise(rig, duration, seed, out_dir)
+    if as_json:
+        click.echo(json.dumps({"signals": [r.as_dict() for r in results], "plots": str(out_dir)}))
+        return
+    click.echo(
+        f"{'signal':<9} {'variance':>11} {'rig file R':>11} {'ratio':>6} "
+        f"{'PSD flat dB':>11} {'Ljung-Box p':>11} {'normal p':>9}"
+    )
+    for r in results:
+        click.echo(
+            f"{r.name:<9} {r.variance:>11.4g} {r.expected_variance:>11.4g} {r.ratio:>6.3f} "
+            f"{r.psd_flatness_db:>11.2f} {r.ljung_box_p:>11.3f} {r.normality_p:>9.3f}"
+        )
+    click.echo(f"units: gyro (deg/s)^2, alpha (deg/s^2)^2; plots in {out_dir}/")
+
+
+@identify_group.command("sweep")
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--axis", type=click.Choice(["az", "el"]), required=True)
+@click.option("--seed", type=int, default=1, show_default=True)
+@click.option(
+    "--amplitude",
+    type=click.FloatRange(min=0.01, max=10),
+    default=2.0,
+    show_default=True,
+    help="Torque command amplitude, V (command units).",
+)
+@click.option("--points", type=click.IntRange(min=10, max=1000), default=120, show_default=True)
+@click.option(
+    "--plot",
+    "plot_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Bode plot PNG (default: runs/identify/sweep-<axis>.png).",
+)
+@click.option("--json", "as_json", is_flag=True)
+def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_json):
+    """Torque-command sweep 5-200 Hz -> Bode to array angular acceleration; inertia (3.1.1-3.1.2)."""
+    rig = rig_or_exit(rig_path)
+    plot_path = plot_path or Path("runs/identify") / f"sweep-{axis}.png"
+    r = identify_sweep(rig, axis, seed=seed, amplitude_v=amplitude, points=points, plot=plot_path)
+    if as_json:
+        click.echo(json.dumps(r))
+        return
+    thesis = {"az": (62.5, 0.04), "el": (59.0, 0.0117)}[axis]
+    click.echo(
+        f"{axis}: low-frequency gain {r['low_freq_gain_db']:.2f} dB (thesis {thesis[0]} dB), "
+        f"inertia {r['inertia_kgm2']:.5f} kg m^2 (thesis {thesis[1]})"
+    )
+    click.echo(
+        f"  peaks {', '.join(f'{f:.1f}' for f in r['peaks_hz']) or '-'} Hz; "
+        f"notches {', '.join(f'{f:.1f}' for f in r['notches_hz']) or '-'} Hz"
+    )
+    click.echo(f"  plot {r['plot']}")
+
+
+@identify_group.command("friction")
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
+@click.option("--axis", type=click.Choice(["az", "el"]), required=True)
+@click.option("--seed", type=int, default=1, show_default=True)
+@click.option(
+    "--rate",
+    "rate_dps",
+    type=click.FloatRange(min=0.1, max=30),
+    default=2.0,
+    show_default=True,
+    help="deg/s, both ways.",
+)
+@click.option(
+    "--span",
+    "span_deg",
+    type=click.FloatRange(min=1, max=360),
+    default=10.0,
+    show_default=True,
+    help="Degrees covered in each direction.",
+)
+@click.option("--json", "as_json", is_flag=True)
+def identify_friction_cmd(rig_path, axis, seed, rate_dps, span_deg, as_json):
+    """Coulomb friction from constant-rate motion both ways (3.1.3)."""
+    rig = rig_or_exit(rig_path)
+    r = identify_friction(rig, axis, seed=seed, rate_dps=rate_dps, span_deg=span_deg)
+    if as_json:
+        click.echo(json.dumps(r))
+        return
+    thesis = {"az": 0.140, "el": 0.011}[axis]
+    click.echo(
+        f"{axis}: friction {r['friction_nm']:.4f} N m (thesis {thesis}); torque "
+        f"{r['torque_forward_nm']:+.4f} / {r['torque_backward_nm']:+.4f} N m at "
+        f"+-{rate_dps:g} deg/s over {r['common_span_deg']:.1f} deg"
+    )

@@ -1,0 +1,99 @@
+"""``hil monitor`` and ``hil abort``: the operator console and the remote safe stop, over Zenoh."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import click
+
+from hil.cli.common import (
+    fail,
+)
+
+
+@click.command("monitor")
+@click.option("--rig-id", default="gimbal", show_default=True)
+@click.option(
+    "--connect",
+    default="tcp/127.0.0.1:7447",
+    show_default=True,
+    help="The rig's endpoint (loopback unless --config says otherwise).",
+)
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False, exists=True),
+    default=None,
+    help="A Zenoh JSON5 config file (replaces the loopback defaults).",
+)
+@click.option("--once", is_flag=True, help="One status snapshot, then exit.")
+@click.option("--json", "as_json", is_flag=True)
+@click.option("--duration", type=float, default=None, help="Live view: stop after S seconds.")
+def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
+    """The operator console (read-only): live per-axis error, rates, torque, timing, faults."""
+    from hil.cli.monitor import open_session, query_status, run_console
+
+    try:
+        if once:
+            session = open_session(connect, config_file)
+            try:
+                time.sleep(0.3)  # let the session reach the rig
+                status = query_status(session, rig_id)
+            finally:
+                session.close()
+            click.echo(
+                json.dumps(status) if as_json else "  ".join(f"{k}={v}" for k, v in status.items())
+            )
+            return
+        run_console(rig_id, connect, config_file, duration_s=duration)
+    except ValueError as exc:
+        fail(f"hil monitor: {exc}")
+
+
+@click.command("abort")
+@click.option("--rig-id", default="gimbal", show_default=True)
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False, exists=True),
+    required=True,
+    help="Your Zenoh config with your credentials (operator).",
+)
+@click.option(
+    "--timeout",
+    "timeout_s",
+    type=click.FloatRange(min=0.5, max=60),
+    default=5.0,
+    show_default=True,
+    help="Seconds to wait for the rig's confirmation.",
+)
+def abort_cmd(rig_id, config_file, timeout_s):
+    """Ask a running rig to go to the safe state. Exit 0 only when the rig confirms it is
+    stopping; exit 2 when no rig accepted it (none running, abort not enabled there, or your
+    credentials are not an operator's)."""
+    import zenoh
+
+    key = f"hil/{rig_id}/command/abort"
+    session = zenoh.open(zenoh.Config.from_file(config_file))
+    reply = None
+    try:
+        end = time.monotonic() + timeout_s
+        while reply is None and time.monotonic() < end:  # connect and authenticate first
+            for r in session.get(key, timeout=min(1.0, max(0.1, end - time.monotonic()))):
+                if r.ok is not None:
+                    reply = json.loads(r.ok.payload.to_bytes())
+                    break
+            if reply is None:
+                time.sleep(0.2)
+    finally:
+        session.close()
+    if not reply or not reply.get("accepted"):
+        fail(
+            f"hil abort: not accepted: no rig answered on {key} within {timeout_s:g} s "
+            "(no run live, telemetry.abort off on the rig, or these credentials may not abort)"
+        )
+    click.echo(
+        f"abort accepted by rig {rig_id} (run {reply.get('run_id')}, pid "
+        f"{reply.get('pid')} on {reply.get('host')}): it is stopping"
+    )

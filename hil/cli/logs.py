@@ -1,0 +1,97 @@
+"""``hil replay`` and ``hil salvage``: recorded runs, republished, replayed offline or recovered."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from hil.loop.run import CONTROLLERS
+from hil.config.validation import ConfigError
+from hil.cli.common import (
+    fail,
+)
+
+
+@click.command("replay")
+@click.argument("file", type=click.Path(dir_okay=False, exists=True, path_type=Path))
+@click.option(
+    "--speed",
+    type=click.FloatRange(min=0.01, max=1000),
+    default=1.0,
+    show_default=True,
+    help="Republish at this many times real time.",
+)
+@click.option(
+    "--rig-id", default=None, help="Publish under this rig id (default: the log's rig file's)."
+)
+@click.option(
+    "--listen", default=None, help="Loopback endpoint to listen on (default: the rig file's)."
+)
+@click.option(
+    "--offline",
+    is_flag=True,
+    help="Software-in-the-loop: run the estimator and controller again on the raw signals.",
+)
+@click.option(
+    "--controller",
+    type=click.Choice(list(CONTROLLERS)),
+    default=None,
+    help="With --offline: the controller to run (default: the recorded one).",
+)
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="With --offline: the new log (default: FILE's name + .replay-CONTROLLER.mcap).",
+)
+@click.option("--json", "as_json", is_flag=True)
+def replay_cmd(file, speed, rig_id, listen, offline, controller, out_path, as_json):
+    """Republish a recorded run to Zenoh for the console, or replay it offline through the loop."""
+    from hil.loop.replay import replay_offline, replay_publish
+
+    try:
+        if offline:
+            out = out_path or file.with_name(f"{file.stem}.replay-{controller or 'same'}.mcap")
+            r = replay_offline(file, out, controller)
+            text = (
+                f"{r['log']}: {r['controller']} on the recorded signals of "
+                f"{r['recorded_controller']}: torque rms {r['torque_rms_nm']:.4f} N m "
+                f"(recorded {r['recorded_torque_rms_nm']:.4f}, difference "
+                f"{r['torque_difference_rms_nm']:.4f}); stabilization error "
+                f"{r['stabilization_std_urad']:.2f} urad (recorded "
+                f"{r['recorded_stabilization_std_urad']:.2f})"
+            )
+        else:
+            r = replay_publish(file, speed, rig_id, listen)
+            text = f"republished {r['samples']} samples in {r['messages']} messages"
+    except (ConfigError, ValueError) as exc:
+        fail(f"hil replay: {exc}")
+    click.echo(json.dumps(r) if as_json else text)
+
+
+@click.command("salvage")
+@click.argument("file", type=click.Path(dir_okay=False, exists=True, path_type=Path))
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Output (default: FILE without .partial, or NAME.salvaged.mcap).",
+)
+@click.option("--json", "as_json", is_flag=True)
+def salvage_cmd(file, out_path, as_json):
+    """Turn a killed run's NAME.mcap.partial into a valid, indexed MCAP (every finished chunk)."""
+    from hil.record.salvage import salvage
+
+    r = salvage(file, out_path)
+    if as_json:
+        click.echo(json.dumps(r))
+    else:
+        click.echo(
+            f"{r['output']}: {r['ticks']} ticks ({r['messages']} messages) up to t = "
+            f"{r['last_log_time_s']} s "
+            f"(stopped by: {r['stopped_by']})"
+        )

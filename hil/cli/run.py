@@ -1,0 +1,175 @@
+"""``hil run``: one stabilization test."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from hil.config.faults import load_faults
+from hil.config.profiles import (
+    find_profile,
+)
+from hil.config.rigfile import load_rig
+from hil.loop.run import CONTROLLERS, RunRequest, run_test
+from hil.loop.scheduler import LoopFault
+from hil.config.validation import ConfigError
+from hil.cli.common import (
+    EXIT_FAULT,
+    fail,
+    default_rig_path,
+)
+
+
+@click.command()
+@click.option(
+    "--rig",
+    "rig_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Rig file (default: profiles/rigs/simulated.toml).",
+)
+@click.option("--axis", type=click.Choice(["az", "el"]), required=True, help="Axis under test.")
+@click.option(
+    "--controller", type=click.Choice(list(CONTROLLERS)), default="standard", show_default=True
+)
+@click.option(
+    "--profile",
+    "profile_name",
+    required=True,
+    help="Disturbance profile name (see `hil profiles`) or path to a profile file.",
+)
+@click.option("--duration", type=float, default=20.0, show_default=True, help="Seconds.")
+@click.option(
+    "--settle",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Seconds excluded from the statistics at the start.",
+)
+@click.option("--seed", type=int, default=1, show_default=True)
+@click.option(
+    "--log",
+    "log_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="MCAP file to write (default: runs/<time>-<axis>-<controller>-<profile>-s<seed>.mcap).",
+)
+@click.option(
+    "--faults",
+    "faults_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Fault plan (TOML, [[faults]]) for the software plant.",
+)
+@click.option(
+    "--allow-envelope",
+    is_flag=True,
+    help="Run a profile that exceeds the rig file's motion-platform envelope.",
+)
+@click.option(
+    "--realtime",
+    is_flag=True,
+    help="Pace the loop by the wall clock (SCHED_FIFO, affinity, mlockall as the rig "
+    "file's [loop.realtime] asks) instead of virtual time.",
+)
+@click.option("--no-fifo", is_flag=True, help="With --realtime: do not ask for SCHED_FIFO.")
+@click.option(
+    "--telemetry",
+    is_flag=True,
+    help="With --realtime: publish live telemetry over Zenoh (loopback, [telemetry]).",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
+def run(
+    rig_path,
+    axis,
+    controller,
+    profile_name,
+    duration,
+    settle,
+    seed,
+    log_path,
+    faults_path,
+    allow_envelope,
+    realtime,
+    no_fifo,
+    telemetry,
+    as_json,
+):
+    """Run one stabilization test and report the thesis's figure of merit.
+
+    SIGINT, SIGTERM and SIGHUP stop the run safely: outputs to zero, log finished, exit code 3
+    (130 when the signal came before the rig was armed: nothing was driven).
+    """
+    try:
+        rig = load_rig(rig_path or default_rig_path())
+        profile = find_profile(profile_name)
+        profile.check_readable()
+        faults = load_faults(faults_path, rig.spec.kind) if faults_path else None
+        req = RunRequest(
+            rig=rig,
+            profile=profile,
+            axis=axis,
+            controller=controller,
+            duration_s=duration,
+            seed=seed,
+            settle_s=settle,
+            log_path=log_path,
+            faults=faults,
+            allow_envelope=allow_envelope,
+            realtime=realtime,
+            fifo=not no_fifo,
+            telemetry=telemetry,
+        )
+    except ConfigError:
+        raise
+    except ValueError as exc:
+        fail(f"hil run: {exc}")
+    try:
+        result = run_test(req)
+    except LoopFault as exc:
+        partial = getattr(exc, "result", None)
+        if as_json and partial is not None:
+            click.echo(json.dumps(partial.as_dict()))
+        fail(
+            f"hil run: {exc.reason} (outputs at zero; "
+            f"{getattr(exc, 'log_state', 'no log was written')})",
+            EXIT_FAULT,
+        )
+    if realtime and result.realtime:
+        for w in result.realtime["warnings"]:
+            click.echo(f"warning: {w}", err=True)
+    if as_json:
+        click.echo(json.dumps(result.as_dict()))
+        return
+    click.echo(
+        f"axis {result.axis}, controller {result.controller}, profile {result.profile}, "
+        f"seed {result.seed}"
+    )
+    click.echo(
+        f"  stabilization error std  {result.stabilization_std_urad:8.2f} urad "
+        f"(integral of the fused rate, after {result.settle_s:g} s)"
+    )
+    click.echo(
+        f"  raw-gyro integral std    {result.gyro_integral_std_urad:8.2f} urad "
+        "(diagnostic: includes the array-noise random walk)"
+    )
+    if result.true_angle_std_urad is not None:
+        click.echo(
+            f"  true inertial angle std  {result.true_angle_std_urad:8.2f} urad "
+            "(simulation ground truth, not measurable on the bench)"
+        )
+    click.echo(
+        f"  ticks {result.ticks}, wall {result.wall_s:.2f} s "
+        f"({result.realtime_factor:.1f}x real time)"
+    )
+    tm = result.timing
+    if realtime and tm.get("ticks_timed"):
+        click.echo(
+            f"  lateness p50/p99/p99.9/max {tm['lateness_p50_us']:.0f}/"
+            f"{tm['lateness_p99_us']:.0f}/{tm['lateness_p99_9_us']:.0f}/"
+            f"{tm['lateness_max_us']:.0f} us, compute p50/p99 {tm['compute_p50_us']:.0f}/"
+            f"{tm['compute_p99_us']:.0f} us, overruns {tm['overruns']}"
+        )
+    click.echo(f"  log {result.log}")
