@@ -1,3 +1,4 @@
+import sys
 from pathlib import Path
 
 import pytest
@@ -80,3 +81,16 @@ def closed_loop(sim_rig):
         return rows.array(), metric.summary()
 
     return run
+
+
+HIL = [sys.executable, "-m", "hil.cli"]
+"""The ``hil`` command in a child process (as the console script runs it)."""
+
+
+def hil_argv(*parts) -> list[str]:
+    """A command line for ``hil``: strings split on spaces, anything else (paths, numbers) one
+    argument each, so a test reads ``hil_argv("run --axis az --log", log)``."""
+    out: list[str] = []
+    for p in parts:
+        out += p.split() if isinstance(p, str) else [str(p)]
+    return out

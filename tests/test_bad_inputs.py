@@ -11,7 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from hil.cli.main import main
-from tests.conftest import PROFILES
+from tests.conftest import hil_argv, PROFILES
 
 SIM = PROFILES / "rigs" / "simulated.toml"
 BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
@@ -149,19 +149,12 @@ def test_a_fault_this_rig_kind_cannot_inject_is_refused(tmp_path):
     plan = tmp_path / "plan.toml"
     plan.write_text('[[faults]]\nkind = "card_stopped"\nstart_s = 1.0\n')
     res = invoke(
-        [
-            "run",
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            "2",
-            "--faults",
+        hil_argv(
+            "run --axis az --profile yaw-1hz --duration 2 --faults",
             plan,
             "--log",
             tmp_path / "x.mcap",
-        ]
+        )
     )
     assert res.exit_code == 2 and "a simulated rig cannot inject it" in res.output
     res = invoke(["check", plan, "--rig", SIM])

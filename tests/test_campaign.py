@@ -4,7 +4,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -17,7 +16,7 @@ from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.campaign.report import write_report
 from hil.config.validation import ConfigError
-from tests.conftest import PROFILES, ROOT
+from tests.conftest import HIL, hil_argv, PROFILES, ROOT
 
 CAMPAIGNS = PROFILES / "campaigns"
 
@@ -170,18 +169,7 @@ def test_killed_campaign_resumes_without_redoing_finished_runs(tmp_path):
     body = SMALL.format(duration=8.0)
     path = write_campaign(tmp_path, body)
     out = tmp_path / "out"
-    cmd = [
-        sys.executable,
-        "-m",
-        "hil.cli.main",
-        "campaign",
-        str(path),
-        "--out",
-        str(out),
-        "--jobs",
-        "1",
-        "--no-report",
-    ]
+    cmd = HIL + hil_argv("campaign", path, "--out", out, "--jobs 1 --no-report")
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     results = out / "results.json"
     deadline = time.monotonic() + 120

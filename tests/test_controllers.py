@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+
+from tests.conftest import hil_argv
 from click.testing import CliRunner
 
 from hil.cli.main import main
@@ -43,20 +45,10 @@ def test_the_direct_loop_is_what_hil_run_assembles(closed_loop, tmp_path):
     # the fixture and the command give the same figure, to the last bit
     res = CliRunner().invoke(
         main,
-        [
-            "run",
-            "--axis",
-            "el",
-            "--profile",
-            "pitch-2hz",
-            "--controller",
-            "sdf-lqr",
-            "--duration",
-            "5",
-            "--json",
-            "--log",
-            str(tmp_path / "x.mcap"),
-        ],
+        hil_argv(
+            "run --axis el --profile pitch-2hz --controller sdf-lqr --duration 5 --json --log",
+            tmp_path / "x.mcap",
+        ),
     )
     assert res.exit_code == 0, res.output
     rows, summary = closed_loop("sdf-lqr", "pitch-2hz", 5.0, axis="el")
@@ -74,22 +66,14 @@ def test_saturation_switches_to_standard_within_a_tick_without_a_torque_step(tmp
     log = tmp_path / "c.mcap"
     res = CliRunner().invoke(
         main,
-        [
-            "run",
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--controller",
+        hil_argv(
+            "run --axis az --profile yaw-1hz --controller",
             controller,
-            "--duration",
-            "4",
-            "--faults",
-            str(plan),
-            "--json",
-            "--log",
-            str(log),
-        ],
+            "--duration 4 --faults",
+            plan,
+            "--json --log",
+            log,
+        ),
     )
     assert res.exit_code == 0, res.output
     topics, meta = read_run(log)
@@ -179,20 +163,9 @@ def test_dob_ff_leaves_a_bearing_the_base_does_not_turn_to_the_standard_law(tmp_
     log = tmp_path / "p.mcap"
     res = CliRunner().invoke(
         main,
-        [
-            "run",
-            "--axis",
-            "el",
-            "--profile",
-            "pitch-1hz",
-            "--controller",
-            "dob-ff",
-            "--duration",
-            "3",
-            "--json",
-            "--log",
-            str(log),
-        ],
+        hil_argv(
+            "run --axis el --profile pitch-1hz --controller dob-ff --duration 3 --json --log", log
+        ),
     )
     assert res.exit_code == 0, res.output
     tick = read_run(log)[0]["/hil/tick"]

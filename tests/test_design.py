@@ -4,6 +4,8 @@ import json
 
 import numpy as np
 import pytest
+
+from tests.conftest import hil_argv
 from click.testing import CliRunner
 
 from hil.cli.main import main
@@ -112,21 +114,9 @@ def test_tune_meets_the_targets_and_writes_a_valid_rig(tmp_path):
     out = tmp_path / "tuned.toml"
     res = CliRunner().invoke(
         main,
-        [
-            "design",
-            "--tune",
-            "--axis",
-            "az",
-            "--controller",
-            "standard",
-            "--pm",
-            "35",
-            "--gm",
-            "6",
-            "--write",
-            str(out),
-            "--json",
-        ],
+        hil_argv(
+            "design --tune --axis az --controller standard --pm 35 --gm 6 --write", out, "--json"
+        ),
     )
     assert res.exit_code == 0, res.output
     r = json.loads(res.output)[0]

@@ -4,6 +4,8 @@ import hashlib
 import json
 
 import pytest
+
+from tests.conftest import hil_argv
 from numpy.lib.recfunctions import repack_fields
 from click.testing import CliRunner
 
@@ -56,19 +58,9 @@ def test_profile_beyond_the_envelope_is_reported_and_refused(tmp_path):
     envelope = bench.read_text().split("[platform]", 1)[1].split("[daq]", 1)[0]
     rig = tmp_path / "sim-platform.toml"
     rig.write_text(sim + "\n[platform]" + envelope)
-    args = [
-        "run",
-        "--rig",
-        str(rig),
-        "--axis",
-        "az",
-        "--profile",
-        "yaw-1hz",
-        "--duration",
-        "2",
-        "--log",
-        str(tmp_path / "r.mcap"),
-    ]
+    args = hil_argv(
+        "run --rig", rig, "--axis az --profile yaw-1hz --duration 2 --log", tmp_path / "r.mcap"
+    )
     res = CliRunner().invoke(main, args)
     assert res.exit_code == 2 and "platform.yaw.acceleration" in res.output
     assert not (tmp_path / "r.mcap").exists()  # refused before anything ran

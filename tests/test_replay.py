@@ -10,6 +10,7 @@ import pytest
 import zenoh
 from click.testing import CliRunner
 
+from tests.conftest import hil_argv
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.loop.replay import replay_offline, replay_publish
@@ -21,20 +22,10 @@ def recorded(tmp_path_factory):
     log = tmp_path_factory.mktemp("rp") / "run.mcap"
     res = CliRunner().invoke(
         main,
-        [
-            "run",
-            "--axis",
-            "el",
-            "--controller",
-            "accel-loop",
-            "--profile",
-            "pitch-2hz",
-            "--duration",
-            "4",
-            "--json",
-            "--log",
-            str(log),
-        ],
+        hil_argv(
+            "run --axis el --controller accel-loop --profile pitch-2hz --duration 4 --json --log",
+            log,
+        ),
     )
     assert res.exit_code == 0, res.output
     return log, json.loads(res.output)

@@ -8,6 +8,7 @@ from click.testing import CliRunner
 
 import hil.loop.run as run_module
 from drivers.simulated import SimulatedRig
+from tests.conftest import hil_argv
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.rig.interface import Status
@@ -24,22 +25,10 @@ def az_runs(tmp_path_factory):
     for name in ("a.mcap", "b.mcap"):
         res = runner.invoke(
             main,
-            [
-                "run",
-                "--axis",
-                "az",
-                "--controller",
-                "standard",
-                "--profile",
-                "yaw-1hz",
-                "--duration",
-                "20",
-                "--seed",
-                "1",
-                "--json",
-                "--log",
-                str(out / name),
-            ],
+            hil_argv(
+                "run --axis az --controller standard --profile yaw-1hz --duration 20 --seed 1 --json --log",
+                out / name,
+            ),
         )
         assert res.exit_code == 0, res.output
         results.append(json.loads(res.output))
@@ -58,20 +47,10 @@ def test_azimuth_standard_1hz_matches_the_thesis(az_runs):
 def test_elevation_is_stabilized_better_than_azimuth(az_runs, tmp_path):
     res = CliRunner().invoke(
         main,
-        [
-            "run",
-            "--axis",
-            "el",
-            "--profile",
-            "pitch-1hz",
-            "--duration",
-            "20",
-            "--seed",
-            "1",
-            "--json",
-            "--log",
-            str(tmp_path / "e.mcap"),
-        ],
+        hil_argv(
+            "run --axis el --profile pitch-1hz --duration 20 --seed 1 --json --log",
+            tmp_path / "e.mcap",
+        ),
     )
     assert res.exit_code == 0, res.output
     el = json.loads(res.output)
@@ -120,31 +99,17 @@ def test_same_seed_gives_byte_identical_payloads(az_runs):
 
 def test_same_seed_gives_the_same_tick_bytes_across_processes(tmp_path):
     import subprocess
-    import sys
 
-    from tests.conftest import ROOT
+    from tests.conftest import HIL, hil_argv, ROOT
 
     logs = [tmp_path / f"p{i}.mcap" for i in range(2)]
     for log in logs:  # two interpreters: nothing shared but the files
         res = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "hil.cli.main",
-                "run",
-                "--axis",
-                "el",
-                "--controller",
-                "sdf-lqr",
-                "--profile",
-                "pitch-2hz",
-                "--duration",
-                "3",
-                "--seed",
-                "7",
-                "--log",
-                str(log),
-            ],
+            HIL
+            + hil_argv(
+                "run --axis el --controller sdf-lqr --profile pitch-2hz --duration 3 --seed 7 --log",
+                log,
+            ),
             cwd=ROOT,
             capture_output=True,
             text=True,

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
-from tests.conftest import PROFILES, ROOT
+from tests.conftest import HIL, hil_argv, PROFILES, ROOT
 
 SIM = PROFILES / "rigs" / "simulated.toml"
 BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
@@ -144,22 +144,8 @@ def test_accelerometer_saturation_degrades_instead_of_stopping(tmp_path):
 def test_sigterm_stops_a_run_safely(tmp_path):
     log = tmp_path / "term.mcap"
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "hil.cli.main",
-            "run",
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            "30",
-            "--realtime",
-            "--no-fifo",
-            "--log",
-            str(log),
-        ],
+        HIL
+        + hil_argv("run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log", log),
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -191,22 +177,8 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
 
     log = tmp_path / "k.mcap"
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "hil.cli.main",
-            "run",
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            "30",
-            "--realtime",
-            "--no-fifo",
-            "--log",
-            str(log),
-        ],
+        HIL
+        + hil_argv("run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log", log),
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -244,22 +216,8 @@ def test_a_full_log_disk_stops_the_run_with_that_reason(tmp_path):
     log = tmp_path / "full.mcap"
     (tmp_path / "full.mcap.partial").symlink_to("/dev/full")
     res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "hil.cli.main",
-            "run",
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            "5",
-            "--realtime",
-            "--no-fifo",
-            "--log",
-            str(log),
-        ],
+        HIL
+        + hil_argv("run --axis az --profile yaw-1hz --duration 5 --realtime --no-fifo --log", log),
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -317,25 +275,13 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
     )
     log = tmp_path / "frz.mcap"
     run = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "hil.cli.main",
-            "run",
-            "--rig",
-            str(rig),
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            "9",
-            "--realtime",
-            "--no-fifo",
-            "--json",
-            "--log",
-            str(log),
-        ],
+        HIL
+        + hil_argv(
+            "run --rig",
+            rig,
+            "--axis az --profile yaw-1hz --duration 9 --realtime --no-fifo --json --log",
+            log,
+        ),
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -470,18 +416,7 @@ def test_identification_runs_under_the_safety_monitor(tmp_path):
     rig.write_text(SIM.read_text() + "\n[safety.identification]\nmax_angle_deg = [0.001, 60.0]\n")
     res = CliRunner().invoke(
         main,
-        [
-            "identify",
-            "sweep",
-            "--rig",
-            str(rig),
-            "--axis",
-            "az",
-            "--points",
-            "10",
-            "--plot",
-            str(tmp_path / "s.png"),
-        ],
+        hil_argv("identify sweep --rig", rig, "--axis az --points 10 --plot", tmp_path / "s.png"),
     )
     assert res.exit_code == 3, res.output
     assert "az over-angle" in res.output and "safety.max_angle_deg = 0.001" in res.output
@@ -508,19 +443,7 @@ def test_the_first_paced_ticks_run_warm_code(tmp_path):
     log = tmp_path / "warm.mcap"
     res = CliRunner().invoke(
         main,
-        [
-            "run",
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            "2",
-            "--realtime",
-            "--no-fifo",
-            "--log",
-            str(log),
-        ],
+        hil_argv("run --axis az --profile yaw-1hz --duration 2 --realtime --no-fifo --log", log),
     )
     assert res.exit_code == 0, res.output
     topics = read_run(log)[0]

@@ -5,7 +5,6 @@ rig was armed, arms nothing (exit 130) - never swallowed, never a traceback."""
 import random
 import signal
 import subprocess
-import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -22,7 +21,7 @@ from hil.loop.run import RunRequest, run_test
 from hil.loop.safety import SafetyMonitor
 from hil.loop.scheduler import LoopFault, Scheduler
 from hil.rig.stop import StopRequested
-from tests.conftest import ROOT
+from tests.conftest import HIL, hil_argv, ROOT
 
 SAFE = int(Status.SAFE_STATE)
 CMD = [R.INDEX["az_command_v"], R.INDEX["el_command_v"]]
@@ -33,20 +32,7 @@ SWALLOWED_S = 1.0
 
 
 def _command(log):
-    return [
-        sys.executable,
-        "-m",
-        "hil.cli.entry",
-        "run",
-        "--axis",
-        "az",
-        "--profile",
-        "yaw-1hz",
-        "--duration",
-        DURATION_S,
-        "--log",
-        str(log),
-    ]
+    return HIL + hil_argv("run --axis az --profile yaw-1hz --duration", DURATION_S, "--log", log)
 
 
 def _handlers_installed(pid: int) -> bool:

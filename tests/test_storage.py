@@ -19,9 +19,7 @@ from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.record.recorder import SHM_PREFIX, remove_stale_rings
 from hil.rig.interface import Status
-from tests.conftest import ROOT
-
-HIL = [sys.executable, "-m", "hil.cli.entry"]
+from tests.conftest import HIL, hil_argv, ROOT
 
 
 @pytest.fixture
@@ -110,17 +108,7 @@ def test_an_unwritable_or_uncreatable_log_folder_is_refused_before_arming(tmp_pa
         for log, words in cases:
             res = CliRunner().invoke(
                 main,
-                [
-                    "run",
-                    "--axis",
-                    "az",
-                    "--profile",
-                    "yaw-1hz",
-                    "--duration",
-                    "2",
-                    "--log",
-                    str(log),
-                ],
+                hil_argv("run --axis az --profile yaw-1hz --duration 2 --log", log),
             )
             assert res.exit_code == 2, (log, res.output)
             assert words in res.output and "Traceback" not in res.output
@@ -222,19 +210,7 @@ def test_a_killed_realtime_run_leaves_no_shared_memory(tmp_path):
     log = tmp_path / "k.mcap"
     proc = subprocess.Popen(
         HIL
-        + [
-            "run",
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            "30",
-            "--realtime",
-            "--no-fifo",
-            "--log",
-            str(log),
-        ],
+        + hil_argv("run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log", log),
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

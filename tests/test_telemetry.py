@@ -16,7 +16,7 @@ import zenoh
 from hil.record import layout as R
 from hil.cli.monitor import query_status
 from hil.record.telemetry import FIELDS, TelemetryPacker, decode, session_config
-from tests.conftest import PROFILES, ROOT
+from tests.conftest import HIL, hil_argv, PROFILES, ROOT
 
 
 def free_port() -> int:
@@ -99,25 +99,13 @@ def live_run(tmp_path_factory):
         "hil/test/events", lambda s: events.append(json.loads(s.payload.to_bytes()))
     )
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "hil.cli.main",
-            "run",
-            "--rig",
-            str(rig),
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            "6",
-            "--realtime",
-            "--no-fifo",
-            "--json",
-            "--log",
-            str(tmp / "t.mcap"),
-        ],
+        HIL
+        + hil_argv(
+            "run --rig",
+            rig,
+            "--axis az --profile yaw-1hz --duration 6 --realtime --no-fifo --json --log",
+            tmp / "t.mcap",
+        ),
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -179,24 +167,13 @@ def test_a_taken_telemetry_port_is_refused_before_arming(tmp_path, stand_in):
     )
     try:
         res = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "hil.cli.main",
-                "run",
-                "--rig",
-                str(rig),
-                "--axis",
-                "az",
-                "--profile",
-                "yaw-1hz",
-                "--duration",
-                "5",
-                "--realtime",
-                "--no-fifo",
-                "--log",
-                str(tmp_path / "x.mcap"),
-            ],
+            HIL
+            + hil_argv(
+                "run --rig",
+                rig,
+                "--axis az --profile yaw-1hz --duration 5 --realtime --no-fifo --log",
+                tmp_path / "x.mcap",
+            ),
             cwd=ROOT,
             capture_output=True,
             text=True,
@@ -213,18 +190,7 @@ def test_a_taken_telemetry_port_is_refused_before_arming(tmp_path, stand_in):
 def test_monitor_once_json_when_no_rig_is_there():
     port = free_port()
     res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "hil.cli.main",
-            "monitor",
-            "--once",
-            "--json",
-            "--rig-id",
-            "nobody",
-            "--connect",
-            f"tcp/127.0.0.1:{port}",
-        ],
+        HIL + hil_argv("monitor --once --json --rig-id nobody --connect", f"tcp/127.0.0.1:{port}"),
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -239,18 +205,7 @@ def test_the_console_renders_in_a_pseudo_terminal():
     master, slave = pty.openpty()
     env = dict(os.environ, COLUMNS="120", LINES="30", TERM="xterm-256color")
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "hil.cli.main",
-            "monitor",
-            "--rig-id",
-            "x",
-            "--connect",
-            f"tcp/127.0.0.1:{port}",
-            "--duration",
-            "2",
-        ],
+        HIL + hil_argv("monitor --rig-id x --connect", f"tcp/127.0.0.1:{port}", "--duration 2"),
         cwd=ROOT,
         stdin=slave,
         stdout=slave,
@@ -308,24 +263,13 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
         f'config_file = "{tmp_path / "rig.json5"}"\nabort = true\n'
     )
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "hil.cli.main",
-            "run",
-            "--rig",
-            str(rig),
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            "20",
-            "--realtime",
-            "--no-fifo",
-            "--log",
-            str(tmp_path / "s.mcap"),
-        ],
+        HIL
+        + hil_argv(
+            "run --rig",
+            rig,
+            "--axis az --profile yaw-1hz --duration 20 --realtime --no-fifo --log",
+            tmp_path / "s.mcap",
+        ),
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -348,18 +292,7 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
         # hil abort with the viewer's credentials: not accepted, non-zero exit
         viewer = _client_config(tmp_path / "viewer.json5", endpoint, "viewer", "view-pass")
         res = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "hil.cli.main",
-                "abort",
-                "--rig-id",
-                "sec",
-                "--config",
-                str(viewer),
-                "--timeout",
-                "3",
-            ],
+            HIL + hil_argv("abort --rig-id sec --config", viewer, "--timeout 3"),
             cwd=ROOT,
             capture_output=True,
             text=True,
