@@ -123,6 +123,7 @@ class SimulatedRig(RigLifecycle):
         self.last_volts = (0.0, 0.0)
         self.faults = faults.faults if faults else []
         self._loop_start_s = loop_start_s  # fault times are loop times
+        self._t_last_read = -math.inf  # the previous read's loop time (faults it passed over)
         self._stuck_value: dict[int, float] = {}
         self._frame_lost = False
         self._extra_torque = [0.0, 0.0]
@@ -176,6 +177,7 @@ class SimulatedRig(RigLifecycle):
             late = max(0.0, self._tick * self.period - self._loop_start_s)
             self._loop_start_s += late
             self.plant.p[gd.P_T0] = self._planned_t0 + late
+        self._t_last_read = -math.inf
 
     def safe(self) -> None:
         self._set_output(0.0, 0.0)
@@ -269,7 +271,9 @@ class SimulatedRig(RigLifecycle):
             enc[0], enc[1] = self._encoder_counts()
         t = self._tick * self.period
         if self.faults:
-            self._faults_after(t - self._loop_start_s, sample)
+            t_loop = t - self._loop_start_s
+            self._faults_after(self._t_last_read, t_loop, sample)
+            self._t_last_read = t_loop
         sample.t = t
         sample.tick = self._tick
         sample.status = int(status)
@@ -298,9 +302,9 @@ class SimulatedRig(RigLifecycle):
             elif f.kind == "disturbance_torque":
                 self._extra_torque[0 if f.axis == "az" else 1] += f.torque_nm
 
-    def _faults_after(self, t: float, sample: RawSample) -> None:
+    def _faults_after(self, t_prev: float, t: float, sample: RawSample) -> None:
         for f in self.faults:
-            if f.kind in _SAMPLE_FAULTS and f.active(t):
+            if f.kind in _SAMPLE_FAULTS and f.due(t_prev, t):
                 if f.kind == "nan_value":
                     sample.gyro_dps[f.channel] = math.nan
                 elif f.kind == "encoder_jump":

@@ -351,7 +351,9 @@ def test_the_stall_limit_is_the_rig_files(tmp_path):
         extra=("--realtime", "--no-fifo"),
         duration="2",
     )
-    assert "the loop stalled" not in res.output
+    assert res.exit_code == 0, res.output
+    # the stall did happen (a test that passed because the stall never came would prove nothing)
+    assert json.loads(res.output)["timing"]["compute_max_us"] >= 290e3
 
 
 @pytest.mark.parametrize(

@@ -188,3 +188,35 @@ def test_fault_toggles_stuck_noise_burst_delay_step(sim_rig):
     za = np.array([s[2][2] for s in a[600:700]])
     zb = np.array([s[2][2] for s in b[595:695]])
     assert np.max(np.abs(za - zb)) < 0.5  # equal up to noise (0.07 deg/s per sample)
+
+
+def test_a_fault_window_between_two_reads_fires_once(sim_rig):
+    # on the wall clock a late tick is skipped, and its read with it: a one-off fault whose whole
+    # window falls between two reads (here 1 ms inside ticks skipped at t = 0.100-0.102 s) must
+    # still happen, once, on the next read, not silently never (the stall-limit test once passed
+    # a 300 ms stall over this way)
+    from hil.config.faults import Fault, FaultPlan
+
+    plan = FaultPlan(
+        faults=[
+            Fault(kind="encoder_jump", axis="az", offset_deg=10.0, start_s=0.1005, end_s=0.1015)
+        ]
+    )
+    rig = SimulatedRig(sim_rig.spec, at_rest(), 1, plan)
+    clean = SimulatedRig(sim_rig.spec, at_rest(), 1)
+    s, c = RawSample(), RawSample()
+    jumps = []
+    for r in (rig, clean):
+        r.arm()
+    for k in range(200):
+        for r in (rig, clean):
+            r.tick_source.wait()
+        if 100 < k < 103:
+            continue  # ticks 101 and 102 skipped: no read
+        rig.read(s)
+        clean.read(c)
+        jumps.append(int(s.encoder_counts[0] - c.encoder_counts[0]))
+    cpr = sim_rig.spec.axes.az.encoder_counts_per_rev
+    step = int(round(10.0 / 360.0 * cpr))
+    assert [j for j in jumps if j] == [step]  # once, on the read at tick 103
+    assert jumps[101] == step

@@ -79,6 +79,17 @@ class Fault(StrictModel):
     def active(self, t: float) -> bool:
         return t >= self.start_s and (self.end_s is None or t < self.end_s)
 
+    def due(self, t_prev: float, t: float) -> bool:
+        """Whether a read at ``t`` (the previous read at ``t_prev``) applies this fault.
+
+        Active at ``t``, or its whole window fell between the two reads (ticks skipped on the
+        wall clock): a one-off fault such as a stall then happens once, on the first read after
+        its window, instead of never.
+        """
+        if self.active(t):
+            return True
+        return self.end_s is not None and t_prev < self.start_s and t >= self.end_s
+
 
 class FaultPlan(StrictModel):
     faults: Annotated[list[Fault], Field(max_length=1000)] = []
