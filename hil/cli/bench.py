@@ -9,9 +9,10 @@ from pathlib import Path
 
 import click
 
-from hil.config.profiles import find_profile, profiles_dir
-from hil.config.rigfile import load_rig
-from hil.loop.run import RunRequest, run_test
+from hil.config.profiles import find_profile
+from hil.cli.common import rig_or_exit
+from hil.loop.run import CONTROLLERS, RunRequest, run_test
+from hil.cli import options as opt
 from hil.loop.scheduler import LoopFault
 
 
@@ -21,22 +22,16 @@ def bench_group() -> None:
 
 
 @bench_group.command("realtime")
-@click.option(
-    "--duration",
-    type=click.FloatRange(min=1, max=86400),
-    default=60.0,
-    show_default=True,
-    help="Seconds of loop at the rig's rate on the wall clock.",
-)
+@opt.number("--duration", 1, 86400, 60.0, "Seconds of loop at the rig's rate on the wall clock.")
 @click.option("--no-fifo", is_flag=True, help="Do not ask for SCHED_FIFO (normal priority).")
-@click.option("--controller", default="sdf-lqr", show_default=True)
-@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
-@click.option("--json", "as_json", is_flag=True)
+@opt.controller(CONTROLLERS, "sdf-lqr")
+@opt.rig()
+@opt.as_json()
 def bench_realtime(duration, no_fifo, controller, rig_path, as_json):
     """The full pipeline (software plant, sensing, Kalman filters, controller, safety checks,
     MCAP log in its recorder process) paced by the wall clock: lateness p50/p99/p99.9/max,
     compute time p50/p99, overruns per 10^4 ticks."""
-    rig = load_rig(rig_path or profiles_dir() / "rigs" / "simulated.toml")
+    rig = rig_or_exit(rig_path)
     with tempfile.TemporaryDirectory() as tmp:
         req = RunRequest(
             rig=rig,

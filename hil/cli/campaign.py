@@ -9,6 +9,8 @@ import time
 from pathlib import Path
 
 import click
+
+from hil.cli import options as opt
 from rich.console import Console
 from rich.progress import (
     BarColumn,
@@ -106,26 +108,16 @@ class _Display:
 
 
 @click.command("campaign")
-@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
-@click.option(
-    "--rig",
-    "rig_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Run on this rig file instead of the campaign's.",
-)
+@click.argument("file", type=opt.FILE)
+@opt.rig("Run on this rig file instead of the campaign's.")
 @click.option(
     "--jobs",
     type=click.IntRange(min=1, max=256),
     default=None,
     help="Parallel runs on the software plant (default: all cores). Bench: always 1.",
 )
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Output folder (default: runs/<campaign name>/<start time>).",
+@opt.path(
+    "--out", "out_dir", "Output folder (default: runs/<campaign name>/<start time>).", folder=True
 )
 @click.option("--resume", is_flag=True, help="Complete an interrupted campaign in --out.")
 @click.option("--yes", is_flag=True, help="Bench: arm the rig without asking before each run.")
@@ -136,7 +128,7 @@ class _Display:
     show_default=True,
     help="Write the Markdown report into the output folder at the end.",
 )
-@click.option("--json", "as_json", is_flag=True, help="Print every run's result as JSON.")
+@opt.as_json("Print every run's result as JSON.")
 def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_json):
     """Run a test campaign: profiles x controllers x axes x seeds, then its report.
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import click
 
@@ -16,6 +15,7 @@ from hil.estimation.filter_analysis import (
     thesis_comparison,
 )
 from hil.loop.run import CONTROLLERS
+from hil.cli import options as opt
 from hil.cli.common import (
     fail,
     rig_or_exit,
@@ -23,20 +23,14 @@ from hil.cli.common import (
 
 
 @click.command()
-@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
-@click.option("--axis", type=click.Choice(["az", "el"]), default=None, help="Default: both.")
-@click.option(
-    "--controller",
-    type=click.Choice(list(CONTROLLERS)),
-    default=None,
-    help="Default: every controller the rig file configures.",
-)
-@click.option(
+@opt.rig()
+@opt.axis(required=False, help="Default: both.")
+@opt.controller(CONTROLLERS, None, "Default: every controller the rig file configures.")
+@opt.path(
     "--plot",
     "plot_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Write open-loop Bode plots (Figs 3.23-3.30) and stiffness plots here.",
+    "Write open-loop Bode plots (Figs 3.23-3.30) and stiffness plots here.",
+    folder=True,
 )
 @click.option(
     "--tune",
@@ -44,28 +38,10 @@ from hil.cli.common import (
     help="Find the most aggressive gains meeting --pm / --gm (standard: the design "
     "frequency; the others: their acceleration gain) and report with them.",
 )
-@click.option(
-    "--pm",
-    type=click.FloatRange(min=1, max=89),
-    default=30.0,
-    show_default=True,
-    help="Target phase margin for --tune, deg.",
-)
-@click.option(
-    "--gm",
-    type=click.FloatRange(min=0.5, max=40),
-    default=6.0,
-    show_default=True,
-    help="Target gain margin for --tune, dB.",
-)
-@click.option(
-    "--write",
-    "write_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="With --tune: write the rig file with the tuned values here.",
-)
-@click.option("--json", "as_json", is_flag=True)
+@opt.number("--pm", 1, 89, 30.0, "Target phase margin for --tune, deg.")
+@opt.number("--gm", 0.5, 40, 6.0, "Target gain margin for --tune, dB.")
+@opt.path("--write", "write_path", "With --tune: write the rig file with the tuned values here.")
+@opt.as_json()
 def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_json):
     """Gains, margins, closed-loop stability and dynamic stiffness of each controller (3.4)."""
     import warnings
@@ -133,44 +109,28 @@ def analyze_group() -> None:
 
 
 @analyze_group.command("filter")
-@click.option(
+@opt.number(
     "--q",
-    "q",
-    type=click.FloatRange(min=0, min_open=True),
-    default=None,
-    help="Modeling noise covariance, (deg/s^3)^2 per step (default: the thesis's 1e9, "
+    0,
+    None,
+    None,
+    "Modeling noise covariance, (deg/s^3)^2 per step (default: the thesis's 1e9, "
     "or 125000 with --rate-only).",
+    low_open=True,
 )
-@click.option(
-    "--r-rate",
-    type=click.FloatRange(min=0, min_open=True),
-    default=0.0054,
-    show_default=True,
-    help="Gyro noise covariance, (deg/s)^2.",
-)
-@click.option(
+@opt.number("--r-rate", 0, None, 0.0054, "Gyro noise covariance, (deg/s)^2.", low_open=True)
+@opt.number(
     "--r-accel",
-    type=click.FloatRange(min=0, min_open=True),
-    default=58.25,
-    show_default=True,
-    help="Array angular-acceleration noise covariance, (deg/s^2)^2.",
+    0,
+    None,
+    58.25,
+    "Array angular-acceleration noise covariance, (deg/s^2)^2.",
+    low_open=True,
 )
 @click.option("--rate-only", is_flag=True, help="The rate-only filter of thesis 3.2.4.")
-@click.option(
-    "--dt",
-    type=click.FloatRange(min=1e-6, max=1.0),
-    default=THESIS_DT,
-    show_default=True,
-    help="Filter step, s (0.2 ms = the thesis's 5 kHz).",
-)
-@click.option(
-    "--plot",
-    "plot_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Write Bode plots (Figs. 3.12-3.15 style) to this PNG.",
-)
-@click.option("--json", "as_json", is_flag=True)
+@opt.number("--dt", 1e-6, 1.0, THESIS_DT, "Filter step, s (0.2 ms = the thesis's 5 kHz).")
+@opt.path("--plot", "plot_path", "Write Bode plots (Figs. 3.12-3.15 style) to this PNG.")
+@opt.as_json()
 def analyze_filter(q, r_rate, r_accel, rate_only, dt, plot_path, as_json):
     """Output noise variances and bandwidths of the thesis's Kalman filter (3.2.3, 3.2.4)."""
     if q is None:

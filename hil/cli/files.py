@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 import click
+
+from hil.cli import options as opt
 
 from hil.config.faults import FaultPlan, check_rig_kind
 from hil.config.envelope import check_envelope
@@ -40,14 +41,8 @@ def _classify(data: dict) -> str:
 
 
 @click.command()
-@click.argument("files", nargs=-1, required=True, type=click.Path(dir_okay=False, path_type=Path))
-@click.option(
-    "--rig",
-    "rig_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Rig whose motion-platform envelope profiles are checked against.",
-)
+@click.argument("files", nargs=-1, required=True, type=opt.FILE)
+@opt.rig("Rig whose motion-platform envelope profiles are checked against.")
 def check(files, rig_path):
     """Validate rig, profile, campaign and fault files without touching any hardware.
 
@@ -121,7 +116,7 @@ def check(files, rig_path):
 
 
 @click.command("profiles")
-@click.option("--json", "as_json", is_flag=True)
+@opt.as_json()
 def list_profiles(as_json):
     """List the shipped disturbance profiles."""
     rows = []

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from hil.identify.procedures import identify_friction, identify_noise, identify_sweep
+from hil.cli import options as opt
 from hil.cli.common import (
     rig_or_exit,
 )
@@ -19,24 +20,11 @@ def identify_group() -> None:
 
 
 @identify_group.command("noise")
-@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
-@click.option(
-    "--duration",
-    type=click.FloatRange(min=0.5, max=3600),
-    default=20.0,
-    show_default=True,
-    help="Seconds at rest.",
-)
-@click.option("--seed", type=int, default=1, show_default=True)
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=Path("runs/noise"),
-    show_default=True,
-    help="Folder for the PNG plots.",
-)
-@click.option("--json", "as_json", is_flag=True)
+@opt.rig()
+@opt.number("--duration", 0.5, 3600, 20.0, "Seconds at rest.")
+@opt.seed()
+@opt.path("--out", "out_dir", "Folder for the PNG plots.", folder=True, default=Path("runs/noise"))
+@opt.as_json()
 def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
     """Noise covariance, periodogram, whiteness and Gaussianity of the sensors at rest (3.2.1)."""
     rig = rig_or_exit(rig_path)
@@ -57,25 +45,13 @@ def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
 
 
 @identify_group.command("sweep")
-@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
-@click.option("--axis", type=click.Choice(["az", "el"]), required=True)
-@click.option("--seed", type=int, default=1, show_default=True)
-@click.option(
-    "--amplitude",
-    type=click.FloatRange(min=0.01, max=10),
-    default=2.0,
-    show_default=True,
-    help="Torque command amplitude, V (command units).",
-)
-@click.option("--points", type=click.IntRange(min=10, max=1000), default=120, show_default=True)
-@click.option(
-    "--plot",
-    "plot_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Bode plot PNG (default: runs/identify/sweep-<axis>.png).",
-)
-@click.option("--json", "as_json", is_flag=True)
+@opt.rig()
+@opt.axis()
+@opt.seed()
+@opt.number("--amplitude", 0.01, 10, 2.0, "Torque command amplitude, V (command units).")
+@opt.number("--points", 10, 1000, 120, "Frequencies from 5 to 200 Hz.")
+@opt.path("--plot", "plot_path", "Bode plot PNG (default: runs/identify/sweep-<axis>.png).")
+@opt.as_json()
 def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_json):
     """Torque-command sweep 5-200 Hz -> Bode to array angular acceleration; inertia (3.1.1-3.1.2)."""
     rig = rig_or_exit(rig_path)
@@ -97,26 +73,12 @@ def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_js
 
 
 @identify_group.command("friction")
-@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), default=None)
-@click.option("--axis", type=click.Choice(["az", "el"]), required=True)
-@click.option("--seed", type=int, default=1, show_default=True)
-@click.option(
-    "--rate",
-    "rate_dps",
-    type=click.FloatRange(min=0.1, max=30),
-    default=2.0,
-    show_default=True,
-    help="deg/s, both ways.",
-)
-@click.option(
-    "--span",
-    "span_deg",
-    type=click.FloatRange(min=1, max=360),
-    default=10.0,
-    show_default=True,
-    help="Degrees covered in each direction.",
-)
-@click.option("--json", "as_json", is_flag=True)
+@opt.rig()
+@opt.axis()
+@opt.seed()
+@opt.number("--rate", 0.1, 30, 2.0, "deg/s, both ways.", dest="rate_dps")
+@opt.number("--span", 1, 360, 10.0, "Degrees covered in each direction.", dest="span_deg")
+@opt.as_json()
 def identify_friction_cmd(rig_path, axis, seed, rate_dps, span_deg, as_json):
     """Coulomb friction from constant-rate motion both ways (3.1.3)."""
     rig = rig_or_exit(rig_path)

@@ -7,28 +7,23 @@ import time
 
 import click
 
+from hil.cli import options as opt
 from hil.cli.common import (
     fail,
 )
 
 
 @click.command("monitor")
-@click.option("--rig-id", default="gimbal", show_default=True)
+@opt.rig_id()
 @click.option(
     "--connect",
     default="tcp/127.0.0.1:7447",
     show_default=True,
     help="The rig's endpoint (loopback unless --config says otherwise).",
 )
-@click.option(
-    "--config",
-    "config_file",
-    type=click.Path(dir_okay=False, exists=True),
-    default=None,
-    help="A Zenoh JSON5 config file (replaces the loopback defaults).",
-)
+@opt.zenoh_config(False, "A Zenoh JSON5 config file (replaces the loopback defaults).")
 @click.option("--once", is_flag=True, help="One status snapshot, then exit.")
-@click.option("--json", "as_json", is_flag=True)
+@opt.as_json()
 @click.option("--duration", type=float, default=None, help="Live view: stop after S seconds.")
 def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
     """The operator console (read-only): live per-axis error, rates, torque, timing, faults."""
@@ -52,22 +47,9 @@ def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
 
 
 @click.command("abort")
-@click.option("--rig-id", default="gimbal", show_default=True)
-@click.option(
-    "--config",
-    "config_file",
-    type=click.Path(dir_okay=False, exists=True),
-    required=True,
-    help="Your Zenoh config with your credentials (operator).",
-)
-@click.option(
-    "--timeout",
-    "timeout_s",
-    type=click.FloatRange(min=0.5, max=60),
-    default=5.0,
-    show_default=True,
-    help="Seconds to wait for the rig's confirmation.",
-)
+@opt.rig_id()
+@opt.zenoh_config(True, "Your Zenoh config with your credentials (operator).")
+@opt.number("--timeout", 0.5, 60, 5.0, "Seconds to wait for the rig's confirmation.", "timeout_s")
 def abort_cmd(rig_id, config_file, timeout_s):
     """Ask a running rig to go to the safe state. Exit 0 only when the rig confirms it is
     stopping; exit 2 when no rig accepted it (none running, abort not enabled there, or your
@@ -75,7 +57,7 @@ def abort_cmd(rig_id, config_file, timeout_s):
     import zenoh
 
     key = f"hil/{rig_id}/command/abort"
-    session = zenoh.open(zenoh.Config.from_file(config_file))
+    session = zenoh.open(zenoh.Config.from_file(str(config_file)))
     reply = None
     try:
         end = time.monotonic() + timeout_s

@@ -3,29 +3,21 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import click
 
 from hil.loop.run import CONTROLLERS
 from hil.config.validation import ConfigError
+from hil.cli import options as opt
 from hil.cli.common import (
     fail,
 )
 
 
 @click.command("replay")
-@click.argument("file", type=click.Path(dir_okay=False, exists=True, path_type=Path))
-@click.option(
-    "--speed",
-    type=click.FloatRange(min=0.01, max=1000),
-    default=1.0,
-    show_default=True,
-    help="Republish at this many times real time.",
-)
-@click.option(
-    "--rig-id", default=None, help="Publish under this rig id (default: the log's rig file's)."
-)
+@click.argument("file", type=opt.EXISTING_FILE)
+@opt.number("--speed", 0.01, 1000, 1.0, "Republish at this many times real time.")
+@opt.rig_id(None, "Publish under this rig id (default: the log's rig file's).")
 @click.option(
     "--listen", default=None, help="Loopback endpoint to listen on (default: the rig file's)."
 )
@@ -34,20 +26,15 @@ from hil.cli.common import (
     is_flag=True,
     help="Software-in-the-loop: run the estimator and controller again on the raw signals.",
 )
-@click.option(
-    "--controller",
-    type=click.Choice(list(CONTROLLERS)),
-    default=None,
-    help="With --offline: the controller to run (default: the recorded one).",
+@opt.controller(
+    CONTROLLERS, None, "With --offline: the controller to run (default: the recorded one)."
 )
-@click.option(
+@opt.path(
     "--out",
     "out_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="With --offline: the new log (default: FILE's name + .replay-CONTROLLER.mcap).",
+    "With --offline: the new log (default: FILE's name + .replay-CONTROLLER.mcap).",
 )
-@click.option("--json", "as_json", is_flag=True)
+@opt.as_json()
 def replay_cmd(file, speed, rig_id, listen, offline, controller, out_path, as_json):
     """Republish a recorded run to Zenoh for the console, or replay it offline through the loop."""
     from hil.loop.replay import replay_offline, replay_publish
@@ -73,15 +60,9 @@ def replay_cmd(file, speed, rig_id, listen, offline, controller, out_path, as_js
 
 
 @click.command("salvage")
-@click.argument("file", type=click.Path(dir_okay=False, exists=True, path_type=Path))
-@click.option(
-    "--out",
-    "out_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Output (default: FILE without .partial, or NAME.salvaged.mcap).",
-)
-@click.option("--json", "as_json", is_flag=True)
+@click.argument("file", type=opt.EXISTING_FILE)
+@opt.path("--out", "out_path", "Output (default: FILE without .partial, or NAME.salvaged.mcap).")
+@opt.as_json()
 def salvage_cmd(file, out_path, as_json):
     """Turn a killed run's NAME.mcap.partial into a valid, indexed MCAP (every finished chunk)."""
     from hil.record.salvage import salvage

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import click
 
@@ -15,25 +14,20 @@ from hil.config.rigfile import load_rig
 from hil.loop.run import CONTROLLERS, RunRequest, run_test
 from hil.loop.scheduler import LoopFault
 from hil.config.validation import ConfigError
+from hil.cli import options as opt
 from hil.cli.common import (
     EXIT_FAULT,
     fail,
     default_rig_path,
 )
 
+SETTLE_HELP = "Seconds excluded from the statistics at the start."
+
 
 @click.command()
-@click.option(
-    "--rig",
-    "rig_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Rig file (default: profiles/rigs/simulated.toml).",
-)
-@click.option("--axis", type=click.Choice(["az", "el"]), required=True, help="Axis under test.")
-@click.option(
-    "--controller", type=click.Choice(list(CONTROLLERS)), default="standard", show_default=True
-)
+@opt.rig()
+@opt.axis()
+@opt.controller(CONTROLLERS, "standard")
 @click.option(
     "--profile",
     "profile_name",
@@ -41,28 +35,14 @@ from hil.cli.common import (
     help="Disturbance profile name (see `hil profiles`) or path to a profile file.",
 )
 @click.option("--duration", type=float, default=20.0, show_default=True, help="Seconds.")
-@click.option(
-    "--settle",
-    type=float,
-    default=1.0,
-    show_default=True,
-    help="Seconds excluded from the statistics at the start.",
-)
-@click.option("--seed", type=int, default=1, show_default=True)
-@click.option(
+@click.option("--settle", type=float, default=1.0, show_default=True, help=SETTLE_HELP)
+@opt.seed()
+@opt.path(
     "--log",
     "log_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="MCAP file to write (default: runs/<time>-<axis>-<controller>-<profile>-s<seed>.mcap).",
+    "MCAP file to write (default: runs/<time>-<axis>-<controller>-<profile>-s<seed>.mcap).",
 )
-@click.option(
-    "--faults",
-    "faults_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    default=None,
-    help="Fault plan (TOML, [[faults]]) for the software plant.",
-)
+@opt.path("--faults", "faults_path", "Fault plan (TOML, [[faults]]) for the software plant.")
 @click.option(
     "--allow-envelope",
     is_flag=True,
@@ -80,7 +60,7 @@ from hil.cli.common import (
     is_flag=True,
     help="With --realtime: publish live telemetry over Zenoh (loopback, [telemetry]).",
 )
-@click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
+@opt.as_json("Print the summary as one JSON object.")
 def run(
     rig_path,
     axis,

@@ -1,0 +1,75 @@
+"""The options several commands share, declared once (names, types, ranges and defaults)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+AXES = ("az", "el")
+FILE = click.Path(dir_okay=False, path_type=Path)
+FOLDER = click.Path(file_okay=False, path_type=Path)
+EXISTING_FILE = click.Path(dir_okay=False, exists=True, path_type=Path)
+
+
+def rig(help: str = "Rig file (default: profiles/rigs/simulated.toml).") -> Any:
+    return click.option("--rig", "rig_path", type=FILE, default=None, help=help)
+
+
+def axis(required: bool = True, help: str = "Axis under test.") -> Any:
+    return click.option("--axis", type=click.Choice(AXES), required=required, help=help)
+
+
+def seed() -> Any:
+    return click.option(
+        "--seed", type=int, default=1, show_default=True, help="Seed of the software plant."
+    )
+
+
+def as_json(help: str = "Print the result as one JSON object.") -> Any:
+    return click.option("--json", "as_json", is_flag=True, help=help)
+
+
+def path(flag: str, dest: str, help: str, folder: bool = False, **kw: Any) -> Any:
+    """A file (or, with ``folder``, a folder) option; ``kw`` as for :func:`click.option`."""
+    kw.setdefault("default", None)
+    return click.option(flag, dest, type=FOLDER if folder else FILE, help=help, **kw)
+
+
+def number(
+    flag: str,
+    low: float,
+    high: float | None,
+    default: float | None,
+    help: str,
+    dest: str | None = None,
+    low_open: bool = False,
+) -> Any:
+    """A number option within [low, high] (``low_open``: low itself excluded)."""
+    decls = (flag, dest) if dest else (flag,)
+    kind = click.IntRange if isinstance(low, int) and isinstance(default, int) else click.FloatRange
+    rng = kind(min=low, max=high, min_open=low_open)
+    return click.option(
+        *decls, type=rng, default=default, show_default=default is not None, help=help
+    )
+
+
+def controller(choices, default: str | None, help: str | None = None) -> Any:
+    return click.option(
+        "--controller",
+        type=click.Choice(list(choices)),
+        default=default,
+        show_default=default is not None,
+        help=help,
+    )
+
+
+def rig_id(default: str | None = "gimbal", help: str | None = None) -> Any:
+    return click.option("--rig-id", default=default, show_default=default is not None, help=help)
+
+
+def zenoh_config(required: bool, help: str) -> Any:
+    return click.option(
+        "--config", "config_file", type=EXISTING_FILE, required=required, default=None, help=help
+    )
