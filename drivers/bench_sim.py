@@ -9,8 +9,8 @@ flipped in ``fraction`` of the bytes) to the software plant's faults.
 
 from __future__ import annotations
 
-from hil.config.faults import FaultPlan
-from hil.plant.model import BaseMotionArrays
+from typing import Any
+
 from hil.rig.interface import RawSample, Status
 from hil.config.rigfile import RigFile
 from drivers.serial_frames import FrameFormat
@@ -23,16 +23,12 @@ _SIM_STALE = int(Status.GYRO_STALE | Status.ENCODER_STALE)
 
 
 class BenchSimRig(SimulatedRig):
-    def __init__(
-        self,
-        spec: RigFile,
-        base: BaseMotionArrays,
-        seed: int,
-        faults: FaultPlan | None = None,
-        loop_start_s: float = 0.0,
-        realtime: bool = False,
-    ) -> None:
-        super().__init__(spec, base, seed, faults, loop_start_s, realtime)
+    """The software plant behind a real serial path: its gyro and encoder frames go through
+    the card emulator on a pseudo-terminal and the pyserial driver (arguments as for
+    :class:`SimulatedRig`)."""
+
+    def __init__(self, spec: RigFile, *args: Any, **kwargs: Any) -> None:
+        super().__init__(spec, *args, **kwargs)
         ser = spec.serial
         fmt = FrameFormat.from_rig(spec)
         if ser.port != "pty":
@@ -40,7 +36,7 @@ class BenchSimRig(SimulatedRig):
                 f"serial.port = {ser.port!r}: a bench-sim rig creates its card "
                 "emulator's pseudo-terminal (allowed: 'pty')"
             )
-        self.emulator = CardEmulator(fmt, seed=seed)
+        self.emulator = CardEmulator(fmt, seed=self.seed)
         self.card = SerialCard(self.emulator.port, ser.baudrate, fmt, ser.read_timeout_s)
         self._card_faults = [
             f for f in self.faults if f.kind in ("card_stopped", "card_corruption")
@@ -93,13 +89,5 @@ class BenchSimRig(SimulatedRig):
             self.emulator.close()
 
 
-def build_bench_sim_rig(
-    spec: RigFile,
-    base: BaseMotionArrays,
-    seed: int,
-    faults: FaultPlan | None = None,
-    loop_start_s: float = 0.0,
-    realtime: bool = False,
-) -> BenchSimRig:
-    """Entry point ``hil.rigs: bench-sim`` (see pyproject.toml)."""
-    return BenchSimRig(spec, base, seed, faults, loop_start_s, realtime)
+build_bench_sim_rig = BenchSimRig
+"""Entry point ``hil.rigs: bench-sim`` (see pyproject.toml): the class is the builder."""

@@ -334,13 +334,5 @@ class SimulatedRig(RigLifecycle):
                 )
 
 
-def build_simulated_rig(
-    spec: RigFile,
-    base: BaseMotionArrays,
-    seed: int,
-    faults: FaultPlan | None = None,
-    loop_start_s: float = 0.0,
-    realtime: bool = False,
-) -> SimulatedRig:
-    """Entry point ``hil.rigs: simulated`` (see pyproject.toml)."""
-    return SimulatedRig(spec, base, seed, faults, loop_start_s, realtime)
+build_simulated_rig = SimulatedRig
+"""Entry point ``hil.rigs: simulated`` (see pyproject.toml): the class is the builder."""

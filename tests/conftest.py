@@ -1,4 +1,6 @@
 import sys
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -94,3 +96,19 @@ def hil_argv(*parts) -> list[str]:
     for p in parts:
         out += p.split() if isinstance(p, str) else [str(p)]
     return out
+
+
+def start_realtime_run(log: Path, min_log_bytes: int, timeout_s: float = 60.0, **popen):
+    """``hil run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log LOG`` in a
+    child process, returned once ``LOG.partial`` holds ``min_log_bytes`` (the run is logging;
+    start-up, with imports, the recorder process and the 1 s zeroing, takes 3-10 s on a loaded
+    2-core VM). ``popen``: as for :class:`subprocess.Popen` (cwd is the checkout)."""
+    argv = hil_argv("run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log", log)
+    proc = subprocess.Popen(HIL + argv, cwd=ROOT, **popen)
+    partial = log.with_name(log.name + ".partial")
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and (
+        not partial.exists() or partial.stat().st_size < min_log_bytes
+    ):
+        time.sleep(0.01)
+    return proc

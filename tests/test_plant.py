@@ -127,31 +127,12 @@ def test_elevation_at_45_deg_changes_the_azimuth_inertia_as_eq_2_84(sim_rig):
 
 
 def test_azimuth_rate_squared_term_of_eq_2_86(sim_rig):
-    from hil.plant import dynamics as gd
-
     spec = plant_spec(sim_rig, diagonal=True, centred=True, gravity_mps2=0.0)
     eps, eta_dot = math.radians(30.0), 2.0
     p = make(spec, initial=(0.0, eps))
     p.state[5] = eta_dot
     p.state[9] = 0.0  # azimuth sliding
-    M, h = np.empty((4, 4)), np.empty(4)
-    R_B, w_B, a_B, a_O = np.eye(3), np.zeros(3), np.zeros(3), np.zeros(3)
-    work = [np.empty((4, 3, 3))] + [np.empty((4, 3)) for _ in range(4)]
-    gd.mass_and_bias(
-        p.q.copy(),
-        p.qd.copy(),
-        R_B,
-        w_B,
-        a_B,
-        a_O,
-        0.0,
-        p.params.mass,
-        p.params.cog,
-        p.params.inertia,
-        M,
-        h,
-        *work,
-    )
+    _M, h = p.mass_and_bias()  # base at rest, no gravity
     el = np.diag(spec.plant.elevation.inertia_kgm2)
     # eq. 2.81: J_I2 eps'' + eta'^2 sin eps cos eps (J_I3 - J_I1) = T
     assert h[2] == pytest.approx(

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
-from tests.conftest import HIL, hil_argv, PROFILES, ROOT
+from tests.conftest import HIL, hil_argv, PROFILES, ROOT, start_realtime_run
 
 SIM = PROFILES / "rigs" / "simulated.toml"
 BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
@@ -22,26 +22,8 @@ def run_with(tmp_path, fault: str, rig=SIM, extra=(), duration="4"):
     plan = tmp_path / "plan.toml"
     plan.write_text("[[faults]]\n" + fault)
     log = tmp_path / "f.mcap"
-    res = CliRunner().invoke(
-        main,
-        [
-            "run",
-            "--rig",
-            str(rig),
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            duration,
-            "--json",
-            "--log",
-            str(log),
-            "--faults",
-            str(plan),
-            *extra,
-        ],
-    )
+    argv = hil_argv("run --rig", rig, "--axis az --profile yaw-1hz --duration", duration)
+    res = CliRunner().invoke(main, argv + hil_argv("--json --log", log, "--faults", plan, *extra))
     return res, log
 
 
@@ -143,22 +125,10 @@ def test_accelerometer_saturation_degrades_instead_of_stopping(tmp_path):
 
 def test_sigterm_stops_a_run_safely(tmp_path):
     log = tmp_path / "term.mcap"
-    proc = subprocess.Popen(
-        HIL
-        + hil_argv("run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log", log),
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    # start-up (imports, the recorder process, 1 s zeroing) takes 3-10 s on a loaded 2-core VM:
     # signal once the log holds its first flushed chunk (256 KB, ~0.6 s of ticks)
-    partial = tmp_path / "term.mcap.partial"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and (
-        not partial.exists() or partial.stat().st_size < 300_000
-    ):
-        time.sleep(0.05)
+    proc = start_realtime_run(
+        log, 300_000, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 3, err
@@ -176,20 +146,16 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
     from hil.record.salvage import salvage
 
     log = tmp_path / "k.mcap"
-    proc = subprocess.Popen(
-        HIL
-        + hil_argv("run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log", log),
-        cwd=ROOT,
+    partial = tmp_path / "k.mcap.partial"
+    # until the run has logged a second or two
+    proc = start_realtime_run(
+        log,
+        600_000,
+        120,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
-    partial = tmp_path / "k.mcap.partial"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (
-        not partial.exists() or partial.stat().st_size < 600_000
-    ):
-        time.sleep(0.01)  # until the run has logged a second or two
     time.sleep(0.5)
     os.killpg(proc.pid, signal.SIGKILL)  # the run and its recorder process, no clean-up at all
     killed_unix = time.time()

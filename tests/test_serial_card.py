@@ -14,7 +14,7 @@ from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.rig.interface import RawSample, Status
 from drivers.serial_frames import FRAME_LEN, FrameDecoder, FrameEncoder, FrameFormat
-from tests.conftest import PROFILES
+from tests.conftest import PROFILES, hil_argv
 
 FMT = FrameFormat()
 # single-bit correction on (off by default), the encoder steps of the thesis rig's 1 deg per frame
@@ -150,24 +150,8 @@ def test_the_driver_reads_the_emulator_through_a_real_pty():
 
 def run_bench_sim(tmp_path, *extra, rig=BENCH_SIM, duration="10"):
     log = tmp_path / "bs.mcap"
-    res = CliRunner().invoke(
-        main,
-        [
-            "run",
-            "--rig",
-            str(rig),
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            duration,
-            "--json",
-            "--log",
-            str(log),
-            *extra,
-        ],
-    )
+    argv = hil_argv("run --rig", rig, "--axis az --profile yaw-1hz --duration", duration)
+    res = CliRunner().invoke(main, argv + hil_argv("--json --log", log, *extra))
     out = json.loads(res.stdout.splitlines()[0]) if res.stdout.strip() else None
     return res, out, log
 

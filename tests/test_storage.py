@@ -19,7 +19,7 @@ from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.record.recorder import SHM_PREFIX, remove_stale_rings
 from hil.rig.interface import Status
-from tests.conftest import HIL, hil_argv, ROOT
+from tests.conftest import HIL, hil_argv, ROOT, start_realtime_run
 
 
 @pytest.fixture
@@ -208,17 +208,7 @@ def _rings(pid: int) -> list[str]:
 
 def test_a_killed_realtime_run_leaves_no_shared_memory(tmp_path):
     log = tmp_path / "k.mcap"
-    proc = subprocess.Popen(
-        HIL
-        + hil_argv("run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log", log),
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-    )
-    partial = tmp_path / "k.mcap.partial"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (partial.exists() and partial.stat().st_size):
-        time.sleep(0.05)
+    proc = start_realtime_run(log, 1, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     assert _rings(proc.pid)
     proc.kill()
     proc.wait()

@@ -47,24 +47,9 @@ def main() -> None:
         session.declare_subscriber(
             "hil/bench/telemetry/loop", lambda x: seqs.append(decode(x.payload.to_bytes())[0])
         )
-        cmd = [
-            sys.executable,
-            "-m",
-            "hil.cli.main",
-            "run",
-            "--rig",
-            str(rig),
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            str(args.duration),
-            "--realtime",
-            "--json",
-            "--log",
-            str(Path(tmp) / "t.mcap"),
-        ] + (["--no-fifo"] if args.no_fifo else [])
+        cmd = [sys.executable, "-m", "hil.cli.main", "run", "--rig", str(rig)]
+        cmd += f"--axis az --profile yaw-1hz --duration {args.duration} --realtime --json".split()
+        cmd += ["--log", str(Path(tmp) / "t.mcap")] + (["--no-fifo"] if args.no_fifo else [])
         res = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
         time.sleep(0.5)
         session.close()

@@ -89,41 +89,26 @@ class IdentificationSafety(StrictModel):
 
 
 class SafetySpec(StrictModel):
-    """Limits that send the loop to the safe state (outputs to zero within the tick)."""
+    """Limits that send the loop to the safe state (outputs to zero within the tick). Each
+    field's docstring is its description in error messages."""
 
-    max_stale_ticks: Annotated[
-        int, Field(ge=1, le=100000, description="ticks without a fresh gyro/encoder frame")
-    ] = 5
-    max_frame_errors: Annotated[
-        int,
-        Field(
-            ge=1,
-            le=100000,
-            description="ticks that lost a frame to a CRC error, within frame_error_window_ticks",
-        ),
-    ] = 100
+    model_config = ConfigDict(use_attribute_docstrings=True)
+
+    max_stale_ticks: Annotated[int, Field(ge=1, le=100000)] = 5
+    """ticks without a fresh gyro/encoder frame"""
+    max_frame_errors: Annotated[int, Field(ge=1, le=100000)] = 100
+    """ticks that lost a frame to a CRC error, within frame_error_window_ticks"""
     frame_error_window_ticks: Annotated[int, Field(ge=1, le=1000000)] = 1000
-    max_rate_dps: Annotated[
-        float,
-        Field(
-            gt=0, le=10000, description="relative (gimbal to base) rate per axis, from the encoders"
-        ),
-    ] = 200.0
-    max_angle_deg: Annotated[
-        tuple[Annotated[float, Field(gt=0, le=100000)], Annotated[float, Field(gt=0, le=100000)]],
-        Field(description="|relative angle| per axis (az, el)"),
+    max_rate_dps: Annotated[float, Field(gt=0, le=10000)] = 200.0
+    """relative (gimbal to base) rate per axis, from the encoders"""
+    max_angle_deg: tuple[
+        Annotated[float, Field(gt=0, le=100000)], Annotated[float, Field(gt=0, le=100000)]
     ] = (360.0, 60.0)
-    max_torque_at_limit_s: Annotated[
-        float, Field(gt=0, le=3600, description="time a torque command may stay at its limit")
-    ] = 0.5
-    max_stall_ms: Annotated[
-        float,
-        Field(
-            gt=0,
-            le=10000,
-            description="wall clock: longest one tick may be late, skipped or computing",
-        ),
-    ] = 20.0
+    """|relative angle| per axis (az, el)"""
+    max_torque_at_limit_s: Annotated[float, Field(gt=0, le=3600)] = 0.5
+    """time a torque command may stay at its limit"""
+    max_stall_ms: Annotated[float, Field(gt=0, le=10000)] = 20.0
+    """wall clock: longest one tick may be late, skipped or computing"""
     identification: IdentificationSafety = IdentificationSafety()
 
     def for_identification(self) -> SafetySpec:

@@ -193,10 +193,34 @@ class _AccelerationFeedback:
         return u
 
 
-def _notched(notch: SOSFilter | None, accel: float, valid: bool) -> float:
-    """The acceleration through an optional resonance notch (stepped even while invalid, with
-    zero input, so its state is continuous when the array returns)."""
-    return accel if notch is None else notch.step(accel if valid else 0.0)
+class _AccelerationLaw(_AccelerationFeedback):
+    """A law on the measured acceleration (through the optional resonance notch, stepped even
+    while the array is invalid, with zero input, so its state is continuous when it returns);
+    the standard controller while the array is invalid."""
+
+    __slots__ = ()
+
+    def step(
+        self,
+        rate: float,
+        accel: float,
+        accel_valid: bool = True,
+        rate_ref: float = 0.0,
+        rel_angle: float = 0.0,
+    ) -> float:
+        notch = self.notch
+        if notch is not None:
+            accel = notch.step(accel if accel_valid else 0.0)
+        if accel_valid:
+            return self._law(rate, accel, rate_ref)
+        self._hold(rate, rate_ref)
+        return self._fallback(rate, rate_ref)
+
+    def _law(self, rate: float, accel: float, rate_ref: float) -> float:
+        raise NotImplementedError
+
+    def _hold(self, rate: float, rate_ref: float) -> None:
+        """The law's own states while the standard controller has the axis (default: none)."""
 
 
 class LoadTorqueController(_AccelerationFeedback):
@@ -273,7 +297,7 @@ class LoadTorqueController(_AccelerationFeedback):
         return u
 
 
-class AccelerationLoopController(_AccelerationFeedback):
+class AccelerationLoopController(_AccelerationLaw):
     """PII2 outer loop -> acceleration reference; PI inner loop on the measured acceleration.
 
     alpha_ref = kp e + ki int e + kv int int e (rad/s^2), u = Ka (alpha_ref - alpha) +
@@ -290,19 +314,9 @@ class AccelerationLoopController(_AccelerationFeedback):
         self.kp, self.ki, self.kv, self.ka, self.kai = kp, ki, kv, ka, kai
         self.i1 = self.i2 = self.ia = 0.0
 
-    def step(
-        self,
-        rate: float,
-        accel: float,
-        accel_valid: bool = True,
-        rate_ref: float = 0.0,
-        rel_angle: float = 0.0,
-    ) -> float:
+    def _law(self, rate: float, accel: float, rate_ref: float) -> float:
         e = rate_ref - rate
         dt = self.dt
-        accel = _notched(self.notch, accel, accel_valid)
-        if not accel_valid:
-            return self._fallback(rate, rate_ref)
         i1 = self.i1 + e * dt
         i2 = self.i2 + i1 * dt
         a_ref = self.kp * e + self.ki * i1 + self.kv * i2
@@ -325,7 +339,7 @@ class AccelerationLoopController(_AccelerationFeedback):
         return u
 
 
-class StateDerivativeController(_AccelerationFeedback):
+class StateDerivativeController(_AccelerationLaw):
     """u = -(k_int int theta + k_theta theta + k_omega omega + k_alpha alpha), theta =
     int (omega - omega_ref): the state-derivative LQR of 2.4.4 in its well-posed form
     (:mod:`hil.control.design`); k_alpha is the electronic inertia.
@@ -352,22 +366,16 @@ class StateDerivativeController(_AccelerationFeedback):
         self.theta = 0.0
         self.integral = 0.0
 
-    def step(
-        self,
-        rate: float,
-        accel: float,
-        accel_valid: bool = True,
-        rate_ref: float = 0.0,
-        rel_angle: float = 0.0,
-    ) -> float:
+    def _hold(self, rate: float, rate_ref: float) -> None:
+        # the attitude error and its integral go on while the standard law has the axis
+        theta = self.theta + (rate - rate_ref) * self.dt
+        self.theta = theta
+        self.integral += theta * self.dt
+
+    def _law(self, rate: float, accel: float, rate_ref: float) -> float:
         w = rate - rate_ref
         dt = self.dt
-        accel = _notched(self.notch, accel, accel_valid)
         theta = self.theta + w * dt
-        if not accel_valid:
-            self.theta = theta
-            self.integral += theta * dt
-            return self._fallback(rate, rate_ref)
         if self.mode:  # back from the fallback: continue from the torque last written
             self.mode = 0
             self.integral = (

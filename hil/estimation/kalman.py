@@ -71,16 +71,6 @@ class RateKalmanFilter:
         self.rate = 0.0
         self.accel = 0.0
 
-    @classmethod
-    def from_spec(cls, dt: float, spec) -> RateKalmanFilter:
-        return cls(
-            dt,
-            spec.q_jerk_deg,
-            spec.r_rate_dps2,
-            spec.r_accel_dps2,
-            rate_only=spec.kind == "rate-only",
-        )
-
     def step(self, rate_meas: float, accel_meas: float, accel_valid: bool = True) -> None:
         """One predict/update (eqs. 2.101-2.105); estimates in ``rate`` and ``accel``."""
         kf = self.kf
@@ -203,6 +193,7 @@ class FusedRateFilter:
 
     @classmethod
     def from_spec(cls, dt: float, spec) -> FusedRateFilter:
+        """The filter of a rig file's ``[estimator.AXIS]`` table at loop step ``dt``."""
         return cls(
             dt,
             spec.q_jerk_deg,

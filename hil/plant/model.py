@@ -202,42 +202,22 @@ class GimbalPlant:
     def hist_head(self) -> int:
         return int(self.iv[gd.I_HEAD])
 
-    def mass_matrix(self) -> np.ndarray:
-        """M(q) of the chain at the current state and base (for tests and analysis)."""
+    def mass_and_bias(self) -> tuple[np.ndarray, np.ndarray]:
+        """M(q) and the bias torques h(q, q', base) of the chain at the current state and base
+        (eqs. 2.78-2.86; for tests and analysis, not the hot path)."""
         M = np.empty((4, 4))
         h = np.empty(4)
         R_B, w_B, a_B, a_O = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
         gd.base_state(self.base.sample(self.t), R_B, w_B, a_B, a_O)
-        R, u, w, a0, c = (
-            np.empty((4, 3, 3)),
-            np.empty((4, 3)),
-            np.empty((4, 3)),
-            np.empty((4, 3)),
-            np.empty((4, 3)),
-        )
-        pr = self.params
+        work = [np.empty((4, 3, 3))] + [np.empty((4, 3)) for _ in range(4)]
+        q, qd, pr = self.q.copy(), self.qd.copy(), self.params
         if pr.p[gd.P_COUPLED] > 0.5:
-            gd.mass_and_bias(
-                self.q.copy(),
-                self.qd.copy(),
-                R_B,
-                w_B,
-                a_B,
-                a_O,
-                pr.p[gd.P_G],
-                pr.mass,
-                pr.cog,
-                pr.inertia,
-                M,
-                h,
-                R,
-                u,
-                w,
-                a0,
-                c,
-            )
+            chain = (pr.p[gd.P_G], pr.mass, pr.cog, pr.inertia)
+            gd.mass_and_bias(q, qd, R_B, w_B, a_B, a_O, *chain, M, h, *work)
         else:
-            gd.decoupled_mass_and_bias(
-                self.q.copy(), self.qd.copy(), R_B, w_B, a_B, self.p, M, h, R, u, w, a0
-            )
-        return M
+            gd.decoupled_mass_and_bias(q, qd, R_B, w_B, a_B, self.p, M, h, *work[:4])
+        return M, h
+
+    def mass_matrix(self) -> np.ndarray:
+        """M(q) of the chain at the current state and base (for tests and analysis)."""
+        return self.mass_and_bias()[0]

@@ -276,18 +276,9 @@ def _rings(buf: np.ndarray, capacity: int) -> tuple[np.ndarray, np.ndarray]:
     )
 
 
-def _recorder_main(
-    shm_name: str,
-    capacity: int,
-    path: str,
-    metadata: dict,
-    with_truth: bool,
-    control,
-    avoid_cpu: int | None,
-    telemetry=None,
-    metric=None,
-    results=None,
-) -> None:
+def _recorder_main(shm_name: str, *record_args) -> None:
+    """The recorder process: :func:`_record` on the ring ``shm_name`` (``record_args``: its
+    arguments after the ring), a failure written into the ring's abort cell for the loop."""
     import errno
     import signal
 
@@ -299,18 +290,7 @@ def _recorder_main(
     cell = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)[H_ABORT : H_ABORT + 1]
     code = 0
     try:
-        _record(
-            shm,
-            capacity,
-            path,
-            metadata,
-            with_truth,
-            control,
-            avoid_cpu,
-            telemetry,
-            metric,
-            results,
-        )
+        _record(shm, *record_args)
     except (OSError, R.LogWriteError) as exc:  # tell the loop: it stops safely with the reason
         full = getattr(exc, "errno", None) in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
         cell[0] = RECORDER_DISK_FULL if full else RECORDER_FAILED
