@@ -98,13 +98,24 @@ def hil_argv(*parts) -> list[str]:
     return out
 
 
+PIPES = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True}
+"""A child's output captured as text (for :func:`hil_process`)."""
+
+
+def hil_process(*parts, **popen) -> subprocess.Popen:
+    """``hil`` started in a child process from the checkout: ``parts`` as for :func:`hil_argv`,
+    ``popen`` as for :class:`subprocess.Popen`."""
+    return subprocess.Popen(HIL + hil_argv(*parts), cwd=ROOT, **popen)
+
+
 def start_realtime_run(log: Path, min_log_bytes: int, timeout_s: float = 60.0, **popen):
     """``hil run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log LOG`` in a
     child process, returned once ``LOG.partial`` holds ``min_log_bytes`` (the run is logging;
     start-up, with imports, the recorder process and the 1 s zeroing, takes 3-10 s on a loaded
     2-core VM). ``popen``: as for :class:`subprocess.Popen` (cwd is the checkout)."""
-    argv = hil_argv("run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log", log)
-    proc = subprocess.Popen(HIL + argv, cwd=ROOT, **popen)
+    proc = hil_process(
+        "run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log", log, **popen
+    )
     partial = log.with_name(log.name + ".partial")
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and (
@@ -112,3 +123,12 @@ def start_realtime_run(log: Path, min_log_bytes: int, timeout_s: float = 60.0, *
     ):
         time.sleep(0.01)
     return proc
+
+
+def invoke_hil(*parts):
+    """``hil`` in this process (click's runner): ``invoke_hil("run --axis az --log", log)``."""
+    from click.testing import CliRunner
+
+    from hil.cli.main import main
+
+    return CliRunner().invoke(main, hil_argv(*parts))

@@ -6,10 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from tests.conftest import hil_argv
-from click.testing import CliRunner
+from tests.conftest import invoke_hil
 
-from hil.cli.main import main
 from hil.control.design import lte_filter
 from hil.record.mcap_read import read_run
 
@@ -43,12 +41,9 @@ def test_the_four_controllers_order_as_the_thesis_at_1hz_azimuth(closed_loop):
 
 def test_the_direct_loop_is_what_hil_run_assembles(closed_loop, tmp_path):
     # the fixture and the command give the same figure, to the last bit
-    res = CliRunner().invoke(
-        main,
-        hil_argv(
-            "run --axis el --profile pitch-2hz --controller sdf-lqr --duration 5 --json --log",
-            tmp_path / "x.mcap",
-        ),
+    res = invoke_hil(
+        "run --axis el --profile pitch-2hz --controller sdf-lqr --duration 5 --json --log",
+        tmp_path / "x.mcap",
     )
     assert res.exit_code == 0, res.output
     rows, summary = closed_loop("sdf-lqr", "pitch-2hz", 5.0, axis="el")
@@ -64,16 +59,13 @@ def test_saturation_switches_to_standard_within_a_tick_without_a_torque_step(tmp
         '[[faults]]\nkind = "channel_saturated"\nchannel = 4\nstart_s = 2.0\nend_s = 3.0\n'
     )
     log = tmp_path / "c.mcap"
-    res = CliRunner().invoke(
-        main,
-        hil_argv(
-            "run --axis az --profile yaw-1hz --controller",
-            controller,
-            "--duration 4 --faults",
-            plan,
-            "--json --log",
-            log,
-        ),
+    res = invoke_hil(
+        "run --axis az --profile yaw-1hz --controller",
+        controller,
+        "--duration 4 --faults",
+        plan,
+        "--json --log",
+        log,
     )
     assert res.exit_code == 0, res.output
     topics, meta = read_run(log)
@@ -161,11 +153,8 @@ def test_with_friction_fed_forward_the_observer_estimates_only_the_models_error(
 def test_dob_ff_leaves_a_bearing_the_base_does_not_turn_to_the_standard_law(tmp_path):
     # pitch motion turns the elevation bearing, not the azimuth one
     log = tmp_path / "p.mcap"
-    res = CliRunner().invoke(
-        main,
-        hil_argv(
-            "run --axis el --profile pitch-1hz --controller dob-ff --duration 3 --json --log", log
-        ),
+    res = invoke_hil(
+        "run --axis el --profile pitch-1hz --controller dob-ff --duration 3 --json --log", log
     )
     assert res.exit_code == 0, res.output
     tick = read_run(log)[0]["/hil/tick"]

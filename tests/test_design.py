@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from tests.conftest import hil_argv
+from tests.conftest import invoke_hil
 from click.testing import CliRunner
 
 from hil.cli.main import main
@@ -112,11 +112,8 @@ def test_all_eight_thesis_designs_are_stable_with_the_thesis_margins():
 
 def test_tune_meets_the_targets_and_writes_a_valid_rig(tmp_path):
     out = tmp_path / "tuned.toml"
-    res = CliRunner().invoke(
-        main,
-        hil_argv(
-            "design --tune --axis az --controller standard --pm 35 --gm 6 --write", out, "--json"
-        ),
+    res = invoke_hil(
+        "design --tune --axis az --controller standard --pm 35 --gm 6 --write", out, "--json"
     )
     assert res.exit_code == 0, res.output
     r = json.loads(res.output)[0]

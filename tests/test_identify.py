@@ -113,19 +113,7 @@ def test_fault_plan_is_applied_and_checked(tmp_path):
     res = CliRunner().invoke(main, ["check", str(plan)])
     assert res.exit_code == 0 and "2 faults" in res.output
     log = tmp_path / "f.mcap"
-    cli_json(
-        "run",
-        "--axis",
-        "az",
-        "--profile",
-        "yaw-1hz",
-        "--duration",
-        "2",
-        "--faults",
-        str(plan),
-        "--log",
-        str(log),
-    )
+    cli_json(*hil_argv("run --axis az --profile yaw-1hz --duration 2 --faults", plan, "--log", log))
     tick = read_run(log)[0]["/hil/tick"]
     t = tick["t"] - tick["t"][0]
     dropped = (t >= 0.5) & (t < 1.0)

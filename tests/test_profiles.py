@@ -23,17 +23,13 @@ def test_every_shipped_profile_loads_and_builds_its_base_motion():
     assert names == {"sinusoid", "sines", "chirp", "random", "recorded"}
 
 
+def chirp(**fields) -> DisturbanceProfile:
+    """A chirp profile (2 deg peak to peak on the yaw axis unless ``fields`` say otherwise)."""
+    return DisturbanceProfile(**{"name": "c", "kind": "chirp", "amplitude_pp_deg": 2.0, **fields})
+
+
 def test_linear_chirp_sweeps_its_instantaneous_frequency():
-    p = DisturbanceProfile(
-        name="c",
-        kind="chirp",
-        motion="yaw",
-        f_start_hz=1.0,
-        f_end_hz=9.0,
-        sweep_s=8.0,
-        amplitude_pp_deg=2.0,
-        taper_s=0.5,
-    )
+    p = chirp(motion="yaw", f_start_hz=1.0, f_end_hz=9.0, sweep_s=8.0, taper_s=0.5)
     pos, vel, acc = p.tables()["yaw"]
     t = np.arange(pos.size) * TABLE_DT
     # at mid-sweep (t = 4 s) the instantaneous frequency is 5 Hz: |acc| / |pos| peaks ~ (2 pi 5)^2
@@ -46,15 +42,8 @@ def test_linear_chirp_sweeps_its_instantaneous_frequency():
 
 
 def test_log_chirp_and_the_rate_and_acceleration_are_derivatives_of_the_position():
-    p = DisturbanceProfile(
-        name="c",
-        kind="chirp",
-        motion="pitch",
-        f_start_hz=0.5,
-        f_end_hz=10.0,
-        sweep_s=10.0,
-        law="log",
-        amplitude_pp_deg=1.0,
+    p = chirp(
+        motion="pitch", f_start_hz=0.5, f_end_hz=10.0, sweep_s=10.0, law="log", amplitude_pp_deg=1.0
     )
     pos, vel, acc = p.tables()["pitch"]
     # trapezoid integration of the tabulated rate gives the position back to 1e-3 of its range

@@ -8,10 +8,8 @@ import time
 import numpy as np
 import pytest
 import zenoh
-from click.testing import CliRunner
 
-from tests.conftest import hil_argv
-from hil.cli.main import main
+from tests.conftest import invoke_hil
 from hil.record.mcap_read import read_run
 from hil.loop.replay import replay_offline, replay_publish
 from hil.record.telemetry import decode, session_config
@@ -20,12 +18,8 @@ from hil.record.telemetry import decode, session_config
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     log = tmp_path_factory.mktemp("rp") / "run.mcap"
-    res = CliRunner().invoke(
-        main,
-        hil_argv(
-            "run --axis el --controller accel-loop --profile pitch-2hz --duration 4 --json --log",
-            log,
-        ),
+    res = invoke_hil(
+        "run --axis el --controller accel-loop --profile pitch-2hz --duration 4 --json --log", log
     )
     assert res.exit_code == 0, res.output
     return log, json.loads(res.output)

@@ -8,7 +8,7 @@ from click.testing import CliRunner
 
 import hil.loop.run as run_module
 from drivers.simulated import SimulatedRig
-from tests.conftest import hil_argv
+from tests.conftest import hil_argv, invoke_hil
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.rig.interface import Status
@@ -45,12 +45,8 @@ def test_azimuth_standard_1hz_matches_the_thesis(az_runs):
 
 
 def test_elevation_is_stabilized_better_than_azimuth(az_runs, tmp_path):
-    res = CliRunner().invoke(
-        main,
-        hil_argv(
-            "run --axis el --profile pitch-1hz --duration 20 --seed 1 --json --log",
-            tmp_path / "e.mcap",
-        ),
+    res = invoke_hil(
+        "run --axis el --profile pitch-1hz --duration 20 --seed 1 --json --log", tmp_path / "e.mcap"
     )
     assert res.exit_code == 0, res.output
     el = json.loads(res.output)

@@ -12,10 +12,19 @@ from click.testing import CliRunner
 
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
-from tests.conftest import HIL, hil_argv, PROFILES, ROOT, start_realtime_run
+from tests.conftest import HIL, hil_argv, PROFILES, ROOT, start_realtime_run, invoke_hil
 
 SIM = PROFILES / "rigs" / "simulated.toml"
 BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
+
+
+STALL_300_MS = 'kind = "compute_stall"\nstall_s = 0.3\nstart_s = 1.0\nend_s = 1.001\n'
+"""One tick's read at 1.0 s takes 0.3 s."""
+
+
+def wall_clock_run(tmp_path, fault: str, seconds: int, rig=SIM):
+    """A run paced by the wall clock (without SCHED_FIFO) under the fault plan ``fault``."""
+    return run_with(tmp_path, fault, rig, ("--realtime", "--no-fifo"), str(seconds))
 
 
 def run_with(tmp_path, fault: str, rig=SIM, extra=(), duration="4"):
@@ -100,12 +109,8 @@ def test_driver_exception(tmp_path):
 
 @pytest.mark.realtime
 def test_repeated_overruns_on_the_wall_clock(tmp_path):
-    res, log = run_with(
-        tmp_path,
-        'kind = "compute_stall"\nstall_s = 0.0015\nstart_s = 1.0\n',
-        extra=("--realtime", "--no-fifo"),
-        duration="3",
-    )
+    every_tick_late = 'kind = "compute_stall"\nstall_s = 0.0015\nstart_s = 1.0\n'
+    res, log = wall_clock_run(tmp_path, every_tick_late, 3)
     ticks = tripped(res, log, "20 consecutive overruns")
     t = ticks["t"] - ticks["t"][0]
     assert 1.0 < t[-1] < 1.2
@@ -293,12 +298,7 @@ def test_a_loop_fault_crosses_a_process_boundary():
 def test_one_long_stall_stops_a_wall_clock_run(tmp_path):
     # one tick's read takes 0.3 s (a stall under CPU load measured 272 ms): not a run of
     # consecutive overruns, but the drives held a stale command for 300 ms
-    res, log = run_with(
-        tmp_path,
-        'kind = "compute_stall"\nstall_s = 0.3\nstart_s = 1.0\nend_s = 1.001\n',
-        extra=("--realtime", "--no-fifo"),
-        duration="3",
-    )
+    res, log = wall_clock_run(tmp_path, STALL_300_MS, 3)
     ticks = tripped(res, log, "the loop stalled")
     assert "safety.max_stall_ms = 20" in res.output
     t = ticks["t"] - ticks["t"][0]
@@ -310,13 +310,7 @@ def test_the_stall_limit_is_the_rig_files(tmp_path):
     # a limit above the stall: the run goes on (the limit is data, not a constant)
     rig = tmp_path / "rig.toml"
     rig.write_text(SIM.read_text() + "\n[safety]\nmax_stall_ms = 2000\n")
-    res, _log = run_with(
-        tmp_path,
-        'kind = "compute_stall"\nstall_s = 0.3\nstart_s = 1.0\nend_s = 1.001\n',
-        rig=rig,
-        extra=("--realtime", "--no-fifo"),
-        duration="2",
-    )
+    res, _log = wall_clock_run(tmp_path, STALL_300_MS, 2, rig=rig)
     assert res.exit_code == 0, res.output
     # the stall did happen (a test that passed because the stall never came would prove nothing)
     assert json.loads(res.output)["timing"]["compute_max_us"] >= 290e3
@@ -382,9 +376,8 @@ def test_identification_runs_under_the_safety_monitor(tmp_path):
     # the sweep drives the azimuth open loop; with a tight angle limit it must trip, safely
     rig = tmp_path / "rig.toml"
     rig.write_text(SIM.read_text() + "\n[safety.identification]\nmax_angle_deg = [0.001, 60.0]\n")
-    res = CliRunner().invoke(
-        main,
-        hil_argv("identify sweep --rig", rig, "--axis az --points 10 --plot", tmp_path / "s.png"),
+    res = invoke_hil(
+        "identify sweep --rig", rig, "--axis az --points 10 --plot", tmp_path / "s.png"
     )
     assert res.exit_code == 3, res.output
     assert "az over-angle" in res.output and "safety.max_angle_deg = 0.001" in res.output
@@ -409,10 +402,7 @@ def test_the_first_paced_ticks_run_warm_code(tmp_path):
     # computed 9-23 ms (safety's kernel loading) and skipped 8-22 ticks. Bound: 5 ms, a
     # quarter of the cold cost and far above a warm tick (~0.1 ms) plus this VM's stalls.
     log = tmp_path / "warm.mcap"
-    res = CliRunner().invoke(
-        main,
-        hil_argv("run --axis az --profile yaw-1hz --duration 2 --realtime --no-fifo --log", log),
-    )
+    res = invoke_hil("run --axis az --profile yaw-1hz --duration 2 --realtime --no-fifo --log", log)
     assert res.exit_code == 0, res.output
     topics = read_run(log)[0]
     ticks = topics["/hil/tick"]

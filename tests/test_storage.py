@@ -19,7 +19,7 @@ from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.record.recorder import SHM_PREFIX, remove_stale_rings
 from hil.rig.interface import Status
-from tests.conftest import HIL, hil_argv, ROOT, start_realtime_run
+from tests.conftest import HIL, ROOT, hil_argv, start_realtime_run, invoke_hil
 
 
 @pytest.fixture
@@ -42,21 +42,7 @@ def _run(args, **kw):
 @pytest.mark.parametrize("clock", [[], ["--realtime", "--no-fifo"]])
 def test_a_disk_that_fills_mid_run_stops_safely_and_names_the_partial(tiny_disk, clock):
     log = tiny_disk / "run.mcap"  # a 20 s run logs ~5 MB: the disk fills after ~3 s
-    res = _run(
-        [
-            "run",
-            "--axis",
-            "az",
-            "--profile",
-            "yaw-1hz",
-            "--duration",
-            "20",
-            "--json",
-            "--log",
-            str(log),
-            *clock,
-        ]
-    )
+    res = _run(hil_argv("run --axis az --profile yaw-1hz --duration 20 --json --log", log, *clock))
     assert res.returncode == 3, res.stderr
     assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
     partial = tiny_disk / "run.mcap.partial"
@@ -106,10 +92,7 @@ def test_an_unwritable_or_uncreatable_log_folder_is_refused_before_arming(tmp_pa
         cases.append((ro / "run.mcap", "cannot write"))
     try:
         for log, words in cases:
-            res = CliRunner().invoke(
-                main,
-                hil_argv("run --axis az --profile yaw-1hz --duration 2 --log", log),
-            )
+            res = invoke_hil("run --axis az --profile yaw-1hz --duration 2 --log", log)
             assert res.exit_code == 2, (log, res.output)
             assert words in res.output and "Traceback" not in res.output
     finally:

@@ -16,7 +16,7 @@ import zenoh
 from hil.record import layout as R
 from hil.cli.monitor import query_status
 from hil.record.telemetry import FIELDS, TelemetryPacker, decode, session_config
-from tests.conftest import HIL, hil_argv, PROFILES, ROOT
+from tests.conftest import HIL, hil_argv, PROFILES, ROOT, PIPES, hil_process
 
 
 def free_port() -> int:
@@ -98,19 +98,8 @@ def live_run(tmp_path_factory):
     sub_session.declare_subscriber(
         "hil/test/events", lambda s: events.append(json.loads(s.payload.to_bytes()))
     )
-    proc = subprocess.Popen(
-        HIL
-        + hil_argv(
-            "run --rig",
-            rig,
-            "--axis az --profile yaw-1hz --duration 6 --realtime --no-fifo --json --log",
-            tmp / "t.mcap",
-        ),
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    run_6s = "--axis az --profile yaw-1hz --duration 6 --realtime --no-fifo --json --log"
+    proc = hil_process("run --rig", rig, run_6s, tmp / "t.mcap", **PIPES)
     statuses = []
     deadline = time.monotonic() + 60
     while proc.poll() is None and time.monotonic() < deadline:
@@ -262,19 +251,8 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
         + f'\n[telemetry]\nenabled = true\nrig_id = "sec"\nlisten = "{endpoint}"\n'
         f'config_file = "{tmp_path / "rig.json5"}"\nabort = true\n'
     )
-    proc = subprocess.Popen(
-        HIL
-        + hil_argv(
-            "run --rig",
-            rig,
-            "--axis az --profile yaw-1hz --duration 20 --realtime --no-fifo --log",
-            tmp_path / "s.mcap",
-        ),
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    run_20s = "--axis az --profile yaw-1hz --duration 20 --realtime --no-fifo --log"
+    proc = hil_process("run --rig", rig, run_20s, tmp_path / "s.mcap", **PIPES)
     operator = client(endpoint, "operator", "op-pass")
     try:
         deadline = time.monotonic() + 60
