@@ -29,6 +29,11 @@ import warnings
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hil.config.rigfile import RigFile
+
 LATE_WARNINGS = (209800, 209801, 209802)
 _TERMINALS = {
     "differential": "DIFF",
@@ -39,7 +44,7 @@ _TERMINALS = {
 
 
 class NiDaqIO:
-    def __init__(self, spec) -> None:
+    def __init__(self, spec: RigFile) -> None:
         import nidaqmx  # imported here: the simulated rigs never need the NI package
 
         self.nidaqmx = nidaqmx

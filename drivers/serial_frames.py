@@ -28,6 +28,11 @@ import math
 import struct
 from dataclasses import dataclass
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hil.config.rigfile import RigFile
+
 FRAME_LEN = 28
 _BODY = slice(2, 26)
 
@@ -74,7 +79,7 @@ class FrameFormat:
         )
 
     @classmethod
-    def from_rig(cls, spec) -> FrameFormat:
+    def from_rig(cls, spec: RigFile) -> FrameFormat:
         ax = spec.axes
         return cls.from_spec(
             spec.serial.frame,

@@ -129,7 +129,7 @@ class SimulatedRig(RigLifecycle):
         self._extra_torque = [0.0, 0.0]
 
     @staticmethod
-    def _channel_noise(spec) -> float:
+    def _channel_noise(spec: RigFile) -> float:
         """Per-channel noise (m/s^2) giving the array's target covariance after quantization."""
         pl = spec.plant
         gain = np.sum(AccelerometerArray.from_spec(spec.accelerometers).matrix ** 2, axis=1).mean()

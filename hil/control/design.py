@@ -32,9 +32,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control
-from typing import Literal, get_args
+from typing import TYPE_CHECKING, Literal, get_args
 
+import control
 import numpy as np
 from scipy import signal
 
@@ -45,6 +45,9 @@ from hil.control.laws import (
     StandardController,
     StateDerivativeController,
 )
+
+if TYPE_CHECKING:
+    from hil.config.rigfile import RigFile
 
 ControllerName = Literal["standard", "lte", "accel-loop", "sdf-lqr", "dob", "dob-ff"]
 CONTROLLER_NAMES: tuple[str, ...] = get_args(ControllerName)
@@ -69,12 +72,12 @@ THESIS_MARGINS = {  # (phase margin deg, gain margin dB), 3.4 and rig-parameters
 }
 
 
-def torque_limit(spec, axis: str) -> float:
+def torque_limit(spec: RigFile, axis: str) -> float:
     ax = getattr(spec.axes, axis)
     return ax.output_limit_v * ax.drive_gain_nm_per_v
 
 
-def lte_filter(spec, dt: float) -> np.ndarray:
+def lte_filter(spec: RigFile, dt: float) -> np.ndarray:
     """The load torque estimator's Butterworth low-pass (3.4.2) as second-order sections."""
     c = spec.controllers.lte
     fs = 1.0 / dt
@@ -84,7 +87,7 @@ def lte_filter(spec, dt: float) -> np.ndarray:
     return signal.butter(order, wn, fs=fs, output="sos")
 
 
-def lte_delay_ticks(spec, dt: float) -> float:
+def lte_delay_ticks(spec: RigFile, dt: float) -> float:
     """The estimator's model G'_md of the path from torque command to measured acceleration
     (2.117), as a delay in ticks: the accelerometer delay plus half a tick for the output's
     zero-order hold (its average delay)."""
@@ -113,7 +116,7 @@ def binomial_q(hz: float, order: int, dt: float) -> np.ndarray:
     return signal.tf2sos(b, a)
 
 
-def dob_parts(spec, axis: str, dt: float, table: str = "dob"):
+def dob_parts(spec: RigFile, axis: str, dt: float, table: str = "dob"):
     """(scaled standard gains, Q sections, delay ticks, output notch sections) of ``dob``
     (``table="dob_ff"``: of ``dob-ff``)."""
     cfg = getattr(getattr(spec.controllers, table), axis)
@@ -139,7 +142,7 @@ class AccelLoopGains:
     notch: object = None
 
 
-def accel_loop_gains(spec, axis: str) -> AccelLoopGains:
+def accel_loop_gains(spec: RigFile, axis: str) -> AccelLoopGains:
     """Inner-loop gain Ka = ratio * J; outer PII2 = standard * (J + Ka)/(J Ka) (eq. 2.120)."""
     cfg = getattr(spec.controllers.accel_loop, axis)
     J = getattr(spec.axes, axis).inertia_kgm2
@@ -192,7 +195,7 @@ def sdf_lqr_design(
     return SdfLqrDesign(np.asarray(K).ravel(), inertia_ratio * inertia, np.asarray(poles), A, B)
 
 
-def sdf_lqr_for(spec, axis: str) -> SdfLqrDesign:
+def sdf_lqr_for(spec: RigFile, axis: str) -> SdfLqrDesign:
     w = getattr(spec.controllers.sdf_lqr, axis)
     return sdf_lqr_design(
         getattr(spec.axes, axis).inertia_kgm2,
@@ -205,7 +208,7 @@ def sdf_lqr_for(spec, axis: str) -> SdfLqrDesign:
     )
 
 
-def missing_table(spec, name: str) -> str | None:
+def missing_table(spec: RigFile, name: str) -> str | None:
     """Why the rig file cannot build controller ``name`` - its ``[controllers.X]`` table is
     missing - or None. The one check of it (runs, campaigns, tuning, design)."""
     table = CONTROLLER_TABLES[name]
@@ -214,7 +217,7 @@ def missing_table(spec, name: str) -> str | None:
     return None
 
 
-def make_controller(name: str, axis: str, spec, dt: float):
+def make_controller(name: str, axis: str, spec: RigFile, dt: float):
     """A per-axis controller of :mod:`hil.control.laws` by name, from the rig file."""
     if name not in CONTROLLER_TABLES:
         raise ValueError(f"controller = {name!r}: allowed {', '.join(CONTROLLER_NAMES)}")

@@ -41,8 +41,13 @@ from hil.control.design import (
 from hil.estimation.filter_analysis import steady_state
 from hil.thesis import FREQUENCIES_HZ
 
+from typing import TYPE_CHECKING
 
-def _plant_s(axis: str, spec) -> control.TransferFunction:
+if TYPE_CHECKING:
+    from hil.config.rigfile import RigFile
+
+
+def _plant_s(axis: str, spec: RigFile) -> control.TransferFunction:
     """Continuous torque -> sensor-body rate of the decoupled axis model (drive lag included)."""
     s = control.tf("s")
     pl = spec.plant
@@ -76,9 +81,24 @@ def _delay(d: float, dt: float):
     return n, d - n * dt
 
 
-def sensor_paths(axis: str, spec) -> tuple[control.StateSpace, control.TransferFunction]:
-    """Discrete torque -> [gyro rate, array acceleration] (one realization), and the continuous
-    torque -> rate plant."""
+def sensor_paths(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.TransferFunction]:
+    """Discrete torque -> [gyro rate, array acceleration], and the continuous torque -> rate plant.
+
+    Parameters
+    ----------
+    axis : {'az', 'el'}
+        The axis.
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+
+    Returns
+    -------
+    meas : control.StateSpace
+        Torque command (N m) to [gyro rate (rad/s), array acceleration (rad/s^2)] at the loop's
+        sample time: zero-order hold, sensor lags and transport delays included (one realization).
+    plant : control.TransferFunction
+        The continuous torque -> sensor-body rate plant (3.3.6).
+    """
     dt = 1.0 / spec.loop.rate_hz
     P = _plant_s(axis, spec)
     pl = spec.plant
@@ -112,8 +132,19 @@ def _power(zinv, n: int, dt: float):
     return sys
 
 
-def kalman_ss(spec) -> control.StateSpace:
-    """Steady-state Kalman filter: [gyro rate, array accel] -> [rate, accel] estimates."""
+def kalman_ss(spec: RigFile) -> control.StateSpace:
+    """Steady-state Kalman filter (3.2.3) as a discrete system: [gyro rate, array accel] -> estimates.
+
+    Parameters
+    ----------
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+
+    Returns
+    -------
+    control.StateSpace
+        Two inputs (rate, acceleration measurements), two outputs (rate, acceleration estimates).
+    """
     dt = 1.0 / spec.loop.rate_hz
     est = spec.estimator
     f = steady_state(
@@ -149,12 +180,28 @@ def _notch_ss(sos, dt: float) -> control.StateSpace:
     return control.ss(*signal.zpk2ss(*signal.sos2zpk(sos)), dt)
 
 
-def controller_ss(name: str, axis: str, spec, gains=None) -> control.StateSpace:
+def controller_ss(name: str, axis: str, spec: RigFile, gains=None) -> control.StateSpace:
     """The controller as one discrete state-space system, [w^, a^] -> u (u = -(...) inside).
 
     Built with python-control's ``interconnect`` from the blocks the controller is made of,
     so shared states are shared (no transfer-function algebra, which loses accuracy with the
-    estimator's 8th-order filter).
+    estimator's high-order filter).
+
+    Parameters
+    ----------
+    name : str
+        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
+    axis : {'az', 'el'}
+        The axis.
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    gains : dict, optional
+        Standard-controller gains (``kp``, ``ki``, ``kv``) to use instead of the rig file's.
+
+    Returns
+    -------
+    control.StateSpace
+        Inputs [rate estimate, acceleration estimate], output the torque command (N m).
     """
     dt = 1.0 / spec.loop.rate_hz
     std = gains or getattr(spec.controllers.standard, axis)
@@ -242,12 +289,30 @@ class LoopAnalysis:
 
 
 def margins_frd(resp: np.ndarray, w: np.ndarray) -> tuple[float, float, float, float]:
-    """(phase margin deg, gain margin, crossover rad/s, phase crossover rad/s) by python-control.
+    """Stability margins of a sampled open-loop frequency response, by python-control.
 
     The loops here are conditionally stable (PII2: three integrators), so below the crossover
     the phase passes -180 deg with |L| > 1 (a gain *reduction* margin). The margins reported,
     as in the thesis, are the smallest phase margin over the gain crossovers and the gain margin
     at the first phase crossover above the first gain crossover.
+
+    Parameters
+    ----------
+    resp : ndarray of complex
+        L(j w) at ``w``.
+    w : ndarray
+        Frequencies, rad/s, increasing.
+
+    Returns
+    -------
+    pm : float
+        Phase margin, deg.
+    gm : float
+        Gain margin (a ratio, not dB; inf when the phase never crosses -180 deg above crossover).
+    wgc : float
+        Gain crossover, rad/s.
+    wpc : float
+        Phase crossover, rad/s.
     """
     frd = control.frd(resp, w)
     gms, pms, _sms, wpcs, wgcs, _wms = control.stability_margins(frd, returnall=True)
@@ -267,11 +332,26 @@ def margins_frd(resp: np.ndarray, w: np.ndarray) -> tuple[float, float, float, f
 _ESTIMATORS: dict[tuple, tuple[control.StateSpace, control.TransferFunction]] = {}
 
 
-def estimator_ss(axis: str, spec) -> tuple[control.StateSpace, control.TransferFunction]:
-    """torque -> [rate^, accel^]: plant, sensors and Kalman filter; and the continuous plant.
+def estimator_ss(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.TransferFunction]:
+    """Torque -> [rate^, accel^]: plant, sensors and Kalman filter in series; and the plant.
 
     Kept per distinct (axis, loop rate, axes, plant, estimator) tables: a design report or a
-    gain search analyses many controllers on one plant."""
+    gain search analyses many controllers on one plant.
+
+    Parameters
+    ----------
+    axis : {'az', 'el'}
+        The axis.
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+
+    Returns
+    -------
+    est : control.StateSpace
+        Torque command to the two estimates, discrete.
+    plant : control.TransferFunction
+        The continuous torque -> rate plant.
+    """
     key = (
         axis,
         spec.loop.rate_hz,
@@ -285,13 +365,33 @@ def estimator_ss(axis: str, spec) -> tuple[control.StateSpace, control.TransferF
     return _ESTIMATORS[key]
 
 
-def loop_response(name: str, axis: str, spec, freq_hz: np.ndarray, gains=None) -> np.ndarray:
-    """The open loop at freq_hz, broken where the thesis breaks it (3.4).
+def loop_response(
+    name: str, axis: str, spec: RigFile, freq_hz: np.ndarray, gains=None
+) -> np.ndarray:
+    """The open loop at ``freq_hz``, broken where the thesis breaks it (3.4).
 
     Single-loop controllers (standard, sdf-lqr) at the torque command: L = -(C_w E_w + C_a E_a).
     Cascades at the outer (speed) controller's output with the inner loop closed, which is how
     the thesis's Figs 3.25-3.28 show the "controlled system": the load torque estimator's loop
     (u = u_c - F (J a^ - D u)) and the inner acceleration loop (u = inner (a_ref - a^)).
+
+    Parameters
+    ----------
+    name : str
+        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
+    axis : {'az', 'el'}
+        The axis.
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    freq_hz : ndarray
+        Frequencies, Hz (below the Nyquist frequency).
+    gains : dict, optional
+        Standard-controller gains (``kp``, ``ki``, ``kv``) to use instead of the rig file's.
+
+    Returns
+    -------
+    ndarray of complex
+        L(j 2 pi f) at each frequency.
     """
     est, _P = estimator_ss(axis, spec)
     w = 2 * np.pi * freq_hz
@@ -336,7 +436,25 @@ def loop_response(name: str, axis: str, spec, freq_hz: np.ndarray, gains=None) -
     raise ValueError(f"unknown controller {name!r}")
 
 
-def closed_loop_poles(name: str, axis: str, spec, gains=None) -> np.ndarray:
+def closed_loop_poles(name: str, axis: str, spec: RigFile, gains=None) -> np.ndarray:
+    """Poles of the closed discrete loop (stable iff every one is inside the unit circle).
+
+    Parameters
+    ----------
+    name : str
+        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
+    axis : {'az', 'el'}
+        The axis.
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    gains : dict, optional
+        Standard-controller gains (``kp``, ``ki``, ``kv``) to use instead of the rig file's.
+
+    Returns
+    -------
+    ndarray of complex
+        The z-plane poles of plant, sensors, filter and controller in feedback.
+    """
     est, _P = estimator_ss(axis, spec)
     ctrl = controller_ss(name, axis, spec, gains)
     # u = ctrl(est(u)): positive feedback of the series connection (the sign is inside ctrl)
@@ -345,7 +463,26 @@ def closed_loop_poles(name: str, axis: str, spec, gains=None) -> np.ndarray:
     return control.poles(cl)
 
 
-def analyze(name: str, axis: str, spec, gains=None) -> LoopAnalysis:
+def analyze(name: str, axis: str, spec: RigFile, gains=None) -> LoopAnalysis:
+    """Margins, crossovers and closed-loop stability of one controller on one axis (3.4).
+
+    Parameters
+    ----------
+    name : str
+        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
+    axis : {'az', 'el'}
+        The axis.
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    gains : dict, optional
+        Standard-controller gains (``kp``, ``ki``, ``kv``) to use instead of the rig file's.
+
+    Returns
+    -------
+    LoopAnalysis
+        Phase margin (deg), gain margin (dB), gain and phase crossovers (Hz), the largest
+        closed-loop pole magnitude and whether the loop is stable.
+    """
     dt = 1.0 / spec.loop.rate_hz
     freq = np.logspace(-1, np.log10(0.49 / dt), 6000)
     resp = loop_response(name, axis, spec, freq, gains)
@@ -364,9 +501,28 @@ def analyze(name: str, axis: str, spec, gains=None) -> LoopAnalysis:
     )
 
 
-def stiffness(name: str, axis: str, spec, freq_hz: np.ndarray) -> np.ndarray:
-    """|D / theta| in N m/rad over frequency (2.108, 2.121): (1 + L_u) / P_theta, with L_u the
-    loop broken at the plant input (where the disturbance torque enters)."""
+def stiffness(name: str, axis: str, spec: RigFile, freq_hz: np.ndarray) -> np.ndarray:
+    """Dynamic stiffness |D / theta| over frequency (2.108, 2.121).
+
+    (1 + L_u) / P_theta, with L_u the loop broken at the plant input, where the disturbance
+    torque enters.
+
+    Parameters
+    ----------
+    name : str
+        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
+    axis : {'az', 'el'}
+        The axis.
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    freq_hz : ndarray
+        Frequencies, Hz.
+
+    Returns
+    -------
+    ndarray
+        N m/rad at each frequency.
+    """
     est, P = estimator_ss(axis, spec)
     w = 2 * np.pi * freq_hz
     E = est.frequency_response(w, squeeze=False).complex
@@ -376,16 +532,32 @@ def stiffness(name: str, axis: str, spec, freq_hz: np.ndarray) -> np.ndarray:
     return np.abs((1 + L) * 1j * w / Pw)
 
 
-def friction_error_std(name: str, axis: str, spec, base_hz: float) -> float:
-    """Predicted std (rad) of the stabilization error a sinusoidal base motion at base_hz causes
-    through the bearing's Coulomb friction, from the linear loop alone (3.5.3: the friction
-    torque keeps its size and changes direction twice a cycle, so it is a square wave of
-    amplitude F_c): odd harmonics 4 F_c / (pi k) at k base_hz, each divided by the dynamic
-    stiffness |D / theta| (2.108, 2.121) at its frequency, summed in power up to Nyquist.
+def friction_error_std(name: str, axis: str, spec: RigFile, base_hz: float) -> float:
+    """Predicted std of the stabilization error caused through the bearing's Coulomb friction.
 
-    Sensor noise, the stick phase at each reversal and nonlinear parts (saturation, the dob-ff
-    friction feedforward) are not in it; on the shipped rig it is within 2 % of the simulated
-    figure for the standard controller (tests/test_design.py).
+    From the linear loop alone (3.5.3): a sinusoidal base motion at ``base_hz`` makes the
+    friction torque a square wave of amplitude F_c (it keeps its size and changes direction twice
+    a cycle): odd harmonics 4 F_c / (pi k) at k base_hz, each divided by the dynamic stiffness
+    |D / theta| at its frequency, summed in power up to Nyquist. Sensor noise, the stick phase
+    at each reversal and nonlinear parts (saturation, the dob-ff friction feedforward) are not in
+    it; on the shipped rig it is within 2 % of the simulated figure for the standard controller
+    (tests/test_design.py).
+
+    Parameters
+    ----------
+    name : str
+        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
+    axis : {'az', 'el'}
+        The axis.
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    base_hz : float
+        Frequency of the base motion, Hz.
+
+    Returns
+    -------
+    float
+        Standard deviation of the stabilization error, rad.
     """
     fc = getattr(spec.axes, axis).coulomb_friction_nm
     nyquist = 0.5 * spec.loop.rate_hz
@@ -394,8 +566,24 @@ def friction_error_std(name: str, axis: str, spec, base_hz: float) -> float:
     return float(np.sqrt(0.5 * np.sum(amp * amp)))
 
 
-def design_report(spec, axes=("az", "el"), controllers=None) -> list[dict]:
-    """What `hil design --json` prints: one object per axis and controller."""
+def design_report(spec: RigFile, axes=("az", "el"), controllers=None) -> list[dict]:
+    """What ``hil design --json`` prints: one object per axis and controller.
+
+    Parameters
+    ----------
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    axes : sequence of {'az', 'el'}, optional
+        The axes (default both).
+    controllers : sequence of str, optional
+        Controller names (default: every controller the rig file configures).
+
+    Returns
+    -------
+    list of dict
+        Per axis and controller: gains, margins, crossovers, stability, the thesis's margins,
+        the predicted Table 3.1 friction errors and the fallback's margins.
+    """
     from hil.control.design import CONTROLLER_NAMES, CONTROLLER_TABLES, make_controller
 
     rows = []
@@ -455,8 +643,18 @@ def _gains(ctl) -> dict:
     return out
 
 
-def plot_design(spec, rows: list[dict], out_dir) -> None:
-    """Open-loop Bode plots (cf. Figs 3.23-3.30) and dynamic stiffness plots, one PNG each."""
+def plot_design(spec: RigFile, rows: list[dict], out_dir) -> None:
+    """Open-loop Bode plots (cf. Figs 3.23-3.30) and dynamic stiffness plots, one PNG each.
+
+    Parameters
+    ----------
+    spec : RigFile
+        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    rows : list of dict
+        A :func:`design_report` result.
+    out_dir : path-like
+        Folder for the PNG files (created when missing).
+    """
     from pathlib import Path
 
     import matplotlib

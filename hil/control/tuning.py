@@ -19,8 +19,13 @@ import tomlkit
 from hil.control.design import CONTROLLER_TABLES, missing_table
 from hil.control.loop_model import analyze
 
+from typing import TYPE_CHECKING
 
-def _meets(name: str, axis: str, spec, pm: float, gm: float, gains=None) -> bool:
+if TYPE_CHECKING:
+    from hil.config.rigfile import RigFile
+
+
+def _meets(name: str, axis: str, spec: RigFile, pm: float, gm: float, gains=None) -> bool:
     a = analyze(name, axis, spec, gains)
     return a.stable and a.phase_margin_deg >= pm and a.gain_margin_db >= gm
 
@@ -38,14 +43,46 @@ def _bisect(ok, lo: float, hi: float, steps: int = 14) -> float | None:
 
 
 def standard_gains(inertia: float, fc: float, ri: float = 2.5, rv: float = 4.0) -> dict:
-    """The design rule: kp = J w_c, ki = kp w_c / ri, kv = kp (w_c / rv)^2."""
+    """The standard controller's design rule: kp = J w_c, ki = kp w_c / ri, kv = kp (w_c / rv)^2.
+
+    Parameters
+    ----------
+    inertia : float
+        Axis inertia J, kg m^2.
+    fc : float
+        Design (crossover) frequency, Hz; w_c = 2 pi fc.
+    ri, rv : float, optional
+        Ratios of w_c to the integral and double-integral zeros (2.5 and 4 by default).
+
+    Returns
+    -------
+    dict
+        ``kp`` (N m s/rad), ``ki`` (N m/rad), ``kv`` (N m/(rad s)).
+    """
     wc = 2 * math.pi * fc
     kp = inertia * wc
     return {"kp": kp, "ki": kp * wc / ri, "kv": kp * (wc / rv) ** 2}
 
 
-def with_values(spec, table: str, axis: str, **values):
-    """The spec with [controllers.<table>.<axis>] values replaced (a copy; spec is frozen)."""
+def with_values(spec: RigFile, table: str, axis: str, **values):
+    """The spec with ``[controllers.<table>.<axis>]`` values replaced (a copy; spec is frozen).
+
+    Parameters
+    ----------
+    spec : RigFile
+        The validated rig file.
+    table : str
+        The controller table, e.g. ``standard`` or ``sdf_lqr``.
+    axis : {'az', 'el'}
+        The axis.
+    **values
+        Field names and their new values.
+
+    Returns
+    -------
+    RigFile
+        A validated copy.
+    """
     c = spec.controllers
     current = getattr(c, table)
     new_axis = getattr(current, axis).model_copy(update=values)
@@ -67,8 +104,39 @@ TUNABLE = ("standard", *_KNOBS)
 """The controllers `hil design --tune` tunes by default (lte has no gain of its own)."""
 
 
-def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple[dict, object]:
-    """(the tuned values, the rig spec with them) for one axis and controller."""
+def tune(
+    spec: RigFile, axis: str, name: str, pm: float = 30.0, gm: float = 6.0
+) -> tuple[dict, object]:
+    """The most aggressive gains of one controller on one axis that meet the target margins.
+
+    Bisects the controller's knob (the standard law's design frequency, the others' acceleration
+    gain or bandwidth) with the loop model of :mod:`hil.control.loop_model`.
+
+    Parameters
+    ----------
+    spec : RigFile
+        The validated rig file.
+    axis : {'az', 'el'}
+        The axis.
+    name : str
+        A controller name.
+    pm : float, optional
+        Target phase margin, deg.
+    gm : float, optional
+        Target gain margin, dB.
+
+    Returns
+    -------
+    values : dict
+        The tuned knob (and, for the standard law, its gains).
+    spec : RigFile
+        The rig file with them.
+
+    Raises
+    ------
+    ValueError
+        When no value in the knob's range meets the margins, or the controller's table is missing.
+    """
     J = getattr(spec.axes, axis).inertia_kgm2
     if name in ("standard", "lte"):
 
@@ -113,7 +181,17 @@ def tune(spec, axis: str, name: str, pm: float = 30.0, gm: float = 6.0) -> tuple
 
 
 def write_rig(source_text: str, updates: list[tuple[str, str, dict]], path: Path) -> None:
-    """Write the rig file with [controllers.<table>.<axis>] values replaced, comments kept."""
+    """Write the rig file with ``[controllers.<table>.<axis>]`` values replaced, comments kept.
+
+    Parameters
+    ----------
+    source_text : str
+        The rig file's TOML text.
+    updates : list of (table, axis, values)
+        The tables to change and their new values.
+    path : Path
+        Where to write it.
+    """
     doc = tomlkit.parse(source_text)
     for table, axis, values in updates:
         t = doc["controllers"][table][axis]

@@ -49,7 +49,22 @@ THESIS_DT = 2e-4
 
 
 def reduced_model(dt: float, rate_only: bool) -> tuple[np.ndarray, np.ndarray]:
-    """F and H of the [rate, acceleration, jerk] part of eqs. 3.1-3.2."""
+    """F and H of the [rate, acceleration, jerk] part of eqs. 3.1-3.2.
+
+    Parameters
+    ----------
+    dt : float
+        Filter step, s.
+    rate_only : bool
+        Measure the rate alone (3.2.4) instead of rate and acceleration.
+
+    Returns
+    -------
+    F : ndarray, shape (3, 3)
+        State transition.
+    H : ndarray, shape (1, 3) or (2, 3)
+        Measurement matrix.
+    """
     F = np.array([[1.0, dt, dt * dt / 2.0], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
     H = np.array([[1.0, 0.0, 0.0]]) if rate_only else np.eye(2, 3)
     return F, H
@@ -73,7 +88,26 @@ class SteadyStateFilter:
 def steady_state(
     dt: float, q: float, r_rate: float, r_accel: float | None, rate_only: bool = False
 ) -> SteadyStateFilter:
-    """Converged gain of the filter (units as given: use degree units for thesis numbers)."""
+    """Converged gain of the filter (units as given: use degree units for thesis numbers).
+
+    Parameters
+    ----------
+    dt : float
+        Filter step, s.
+    q : float
+        Modeling (jerk) noise covariance per step.
+    r_rate : float
+        Gyro noise covariance.
+    r_accel : float or None
+        Array angular-acceleration noise covariance (None with ``rate_only``).
+    rate_only : bool, optional
+        The rate-only filter of 3.2.4.
+
+    Returns
+    -------
+    SteadyStateFilter
+        F, H, the converged gain K, the prior covariance and R.
+    """
     F, H = reduced_model(dt, rate_only)
     Q = np.zeros((3, 3))
     Q[2, 2] = q
@@ -85,7 +119,18 @@ def steady_state(
 
 
 def output_variances(f: SteadyStateFilter) -> tuple[float, float]:
-    """(rate, acceleration) variances of the estimate for white measurement noise of cov. R."""
+    """Variances of the estimates for white measurement noise of covariance R.
+
+    Parameters
+    ----------
+    f : SteadyStateFilter
+        A :func:`steady_state` result.
+
+    Returns
+    -------
+    rate_var, accel_var : float
+        Rate and acceleration estimate variances, in the units of R.
+    """
     A = f.A
     # bilinear: the closed-loop poles sit close to 1, where the direct (Kronecker) form is
     # ill-conditioned
@@ -94,7 +139,20 @@ def output_variances(f: SteadyStateFilter) -> tuple[float, float]:
 
 
 def motion_response(f: SteadyStateFilter, freq_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(rate estimate / true rate, acceleration estimate / true acceleration) at freq_hz."""
+    """How the estimates follow the true motion: estimate / truth at each frequency.
+
+    Parameters
+    ----------
+    f : SteadyStateFilter
+        A :func:`steady_state` result.
+    freq_hz : ndarray
+        Frequencies, Hz.
+
+    Returns
+    -------
+    rate, accel : ndarray of complex
+        Rate estimate / true rate and acceleration estimate / true acceleration.
+    """
     A, K = f.A, f.K
     s = 2j * np.pi * freq_hz
     z = np.exp(s * f.dt)
@@ -112,7 +170,17 @@ def motion_response(f: SteadyStateFilter, freq_hz: np.ndarray) -> tuple[np.ndarr
 def bandwidths(freq_hz: np.ndarray, response: np.ndarray) -> tuple[float | None, float | None]:
     """Lowest frequencies (Hz) where |H| falls below -3 dB and where the phase passes -90 deg.
 
-    ``None`` when the response stays inside the bound up to the highest frequency analysed.
+    Parameters
+    ----------
+    freq_hz : ndarray
+        Frequencies, Hz, increasing.
+    response : ndarray of complex
+        H at those frequencies.
+
+    Returns
+    -------
+    f_3db, f_90deg : float or None
+        ``None`` when the response stays inside the bound up to the highest frequency analysed.
     """
     mag_db = 20 * np.log10(np.abs(response))
     phase = np.degrees(np.unwrap(np.angle(response)))
@@ -132,12 +200,45 @@ def _first_crossing(freq: np.ndarray, values: np.ndarray, level: float) -> float
 
 
 def analysis_frequencies(dt: float, n: int = 2000) -> np.ndarray:
-    """0.1 Hz to 0.45 of the filter's sample rate, log-spaced."""
+    """0.1 Hz to 0.45 of the filter's sample rate, log-spaced.
+
+    Parameters
+    ----------
+    dt : float
+        Filter step, s.
+    n : int, optional
+        Number of frequencies.
+
+    Returns
+    -------
+    ndarray
+        Frequencies, Hz.
+    """
     return np.logspace(-1, np.log10(0.45 / dt), n)
 
 
 def analyze(dt: float, q: float, r_rate: float, r_accel: float, rate_only: bool = False) -> dict:
-    """What `hil analyze filter` reports (degree units in, degree units out)."""
+    """What ``hil analyze filter`` reports (degree units in, degree units out).
+
+    Parameters
+    ----------
+    dt : float
+        Filter step, s.
+    q : float
+        Modeling (jerk) noise covariance per step, (deg/s^3)^2 in the thesis's units.
+    r_rate : float
+        Gyro noise covariance, (deg/s)^2.
+    r_accel : float
+        Array angular-acceleration noise covariance, (deg/s^2)^2 (unused with ``rate_only``).
+    rate_only : bool, optional
+        The rate-only filter of 3.2.4 (the gyro alone).
+
+    Returns
+    -------
+    dict
+        The settings, the estimate variances, the -3 dB and -90 deg bandwidths of the rate and
+        acceleration responses and the converged gain.
+    """
     f = steady_state(dt, q, r_rate, None if rate_only else r_accel, rate_only)
     rate_var, accel_var = output_variances(f)
     freq = analysis_frequencies(dt)
@@ -169,7 +270,18 @@ def analyze(dt: float, q: float, r_rate: float, r_accel: float, rate_only: bool 
 
 
 def thesis_comparison(res: dict) -> dict:
-    """The thesis's figures beside an :func:`analyze` result, where the settings are the thesis's."""
+    """The thesis's figures beside an :func:`analyze` result, where the settings are the thesis's.
+
+    Parameters
+    ----------
+    res : dict
+        An :func:`analyze` result.
+
+    Returns
+    -------
+    dict
+        Per figure, the thesis's value and this result's (empty when the settings differ).
+    """
     t = THESIS
     thesis_r = res["r_rate"] == t["r_rate"] and (
         res["r_accel"] is None or res["r_accel"] == t["r_accel"]
@@ -197,7 +309,13 @@ def thesis_comparison(res: dict) -> dict:
 
 
 def convention_table() -> list[dict]:
-    """The thesis's four variance figures under candidate steps and Q conventions."""
+    """The thesis's four variance figures under candidate steps and Q conventions.
+
+    Returns
+    -------
+    list of dict
+        One row per step (1, 0.5, 0.2 ms) and convention (Q per step, Q per second).
+    """
     rows = []
     t = THESIS
     for dt in (1e-3, 5e-4, 2e-4):
@@ -225,7 +343,15 @@ def convention_table() -> list[dict]:
 
 
 def plot_bode(path, results: list[tuple[str, SteadyStateFilter]]) -> None:
-    """Bode plots of the motion responses (cf. Figs. 3.12-3.15): rate and acceleration."""
+    """Bode plots of the motion responses (cf. Figs. 3.12-3.15): rate and acceleration.
+
+    Parameters
+    ----------
+    path : path-like
+        The PNG file to write.
+    results : list of (label, SteadyStateFilter)
+        The filters to draw.
+    """
     import matplotlib
 
     matplotlib.use("Agg")

@@ -25,6 +25,11 @@ from numba import njit
 
 from hil.units import deg2_to_rad2
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hil.config.rigfile import EstimatorSpec
+
 P0 = (1.0, 1.0, 1e2, 1e4)
 """Initial covariance diagonal [angle, rate, acceleration, jerk] in SI (large: no prior)."""
 
@@ -192,7 +197,7 @@ class FusedRateFilter:
         self.accel = 0.0
 
     @classmethod
-    def from_spec(cls, dt: float, spec) -> FusedRateFilter:
+    def from_spec(cls, dt: float, spec: EstimatorSpec) -> FusedRateFilter:
         """The filter of a rig file's ``[estimator.AXIS]`` table at loop step ``dt``."""
         return cls(
             dt,

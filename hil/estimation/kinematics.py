@@ -10,11 +10,32 @@ import math
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hil.config.rigfile import AccelerometersSpec
+
 
 def specific_force(w: tuple, a: tuple, f0: tuple, r: tuple) -> tuple[float, float, float]:
     """Eq. 2.10 with gravity: f_P = f_O + alpha x r + omega x (omega x r), in body axes.
 
     The reference form of what :func:`hil.plant.dynamics.read_sensors` computes per channel.
+
+    Parameters
+    ----------
+    w : tuple of 3 floats
+        Angular rate omega of the body, rad/s.
+    a : tuple of 3 floats
+        Angular acceleration alpha, rad/s^2.
+    f0 : tuple of 3 floats
+        Specific force at the reference point O, m/s^2.
+    r : tuple of 3 floats
+        Position of the point P from O, m.
+
+    Returns
+    -------
+    tuple of 3 floats
+        Specific force at P, m/s^2.
     """
     wx, wy, wz = w
     ax, ay, az = a
@@ -51,7 +72,20 @@ acceleration, and the symmetric W^2 = w w' - |w|^2 I (so s_xy = wx wy, s_xz = wx
 
 
 def design_matrix(positions: list, directions: list) -> np.ndarray:
-    """Rows of eq. 2.13 per channel: f = u.a0 + u.(alpha x r) + u.(W^2 r), linear in UNKNOWNS."""
+    """Rows of eq. 2.13 per channel: f = u.a0 + u.(alpha x r) + u.(W^2 r), linear in UNKNOWNS.
+
+    Parameters
+    ----------
+    positions : list of 3-vectors
+        Each channel's accelerometer position in body axes, m.
+    directions : list of 3-vectors
+        Each channel's unit sensing direction.
+
+    Returns
+    -------
+    ndarray, shape (channels, len(UNKNOWNS))
+        The matrix whose least-squares inverse gives the array's unknowns (eq. 2.14).
+    """
     rows = []
     for r, u in zip(positions, directions):
         rx, ry, rz = r
@@ -107,7 +141,7 @@ class AccelerometerArray:
         ]
 
     @classmethod
-    def from_spec(cls, spec) -> AccelerometerArray:
+    def from_spec(cls, spec: AccelerometersSpec) -> AccelerometerArray:
         sensors = {s.name: s for s in spec.sensors}
         positions = [tuple(sensors[c.sensor].position_m) for c in spec.channels]
         directions = [sensors[c.sensor].direction(c.axis) for c in spec.channels]

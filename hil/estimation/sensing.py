@@ -26,6 +26,11 @@ from hil.estimation.kinematics import AccelerometerArray
 from hil.rig.interface import RawSample, Status
 from hil.units import DEG, counts_to_rad, g_to_mps2, rad_per_count
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hil.config.rigfile import RigFile
+
 
 def kernel_layout() -> np.ndarray:
     """The record columns and status bits :func:`_sense` uses, passed as an argument: numba's
@@ -139,7 +144,7 @@ def _sense(
 
 
 class InertialSensing:
-    def __init__(self, spec) -> None:
+    def __init__(self, spec: RigFile) -> None:
         acc = spec.accelerometers
         self.array = AccelerometerArray.from_spec(acc)
         n = len(acc.channels)
@@ -239,7 +244,7 @@ class OffsetZeroing:
     raises :class:`ZeroingRefused` when a gyro's RMS variation or an encoder's span shows motion.
     """
 
-    def __init__(self, spec, n_samples: int) -> None:
+    def __init__(self, spec: RigFile, n_samples: int) -> None:
         self.n_samples = n_samples
         self.max_rate_dps = spec.zeroing.max_rate_dps
         self.max_encoder_rad = spec.zeroing.max_encoder_deg * DEG

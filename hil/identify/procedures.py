@@ -20,7 +20,7 @@ from hil.loop.fused_loop import FusedLoop
 from hil.identify.noise import NoiseStats, analyze_signal, plot_noise
 from hil.config.profiles import at_rest
 from hil.rig.factory import build_rig
-from hil.config.rigfile import LoadedRig
+from hil.config.rigfile import LoadedRig, RigFile
 from hil.rig import stop as hil_stop
 from hil.loop.safety import SafetyMonitor
 from hil.loop.scheduler import LoopFault, SafetyStop, Scheduler, acquire_at_rest
@@ -300,7 +300,7 @@ class TorqueCapture:
 class ConstantRateLoop(FusedLoop):
     """The standard controller tracking +rate for the first half and -rate for the second."""
 
-    def __init__(self, spec, axis: str, rate_rad_s: float, n_ticks: int) -> None:
+    def __init__(self, spec: RigFile, axis: str, rate_rad_s: float, n_ticks: int) -> None:
         super().__init__(spec)
         self.axis = axis
         self.rate = rate_rad_s

@@ -29,6 +29,11 @@ from hil.rig.interface import RawSample
 from hil.estimation.sensing import InertialSensing
 from hil.units import torque_to_volts
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hil.config.rigfile import RigFile
+
 
 # what a controller mode switch is logged as (hil.control.laws: the mode after the switch)
 _SWITCH = (
@@ -39,7 +44,7 @@ _SWITCH = (
 
 
 class FusedLoop:
-    def __init__(self, spec, controller: str = "standard") -> None:
+    def __init__(self, spec: RigFile, controller: str = "standard") -> None:
         dt = 1.0 / spec.loop.rate_hz
         self.dt = dt
         self.sensing = InertialSensing(spec)

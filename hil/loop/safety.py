@@ -30,6 +30,11 @@ from hil.control.design import torque_limit
 from hil.rig.interface import Status
 from hil.units import DEG
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hil.config.rigfile import RigFile
+
 _STALE = int(Status.GYRO_STALE | Status.ENCODER_STALE)
 _FRAME_ERROR = int(Status.FRAME_ERROR)
 _ENC_STALE = int(Status.ENCODER_STALE)
@@ -59,7 +64,7 @@ def _all_finite(row, lo, hi, accel, gyro) -> bool:
 
 
 class SafetyMonitor:
-    def __init__(self, spec, abort_flag: np.ndarray | None = None, limits=None) -> None:
+    def __init__(self, spec: RigFile, abort_flag: np.ndarray | None = None, limits=None) -> None:
         """``abort_flag``: a one-element array set non-zero by the remote abort command.
         ``limits``: a :class:`hil.config.rigfile.SafetySpec` other than the rig file's ``[safety]``
         (``spec.safety.for_identification()`` for the identification procedures)."""

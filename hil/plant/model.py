@@ -15,6 +15,11 @@ import numpy as np
 
 from hil.plant import dynamics as gd
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hil.config.rigfile import RigFile
+
 
 class BaseMotionArrays:
     """A base motion in the kernels' form for [yaw, pitch, roll, x, y, z]: sums of sines per DOF,
@@ -85,8 +90,10 @@ def _split_tensor(tensor: np.ndarray, fraction: float) -> tuple[np.ndarray, np.n
 class PlantParameters:
     """Numeric arrays for the kernels, built from a validated rig file (``spec.plant``)."""
 
-    def __init__(self, spec) -> None:
+    def __init__(self, spec: RigFile) -> None:
         pl = spec.plant
+        if pl is None:
+            raise ValueError(f"a {spec.kind!r} rig file has no [plant] table: no software plant")
         az, el = pl.azimuth, pl.elevation
         J_O = np.array(az.inertia_kgm2, dtype=float)
         J_I = np.array(el.inertia_kgm2, dtype=float)
