@@ -13,6 +13,7 @@ from drivers.nidaq import DaqSampleClock, NiDaqIO
 from drivers.serial_card import SerialCard
 
 _LATE = int(Status.ACQUISITION_LATE)
+_CLIPPED = int(Status.OUTPUT_CLIPPED)
 
 
 class BenchRig(RigLifecycle):
@@ -36,6 +37,7 @@ class BenchRig(RigLifecycle):
         self._limit = lim
         self.last_volts = (0.0, 0.0)
         self._late_seen = 0
+        self._clip_status = 0
 
     def arm(self) -> None:
         self._enter_armed()
@@ -50,7 +52,8 @@ class BenchRig(RigLifecycle):
 
     def read(self, sample: RawSample) -> None:
         sample.accel_v[:] = self.io.accel_v  # read by the tick source at the sample clock
-        sample.status = _LATE if self.io.late_reads != self._late_seen else 0
+        sample.status = (_LATE if self.io.late_reads != self._late_seen else 0) | self._clip_status
+        self._clip_status = 0
         self._late_seen = self.io.late_reads
         self.card.fill(sample)
         clock = self.tick_source
@@ -61,8 +64,10 @@ class BenchRig(RigLifecycle):
         if self.state is not RigState.ACTIVE:
             az_volts = el_volts = 0.0
         la, le = self._limit
-        az_volts = max(-la, min(la, az_volts))
-        el_volts = max(-le, min(le, el_volts))
+        if az_volts > la or az_volts < -la or el_volts > le or el_volts < -le:
+            self._clip_status = _CLIPPED  # reported with the next sample
+            az_volts = max(-la, min(la, az_volts))
+            el_volts = max(-le, min(le, el_volts))
         self.io.write(az_volts, el_volts)
         self.last_volts = (az_volts, el_volts)
 

@@ -35,6 +35,7 @@ from hil.config.rigfile import RigFile
 from hil.units import deg2_to_rad2, deg_to_rad, g_to_mps2, rad_to_counts, volts_to_torque
 
 MAX_EXTRA_DELAY_S = 0.04
+_CLIPPED = int(Status.OUTPUT_CLIPPED)
 _SAMPLE_FAULTS = ("nan_value", "encoder_jump", "driver_exception", "compute_stall")
 
 
@@ -120,6 +121,7 @@ class SimulatedRig(RigLifecycle):
         self._tick = 0
         self._torque = [0.0, 0.0]
         self.clipped = 0
+        self._clip_status = 0
         self.last_volts = (0.0, 0.0)
         self.faults = faults.faults if faults else []
         self._loop_start_s = loop_start_s  # fault times are loop times
@@ -197,6 +199,7 @@ class SimulatedRig(RigLifecycle):
         la, le = self._limit
         if az_volts > la or az_volts < -la or el_volts > le or el_volts < -le:
             self.clipped += 1
+            self._clip_status = _CLIPPED  # reported with the next sample
             az_volts = max(-la, min(la, az_volts))
             el_volts = max(-le, min(le, el_volts))
         lsb = self._dac_lsb
@@ -261,7 +264,8 @@ class SimulatedRig(RigLifecycle):
         return rad_to_counts(float(q[1]), self._cpr_az), rad_to_counts(float(q[3]), self._cpr_el)
 
     def read(self, sample: RawSample) -> None:
-        status = self._status
+        status = self._status | self._clip_status
+        self._clip_status = 0
         sample.accel_v[:] = self._accel_buf
         enc = sample.encoder_counts
         if self._frame_lost:

@@ -22,10 +22,6 @@ def deg_to_rad(value_deg: float) -> float:
     return value_deg * DEG
 
 
-def rad_to_deg(value_rad: float) -> float:
-    return value_rad / DEG
-
-
 def deg2_to_rad2(variance_deg2: float) -> float:
     """A variance in (deg/s)^2, (deg/s^2)^2 or (deg/s^3)^2 to the same in rad units."""
     return variance_deg2 * DEG * DEG

@@ -138,6 +138,29 @@ def test_each_tick_reads_one_sample_and_writes_one_sample(interpreter, bench):
     rig.close()
 
 
+def test_a_clipped_command_is_written_at_the_limit_and_flagged(interpreter, bench):
+    rig, port, spec = bench
+    rig.arm()
+    rig.activate()
+    frame = FrameEncoder(FrameFormat()).encode(0, (0.0, 0.0, 0.0), (0, 0))
+    sample = RawSample()
+    statuses = []
+    for volts in (25.0, 1.0):  # over the +-10 V output limit, then within it
+        port.write(frame)
+        rig.tick_source.wait()
+        rig.read(sample)
+        statuses.append(sample.status & Status.OUTPUT_CLIPPED)
+        rig.write(volts, 0.0)
+        written = calls_named(interpreter, "write_analog_f64")[-1].args[5].tolist()
+        assert written[0] == min(volts, spec.axes.az.output_limit_v)
+    port.write(frame)
+    rig.tick_source.wait()
+    rig.read(sample)
+    statuses.append(sample.status & Status.OUTPUT_CLIPPED)
+    assert [bool(x) for x in statuses] == [False, True, False]
+    rig.close()
+
+
 def test_stop_writes_zero_before_stopping_and_clearing(interpreter, bench):
     rig, _port, _spec = bench
     rig.arm()

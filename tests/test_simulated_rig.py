@@ -8,7 +8,7 @@ import pytest
 from drivers.simulated import SimulatedRig
 from hil.estimation.kinematics import AccelerometerArray
 from hil.config.profiles import at_rest, find_profile
-from hil.rig.interface import RawSample, Rig, RigState, RigStateError, TickSource
+from hil.rig.interface import RawSample, Rig, RigState, RigStateError, Status, TickSource
 from hil.config.rigfile import LoadedRig
 from hil.units import DEG
 
@@ -220,3 +220,21 @@ def test_a_fault_window_between_two_reads_fires_once(sim_rig):
     step = int(round(10.0 / 360.0 * cpr))
     assert [j for j in jumps if j] == [step]  # once, on the read at tick 103
     assert jumps[101] == step
+
+
+def test_a_clipped_command_is_flagged_on_the_next_sample(sim_rig):
+    # the drive got less than asked: the log's status says so on the tick after the write
+    rig = make(sim_rig)
+    rig.arm()
+    rig.activate()
+    s = RawSample()
+    flags = []
+    for volts in (12.0, 1.0, -10.5, 0.0):
+        rig.tick_source.wait()
+        rig.read(s)
+        rig.write(volts, 0.0)
+        flags.append(bool(s.status & Status.OUTPUT_CLIPPED))
+    rig.tick_source.wait()
+    rig.read(s)
+    flags.append(bool(s.status & Status.OUTPUT_CLIPPED))
+    assert flags == [False, True, False, True, False]

@@ -31,7 +31,6 @@ import numpy as np
 from numba import njit
 
 N_JOINTS = 4
-BEARINGS = (0, 2)
 # history row: gyro-filtered body rate (3), body rate (3), body angular acceleration (3),
 # specific force at O in body axes (3), all of the elevation body E
 HIST = 12

@@ -43,13 +43,12 @@ class RigStateError(RuntimeError):
 class Status(enum.IntFlag):
     """Status flags carried by every raw sample (bit set = condition present)."""
 
-    OK = 0
     ACCEL_SATURATED = 1 << 0
-    GYRO_SATURATED = 1 << 1
+    GYRO_SATURATED = 1 << 1  # a gyro reading at its range (the software plant sets it)
     GYRO_STALE = 1 << 2
     ENCODER_STALE = 1 << 3
     ACQUISITION_LATE = 1 << 4
-    OUTPUT_CLIPPED = 1 << 5
+    OUTPUT_CLIPPED = 1 << 5  # the rig clipped the previous tick's command to its output limit
     ALPHA_X_INVALID = 1 << 6  # array angular acceleration about body x uses a saturated channel
     ALPHA_Y_INVALID = 1 << 7
     ALPHA_Z_INVALID = 1 << 8
