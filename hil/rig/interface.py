@@ -214,6 +214,12 @@ class WallClock:
     not run late: the returned index jumps, ``skipped`` counts the ticks dropped, and
     ``advance`` (a software plant paced in real time) is called once per elapsed tick, so the
     physics keeps real time. Never fatal here; the scheduler's overrun policy decides.
+
+    ``advance`` runs at the start of the wait, before the sleep: the plant integrates the
+    coming period with the command just written (held, as the DAC holds it), so the sample at
+    the deadline is ready when the loop wakes. The physics is the same as advancing after the
+    wake, but the plant's ~10 µs run hot, right after the tick's own code, and not cold on the
+    next tick's critical path (docs/wall-clock-tick.md: ~20 µs of the wall-clock compute).
     """
 
     realtime = True
@@ -245,6 +251,9 @@ class WallClock:
             return 0
         self._deadline += self._period_ns
         step = 1
+        advance = self._advance
+        if advance is not None:
+            advance()  # the coming tick's physics, now, while the loop's code and data are hot
         now = time.perf_counter_ns()
         behind = now - self._deadline
         if behind >= self._period_ns:  # whole periods missed: skip them, keep the grid
@@ -252,6 +261,10 @@ class WallClock:
             self._deadline += missed * self._period_ns
             self.skipped += missed
             step += missed
+            if advance is not None:
+                for _ in range(missed):
+                    advance()
+                now = time.perf_counter_ns()
         remaining = self._deadline - now
         if remaining > self._spin_ns:
             time.sleep((remaining - self._spin_ns) * 1e-9)
@@ -263,8 +276,5 @@ class WallClock:
         self.lateness_ns = now - self._deadline
         if self.lateness_ns > self._period_ns // 2:
             self.late_ticks += 1
-        if self._advance is not None:
-            for _ in range(step):
-                self._advance()
         self.tick += step
         return self.tick
