@@ -189,6 +189,7 @@ class DaqSampleClock:
     def __init__(self, io: NiDaqIO) -> None:
         self.io = io
         self.period = io.period
+        self.pre_deadline = None  # blocks in the DAQ read: no spin window to run it in
         self._period_ns = int(round(io.period * 1e9))
         self.lateness_ns = 0
         self.wake_ns = 0

@@ -52,6 +52,31 @@ def test_wall_clock_skips_missed_ticks_and_keeps_the_physics_in_real_time():
     assert 0 <= clock.lateness_ns < 8e6
 
 
+@pytest.mark.realtime
+def test_wall_clock_runs_the_pre_deadline_pass_before_it_wakes():
+    # per tick: the plant's physics first (before the sleep, right after the previous write),
+    # then the warm pass in the spin window, then the wake at the deadline
+    events = []
+    # a 1 ms spin window: without SCHED_FIFO a sleep here often overshoots by 100-200 us, which
+    # would leave less than half of the default 200 us window (the pass is then skipped)
+    clock = WallClock(2e-3, lambda: events.append(("advance", time.perf_counter_ns())), 1e-3)
+    clock.pre_deadline = lambda: events.append(("pass", time.perf_counter_ns()))
+    clock.start()
+    clock.wait()
+    with_pass = 0
+    for _ in range(50):
+        events.clear()
+        clock.wait()
+        kinds = [what for what, _ in events]
+        times = [t for _, t in events]
+        assert kinds[0] == "advance" and kinds.count("pass") <= 1
+        assert times == sorted(times) and times[-1] <= clock.wake_ns
+        with_pass += "pass" in kinds
+    # most ticks have the window (a sleep that overslept half the spin window skips the pass;
+    # 25 of 50 leaves room for a loaded 2-core VM's stalls)
+    assert with_pass >= 25
+
+
 def test_a_spin_beyond_the_kernels_real_time_budget_is_named():
     # the default budget (950000 of 1000000 us): 200 us of spin per 1 ms tick is fine
     assert rt_budget_warning(200, 1e-3, 950000, 1000000) is None

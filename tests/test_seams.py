@@ -115,3 +115,35 @@ def test_compute_time_covers_the_push_and_the_loop_thread_runs_no_consumer(sim_r
     assert (comp >= 400_000).all()  # us: the push is inside the measured compute
     assert SlowStorage.rows == 50 and len(SlowStorage.timing) == 50
     assert all(t[2] >= 400 for t in SlowStorage.timing)  # and on the timing channel
+
+
+def test_the_shadow_pass_leaves_the_loop_and_its_rows_untouched(sim_rig):
+    # the warm pass before each deadline steps copies of the loop and the safety monitor on the
+    # last sample: the real loop's rows must be what they are without it, to the bit
+    from drivers.simulated import SimulatedRig
+    from hil.config.profiles import find_profile
+    from hil.loop.fused_loop import FusedLoop
+    from hil.loop.safety import SafetyMonitor
+    from hil.loop.scheduler import Scheduler
+    from hil.record.layout import N_FIELDS, RecordStream
+    from hil.rig.interface import RawSample
+
+    spec = sim_rig.spec
+    rig = SimulatedRig(spec, find_profile("yaw-1hz").base_arrays(), 1)
+    plain, warmed = FusedLoop(spec, "sdf-lqr"), FusedLoop(spec, "sdf-lqr")
+    sched = Scheduler(rig, warmed, RecordStream([]), 10, SafetyMonitor(spec))
+    sample = RawSample()
+    shadow = sched.shadow_pass(sample)
+    row_a, row_b = np.zeros(N_FIELDS), np.zeros(N_FIELDS)
+    rig.arm()
+    rig.activate()
+    for _ in range(3000):
+        rig.tick_source.wait()
+        rig.read(sample)
+        shadow()  # as the clock runs it: on the last sample, before this tick's step
+        shadow()
+        warmed.step(sample, row_b)
+        plain.step(sample, row_a)
+        assert row_a.tobytes() == row_b.tobytes()
+        rig.write(plain.volts_az, plain.volts_el)
+    assert np.abs(row_a).max() > 0  # the run did something

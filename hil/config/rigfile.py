@@ -39,6 +39,10 @@ class RealtimeSpec(StrictModel):
     spin_us: Annotated[
         float, Field(ge=0, le=5000, description="busy-wait before each deadline")
     ] = 200.0
+    warm_before_deadline: bool = True
+    """At the start of each spin window run the tick's code once on shadow copies (the loop and
+    the safety checks on the last sample), so that the tick itself finds its code and data in
+    the cache after the idle gap (docs/wall-clock-tick.md); ~30 us of CPU per tick."""
 
 
 class LoopSpec(StrictModel):

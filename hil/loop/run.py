@@ -277,6 +277,7 @@ def run_test(req: RunRequest) -> RunResult:
         spec.loop.max_consecutive_overruns,
         recorder.clock_cell if recorder else None,
         max_stall_s=spec.safety.max_stall_ms * 1e-3,
+        warm_before_deadline=spec.loop.realtime.warm_before_deadline,
     )
     fault: LoopFault | None = None
     not_started: BaseException | None = None

@@ -114,13 +114,16 @@ class Scheduler:
         clock_anchor: np.ndarray | None = None,
         max_stall_s: float = 0.02,
         stop=None,
+        warm_before_deadline: bool = False,
     ) -> None:
         """``safety``: the :class:`hil.loop.safety.SafetyMonitor` checked every tick (required: no
         procedure drives a rig without one). ``max_stall_s``: on the wall clock, the longest a
         single tick may be late, skipped or computing before the run stops safely.
         ``clock_anchor``: a one-element array set to the wall-clock time (Unix s) of tick 0
         when the rig is armed (the recorder logs it). ``stop``: the operator stop flag
-        (default :func:`hil.rig.stop.cell`), read before arming and every tick."""
+        (default :func:`hil.rig.stop.cell`), read before arming and every tick.
+        ``warm_before_deadline``: on a clock that spins before its deadlines, run the tick's
+        code on shadow copies at the start of each spin window (:meth:`shadow_pass`)."""
         if safety is None:
             raise TypeError(
                 "Scheduler needs a SafetyMonitor: no procedure drives a rig without one"
@@ -133,6 +136,7 @@ class Scheduler:
         self.safety = safety
         self.max_overruns = max_consecutive_overruns
         self.max_stall_ns = int(max_stall_s * 1e9)
+        self.warm_before_deadline = warm_before_deadline
         self.clock_anchor = clock_anchor
         self.stop = stop if stop is not None else hil_stop.cell()
         self.ticks_done = 0
@@ -147,6 +151,22 @@ class Scheduler:
         row = np.zeros(R.N_FIELDS)
         copy.deepcopy(self.loop).step(RawSample(), row)
         copy.deepcopy(self.safety).check(RawSample(), row)
+
+    def shadow_pass(self, sample: RawSample):
+        """A callable that steps deep copies of the loop and the safety monitor on ``sample``
+        (the last one read) into a row of their own: the tick's code and data, touched just
+        before the deadline so the tick finds them in the cache. Nothing it does reaches the
+        rig, the log or the real loop's state; the read overwrites the sample's status it sets.
+        """
+        loop, safety = copy.deepcopy(self.loop), copy.deepcopy(self.safety)
+        row = np.zeros(R.N_FIELDS)
+        step, check = loop.step, safety.check
+
+        def run_shadow() -> None:
+            step(sample, row)
+            check(sample, row)
+
+        return run_shadow
 
     def run(self) -> None:
         """Run until tick ``n_ticks``; raises :class:`LoopFault` after the safe state on any
@@ -184,6 +204,8 @@ class Scheduler:
             if self.zeroing is not None:
                 acquire_at_rest(rig, self.zeroing.n_samples, self.zeroing.add, sample, stop)
                 loop.sensing.set_offsets(*self.zeroing.result())
+            if wall and self.warm_before_deadline:  # copies of the zeroed loop
+                clock.pre_deadline = self.shadow_pass(sample)
             rig.activate()
             skipped0 = clock.skipped
             k0 = -1
@@ -257,6 +279,7 @@ class Scheduler:
             self.fault = LoopFault(reason, self.ticks_done)
             raise self.fault from exc
         finally:
+            clock.pre_deadline = None
             timing.n = i
             self.wall_s = time.perf_counter() - t0
             rig.safe()

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import enum
 import time
+from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -93,11 +94,14 @@ class TickSource(Protocol):
     After each ``wait``: ``lateness_ns`` how late it returned after the tick's deadline,
     ``wake_ns`` when (``time.perf_counter_ns``; 0 on a virtual clock), ``skipped`` the ticks
     dropped so far, ``tick`` the index returned. ``realtime``: whether ticks have deadlines on
-    the wall clock (the scheduler counts overruns and stalls only then).
+    the wall clock (the scheduler counts overruns and stalls only then). ``pre_deadline``: a
+    callable the scheduler may set, which a clock that spins before its deadlines runs once at
+    the start of the spin window (None: nothing; clocks that block in hardware never run it).
     """
 
     period: float
     realtime: bool
+    pre_deadline: Callable[[], None] | None
     lateness_ns: int
     wake_ns: int
     skipped: int
@@ -190,6 +194,7 @@ class VirtualClock:
     def __init__(self, period: float, advance) -> None:
         self.period = period
         self._advance = advance
+        self.pre_deadline: Callable[[], None] | None = None  # no deadlines: never run
         self.tick = -1
         self.lateness_ns = 0
         self.wake_ns = 0
@@ -229,6 +234,7 @@ class WallClock:
         self._advance = advance
         self._period_ns = int(round(period * 1e9))
         self._spin_ns = int(spin_s * 1e9)
+        self.pre_deadline: Callable[[], None] | None = None
         self.tick = -1
         self._deadline = 0
         self.late_ticks = 0
@@ -268,6 +274,11 @@ class WallClock:
         remaining = self._deadline - now
         if remaining > self._spin_ns:
             time.sleep((remaining - self._spin_ns) * 1e-9)
+            # after the idle gap, before the deadline: only with half the spin window left (a
+            # sleep that overslept leaves no room, and the pass must not make the tick late)
+            if self.pre_deadline is not None:
+                if self._deadline - time.perf_counter_ns() > self._spin_ns // 2:
+                    self.pre_deadline()
         while True:
             now = time.perf_counter_ns()
             if now >= self._deadline:
