@@ -1,7 +1,13 @@
-"""The thesis's stabilization results (std of the stabilization error, urad), for reports.
+"""The thesis's figures, in one place: what the software reproduces and compares against.
 
-Table 3.2 (simulation, 20 s per run) and Table 4.2 (experiment, 30 s per run); controllers 1-4
-are ``standard``, ``lte``, ``accel-loop`` and ``sdf-lqr``; profiles are Table 3.1's sinusoids.
+- Table 3.1's disturbance profiles and Tables 3.2 (simulation, 20 s per run) and 4.2
+  (experiment, 30 s per run): std of the stabilization error, urad; controllers 1-4 are
+  ``standard``, ``lte``, ``accel-loop`` and ``sdf-lqr``.
+- The identification of 3.1 (low-frequency gain, inertia, friction per axis).
+- The Kalman filter's settings and output variances (3.2.3, 3.2.4).
+- The design margins of each controller (3.4).
+
+``../shared/docs/rig-parameters.md`` lists them with their sections.
 """
 
 from __future__ import annotations
@@ -12,6 +18,36 @@ AMPLITUDE_PP_DEG = {  # Table 3.1: yaw for azimuth tests, pitch for elevation te
     "el": dict(zip(FREQUENCIES_HZ, (17.0, 8.0, 3.5, 0.6, 0.1))),
 }
 THESIS_CONTROLLERS = ("standard", "lte", "accel-loop", "sdf-lqr")
+
+IDENTIFIED = {  # 3.1.2.3 (Bode low-frequency gain -> inertia) and 3.1.3.1 (Coulomb friction)
+    "az": {"low_freq_gain_db": 62.5, "inertia_kgm2": 0.04, "friction_nm": 0.140},
+    "el": {"low_freq_gain_db": 59.0, "inertia_kgm2": 0.0117, "friction_nm": 0.011},
+}
+
+THESIS_MARGINS = {  # (phase margin deg, gain margin dB) of each design, 3.4
+    ("az", "standard"): (32.0, 4.5),
+    ("el", "standard"): (37.0, 6.5),
+    ("az", "lte"): (30.0, 4.5),
+    ("el", "lte"): (40.0, 7.0),
+    ("az", "accel-loop"): (45.0, 4.5),
+    ("el", "accel-loop"): (50.0, 5.0),
+    ("az", "sdf-lqr"): (24.0, 3.0),
+    ("el", "sdf-lqr"): (25.0, 3.0),
+}
+
+THESIS_FILTER = {  # 3.2.3-3.2.4: Q and R in degree units, the estimates' variances
+    "fused_rate_var": 0.00022,
+    "fused_accel_var": 38.64,
+    "rate_only_accel_var": 38.6,
+    "rate_only_rate_var": 0.00022,
+    "q_fused": 1e9,
+    "q_rate_only_accel": 125000.0,
+    "q_rate_only_rate": 750.0,
+    "r_rate": 0.0054,
+    "r_accel": 58.25,
+}
+THESIS_FILTER_DT = 2e-4
+"""The step that reproduces the variance figures (5 kHz; :mod:`hil.estimation.filter_analysis`)."""
 
 _T32 = {
     "az": ((23, 31, 44, 60, 63), (16, 22, 32, 50, 56), (13, 16, 22, 34, 45), (11, 14, 19, 29, 33)),

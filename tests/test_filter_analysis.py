@@ -117,7 +117,8 @@ def test_bad_option_is_refused():
 
 
 def test_no_step_or_q_convention_reproduces_all_four_thesis_figures():
-    from hil.estimation.filter_analysis import THESIS, convention_table
+    from hil.estimation.filter_analysis import convention_table
+    from hil.thesis import THESIS_FILTER
 
     def close(v, ref):
         return abs(v / ref - 1) <= 0.05  # the 5 % of issue 3's acceptance
@@ -125,10 +126,10 @@ def test_no_step_or_q_convention_reproduces_all_four_thesis_figures():
     rows = convention_table()
     keys = ("fused_rate_var", "fused_accel_var", "rate_only_accel_var", "rate_only_rate_var")
     thesis = (
-        THESIS["fused_rate_var"],
-        THESIS["fused_accel_var"],
-        THESIS["rate_only_accel_var"],
-        THESIS["rate_only_rate_var"],
+        THESIS_FILTER["fused_rate_var"],
+        THESIS_FILTER["fused_accel_var"],
+        THESIS_FILTER["rate_only_accel_var"],
+        THESIS_FILTER["rate_only_rate_var"],
     )
     hits = [[close(r[k], t) for k, t in zip(keys, thesis)] for r in rows]
     assert not any(all(h) for h in hits)

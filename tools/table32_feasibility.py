@@ -22,7 +22,7 @@ import math
 import warnings
 from pathlib import Path
 
-from hil.control.design import THESIS_MARGINS
+from hil.thesis import THESIS_MARGINS
 from hil.control.loop_model import analyze, friction_error_std
 from hil.config.rigfile import load_rig
 from hil.thesis import FREQUENCIES_HZ, REFERENCES

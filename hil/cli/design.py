@@ -6,9 +6,8 @@ import json
 
 import click
 
+from hil.thesis import THESIS_FILTER, THESIS_FILTER_DT
 from hil.estimation.filter_analysis import (
-    THESIS,
-    THESIS_DT,
     analyze,
     plot_bode,
     steady_state,
@@ -128,13 +127,13 @@ def analyze_group() -> None:
     low_open=True,
 )
 @click.option("--rate-only", is_flag=True, help="The rate-only filter of thesis 3.2.4.")
-@opt.number("--dt", 1e-6, 1.0, THESIS_DT, "Filter step, s (0.2 ms = the thesis's 5 kHz).")
+@opt.number("--dt", 1e-6, 1.0, THESIS_FILTER_DT, "Filter step, s (0.2 ms = the thesis's 5 kHz).")
 @opt.path("--plot", "plot_path", "Write Bode plots (Figs. 3.12-3.15 style) to this PNG.")
 @opt.as_json()
 def analyze_filter(q, r_rate, r_accel, rate_only, dt, plot_path, as_json):
     """Output noise variances and bandwidths of the thesis's Kalman filter (3.2.3, 3.2.4)."""
     if q is None:
-        q = THESIS["q_rate_only_accel"] if rate_only else THESIS["q_fused"]
+        q = THESIS_FILTER["q_rate_only_accel"] if rate_only else THESIS_FILTER["q_fused"]
     res = analyze(dt, q, r_rate, r_accel, rate_only)
     res.pop("gain")
     res.update(thesis_comparison(res))
@@ -142,7 +141,7 @@ def analyze_filter(q, r_rate, r_accel, rate_only, dt, plot_path, as_json):
         label = f"{res['filter']} Q={q:g}"
         curves = [(label, steady_state(dt, q, r_rate, None if rate_only else r_accel, rate_only))]
         if not rate_only:  # the thesis's comparison: rate-only filters at equal output noise
-            for qq in (THESIS["q_rate_only_accel"], THESIS["q_rate_only_rate"]):
+            for qq in (THESIS_FILTER["q_rate_only_accel"], THESIS_FILTER["q_rate_only_rate"]):
                 curves.append((f"rate-only Q={qq:g}", steady_state(dt, qq, r_rate, None, True)))
         plot_bode(plot_path, curves)
         res["plot"] = str(plot_path)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from hil.thesis import IDENTIFIED
 from hil.identify.procedures import identify_friction, identify_noise, identify_sweep
 from hil.cli import options as opt
 from hil.cli.common import (
@@ -60,10 +61,11 @@ def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_js
     if as_json:
         click.echo(json.dumps(r))
         return
-    thesis = {"az": (62.5, 0.04), "el": (59.0, 0.0117)}[axis]
+    thesis = IDENTIFIED[axis]
     click.echo(
-        f"{axis}: low-frequency gain {r['low_freq_gain_db']:.2f} dB (thesis {thesis[0]} dB), "
-        f"inertia {r['inertia_kgm2']:.5f} kg m^2 (thesis {thesis[1]})"
+        f"{axis}: low-frequency gain {r['low_freq_gain_db']:.2f} dB "
+        f"(thesis {thesis['low_freq_gain_db']} dB), inertia {r['inertia_kgm2']:.5f} kg m^2 "
+        f"(thesis {thesis['inertia_kgm2']})"
     )
     click.echo(
         f"  peaks {', '.join(f'{f:.1f}' for f in r['peaks_hz']) or '-'} Hz; "
@@ -86,7 +88,7 @@ def identify_friction_cmd(rig_path, axis, seed, rate_dps, span_deg, as_json):
     if as_json:
         click.echo(json.dumps(r))
         return
-    thesis = {"az": 0.140, "el": 0.011}[axis]
+    thesis = IDENTIFIED[axis]["friction_nm"]
     click.echo(
         f"{axis}: friction {r['friction_nm']:.4f} N m (thesis {thesis}); torque "
         f"{r['torque_forward_nm']:+.4f} / {r['torque_backward_nm']:+.4f} N m at "

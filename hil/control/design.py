@@ -60,16 +60,6 @@ CONTROLLER_TABLES = {
     "dob": "dob",
     "dob-ff": "dob_ff",
 }
-THESIS_MARGINS = {  # (phase margin deg, gain margin dB), 3.4 and rig-parameters.md
-    ("az", "standard"): (32.0, 4.5),
-    ("el", "standard"): (37.0, 6.5),
-    ("az", "lte"): (30.0, 4.5),
-    ("el", "lte"): (40.0, 7.0),
-    ("az", "accel-loop"): (45.0, 4.5),
-    ("el", "accel-loop"): (50.0, 5.0),
-    ("az", "sdf-lqr"): (24.0, 3.0),
-    ("el", "sdf-lqr"): (25.0, 3.0),
-}
 
 
 def torque_limit(spec: RigFile, axis: str) -> float:

@@ -29,7 +29,6 @@ from scipy import signal
 from hil.plant import dynamics as gd
 from hil.control.design import (
     CONTROLLER_TABLES,
-    THESIS_MARGINS,
     accel_loop_gains,
     accel_notch,
     dob_parts,
@@ -39,7 +38,7 @@ from hil.control.design import (
     torque_limit,
 )
 from hil.estimation.filter_analysis import steady_state
-from hil.thesis import FREQUENCIES_HZ
+from hil.thesis import FREQUENCIES_HZ, THESIS_MARGINS
 
 from typing import TYPE_CHECKING
 

@@ -33,19 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-
-THESIS = {
-    "fused_rate_var": 0.00022,
-    "fused_accel_var": 38.64,
-    "rate_only_accel_var": 38.6,
-    "rate_only_rate_var": 0.00022,
-    "q_fused": 1e9,
-    "q_rate_only_accel": 125000.0,
-    "q_rate_only_rate": 750.0,
-    "r_rate": 0.0054,
-    "r_accel": 58.25,
-}
-THESIS_DT = 2e-4
+from hil.thesis import THESIS_FILTER, THESIS_FILTER_DT
 
 
 def reduced_model(dt: float, rate_only: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -282,7 +270,7 @@ def thesis_comparison(res: dict) -> dict:
     dict
         Per figure, the thesis's value and this result's (empty when the settings differ).
     """
-    t = THESIS
+    t = THESIS_FILTER
     thesis_r = res["r_rate"] == t["r_rate"] and (
         res["r_accel"] is None or res["r_accel"] == t["r_accel"]
     )
@@ -293,7 +281,7 @@ def thesis_comparison(res: dict) -> dict:
             "thesis_rate_var": t["fused_rate_var"],
             "thesis_accel_var": t["fused_accel_var"],
         }
-        if res["dt"] == THESIS_DT:
+        if res["dt"] == THESIS_FILTER_DT:
             out["note"] = (
                 "the acceleration figure is reproduced at the thesis's 0.2 ms step; its "
                 "fused rate figure 0.00022 is twice ours, which splits evenly between "
@@ -317,7 +305,7 @@ def convention_table() -> list[dict]:
         One row per step (1, 0.5, 0.2 ms) and convention (Q per step, Q per second).
     """
     rows = []
-    t = THESIS
+    t = THESIS_FILTER
     for dt in (1e-3, 5e-4, 2e-4):
         for conv, scale in (("per step", 1.0), ("per second (q*dt)", dt)):
             fused = output_variances(
