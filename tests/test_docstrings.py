@@ -53,3 +53,20 @@ def test_the_check_sees_a_missing_parameter():
 
     with pytest.raises(AssertionError, match="not in Parameters"):
         test_public_function_documents_its_parameters_and_result(f)
+
+
+def test_shared_entries_are_filled_at_the_placeholders_indentation():
+    from hil.docstrings import filled
+
+    @filled({"axis": "axis : {'az', 'el'}\n    The axis.", "unused": "x : int\n    Not here."})
+    def f(axis):
+        """Within 2 %% of the truth.
+
+        Parameters
+        ----------
+        %(axis)s
+        """
+
+    assert f.__doc__.splitlines()[4:6] == ["        axis : {'az', 'el'}", "            The axis."]
+    assert f.__doc__.startswith("Within 2 % of the truth.")
+    assert [p.name for p in FunctionDoc(f)["Parameters"]] == ["axis"]

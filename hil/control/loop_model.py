@@ -38,12 +38,28 @@ from hil.control.design import (
     torque_limit,
 )
 from hil.estimation.filter_analysis import steady_state
+from hil.docstrings import filled
 from hil.thesis import FREQUENCIES_HZ, THESIS_MARGINS
 
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from hil.config.rigfile import RigFile
+
+
+_NAME = "name : str\n    A controller name of :data:`hil.control.design.CONTROLLER_NAMES`."
+_AXIS = "axis : {'az', 'el'}\n    The axis."
+_SPEC = "spec : RigFile\n    The validated rig file (plant, axes, estimator, loop rate, controller tables)."
+_GAINS = (
+    "gains : dict, optional\n    Standard-controller gains (kp, ki, kv) instead of the rig file's."
+)
+_PARAMETERS = {  # the numpydoc entries of the parameters this module's functions share
+    "spec": _SPEC,
+    "plant": f"{_AXIS}\n{_SPEC}",
+    "controller": f"{_NAME}\n{_AXIS}\n{_SPEC}",
+    "controller_gains": f"{_NAME}\n{_AXIS}\n{_SPEC}\n{_GAINS}",
+    "gains": _GAINS,
+}
 
 
 def _plant_s(axis: str, spec: RigFile) -> control.TransferFunction:
@@ -80,15 +96,13 @@ def _delay(d: float, dt: float):
     return n, d - n * dt
 
 
+@filled(_PARAMETERS)
 def sensor_paths(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.TransferFunction]:
     """Discrete torque -> [gyro rate, array acceleration], and the continuous torque -> rate plant.
 
     Parameters
     ----------
-    axis : {'az', 'el'}
-        The axis.
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    %(plant)s
 
     Returns
     -------
@@ -131,13 +145,13 @@ def _power(zinv, n: int, dt: float):
     return sys
 
 
+@filled(_PARAMETERS)
 def kalman_ss(spec: RigFile) -> control.StateSpace:
     """Steady-state Kalman filter (3.2.3) as a discrete system: [gyro rate, array accel] -> estimates.
 
     Parameters
     ----------
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    %(spec)s
 
     Returns
     -------
@@ -179,6 +193,7 @@ def _notch_ss(sos, dt: float) -> control.StateSpace:
     return control.ss(*signal.zpk2ss(*signal.sos2zpk(sos)), dt)
 
 
+@filled(_PARAMETERS)
 def controller_ss(name: str, axis: str, spec: RigFile, gains=None) -> control.StateSpace:
     """The controller as one discrete state-space system, [w^, a^] -> u (u = -(...) inside).
 
@@ -188,14 +203,7 @@ def controller_ss(name: str, axis: str, spec: RigFile, gains=None) -> control.St
 
     Parameters
     ----------
-    name : str
-        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
-    axis : {'az', 'el'}
-        The axis.
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
-    gains : dict, optional
-        Standard-controller gains (``kp``, ``ki``, ``kv``) to use instead of the rig file's.
+    %(controller_gains)s
 
     Returns
     -------
@@ -331,6 +339,7 @@ def margins_frd(resp: np.ndarray, w: np.ndarray) -> tuple[float, float, float, f
 _ESTIMATORS: dict[tuple, tuple[control.StateSpace, control.TransferFunction]] = {}
 
 
+@filled(_PARAMETERS)
 def estimator_ss(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.TransferFunction]:
     """Torque -> [rate^, accel^]: plant, sensors and Kalman filter in series; and the plant.
 
@@ -339,10 +348,7 @@ def estimator_ss(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.
 
     Parameters
     ----------
-    axis : {'az', 'el'}
-        The axis.
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    %(plant)s
 
     Returns
     -------
@@ -364,6 +370,7 @@ def estimator_ss(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.
     return _ESTIMATORS[key]
 
 
+@filled(_PARAMETERS)
 def loop_response(
     name: str, axis: str, spec: RigFile, freq_hz: np.ndarray, gains=None
 ) -> np.ndarray:
@@ -376,16 +383,10 @@ def loop_response(
 
     Parameters
     ----------
-    name : str
-        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
-    axis : {'az', 'el'}
-        The axis.
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    %(controller)s
     freq_hz : ndarray
         Frequencies, Hz (below the Nyquist frequency).
-    gains : dict, optional
-        Standard-controller gains (``kp``, ``ki``, ``kv``) to use instead of the rig file's.
+    %(gains)s
 
     Returns
     -------
@@ -435,19 +436,13 @@ def loop_response(
     raise ValueError(f"unknown controller {name!r}")
 
 
+@filled(_PARAMETERS)
 def closed_loop_poles(name: str, axis: str, spec: RigFile, gains=None) -> np.ndarray:
     """Poles of the closed discrete loop (stable iff every one is inside the unit circle).
 
     Parameters
     ----------
-    name : str
-        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
-    axis : {'az', 'el'}
-        The axis.
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
-    gains : dict, optional
-        Standard-controller gains (``kp``, ``ki``, ``kv``) to use instead of the rig file's.
+    %(controller_gains)s
 
     Returns
     -------
@@ -462,19 +457,13 @@ def closed_loop_poles(name: str, axis: str, spec: RigFile, gains=None) -> np.nda
     return control.poles(cl)
 
 
+@filled(_PARAMETERS)
 def analyze(name: str, axis: str, spec: RigFile, gains=None) -> LoopAnalysis:
     """Margins, crossovers and closed-loop stability of one controller on one axis (3.4).
 
     Parameters
     ----------
-    name : str
-        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
-    axis : {'az', 'el'}
-        The axis.
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
-    gains : dict, optional
-        Standard-controller gains (``kp``, ``ki``, ``kv``) to use instead of the rig file's.
+    %(controller_gains)s
 
     Returns
     -------
@@ -500,6 +489,7 @@ def analyze(name: str, axis: str, spec: RigFile, gains=None) -> LoopAnalysis:
     )
 
 
+@filled(_PARAMETERS)
 def stiffness(name: str, axis: str, spec: RigFile, freq_hz: np.ndarray) -> np.ndarray:
     """Dynamic stiffness |D / theta| over frequency (2.108, 2.121).
 
@@ -508,12 +498,7 @@ def stiffness(name: str, axis: str, spec: RigFile, freq_hz: np.ndarray) -> np.nd
 
     Parameters
     ----------
-    name : str
-        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
-    axis : {'az', 'el'}
-        The axis.
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    %(controller)s
     freq_hz : ndarray
         Frequencies, Hz.
 
@@ -531,6 +516,7 @@ def stiffness(name: str, axis: str, spec: RigFile, freq_hz: np.ndarray) -> np.nd
     return np.abs((1 + L) * 1j * w / Pw)
 
 
+@filled(_PARAMETERS)
 def friction_error_std(name: str, axis: str, spec: RigFile, base_hz: float) -> float:
     """Predicted std of the stabilization error caused through the bearing's Coulomb friction.
 
@@ -539,17 +525,12 @@ def friction_error_std(name: str, axis: str, spec: RigFile, base_hz: float) -> f
     a cycle): odd harmonics 4 F_c / (pi k) at k base_hz, each divided by the dynamic stiffness
     |D / theta| at its frequency, summed in power up to Nyquist. Sensor noise, the stick phase
     at each reversal and nonlinear parts (saturation, the dob-ff friction feedforward) are not in
-    it; on the shipped rig it is within 2 % of the simulated figure for the standard controller
+    it; on the shipped rig it is within 2 %% of the simulated figure for the standard controller
     (tests/test_design.py).
 
     Parameters
     ----------
-    name : str
-        A controller name of :data:`hil.control.design.CONTROLLER_NAMES`.
-    axis : {'az', 'el'}
-        The axis.
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    %(controller)s
     base_hz : float
         Frequency of the base motion, Hz.
 
@@ -565,13 +546,13 @@ def friction_error_std(name: str, axis: str, spec: RigFile, base_hz: float) -> f
     return float(np.sqrt(0.5 * np.sum(amp * amp)))
 
 
+@filled(_PARAMETERS)
 def design_report(spec: RigFile, axes=("az", "el"), controllers=None) -> list[dict]:
     """What ``hil design --json`` prints: one object per axis and controller.
 
     Parameters
     ----------
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    %(spec)s
     axes : sequence of {'az', 'el'}, optional
         The axes (default both).
     controllers : sequence of str, optional
@@ -642,13 +623,13 @@ def _gains(ctl) -> dict:
     return out
 
 
+@filled(_PARAMETERS)
 def plot_design(spec: RigFile, rows: list[dict], out_dir) -> None:
     """Open-loop Bode plots (cf. Figs 3.23-3.30) and dynamic stiffness plots, one PNG each.
 
     Parameters
     ----------
-    spec : RigFile
-        The validated rig file (plant, axes, estimator, loop rate, controller tables).
+    %(spec)s
     rows : list of dict
         A :func:`design_report` result.
     out_dir : path-like

@@ -33,7 +33,23 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from hil.docstrings import filled
 from hil.thesis import THESIS_FILTER, THESIS_FILTER_DT
+
+
+_PARAMETERS = {  # the filter's settings, as :func:`steady_state` and :func:`analyze` take them
+    "filter": """dt : float
+    Filter step, s.
+q : float
+    Modeling (jerk) noise covariance per step ((deg/s^3)^2 for the thesis's figures).
+r_rate : float
+    Gyro noise covariance ((deg/s)^2).
+r_accel : float or None
+    Array angular-acceleration noise covariance ((deg/s^2)^2; unused with ``rate_only``).
+rate_only : bool, optional
+    The rate-only filter of 3.2.4 (the gyro alone).""",
+    "result": "f : SteadyStateFilter\n    A :func:`steady_state` result.",
+}
 
 
 def reduced_model(dt: float, rate_only: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -73,6 +89,7 @@ class SteadyStateFilter:
         return (np.eye(3) - self.K @ self.H) @ self.F
 
 
+@filled(_PARAMETERS)
 def steady_state(
     dt: float, q: float, r_rate: float, r_accel: float | None, rate_only: bool = False
 ) -> SteadyStateFilter:
@@ -80,16 +97,7 @@ def steady_state(
 
     Parameters
     ----------
-    dt : float
-        Filter step, s.
-    q : float
-        Modeling (jerk) noise covariance per step.
-    r_rate : float
-        Gyro noise covariance.
-    r_accel : float or None
-        Array angular-acceleration noise covariance (None with ``rate_only``).
-    rate_only : bool, optional
-        The rate-only filter of 3.2.4.
+    %(filter)s
 
     Returns
     -------
@@ -106,13 +114,13 @@ def steady_state(
     return SteadyStateFilter(dt, rate_only, F, H, K, P, R)
 
 
+@filled(_PARAMETERS)
 def output_variances(f: SteadyStateFilter) -> tuple[float, float]:
     """Variances of the estimates for white measurement noise of covariance R.
 
     Parameters
     ----------
-    f : SteadyStateFilter
-        A :func:`steady_state` result.
+    %(result)s
 
     Returns
     -------
@@ -126,13 +134,13 @@ def output_variances(f: SteadyStateFilter) -> tuple[float, float]:
     return float(P_out[0, 0]), float(P_out[1, 1])
 
 
+@filled(_PARAMETERS)
 def motion_response(f: SteadyStateFilter, freq_hz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """How the estimates follow the true motion: estimate / truth at each frequency.
 
     Parameters
     ----------
-    f : SteadyStateFilter
-        A :func:`steady_state` result.
+    %(result)s
     freq_hz : ndarray
         Frequencies, Hz.
 
@@ -205,21 +213,13 @@ def analysis_frequencies(dt: float, n: int = 2000) -> np.ndarray:
     return np.logspace(-1, np.log10(0.45 / dt), n)
 
 
+@filled(_PARAMETERS)
 def analyze(dt: float, q: float, r_rate: float, r_accel: float, rate_only: bool = False) -> dict:
     """What ``hil analyze filter`` reports (degree units in, degree units out).
 
     Parameters
     ----------
-    dt : float
-        Filter step, s.
-    q : float
-        Modeling (jerk) noise covariance per step, (deg/s^3)^2 in the thesis's units.
-    r_rate : float
-        Gyro noise covariance, (deg/s)^2.
-    r_accel : float
-        Array angular-acceleration noise covariance, (deg/s^2)^2 (unused with ``rate_only``).
-    rate_only : bool, optional
-        The rate-only filter of 3.2.4 (the gyro alone).
+    %(filter)s
 
     Returns
     -------
