@@ -238,3 +238,14 @@ def test_an_unexpected_error_is_one_line_without_debug(tmp_path, monkeypatch):
     res = CliRunner().invoke(main, ["--debug", "run", "--axis", "az", "--profile", "yaw-1hz"])
     assert isinstance(res.exception, ZeroDivisionError)  # --debug lets it through
     assert hil.loop.run.run_test is not broken
+
+
+def test_bench_realtime_checks_its_controller_and_rig_before_running(tmp_path):
+    # both refused in one line with exit 2 before anything is built (the controller used to be
+    # a free string, checked only once the run was being assembled)
+    res = CliRunner().invoke(main, hil_argv("bench realtime --duration 1 --controller nope"))
+    assert res.exit_code == 2 and "nope" in res.output
+    bad = tmp_path / "rig.toml"
+    bad.write_text("kind = 'simulated'\n[loop]\nrate_hz = -1\n")
+    res = CliRunner().invoke(main, hil_argv("bench realtime --duration 1 --rig", bad))
+    assert res.exit_code == 2 and "rate_hz" in res.output and "Traceback" not in res.output

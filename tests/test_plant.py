@@ -196,3 +196,13 @@ def test_cogging_ripple_does_not_bias_the_friction_identification(sim_rig, tmp_p
     # the ripple (+-0.03 N m, one period per degree: Fig 3.4's fluctuating traces) cancels
     # between the legs compared at equal angles; 10 % as in issue 4's acceptance
     assert r["friction_nm"] == pytest.approx(0.140, rel=0.10)
+
+
+def test_a_rig_without_a_plant_table_builds_no_plant(sim_rig):
+    # validation requires [plant] for the simulated kinds; the model refuses a spec without one
+    # (a bench spec) with its reason rather than failing on an attribute of None
+    from hil.plant.model import PlantParameters
+
+    bench_like = sim_rig.spec.model_copy(update={"plant": None})
+    with pytest.raises(ValueError, match=r"no \[plant\] table"):
+        PlantParameters(bench_like)

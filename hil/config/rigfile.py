@@ -42,7 +42,8 @@ class RealtimeSpec(StrictModel):
     warm_before_deadline: bool = True
     """At the start of each spin window run the tick's code once on shadow copies (the loop and
     the safety checks on the last sample), so that the tick itself finds its code and data in
-    the cache after the idle gap (docs/wall-clock-tick.md); ~30 us of CPU per tick."""
+    the cache after the idle gap (docs/wall-clock-tick.md); it costs 38-50 us median of the spin
+    window (tools/bench_warm_pass.py)."""
 
 
 class LoopSpec(StrictModel):

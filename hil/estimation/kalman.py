@@ -198,7 +198,7 @@ class FusedRateFilter:
 
     @classmethod
     def from_spec(cls, dt: float, spec: EstimatorSpec) -> FusedRateFilter:
-        """The filter of a rig file's ``[estimator.AXIS]`` table at loop step ``dt``."""
+        """The filter of a rig file's ``[estimator]`` table (one per axis) at loop step ``dt``."""
         return cls(
             dt,
             spec.q_jerk_deg,

@@ -148,9 +148,7 @@ class Scheduler:
     def warm(self) -> None:
         """Load every compiled kernel on the tick's path (sensing, filters, controller, safety)
         now, on copies, so the first paced tick runs warm code."""
-        row = np.zeros(R.N_FIELDS)
-        copy.deepcopy(self.loop).step(RawSample(), row)
-        copy.deepcopy(self.safety).check(RawSample(), row)
+        self.shadow_pass(RawSample())()
 
     def shadow_pass(self, sample: RawSample):
         """A callable that steps deep copies of the loop and the safety monitor on ``sample``
