@@ -400,9 +400,12 @@ def test_a_scheduler_cannot_be_built_without_a_safety_monitor(sim_rig):
 def test_the_first_paced_ticks_run_warm_code(tmp_path):
     # every kernel on the tick's path is loaded before arming: before the fix the first tick
     # computed 9-23 ms (safety's kernel loading) and skipped 8-22 ticks. Bound: 5 ms, a
-    # quarter of the cold cost and far above a warm tick (~0.1 ms) plus this VM's stalls.
+    # quarter of the cold cost and far above a warm tick (~0.1 ms) plus this VM's stalls. Run
+    # as runs go, with SCHED_FIFO (falls back with a warning where refused): without it a host
+    # stall of 1-2 ms skipped a tick in the first 100 in 1 of 8 runs, before and after this
+    # test's fix alike, which is not the cold-code failure it guards against
     log = tmp_path / "warm.mcap"
-    res = invoke_hil("run --axis az --profile yaw-1hz --duration 2 --realtime --no-fifo --log", log)
+    res = invoke_hil("run --axis az --profile yaw-1hz --duration 2 --realtime --log", log)
     assert res.exit_code == 0, res.output
     topics = read_run(log)[0]
     ticks = topics["/hil/tick"]

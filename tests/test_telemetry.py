@@ -251,8 +251,10 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
         + f'\n[telemetry]\nenabled = true\nrig_id = "sec"\nlisten = "{endpoint}"\n'
         f'config_file = "{tmp_path / "rig.json5"}"\nabort = true\n'
     )
-    run_20s = "--axis az --profile yaw-1hz --duration 20 --realtime --no-fifo --log"
-    proc = hil_process("run --rig", rig, run_20s, tmp_path / "s.mcap", **PIPES)
+    # the operator's abort ends the run: its duration only has to outlast the test's steps (on a
+    # loaded 2-core VM start-up, three clients and two `hil abort` processes took over 20 s)
+    run_long = "--axis az --profile yaw-1hz --duration 120 --realtime --no-fifo --log"
+    proc = hil_process("run --rig", rig, run_long, tmp_path / "s.mcap", **PIPES)
     operator = client(endpoint, "operator", "op-pass")
     try:
         deadline = time.monotonic() + 60
@@ -277,6 +279,7 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
             timeout=60,
         )
         assert res.returncode == 2 and "not accepted" in res.stderr, res.stderr
+        assert proc.poll() is None, proc.stderr.read()
         assert query_status(operator, "sec", 0.5)["state"] == "running"
         op = _client_config(tmp_path / "op.json5", endpoint, "operator", "op-pass")
         res = subprocess.run(
