@@ -28,16 +28,18 @@ def test_sweep_reproduces_the_thesis_bode_plots(tmp_path, axis, gain_db, inertia
     assert r["low_freq_gain_db"] == pytest.approx(gain_db, abs=1.5)
     assert r["inertia_kgm2"] == pytest.approx(inertia, rel=0.05)
     if axis == "az":  # resonance from the motor-to-sensor compliance (Fig 3.2, 3.3.6)
-        assert any(140 <= f <= 180 for f in r["peaks_hz"])
+        # "near 160 Hz": issue 15's 150-170 Hz (the sweep's grid is 3 % wide there)
+        assert any(150 <= f <= 170 for f in r["peaks_hz"])
     else:  # anti-resonance then resonance from the compliant appendage (Fig 3.3)
         notch = [f for f in r["notches_hz"] if 55 <= f <= 75]
         peak = [f for f in r["peaks_hz"] if 55 <= f <= 75]
         assert notch and peak and notch[0] < peak[0]
     assert (tmp_path / "s.png").stat().st_size > 10000
-    # the phase slope is the end-to-end delay: the rig file's 1.5 ms array delay, the 1 kHz
-    # hold (0.5 ms) and the 0.1 ms drive lag; the structural modes add their own phase below
-    # 40 Hz (up to 0.3 ms equivalent on the azimuth's 0.2-damped 171 Hz mode), hence 0.35 ms
-    assert r["delay_ms"] == pytest.approx(2.1, abs=0.35)
+    # the phase slope is the end-to-end delay the thesis reads off Figs 3.2-3.3 as ~1.5 ms
+    # (3.3.4): the rig file's budget of hold, drive, accelerometer lag and transport sums to
+    # 1.51 ms; the structural modes add their own phase below 40 Hz (the azimuth's lag, the
+    # elevation's anti-resonance lead: 1.56 and 1.40 ms here), hence issue 15's 1.35-1.75 ms
+    assert 1.35 <= r["delay_ms"] <= 1.75
 
 
 @pytest.mark.parametrize("axis,friction", [("az", 0.140), ("el", 0.011)])

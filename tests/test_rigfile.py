@@ -96,7 +96,7 @@ def test_bad_profile_file_is_refused(tmp_path):
 
 
 def test_delay_must_be_whole_substeps(tmp_path):
-    path = mutate(tmp_path, r"accel_delay_s = 0\.0015", "accel_delay_s = 0.00155")
+    path = mutate(tmp_path, r"accel_delay_s = 0\.00075", "accel_delay_s = 0.0008")
     with pytest.raises(ConfigError, match="whole number of plant substeps"):
         load_rig(path)
 

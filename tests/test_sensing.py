@@ -110,6 +110,8 @@ def test_azimuth_rate_is_rotated_through_the_elevation_angle(sim_rig):
         adc_bits=0,
         accel_offset_std_v=0.0,
         gyro_delay_s=0.0015,
+        accel_delay_s=0.0015,
+        accel_bandwidth_hz=0.0,
         gravity_mps2=0.0,
         azimuth=sim_rig.spec.plant.azimuth.model_copy(update={"stiffness_nm_per_rad": 0.0}),
         elevation=sim_rig.spec.plant.elevation.model_copy(update={"stiffness_nm_per_rad": 0.0}),

@@ -144,6 +144,8 @@ def test_base_translation_reaches_the_accelerometers(sim_rig):
                     "adc_bits": 0,
                     "accel_offset_std_v": 0.0,
                     "gravity_mps2": 0.0,
+                    "accel_bandwidth_hz": 0.0,
+                    "accel_delay_s": 0.0015,
                     "azimuth": pl.azimuth.model_copy(update=centred),
                     "elevation": pl.elevation.model_copy(update=centred),
                 }
@@ -151,7 +153,7 @@ def test_base_translation_reaches_the_accelerometers(sim_rig):
         }
     )
     # surge 0.1 m amplitude at 2 Hz: with centred masses nothing turns, and every x channel
-    # reads the base acceleration 1.5 ms late (the accelerometer delay)
+    # reads the base acceleration 1.5 ms late (a transport delay of 1.5 ms, no sensor lag)
     w = 2 * math.pi * 2.0
     rig = SimulatedRig(spec, BaseMotionArrays([(3, 0.1, w, 0.0)]), 1)
     rig.arm()

@@ -374,17 +374,48 @@ class DobAxis(StrictModel):
 DobSpec = PerAxis[DobAxis]
 
 
-class DobFfAxis(DobAxis):
-    """``dob`` plus the bearing's Coulomb friction fed forward from the encoder (beyond the thesis)."""
+class FrictionFeedforwardFields(StrictModel):
+    """The bearing's Coulomb friction fed forward, gated on the base's rate (beyond the thesis;
+    hil.control.laws.CoulombFrictionFeedforward)."""
 
     coulomb_nm: Annotated[float, Field(ge=0, le=100, description="friction torque fed forward")]
     band_radps: Annotated[float, Field(gt=0, le=10, description="linear band of the sign")] = 1e-3
     lead_s: Annotated[float, Field(ge=0, le=0.01, description="rate extrapolation")] = 1e-3
-    engage_radps: Annotated[float, Field(ge=0, le=10, description="bearing driven above")] = 0.01
-    hold_s: Annotated[float, Field(gt=0, le=60, description="decay of the held peak rate")] = 0.5
+    engage_radps: Annotated[
+        float, Field(ge=0, le=10, description="base drives the bearing above")
+    ] = 0.002
+    release_radps: Annotated[
+        float | None, Field(ge=0, le=10, description="and no longer below (default: half engage)")
+    ] = None
+    hold_s: Annotated[float, Field(gt=0, le=60, description="decay of the held peak rate")] = 2.0
+    gate_hz: Annotated[float, Field(gt=0, le=500, description="low-pass of the base rate")] = 5.0
+    ramp_s: Annotated[float, Field(ge=0, le=10, description="feedforward fade in/out")] = 0.05
+    sign_hz: Annotated[float, Field(gt=0, le=500, description="base rate for the sign")] = 50.0
+    align_s: Annotated[float, Field(ge=0, le=0.02, description="encoder rate delayed by")] = 0.0015
+
+    @model_validator(mode="after")
+    def _hysteresis(self) -> FrictionFeedforwardFields:
+        if self.release_radps is not None and self.release_radps > self.engage_radps:
+            raise ValueError(
+                f"release_radps = {self.release_radps} must not exceed engage_radps = "
+                f"{self.engage_radps}"
+            )
+        return self
+
+
+class DobFfAxis(DobAxis, FrictionFeedforwardFields):
+    """``dob`` plus the bearing's Coulomb friction fed forward (beyond the thesis)."""
 
 
 DobFfSpec = PerAxis[DobFfAxis]
+
+
+class SdfFfAxis(SdfLqrAxis, FrictionFeedforwardFields):
+    """``sdf-lqr`` weights of its own plus the bearing's Coulomb friction fed forward (beyond
+    the thesis)."""
+
+
+SdfFfSpec = PerAxis[SdfFfAxis]
 
 
 class ControllersSpec(StrictModel):
@@ -394,6 +425,7 @@ class ControllersSpec(StrictModel):
     sdf_lqr: SdfLqrSpec | None = None
     dob: DobSpec | None = None
     dob_ff: DobFfSpec | None = None
+    sdf_ff: SdfFfSpec | None = None
 
 
 class ZeroingSpec(StrictModel):
@@ -466,6 +498,7 @@ class PlantSpec(StrictModel):
     adc_range_v: Annotated[float, Field(gt=0, le=10)] = 10.0
     gyro_noise_var_dps2: Annotated[float, Field(ge=0, le=100, description="(deg/s)^2")] = 0.0054
     gyro_bandwidth_hz: Annotated[float, Field(ge=0, le=10000, description="0 = none")] = 0.0
+    accel_bandwidth_hz: Annotated[float, Field(ge=0, le=100000, description="0 = none")] = 0.0
     # target covariance of the array's angular acceleration; per-channel noise follows from the
     # array geometry and the ADC quantization
     array_noise_var_dps2: Annotated[float, Field(ge=0, le=1e6, description="(deg/s^2)^2")] = 58.25

@@ -5,8 +5,8 @@ Everything in the loop is in the model, at the 1 kHz sample time:
 * plant: motor torque (after the drive's first-order lag) -> inertial rate of the sensor body,
   the decoupled two-body model of each axis with its compliance (3.3.6), discretized with the
   zero-order hold of the DAC (``c2d``, exact);
-* sensors: the gyro's bandwidth and transport delay (whole samples as z^-1), the array's
-  acceleration with its delay (whole samples, the half sample as a first-order Pade term);
+* sensors: the gyro's and the accelerometers' bandwidths, and their transport delays sampled
+  exactly (the modified z-transform: any fraction of a sample, no Pade term);
 * the steady-state Kalman filter (3.2.3) as a discrete state-space system from [gyro rate,
   array acceleration] to [rate, acceleration] estimates;
 * the controller as discrete transfer functions from the two estimates to torque,
@@ -90,15 +90,55 @@ def _plant_s(axis: str, spec: RigFile) -> control.TransferFunction:
     return P / (tau * s + 1) if tau > 0 else P
 
 
-def _delay(d: float, dt: float):
-    """(whole samples, fractional remainder in seconds)."""
-    n = int(math.floor(d / dt + 1e-9))
-    return n, d - n * dt
+def _power(zinv, n: int, dt: float):
+    sys = control.ss([], [], [], [[1.0]], dt)
+    for _ in range(n):
+        sys = control.series(sys, zinv)
+    return sys
+
+
+def _sampled(cont: control.StateSpace, delays: tuple[float, ...], dt: float) -> control.StateSpace:
+    """The outputs of a continuous single-input system driven through a zero-order hold, each
+    sampled its own delay late: exact for any delay (the modified z-transform), no Pade term.
+
+    With delay = q dt + r (0 <= r < dt) the reading at tick k is the output at
+    (k - 1 - q) dt + tau, tau = dt - r: y_k = C e^(A tau) x_(k-1-q) + (C Gamma(tau) + D) u_(k-1-q),
+    Gamma(tau) = int_0^tau e^(A s) ds B. The outputs share the states (a minimal realization:
+    one copy of the plant), then each is delayed by its q + 1 whole ticks.
+    """
+    from scipy.linalg import expm
+
+    A, B = np.asarray(cont.A), np.asarray(cont.B)
+    C, D = np.asarray(cont.C), np.asarray(cont.D)
+    n = A.shape[0]
+
+    def phi_gamma(t: float) -> tuple[np.ndarray, np.ndarray]:
+        M = np.zeros((n + 1, n + 1))
+        M[:n, :n], M[:n, n:] = A * t, B * t
+        E = expm(M)
+        return E[:n, :n], E[:n, n:]
+
+    Phi, Gam = phi_gamma(dt)
+    rows_c, rows_d, lines = [], [], []
+    zinv = control.ss(control.tf([1.0], [1.0, 0.0], dt))
+    for i, d in enumerate(delays):
+        q = int(math.floor(d / dt + 1e-9))
+        r = d - q * dt
+        Pt, Gt = phi_gamma(dt - (r if r > 1e-12 else 0.0))
+        rows_c.append(C[i : i + 1] @ Pt)
+        rows_d.append(C[i : i + 1] @ Gt + D[i : i + 1])
+        lines.append(_power(zinv, q + 1, dt))
+    read = control.ss(Phi, Gam, np.vstack(rows_c), np.vstack(rows_d), dt)
+    return control.series(read, control.append(*lines))
 
 
 @filled(_PARAMETERS)
 def sensor_paths(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.TransferFunction]:
     """Discrete torque -> [gyro rate, array acceleration], and the continuous torque -> rate plant.
+
+    The drive lag, the plant and the sensors' first-order lags are continuous; the command is
+    held over the tick and each sensor is read its transport delay late, exactly
+    (:func:`_sampled`), as the software plant reads its history.
 
     Parameters
     ----------
@@ -118,31 +158,17 @@ def sensor_paths(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.
     gyro_delay = pl.gyro_delay_s if pl else 0.0015
     accel_delay = pl.accel_delay_s if pl else 0.0015
     bw = pl.gyro_bandwidth_hz if pl else 0.0
+    bwa = pl.accel_bandwidth_hz if pl else 0.0
     Pss = control.ss(P)
     # the same states give the rate (C x) and its derivative, the acceleration (C A x + C B u)
     both = control.ss(
         Pss.A, Pss.B, np.vstack([Pss.C, Pss.C @ Pss.A]), np.vstack([Pss.D, Pss.C @ Pss.B])
     )
-    ng, fg = _delay(gyro_delay, dt)
-    na, fa = _delay(accel_delay, dt)
     one = control.tf([1.0], [1.0])
     g_filter = control.tf([1.0], [1 / (2 * math.pi * bw), 1.0]) if bw else one
-    if fg > 1e-12:
-        g_filter = g_filter * control.tf([-fg / 2, 1], [fg / 2, 1])
-    a_filter = control.tf([-fa / 2, 1], [fa / 2, 1]) if fa > 1e-12 else one
-    out = control.append(control.ss(g_filter), control.ss(a_filter))
-    cont = control.series(both, out)
-    disc = control.c2d(cont, dt, "zoh")
-    zinv = control.ss(control.tf([1.0], [1.0, 0.0], dt))
-    delays = control.append(_power(zinv, ng, dt), _power(zinv, na, dt))
-    return control.series(disc, delays), P
-
-
-def _power(zinv, n: int, dt: float):
-    sys = control.ss([], [], [], [[1.0]], dt)
-    for _ in range(n):
-        sys = control.series(sys, zinv)
-    return sys
+    a_filter = control.tf([1.0], [1 / (2 * math.pi * bwa), 1.0]) if bwa else one
+    cont = control.series(both, control.append(control.ss(g_filter), control.ss(a_filter)))
+    return _sampled(cont, (gyro_delay, accel_delay), dt), P
 
 
 @filled(_PARAMETERS)
@@ -260,9 +286,10 @@ def controller_ss(name: str, axis: str, spec: RigFile, gains=None) -> control.St
             control.ss(inner.A, inner.B, -inner.C, -inner.D, dt, inputs="e", outputs="u", name="I"),
         ]
         return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
-    if name == "sdf-lqr":
-        k = sdf_lqr_for(spec, axis).gains  # [k_int, k_theta, k_omega, k_alpha]
-        wcfg = getattr(spec.controllers.sdf_lqr, axis)
+    if name in ("sdf-lqr", "sdf-ff"):  # sdf-ff: its friction feedforward is not linear
+        table = CONTROLLER_TABLES[name]
+        k = sdf_lqr_for(spec, axis, table).gains  # [k_int, k_theta, k_omega, k_alpha]
+        wcfg = getattr(getattr(spec.controllers, table), axis)
         notch = _notch_ss(accel_notch(wcfg.accel_notch_hz, wcfg.accel_notch_q, dt), dt)
         rate_part = _pii2(k[2], k[1], k[0], dt)  # k_omega + k_theta I + k_int I^2 on the rate
         blocks = [
@@ -370,6 +397,20 @@ def estimator_ss(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.
     return _ESTIMATORS[key]
 
 
+_RESPONSES: dict[tuple, np.ndarray] = {}
+
+
+def _estimator_response(est: control.StateSpace, w: np.ndarray) -> np.ndarray:
+    """est's frequency response at w, kept per (estimator, grid): a gain search evaluates many
+    controllers on one plant and one grid."""
+    key = (id(est), w.size, float(w[0]), float(w[-1]), hash(w.tobytes()))
+    if key not in _RESPONSES:
+        if len(_RESPONSES) > 64:
+            _RESPONSES.clear()
+        _RESPONSES[key] = est.frequency_response(w, squeeze=False).complex
+    return _RESPONSES[key]
+
+
 @filled(_PARAMETERS)
 def loop_response(
     name: str, axis: str, spec: RigFile, freq_hz: np.ndarray, gains=None
@@ -395,10 +436,10 @@ def loop_response(
     """
     est, _P = estimator_ss(axis, spec)
     w = 2 * np.pi * freq_hz
-    E = est.frequency_response(w, squeeze=False).complex  # (2, 1, n): torque -> [rate^, accel^]
+    E = _estimator_response(est, w)  # (2, 1, n): torque -> [rate^, accel^]
     Ew, Ea = E[0, 0], E[1, 0]
     dt = est.dt
-    if name in ("standard", "sdf-lqr"):
+    if name in ("standard", "sdf-lqr", "sdf-ff"):
         Cf = controller_ss(name, axis, spec, gains).frequency_response(w, squeeze=False).complex
         return -(Cf[0, 0] * Ew + Cf[0, 1] * Ea)
     std = gains or getattr(spec.controllers.standard, axis)
@@ -509,7 +550,7 @@ def stiffness(name: str, axis: str, spec: RigFile, freq_hz: np.ndarray) -> np.nd
     """
     est, P = estimator_ss(axis, spec)
     w = 2 * np.pi * freq_hz
-    E = est.frequency_response(w, squeeze=False).complex
+    E = _estimator_response(est, w)
     Cf = controller_ss(name, axis, spec).frequency_response(w, squeeze=False).complex
     L = -(Cf[0, 0] * E[0, 0] + Cf[0, 1] * E[1, 0])
     Pw = np.asarray(P(1j * w)).reshape(-1)
@@ -574,6 +615,7 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None) -> list[di
                 continue
             a = analyze(name, axis, spec)
             ctl = make_controller(name, axis, spec, 1.0 / spec.loop.rate_hz)
+            ctl = getattr(ctl, "law", ctl)  # sdf-ff: the law under the friction feedforward
             thesis = THESIS_MARGINS.get((axis, name), (None, None))
             # the standard law the controller falls back to (array invalid; dob-ff: the bearing
             # not driven) with the gains it falls back with
@@ -602,9 +644,9 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None) -> list[di
                     "fallback_phase_margin_deg": fb.phase_margin_deg,
                     "fallback_gain_margin_db": fb.gain_margin_db,
                     "fallback_stable": fb.stable,
-                    # the Table 3.1 frequencies; dob-ff's friction feedforward is not linear
+                    # the Table 3.1 frequencies; a friction feedforward is not linear
                     "predicted_std_urad": None
-                    if name == "dob-ff"
+                    if name in ("dob-ff", "sdf-ff")
                     else {
                         str(f): 1e6 * friction_error_std(name, axis, spec, f)
                         for f in FREQUENCIES_HZ

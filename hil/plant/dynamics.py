@@ -16,11 +16,13 @@ eta'^2 term (2.86) are entries of M and h; the uncoupled per-axis plants (2.92, 
 limit of diagonal tensors, centred masses, zero elevation and single-axis base motion (tested),
 and ``coupled = 0`` selects them explicitly.
 
-Integration: semi-implicit Euler at the substep (0.25 ms by default), friction by a stick/slip
+Integration: semi-implicit Euler at the substep (0.125 ms in the shipped rig), friction by a stick/slip
 state per bearing: a sliding bearing whose relative rate changes sign sticks at zero; a stuck
 bearing is a constraint q'' = 0 whose holding torque, solved with the dynamics, is compared with
 the stiction torque (break-away in the direction the net torque pushes). The drive is a
-first-order lag on the DAC-quantized command.
+first-order lag on the DAC-quantized command (its exact mean over each substep acts), the gyros
+and the accelerometers first-order lags on what they sense; transport delays are whole substeps
+of the sensor history.
 """
 
 from __future__ import annotations
@@ -45,7 +47,8 @@ P_J_AZ_M, P_J_AZ_L, P_J_EL_M, P_J_EL_A = 18, 19, 20, 21  # decoupled-model inert
 P_T0 = 22  # base motion start time
 P_DT_STEP = 23  # substep length, s
 P_TAB_DT = 24  # sample interval of the tabulated base motion (0: none)
-N_PARAMS = 25
+P_ACCEL_TAU = 25  # accelerometer first-order lag (their bandwidth and the DAQ's input), s
+N_PARAMS = 26
 SCRATCH = 385  # float64 work space of advance()
 # integer vector: substeps, history head, gyro lag, accel lag, gyro axes (3)
 I_NSUB, I_HEAD, I_GLAG, I_ALAG, I_GAX = 0, 1, 2, 3, 4
@@ -424,14 +427,22 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
     )
     sol = (iv[8:12], sc[365:381].reshape((4, 4)), sc[381:385])
     g = p[P_G]
-    kd = 1.0 - math.exp(-h / p[P_DT_DRIVE]) if p[P_DT_DRIVE] > 0.0 else 1.0
+    # drive lag, exact over a substep of held command: the lag's state moves by kd of the way,
+    # and the torque that acts during the substep is its mean, ka of the way (kd - ka -> 0 as
+    # the lag -> 0); integrating with the end value would advance the drive by ~h/2
+    tau_d = p[P_DT_DRIVE]
+    kd = 1.0 - math.exp(-h / tau_d) if tau_d > 0.0 else 1.0
+    km = 1.0 - tau_d / h * kd if tau_d > 0.0 else 1.0
     kg = 1.0 - math.exp(-h / p[P_GYRO_TAU]) if p[P_GYRO_TAU] > 0.0 else 1.0
+    ka = 1.0 - math.exp(-h / p[P_ACCEL_TAU]) if p[P_ACCEL_TAU] > 0.0 else 1.0
     fc = (p[P_FC0], p[P_FC2])
     fs = (p[P_FS0], p[P_FS2])
     bearings = (0, 2)
     t = state[0]
     for _ in range(n_sub):
-        # drive: first-order lag on the commanded torque
+        # drive: first-order lag on the commanded torque; tau[0], tau[2] the substep's mean
+        tau[0] = state[11] + (cmd[0] - state[11]) * km
+        tau[2] = state[12] + (cmd[1] - state[12]) * km
         state[11] += (cmd[0] - state[11]) * kd
         state[12] += (cmd[1] - state[12]) * kd
         # the base at the substep's midpoint (midpoint rule: second order in h for the carrier)
@@ -443,9 +454,7 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
             )
         else:
             _decoupled(q, qd, R_B, w_B, a_B, p, M, hb, R, u, w, a0, ws[9], ws[10])
-        # joint torques without friction
-        tau[0] = state[11]
-        tau[2] = state[12]
+        # joint torques without friction (the motor torques are set above)
         if p[P_COG_A0] != 0.0:  # cogging ripple (Fig 3.4)
             tau[0] += p[P_COG_A0] * math.sin(p[P_COG_N0] * q[0])
         if p[P_COG_A2] != 0.0:
@@ -513,14 +522,20 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
         for k in range(3):
             wE[k] = w[2, k]
             alpha[k] = a0[2, k] + u[0, k] * qdd[0] + u[1, k] * qdd[1] + u[2, k] * qdd[2]
+        # the accelerometers' lag acts on the angular acceleration and the specific force at O
+        # (their state is the previous history row); the small centripetal part of each
+        # sensor's reading is formed from the unfiltered rate when the sensors are read
+        prev = hist[hist_head - 1]  # index -1 is the last row: the history is a ring
         row = hist[hist_head]
         for k in range(3):
             wb = RE[0, k] * wE[0] + RE[1, k] * wE[1] + RE[2, k] * wE[2]
             state[13 + k] += (wb - state[13 + k]) * kg
             row[k] = state[13 + k]
             row[3 + k] = wb
-            row[6 + k] = RE[0, k] * alpha[0] + RE[1, k] * alpha[1] + RE[2, k] * alpha[2]
-            row[9 + k] = RE[0, k] * a_O[0] + RE[1, k] * a_O[1] + RE[2, k] * (a_O[2] + g)
+            ab = RE[0, k] * alpha[0] + RE[1, k] * alpha[1] + RE[2, k] * alpha[2]
+            fb = RE[0, k] * a_O[0] + RE[1, k] * a_O[1] + RE[2, k] * (a_O[2] + g)
+            row[6 + k] = prev[6 + k] + (ab - prev[6 + k]) * ka
+            row[9 + k] = prev[9 + k] + (fb - prev[9 + k]) * ka
         hist_head = (hist_head + 1) % hist.shape[0]
         # ground truth: inertial rates of the sensor body about the azimuth and elevation axes
         raz = wE[0] * u[0, 0] + wE[1] * u[0, 1] + wE[2] * u[0, 2]

@@ -116,6 +116,8 @@ class PlantParameters:
         p[gd.P_COUPLED] = 1.0 if pl.coupled else 0.0
         bw = pl.gyro_bandwidth_hz
         p[gd.P_GYRO_TAU] = 1.0 / (2 * math.pi * bw) if bw else 0.0
+        bwa = pl.accel_bandwidth_hz
+        p[gd.P_ACCEL_TAU] = 1.0 / (2 * math.pi * bwa) if bwa else 0.0
         p[gd.P_FC0], p[gd.P_FS0] = spec.axes.az.coulomb_friction_nm, spec.axes.az.stiction_nm
         p[gd.P_FC2], p[gd.P_FS2] = spec.axes.el.coulomb_friction_nm, spec.axes.el.stiction_nm
         p[gd.P_K1], p[gd.P_C1] = az.stiffness_nm_per_rad, az.damping_nms_per_rad
