@@ -34,14 +34,19 @@ from hil.cli.common import (
 @click.option(
     "--tune",
     is_flag=True,
-    help="Find the most aggressive gains meeting --pm / --gm (standard: the design "
-    "frequency; the others: their acceleration gain) and report with them.",
+    help="Tune each controller to the stiffest design (the loop model's predicted Table 3.1 "
+    "cells) within the thesis's margins for its axis (+-3 deg / +-1 dB, never outside +-6 / "
+    "+-2; the standard held to the lte's too), or within --pm / --gm as minimums; the "
+    "beyond-thesis controllers at PM >= 30 / GM >= 6.",
 )
-@opt.number("--pm", 1, 89, 30.0, "Target phase margin for --tune, deg.")
-@opt.number("--gm", 0.5, 40, 6.0, "Target gain margin for --tune, dB.")
+@opt.number("--pm", 1, 89, None, "Minimum phase margin for --tune, deg, instead of the thesis's.")
+@opt.number("--gm", 0.5, 40, None, "Minimum gain margin for --tune, dB, instead of the thesis's.")
+@opt.number(
+    "--evaluations", 5, 2000, 120, "Loop-model evaluations per starting point and target (--tune)."
+)
 @opt.path("--write", "write_path", "With --tune: write the rig file with the tuned values here.")
 @opt.as_json()
-def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_json):
+def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, write_path, as_json):
     """Gains, margins, closed-loop stability and dynamic stiffness of each controller (3.4)."""
     import warnings
 
@@ -62,7 +67,7 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, write_path, as_js
                     for name in names or TUNABLE:
                         if missing_table(spec, name):
                             continue
-                        values, spec = tune_one(spec, ax, name, pm, gm)
+                        values, spec = tune_one(spec, ax, name, pm, gm, evaluations)
                         updates.append((CONTROLLER_TABLES[name], ax, values))
             rows = design_report(spec, axes, names)
             for r in rows:

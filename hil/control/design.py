@@ -30,6 +30,7 @@ margins (with the sensor delays) bound it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from typing import TYPE_CHECKING, Literal, get_args
@@ -43,13 +44,14 @@ from hil.control.laws import (
     CoulombFrictionFeedforward,
     LoadTorqueController,
     StandardController,
+    FrictionCompensated,
     StateDerivativeController,
 )
 
 if TYPE_CHECKING:
     from hil.config.rigfile import RigFile
 
-ControllerName = Literal["standard", "lte", "accel-loop", "sdf-lqr", "dob", "dob-ff"]
+ControllerName = Literal["standard", "lte", "accel-loop", "sdf-lqr", "dob", "dob-ff", "sdf-ff"]
 CONTROLLER_NAMES: tuple[str, ...] = get_args(ControllerName)
 # the [controllers.<table>] each name is designed from (all start from [controllers.standard])
 CONTROLLER_TABLES = {
@@ -59,6 +61,7 @@ CONTROLLER_TABLES = {
     "sdf-lqr": "sdf_lqr",
     "dob": "dob",
     "dob-ff": "dob_ff",
+    "sdf-ff": "sdf_ff",
 }
 
 
@@ -79,9 +82,15 @@ def lte_filter(spec: RigFile, dt: float) -> np.ndarray:
 
 def lte_delay_ticks(spec: RigFile, dt: float) -> float:
     """The estimator's model G'_md of the path from torque command to measured acceleration
-    (2.117), as a delay in ticks: the accelerometer delay plus half a tick for the output's
-    zero-order hold (its average delay)."""
-    return (spec.plant.accel_delay_s if spec.plant else 0.0015) / dt + 0.5
+    (2.117), as a delay in ticks: half a tick for the output's zero-order hold (its average
+    delay), the drive's and the accelerometers' lags, and the accelerometers' transport delay."""
+    pl = spec.plant
+    if pl is None:
+        return 0.0015 / dt + 0.5
+    lag = pl.drive_time_constant_s
+    if pl.accel_bandwidth_hz:
+        lag += 1.0 / (2 * math.pi * pl.accel_bandwidth_hz)
+    return (pl.accel_delay_s + lag) / dt + 0.5
 
 
 def accel_notch(hz: float, q: float, dt: float):
@@ -185,8 +194,9 @@ def sdf_lqr_design(
     return SdfLqrDesign(np.asarray(K).ravel(), inertia_ratio * inertia, np.asarray(poles), A, B)
 
 
-def sdf_lqr_for(spec: RigFile, axis: str) -> SdfLqrDesign:
-    w = getattr(spec.controllers.sdf_lqr, axis)
+def sdf_lqr_for(spec: RigFile, axis: str, table: str = "sdf_lqr") -> SdfLqrDesign:
+    """The state-derivative LQR of ``[controllers.<table>.<axis>]`` (sdf_lqr or sdf_ff)."""
+    w = getattr(getattr(spec.controllers, table), axis)
     return sdf_lqr_design(
         getattr(spec.axes, axis).inertia_kgm2,
         w.q_angle,
@@ -205,6 +215,23 @@ def missing_table(spec: RigFile, name: str) -> str | None:
     if getattr(spec.controllers, table) is None:
         return f"controller {name!r} needs a [controllers.{table}] table"
     return None
+
+
+def friction_feedforward(cfg, dt: float) -> CoulombFrictionFeedforward:
+    """The friction feedforward of a ``dob-ff`` or ``sdf-ff`` table (FrictionFeedforwardFields)."""
+    return CoulombFrictionFeedforward(
+        cfg.coulomb_nm,
+        cfg.band_radps,
+        cfg.lead_s,
+        cfg.engage_radps,
+        cfg.hold_s,
+        dt,
+        cfg.release_radps,
+        cfg.gate_hz,
+        cfg.ramp_s,
+        cfg.sign_hz,
+        cfg.align_s,
+    )
 
 
 def make_controller(name: str, axis: str, spec: RigFile, dt: float):
@@ -228,10 +255,11 @@ def make_controller(name: str, axis: str, spec: RigFile, dt: float):
     if name == "accel-loop":
         g = accel_loop_gains(spec, axis)
         return AccelerationLoopController(g.kp, g.ki, g.kv, g.ka, g.kai, dt, limit, std, g.notch)
-    if name == "sdf-lqr":
-        k = sdf_lqr_for(spec, axis).gains
-        w = getattr(spec.controllers.sdf_lqr, axis)
-        return StateDerivativeController(
+    if name in ("sdf-lqr", "sdf-ff"):
+        table = CONTROLLER_TABLES[name]
+        k = sdf_lqr_for(spec, axis, table).gains
+        w = getattr(getattr(spec.controllers, table), axis)
+        sdf = StateDerivativeController(
             k[0],
             k[1],
             k[2],
@@ -241,14 +269,12 @@ def make_controller(name: str, axis: str, spec: RigFile, dt: float):
             std,
             accel_notch(w.accel_notch_hz, w.accel_notch_q, dt),
         )
+        return sdf if name == "sdf-lqr" else FrictionCompensated(sdf, friction_feedforward(w, dt))
     if name in ("dob", "dob-ff"):
         gains, q, delay, notch = dob_parts(spec, axis, dt, CONTROLLER_TABLES[name])
         friction = None
         if name == "dob-ff":
-            cfg = getattr(spec.controllers.dob_ff, axis)
-            friction = CoulombFrictionFeedforward(
-                cfg.coulomb_nm, cfg.band_radps, cfg.lead_s, cfg.engage_radps, cfg.hold_s, dt
-            )
+            friction = friction_feedforward(getattr(spec.controllers.dob_ff, axis), dt)
         return LoadTorqueController(
             StandardController.from_gains(gains, dt, limit),
             getattr(spec.axes, axis).inertia_kgm2,

@@ -18,13 +18,17 @@ over is initialised to the torque last written).
 - :class:`StateDerivativeController`: u = -(K_theta theta + K_omega omega + K_alpha alpha), the
   state-derivative-feedback LQR of 2.4.4 (gains from :mod:`hil.control.design`).
 - ``dob``, beyond the thesis: :class:`LoadTorqueController` with a low-order binomial Q filter
-  instead of the 8th-order Butterworth and a notch on the torque command at the structural
+  instead of the 7th-order Butterworth and a notch on the torque command at the structural
   resonance (Ohnishi's disturbance observer with Umeno and Hori's binomial Q filters).
 - ``dob-ff``, beyond the thesis: ``dob`` plus :class:`CoulombFrictionFeedforward`, the bearing's
   Coulomb friction fed forward from the encoder, the observer left with the model's error.
+- ``sdf-ff``, beyond the thesis: :class:`FrictionCompensated` state-derivative LQR (its own
+  weights, tuned at PM >= 30 deg / GM >= 6 dB) plus the same friction feedforward.
 """
 
 from __future__ import annotations
+
+import math
 
 
 class StandardController:
@@ -105,18 +109,29 @@ class SOSFilter:
 
 
 class CoulombFrictionFeedforward:
-    """T_ff = F_c sat(v^ / v_b): the bearing's Coulomb friction (3.1.3, part of eq. 2.92's D)
-    predicted from the encoder and fed forward (model-based friction compensation,
-    Armstrong-Helouvry, Dupont and Canudas de Wit, Automatica 30(7), 1994, section 5.2).
+    """T_ff = w F_c sat(v^ / v_b): the bearing's Coulomb friction (3.1.3, part of eq. 2.92's D)
+    predicted and fed forward (model-based friction compensation, Armstrong-Helouvry, Dupont and
+    Canudas de Wit, Automatica 30(7), 1994, section 5.2).
 
-    v is the bearing's relative rate from the encoder angle's backward difference, v^ = v + a
-    t_lead its extrapolation over the path's delay (the difference's half tick, the output
-    hold's half tick, the drive); the sign is softened to a linear band |v^| < v_b against
-    encoder quantization. ``driven`` says whether the base drives the bearing: the peak of |v|,
-    held and decaying with time constant ``hold_s``, is above ``engage_radps``. A bearing that is
-    not driven (the axis the base does not turn) creeps or sticks, and compensating its friction
-    removes the only damping it has at rest: with compensation a stuck bearing hunts (stick-slip
-    limit cycle), so the controller leaves it alone then. Pure: encoder angle in, torque out.
+    The friction opposes the bearing's relative rate: the commanded inertial rate less the base's
+    rate about the axis (eq. 2.92: eta' = omega - psi'). The base's rate psi' is estimated as the
+    fused inertial rate less the encoder's rate delayed by ``align_s`` (the gyro path's delay,
+    so the two agree on any motion the payload shares with the bearing), low-passed by two
+    first-order stages at ``sign_hz`` and extrapolated over ``lead_s`` with a slope filtered at
+    sign_hz / 4: v^ = omega_ref - psi'^, softened to a linear band |v^| < v_b. The sign is not
+    read from the bearing's own encoder rate because at a slow reversal the bearing creeps and
+    that rate dithers around zero, and a relay on it drives a stick-slip limit cycle (measured:
+    30-40 urad at 16-23 Hz around each reversal of a 0.05 Hz yaw). The filtering keeps the
+    azimuth's phase crossover (~119 Hz) out of the sign: a faster sign path with a lead closed
+    a limit cycle there.
+
+    ``driven`` says whether the base drives the bearing at all. A bearing the base does not turn
+    (the axis a test does not move) sticks, and compensating its friction removes the only
+    damping it has at rest: it hunts. The base's rate, low-passed at ``gate_hz``, is held at its
+    peak (decaying with ``hold_s``); the gate engages above ``engage_radps`` and releases below
+    ``release_radps`` (hysteresis: a motion near one threshold does not chatter), and the weight
+    w ramps between 0 and 1 over ``ramp_s`` (no torque step at a switch). Pure: encoder angle,
+    inertial rate and its reference in, torque out.
     """
 
     __slots__ = (
@@ -125,8 +140,23 @@ class CoulombFrictionFeedforward:
         "lead",
         "inv_dt",
         "engage",
+        "release",
         "decay",
+        "k_gate",
+        "step_w",
         "level",
+        "base",
+        "k_sign",
+        "fast",
+        "fast2",
+        "slope",
+        "k_slope",
+        "past_v",
+        "align_n",
+        "align_f",
+        "weight",
+        "engaged",
+        "switches",
         "angle",
         "rate",
         "torque",
@@ -141,29 +171,107 @@ class CoulombFrictionFeedforward:
         engage_radps: float,
         hold_s: float,
         dt: float,
+        release_radps: float | None = None,
+        gate_hz: float = 5.0,
+        ramp_s: float = 0.05,
+        sign_hz: float = 50.0,
+        align_s: float = 0.0,
     ) -> None:
         self.fc, self.inv_band, self.lead = coulomb_nm, 1.0 / band_radps, lead_s
         self.inv_dt = 1.0 / dt
-        self.engage, self.decay = engage_radps, 1.0 - dt / hold_s
-        self.level = self.angle = self.rate = self.torque = 0.0
+        self.engage = engage_radps
+        self.release = 0.5 * engage_radps if release_radps is None else release_radps
+        self.decay = 1.0 - dt / hold_s
+        self.k_gate = 1.0 - math.exp(-2.0 * math.pi * gate_hz * dt)
+        self.step_w = dt / ramp_s if ramp_s > 0 else 1.0
+        self.k_sign = 1.0 - math.exp(-2.0 * math.pi * sign_hz * dt)
+        ticks = align_s / dt
+        self.align_n, self.align_f = int(ticks), ticks - int(ticks)
+        self.past_v = [0.0] * (self.align_n + 2)  # past_v[k]: the encoder rate k ticks ago
+        self.k_slope = 1.0 - math.exp(-2.0 * math.pi * 0.25 * sign_hz * dt)
+        self.level = self.base = self.weight = self.fast = self.fast2 = self.slope = 0.0
+        self.angle = self.rate = self.torque = 0.0
+        self.engaged = False
+        self.switches = 0
         self.primed = False
 
     @property
     def driven(self) -> bool:
-        return self.level > self.engage
+        """The gate is engaged or the weight has not yet ramped to zero."""
+        return self.engaged or self.weight > 0.0
 
-    def step(self, angle: float) -> float:
+    def step(self, angle: float, inertial_rate: float = 0.0, rate_ref: float = 0.0) -> float:
         if not self.primed:
             self.angle, self.primed = angle, True
         v = (angle - self.angle) * self.inv_dt
-        x = (v + (v - self.rate) * self.inv_dt * self.lead) * self.inv_band
         self.angle, self.rate = angle, v
-        av = v if v > 0.0 else -v
+        past = self.past_v
+        past.pop()
+        past.insert(0, v)
+        # the base's rate about the axis; the encoder's rate delayed as the gyro path is, so
+        # that a motion of the bearing the payload shares cancels at every frequency
+        n, f = self.align_n, self.align_f
+        base = inertial_rate - ((1.0 - f) * past[n] + f * past[n + 1])
+        # two first-order stages at sign_hz (a 119 Hz cycle at the azimuth's phase crossover must
+        # not reach the sign), and the slope for the lead through a slower one, at sign_hz / 4
+        k = self.k_sign
+        self.fast = fast1 = self.fast + (base - self.fast) * k
+        prev = self.fast2
+        self.fast2 = fast = prev + (fast1 - prev) * k
+        self.slope = slope = self.slope + ((fast - prev) * self.inv_dt - self.slope) * self.k_slope
+        self.base += (base - self.base) * self.k_gate
+        ab = self.base if self.base > 0.0 else -self.base
         level = self.level * self.decay
-        self.level = av if av > level else level
+        level = ab if ab > level else level
+        self.level = level
+        if self.engaged:
+            if level < self.release:
+                self.engaged = False
+                self.switches += 1
+        elif level > self.engage:
+            self.engaged = True
+            self.switches += 1
+        w = self.weight + (self.step_w if self.engaged else -self.step_w)
+        self.weight = w = 1.0 if w > 1.0 else (0.0 if w < 0.0 else w)
+        psi = fast + slope * self.lead
+        x = (rate_ref - psi) * self.inv_band
         x = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
-        self.torque = self.fc * x
+        self.torque = w * self.fc * x
         return self.torque
+
+
+class FrictionCompensated:
+    """Any law plus :class:`CoulombFrictionFeedforward`: u = u_law + T_ff, limited (``sdf-ff``).
+
+    The law runs unchanged (its modes, fallback and anti-windup are its own) and the gate only
+    fades the feedforward in and out, so there is no switch of law to chatter or bump.
+    """
+
+    __slots__ = ("law", "friction", "limit", "torque")
+
+    def __init__(self, law, friction: CoulombFrictionFeedforward) -> None:
+        self.law, self.friction = law, friction
+        self.limit = law.limit
+        self.torque = 0.0
+
+    @property
+    def mode(self) -> int:
+        return self.law.mode
+
+    def step(
+        self,
+        rate: float,
+        accel: float,
+        accel_valid: bool = True,
+        rate_ref: float = 0.0,
+        rel_angle: float = 0.0,
+    ) -> float:
+        ff = self.friction.step(rel_angle, rate, rate_ref)
+        u = self.law.step(rate, accel, accel_valid, rate_ref) + ff
+        lim = self.limit
+        u = lim if u > lim else (-lim if u < -lim else u)
+        self.torque = u
+        return u
 
 
 class _AccelerationFeedback:
@@ -274,7 +382,7 @@ class LoadTorqueController(_AccelerationFeedback):
         rel_angle: float = 0.0,
     ) -> float:
         fr = self.friction
-        ff = 0.0 if fr is None else fr.step(rel_angle)
+        ff = 0.0 if fr is None else fr.step(rel_angle, rate, rate_ref)
         driven = fr is None or fr.driven
         if accel_valid and driven:
             if self.mode:
