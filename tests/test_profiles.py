@@ -145,3 +145,17 @@ def test_tabulated_profiles_are_checked_against_the_platform_envelope():
     v = check_envelope(find_profile("yaw-chirp-1-20hz"), bench.spec.platform)
     assert any("yaw acceleration" in x for x in v)  # 395 deg/s^2 at 20 Hz against 140
     assert check_envelope(find_profile("pitch-chirp-0.5-5hz"), None) == []
+
+
+@pytest.mark.parametrize("f", [0.5, 1.0, 2.0, 5.0, 10.0])
+def test_platform_pitch_profiles_surge_with_the_pitch_about_a_centre_below(f):
+    # issue 15's Table 4.2 runs: the pitch of Table 3.1 about a centre 0.3 m below the axes, so
+    # the axes surge by 0.3 m x the pitch angle, in phase (small-angle, first order)
+    plain, platform = find_profile(f"pitch-{f:g}hz"), find_profile(f"pitch-{f:g}hz-platform")
+    t = np.linspace(0.0, 2.0 / f, 401)
+    a, b = plain.base_arrays(), platform.base_arrays()
+    # rows: value, rate, acceleration; columns: yaw, pitch, roll, surge, sway, heave
+    pitch = np.array([a.sample(x)[0, 1] for x in t])
+    assert np.allclose([b.sample(x)[0, 1] for x in t], pitch, atol=1e-12)
+    surge = np.array([b.sample(x)[0, 3] for x in t])
+    assert np.allclose(surge, 0.3 * pitch, atol=1e-9 + 1e-6 * 0.3 * np.abs(pitch).max())
