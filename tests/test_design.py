@@ -153,7 +153,7 @@ def test_thesis_tuning_lands_in_the_target_window(sim_rig):
 
 def test_cell_count_on_the_loop_model(sim_rig):
     # issue 15: Table 3.2 cells within +-30 %, predicted by the loop model (the campaign's
-    # simulated cells agree within ~3 %, docs/table-3.2.md). 14 of 40 today; the issue asks 30
+    # simulated cells agree within 1-6 %, docs/table-3.2.md). 14 of 40 today; the issue asks 30
     from hil.thesis import FREQUENCIES_HZ, REFERENCES, THESIS_CONTROLLERS
 
     table = REFERENCES["table-3.2"]
