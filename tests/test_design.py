@@ -6,7 +6,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from tests.conftest import invoke_hil
+from tests.conftest import PROFILES, invoke_hil
 from click.testing import CliRunner
 
 from hil.cli.main import main
@@ -185,3 +185,33 @@ def test_friction_error_prediction_agrees_with_the_simulated_run(
     # quantizers. Measured on these two cells, seeds 1-3: +0.7 % and -1.3 to -1.7 % (lte and
     # sdf-lqr cells: -3 to -5 % and +2.4 %); 5 % is that spread with room for another seed.
     assert pred == pytest.approx(sim, rel=0.05)
+
+
+def test_tune_writes_a_tuned_field_the_rig_file_left_at_its_default(tmp_path):
+    # dob's gain_scale defaults to 1.0; a rig file without it must get the tuned value written
+    # (before: only keys already in the file were written, and the tuned gain was dropped)
+    text = (PROFILES / "rigs" / "simulated.toml").read_text()
+    head, rest = text.split("[controllers.dob.el]", 1)
+    body, tail = rest.split("\n\n", 1)
+    body = "\n".join(line for line in body.splitlines() if not line.startswith("gain_scale"))
+    rig = tmp_path / "rig.toml"
+    rig.write_text(head + "[controllers.dob.el]" + body + "\n\n" + tail)
+    out = tmp_path / "tuned.toml"
+    res = invoke_hil(
+        "design --tune --axis el --controller dob --evaluations 15 --json --rig",
+        rig,
+        "--write",
+        out,
+    )
+    assert res.exit_code == 0, res.output
+    tuned = json.loads(res.output)[0]["tuned"]
+    assert "gain_scale" not in tomllib.loads(rig.read_text())["controllers"]["dob"]["el"]
+    written = tomllib.loads(out.read_text())["controllers"]["dob"]["el"]
+    assert written["gain_scale"] == pytest.approx(tuned["gain_scale"], rel=1e-5)
+    assert written["gain_scale"] != 1.0
+    assert written["q_filter_hz"] == pytest.approx(tuned["q_filter_hz"], rel=1e-5)
+
+
+def test_write_without_tune_is_refused_before_any_work():
+    res = CliRunner().invoke(main, ["design", "--write", "/nonexistent/x.toml"])
+    assert res.exit_code == 2 and "--write needs --tune" in res.output

@@ -52,8 +52,10 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
 
     from hil.control.loop_model import design_report, plot_design
     from hil.control.design import CONTROLLER_TABLES, missing_table
-    from hil.control.tuning import TUNABLE, tune as tune_one, write_rig
+    from hil.control.tuning import TUNABLE, changed_fields, tune as tune_one, write_rig
 
+    if write_path is not None and not tune:
+        fail("hil design: --write needs --tune")
     rig = rig_or_exit(rig_path)
     axes = (axis,) if axis else ("az", "el")
     spec = rig.spec
@@ -61,20 +63,24 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
         warnings.simplefilter("ignore")  # python-control's notes on near-cancelling modes
         try:
             names = [controller] if controller else None
-            updates = []
+            tuned = []  # (table, axis, what tune reports)
+            updates = []  # (table, axis, the table fields the tuning changed): what --write writes
             if tune:
                 for ax in axes:
                     for name in names or TUNABLE:
                         if missing_table(spec, name):
                             continue
-                        values, spec = tune_one(spec, ax, name, pm, gm, evaluations)
-                        updates.append((CONTROLLER_TABLES[name], ax, values))
+                        table = CONTROLLER_TABLES[name]
+                        result, new_spec = tune_one(spec, ax, name, pm, gm, evaluations)
+                        tuned.append((table, ax, result))
+                        updates.append((table, ax, changed_fields(spec, new_spec, table, ax)))
+                        spec = new_spec
             rows = design_report(spec, axes, names)
             for r in rows:
                 r["tuned"] = next(
                     (
                         v
-                        for t, a, v in updates
+                        for t, a, v in tuned
                         if a == r["axis"] and t == CONTROLLER_TABLES[r["controller"]]
                     ),
                     None,
@@ -82,8 +88,6 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
         except ValueError as exc:
             fail(f"hil design: {rig.path}: {exc}")
         if write_path is not None:
-            if not tune:
-                fail("hil design: --write needs --tune")
             write_rig(rig.text, updates, write_path)
         if plot_dir is not None:
             plot_design(rig.spec, rows, plot_dir)

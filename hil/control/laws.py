@@ -147,8 +147,8 @@ class CoulombFrictionFeedforward:
         "level",
         "base",
         "k_sign",
-        "fast",
-        "fast2",
+        "stage1",
+        "stage2",
         "slope",
         "k_slope",
         "past_v",
@@ -158,7 +158,6 @@ class CoulombFrictionFeedforward:
         "engaged",
         "switches",
         "angle",
-        "rate",
         "torque",
         "primed",
     )
@@ -189,8 +188,8 @@ class CoulombFrictionFeedforward:
         self.align_n, self.align_f = int(ticks), ticks - int(ticks)
         self.past_v = [0.0] * (self.align_n + 2)  # past_v[k]: the encoder rate k ticks ago
         self.k_slope = 1.0 - math.exp(-2.0 * math.pi * 0.25 * sign_hz * dt)
-        self.level = self.base = self.weight = self.fast = self.fast2 = self.slope = 0.0
-        self.angle = self.rate = self.torque = 0.0
+        self.level = self.base = self.weight = self.stage1 = self.stage2 = self.slope = 0.0
+        self.angle = self.torque = 0.0
         self.engaged = False
         self.switches = 0
         self.primed = False
@@ -204,7 +203,7 @@ class CoulombFrictionFeedforward:
         if not self.primed:
             self.angle, self.primed = angle, True
         v = (angle - self.angle) * self.inv_dt
-        self.angle, self.rate = angle, v
+        self.angle = angle
         past = self.past_v
         past.pop()
         past.insert(0, v)
@@ -215,10 +214,12 @@ class CoulombFrictionFeedforward:
         # two first-order stages at sign_hz (a 119 Hz cycle at the azimuth's phase crossover must
         # not reach the sign), and the slope for the lead through a slower one, at sign_hz / 4
         k = self.k_sign
-        self.fast = fast1 = self.fast + (base - self.fast) * k
-        prev = self.fast2
-        self.fast2 = fast = prev + (fast1 - prev) * k
-        self.slope = slope = self.slope + ((fast - prev) * self.inv_dt - self.slope) * self.k_slope
+        self.stage1 = stage1 = self.stage1 + (base - self.stage1) * k
+        prev = self.stage2
+        self.stage2 = smooth = prev + (stage1 - prev) * k
+        self.slope = slope = (
+            self.slope + ((smooth - prev) * self.inv_dt - self.slope) * self.k_slope
+        )
         self.base += (base - self.base) * self.k_gate
         ab = self.base if self.base > 0.0 else -self.base
         level = self.level * self.decay
@@ -233,7 +234,7 @@ class CoulombFrictionFeedforward:
             self.switches += 1
         w = self.weight + (self.step_w if self.engaged else -self.step_w)
         self.weight = w = 1.0 if w > 1.0 else (0.0 if w < 0.0 else w)
-        psi = fast + slope * self.lead
+        psi = smooth + slope * self.lead
         x = (rate_ref - psi) * self.inv_band
         x = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
         self.torque = w * self.fc * x

@@ -149,6 +149,17 @@ def _sdf_apply(table: str):
     return apply
 
 
+def _sdf_knobs(table: str, others: tuple[tuple[float, ...], ...]) -> _Knobs:
+    """An SDF-LQR table's design variables: its bandwidth and its electronic inertia."""
+    return _Knobs(
+        ("bandwidth_hz", "inertia_ratio"),
+        ((2.0, 150.0), (0.001, 3.0)),
+        _sdf_start(table),
+        _sdf_apply(table),
+        others,
+    )
+
+
 _DOB = ("q_filter_hz", "gain_scale")
 KNOBS: dict[str, _Knobs] = {
     "standard": _Knobs(
@@ -165,20 +176,8 @@ KNOBS: dict[str, _Knobs] = {
         _table_apply("accel_loop"),
         ((0.1, 1.0, 5.0), (1.0, 1.0, 5.0)),
     ),
-    "sdf-lqr": _Knobs(
-        ("bandwidth_hz", "inertia_ratio"),
-        ((2.0, 150.0), (0.001, 3.0)),
-        _sdf_start("sdf_lqr"),
-        _sdf_apply("sdf_lqr"),
-        ((25.0, 0.05), (25.0, 0.5)),
-    ),
-    "sdf-ff": _Knobs(
-        ("bandwidth_hz", "inertia_ratio"),
-        ((2.0, 150.0), (0.001, 3.0)),
-        _sdf_start("sdf_ff"),
-        _sdf_apply("sdf_ff"),
-        ((20.0, 0.05), (20.0, 0.5)),
-    ),
+    "sdf-lqr": _sdf_knobs("sdf_lqr", ((25.0, 0.05), (25.0, 0.5))),
+    "sdf-ff": _sdf_knobs("sdf_ff", ((20.0, 0.05), (20.0, 0.5))),
     "dob": _Knobs(_DOB, ((5.0, 400.0), (0.1, 5.0)), _table_start("dob", _DOB), _table_apply("dob")),
     "dob-ff": _Knobs(
         _DOB, ((5.0, 400.0), (0.1, 5.0)), _table_start("dob_ff", _DOB), _table_apply("dob_ff")
@@ -381,15 +380,38 @@ def tune(
     return result, with_values(spec, info["table"], axis, **info["values"])
 
 
+def changed_fields(before: RigFile, after: RigFile, table: str, axis: str) -> dict:
+    """The fields of ``[controllers.<table>.<axis>]`` that differ between two rig files: what a
+    tuning changed, including fields the file left at their defaults.
+
+    Parameters
+    ----------
+    before, after : RigFile
+        The rig file before and after tuning.
+    table : str
+        The controller table, e.g. ``standard`` or ``sdf_lqr``.
+    axis : {'az', 'el'}
+        The axis.
+
+    Returns
+    -------
+    dict
+        Field name to its new value.
+    """
+    old = getattr(getattr(before.controllers, table), axis).model_dump()
+    new = getattr(getattr(after.controllers, table), axis).model_dump()
+    return {k: v for k, v in new.items() if v != old.get(k)}
+
+
 def write_rig(source_text: str, updates: list[tuple[str, str, dict]], path: Path) -> None:
-    """Write the rig file with ``[controllers.<table>.<axis>]`` values replaced, comments kept.
+    """Write the rig file with ``[controllers.<table>.<axis>]`` values set, comments kept.
 
     Parameters
     ----------
     source_text : str
         The rig file's TOML text.
     updates : list of (table, axis, values)
-        The tables to change and their new values.
+        The tables to change and their new field values (added where the file has none).
     path : Path
         Where to write it.
     """
@@ -397,6 +419,5 @@ def write_rig(source_text: str, updates: list[tuple[str, str, dict]], path: Path
     for table, axis, values in updates:
         t = doc["controllers"][table][axis]
         for k, v in values.items():
-            if k in t:  # the design variables that are not table fields are reported only
-                t[k] = float(f"{v:.6g}")
+            t[k] = float(f"{v:.6g}")
     Path(path).write_text(tomlkit.dumps(doc))
