@@ -159,3 +159,15 @@ def test_platform_pitch_profiles_surge_with_the_pitch_about_a_centre_below(f):
     assert np.allclose([b.sample(x)[0, 1] for x in t], pitch, atol=1e-12)
     surge = np.array([b.sample(x)[0, 3] for x in t])
     assert np.allclose(surge, 0.3 * pitch, atol=1e-9 + 1e-6 * 0.3 * np.abs(pitch).max())
+
+
+def test_shipped_profiles_are_found_from_any_working_directory(tmp_path, monkeypatch):
+    """A profile name resolves outside the checkout too (the package's own profiles/ folder);
+    it once looked in hil/profiles and found nothing there."""
+    from hil.config.profiles import find_profile, profile_files, profiles_dir
+
+    monkeypatch.delenv("HIL_PROFILES", raising=False)
+    monkeypatch.chdir(tmp_path)
+    assert (profiles_dir() / "rigs" / "simulated.toml").is_file()
+    assert len(profile_files()) >= 10
+    assert find_profile("yaw-1hz").name == "yaw-1hz"

@@ -352,7 +352,7 @@ def profiles_dir(start: Path | None = None) -> Path:
     cwd = Path.cwd() / "profiles"
     if (cwd / "rigs").is_dir():
         return cwd
-    return Path(__file__).resolve().parent.parent / "profiles"
+    return Path(__file__).resolve().parents[2] / "profiles"  # hil/config/profiles.py -> root
 
 
 def profile_files() -> list[Path]:
