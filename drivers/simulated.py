@@ -31,7 +31,7 @@ from hil.rig.interface import (
     VirtualClock,
     WallClock,
 )
-from hil.config.rigfile import RigFile
+from hil.config.rigfile import RigFile, samples_per_tick
 from hil.units import deg2_to_rad2, deg_to_rad, g_to_mps2, rad_to_counts, volts_to_torque
 
 MAX_EXTRA_DELAY_S = 0.04
@@ -113,6 +113,14 @@ class SimulatedRig(RigLifecycle):
         self._accel_buf = np.zeros(n)
         self._gyro_buf = np.zeros(3)
         self._status = 0
+        # the tick's earlier inertial samples (estimator.rate_hz > loop.rate_hz), oldest first
+        self._per_tick = samples_per_tick(spec)
+        self._sub_every = pl.substeps_per_tick // self._per_tick  # substeps between samples
+        self._sub_accel = np.zeros((self._per_tick - 1, n))
+        self._sub_gyro = np.zeros((self._per_tick - 1, 3))
+        self._sub_status = np.zeros(self._per_tick - 1, dtype=np.int64)
+        self._sub_noise = np.zeros((self._per_tick - 1, 15))
+        self._iv_scratch = np.zeros_like(self.plant.iv)
         self._cpr_az = spec.axes.az.encoder_counts_per_rev
         self._cpr_el = spec.axes.el.encoder_counts_per_rev
         self._gain = (spec.axes.az.drive_gain_nm_per_v, spec.axes.el.drive_gain_nm_per_v)
@@ -232,6 +240,36 @@ class SimulatedRig(RigLifecycle):
             self._accel_buf,
             self._gyro_buf,
         )
+        if self._per_tick > 1:
+            self._sample_earlier()
+
+    def _sample_earlier(self) -> None:
+        """The tick's earlier inertial samples, 1 / estimator.rate_hz apart: the same delayed
+        history read that many substeps further back, each with noise of its own (a noise
+        burst scales it as it does the tick's own sample's)."""
+        noise = self._sub_noise
+        self._rng.standard_normal(out=noise)
+        if self.faults:
+            t = self._tick * self.period - self._loop_start_s
+            for f in self.faults:
+                if f.kind == "noise_burst" and f.active(t):
+                    if f.signal == "accel":
+                        noise[:, :12] *= f.factor
+                    else:
+                        noise[:, 12:] *= f.factor
+        pl = self.plant
+        gd.read_earlier(
+            pl.hist,
+            pl.iv,
+            self._iv_scratch,
+            self._sub_every,
+            self._sens,
+            self._sp,
+            noise,
+            self._sub_accel,
+            self._sub_gyro,
+            self._sub_status,
+        )
 
     def _advance(self) -> None:
         """One tick of physics with the held command, then the sensors at its end."""
@@ -257,6 +295,8 @@ class SimulatedRig(RigLifecycle):
             self._accel_buf,
             self._gyro_buf,
         )
+        if self._per_tick > 1:
+            self._sample_earlier()
 
     def _encoder_counts(self) -> tuple[int, int]:
         """The encoders' readings of the bearings' relative angles now."""
@@ -268,9 +308,17 @@ class SimulatedRig(RigLifecycle):
         self._clip_status = 0
         sample.accel_v[:] = self._accel_buf
         enc = sample.encoder_counts
+        earlier = self._per_tick > 1 and sample.per_tick == self._per_tick
+        if earlier:
+            sample.sub_accel_v[:] = self._sub_accel
+            sample.sub_status[:] = self._sub_status
         if self._frame_lost:
             status |= Status.GYRO_STALE | Status.ENCODER_STALE  # last frame's values stay
+            if earlier:
+                sample.sub_gyro_dps[:] = sample.gyro_dps
         else:
+            if earlier:
+                sample.sub_gyro_dps[:] = self._sub_gyro
             sample.gyro_dps[:] = self._gyro_buf
             enc[0], enc[1] = self._encoder_counts()
         t = self._tick * self.period
@@ -322,20 +370,27 @@ class SimulatedRig(RigLifecycle):
                     while time.perf_counter() < end:
                         pass
                 continue
+        earlier = sample.sub_accel_v if sample.per_tick == self._per_tick else None
+        for f in self.faults:
             if f.kind not in ("channel_stuck", "channel_dropped", "channel_saturated"):
                 continue
             ch = f.channel
             if not f.active(t):
                 self._stuck_value.pop(id(f), None)
                 continue
-            if f.kind == "channel_stuck":
-                sample.accel_v[ch] = self._stuck_value.setdefault(id(f), float(sample.accel_v[ch]))
-            elif f.kind == "channel_dropped":
-                sample.accel_v[ch] = 0.0
-            else:
-                sample.accel_v[ch] = (
-                    self._bias_v[ch] + self._offset_v[ch] + self._scale[ch] * self._accel_range
-                )
+            if earlier is not None:
+                for k in range(earlier.shape[0]):  # oldest first: a stuck value is the first seen
+                    earlier[k, ch] = self._faulty_channel(f, float(earlier[k, ch]))
+            sample.accel_v[ch] = self._faulty_channel(f, float(sample.accel_v[ch]))
+
+    def _faulty_channel(self, f, value: float) -> float:
+        """One accelerometer channel's voltage under an active channel fault."""
+        ch = f.channel
+        if f.kind == "channel_stuck":
+            return self._stuck_value.setdefault(id(f), value)
+        if f.kind == "channel_dropped":
+            return 0.0
+        return self._bias_v[ch] + self._offset_v[ch] + self._scale[ch] * self._accel_range
 
 
 build_simulated_rig = SimulatedRig

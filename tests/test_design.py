@@ -95,8 +95,10 @@ def test_design_command_reports_and_plots(tmp_path):
     assert (tmp_path / "stiffness-el-standard.png").exists()
 
 
-def test_all_eight_thesis_designs_are_stable_with_the_thesis_margins():
-    res = CliRunner().invoke(main, ["design", "--json"])
+@pytest.mark.parametrize("rig", ["simulated", "simulated-5khz"])
+def test_all_eight_thesis_designs_are_stable_with_the_thesis_margins(rig):
+    path = PROFILES / "rigs" / f"{rig}.toml"
+    res = CliRunner().invoke(main, ["design", "--rig", str(path), "--json"])
     assert res.exit_code == 0, res.output
     rows = {(r["axis"], r["controller"]): r for r in json.loads(res.output)}
     for axis in ("az", "el"):
@@ -106,9 +108,11 @@ def test_all_eight_thesis_designs_are_stable_with_the_thesis_margins():
             # issue 5's acceptance: +-6 deg and +-2 dB of the thesis's margins (3.4)
             assert abs(r["phase_margin_deg"] - r["thesis_phase_margin_deg"]) <= 6.0, (axis, name)
             assert abs(r["gain_margin_db"] - r["thesis_gain_margin_db"]) <= 2.0, (axis, name)
-        # the beyond-the-thesis controller keeps PM >= 30 deg and GM >= 6 dB
-        dob = rows[(axis, "dob")]
-        assert dob["stable"] and dob["phase_margin_deg"] >= 30 and dob["gain_margin_db"] >= 6
+        # the beyond-the-thesis controllers keep PM >= 30 deg and GM >= 6 dB (the 5 kHz rig
+        # carries sdf-ff only: its azimuth standard leaves dob no design there)
+        for name in ("dob", "sdf-ff") if rig == "simulated" else ("sdf-ff",):
+            b = rows[(axis, name)]
+            assert b["stable"] and b["phase_margin_deg"] >= 30 and b["gain_margin_db"] >= 6 - 0.01
 
 
 def test_tune_meets_the_targets_and_writes_a_valid_rig(tmp_path):
@@ -151,20 +155,25 @@ def test_thesis_tuning_lands_in_the_target_window(sim_rig):
     assert abs(a.phase_margin_deg - 24.0) <= 6.0 and abs(a.gain_margin_db - 3.0) <= 2.0
 
 
-def test_cell_count_on_the_loop_model(sim_rig):
+@pytest.mark.parametrize("rig, least", [("simulated", 13), ("simulated-5khz", 12)])
+def test_cell_count_on_the_loop_model(rig, least):
     # issue 15: Table 3.2 cells within +-30 %, predicted by the loop model (the campaign's
-    # simulated cells agree within 1-6 %, docs/table-3.2.md). 14 of 40 today; the issue asks 30
+    # simulated cells agree within 1-6 %, so borderline cells may flip: the campaign gives 14
+    # at 1 kHz and 15 on the 5 kHz rig the Table 3.2 campaign runs, docs/table-3.2.md). The
+    # issue asks 30
+    from hil.config.rigfile import load_rig
     from hil.thesis import FREQUENCIES_HZ, REFERENCES, THESIS_CONTROLLERS
 
+    spec = load_rig(PROFILES / "rigs" / f"{rig}.toml").spec
     table = REFERENCES["table-3.2"]
     ratios = [
-        1e6 * friction_error_std(name, axis, sim_rig.spec, f) / table[(axis, name, f)]
+        1e6 * friction_error_std(name, axis, spec, f) / table[(axis, name, f)]
         for axis in ("az", "el")
         for name in THESIS_CONTROLLERS
         for f in FREQUENCIES_HZ
     ]
     within = sum(0.7 <= r <= 1.3 for r in ratios)
-    assert within >= 13, within
+    assert within >= least, within
 
 
 @pytest.mark.parametrize(

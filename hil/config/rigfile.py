@@ -290,6 +290,18 @@ class EstimatorSpec(StrictModel):
     q_jerk_deg: Annotated[float, Field(gt=0, le=1e15, description="(deg/s^3)^2 per step")] = 1e9
     r_rate_dps2: Annotated[float, Field(gt=0, le=1e6, description="(deg/s)^2")] = 0.0054
     r_accel_dps2: Annotated[float, Field(gt=0, le=1e9, description="(deg/s^2)^2")] = 58.25
+    rate_hz: (
+        Annotated[
+            float,
+            Field(
+                gt=0,
+                le=100000,
+                description="sensing and filter rate, Hz: loop.rate_hz times 1-10 (default: "
+                "loop.rate_hz; the thesis's real-time model: 5000)",
+            ),
+        ]
+        | None
+    ) = None
 
 
 class PII2Gains(StrictModel):
@@ -633,6 +645,28 @@ class RigFile(StrictModel):
                     f"a bench rig needs daq_channel on every accelerometer channel; "
                     f"missing on accelerometers.channels {missing}"
                 )
+        est_hz = self.estimator.rate_hz or self.loop.rate_hz
+        ratio = est_hz / self.loop.rate_hz
+        n_sub = int(round(ratio))
+        if abs(ratio - n_sub) > 1e-9 or not 1 <= n_sub <= 10:
+            raise ValueError(
+                f"estimator.rate_hz = {self.estimator.rate_hz} is not loop.rate_hz "
+                f"({self.loop.rate_hz}) times a whole number "
+                f"(allowed: {self.loop.rate_hz} x 1..10)"
+            )
+        if n_sub > 1 and self.kind != "simulated":
+            raise ValueError(
+                f"estimator.rate_hz = {self.estimator.rate_hz}: a {self.kind} rig's serial gyro "
+                "card sends one frame per tick, so the filter cannot run faster than the loop "
+                f"(allowed: loop.rate_hz = {self.loop.rate_hz})"
+            )
+        if n_sub > 1 and self.plant is not None and self.plant.substeps_per_tick % n_sub:
+            raise ValueError(
+                f"estimator.rate_hz = {self.estimator.rate_hz} samples the sensors "
+                f"{n_sub} times a tick, which plant.substeps_per_tick = "
+                f"{self.plant.substeps_per_tick} cannot place on its substeps "
+                f"(allowed: substeps_per_tick a multiple of {n_sub})"
+            )
         if self.plant is not None:
             h = 1.0 / (self.loop.rate_hz * self.plant.substeps_per_tick)
             for key in ("gyro_delay_s", "accel_delay_s"):
@@ -643,6 +677,11 @@ class RigFile(StrictModel):
                         "(allowed: multiples of 1/(loop.rate_hz * plant.substeps_per_tick))"
                     )
         return self
+
+
+def samples_per_tick(spec: RigFile) -> int:
+    """How many sensor samples the filter takes per loop tick (estimator.rate_hz / loop.rate_hz)."""
+    return int(round((spec.estimator.rate_hz or spec.loop.rate_hz) / spec.loop.rate_hz))
 
 
 class LoadedRig:

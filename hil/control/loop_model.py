@@ -37,6 +37,7 @@ from hil.control.design import (
     sdf_lqr_for,
     torque_limit,
 )
+from hil.config.rigfile import samples_per_tick
 from hil.estimation.filter_analysis import steady_state
 from hil.docstrings import filled
 from hil.thesis import FREQUENCIES_HZ, THESIS_MARGINS
@@ -133,7 +134,9 @@ def _sampled(cont: control.StateSpace, delays: tuple[float, ...], dt: float) -> 
 
 
 @filled(_PARAMETERS)
-def sensor_paths(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.TransferFunction]:
+def sensor_paths(
+    axis: str, spec: RigFile, dt: float | None = None
+) -> tuple[control.StateSpace, control.TransferFunction]:
     """Discrete torque -> [gyro rate, array acceleration], and the continuous torque -> rate plant.
 
     The drive lag, the plant and the sensors' first-order lags are continuous; the command is
@@ -152,7 +155,7 @@ def sensor_paths(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.
     plant : control.TransferFunction
         The continuous torque -> sensor-body rate plant (3.3.6).
     """
-    dt = 1.0 / spec.loop.rate_hz
+    dt = dt or 1.0 / spec.loop.rate_hz
     P = _plant_s(axis, spec)
     pl = spec.plant
     gyro_delay = pl.gyro_delay_s if pl else 0.0015
@@ -172,7 +175,7 @@ def sensor_paths(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.
 
 
 @filled(_PARAMETERS)
-def kalman_ss(spec: RigFile) -> control.StateSpace:
+def kalman_ss(spec: RigFile, dt: float | None = None) -> control.StateSpace:
     """Steady-state Kalman filter (3.2.3) as a discrete system: [gyro rate, array accel] -> estimates.
 
     Parameters
@@ -184,7 +187,7 @@ def kalman_ss(spec: RigFile) -> control.StateSpace:
     control.StateSpace
         Two inputs (rate, acceleration measurements), two outputs (rate, acceleration estimates).
     """
-    dt = 1.0 / spec.loop.rate_hz
+    dt = dt or 1.0 / spec.loop.rate_hz
     est = spec.estimator
     f = steady_state(
         dt, est.q_jerk_deg, est.r_rate_dps2, est.r_accel_dps2, rate_only=est.kind == "rate-only"
@@ -392,9 +395,28 @@ def estimator_ss(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.
         spec.estimator.model_dump_json(),
     )
     if key not in _ESTIMATORS:
-        meas, P = sensor_paths(axis, spec)
-        _ESTIMATORS[key] = (control.series(meas, kalman_ss(spec)), P)
+        n = samples_per_tick(spec)
+        dt = 1.0 / spec.loop.rate_hz
+        meas, P = sensor_paths(axis, spec, dt / n)
+        est = control.series(meas, kalman_ss(spec, dt / n))
+        if n > 1:
+            est = _lifted(est, n, dt)
+        _ESTIMATORS[key] = (est, P)
     return _ESTIMATORS[key]
+
+
+def _lifted(fast: control.StateSpace, n: int, dt: float) -> control.StateSpace:
+    """A system at dt / n whose input is held over n of its steps, seen at dt: exact.
+
+    x_(j+1) = A x_j + B u_j with u constant over the tick gives x_(k+1) = A^n x_k +
+    (sum_(i<n) A^i) B u_k; the outputs are read at the tick (the filter's last step of it).
+    """
+    A, B = np.asarray(fast.A), np.asarray(fast.B)
+    An, S = np.eye(A.shape[0]), np.zeros_like(A)
+    for _ in range(n):
+        S = S + An
+        An = An @ A
+    return control.ss(An, S @ B, np.asarray(fast.C), np.asarray(fast.D), dt)
 
 
 _RESPONSES: dict[tuple, np.ndarray] = {}

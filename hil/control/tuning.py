@@ -161,6 +161,9 @@ def _sdf_knobs(table: str, others: tuple[tuple[float, ...], ...]) -> _Knobs:
 
 
 _DOB = ("q_filter_hz", "gain_scale")
+# other starting points, soft to stiff: the rig file's design may be unstable on a changed plant
+# (a flat penalty Nelder-Mead cannot leave), e.g. the 1 kHz filter's gains at 5 kHz
+_DOB_STARTS = ((30.0, 0.4), (80.0, 0.8), (150.0, 0.3))
 KNOBS: dict[str, _Knobs] = {
     "standard": _Knobs(
         ("design_hz", "integral_ratio", "double_ratio"),
@@ -178,9 +181,19 @@ KNOBS: dict[str, _Knobs] = {
     ),
     "sdf-lqr": _sdf_knobs("sdf_lqr", ((25.0, 0.05), (25.0, 0.5))),
     "sdf-ff": _sdf_knobs("sdf_ff", ((20.0, 0.05), (20.0, 0.5))),
-    "dob": _Knobs(_DOB, ((5.0, 400.0), (0.1, 5.0)), _table_start("dob", _DOB), _table_apply("dob")),
+    "dob": _Knobs(
+        _DOB,
+        ((5.0, 400.0), (0.1, 5.0)),
+        _table_start("dob", _DOB),
+        _table_apply("dob"),
+        _DOB_STARTS,
+    ),
     "dob-ff": _Knobs(
-        _DOB, ((5.0, 400.0), (0.1, 5.0)), _table_start("dob_ff", _DOB), _table_apply("dob_ff")
+        _DOB,
+        ((5.0, 400.0), (0.1, 5.0)),
+        _table_start("dob_ff", _DOB),
+        _table_apply("dob_ff"),
+        _DOB_STARTS,
     ),
 }
 """Each tunable controller's design variables; the rest of its table stays as the rig file has it."""

@@ -156,6 +156,14 @@ def _fused_step(x, rate_meas, accel_meas, accel_valid):
     return w, a
 
 
+@njit(cache=True, error_model="numpy")
+def _fused_steps(x, meas, rate_col, accel_col, valid_col):
+    """:func:`_fused_step` on each row of ``meas`` (the given columns: rate, acceleration,
+    validity > 0.5), in order."""
+    for k in range(meas.shape[0]):
+        _fused_step(x, meas[k, rate_col], meas[k, accel_col], meas[k, valid_col] > 0.5)
+
+
 class FusedRateFilter:
     """Hot-path form of the same filter: [rate, acceleration, jerk], time-varying.
 
@@ -209,3 +217,8 @@ class FusedRateFilter:
 
     def step(self, rate_meas: float, accel_meas: float, accel_valid: bool = True) -> None:
         self.rate, self.accel = _fused_step(self.x, rate_meas, accel_meas, accel_valid)
+
+    def step_rows(self, meas: np.ndarray, rate_col: int, accel_col: int, valid_col: int) -> None:
+        """One step per row of ``meas`` (a tick's earlier samples); ``rate`` / ``accel`` are
+        left as they were (the tick's own step follows)."""
+        _fused_steps(self.x, meas, rate_col, accel_col, valid_col)

@@ -143,6 +143,56 @@ def _sense(
     return status
 
 
+@njit(cache=True)
+def _sense_earlier(
+    sub_accel,
+    sub_gyro,
+    enc,
+    sub_status,
+    bias_v,
+    zero_v,
+    inv_scale,
+    limit,
+    matrix,
+    masks,
+    gyro_index,
+    gyro_offset,
+    rpc,
+    out,
+    row,
+    layout,
+    meas,
+    saturation_bits,
+):
+    """:func:`_sense` on each of the tick's earlier samples; row k of ``meas``: [rate_az,
+    accel_az, rate_el, accel_el, valid_az, valid_el]. Returns their saturation bits, OR-ed."""
+    bits = 0
+    for k in range(sub_accel.shape[0]):
+        st = _sense(
+            sub_accel[k],
+            sub_gyro[k],
+            enc,
+            sub_status[k],
+            bias_v,
+            zero_v,
+            inv_scale,
+            limit,
+            matrix,
+            masks,
+            gyro_index,
+            gyro_offset,
+            rpc,
+            out,
+            row,
+            layout,
+        )
+        sub_status[k] = st
+        bits |= st & saturation_bits
+        for i in range(6):
+            meas[k, i] = out[i]
+    return bits
+
+
 class InertialSensing:
     def __init__(self, spec: RigFile) -> None:
         acc = spec.accelerometers
@@ -167,6 +217,14 @@ class InertialSensing:
         )
         self._out = np.zeros(11)
         self._layout = kernel_layout()
+        self._saturation_bits = int(
+            Status.ACCEL_SATURATED
+            | Status.ALPHA_X_INVALID
+            | Status.ALPHA_Y_INVALID
+            | Status.ALPHA_Z_INVALID
+        )
+        self._earlier_bits = 0
+        self.earlier = np.zeros((0, 6))  # the earlier samples' measurements (update_earlier)
         self._scratch_row = np.zeros(R.N_FIELDS)
         self.alpha = (0.0, 0.0, 0.0)
         self.rate_az = self.accel_az = self.rate_el = self.accel_el = 0.0
@@ -186,6 +244,37 @@ class InertialSensing:
     @property
     def gyro_offset_dps(self) -> list[float]:
         return self._gyro_offset.tolist()
+
+    def update_earlier(self, s: RawSample) -> np.ndarray:
+        """Convert the tick's earlier inertial samples (:attr:`RawSample.sub_accel_v`, oldest
+        first) like :meth:`update`, with the tick's encoder angles; returns the preallocated
+        measurements, row k = [rate_az, accel_az, rate_el, accel_el, valid_az, valid_el].
+        Their validity bits go into ``s.sub_status``, their saturation bits into the tick's
+        ``s.status`` after the tick's own sample is converted (which keeps its own validity)."""
+        n = s.sub_accel_v.shape[0]
+        if self.earlier.shape[0] != n:
+            self.earlier = np.zeros((n, 6))  # once: the first sample of a new shape
+        self._earlier_bits = _sense_earlier(
+            s.sub_accel_v,
+            s.sub_gyro_dps,
+            s.encoder_counts,
+            s.sub_status,
+            self._bias_v,
+            self._zero_v,
+            self._inv_scale,
+            self._limit,
+            self._matrix,
+            self._masks,
+            self._gyro_index,
+            self._gyro_offset,
+            self._rpc,
+            self._out,
+            self._scratch_row,
+            self._layout,
+            self.earlier,
+            self._saturation_bits,
+        )
+        return self.earlier
 
     def update(self, s: RawSample, row: np.ndarray | None = None) -> None:
         """Convert one raw sample; results in the attributes; validity flags into ``s.status``.
@@ -212,6 +301,12 @@ class InertialSensing:
             self._scratch_row if row is None else row,
             self._layout,
         )
+        if self._earlier_bits:
+            s.status |= self._earlier_bits
+            self._earlier_bits = 0
+        self._take(out)
+
+    def _take(self, out: np.ndarray) -> None:
         # Python floats and bools across the kernel boundary: numpy scalars cost the pure-Python
         # controllers twice as much per operation (measured 2.8 us a step against 1.3 us)
         (

@@ -2,7 +2,9 @@
 
 raw sample -> :class:`InertialSensing` (SI, calibration and zero offsets, saturation check,
 array angular acceleration, rotation into the azimuth axis) -> one :class:`FusedRateFilter` per
-axis (3.2.3; a rate-only update when the array is invalid for that axis) -> the chosen
+axis (3.2.3; a rate-only update when the array is invalid for that axis; with
+``estimator.rate_hz`` a multiple of the loop rate, one filter step per inertial sample of the
+tick, as the thesis's real-time model ran its filter at 5 kHz inside the 1 kHz loop, 4.1.9) -> the chosen
 controller per axis (:mod:`hil.control.laws`: standard PII2, load torque estimator, inner
 acceleration loop, state-derivative LQR) -> torque volts. A switch of an acceleration-feedback
 controller to its standard fallback (and back) is recorded per tick and as an event.
@@ -23,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from hil.record import layout as R
+from hil.config.rigfile import samples_per_tick
 from hil.control.design import make_controller
 from hil.estimation.kalman import FusedRateFilter
 from hil.rig.interface import RawSample
@@ -49,8 +52,10 @@ class FusedLoop:
         self.dt = dt
         self.sensing = InertialSensing(spec)
         est = spec.estimator
-        self.kf_az = FusedRateFilter.from_spec(dt, est)
-        self.kf_el = FusedRateFilter.from_spec(dt, est)
+        self.per_tick = samples_per_tick(spec)  # filter steps per tick (estimator.rate_hz)
+        self._multirate = self.per_tick > 1
+        self.kf_az = FusedRateFilter.from_spec(dt / self.per_tick, est)
+        self.kf_el = FusedRateFilter.from_spec(dt / self.per_tick, est)
         ax = spec.axes
         self._gain_az = ax.az.drive_gain_nm_per_v
         self._gain_el = ax.el.drive_gain_nm_per_v
@@ -71,9 +76,13 @@ class FusedLoop:
         """Process one raw sample; set ``volts_az``/``volts_el`` and fill the record ``row``."""
         dt = self.dt
         m = self.sensing
+        kf_az, kf_el = self.kf_az, self.kf_el
+        if self._multirate:  # the tick's earlier samples at estimator.rate_hz
+            meas = m.update_earlier(s)
+            kf_az.step_rows(meas, 0, 1, 4)
+            kf_el.step_rows(meas, 2, 3, 5)
         m.update(s, row)  # writes the raw signals and the sensing results into the row
         rate_az, rate_el = m.rate_az, m.rate_el
-        kf_az, kf_el = self.kf_az, self.kf_el
         kf_az.step(rate_az, m.accel_az, m.accel_valid_az)
         kf_el.step(rate_el, m.accel_el, m.accel_valid_el)
         # stabilization error: integral of the measured (fused) inertial rate (3.5)

@@ -29,7 +29,7 @@ from hil.record.mcap_read import read_run
 from hil.record.metrics import StabilizationMetric
 from hil.control.design import CONTROLLER_NAMES
 from hil.rig.interface import RawSample, Status
-from hil.config.rigfile import RigFile
+from hil.config.rigfile import RigFile, samples_per_tick
 from hil.config.validation import ConfigError, validate
 
 
@@ -108,6 +108,16 @@ def load_logged_run(path: Path | str) -> tuple[np.ndarray, dict, RigFile]:
 def replay_offline(path: Path | str, out: Path | str, controller: str | None = None) -> dict:
     """Run the loop again on the log's raw signals; returns the figures of both."""
     ticks, meta, spec = load_logged_run(path)
+    if samples_per_tick(spec) > 1:
+        raise ConfigError(
+            Path(path),
+            [
+                f"estimator.rate_hz = {spec.estimator.rate_hz:g}: the log holds one inertial "
+                "sample per tick, not the filter's earlier samples, so the run cannot be replayed "
+                f"(allowed: a run logged with estimator.rate_hz = loop.rate_hz = "
+                f"{spec.loop.rate_hz:g})"
+            ],
+        )
     run = meta["run"]
     controller = controller or run["controller"]
     loop = FusedLoop(spec, controller)

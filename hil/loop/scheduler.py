@@ -148,7 +148,7 @@ class Scheduler:
     def warm(self) -> None:
         """Load every compiled kernel on the tick's path (sensing, filters, controller, safety)
         now, on copies, so the first paced tick runs warm code."""
-        self.shadow_pass(RawSample())()
+        self.shadow_pass(RawSample(self.loop.per_tick))()
 
     def shadow_pass(self, sample: RawSample):
         """A callable that steps deep copies of the loop and the safety monitor on ``sample``
@@ -172,7 +172,7 @@ class Scheduler:
         safety limit, a stall or ``max_consecutive_overruns`` overruns in a row. A stop request
         seen before the rig is armed raises :class:`hil.rig.stop.StopRequested` instead."""
         rig, loop, stream = self.rig, self.loop, self.stream
-        sample = RawSample()
+        sample = RawSample(loop.per_tick)
         row = np.full(R.N_FIELDS, math.nan)
         truth = rig.ground_truth
         tr, t_col = R.TRUTH0, R.T

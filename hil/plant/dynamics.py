@@ -602,6 +602,21 @@ def read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps):
 
 
 @njit(cache=True, error_model="numpy")
+def read_earlier(hist, iv, iv_scratch, every, sens, sp, noise, accel_v, gyro_dps, status):
+    """The tick's earlier sensor samples (estimator.rate_hz above the loop rate): row k of
+    ``accel_v`` / ``gyro_dps`` is :func:`read_sensors` ``(n - k) * every`` substeps before the
+    tick's own sample (n rows, oldest first), with noise row k; status bits into ``status``."""
+    n = accel_v.shape[0]
+    for k in range(n):
+        for i in range(iv.shape[0]):
+            iv_scratch[i] = iv[i]
+        back = (n - k) * every
+        iv_scratch[I_GLAG] += back
+        iv_scratch[I_ALAG] += back
+        status[k] = read_sensors(hist, iv_scratch, sens, sp, noise[k], accel_v[k], gyro_dps[k])
+
+
+@njit(cache=True, error_model="numpy")
 def tick(
     state, p, bodies, base, table, cmd, hist, truth, iv, scratch, sens, sp, noise, accel_v, gyro_dps
 ):

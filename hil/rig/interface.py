@@ -64,17 +64,38 @@ class RawSample:
     gyro_dps: 3 gyro rates (deg/s) about the elevation-body x, y, z axes.
     encoder_counts: azimuth and elevation relative angle (counts).
     t: sample time (s) on the rig's clock; tick: tick index; status: :class:`Status` bits.
+
+    With ``per_tick`` > 1 (``estimator.rate_hz`` a multiple of the loop rate) the rig also
+    fills the tick's earlier inertial samples, oldest first, ``1 / estimator.rate_hz`` apart:
+    ``sub_accel_v`` (per_tick - 1, 12), ``sub_gyro_dps`` (per_tick - 1, 3) and their status bits
+    ``sub_status``; the fields above are the last one, at the tick's time. The encoders are
+    read once per tick.
     """
 
-    __slots__ = ("t", "tick", "status", "accel_v", "gyro_dps", "encoder_counts")
+    __slots__ = (
+        "t",
+        "tick",
+        "status",
+        "accel_v",
+        "gyro_dps",
+        "encoder_counts",
+        "per_tick",
+        "sub_accel_v",
+        "sub_gyro_dps",
+        "sub_status",
+    )
 
-    def __init__(self) -> None:
+    def __init__(self, per_tick: int = 1) -> None:
         self.t = 0.0
         self.tick = 0
         self.status = 0
         self.accel_v = np.zeros(N_ACCEL_CHANNELS)
         self.gyro_dps = np.zeros(N_GYROS)
         self.encoder_counts = np.zeros(N_ENCODERS, dtype=np.int64)
+        self.per_tick = per_tick
+        self.sub_accel_v = np.zeros((per_tick - 1, N_ACCEL_CHANNELS))
+        self.sub_gyro_dps = np.zeros((per_tick - 1, N_GYROS))
+        self.sub_status = np.zeros(per_tick - 1, dtype=np.int64)
 
 
 class GroundTruth:
