@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import json
 from collections import defaultdict
 from pathlib import Path
 
@@ -221,14 +222,28 @@ def trace_figure(out_dir: Path, axis: str, controller: str, runs: list[dict]) ->
     return out
 
 
+def load_rows(out: Path) -> tuple[dict, list[dict]]:
+    """(campaign table, rows) of a campaign folder: ``results.json``, or ``results.jsonl`` for a
+    sweep too large for the whole-file results (or one killed before its last write)."""
+    from hil.campaign.parquet_rows import RESULTS_JSONL, read_json_lines
+
+    results = out / "results.json"
+    head, lines = read_json_lines(out / RESULTS_JSONL)
+    if results.exists():
+        doc = read_results(results)
+        rows = {r["run_id"]: r for r in doc["runs"]}
+        if head is not None and head.get("file_digest") == doc["campaign"].get("file_digest"):
+            rows |= {r["run_id"]: r for r in lines}
+        return doc["campaign"], list(rows.values())
+    if head is not None:
+        return head, list({r["run_id"]: r for r in lines}.values())
+    raise FileNotFoundError(f"no results.json (run `hil campaign ... --out {out}` first)")
+
+
 def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
     """Write the report of a campaign folder; returns its path."""
     out = Path(out_dir)
-    results = out / "results.json"
-    if not results.exists():
-        raise FileNotFoundError(f"no results.json (run `hil campaign ... --out {out}` first)")
-    doc = read_results(results)
-    camp, rows = doc["campaign"], doc["runs"]
+    camp, rows = load_rows(out)
     ref_title = REFERENCE_TITLES.get(camp.get("reference") or "")
     data = collect(rows)
     images: list[tuple[str, str, bytes]] = []  # (file name, caption, png)
@@ -240,6 +255,19 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
         f"{sum(r['status'] == 'ok' for r in rows)} ok.",
         "",
     ]
+    sweep = camp.get("sweep")
+    if sweep:
+        from hil.campaign import robustness
+
+        res = robustness.analyse(rows, sweep.get("spec_urad"))
+        lines += robustness.markdown(res, _text)
+        for name, cap, png in robustness.figures(res, sweep.get("spec_urad")):
+            images.append((name, cap, png))
+            lines += [f"![{name}](report/{name})", ""]
+        (out / "robustness.json").write_text(
+            json.dumps({k: v for k, v in res.items()}, indent=1) + "\n"
+        )
+        data = {}  # the per-sample cells are the distribution above, not a thesis table
     if data:
         lines += ["## Stabilization error (std, urad)", ""]
     for axis in sorted(data, key=lambda a: list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9):
@@ -267,6 +295,16 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
                 lines.append(f"| {_text(c)} | {_text(prof)} | {v:.1f} |")
             lines.append("")
     bad = [r for r in rows if r["status"] != "ok"]
+    if bad and sweep:
+        lines += ["## Samples that did not run to the end", ""]
+        lines += [
+            f"- {_text(r['run_id'])}: {_text(r['status'])} - {_text(r.get('reason', ''))}"
+            for r in bad[:50]
+        ]
+        if len(bad) > 50:
+            lines.append(f"- ... and {len(bad) - 50} more (results.json / results.parquet)")
+        lines.append("")
+        bad = []
     if bad:
         lines += ["## Runs that did not complete", ""]
         lines += [
@@ -274,15 +312,16 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
             for r in bad
         ]
         lines.append("")
-    lines += [
-        "## Traces",
-        "",
-        f"{TRACE_S:g} seconds of stabilization error after the settling "
-        "time, per run (like the thesis's Figs 3.31-3.46).",
-        "",
-    ]
+    if not sweep:
+        lines += [
+            "## Traces",
+            "",
+            f"{TRACE_S:g} seconds of stabilization error after the settling "
+            "time, per run (like the thesis's Figs 3.31-3.46).",
+            "",
+        ]
     groups = defaultdict(list)
-    for r in rows:
+    for r in rows if not sweep else []:  # a sweep's runs are its distribution, not traces
         if r["status"] != "ok" or not isinstance(r.get("mcap"), str):
             continue
         log = out / r["mcap"]

@@ -26,6 +26,13 @@ from pathlib import Path
 from typing import Callable
 
 from hil.rig import stop as hil_stop
+from hil.campaign.parquet_rows import (
+    RESULTS_JSONL,
+    RESULTS_PARQUET,
+    JsonLines,
+    ParquetRows,
+    read_json_lines,
+)
 from hil.campaign.spec import CampaignRun, CheckedCampaign, file_digest, reference_of
 from hil.thesis import thesis_value
 from hil.config.validation import ConfigError
@@ -62,16 +69,25 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def execute_run(run: CampaignRun, out_dir: str) -> dict:
+def execute_run(
+    run: CampaignRun, out_dir: str, rig_text: str | None = None, log_dir: str | None = None
+) -> dict:
     """Run one job and return its result row; never raises for a failed run (status 'failed'
-    with the reason). Called in worker processes: imports are local, arguments picklable."""
+    with the reason). Called in worker processes (a local pool or a Dask cluster's workers):
+    imports are local, arguments picklable. ``rig_text``: the campaign's rig file as the client
+    read it (remote workers need no shared file system); a sweep sample's values are set in it
+    in memory. ``log_dir``: where a full log goes (default ``out_dir/mcap``); the row names it
+    relative to ``out_dir`` when it lies there, else absolute."""
+    from hil.campaign.sweep import overridden_rig
     from hil.config.profiles import find_profile
-    from hil.config.rigfile import load_rig
+    from hil.config.rigfile import LoadedRig, load_rig
+    from hil.config.validation import validate
     from hil.loop.run import RunRequest, run_test
     from hil.loop.scheduler import LoopFault
 
-    mcap = Path(out_dir) / "mcap" / f"{run.run_id}.mcap"
-    mcap.parent.mkdir(parents=True, exist_ok=True)
+    out = Path(out_dir)
+    mcap = (Path(log_dir) if log_dir else out / "mcap") / f"{run.run_id}.mcap"
+    full = run.log == "full"
     row = {
         "run_id": run.run_id,
         "axis": run.axis,
@@ -80,15 +96,21 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
         "seed": run.seed,
         "duration_s": run.duration_s,
         "settle_s": run.settle_s,
-        "mcap": str(mcap.relative_to(out_dir)),
+        "mcap": _log_name(mcap, out) if full else None,
         "stabilization_std_urad": None,
         "status": "failed",
         "reason": "",
     }
+    if run.sample is not None:
+        row["sample"] = run.sample
+        row |= {f"p.{path}": _listed(v) for path, v in run.overrides}
+        row |= {f"draw.{name}": v for name, v in run.draws}
     t0 = time.perf_counter()
     _IN_FLIGHT[0] = True
     try:
         hil_stop.check("before the run started")
+        if full:
+            mcap.parent.mkdir(parents=True, exist_ok=True)
         profile = find_profile(run.profile)
         summary = profile.summary()
         row |= {
@@ -99,8 +121,22 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
             if summary["amplitude_unit"] == "deg"
             else None,
         }
+        if rig_text is None:
+            rig = load_rig(run.rig_path)
+        else:
+            import tomllib
+
+            from hil.config.rigfile import RigFile
+
+            rig = LoadedRig(
+                Path(run.rig_path),
+                validate(RigFile, tomllib.loads(rig_text), run.rig_path),
+                rig_text,
+            )
+        if run.overrides:
+            rig = overridden_rig(rig, run.overrides)
         req = RunRequest(
-            rig=load_rig(run.rig_path),
+            rig=rig,
             profile=profile,
             axis=run.axis,
             controller=run.controller,
@@ -109,6 +145,7 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
             seed=run.seed,
             log_path=mcap,
             allow_envelope=run.allow_envelope,
+            log_mode=run.log,
         )
         result = run_test(req)
         row |= {
@@ -119,6 +156,8 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
             "events": result.events,
             "status": "ok",
         }
+        if "error_trace" in result.extra:
+            row["error_trace"] = result.extra["error_trace"]
     except LoopFault as exc:
         if hil_stop.requested():
             row |= {"status": "aborted", "reason": f"{exc.reason}; outputs at 0 V"}
@@ -130,10 +169,44 @@ def execute_run(run: CampaignRun, out_dir: str) -> dict:
         row["reason"] = f"{type(exc).__name__}: {exc}"
     finally:
         _IN_FLIGHT[0] = False
-    if not mcap.exists():
+    if full and not mcap.exists():
         row["mcap"] = None  # stopped before its log was opened (or a setup error)
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _log_name(mcap: Path, out: Path) -> str:
+    try:
+        return str(mcap.relative_to(out))
+    except ValueError:
+        return str(mcap.resolve())
+
+
+def _listed(v):
+    return [_listed(x) for x in v] if isinstance(v, tuple) else v
+
+
+def rejected_row(run: CampaignRun, why: str) -> dict:
+    """The row of a sweep sample that puts a field outside its allowed range (not run)."""
+    return (
+        {
+            "run_id": run.run_id,
+            "axis": run.axis,
+            "controller": run.controller,
+            "profile": run.profile_name,
+            "seed": run.seed,
+            "duration_s": run.duration_s,
+            "settle_s": run.settle_s,
+            "mcap": None,
+            "stabilization_std_urad": None,
+            "status": "rejected",
+            "reason": why,
+            "wall_s": 0.0,
+            "sample": run.sample,
+        }
+        | {f"p.{path}": _listed(v) for path, v in run.overrides}
+        | {f"draw.{name}": v for name, v in run.draws}
+    )
 
 
 PR_SET_PDEATHSIG = 1
@@ -173,7 +246,15 @@ def _watch_parent(parent_pid: int) -> None:
 
 
 class ResultStore:
-    """results.json / results.csv of one output folder, rewritten whole after every run."""
+    """A campaign's rows in its output folder: ``results.jsonl`` and ``results.parquet`` as each
+    row finishes (:mod:`hil.campaign.parquet_rows`), and ``results.json`` / ``results.csv``
+    rewritten whole (atomically): after every row up to ``WHOLE_EVERY_ROW`` planned rows, at
+    most every ``WHOLE_EVERY_S`` above, and not at all above ``WHOLE_MAX`` (a sweep of many
+    thousand rows keeps the Parquet and JSON Lines files only)."""
+
+    WHOLE_EVERY_ROW = 500
+    WHOLE_EVERY_S = 2.0
+    WHOLE_MAX = 5000
 
     def __init__(self, out_dir: Path, checked: CheckedCampaign) -> None:
         self.out = out_dir
@@ -182,15 +263,28 @@ class ResultStore:
         self.campaign_digest = file_digest(checked.path)
         self.order = {r.run_id: i for i, r in enumerate(checked.runs)}
         self.rows: dict[str, dict] = {}
+        self._last_whole = 0.0
+        self._jsonl: JsonLines | None = None
+        self._parquet: ParquetRows | None = None
 
-    def load_previous(self) -> dict[str, dict]:
-        """The rows of this folder's ``results.json`` (empty when there is none); a ConfigError
-        naming the file when it is not this campaign's (name and file digest) or not readable."""
-        path = self.out / RESULTS_JSON
-        if not path.exists():
-            return {}
-        data = read_results(path)
-        camp = data["campaign"]
+    def header(self) -> dict:
+        camp = self.checked.campaign
+        head = {
+            "name": camp.name,
+            "file": str(self.checked.path),
+            "file_digest": self.campaign_digest,
+            "rig": str(self.checked.rig.path),
+            "rig_kind": self.checked.rig.spec.kind,
+            "reference": reference_of(camp),
+            "runs_planned": len(self.order),
+            "envelope_overrides": self.checked.envelope,
+            "log": camp.log,
+        }
+        if camp.sweep is not None:
+            head["sweep"] = camp.sweep.model_dump()
+        return head
+
+    def _check_identity(self, path: Path, camp: dict) -> None:
         mine = self.checked.campaign.name
         if camp.get("name") != mine or camp.get("file_digest") != self.campaign_digest:
             what = (
@@ -207,7 +301,23 @@ class ResultStore:
                     "its own output folder; choose another --out)"
                 ],
             )
-        return {row["run_id"]: row for row in data["runs"]}
+
+    def load_previous(self) -> dict[str, dict]:
+        """The rows of this folder's ``results.json`` and ``results.jsonl`` (empty when there is
+        none; the JSON Lines rows, written as each run finished, complete a ``results.json``
+        written less often); a ConfigError naming the file when it is not this campaign's (name
+        and file digest) or not readable."""
+        path = self.out / RESULTS_JSON
+        rows: dict[str, dict] = {}
+        if path.exists():
+            data = read_results(path)
+            self._check_identity(path, data["campaign"])
+            rows = {row["run_id"]: row for row in data["runs"]}
+        head, lines = read_json_lines(self.out / RESULTS_JSONL)
+        if head is not None:
+            self._check_identity(self.out / RESULTS_JSONL, head)
+            rows |= {row["run_id"]: row for row in lines}
+        return rows
 
     def completed(self, previous: dict[str, dict], run: CampaignRun) -> dict | None:
         row = previous.get(run.run_id)
@@ -215,11 +325,26 @@ class ResultStore:
             row
             and row.get("status") == "ok"
             and row.get("key") == run.key(self.rig_digest)
-            and isinstance(row.get("mcap"), str)
-            and (self.out / row["mcap"]).is_file()
+            and (
+                run.log != "full"
+                or (isinstance(row.get("mcap"), str) and (self.out / row["mcap"]).is_file())
+            )
         ):
             return row
         return None
+
+    def open(self) -> None:
+        """Start the streamed files with the rows already known (a resumed campaign's)."""
+        self._jsonl = JsonLines(self.out / RESULTS_JSONL, self.header())
+        first = self.checked.runs[0] if self.checked.runs else None
+        example = {}
+        if first is not None and first.sample is not None:
+            example = {f"p.{k}": v for k, v in first.overrides}
+            example |= {f"draw.{k}": v for k, v in first.draws}
+        self._parquet = ParquetRows(self.out / RESULTS_PARQUET, example)
+        for row in self.sorted_rows():
+            self._jsonl.add(row)
+            self._parquet.add(row)
 
     def record(self, run: CampaignRun, row: dict) -> None:
         ref = reference_of(self.checked.campaign)
@@ -233,30 +358,45 @@ class ResultStore:
             "ratio": value / thesis if thesis and value is not None else None,
         }
         self.rows[run.run_id] = row
+        if self._jsonl is not None:
+            self._jsonl.add(row)
+        if self._parquet is not None:
+            self._parquet.add(row)
+        planned = len(self.order)
+        if planned <= self.WHOLE_EVERY_ROW or (
+            time.monotonic() - self._last_whole > self.WHOLE_EVERY_S
+        ):
+            self.write()
+
+    def sorted_rows(self) -> list[dict]:
+        return sorted(self.rows.values(), key=lambda r: self.order.get(r["run_id"], 1 << 30))
+
+    def close(self) -> None:
+        """The last whole results.json / results.csv; the Parquet footer."""
         self.write()
+        if self._parquet is not None:
+            self._parquet.close()
+        if self._jsonl is not None:
+            self._jsonl.close()
 
     def write(self) -> None:
-        camp = self.checked.campaign
-        rows = sorted(self.rows.values(), key=lambda r: self.order.get(r["run_id"], 1 << 30))
-        doc = {
-            "campaign": {
-                "name": camp.name,
-                "file": str(self.checked.path),
-                "file_digest": self.campaign_digest,
-                "rig": str(self.checked.rig.path),
-                "rig_kind": self.checked.rig.spec.kind,
-                "reference": reference_of(camp),
-                "runs_planned": len(self.order),
-                "envelope_overrides": self.checked.envelope,
-            },
-            "runs": rows,
-        }
+        self._last_whole = time.monotonic()
+        if len(self.order) > self.WHOLE_MAX:
+            return
+        rows = [
+            {k: v for k, v in r.items() if k != "error_trace"} for r in self.sorted_rows()
+        ]  # traces are in results.parquet / results.jsonl
+        doc = {"campaign": self.header(), "runs": rows}
         _atomic_write(self.out / RESULTS_JSON, json.dumps(doc, indent=1, default=str) + "\n")
+        fields = list(CSV_FIELDS)
+        if self.checked.campaign.sweep is not None:
+            first = self.checked.runs[0]
+            fields += ["sample"] + [f"draw.{k}" for k, _ in first.draws]
         with open(self.out / (RESULTS_CSV + ".tmp"), "w", newline="") as fh:
-            w = csv.DictWriter(fh, CSV_FIELDS, extrasaction="ignore", lineterminator="\n")
+            w = csv.DictWriter(fh, fields, extrasaction="ignore", lineterminator="\n")
             w.writeheader()
             for r in rows:
-                w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in CSV_FIELDS})
+                w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in fields})
         os.replace(self.out / (RESULTS_CSV + ".tmp"), self.out / RESULTS_CSV)
 
 
@@ -342,8 +482,13 @@ def run_campaign(
     confirm: Callable[[CampaignRun], bool] | None = None,
     executor: Executor | None = None,
     on_event: Progress | None = None,
+    log_dir: Path | str | None = None,
 ) -> list[dict]:
-    """Run every not-yet-completed run of the campaign; returns all rows in campaign order."""
+    """Run every not-yet-completed run of the campaign; returns all rows in campaign order.
+
+    ``executor``: any ``concurrent.futures.Executor`` (a Dask client's ``get_executor()``);
+    default a local process pool of ``jobs`` workers. ``log_dir``: where full logs go (a folder
+    the workers can reach; default ``OUT/mcap``)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     store = ResultStore(out, checked)
@@ -353,27 +498,47 @@ def run_campaign(
             f"{out} already holds {RESULTS_JSON}; pass --resume to complete "
             f"it, or choose another --out"
         )
-    todo = []
+    todo, rejected = [], []
     for run in checked.runs:
         done = store.completed(previous, run) if resume else None
         if done is not None:
             store.rows[run.run_id] = done
+        elif run.sample is not None and run.sample in checked.rejected:
+            rejected.append(run)
         else:
             todo.append(run)
-    store.write()
-    emit = on_event or (lambda kind, info: None)
-    emit("start", {"total": len(checked.runs), "skipped": len(checked.runs) - len(todo)})
-    bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
-    jobs = jobs or default_jobs()
-    if bench or (jobs == 1 and executor is None):
-        _sequential(todo, out, store, confirm if bench else None, emit)
-    else:
-        _parallel(todo, out, store, jobs, executor, emit)
-    emit("end", {})
-    return sorted(store.rows.values(), key=lambda r: store.order[r["run_id"]])
+    store.open()
+    try:
+        for run in rejected:
+            store.record(run, rejected_row(run, checked.rejected[run.sample or 0]))
+        store.write()
+        emit = on_event or (lambda kind, info: None)
+        emit("start", {"total": len(checked.runs), "skipped": len(checked.runs) - len(todo)})
+        bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
+        jobs = jobs or default_jobs()
+        job = _Job(str(out), checked.rig.text, str(log_dir) if log_dir else None)
+        if bench or (jobs == 1 and executor is None):
+            _sequential(todo, job, store, confirm if bench else None, emit)
+        else:
+            _parallel(todo, job, store, jobs, executor, emit)
+        emit("end", {})
+    finally:
+        store.close()
+    return store.sorted_rows()
 
 
-def _sequential(todo, out, store, confirm, emit) -> None:
+class _Job:
+    """What every job of one campaign shares (picklable): the output folder, the rig text, the
+    log folder."""
+
+    def __init__(self, out: str, rig_text: str, log_dir: str | None) -> None:
+        self.out, self.rig_text, self.log_dir = out, rig_text, log_dir
+
+    def args(self, run: CampaignRun) -> tuple:
+        return (run, self.out, self.rig_text, self.log_dir)
+
+
+def _sequential(todo, job, store, confirm, emit) -> None:
     total = len(store.order)
     for run in todo:
         if hil_stop.requested():
@@ -383,14 +548,14 @@ def _sequential(todo, out, store, confirm, emit) -> None:
         if confirm is not None and not confirm(run):
             raise CampaignInterrupted(f"the operator declined {run.run_id}")
         emit("run", {"run_id": run.run_id, "n": len(store.rows) + 1, "total": total})
-        row = execute_run(run, str(out))
+        row = execute_run(*job.args(run))
         store.record(run, row)
         emit("done", {"row": row, "done": len(store.rows), "total": total})
         if row["status"] == "aborted":
             raise CampaignInterrupted(f"stopped during {run.run_id}")
 
 
-def _parallel(todo, out, store, jobs, executor, emit) -> None:
+def _parallel(todo, job, store, jobs, executor, emit) -> None:
     total = len(store.order)
     own = executor is None
     if own:
@@ -408,7 +573,7 @@ def _parallel(todo, out, store, jobs, executor, emit) -> None:
     pending: dict[Future, CampaignRun] = {}
     try:
         for run in todo:
-            pending[executor.submit(execute_run, run, str(out))] = run
+            pending[executor.submit(execute_run, *job.args(run))] = run
         while pending and not hil_stop.requested():
             finished, _ = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
             for fut in finished:
@@ -420,6 +585,8 @@ def _parallel(todo, out, store, jobs, executor, emit) -> None:
                         "a worker process died (killed from outside?); "
                         "the runs it held are not recorded"
                     ) from None
+                except Exception as exc:  # noqa: BLE001 - e.g. Dask's KilledWorker after retries
+                    row = _lost_row(run, exc)
                 store.record(run, row)
                 emit(
                     "done", {"row": store.rows[run.run_id], "done": len(store.rows), "total": total}
@@ -434,6 +601,28 @@ def _parallel(todo, out, store, jobs, executor, emit) -> None:
             executor.shutdown(wait=True, cancel_futures=True)
             own_cell[0] = shared[0]
             hil_stop.install(own_cell)
+        else:
+            for fut in pending:
+                fut.cancel()
+
+
+def _lost_row(run: CampaignRun, exc: BaseException) -> dict:
+    """The row of a job the executor could not run (its workers kept dying, or it was
+    cancelled): failed, with the executor's reason; ``--resume`` runs it again."""
+    return {
+        "run_id": run.run_id,
+        "axis": run.axis,
+        "controller": run.controller,
+        "profile": run.profile_name,
+        "seed": run.seed,
+        "duration_s": run.duration_s,
+        "settle_s": run.settle_s,
+        "mcap": None,
+        "stabilization_std_urad": None,
+        "status": "failed",
+        "reason": f"executor: {type(exc).__name__}: {exc}",
+        "wall_s": None,
+    } | ({"sample": run.sample} if run.sample is not None else {})
 
 
 def _collect_in_flight(pending: dict, store) -> None:
@@ -456,4 +645,5 @@ def rows_summary(rows: list[dict]) -> dict:
         "ok": sum(r["status"] == "ok" for r in rows),
         "failed": sum(r["status"] == "failed" for r in rows),
         "aborted": sum(r["status"] == "aborted" for r in rows),
+        "rejected": sum(r["status"] == "rejected" for r in rows),
     }

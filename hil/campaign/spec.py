@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, PrivateAttr, model_validator
+
+from hil.campaign.sweep import SweepSpec, check_paths, rejection_fast, sample_values
 
 from hil.control.design import ControllerName, missing_table
 from hil.config.envelope import check_envelope
@@ -46,7 +48,9 @@ class Campaign(StrictModel):
     seeds: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=1)] = [1]
     reference: Literal["table-3.2", "table-4.2", "none"] = "none"
     allow_envelope: bool = False
+    log: Literal["full", "summary", "none"] = "full"
     group: Annotated[list[CampaignGroup], Field(min_length=1)]
+    sweep: SweepSpec | None = None
     _source: Path | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")
@@ -85,6 +89,7 @@ class Campaign(StrictModel):
                                     settle_s=self.settle_s if g.settle_s is None else g.settle_s,
                                     rig_path=rig,
                                     allow_envelope=self.allow_envelope,
+                                    log=self.log,
                                 )
                             )
         return out
@@ -102,6 +107,10 @@ class CampaignRun:
     settle_s: float
     rig_path: str
     allow_envelope: bool = False
+    log: str = "full"  # full: MCAP per run; summary: result and a decimated error trace; none
+    sample: int | None = None  # sweep sample index
+    overrides: tuple[tuple[str, Any], ...] = ()  # sweep: (rig-file path, value), lists as tuples
+    draws: tuple[tuple[str, Any], ...] = ()  # sweep: (parameter, its draw: scale factor or value)
 
     @property
     def profile_name(self) -> str:
@@ -111,7 +120,8 @@ class CampaignRun:
 
     @property
     def run_id(self) -> str:
-        return f"{self.axis}-{self.controller}-{self.profile_name}-seed{self.seed}"
+        base = f"{self.axis}-{self.controller}-{self.profile_name}-seed{self.seed}"
+        return base if self.sample is None else f"{base}-sample{self.sample:05d}"
 
     def key(self, rig_digest: str) -> str:
         """Identity for ``--resume``: the run's parameters and the rig file's content."""
@@ -130,6 +140,7 @@ class CheckedCampaign:
     rig: LoadedRig
     runs: list[CampaignRun]
     envelope: dict[str, list[str]]  # profile -> violations (only when allow_envelope)
+    rejected: dict[int, str] = field(default_factory=dict)  # sweep sample -> why it cannot run
 
 
 def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> CheckedCampaign:
@@ -193,7 +204,30 @@ def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> C
     dupes = sorted({i for i in ids if ids.count(i) > 1})
     if dupes:
         raise ConfigError(p, [f"runs listed twice: {', '.join(dupes)}"])
-    return CheckedCampaign(camp, p, rig, runs, envelope)
+    rejected: dict[int, str] = {}
+    if camp.sweep is not None:
+        problems = check_paths(camp.sweep, rig.spec)
+        if problems:
+            raise ConfigError(p, problems)
+        samples = sample_values(camp.sweep, rig.spec)
+        swept = []
+        for k, (values, draws) in enumerate(samples):  # sample-major: all configurations early
+            why = rejection_fast(rig.spec, values)
+            if why:
+                rejected[k] = why
+            extra = {
+                "sample": k,
+                "overrides": tuple((path, _frozen(v)) for path, v in values.items()),
+                "draws": tuple(draws.items()),
+            }
+            swept += [CampaignRun(**(asdict(r) | extra)) for r in runs]
+        runs = swept
+    return CheckedCampaign(camp, p, rig, runs, envelope, rejected)
+
+
+def _frozen(v: Any) -> Any:
+    """Lists as tuples (a run is hashable)."""
+    return tuple(_frozen(x) for x in v) if isinstance(v, list) else v
 
 
 def reference_of(camp: Campaign) -> str | None:

@@ -31,6 +31,7 @@ from hil.campaign.runner import (
     rows_summary,
     run_campaign,
 )
+from hil.campaign.executors import ExecutorError, campaign_executor
 from hil.config.validation import ConfigError
 
 EXIT_BAD_INPUT = 2
@@ -120,6 +121,27 @@ class _Display:
     "--out", "out_dir", "Output folder (default: runs/<campaign name>/<start time>).", folder=True
 )
 @click.option("--resume", is_flag=True, help="Complete an interrupted campaign in --out.")
+@click.option(
+    "--executor",
+    type=click.Choice(["local", "dask", "dask-local"]),
+    default="local",
+    show_default=True,
+    help="local: a process pool here; dask: an existing Dask cluster (--scheduler; its workers "
+    "need this package installed); dask-local: a Dask LocalCluster of --jobs workers started "
+    "and stopped by this command.",
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    default=None,
+    help="With --executor dask: the scheduler's address, e.g. tcp://127.0.0.1:8786.",
+)
+@opt.path(
+    "--log-dir",
+    "log_dir",
+    "Where full MCAP logs go (a folder every worker can reach; default: OUT/mcap).",
+    folder=True,
+)
 @click.option("--yes", is_flag=True, help="Bench: arm the rig without asking before each run.")
 @click.option(
     "--report/--no-report",
@@ -129,7 +151,9 @@ class _Display:
     help="Write the Markdown report into the output folder at the end.",
 )
 @opt.as_json("Print every run's result as JSON.")
-def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_json):
+def campaign_cmd(
+    file, rig_path, jobs, out_dir, resume, executor, scheduler, log_dir, yes, make_report, as_json
+):
     """Run a test campaign: profiles x controllers x axes x seeds, then its report.
 
     On the software plant the runs go in parallel; on a bench rig one at a time, each armed only
@@ -148,13 +172,34 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
     if resume:  # the folder must be this campaign's, and readable, before anything starts
         ResultStore(out, checked).load_previous()
     bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
+    if bench and executor != "local":
+        click.echo(
+            f"--executor {executor}: a bench rig's runs go one at a time on this machine "
+            "(allowed: --executor local)",
+            err=True,
+        )
+        sys.exit(EXIT_BAD_INPUT)
+    if executor == "dask" and not scheduler:
+        click.echo("--executor dask needs --scheduler tcp://HOST:PORT", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    if scheduler and executor != "dask":
+        click.echo("--scheduler is for --executor dask", err=True)
+        sys.exit(EXIT_BAD_INPUT)
     jobs = 1 if bench else (jobs or default_jobs())
     console = Console(stderr=True)
     console.print(
         f"campaign {checked.campaign.name!r}: {len(checked.runs)} runs on "
-        f"{checked.rig.path} ({checked.rig.spec.kind}), {jobs} at a time -> {out}",
+        f"{checked.rig.path} ({checked.rig.spec.kind}), "
+        + (f"{jobs} at a time" if executor != "dask" else f"on the Dask cluster {scheduler}")
+        + f" -> {out}",
         highlight=False,
     )
+    if checked.rejected:
+        console.print(
+            f"sweep: {len(checked.rejected)} of {checked.campaign.sweep.samples} samples "
+            "rejected (a field outside its allowed range; recorded, not run)",
+            highlight=False,
+        )
     for name, violations in checked.envelope.items():
         console.print(
             f"note: {name} exceeds the platform envelope (allow_envelope): "
@@ -180,14 +225,21 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
     t0 = time.perf_counter()
     code = 0
     try:
-        rows = run_campaign(
-            checked,
-            out,
-            jobs=jobs,
-            resume=resume,
-            confirm=confirm if bench else None,
-            on_event=display,
-        )
+        with campaign_executor(executor, scheduler, jobs) as pool:
+            rows = run_campaign(
+                checked,
+                out,
+                jobs=jobs,
+                resume=resume,
+                confirm=confirm if bench else None,
+                executor=pool,
+                on_event=display,
+                log_dir=log_dir,
+            )
+    except ExecutorError as exc:
+        display.stop()
+        click.echo(f"campaign not started: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
     except FileExistsError as exc:
         display.stop()
         click.echo(str(exc), err=True)
@@ -203,7 +255,7 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
     finally:
         display.stop()
     wall = time.perf_counter() - t0
-    summary = rows_summary(rows) | {"wall_s": wall, "out": str(out)}
+    summary = rows_summary(rows) | {"wall_s": wall, "out": str(out), "executor": executor}
     if summary["failed"] or summary["aborted"]:
         code = EXIT_RUN_FAILED
     report_path = None
@@ -215,8 +267,9 @@ def campaign_cmd(file, rig_path, jobs, out_dir, resume, yes, make_report, as_jso
     if as_json:
         click.echo(json.dumps({"summary": summary, "runs": rows}, default=str))
     else:
+        rejected = f", {summary['rejected']} rejected" if summary["rejected"] else ""
         click.echo(
-            f"{summary['ok']} of {summary['runs']} runs ok, {summary['failed']} failed, "
+            f"{summary['ok']} of {summary['runs']} runs ok, {summary['failed']} failed{rejected}, "
             f"{wall:.1f} s wall; results in {out}/results.json"
             + (f", report {report_path}" if report_path else "")
         )

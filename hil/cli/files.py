@@ -88,6 +88,15 @@ def check(files, rig_path):
                     f"{len(checked.runs)} runs on {checked.rig.path} "
                     f"({checked.rig.spec.kind})"
                 )
+                sweep = checked.campaign.sweep
+                if sweep is not None:
+                    n_rej = len(checked.rejected)
+                    click.echo(
+                        f"    sweep: {sweep.samples} samples ({sweep.method}, seed {sweep.seed}) "
+                        f"of {len(sweep.parameter)} parameters; {n_rej} rejected"
+                    )
+                    for k, why in list(checked.rejected.items())[:5]:
+                        click.echo(f"    rejected sample {k}: {why}")
                 for name, violations in checked.envelope.items():
                     click.echo(
                         f"    note: {name} exceeds the platform envelope (allowed by "

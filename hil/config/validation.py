@@ -15,7 +15,14 @@ import pydantic
 
 from hil.errors import ConfigError
 
-__all__ = ["ConfigError", "load_model", "read_text_file", "read_toml", "validate"]
+__all__ = [
+    "ConfigError",
+    "describe_errors",
+    "load_model",
+    "read_text_file",
+    "read_toml",
+    "validate",
+]
 
 M = TypeVar("M", bound=pydantic.BaseModel)
 
@@ -71,11 +78,14 @@ def validate(model: type[M], data: dict[str, Any], path: Path | str) -> M:
     try:
         return model.model_validate(data)
     except pydantic.ValidationError as exc:
-        raise ConfigError(
-            path, [_describe(model, dict(err)) for err in exc.errors()[:50]]
-        ) from None
+        raise ConfigError(path, describe_errors(model, exc)) from None
     except RecursionError:
         raise ConfigError(path, ["nested too deeply to validate"]) from None
+
+
+def describe_errors(model: type[pydantic.BaseModel], exc: pydantic.ValidationError) -> list[str]:
+    """One operator-readable line per problem of a validation error (at most 50)."""
+    return [_describe(model, dict(err)) for err in exc.errors()[:50]]
 
 
 def load_model(model: type[M], path: Path | str) -> M:

@@ -19,6 +19,7 @@ from hil.loop.fused_loop import FusedLoop
 from hil.record.mcap_write import PARTIAL_SUFFIX, McapRunLog
 from hil.config.envelope import EnvelopeExceeded, check_envelope
 from hil.record.metrics import StabilizationMetric
+from hil.record.summary_log import RunSummaryLog
 from hil.config.faults import FaultPlan
 from hil.config.profiles import DisturbanceProfile
 from hil.rig.factory import build_rig
@@ -49,6 +50,9 @@ class RunRequest:
     )
     fifo: bool = True
     telemetry: bool = False  # publish over Zenoh (also when the rig file's [telemetry] enables it)
+    log_mode: str = (
+        "full"  # full: the MCAP log; summary: metadata and a decimated error trace; none
+    )
 
     def __post_init__(self) -> None:
         if self.axis not in ("az", "el"):
@@ -66,6 +70,10 @@ class RunRequest:
             raise ValueError(
                 f"settle = {self.settle_s} s: allowed >= 0 and < the duration ({self.duration_s} s)"
             )
+        if self.log_mode not in ("full", "summary", "none"):
+            raise ValueError(f"log = {self.log_mode!r}: allowed 'full', 'summary' or 'none'")
+        if self.log_mode != "full" and self.realtime:
+            raise ValueError("a wall-clock run is always logged in full (allowed: log = 'full')")
 
 
 @dataclass
@@ -80,7 +88,7 @@ class RunResult:
     stabilization_std_urad: float
     gyro_integral_std_urad: float
     true_angle_std_urad: float | None
-    log: str
+    log: str | None  # None: the campaign asked for no MCAP log (log = "summary" or "none")
     wall_s: float
     realtime_factor: float
     fault: str | None = None
@@ -207,7 +215,9 @@ def run_test(req: RunRequest) -> RunResult:
         raise EnvelopeExceeded(req.profile.name, violations)
     n_ticks = int(round(req.duration_s * spec.loop.rate_hz))
     log_path = Path(req.log_path or default_log_path(req))
-    check_log_path(log_path)
+    full_log = req.log_mode == "full"
+    if full_log:
+        check_log_path(log_path)
     telemetry_on = req.telemetry or spec.telemetry.enabled
     if telemetry_on and not spec.telemetry.config_file:
         check_port_free(spec.telemetry.listen)
@@ -252,6 +262,8 @@ def run_test(req: RunRequest) -> RunResult:
             )
             if req.realtime
             else McapRunLog(log_path, meta, with_truth)
+            if full_log
+            else RunSummaryLog(req.axis, req.log_mode == "summary", spec.loop.rate_hz)
         )
     except OSError as exc:
         rig.close()
@@ -369,7 +381,9 @@ def run_test(req: RunRequest) -> RunResult:
         stabilization_std_urad=summary["stabilization_std_urad"],
         gyro_integral_std_urad=summary["gyro_integral_std_urad"],
         true_angle_std_urad=summary["true_angle_std_urad"],
-        log=str(log_path)
+        log=None
+        if not full_log
+        else str(log_path)
         if log_path.exists()
         else str(log_path.with_name(log_path.name + PARTIAL_SUFFIX)),
         wall_s=wall,
@@ -378,11 +392,18 @@ def run_test(req: RunRequest) -> RunResult:
         events=[f"t={t:.3f} s {axis}: {what}" for t, axis, what in loop.events],
         timing=timing,
         realtime=rt_report.as_dict() if rt_report else None,
-        extra={"rig": diagnostics} if diagnostics else {},
+        extra=({"rig": diagnostics} if diagnostics else {})
+        | (
+            {"error_trace": log.error_trace()}
+            if isinstance(log, RunSummaryLog) and log.trace
+            else {}
+        ),
     )
     if fault is not None:
         fault.result = result  # type: ignore[attr-defined]
-        fault.log_state = log_location(log_path)  # type: ignore[attr-defined]
+        fault.log_state = (  # type: ignore[attr-defined]
+            log_location(log_path) if full_log else f"no log kept (log = {req.log_mode!r})"
+        )
         raise fault
     return result
 

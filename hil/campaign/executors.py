@@ -1,0 +1,64 @@
+"""Where a campaign's jobs run: the local process pool (the default), an existing Dask cluster,
+or a Dask ``LocalCluster`` started and stopped for one campaign.
+
+Dask enters through its own API only: ``distributed.Client(ADDRESS).get_executor()`` is a
+``concurrent.futures.Executor``, which the runner takes like the local pool. Its scheduler
+re-runs the job of a worker that dies on another worker (up to its ``allowed-failures``), so a
+killed worker loses no row and duplicates none: each job's future resolves once. A local
+cluster listens on 127.0.0.1 only and starts no dashboard.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Iterator
+from concurrent.futures import Executor
+
+EXECUTORS = ("local", "dask", "dask-local")
+
+
+class ExecutorError(RuntimeError):
+    """The chosen executor cannot start (no scheduler at the address, ...); one line."""
+
+
+@contextlib.contextmanager
+def campaign_executor(
+    kind: str, scheduler: str | None = None, jobs: int | None = None
+) -> Iterator[Executor | None]:
+    """The executor for ``kind`` (None: the runner's own local pool), closed afterwards."""
+    if kind == "local":
+        yield None
+        return
+    from distributed import Client, LocalCluster
+
+    if kind == "dask":
+        if not scheduler:
+            raise ExecutorError("--executor dask needs --scheduler tcp://HOST:PORT")
+        try:
+            client = Client(scheduler, timeout=10)
+        except (OSError, TimeoutError) as exc:
+            raise ExecutorError(f"no Dask scheduler at {scheduler}: {exc}") from None
+        try:
+            yield client.get_executor(pure=False)
+        finally:
+            client.close()
+        return
+    if kind != "dask-local":
+        raise ExecutorError(f"executor {kind!r}: allowed {', '.join(EXECUTORS)}")
+    cluster = LocalCluster(
+        n_workers=jobs or 1,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    try:
+        client = Client(cluster)
+        try:
+            yield client.get_executor(pure=False)
+        finally:
+            client.close()
+    finally:
+        cluster.close()

@@ -1,0 +1,256 @@
+"""The robustness report of a sweep campaign: how each controller holds up over the sampled
+plants (``hil report DIR`` on a campaign with a ``[sweep]`` table).
+
+Per axis x controller x profile: the distribution of the stabilization error over the samples
+(median, p5 / p95, worst), the yield against the campaign's ``spec_urad`` (the share of samples
+at or below it), the samples that were rejected or failed; the ten worst samples of each axis
+(relative to their group's median) with their parameter draws; and the sensitivity of the error
+to each parameter, Spearman's rank correlation (:func:`scipy.stats.spearmanr`) per group, so a
+reader sees which plant uncertainty hurts which controller most. Plots: the error's empirical
+CDF per axis x profile (one line per controller) and box plots per axis.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections import defaultdict
+
+import numpy as np
+
+from hil.control.design import CONTROLLER_NAMES
+
+AXIS_NAMES = {"az": "Azimuth", "el": "Elevation"}
+
+
+def _order(ctl: str) -> int:
+    return CONTROLLER_NAMES.index(ctl) if ctl in CONTROLLER_NAMES else 99
+
+
+def parameters(rows: list[dict]) -> list[str]:
+    """The swept parameters' names (the rows' ``draw.<name>`` columns), in file order."""
+    seen: dict[str, None] = {}
+    for r in rows:
+        for k in r:
+            if k.startswith("draw."):
+                seen.setdefault(k[5:], None)
+    return list(seen)
+
+
+def spec_for(spec_urad, axis: str) -> float | None:
+    """The campaign's ``spec_urad`` for one axis (a number for both, or a table per axis)."""
+    if isinstance(spec_urad, dict):
+        return spec_urad.get(axis)
+    return spec_urad
+
+
+def analyse(rows: list[dict], spec_urad) -> dict:
+    """Statistics per (axis, controller, profile), the worst samples and the sensitivities."""
+    from scipy import stats
+
+    params = parameters(rows)
+    groups: dict[tuple, list[dict]] = defaultdict(list)
+    for r in rows:
+        groups[(r["axis"], r["controller"], r["profile"])].append(r)
+    out = []
+    for (axis, ctl, prof), rs in sorted(
+        groups.items(), key=lambda kv: (kv[0][0], kv[0][2], _order(kv[0][1]))
+    ):
+        ok = [r for r in rs if r["status"] == "ok" and r.get("stabilization_std_urad") is not None]
+        v = np.array([r["stabilization_std_urad"] for r in ok], float)
+        g: dict = {
+            "axis": axis,
+            "controller": ctl,
+            "profile": prof,
+            "samples": len(rs),
+            "ok": len(ok),
+            "rejected": sum(r["status"] == "rejected" for r in rs),
+            "failed": sum(r["status"] not in ("ok", "rejected") for r in rs),
+        }
+        if len(v):
+            g |= {
+                "median_urad": float(np.median(v)),
+                "p5_urad": float(np.percentile(v, 5)),
+                "p95_urad": float(np.percentile(v, 95)),
+                "worst_urad": float(v.max()),
+                "worst_sample": ok[int(v.argmax())].get("sample"),
+            }
+            spec = spec_for(spec_urad, axis)
+            if spec is not None:
+                # a failed run (a safety stop: the loop went unstable) does not meet the spec
+                g["spec_urad"] = spec
+                g["yield"] = float((v <= spec).sum() / max(1, len(ok) + g["failed"]))
+        sens = {}
+        for p in params:
+            x = [r.get(f"draw.{p}") for r in ok]
+            numeric = all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in x)
+            if len(v) >= 3 and numeric and np.ptp(np.array(x, float)) > 0:
+                rho, pval = stats.spearmanr(x, v)
+                if not math.isnan(rho):
+                    sens[p] = {"rho": float(rho), "p": float(pval)}
+        g["sensitivity"] = sens
+        if sens:
+            top = max(sens, key=lambda k: abs(sens[k]["rho"]))
+            g["most_sensitive_to"] = top
+        g["values_urad"] = v.tolist()
+        out.append(g)
+    worst = {}
+    medians = {(g["axis"], g["controller"], g["profile"]): g.get("median_urad") for g in out}
+    for axis in sorted({g["axis"] for g in out}):
+        cand = []
+        for r in rows:
+            m = medians.get((r["axis"], r["controller"], r["profile"]))
+            if r["axis"] == axis and r["status"] == "ok" and m:
+                cand.append((r["stabilization_std_urad"] / m, r))
+        cand.sort(key=lambda t: -t[0])
+        worst[axis] = [
+            {
+                "run_id": r["run_id"],
+                "controller": r["controller"],
+                "profile": r["profile"],
+                "sample": r.get("sample"),
+                "error_urad": r["stabilization_std_urad"],
+                "times_median": ratio,
+                "draws": {p: r.get(f"draw.{p}") for p in params},
+            }
+            for ratio, r in cand[:10]
+        ]
+    return {"parameters": params, "spec_urad": spec_urad, "groups": out, "worst": worst}
+
+
+def _f(v) -> str:
+    return "-" if v is None else f"{v:.3g}" if abs(v) < 100 else f"{v:.0f}"
+
+
+def markdown(res: dict, text) -> list[str]:
+    """The report's robustness section (``text`` escapes file-borne strings)."""
+    params = res["parameters"]
+    spec = res["spec_urad"]
+    if isinstance(spec, dict):
+        spec_text = ", ".join(f"{a} {v:g}" for a, v in spec.items())
+    else:
+        spec_text = f"{spec:g}" if spec else ""
+    lines = [
+        "## Robustness over the sampled plants",
+        "",
+        "Stabilization error (std, urad) over the sweep's samples; parameters: "
+        + ", ".join(text(p) for p in params)
+        + (f"; yield: the share of samples at or below {spec_text} urad." if spec else "."),
+        "",
+        "| axis | profile | controller | ok / samples | median | p5 | p95 | worst (sample) |"
+        + (" yield |" if spec else "")
+        + " most sensitive to (rho) |",
+        "|---|---|---|---|---|---|---|---|" + ("---|" if spec else "") + "---|",
+    ]
+    for g in res["groups"]:
+        top = g.get("most_sensitive_to")
+        sens = f"{text(top)} ({g['sensitivity'][top]['rho']:+.2f})" if top else "-"
+        lines.append(
+            f"| {g['axis']} | {text(g['profile'])} | {text(g['controller'])} | "
+            f"{g['ok']} / {g['samples']} | {_f(g.get('median_urad'))} | {_f(g.get('p5_urad'))} | "
+            f"{_f(g.get('p95_urad'))} | {_f(g.get('worst_urad'))} ({g.get('worst_sample', '-')}) |"
+            + (f" {100 * g['yield']:.0f} % |" if spec and "yield" in g else " - |" if spec else "")
+            + f" {sens} |"
+        )
+    lines += [
+        "",
+        "### Sensitivity (Spearman's rank correlation of the error with each parameter)",
+        "",
+        "Positive: the error grows with the parameter. |rho| near 1: that uncertainty decides "
+        "the result; near 0: it does not matter within the swept range.",
+        "",
+        "| axis | profile | controller | " + " | ".join(text(p) for p in params) + " |",
+        "|---|---|---|" + "---|" * len(params),
+    ]
+    for g in res["groups"]:
+        cells = []
+        top = g.get("most_sensitive_to")
+        for p in params:
+            s = g["sensitivity"].get(p)
+            cell = "-" if s is None else f"{s['rho']:+.2f}"
+            cells.append(f"**{cell}**" if p == top else cell)
+        lines.append(
+            f"| {g['axis']} | {text(g['profile'])} | {text(g['controller'])} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    lines.append("")
+    for axis, worst in res["worst"].items():
+        if not worst:
+            continue
+        lines += [
+            f"### {AXIS_NAMES.get(axis, axis)}: the ten worst samples (error / its group's median)",
+            "",
+            "| run | error, urad | x median | " + " | ".join(text(p) for p in params) + " |",
+            "|---|---|---|" + "---|" * len(params),
+        ]
+        for w in worst:
+            lines.append(
+                f"| {text(w['run_id'])} | {_f(w['error_urad'])} | {w['times_median']:.2f} | "
+                + " | ".join(
+                    _f(w["draws"].get(p))
+                    if isinstance(w["draws"].get(p), (int, float))
+                    else text(w["draws"].get(p))
+                    for p in params
+                )
+                + " |"
+            )
+        lines.append("")
+    return lines
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def figures(res: dict, spec_urad) -> list[tuple[str, str, bytes]]:
+    """(file name, caption, PNG): a CDF per axis x profile, a box plot per axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = []
+    by_ap: dict[tuple, list[dict]] = defaultdict(list)
+    for g in res["groups"]:
+        by_ap[(g["axis"], g["profile"])].append(g)
+    for (axis, prof), gs in sorted(by_ap.items()):
+        fig, ax = plt.subplots(figsize=(6.4, 3.6))
+        for g in sorted(gs, key=lambda g: _order(g["controller"])):
+            v = np.sort(g["values_urad"])
+            if len(v):
+                ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=g["controller"])
+        spec = spec_for(spec_urad, axis)
+        if spec:
+            ax.axvline(spec, color="k", ls="--", lw=1, label=f"spec {spec:g}")
+        ax.set_xscale("log")
+        ax.set_xlabel("stabilization error std, urad")
+        ax.set_ylabel("share of samples")
+        ax.set_title(f"{AXIS_NAMES.get(axis, axis)}, {prof}: error over the sampled plants")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        name = f"cdf-{axis}-{prof}.png".replace("/", "_")
+        out.append((name, f"{AXIS_NAMES.get(axis, axis)}, {prof}: CDF", _png(fig)))
+    for axis in sorted({g["axis"] for g in res["groups"]}):
+        gs = [g for g in res["groups"] if g["axis"] == axis and g["values_urad"]]
+        if not gs:
+            continue
+        fig, ax = plt.subplots(figsize=(max(6.4, 0.6 * len(gs)), 3.8))
+        ax.boxplot([g["values_urad"] for g in gs], whis=(5, 95))
+        ax.set_xticks(range(1, len(gs) + 1))
+        ax.set_xticklabels(
+            [f"{g['controller']}\n{g['profile']}" for g in gs], fontsize=7, rotation=45, ha="right"
+        )
+        ax.set_yscale("log")
+        ax.set_ylabel("error std, urad")
+        ax.set_title(f"{AXIS_NAMES.get(axis, axis)}: error over the samples (whiskers p5 / p95)")
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+        fig.tight_layout()
+        out.append((f"box-{axis}.png", f"{AXIS_NAMES.get(axis, axis)}: box plots", _png(fig)))
+    return out
