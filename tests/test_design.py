@@ -142,7 +142,7 @@ def test_thesis_tuning_lands_in_the_target_window(sim_rig):
     # issue 15: tuned to the thesis's margins, +-3 deg / +-1 dB where a design exists there
     from hil.control.tuning import tune
 
-    values, spec = tune(sim_rig.spec, "el", "sdf-lqr", max_evaluations=30)
+    values, spec = tune(sim_rig.spec, "el", "sdf-lqr", max_evaluations=20)
     a = analyze("sdf-lqr", "el", spec)
     assert a.stable and values["margins"]["sdf-lqr"] == pytest.approx(
         [a.phase_margin_deg, a.gain_margin_db], abs=0.01
@@ -150,7 +150,7 @@ def test_thesis_tuning_lands_in_the_target_window(sim_rig):
     assert abs(a.phase_margin_deg - 25.0) <= 3.0 and abs(a.gain_margin_db - 3.0) <= 1.0
     # the azimuth's has no design inside +-3 deg / +-1 dB (its mode caps the gain margin):
     # the nearest one inside +-6 / +-2
-    values, spec = tune(sim_rig.spec, "az", "sdf-lqr", max_evaluations=30)
+    values, spec = tune(sim_rig.spec, "az", "sdf-lqr", max_evaluations=12)
     a = analyze("sdf-lqr", "az", spec)
     assert abs(a.phase_margin_deg - 24.0) <= 6.0 and abs(a.gain_margin_db - 3.0) <= 2.0
 

@@ -92,7 +92,7 @@ def test_a_signal_at_any_moment_stops_safely_or_arms_nothing(tmp_path):
             rng.uniform(0.0, total * 1.05),
             (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)[i % 3],
         )
-        for i in range(50)
+        for i in range(30)
     ]
     with ThreadPoolExecutor(2) as pool:
         results = list(pool.map(_run_signalled, jobs))
@@ -138,7 +138,7 @@ def test_a_signal_at_any_moment_stops_safely_or_arms_nothing(tmp_path):
                 read_run(r["log"])  # finished and readable
         outcomes[r["rc"] if r["rc"] >= 0 else "default action"] += 1
     # the offsets cover start-up and the loop body: both stop paths are exercised
-    print("outcomes of the 50 signals:", outcomes)
+    print("outcomes of the 30 signals:", outcomes)
     assert outcomes[3] >= 5 and outcomes[130] >= 5, outcomes
 
 

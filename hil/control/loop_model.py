@@ -60,6 +60,7 @@ _PARAMETERS = {  # the numpydoc entries of the parameters this module's function
     "controller": f"{_NAME}\n{_AXIS}\n{_SPEC}",
     "controller_gains": f"{_NAME}\n{_AXIS}\n{_SPEC}\n{_GAINS}",
     "gains": _GAINS,
+    "dt": "dt : float, optional\n    The sample time, s (default the loop's; the estimator's step when it runs faster).",
 }
 
 
@@ -146,6 +147,7 @@ def sensor_paths(
     Parameters
     ----------
     %(plant)s
+    %(dt)s
 
     Returns
     -------
@@ -181,6 +183,7 @@ def kalman_ss(spec: RigFile, dt: float | None = None) -> control.StateSpace:
     Parameters
     ----------
     %(spec)s
+    %(dt)s
 
     Returns
     -------
