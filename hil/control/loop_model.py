@@ -60,7 +60,7 @@ _PARAMETERS = {  # the numpydoc entries of the parameters this module's function
     "controller": f"{_NAME}\n{_AXIS}\n{_SPEC}",
     "controller_gains": f"{_NAME}\n{_AXIS}\n{_SPEC}\n{_GAINS}",
     "gains": _GAINS,
-    "dt": "dt : float, optional\n    The sample time, s (default the loop's; the estimator's step when it runs faster).",
+    "dt": "dt : float, optional\n    The sample time, s (default the loop's; the filter's when faster).",
 }
 
 
