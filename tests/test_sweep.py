@@ -297,3 +297,19 @@ def test_the_robustness_report(tmp_path, local_rows):
     # the friction the stabilization error grows with, on the standard loop (thesis 3.5:
     # friction is the disturbance torque the controllers reject)
     assert groups["standard"]["sensitivity"]["friction"]["rho"] > 0.5
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--executor", "dask"], "needs --scheduler"),
+        (["--executor", "dask", "--scheduler", "foo bar"], "not an address"),
+        (["--scheduler", "tcp://127.0.0.1:8786"], "--scheduler is for --executor dask"),
+    ],
+)
+def test_a_bad_executor_choice_is_refused_before_any_run(tmp_path, args, words):
+    out = tmp_path / "out"
+    cmd = ["campaign", str(sweep_file(tmp_path, samples=2, duration=1.0)), "--out", str(out)]
+    result = CliRunner().invoke(main, cmd + args)
+    assert result.exit_code == 2 and words in result.output, result.output
+    assert not out.exists()

@@ -37,6 +37,10 @@ def campaign_executor(
             raise ExecutorError("--executor dask needs --scheduler tcp://HOST:PORT")
         try:
             client = Client(scheduler, timeout=10)
+        except ValueError as exc:  # distributed's address parser
+            raise ExecutorError(
+                f"--scheduler {scheduler!r}: not an address ({exc}; allowed: tcp://HOST:PORT)"
+            ) from None
         except (OSError, TimeoutError) as exc:
             raise ExecutorError(f"no Dask scheduler at {scheduler}: {exc}") from None
         try:

@@ -88,23 +88,7 @@ def execute_run(
     out = Path(out_dir)
     mcap = (Path(log_dir) if log_dir else out / "mcap") / f"{run.run_id}.mcap"
     full = run.log == "full"
-    row = {
-        "run_id": run.run_id,
-        "axis": run.axis,
-        "controller": run.controller,
-        "profile": run.profile_name,
-        "seed": run.seed,
-        "duration_s": run.duration_s,
-        "settle_s": run.settle_s,
-        "mcap": _log_name(mcap, out) if full else None,
-        "stabilization_std_urad": None,
-        "status": "failed",
-        "reason": "",
-    }
-    if run.sample is not None:
-        row["sample"] = run.sample
-        row |= {f"p.{path}": _listed(v) for path, v in run.overrides}
-        row |= {f"draw.{name}": v for name, v in run.draws}
+    row = base_row(run, "failed", "", _log_name(mcap, out) if full else None)
     t0 = time.perf_counter()
     _IN_FLIGHT[0] = True
     try:
@@ -186,27 +170,32 @@ def _listed(v):
     return [_listed(x) for x in v] if isinstance(v, tuple) else v
 
 
+def base_row(run: CampaignRun, status: str, reason: str, mcap: str | None = None) -> dict:
+    """A result row's identity and outcome, before any figure: the run's parameters, and for a
+    sweep sample its index, every value it sets (``p.<path>``) and its draws (``draw.<name>``)."""
+    row = {
+        "run_id": run.run_id,
+        "axis": run.axis,
+        "controller": run.controller,
+        "profile": run.profile_name,
+        "seed": run.seed,
+        "duration_s": run.duration_s,
+        "settle_s": run.settle_s,
+        "mcap": mcap,
+        "stabilization_std_urad": None,
+        "status": status,
+        "reason": reason,
+    }
+    if run.sample is not None:
+        row["sample"] = run.sample
+        row |= {f"p.{path}": _listed(v) for path, v in run.overrides}
+        row |= {f"draw.{name}": v for name, v in run.draws}
+    return row
+
+
 def rejected_row(run: CampaignRun, why: str) -> dict:
     """The row of a sweep sample that puts a field outside its allowed range (not run)."""
-    return (
-        {
-            "run_id": run.run_id,
-            "axis": run.axis,
-            "controller": run.controller,
-            "profile": run.profile_name,
-            "seed": run.seed,
-            "duration_s": run.duration_s,
-            "settle_s": run.settle_s,
-            "mcap": None,
-            "stabilization_std_urad": None,
-            "status": "rejected",
-            "reason": why,
-            "wall_s": 0.0,
-            "sample": run.sample,
-        }
-        | {f"p.{path}": _listed(v) for path, v in run.overrides}
-        | {f"draw.{name}": v for name, v in run.draws}
-    )
+    return base_row(run, "rejected", why) | {"wall_s": 0.0}
 
 
 PR_SET_PDEATHSIG = 1
@@ -609,20 +598,7 @@ def _parallel(todo, job, store, jobs, executor, emit) -> None:
 def _lost_row(run: CampaignRun, exc: BaseException) -> dict:
     """The row of a job the executor could not run (its workers kept dying, or it was
     cancelled): failed, with the executor's reason; ``--resume`` runs it again."""
-    return {
-        "run_id": run.run_id,
-        "axis": run.axis,
-        "controller": run.controller,
-        "profile": run.profile_name,
-        "seed": run.seed,
-        "duration_s": run.duration_s,
-        "settle_s": run.settle_s,
-        "mcap": None,
-        "stabilization_std_urad": None,
-        "status": "failed",
-        "reason": f"executor: {type(exc).__name__}: {exc}",
-        "wall_s": None,
-    } | ({"sample": run.sample} if run.sample is not None else {})
+    return base_row(run, "failed", f"executor: {type(exc).__name__}: {exc}") | {"wall_s": None}
 
 
 def _collect_in_flight(pending: dict, store) -> None:
