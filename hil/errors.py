@@ -1,7 +1,11 @@
-"""The one error every layer may raise for input it cannot use (a data file, a log, a results
-file): it names the file and each problem, and every command turns it into exit 2. A top-level
-module because the lowest layers (the MCAP reader in :mod:`hil.record`) raise it as well as the
-file loaders of :mod:`hil.config`, which sit above them.
+"""The errors a command turns into its exit code, in one light module (no numpy, no numba: the
+CLI catches them without importing the layers that raise them).
+
+:class:`ConfigError` is the one error every layer may raise for input it cannot use (a data
+file, a log, a results file): it names the file and each problem, exit 2. A top-level module
+because the lowest layers (the MCAP reader in :mod:`hil.record`) raise it as well as the file
+loaders of :mod:`hil.config`, which sit above them. The others are raised where their modules
+say (re-exported there).
 """
 
 from __future__ import annotations
@@ -16,3 +20,35 @@ class ConfigError(ValueError):
         self.path = str(path)
         self.problems = problems
         super().__init__("\n".join(f"{self.path}: {p}" for p in problems))
+
+
+class RunSetupError(ValueError):
+    """The run cannot start as asked (log path, telemetry port): nothing was built or armed."""
+
+
+class EnvelopeExceeded(ValueError):
+    """A profile beyond the motion platform's envelope (:mod:`hil.config.envelope`)."""
+
+    def __init__(self, profile: str, violations: list[str]) -> None:
+        self.violations = violations
+        super().__init__(
+            f"profile {profile!r} exceeds the motion platform's envelope: "
+            + "; ".join(violations)
+            + " (run anyway with --allow-envelope)"
+        )
+
+
+class NoDriverError(RuntimeError):
+    """No rig driver is installed for a rig file's kind (:mod:`hil.rig.factory`)."""
+
+
+class LoopFault(RuntimeError):
+    """The loop stopped before its last tick; ``reason`` is the one-line explanation."""
+
+    def __init__(self, reason: str, tick: int) -> None:
+        super().__init__(f"run stopped at tick {tick}: {reason}")
+        self.reason = reason
+        self.tick = tick
+
+    def __reduce__(self):  # picklable, so a worker process (or a Dask/Ray worker) can return it
+        return (type(self), (self.reason, self.tick))

@@ -11,6 +11,16 @@ ROOT = Path(__file__).resolve().parent.parent
 PROFILES = ROOT / "profiles"
 
 
+def pytest_configure(config):
+    """Default outputs (logs of runs without --log, campaign folders, plots) go to a folder of
+    the session's, not the checkout's runs/; subprocesses inherit it."""
+    import os
+    import tempfile
+
+    if "HIL_RUNS" not in os.environ:
+        os.environ["HIL_RUNS"] = tempfile.mkdtemp(prefix="hil-test-runs-")
+
+
 @pytest.fixture(scope="session")
 def sim_rig():
     return load_rig(PROFILES / "rigs" / "simulated.toml")

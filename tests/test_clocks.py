@@ -106,3 +106,67 @@ def test_a_realtime_run_reports_the_throttling_its_spin_would_meet(tmp_path):
     named = any("sched_rt_runtime_us" in w for w in out["warnings"])
     # SCHED_FIFO granted and a limited budget: the warning; no limit or no FIFO: none
     assert named == (out["fifo"] and runtime >= 0)
+
+
+class _SkippingClock:
+    """A wall clock stand-in that skips the ticks it is told to: every tick of the run is
+    either processed or counted as skipped (the recorded rows are n - skipped)."""
+
+    realtime = True
+
+    def __init__(self, period, advance, skip):
+        self.period = period
+        self._advance = advance
+        self.skip = set(skip)
+        self.pre_deadline = None
+        self.tick = -1
+        self.lateness_ns = 0
+        self.wake_ns = 0
+        self.skipped = 0
+
+    def start(self):
+        self.tick = -1
+
+    def wait(self):
+        import time as _time
+
+        step = 1
+        if self.tick >= 0:
+            self._advance()
+        while self.tick + step in self.skip:
+            self._advance()
+            step += 1
+        self.skipped += step - 1
+        self.tick += step
+        self.wake_ns = _time.perf_counter_ns()
+        return self.tick
+
+
+@pytest.mark.parametrize("skip", [{3}, {10, 11}, {1}, {48}, {49}, {49, 50}])
+def test_the_run_counts_every_skipped_tick_of_its_range(sim_rig, skip):
+    """The last wait of a run may skip ticks inside its range (it returns a tick beyond the
+    end): those count as skipped too, and a skip before the run's first tick does not (a
+    wall-clock run under load once logged one row fewer than its ticks minus its skips)."""
+    from drivers.simulated import SimulatedRig
+    from hil.config.profiles import at_rest
+    from hil.loop.fused_loop import FusedLoop
+    from hil.loop.safety import SafetyMonitor
+    from hil.loop.scheduler import Scheduler
+    from hil.record import layout as R
+
+    from .conftest import RowKeeper
+
+    spec = sim_rig.spec.model_copy(
+        update={"zeroing": sim_rig.spec.zeroing.model_copy(update={"duration_s": 0.0})}
+    )
+    rig = SimulatedRig(spec, at_rest(), 1)
+    rig.tick_source = _SkippingClock(rig.period, rig._advance, skip)
+    keep = RowKeeper()
+    stream = R.RecordStream([keep], block_rows=7)
+    sched = Scheduler(rig, FusedLoop(spec), stream, 50, SafetyMonitor(spec))
+    sched.run()
+    stream.close()
+    rows = len(keep.array())
+    in_range = len({t for t in skip if t < 50})
+    assert rows == 50 - in_range
+    assert sched.timing.summary()["skipped_ticks"] == in_range

@@ -224,3 +224,23 @@ def test_tune_writes_a_tuned_field_the_rig_file_left_at_its_default(tmp_path):
 def test_write_without_tune_is_refused_before_any_work():
     res = CliRunner().invoke(main, ["design", "--write", "/nonexistent/x.toml"])
     assert res.exit_code == 2 and "--write needs --tune" in res.output
+
+
+def test_the_lqr_is_python_controls():
+    """The SDF-LQR's gains solve the same Riccati equation as python-control's lqr (the design
+    calls scipy directly to keep python-control, and matplotlib, out of a run's start-up)."""
+    import control
+
+    d = sdf_lqr_design(0.04, 1e6, 1e2, 1e-3, 1e7, 1.0, inertia_ratio=0.3)
+    K, _S, poles = control.lqr(d.A, d.B, *_lqr_weights(d, 1e6, 1e2, 1e-3, 1e7, 1.0))
+    np.testing.assert_allclose(d.k_x, np.asarray(K).ravel(), rtol=1e-9)
+    np.testing.assert_allclose(np.sort_complex(d.poles), np.sort_complex(poles), rtol=1e-9)
+
+
+def _lqr_weights(d, q_angle, q_rate, q_accel, q_integral, r):
+    Q = np.diag([q_angle, q_rate, q_accel])
+    return (
+        d.A.T @ Q @ d.A + np.diag([q_integral, 0.0, 0.0]),
+        np.array([[r]]) + d.B.T @ Q @ d.B,
+        d.A.T @ Q @ d.B,
+    )

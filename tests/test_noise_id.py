@@ -23,3 +23,22 @@ def test_identify_noise_recovers_the_configured_covariances(tmp_path):
         assert signals[f"alpha_{axis}"]["normality_p"] > 1e-3
         assert (tmp_path / f"noise_gyro_{axis}.png").stat().st_size > 5000
         assert (tmp_path / f"noise_alpha_{axis}.png").exists()
+
+
+def test_ljung_box_equals_the_reference_implementation():
+    """The statistic and p-value of statsmodels' acorr_ljungbox (0.14, lags=[20]) on these two
+    seeded series, recorded before statsmodels left the dependencies: white noise (p ~ 0.045)
+    and a 3-point moving average of it (strongly autocorrelated). 1e-9: the same arithmetic."""
+    import numpy as np
+
+    from hil.identify.noise import ljung_box
+
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal(2000)
+    y = np.convolve(rng.standard_normal(2100), np.ones(3) / 3, mode="valid")[:2000]
+    q, p = ljung_box(x, 20)
+    assert q == pytest.approx(31.849759360209244, rel=1e-9)
+    assert p == pytest.approx(0.04492575276002889, rel=1e-9)
+    q, p = ljung_box(y, 20)
+    assert q == pytest.approx(1192.715405813644, rel=1e-9)
+    assert p == pytest.approx(2.701044424344687e-240, rel=1e-6)

@@ -8,7 +8,7 @@ from click.testing import CliRunner
 
 import hil.loop.run as run_module
 from drivers.simulated import SimulatedRig
-from tests.conftest import hil_argv, invoke_hil
+from tests.conftest import ROOT, hil_argv, invoke_hil
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.rig.interface import Status
@@ -166,3 +166,36 @@ def test_profiles_lists_the_table_3_1_set():
 def test_unknown_profile_is_bad_input():
     res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-3hz"])
     assert res.exit_code == 2 and "no profile named 'yaw-3hz'" in res.output
+
+
+def test_a_run_without_log_writes_under_hil_runs_not_the_checkout(tmp_path, monkeypatch):
+    """Default outputs follow $HIL_RUNS (the suite points it at a folder of its own, so tests
+    leave no files in the checkout's runs/)."""
+    import os
+
+    from click.testing import CliRunner
+
+    from hil.cli.main import main
+
+    monkeypatch.setenv("HIL_RUNS", str(tmp_path / "runs-here"))
+    before = set(os.listdir(ROOT / "runs")) if (ROOT / "runs").is_dir() else set()
+    res = CliRunner().invoke(
+        main,
+        [
+            "run",
+            "--axis",
+            "az",
+            "--profile",
+            "yaw-1hz",
+            "--duration",
+            "0.5",
+            "--settle",
+            "0.1",
+            "--json",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    log = json.loads(res.output)["log"]
+    assert log.startswith(str(tmp_path / "runs-here")) and os.path.isfile(log)
+    after = set(os.listdir(ROOT / "runs")) if (ROOT / "runs").is_dir() else set()
+    assert after == before

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.control.design import CONTROLLER_NAMES
+from hil.control.names import CONTROLLER_NAMES
 from hil.campaign.runner import read_results
 from hil.record.mcap_read import read_run
 from hil.record.layout import TICK_TOPIC

@@ -18,7 +18,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from hil.control.design import CONTROLLER_NAMES
+from hil.control.names import CONTROLLER_NAMES
 
 AXIS_NAMES = {"az": "Azimuth", "el": "Elevation"}
 

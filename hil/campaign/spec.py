@@ -20,7 +20,7 @@ from pydantic import Field, PrivateAttr, model_validator
 
 from hil.campaign.sweep import SweepSpec, check_paths, rejection_fast, sample_values
 
-from hil.control.design import ControllerName, missing_table
+from hil.control.names import ControllerName, missing_table
 from hil.config.envelope import check_envelope
 from hil.config.profiles import find_profile, profiles_dir
 from hil.config.rigfile import LoadedRig, StrictModel, load_rig

@@ -32,6 +32,7 @@ from hil.campaign.runner import (
     run_campaign,
 )
 from hil.campaign.executors import ExecutorError, campaign_executor
+from hil.config.profiles import runs_dir
 from hil.config.validation import ConfigError
 
 EXIT_BAD_INPUT = 2
@@ -118,7 +119,10 @@ class _Display:
     help="Parallel runs on the software plant (default: all cores). Bench: always 1.",
 )
 @opt.path(
-    "--out", "out_dir", "Output folder (default: runs/<campaign name>/<start time>).", folder=True
+    "--out",
+    "out_dir",
+    "Output folder (default: runs/<campaign name>/<start time>; $HIL_RUNS for runs/).",
+    folder=True,
 )
 @click.option("--resume", is_flag=True, help="Complete an interrupted campaign in --out.")
 @click.option(
@@ -168,7 +172,7 @@ def campaign_cmd(
     if resume and out_dir is None:
         click.echo("--resume needs --out: the folder of the campaign to complete", err=True)
         sys.exit(EXIT_BAD_INPUT)
-    out = out_dir or Path("runs") / checked.campaign.name / time.strftime("%Y%m%d-%H%M%S")
+    out = out_dir or runs_dir() / checked.campaign.name / time.strftime("%Y%m%d-%H%M%S")
     if resume:  # the folder must be this campaign's, and readable, before anything starts
         ResultStore(out, checked).load_previous()
     bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
@@ -286,14 +290,22 @@ def campaign_cmd(
     show_default=True,
     help="Markdown with PNG files, or one self-contained HTML file.",
 )
-def report_cmd(out_dir, fmt):
+@opt.as_json('Print {"report": PATH, "images": [...]} (or {"error": ...}).')
+def report_cmd(out_dir, fmt, as_json):
     """Write a campaign's report: the Table 3.2/4.2-style comparison with the thesis, a
     5-second stabilization-error trace per run and a bar chart per axis."""
     from hil.campaign.report import write_report
 
     try:
         path = write_report(out_dir, fmt)
-    except FileNotFoundError as exc:
-        click.echo(f"{out_dir}: {exc}", err=True)
+    except (FileNotFoundError, ConfigError) as exc:
+        message = f"{out_dir}: {exc}" if isinstance(exc, FileNotFoundError) else str(exc)
+        if as_json:
+            click.echo(json.dumps({"error": message, "file": str(out_dir)}))
+        click.echo(message, err=True)
         sys.exit(EXIT_BAD_INPUT)
+    if as_json:
+        images = sorted(str(p) for p in (Path(out_dir) / "report").glob("*.png"))
+        click.echo(json.dumps({"report": str(path), "images": images if fmt == "md" else []}))
+        return
     click.echo(f"report written: {path}")

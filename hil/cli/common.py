@@ -7,11 +7,7 @@ from pathlib import Path
 
 import click
 
-from hil.config.profiles import (
-    profiles_dir,
-)
-from hil.config.rigfile import load_rig
-from hil.config.validation import ConfigError
+from hil.errors import ConfigError
 
 
 EXIT_BAD_INPUT = 2
@@ -32,11 +28,15 @@ def one_line(exc: BaseException) -> str:
 
 
 def default_rig_path() -> Path:
+    from hil.config.profiles import profiles_dir
+
     return profiles_dir() / "rigs" / "simulated.toml"
 
 
 def rig_or_exit(rig_path: Path | None):
     """The rig file (default: the simulated rig), or exit 2 with the validation message."""
+    from hil.config.rigfile import load_rig
+
     try:
         return load_rig(rig_path or default_rig_path())
     except ConfigError as exc:

@@ -43,70 +43,79 @@ def _classify(data: dict) -> str:
 @click.command()
 @click.argument("files", nargs=-1, required=True, type=opt.FILE)
 @opt.rig("Rig whose motion-platform envelope profiles are checked against.")
-def check(files, rig_path):
+@opt.as_json(
+    'Print one JSON object: {"ok": ..., "files": [{"path", "kind", "ok", "what", "problems", ...}]}.'
+)
+def check(files, rig_path, as_json):
     """Validate rig, profile, campaign and fault files without touching any hardware.
 
     Profiles are also checked against the motion-platform envelope of --rig (default: the
     simulated rig, which has none); an excess is reported and counts as a failure. A campaign
     is dry-run: its rig (or --rig), controllers, profiles and envelope, every run listed.
     """
-    bad = 0
+    results: list[dict] = []
     platform = None
     try:
         envelope_rig = load_rig(rig_path or default_rig_path())
         platform = envelope_rig.spec.platform
     except ConfigError as exc:
+        if as_json:
+            _echo_json_error(exc)
         click.echo(str(exc), err=True)
         sys.exit(EXIT_BAD_INPUT)
     for path in files:
+        r: dict = {"path": str(path), "kind": None, "ok": True, "what": "", "problems": []}
+        results.append(r)
         try:
             data = read_toml(path)
-            kind = _classify(data)
+            kind = r["kind"] = _classify(data)
             if kind == "rig":
                 spec = validate(RigFile, data, path)
-                click.echo(f"ok  {path}: {spec.kind} rig {spec.name!r}")
+                r["what"] = f"{spec.kind} rig {spec.name!r}"
             elif kind == "profile":
                 prof = load_profile(path)
                 prof.check_readable()  # reads its recording / draws its motion as a run would
                 violations = check_envelope(prof, platform)
                 if violations:
-                    bad += 1
-                    click.echo(
-                        f"{path}: profile {prof.name!r} exceeds the motion platform of "
-                        f"{envelope_rig.path}:",
-                        err=True,
+                    r["ok"] = False
+                    r["what"] = (
+                        f"profile {prof.name!r} exceeds the motion platform of {envelope_rig.path}"
                     )
-                    for v in violations:
-                        click.echo(f"  - {v}", err=True)
+                    r["problems"] = violations
                 else:
                     where = f" (inside {envelope_rig.path}'s envelope)" if platform else ""
-                    click.echo(f"ok  {path}: {prof.kind} profile {prof.name!r}{where}")
+                    r["what"] = f"{prof.kind} profile {prof.name!r}{where}"
             elif kind == "campaign":
                 checked = load_campaign(path, rig_path)
-                click.echo(
-                    f"ok  {path}: campaign {checked.campaign.name!r}, "
-                    f"{len(checked.runs)} runs on {checked.rig.path} "
-                    f"({checked.rig.spec.kind})"
+                r["what"] = (
+                    f"campaign {checked.campaign.name!r}, {len(checked.runs)} runs on "
+                    f"{checked.rig.path} ({checked.rig.spec.kind})"
                 )
+                r["runs"] = len(checked.runs)
+                notes = []
                 sweep = checked.campaign.sweep
                 if sweep is not None:
                     n_rej = len(checked.rejected)
-                    click.echo(
-                        f"    sweep: {sweep.samples} samples ({sweep.method}, seed {sweep.seed}) "
+                    notes.append(
+                        f"sweep: {sweep.samples} samples ({sweep.method}, seed {sweep.seed}) "
                         f"of {len(sweep.parameter)} parameters; {n_rej} rejected"
                     )
-                    for k, why in list(checked.rejected.items())[:5]:
-                        click.echo(f"    rejected sample {k}: {why}")
+                    notes += [
+                        f"rejected sample {k}: {why}"
+                        for k, why in list(checked.rejected.items())[:5]
+                    ]
+                    r["rejected_samples"] = n_rej
                 for name, violations in checked.envelope.items():
-                    click.echo(
-                        f"    note: {name} exceeds the platform envelope (allowed by "
+                    notes.append(
+                        f"note: {name} exceeds the platform envelope (allowed by "
                         f"allow_envelope): " + "; ".join(violations)
                     )
+                r["notes"] = notes
             elif kind == "faults":
                 plan = validate(FaultPlan, data, path)
                 if rig_path is not None:  # what that rig kind can inject
                     check_rig_kind(plan, envelope_rig.spec.kind, path)
-                click.echo(f"ok  {path}: fault plan with {len(plan.faults)} faults")
+                r["what"] = f"fault plan with {len(plan.faults)} faults"
             else:
                 raise ConfigError(
                     path,
@@ -118,10 +127,35 @@ def check(files, rig_path):
                     ],
                 )
         except ConfigError as exc:
-            bad += 1
-            click.echo(str(exc), err=True)
-    if bad:
+            r["ok"] = False
+            r["problems"] = list(exc.problems)
+            r["message"] = str(exc)
+        if not as_json:
+            _echo_check(r)
+    ok = all(r["ok"] for r in results)
+    if as_json:
+        click.echo(json.dumps({"ok": ok, "files": results}))
+    if not ok:
         sys.exit(EXIT_BAD_INPUT)
+
+
+def _echo_check(r: dict) -> None:
+    if r["ok"]:
+        click.echo(f"ok  {r['path']}: {r['what']}")
+        for note in r.get("notes", []):
+            click.echo(f"    {note}")
+    elif "message" in r:
+        click.echo(r["message"], err=True)
+    else:
+        click.echo(f"{r['path']}: {r['what']}:", err=True)
+        for v in r["problems"]:
+            click.echo(f"  - {v}", err=True)
+
+
+def _echo_json_error(exc: ConfigError) -> None:
+    click.echo(
+        json.dumps({"ok": False, "error": str(exc), "file": exc.path, "problems": exc.problems})
+    )
 
 
 @click.command("profiles")

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import click
+
+from hil.config.profiles import runs_dir
 
 from hil.thesis import IDENTIFIED
 from hil.identify.procedures import identify_friction, identify_noise, identify_sweep
@@ -24,11 +25,12 @@ def identify_group() -> None:
 @opt.rig()
 @opt.number("--duration", 0.5, 3600, 20.0, "Seconds at rest.")
 @opt.seed()
-@opt.path("--out", "out_dir", "Folder for the PNG plots.", folder=True, default=Path("runs/noise"))
+@opt.path("--out", "out_dir", "Folder for the PNG plots (default: runs/noise).", folder=True)
 @opt.as_json()
 def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
     """Noise covariance, periodogram, whiteness and Gaussianity of the sensors at rest (3.2.1)."""
     rig = rig_or_exit(rig_path)
+    out_dir = out_dir or runs_dir() / "noise"
     results = identify_noise(rig, duration, seed, out_dir)
     if as_json:
         click.echo(json.dumps({"signals": [r.as_dict() for r in results], "plots": str(out_dir)}))
@@ -56,7 +58,7 @@ def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
 def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_json):
     """Torque-command sweep 5-200 Hz -> Bode to array angular acceleration; inertia (3.1.1-3.1.2)."""
     rig = rig_or_exit(rig_path)
-    plot_path = plot_path or Path("runs/identify") / f"sweep-{axis}.png"
+    plot_path = plot_path or runs_dir() / "identify" / f"sweep-{axis}.png"
     r = identify_sweep(rig, axis, seed=seed, amplitude_v=amplitude, points=points, plot=plot_path)
     if as_json:
         click.echo(json.dumps(r))

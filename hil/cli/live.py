@@ -27,23 +27,61 @@ from hil.cli.common import (
 @click.option("--duration", type=float, default=None, help="Live view: stop after S seconds.")
 def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
     """The operator console (read-only): live per-axis error, rates, torque, timing, faults."""
-    from hil.cli.monitor import open_session, query_status, run_console
-
     try:
         if once:
-            session = open_session(connect, config_file)
-            try:
-                time.sleep(0.3)  # let the session reach the rig
-                status = query_status(session, rig_id)
-            finally:
-                session.close()
+            if config_file is None and not _endpoint_listens(connect):
+                status = {"rig_id": rig_id, "state": "offline", "alive": False}  # nothing there
+            else:
+                from hil.cli.monitor import open_session, query_status
+
+                session = open_session(connect, config_file)
+                try:
+                    # until the rig's status queryable is known to the session (it answers at
+                    # once then), at most the 0.3 s a fixed wait used to take
+                    end = time.monotonic() + 0.3
+                    _wait_connected(session, 0.3)
+                    status = query_status(session, rig_id)
+                    while status["state"] == "offline" and time.monotonic() < end:
+                        time.sleep(0.02)
+                        status = query_status(session, rig_id)
+                finally:
+                    session.close()
             click.echo(
                 json.dumps(status) if as_json else "  ".join(f"{k}={v}" for k, v in status.items())
             )
             return
+        from hil.cli.monitor import run_console
+
         run_console(rig_id, connect, config_file, duration_s=duration)
     except ValueError as exc:
         fail(f"hil monitor: {exc}")
+
+
+def _endpoint_listens(connect: str) -> bool:
+    """Whether something accepts TCP connections at a ``tcp/HOST:PORT`` endpoint (True for any
+    other form: let Zenoh decide). A refused port answers at once, without a Zenoh session."""
+    import socket
+
+    if not connect.startswith("tcp/"):
+        return True
+    host, _, port = connect[4:].rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=0.2):
+            return True
+    except ValueError:
+        return True  # not HOST:PORT: Zenoh's own error message
+    except OSError:
+        return False
+
+
+def _wait_connected(session, timeout_s: float) -> None:
+    """Until the session has a peer or router (the rig), at most ``timeout_s``."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        info = session.info
+        if list(info.peers_zid()) or list(info.routers_zid()):
+            return
+        time.sleep(0.01)
 
 
 @click.command("abort")

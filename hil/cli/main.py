@@ -2,7 +2,9 @@
 design``, ``hil identify``, ``hil analyze``, ``hil profiles``.
 
 Bad input exits with code 2 and a message naming the file, the field, the value and the allowed
-range, before any rig is built.
+range, before any rig is built. Each command's module is imported when that command runs
+(:class:`HilGroup`: ``hil --help`` lists them from :data:`COMMANDS` without importing numpy,
+scipy, numba or zenoh); a test holds the listed help equal to each command's own.
 """
 
 from __future__ import annotations
@@ -11,21 +13,9 @@ import os
 
 import click
 
-from hil.cli.run import run
-from hil.cli.live import monitor_cmd, abort_cmd
-from hil.cli.logs import replay_cmd, salvage_cmd
-from hil.cli.files import check, list_profiles
-from hil.cli.design import design, analyze_group
-from hil.cli.identify import identify_group
 from hil import __version__
 from hil.rig import stop as hil_stop
-from hil.config.envelope import EnvelopeExceeded
-from hil.cli.bench import bench_group
-from hil.cli.campaign import campaign_cmd, report_cmd
-from hil.rig.factory import NoDriverError
-from hil.loop.run import RunSetupError
-from hil.loop.scheduler import LoopFault
-from hil.config.validation import ConfigError
+from hil.errors import ConfigError, EnvelopeExceeded, LoopFault, NoDriverError, RunSetupError
 from hil.cli.common import (
     EXIT_FAULT,
     EXIT_STOPPED_BEFORE_ARMING,
@@ -35,9 +25,92 @@ from hil.cli.common import (
 )
 
 
+COMMANDS: dict[str, tuple[str, str, str]] = {  # name: (module, attribute, short help)
+    "abort": ("hil.cli.live", "abort_cmd", "Ask a running rig to go to the safe state."),
+    "analyze": ("hil.cli.design", "analyze_group", "Offline analyses (no rig needed)."),
+    "bench": (
+        "hil.cli.bench",
+        "bench_group",
+        "Benchmarks that print figures (not pass/fail tests).",
+    ),
+    "campaign": (
+        "hil.cli.campaign",
+        "campaign_cmd",
+        "Run a test campaign: profiles x controllers x axes x seeds, then its report.",
+    ),
+    "check": (
+        "hil.cli.files",
+        "check",
+        "Validate rig, profile, campaign and fault files without touching any hardware.",
+    ),
+    "design": (
+        "hil.cli.design",
+        "design",
+        "Gains, margins, closed-loop stability and dynamic stiffness of each controller (3.4).",
+    ),
+    "identify": (
+        "hil.cli.identify",
+        "identify_group",
+        "Identification procedures on a rig (thesis 3.1, 3.2.1).",
+    ),
+    "monitor": (
+        "hil.cli.live",
+        "monitor_cmd",
+        "The operator console (read-only): live per-axis error, rates, torque, timing, faults.",
+    ),
+    "profiles": ("hil.cli.files", "list_profiles", "List the shipped disturbance profiles."),
+    "replay": (
+        "hil.cli.logs",
+        "replay_cmd",
+        "Republish a recorded run to Zenoh for the console, or replay it offline through the loop.",
+    ),
+    "report": (
+        "hil.cli.campaign",
+        "report_cmd",
+        "Write a campaign's report: the Table 3.2/4.2-style comparison with the thesis, a "
+        "5-second stabilization-error trace per run and a bar chart per axis.",
+    ),
+    "run": (
+        "hil.cli.run",
+        "run",
+        "Run one stabilization test and report the thesis's figure of merit.",
+    ),
+    "salvage": (
+        "hil.cli.logs",
+        "salvage_cmd",
+        "Turn a killed run's NAME.mcap.partial into a valid, indexed MCAP (every finished chunk).",
+    ),
+}
+
+
 class HilGroup(click.Group):
     """Every command ends in exit 0, 2 (bad input, one message), 3 (stopped safely, one line)
-    or 130 (stopped by a signal before anything was armed); a traceback only with --debug."""
+    or 130 (stopped by a signal before anything was armed); a traceback only with --debug.
+
+    Commands load lazily: a command's module is imported when it is invoked (or its own help is
+    asked for), so ``hil --help`` and light commands do not pay for the heavy ones."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(COMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in COMMANDS:
+            return None
+        import importlib
+
+        module, attr, _help = COMMANDS[name]
+        return getattr(importlib.import_module(module), attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        limit = formatter.width - 6 - max(len(n) for n in COMMANDS)
+        rows = []
+        for name in self.list_commands(ctx):
+            text = COMMANDS[name][2]
+            if len(text) > limit:
+                text = text[: max(0, limit - 3)].rsplit(" ", 1)[0] + "..."
+            rows.append((name, text))
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
 
     def invoke(self, ctx: click.Context):
         debug = bool(ctx.params.get("debug")) or bool(os.environ.get("HIL_DEBUG"))
@@ -81,21 +154,6 @@ def main(ctx: click.Context, debug: bool) -> None:
         hil_stop.flag_only()
     else:
         hil_stop.interruptible()
-
-
-main.add_command(run)
-main.add_command(monitor_cmd)
-main.add_command(abort_cmd)
-main.add_command(replay_cmd)
-main.add_command(salvage_cmd)
-main.add_command(check)
-main.add_command(list_profiles)
-main.add_command(design)
-main.add_command(analyze_group)
-main.add_command(identify_group)
-main.add_command(campaign_cmd)
-main.add_command(bench_group)
-main.add_command(report_cmd)
 
 
 if __name__ == "__main__":

@@ -12,17 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 from hil.config.profiles import MOTIONS, DisturbanceProfile
+from hil.errors import EnvelopeExceeded
+
+__all__ = ["EnvelopeExceeded", "check_envelope", "profile_peaks"]
 from hil.units import DEG
-
-
-class EnvelopeExceeded(ValueError):
-    def __init__(self, profile: str, violations: list[str]) -> None:
-        self.violations = violations
-        super().__init__(
-            f"profile {profile!r} exceeds the motion platform's envelope: "
-            + "; ".join(violations)
-            + " (run anyway with --allow-envelope)"
-        )
 
 
 def profile_peaks(profile: DisturbanceProfile, duration_s: float | None = None) -> dict:

@@ -17,11 +17,13 @@ from typing import Annotated, Literal, TypeVar
 import numpy as np
 from pydantic import Field, PrivateAttr, model_validator
 
-from hil.plant.base_motion import TABLE_DT, chirp_table, random_table, recorded_table
-from hil.plant.model import BaseMotionArrays
+from typing import TYPE_CHECKING
 from hil.config.rigfile import StrictModel
 from hil.units import DEG
 from hil.config.validation import ConfigError, load_model, read_text_file
+
+if TYPE_CHECKING:  # the plant's modules (scipy, numba) load when a motion is built, not before
+    from hil.plant.model import BaseMotionArrays
 
 T = TypeVar("T")
 MOTIONS = ("yaw", "pitch", "roll", "surge", "sway", "heave")
@@ -167,6 +169,8 @@ class DisturbanceProfile(StrictModel):
 
     def tables(self) -> dict[str, np.ndarray]:
         """{motion: (3, N) SI value/rate/acceleration every TABLE_DT} of the tabulated kinds."""
+        from hil.plant.base_motion import chirp_table, random_table, recorded_table
+
         rot = self.motion in ROTATIONS
         scale = DEG if rot else 1.0
         if self.kind == "chirp":
@@ -294,6 +298,9 @@ class DisturbanceProfile(StrictModel):
 
     def base_arrays(self) -> BaseMotionArrays:
         """The profile in SI for the software plant (rad for rotations, m for translations)."""
+        from hil.plant.base_motion import TABLE_DT
+        from hil.plant.model import BaseMotionArrays
+
         comps = []
         for c in self.sines():
             dof = MOTIONS.index(c.motion)
@@ -341,6 +348,8 @@ class DisturbanceProfile(StrictModel):
 
 def at_rest() -> BaseMotionArrays:
     """No base motion (identification at rest)."""
+    from hil.plant.model import BaseMotionArrays
+
     return BaseMotionArrays([])
 
 
@@ -353,6 +362,13 @@ def profiles_dir(start: Path | None = None) -> Path:
     if (cwd / "rigs").is_dir():
         return cwd
     return Path(__file__).resolve().parents[2] / "profiles"  # hil/config/profiles.py -> root
+
+
+def runs_dir() -> Path:
+    """Where commands write their outputs by default (logs, campaign folders, plots): $HIL_RUNS,
+    else ``./runs``."""
+    env = os.environ.get("HIL_RUNS")
+    return Path(env) if env else Path("runs")
 
 
 def profile_files() -> list[Path]:

@@ -14,7 +14,7 @@ i.e. Q' = A^T Q A, R' = R + B^T Q B, N = A^T Q B. A is singular, so the reciproc
 ARE (2.146) does not exist; and Q' = diag(0, q_angle, q_rate) leaves the int-theta mode (an
 eigenvalue at 0) unpenalized, so not even this LQR has a stabilizing solution as it stands.
 We add the weight q_integral on int theta, the smallest change that makes (A, Q') detectable;
-python-control's ``lqr`` then gives the optimal u = -K_x x.
+the continuous Riccati equation (scipy, as python-control's ``lqr``) gives the optimal u = -K_x x.
 
 Pure derivative feedback u = -K_d x' cannot realize it: x' = [theta, omega, alpha] carries no
 information on int theta (the only K_d with K_d (A - B K_x) = K_x is [0, 0, -J], for which
@@ -33,11 +33,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from typing import TYPE_CHECKING, Literal, get_args
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
-from scipy import signal
 
 from hil.control.laws import (
     AccelerationLoopController,
@@ -48,30 +46,22 @@ from hil.control.laws import (
     StateDerivativeController,
 )
 
+from hil.control.names import (  # noqa: F401 - re-exported: the names live in a light module
+    CONTROLLER_NAMES,
+    CONTROLLER_TABLES,
+    ControllerName,
+    missing_table,
+    torque_limit,
+)
+
 if TYPE_CHECKING:
     from hil.config.rigfile import RigFile
-
-ControllerName = Literal["standard", "lte", "accel-loop", "sdf-lqr", "dob", "dob-ff", "sdf-ff"]
-CONTROLLER_NAMES: tuple[str, ...] = get_args(ControllerName)
-# the [controllers.<table>] each name is designed from (all start from [controllers.standard])
-CONTROLLER_TABLES = {
-    "standard": "standard",
-    "lte": "standard",
-    "accel-loop": "accel_loop",
-    "sdf-lqr": "sdf_lqr",
-    "dob": "dob",
-    "dob-ff": "dob_ff",
-    "sdf-ff": "sdf_ff",
-}
-
-
-def torque_limit(spec: RigFile, axis: str) -> float:
-    ax = getattr(spec.axes, axis)
-    return ax.output_limit_v * ax.drive_gain_nm_per_v
 
 
 def lte_filter(spec: RigFile, dt: float) -> np.ndarray:
     """The load torque estimator's Butterworth low-pass (3.4.2) as second-order sections."""
+    from scipy import signal  # here: a run of a controller without filters never pays for it
+
     c = spec.controllers.lte
     fs = 1.0 / dt
     order, wn = signal.buttord(
@@ -95,6 +85,8 @@ def lte_delay_ticks(spec: RigFile, dt: float) -> float:
 
 def accel_notch(hz: float, q: float, dt: float):
     """A notch on the acceleration feedback at a structural resonance (None when hz = 0)."""
+    from scipy import signal  # here: a run of a controller without filters never pays for it
+
     if hz <= 0:
         return None
     b, a = signal.iirnotch(hz, q, fs=1.0 / dt)
@@ -107,6 +99,8 @@ def binomial_q(hz: float, order: int, dt: float) -> np.ndarray:
     The low-order, non-overshooting Q filter of disturbance-observer practice (Umeno and Hori,
     IEEE Trans. Ind. Electron. 38(5), 1991): far less group delay than the thesis's Butterworth.
     """
+    from scipy import signal  # here: a run of a controller without filters never pays for it
+
     tau = 1.0 / (2 * np.pi * hz)
     num, den = [1.0], np.poly1d([1.0])
     for _ in range(order):
@@ -183,15 +177,21 @@ def sdf_lqr_design(
     r: float,
     inertia_ratio: float = 0.0,
 ) -> SdfLqrDesign:
-    """The well-posed state-derivative LQR of this module's docstring (python-control's lqr)."""
+    """The well-posed state-derivative LQR of this module's docstring: the continuous Riccati
+    equation with the cross term (scipy's ``solve_continuous_are``, which python-control's lqr
+    calls without slycot; a test pins the two to 1e-9; python-control itself loads matplotlib), K = R^-1 (B' P + N')."""
+    from scipy.linalg import solve_continuous_are
+
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
     B = np.array([[0.0], [0.0], [1.0 / inertia]])
     Q = np.diag([q_angle, q_rate, q_accel])
     Qp = A.T @ Q @ A + np.diag([q_integral, 0.0, 0.0])
     Rp = np.array([[r]]) + B.T @ Q @ B
     N = A.T @ Q @ B
-    K, _S, poles = control.lqr(A, B, Qp, Rp, N)
-    return SdfLqrDesign(np.asarray(K).ravel(), inertia_ratio * inertia, np.asarray(poles), A, B)
+    P = solve_continuous_are(A, B, Qp, Rp, s=N)
+    K = np.linalg.solve(Rp, B.T @ P + N.T)
+    poles = np.linalg.eigvals(A - B @ K)
+    return SdfLqrDesign(np.asarray(K).ravel(), inertia_ratio * inertia, poles, A, B)
 
 
 def sdf_lqr_for(spec: RigFile, axis: str, table: str = "sdf_lqr") -> SdfLqrDesign:
@@ -206,15 +206,6 @@ def sdf_lqr_for(spec: RigFile, axis: str, table: str = "sdf_lqr") -> SdfLqrDesig
         w.r,
         w.inertia_ratio,
     )
-
-
-def missing_table(spec: RigFile, name: str) -> str | None:
-    """Why the rig file cannot build controller ``name`` - its ``[controllers.X]`` table is
-    missing - or None. The one check of it (runs, campaigns, tuning, design)."""
-    table = CONTROLLER_TABLES[name]
-    if getattr(spec.controllers, table) is None:
-        return f"controller {name!r} needs a [controllers.{table}] table"
-    return None
 
 
 def friction_feedforward(cfg, dt: float) -> CoulombFrictionFeedforward:

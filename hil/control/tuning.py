@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 import tomlkit
 
-from hil.control.design import missing_table
+from hil.control.names import missing_table
 from hil.thesis import THESIS_MARGINS
 
 if TYPE_CHECKING:

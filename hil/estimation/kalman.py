@@ -20,7 +20,6 @@ times cheaper and allocation-free. When the array's acceleration is invalid for 
 from __future__ import annotations
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from numba import njit
 
 from hil.units import deg2_to_rad2
@@ -59,6 +58,8 @@ class RateKalmanFilter:
         r_accel_dps2: float,
         rate_only: bool = False,
     ):
+        from filterpy.kalman import KalmanFilter  # the reference only (it imports matplotlib)
+
         F, H = constant_jerk_model(dt)
         self.rate_only = rate_only
         kf = KalmanFilter(dim_x=4, dim_z=1 if rate_only else 2)

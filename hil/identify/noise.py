@@ -3,7 +3,8 @@
 For each signal recorded with the rig at rest: covariance (3.2.1), Welch periodogram and its
 flatness (whiteness, Figs. 3.8-3.9), the Ljung-Box test on the autocorrelation (whiteness),
 and the histogram with D'Agostino-Pearson's normality test (Gaussianity, Figs. 3.10-3.11).
-Statistics come from scipy and statsmodels; this module only arranges them.
+Statistics come from scipy; the Ljung-Box statistic is its textbook formula over numpy's
+autocorrelation (equal to statsmodels' ``acorr_ljungbox`` to 1e-9, which a test pins).
 """
 
 from __future__ import annotations
@@ -13,7 +14,18 @@ from pathlib import Path
 
 import numpy as np
 from scipy import signal, stats
-from statsmodels.stats.diagnostic import acorr_ljungbox
+
+
+def ljung_box(x: np.ndarray, lags: int = 20) -> tuple[float, float]:
+    """Ljung-Box Q = n (n + 2) sum_k r_k^2 / (n - k), k = 1..lags, on the demeaned series
+    (r_k: its autocorrelation, normalized by the lag-0 sum), and its p-value against
+    chi-squared with ``lags`` degrees of freedom (small: autocorrelated, not white)."""
+    x = np.asarray(x, dtype=float) - np.mean(x)
+    n = len(x)
+    denom = float(np.dot(x, x))
+    r = np.array([np.dot(x[: n - k], x[k:]) / denom for k in range(1, lags + 1)])
+    q = float(n * (n + 2) * np.sum(r**2 / (n - np.arange(1, lags + 1))))
+    return q, float(stats.chi2.sf(q, lags))
 
 
 @dataclass
@@ -44,8 +56,7 @@ def analyze_signal(
     x = np.asarray(x, dtype=float)
     f, pxx = signal.welch(x - x.mean(), fs=fs, nperseg=min(1024, len(x)))
     band = pxx[1:-1]  # drop DC and Nyquist bins
-    lb = acorr_ljungbox(x - x.mean(), lags=[20], return_df=False)
-    lb_p = float(np.asarray(lb["lb_pvalue"] if isinstance(lb, dict) else lb.iloc[:, 1])[0])
+    _q, lb_p = ljung_box(x, 20)
     return NoiseStats(
         name=name,
         unit=unit,

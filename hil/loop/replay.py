@@ -27,7 +27,7 @@ from hil.loop.fused_loop import FusedLoop
 from hil.record.mcap_write import McapRunLog
 from hil.record.mcap_read import read_run
 from hil.record.metrics import StabilizationMetric
-from hil.control.design import CONTROLLER_NAMES
+from hil.control.names import CONTROLLER_NAMES
 from hil.rig.interface import RawSample, Status
 from hil.config.rigfile import RigFile, samples_per_tick
 from hil.config.validation import ConfigError, validate

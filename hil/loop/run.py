@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from hil import __version__
+from hil.errors import RunSetupError
 from hil.record import layout as R
 from hil.rig import stop as hil_stop
 from hil.control.design import CONTROLLER_NAMES, missing_table, torque_limit
@@ -21,7 +22,7 @@ from hil.config.envelope import EnvelopeExceeded, check_envelope
 from hil.record.metrics import StabilizationMetric
 from hil.record.summary_log import RunSummaryLog
 from hil.config.faults import FaultPlan
-from hil.config.profiles import DisturbanceProfile
+from hil.config.profiles import DisturbanceProfile, runs_dir
 from hil.rig.factory import build_rig
 from hil.loop.realtime import RealtimeSession, loop_cpu
 from hil.record.recorder import RecorderClient, RecorderError
@@ -105,7 +106,8 @@ class RunResult:
 
 def default_log_path(req: RunRequest) -> Path:
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return Path("runs") / f"{stamp}-{req.axis}-{req.controller}-{req.profile.name}-s{req.seed}.mcap"
+    name = f"{stamp}-{req.axis}-{req.controller}-{req.profile.name}-s{req.seed}.mcap"
+    return runs_dir() / name
 
 
 def run_metadata(req: RunRequest, n_ticks: int) -> dict[str, str]:
@@ -131,10 +133,6 @@ def run_metadata(req: RunRequest, n_ticks: int) -> dict[str, str]:
         "allow_envelope": str(req.allow_envelope),
         "clock": "wall" if req.realtime else "virtual",
     }
-
-
-class RunSetupError(ValueError):
-    """The run cannot start as asked (log path, telemetry port): nothing was built or armed."""
 
 
 def check_log_path(path: Path) -> None:

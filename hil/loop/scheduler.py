@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 
+from hil.errors import LoopFault
 from hil.record import layout as R
 from hil.rig import stop as hil_stop
 from hil.rig.interface import RawSample, Rig, RigState, Status
@@ -50,18 +51,6 @@ def acquire_at_rest(rig: Rig, n: int, sink, sample: RawSample | None = None, sto
 
 SAFE_STATE = int(Status.SAFE_STATE)
 _SAFE_ZERO = tuple(R.INDEX[f] for f in ("az_command_v", "el_command_v", "az_torque", "el_torque"))
-
-
-class LoopFault(RuntimeError):
-    """The loop stopped before its last tick; ``reason`` is the one-line explanation."""
-
-    def __init__(self, reason: str, tick: int) -> None:
-        super().__init__(f"run stopped at tick {tick}: {reason}")
-        self.reason = reason
-        self.tick = tick
-
-    def __reduce__(self):  # picklable, so a worker process (or a Dask/Ray worker) can return it
-        return (type(self), (self.reason, self.tick))
 
 
 class TimingStats:
@@ -211,9 +200,13 @@ class Scheduler:
                 k = wait()
                 if k0 < 0:
                     k0 = k  # zeroing used the clock's first ticks
+                    skipped0 = clock.skipped  # a skip before the first tick is not the run's
                 if stop[0]:
                     raise OperatorStop(stop[0])
                 if k - k0 >= n:
+                    if wall and n - i > timing.skipped:  # the last wait skipped ticks in range
+                        timing.overruns += n - i - timing.skipped
+                        timing.skipped = n - i
                     break
                 woke = clock.wake_ns if wall else now()
                 late = clock.lateness_ns

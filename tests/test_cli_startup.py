@@ -1,0 +1,80 @@
+"""The CLI answers at once: ``hil --help`` imports no numerics, light commands none of the heavy
+libraries, and the lazily listed commands say what the commands themselves say."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import click
+
+from hil.cli.main import COMMANDS, main
+
+from .conftest import ROOT
+
+PROBE = """
+import sys
+from hil.cli.main import main
+try:
+    main({args!r})
+except SystemExit:
+    pass
+heavy = [m for m in ("numpy", "scipy", "numba", "zenoh", "control", "matplotlib", "filterpy")
+         if m in sys.modules]
+print("HEAVY", heavy, file=sys.stderr)
+"""
+
+
+def _heavy(args: list[str]) -> list[str]:
+    r = subprocess.run(
+        [sys.executable, "-c", PROBE.format(args=args)], cwd=ROOT, capture_output=True, text=True
+    )
+    line = [x for x in r.stderr.splitlines() if x.startswith("HEAVY")][-1]
+    return json.loads(line[6:].replace("'", '"'))
+
+
+def test_help_imports_no_numerics():
+    assert _heavy(["--help"]) == []
+
+
+def test_check_and_profiles_import_no_scipy_numba_zenoh_or_plotting():
+    for args in (["check", "profiles/rigs/simulated.toml"], ["profiles", "--json"]):
+        heavy = _heavy(args)
+        assert set(heavy) <= {"numpy"}, (args, heavy)
+
+
+def test_the_listed_help_is_each_commands_own():
+    ctx = click.Context(main)
+    for name, (_module, _attr, text) in COMMANDS.items():
+        cmd = main.get_command(ctx, name)
+        assert cmd is not None and cmd.name == name
+        assert cmd.get_short_help_str(limit=300) == text, name
+
+
+def test_check_json_reports_every_file_and_its_problems(tmp_path):
+    from click.testing import CliRunner
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        (ROOT / "profiles/rigs/simulated.toml")
+        .read_text()
+        .replace("mass_kg = 4.0", "mass_kg = -4.0", 1)
+    )
+    good = str(ROOT / "profiles/rigs/simulated.toml")
+    res = CliRunner().invoke(main, ["check", good, str(bad), "--json"])
+    assert res.exit_code == 2
+    doc = json.loads(res.stdout.splitlines()[-1])
+    assert doc["ok"] is False and [f["ok"] for f in doc["files"]] == [True, False]
+    assert doc["files"][0]["kind"] == "rig" and "simulated rig" in doc["files"][0]["what"]
+    assert any("mass_kg" in p for p in doc["files"][1]["problems"])
+    res = CliRunner().invoke(main, ["check", good, "--json"])
+    assert res.exit_code == 0 and json.loads(res.stdout)["ok"] is True
+
+
+def test_report_json_names_the_report_or_the_error(tmp_path):
+    from click.testing import CliRunner
+
+    res = CliRunner().invoke(main, ["report", str(tmp_path), "--json"])
+    assert res.exit_code == 2
+    assert "no results.json" in json.loads(res.stdout.splitlines()[0])["error"]
