@@ -78,3 +78,47 @@ def test_report_json_names_the_report_or_the_error(tmp_path):
     res = CliRunner().invoke(main, ["report", str(tmp_path), "--json"])
     assert res.exit_code == 2
     assert "no results.json" in json.loads(res.stdout.splitlines()[0])["error"]
+
+
+def test_with_json_an_error_is_json_too(tmp_path):
+    """``hil run --profile yaw-1hzz --json`` used to answer in plain text."""
+    from click.testing import CliRunner
+
+    res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hzz", "--json"])
+    assert res.exit_code == 2
+    doc = json.loads(res.stdout.splitlines()[0])
+    assert "no profile named 'yaw-1hzz'" in doc["error"] and doc["exit_code"] == 2
+    assert doc["file"].endswith("yaw-1hzz.toml") and doc["problems"]
+    res = CliRunner().invoke(main, ["check", str(tmp_path / "missing.toml"), "--json"])
+    assert res.exit_code == 2 and json.loads(res.stdout.splitlines()[-1])["ok"] is False
+
+
+def test_no_command_prints_a_traceback_on_a_bad_argument_or_a_missing_file(tmp_path):
+    from click.testing import CliRunner
+
+    missing = str(tmp_path / "missing.toml")
+    cases = [
+        ["run", "--axis", "az", "--profile", missing],
+        ["run", "--rig", missing, "--axis", "az", "--profile", "yaw-1hz"],
+        ["campaign", missing],
+        ["check", missing],
+        ["design", "--rig", missing],
+        ["identify", "sweep", "--axis", "az", "--rig", missing],
+        ["identify", "noise", "--rig", missing],
+        ["identify", "friction", "--axis", "el", "--rig", missing],
+        ["report", str(tmp_path)],
+        ["replay", missing],
+        ["salvage", missing],
+        ["analyze", "filter", "--q", "-1"],
+        ["bench", "realtime", "--duration", "-5"],
+        ["monitor", "--duration", "x"],
+        ["profiles", "--bogus"],
+    ]
+    for args in cases:
+        res = CliRunner().invoke(main, args)
+        assert res.exit_code == 2, (args, res.exit_code, res.output)
+        assert (
+            "Traceback" not in res.output
+            and res.exception is None
+            or isinstance(res.exception, SystemExit)
+        ), (args, res.output)

@@ -11,6 +11,7 @@ from pathlib import Path
 import click
 
 from hil.cli import options as opt
+from hil.cli.common import fail
 from rich.console import Console
 from rich.progress import (
     BarColumn,
@@ -167,28 +168,22 @@ def campaign_cmd(
     try:
         checked = load_campaign(file, rig_path)
     except ConfigError as exc:
-        click.echo(str(exc), err=True)
-        sys.exit(EXIT_BAD_INPUT)
+        fail(str(exc))
     if resume and out_dir is None:
-        click.echo("--resume needs --out: the folder of the campaign to complete", err=True)
-        sys.exit(EXIT_BAD_INPUT)
+        fail("--resume needs --out: the folder of the campaign to complete")
     out = out_dir or runs_dir() / checked.campaign.name / time.strftime("%Y%m%d-%H%M%S")
     if resume:  # the folder must be this campaign's, and readable, before anything starts
         ResultStore(out, checked).load_previous()
     bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
     if bench and executor != "local":
-        click.echo(
+        fail(
             f"--executor {executor}: a bench rig's runs go one at a time on this machine "
-            "(allowed: --executor local)",
-            err=True,
+            "(allowed: --executor local)"
         )
-        sys.exit(EXIT_BAD_INPUT)
     if executor == "dask" and not scheduler:
-        click.echo("--executor dask needs --scheduler tcp://HOST:PORT", err=True)
-        sys.exit(EXIT_BAD_INPUT)
+        fail("--executor dask needs --scheduler tcp://HOST:PORT")
     if scheduler and executor != "dask":
-        click.echo("--scheduler is for --executor dask", err=True)
-        sys.exit(EXIT_BAD_INPUT)
+        fail("--scheduler is for --executor dask")
     jobs = 1 if bench else (jobs or default_jobs())
     console = Console(stderr=True)
     console.print(
@@ -242,12 +237,10 @@ def campaign_cmd(
             )
     except ExecutorError as exc:
         display.stop()
-        click.echo(f"campaign not started: {exc}", err=True)
-        sys.exit(EXIT_BAD_INPUT)
+        fail(f"campaign not started: {exc}")
     except FileExistsError as exc:
         display.stop()
-        click.echo(str(exc), err=True)
-        sys.exit(EXIT_BAD_INPUT)
+        fail(str(exc))
     except CampaignInterrupted as exc:
         display.stop()
         click.echo(
@@ -300,10 +293,7 @@ def report_cmd(out_dir, fmt, as_json):
         path = write_report(out_dir, fmt)
     except (FileNotFoundError, ConfigError) as exc:
         message = f"{out_dir}: {exc}" if isinstance(exc, FileNotFoundError) else str(exc)
-        if as_json:
-            click.echo(json.dumps({"error": message, "file": str(out_dir)}))
-        click.echo(message, err=True)
-        sys.exit(EXIT_BAD_INPUT)
+        fail(message, file=str(out_dir))
     if as_json:
         images = sorted(str(p) for p in (Path(out_dir) / "report").glob("*.png"))
         click.echo(json.dumps({"report": str(path), "images": images if fmt == "md" else []}))

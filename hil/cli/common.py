@@ -17,7 +17,19 @@ RIG_COMMANDS = frozenset({"run", "campaign", "identify", "bench"})
 """Commands that drive a rig: a signal only sets the stop flag there (hil.rig.stop)."""
 
 
-def fail(message: str, code: int = EXIT_BAD_INPUT) -> None:
+JSON_ERRORS = [False]
+"""Set when the command was given ``--json``: :func:`fail` then also prints the error as one
+JSON object on stdout (``{"error": ..., "exit_code": ...}``, with ``file`` and ``problems`` for
+a file that cannot be used), so a script reading stdout gets JSON either way."""
+
+
+def fail(message: str, code: int = EXIT_BAD_INPUT, **extra) -> None:
+    """The one way a command ends on an error: one message on stderr (JSON on stdout too with
+    ``--json``), then the exit code."""
+    if JSON_ERRORS[0]:
+        import json
+
+        click.echo(json.dumps({"error": message, "exit_code": code} | extra, default=str))
     click.echo(message, err=True)
     sys.exit(code)
 

@@ -59,10 +59,7 @@ def check(files, rig_path, as_json):
         envelope_rig = load_rig(rig_path or default_rig_path())
         platform = envelope_rig.spec.platform
     except ConfigError as exc:
-        if as_json:
-            _echo_json_error(exc)
-        click.echo(str(exc), err=True)
-        sys.exit(EXIT_BAD_INPUT)
+        fail(str(exc), file=exc.path, problems=exc.problems)
     for path in files:
         r: dict = {"path": str(path), "kind": None, "ok": True, "what": "", "problems": []}
         results.append(r)
@@ -150,12 +147,6 @@ def _echo_check(r: dict) -> None:
         click.echo(f"{r['path']}: {r['what']}:", err=True)
         for v in r["problems"]:
             click.echo(f"  - {v}", err=True)
-
-
-def _echo_json_error(exc: ConfigError) -> None:
-    click.echo(
-        json.dumps({"ok": False, "error": str(exc), "file": exc.path, "problems": exc.problems})
-    )
 
 
 @click.command("profiles")

@@ -17,6 +17,7 @@ from hil import __version__
 from hil.rig import stop as hil_stop
 from hil.errors import ConfigError, EnvelopeExceeded, LoopFault, NoDriverError, RunSetupError
 from hil.cli.common import (
+    JSON_ERRORS,
     EXIT_FAULT,
     EXIT_STOPPED_BEFORE_ARMING,
     RIG_COMMANDS,
@@ -114,6 +115,9 @@ class HilGroup(click.Group):
 
     def invoke(self, ctx: click.Context):
         debug = bool(ctx.params.get("debug")) or bool(os.environ.get("HIL_DEBUG"))
+        head = ctx._protected_args if hasattr(ctx, "_protected_args") else ctx.protected_args
+        args = [*head, *ctx.args]
+        JSON_ERRORS[0] = "--json" in args
         try:
             return super().invoke(ctx)
         except (click.exceptions.Exit, click.ClickException, SystemExit):
@@ -125,7 +129,7 @@ class HilGroup(click.Group):
         except KeyboardInterrupt:
             fail("hil: interrupted by the operator", EXIT_STOPPED_BEFORE_ARMING)
         except ConfigError as exc:
-            fail(str(exc))
+            fail(str(exc), file=exc.path, problems=exc.problems)
         except (RunSetupError, EnvelopeExceeded, NoDriverError) as exc:
             fail(f"hil: {one_line(exc)}")
         except LoopFault as exc:

@@ -110,12 +110,11 @@ def run(
         result = run_test(req)
     except LoopFault as exc:
         partial = getattr(exc, "result", None)
-        if as_json and partial is not None:
-            click.echo(json.dumps(partial.as_dict()))
-        fail(
+        fail(  # with --json one object: the run's figures so far, the error and the exit code
             f"hil run: {exc.reason} (outputs at zero; "
             f"{getattr(exc, 'log_state', 'no log was written')})",
             EXIT_FAULT,
+            **(partial.as_dict() if as_json and partial is not None else {}),
         )
     if realtime and result.realtime:
         for w in result.realtime["warnings"]:
