@@ -126,7 +126,7 @@ def test_an_independent_subscriber_receives_the_decimated_telemetry(live_run):
     assert span >= 20
     samples = sum(len(rows) for _seq, rows in got)
     assert samples >= 10 * len(got) - 10
-    assert [e["event"] for e in events][-1] == "stop"
+    assert [e["event"] for e in events][-1] == "finished"
 
 
 def test_the_status_queryable_answers_during_the_run(live_run):
@@ -215,7 +215,44 @@ def test_the_console_renders_in_a_pseudo_terminal():
     proc.wait(timeout=60)
     os.close(master)
     screen = text.decode(errors="replace")
-    assert "error trace" in screen and "offline" in screen and "torque % peak" in screen
+    # before any rig answers: what it waits for, not a table of nan
+    assert f"waiting for rig x on tcp/127.0.0.1:{port}" in screen and "nan" not in screen
+
+
+def test_the_console_table_has_fixed_labelled_scales_and_the_end_state():
+    import io
+
+    import numpy as np
+    from rich.console import Console
+
+    from hil.cli.monitor import TelemetryView, nice_scale, render
+    from hil.record import layout as R
+
+    assert [nice_scale(x) for x in (0.3, 1.0, 1.5, 20.0, 21.0, 180.0, 700.0)] == [
+        1,
+        1,
+        2,
+        20,
+        50,
+        200,
+        1000,
+    ]
+    view = TelemetryView()
+    view.messages = 3
+    view.err["az"].extend([20e-6, -15e-6, 18e-6])
+    view.err["el"].extend([2e-6, -1e-6])
+    row = np.zeros(1, dtype=[(f, "f8") for f in R.FIELDS + ("lateness_us", "compute_us")])[0]
+    view.last = row
+    status = {"rig_id": "x", "state": "finished", "result": {"stabilization_std_urad": 12.3}}
+    out = io.StringIO()
+    Console(file=out, width=160).print(render(view, status, "tcp/127.0.0.1:1"))
+    text = out.getvalue()
+    assert "+-20, now +18.0" in text and "+-2, now -1.0" in text  # urad, each axis its scale
+    assert "FINISHED: stabilization error std 12.3 urad" in text
+    status = {"rig_id": "x", "state": "fault", "fault": "az over-angle"}
+    out = io.StringIO()
+    Console(file=out, width=160).print(render(view, status))
+    assert "FAULT: az over-angle" in out.getvalue()
 
 
 def client(endpoint: str, user: str | None = None, password: str | None = None):

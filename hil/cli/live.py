@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 import click
 
 from hil.cli import options as opt
 from hil.cli.common import (
+    EXIT_FAULT,
     fail,
 )
 
@@ -49,6 +51,8 @@ def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
             click.echo(
                 json.dumps(status) if as_json else "  ".join(f"{k}={v}" for k, v in status.items())
             )
+            if status.get("state") == "fault":
+                sys.exit(EXIT_FAULT)  # the rig reports a fault: a script's check fails
             return
         from hil.cli.monitor import run_console
 

@@ -76,18 +76,32 @@ class TelemetryView:
             self.events.append(json.loads(sample.payload.to_bytes()))
 
 
-def _spark(values, width: int = 50) -> str:
+def nice_scale(peak: float) -> float:
+    """The trace's full scale: the next of 1, 2, 5 x 10^k at or above ``peak`` (at least 1)."""
+    peak = max(abs(peak), 1.0)
+    k = math.floor(math.log10(peak))
+    for m in (1.0, 2.0, 5.0, 10.0):
+        if m * 10**k >= peak:
+            return m * 10**k
+    return 10.0 ** (k + 1)
+
+
+def _spark(values, scale: float, width: int = 50) -> str:
+    """The last values as a bar trace over -scale..+scale (a fixed scale, not the values' own
+    min-max: 20 and 200 urad look different)."""
     if not values:
         return ""
-    v = np.asarray(values)[-width * 2 :: 2]
-    lo, hi = float(v.min()), float(v.max())
-    span = hi - lo or 1.0
-    return "".join(SPARK[int((x - lo) / span * (len(SPARK) - 1))] for x in v)
+    v = np.clip(np.asarray(values)[-width * 2 :: 2], -scale, scale)
+    top = len(SPARK) - 1
+    return "".join(SPARK[int(round((x + scale) / (2 * scale) * top))] for x in v)
 
 
-def render(view: TelemetryView, status: dict):
+def render(view: TelemetryView, status: dict, endpoint: str = ""):
     from rich.table import Table
     from rich.text import Text
+
+    if status.get("state") == "offline" and view.messages == 0:
+        return Text(f"waiting for rig {status.get('rig_id')} on {endpoint or 'its endpoint'} ...")
 
     who = (
         f" - run {status.get('run_id')} (pid {status.get('pid', '?')} on {status.get('host', '?')})"
@@ -102,7 +116,7 @@ def render(view: TelemetryView, status: dict):
     )
     for col in (
         "axis",
-        "error trace (5 s)",
+        "error trace (5 s, urad: full scale, now)",
         "std urad",
         "rate deg/s",
         "accel deg/s^2",
@@ -122,9 +136,12 @@ def render(view: TelemetryView, status: dict):
             else:
                 rate = acc = pct = math.nan
             style = "bold red" if pct >= 99 else ""
+            urad = [x * 1e6 for x in e]
+            scale = nice_scale(max((abs(x) for x in urad), default=1.0))
+            now = f"{urad[-1]:+.1f}" if urad else "-"
             t.add_row(
                 axis,
-                _spark([x * 1e6 for x in e]),
+                f"{_spark(urad, scale)} +-{scale:g}, now {now}",
                 f"{std:.1f}",
                 f"{rate:.2f}",
                 f"{acc:.1f}",
@@ -139,7 +156,13 @@ def render(view: TelemetryView, status: dict):
         t.caption = foot
         alarms = [e for e in view.events if e.get("event") == "fault"]
         if alarms or status.get("fault"):
-            t.caption += f"  [bold red]FAULT: {(alarms[-1].get('reason') if alarms else status.get('fault'))}[/]"
+            reason = alarms[-1].get("reason") if alarms else status.get("fault")
+            t.caption += f"  [bold red]FAULT: {reason}[/]"
+        elif status.get("state") == "finished":
+            res = status.get("result") or {}
+            value = res.get("stabilization_std_urad")
+            figure = f": stabilization error std {value:.1f} urad" if value is not None else ""
+            t.caption += f"  [bold green]FINISHED{figure}[/]"
     return t
 
 
@@ -159,13 +182,13 @@ def run_console(
     end = time.monotonic() + duration_s if duration_s else math.inf
     status = {"rig_id": rig_id, "state": "offline"}
     try:
-        with Live(render(view, status), refresh_per_second=4, screen=False) as live:
+        with Live(render(view, status, connect), refresh_per_second=4, screen=False) as live:
             next_query = 0.0
             while time.monotonic() < end:
                 if time.monotonic() >= next_query:
                     status = query_status(session, rig_id, timeout_s=0.5)
                     next_query = time.monotonic() + 1.0
-                live.update(render(view, status))
+                live.update(render(view, status, connect))
                 time.sleep(refresh_s)
     except KeyboardInterrupt:
         pass

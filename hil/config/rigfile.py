@@ -63,6 +63,10 @@ class TelemetrySpec(StrictModel):
         str, Field(pattern=r"^tcp/127\.0\.0\.1:\d+$", description="loopback endpoint")
     ] = "tcp/127.0.0.1:7447"
     rate_hz: Annotated[float, Field(gt=0, le=1000)] = 100.0
+    linger_s: Annotated[
+        float,
+        Field(ge=0, le=600, description="after the run: its final status stays queryable"),
+    ] = 2.0
     batch: Annotated[
         int, Field(ge=1, le=40, description="samples per message (payload < 3 KB)")
     ] = 10

@@ -337,13 +337,7 @@ def run_test(req: RunRequest) -> RunResult:
                         "realtime": json.dumps(rt_report.as_dict() if rt_report else None),
                     },
                 )
-                log.add_metadata(
-                    "events",
-                    {
-                        f"{i:04d}": f"t={t:.3f} s {axis}: {what}"
-                        for i, (t, axis, what) in enumerate(loop.events)
-                    },
-                )
+                log.add_events(run_events(req, loop.events, start_s, scheduler, reason))
                 log.add_metadata(
                     "zeroing",
                     {
@@ -404,6 +398,34 @@ def run_test(req: RunRequest) -> RunResult:
         )
         raise fault
     return result
+
+
+def run_events(req: RunRequest, switches, start_s: float, scheduler, fault: str) -> list[dict]:
+    """The run's events for the log's timeline (run time, s): armed, the loop started after
+    zeroing, each controller switch, then finished or the fault with its reason."""
+    rate = req.rig.spec.loop.rate_hz
+    end_s = start_s + scheduler.ticks_done / rate
+    events = []
+    if scheduler.armed:
+        events.append({"t": 0.0, "level": "info", "message": "armed, outputs at zero"})
+        events.append(
+            {
+                "t": start_s,
+                "level": "info",
+                "message": f"loop started: {req.controller} on {req.axis}, profile "
+                f"{req.profile.name}, {req.duration_s:g} s",
+            }
+        )
+    events += [
+        {"t": t, "level": "warning", "axis": axis, "message": what} for t, axis, what in switches
+    ]
+    if fault:
+        events.append(
+            {"t": end_s, "level": "error", "message": f"stopped: {fault}; outputs at 0 V"}
+        )
+    elif scheduler.armed:
+        events.append({"t": end_s, "level": "info", "message": "finished, outputs at 0 V"})
+    return events
 
 
 def _sleep_unless_stopped(seconds: float) -> None:

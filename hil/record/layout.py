@@ -68,6 +68,7 @@ TRUTH0 = INDEX[TRUTH_FIELDS[0]]
 # the machine's timing of each tick, on its own channel: the tick rows stay identical for the
 # same seed, rig and version (what a clock measures is not)
 TIMING_TOPIC = "/hil/timing"
+EVENTS_TOPIC = "/hil/events"  # run events as foxglove.Log messages (JSON), on a viewer's timeline
 TIMING_FIELDS = ("t", "lateness_us", "compute_us")  # tick time; wake after its deadline; the
 N_TIMING = len(TIMING_FIELDS)  # loop thread's whole work for it, wake to after its push (us)
 

@@ -10,7 +10,14 @@ from mcap.reader import make_reader
 from hil.record.mcap_write import tick_encoder, timing_encoder
 from hil.errors import ConfigError
 
-LOG_SCHEMAS = ("hil_msgs/msg/Tick", "hil_msgs/msg/TickNoTruth", "hil_msgs/msg/Timing")
+LOG_SCHEMAS = (
+    "hil_msgs/msg/Tick",
+    "hil_msgs/msg/TickNoTruth",
+    "hil_msgs/msg/Timing",
+    "foxglove.Log",
+)
+EVENT_DTYPE = np.dtype([("t", "f8"), ("level", "i4"), ("message", "U500")])
+"""The ``/hil/events`` topic as :func:`read_run` returns it (run time s, foxglove.Log level)."""
 
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -58,6 +65,9 @@ def read_run(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, dict[st
         ) from None
     topics = {}
     for topic, parts in chunks.items():
+        if schemas[topic] == "foxglove.Log":
+            topics[topic] = _events(p, topic, parts)
+            continue
         enc = (
             timing_encoder()
             if schemas[topic] == "hil_msgs/msg/Timing"
@@ -67,3 +77,17 @@ def read_run(path: Path | str) -> tuple[dict[str, np.ndarray], dict[str, dict[st
             raise ConfigError(p, [f"topic {topic}: a message is not one {schemas[topic]}"])
         topics[topic] = np.frombuffer(b"".join(parts), dtype=enc.dtype)
     return topics, metadata
+
+
+def _events(p: Path, topic: str, parts: list[bytes]) -> np.ndarray:
+    import json
+
+    out = np.zeros(len(parts), dtype=EVENT_DTYPE)
+    for i, part in enumerate(parts):
+        try:
+            m = json.loads(part)
+            ts = m["timestamp"]
+            out[i] = (ts["sec"] + ts["nsec"] * 1e-9, int(m["level"]), str(m["message"])[:500])
+        except (ValueError, KeyError, TypeError):
+            raise ConfigError(p, [f"topic {topic}: a message is not a foxglove.Log"]) from None
+    return out

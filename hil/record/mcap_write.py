@@ -103,6 +103,26 @@ def timing_encoder() -> TopicEncoder:
     return enc
 
 
+FOXGLOVE_LOG_SCHEMA = {
+    "title": "foxglove.Log",
+    "description": "A log message (Foxglove's Log schema): a run event on the timeline",
+    "type": "object",
+    "properties": {
+        "timestamp": {
+            "type": "object",
+            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+        },
+        "level": {"type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
+        "message": {"type": "string"},
+        "name": {"type": "string"},
+        "file": {"type": "string"},
+        "line": {"type": "integer"},
+    },
+}
+"""foxglove.Log as a JSON schema (Foxglove's Log panel shows any channel of that schema name)."""
+
+LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
+
 PARTIAL_SUFFIX = ".partial"
 CHUNK_BYTES = 256 * 1024  # ~0.6 s of ticks at 1 kHz: every finished chunk is on disk
 
@@ -199,6 +219,43 @@ class McapRunLog:
             return
         try:
             self.writer.add_metadata(name, data)
+        except OSError as exc:
+            raise self._fail(exc) from None
+
+    def add_events(self, events: list[dict]) -> None:
+        """Run events as ``/hil/events`` messages of schema foxglove.Log (JSON), log time = the
+        event's run time, and as the ``events`` metadata record. Each event: ``t`` (s), ``level``
+        (debug / info / warning / error / fatal), ``message``, optionally ``axis``."""
+        if self.failed:
+            return
+        import json
+
+        try:
+            schema_id = self.writer.register_schema(
+                "foxglove.Log", "jsonschema", json.dumps(FOXGLOVE_LOG_SCHEMA).encode()
+            )
+            channel = self.writer.register_channel(R.EVENTS_TOPIC, "json", schema_id)
+            for i, e in enumerate(sorted(events, key=lambda e: e["t"])):
+                t_ns = max(0, int(round(float(e["t"]) * 1e9)))
+                axis = e.get("axis")
+                msg = {
+                    "timestamp": {"sec": t_ns // 10**9, "nsec": t_ns % 10**9},
+                    "level": LOG_LEVELS.get(e.get("level", "info"), 2),
+                    "message": (f"{axis}: " if axis else "") + str(e["message"]),
+                    "name": "hil",
+                    "file": "",
+                    "line": 0,
+                }
+                self.writer.add_message(channel, t_ns, json.dumps(msg).encode(), t_ns, i)
+            self.writer.add_metadata(
+                "events",
+                {
+                    f"{i:04d}": f"t={float(e['t']):.3f} s "
+                    + (f"{e['axis']}: " if e.get("axis") else "")
+                    + str(e["message"])
+                    for i, e in enumerate(events)
+                },
+            )
         except OSError as exc:
             raise self._fail(exc) from None
 

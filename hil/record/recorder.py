@@ -51,6 +51,9 @@ ABORT_REQUESTED, RECORDER_DISK_FULL, RECORDER_FAILED = 1.0, 2.0, 3.0
 SHM_PREFIX = "hil-ring-"
 
 
+_EVENTS = "__events__"  # the control message that carries the run's events to the child
+
+
 class RecorderError(RuntimeError):
     pass
 
@@ -226,6 +229,10 @@ class RecorderClient:
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._meta.append((name, dict(data)))
+
+    def add_events(self, events: list[dict]) -> None:
+        """The run's events, written by the recorder as the log's ``/hil/events`` topic."""
+        self._meta.append((_EVENTS, {"json": json.dumps(events)}))
 
     def close(self, timeout_s: float = 60.0) -> None:
         if self._closed:
@@ -404,13 +411,19 @@ def _record(
     else:
         summary = figure.summary() if figure is not None else {}
         for name, data in control.get(timeout=30):
+            if name == _EVENTS:
+                log.add_events(json.loads(data["json"]))
+                continue
             if name == "result":  # the figure of merit was computed here
                 data = {k: json.dumps(v) for k, v in summary.items()} | data
                 fault = data.get("fault") or None
             log.add_metadata(name, data)
         if results is not None:
             results.put(summary)
-    if pub is not None:
-        pub.close("fault" if fault else "finished", fault)
-    log.close()
+    try:
+        log.close()  # the data is on disk before anyone is told how the run ended
+    finally:
+        if pub is not None:
+            final = {} if orphaned else {"result": summary}
+            pub.close("fault" if fault else "finished", fault, cfg.linger_s, **final)
     del h, ring, buf

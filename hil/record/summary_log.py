@@ -44,6 +44,14 @@ class RunSummaryLog:
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self.metadata[name] = dict(data)
 
+    def add_events(self, events: list[dict]) -> None:
+        self.metadata["events"] = {
+            f"{i:04d}": f"t={float(e['t']):.3f} s "
+            + (f"{e['axis']}: " if e.get("axis") else "")
+            + str(e["message"])
+            for i, e in enumerate(events)
+        }
+
     def close(self) -> None:
         pass
 

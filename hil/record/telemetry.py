@@ -8,7 +8,7 @@ Key space (``<rig>`` is ``telemetry.rig_id``):
 - ``hil/<rig>/status``: queryable, JSON {state, run_id, pid, host, controller, profile, axis,
   elapsed_s, ticks, fault} (pid and host: the rig's identity, so a stand-in is visible);
 - ``hil/<rig>/alive``: liveliness token while a run is live;
-- ``hil/<rig>/events``: JSON run events {event: start | stop | fault, run_id, t, reason};
+- ``hil/<rig>/events``: JSON run events {event: start | finished | fault, run_id, t, reason};
 - ``hil/<rig>/command/abort``: the only remote command (go to the safe state), a queryable
   declared only when ``telemetry.abort`` is on, which needs a config file with authentication
   and access control; otherwise nothing answers on command keys. The rig replies
@@ -23,6 +23,7 @@ order of :data:`FIELDS` (SI: s, rad, rad/s, rad/s^2, N m, V; lateness and comput
 from __future__ import annotations
 
 import json
+import time
 import struct
 from pathlib import Path
 
@@ -196,11 +197,15 @@ class TelemetryPublisher:
             self.status["ticks"] = self.status.get("ticks", 0) + int(block.shape[0])
             self.status["elapsed_s"] = self.status["ticks"] / self.loop_rate_hz
 
-    def close(self, state: str, fault: str | None = None) -> None:
+    def close(self, state: str, fault: str | None = None, linger_s: float = 0.0, **final) -> None:
+        """The run's last state (``finished`` or ``fault`` with its reason, and ``final``
+        fields such as the result) on the status queryable and as an event; the session stays
+        open ``linger_s`` more, so a console that asks after the run still learns how it ended."""
         for payload in self.packer.flush():
             self._pub.put(payload)
-        self.status["state"] = state
-        self.status["fault"] = fault
-        self.event("fault" if fault else "stop", reason=fault)
+        self.status |= {"state": state, "fault": fault} | final
+        self.event(state, reason=fault, **final)
+        if linger_s > 0:
+            time.sleep(linger_s)
         self._token.undeclare()
         self.session.close()
