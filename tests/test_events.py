@@ -105,11 +105,11 @@ def _ended_state(tmp_path, rig_extra: str, rig_id: str):
     rig.write_text(
         (PROFILES / "rigs" / "simulated.toml").read_text()
         + f'\n[telemetry]\nenabled = true\nrig_id = "{rig_id}"\nlisten = "tcp/127.0.0.1:{port}"\n'
-        + "linger_s = 4.0\n"
+        + "linger_s = 3.0\n"
         + rig_extra
     )
     args = [sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis", "az"]
-    args += ["--profile", "yaw-1hz", "--duration", "3", "--realtime", "--no-fifo"]
+    args += ["--profile", "yaw-1hz", "--duration", "2", "--realtime", "--no-fifo"]
     args += ["--log", str(tmp_path / f"{rig_id}.mcap")]
     proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:

@@ -74,7 +74,9 @@ def test_the_foxglove_layout_plots_fields_that_the_log_has():
     from tests.conftest import ROOT
 
     layout = json.loads((ROOT / "tools" / "foxglove-layout.json").read_text())
-    panels = layout["configById"]
+    panels = dict(layout["configById"])
+    log_panel = panels.pop("RosOut!events")  # the run events on the timeline (foxglove.Log)
+    assert log_panel["topicToRender"] == R.EVENTS_TOPIC
     assert set(panels) == {"Plot!error", "Plot!rates", "Plot!accel", "Plot!torque"}
     for panel in panels.values():
         for path in panel["paths"]:

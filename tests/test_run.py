@@ -56,7 +56,8 @@ def test_elevation_is_stabilized_better_than_azimuth(az_runs, tmp_path):
 
 def test_log_has_one_message_per_tick_and_the_run_metadata(az_runs):
     topics, meta = read_run(az_runs[0]["log"])
-    assert sorted(topics) == ["/hil/tick", "/hil/timing"] and len(topics["/hil/tick"]) == 20000
+    assert sorted(topics) == ["/hil/events", "/hil/tick", "/hil/timing"]
+    assert len(topics["/hil/tick"]) == 20000
     timing = topics["/hil/timing"]  # the machine's timing of every tick, same tick times
     assert len(timing) == 20000 and (timing["t"] == topics["/hil/tick"]["t"]).all()
     assert (timing["compute_us"] > 0).all() and (timing["lateness_us"] == 0).all()

@@ -225,10 +225,13 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     rig = tmp_path / "rig.toml"
+    # the failure guarded against is a loop blocked by the frozen subscriber for seconds (its 5 s
+    # freeze): a 100 ms stall limit catches it, where the default 20 ms also trips on this shared
+    # VM's own host stalls (23 ms seen once in CI)
     rig.write_text(
         (PROFILES / "rigs" / "simulated.toml").read_text()
         + f'\n[telemetry]\nenabled = true\nrig_id = "frz"\n'
-        f'listen = "tcp/127.0.0.1:{port}"\n'
+        f'listen = "tcp/127.0.0.1:{port}"\n' + "\n[safety]\nmax_stall_ms = 100\n"
     )
     sub = subprocess.Popen(
         [
