@@ -122,3 +122,26 @@ def test_no_command_prints_a_traceback_on_a_bad_argument_or_a_missing_file(tmp_p
             and res.exception is None
             or isinstance(res.exception, SystemExit)
         ), (args, res.output)
+
+
+def test_monitor_json_without_once_streams_json_lines():
+    """It used to print nothing and never exit; now one object per update until --duration."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = subprocess.run(
+        [sys.executable, "-m", "hil.cli", "monitor", "--json", "--duration", "1.2"]
+        + ["--rig-id", "nobody", "--connect", f"tcp/127.0.0.1:{port}"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    lines = [json.loads(x) for x in r.stdout.splitlines()]
+    assert len(lines) >= 2
+    assert all(
+        x["status"]["state"] == "offline" and x["az"]["error_std_urad"] is None for x in lines
+    )

@@ -25,7 +25,10 @@ from hil.cli.common import (
 )
 @opt.zenoh_config(False, "A Zenoh JSON5 config file (replaces the loopback defaults).")
 @click.option("--once", is_flag=True, help="One status snapshot, then exit.")
-@opt.as_json()
+@opt.as_json(
+    "With --once: one status object. Without: JSON Lines, one object per update (status, "
+    "per-axis error std and the latest fused rates, telemetry counts) until --duration or Ctrl-C."
+)
 @click.option("--duration", type=float, default=None, help="Live view: stop after S seconds.")
 def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
     """The operator console (read-only): live per-axis error, rates, torque, timing, faults."""
@@ -53,6 +56,11 @@ def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
             )
             if status.get("state") == "fault":
                 sys.exit(EXIT_FAULT)  # the rig reports a fault: a script's check fails
+            return
+        if as_json:
+            from hil.cli.monitor import stream_json
+
+            stream_json(rig_id, connect, config_file, duration_s=duration)
             return
         from hil.cli.monitor import run_console
 

@@ -194,3 +194,50 @@ def run_console(
         pass
     finally:
         session.close()
+
+
+def snapshot(view: TelemetryView, status: dict) -> dict:
+    """One update of ``hil monitor --json`` (a JSON Lines object): the rig's status and what
+    the telemetry shows (per-axis error std over the window and the latest error, urad; fused
+    rate, deg/s; messages received and lost)."""
+    out: dict = {"t": time.time(), "status": status, "messages": view.messages, "lost": view.lost}
+    with view.lock:
+        last = view.last
+        for axis in ("az", "el"):
+            e = list(view.err[axis])
+            out[axis] = {
+                "error_std_urad": float(np.std(e) * 1e6) if len(e) > 1 else None,
+                "error_urad": float(e[-1] * 1e6) if e else None,
+                "rate_dps": math.degrees(float(last[f"{axis}_rate_fused"]))
+                if last is not None
+                else None,
+            }
+    return out
+
+
+def stream_json(
+    rig_id: str,
+    connect: str,
+    config_file=None,
+    every_s: float = 0.5,
+    duration_s: float | None = None,
+) -> None:
+    """``hil monitor --json``: a JSON object per update on stdout, flushed, until the duration
+    ends or Ctrl-C (a consumer such as ``jq`` sees each line at once)."""
+    import sys
+
+    session = open_session(connect, config_file)
+    view = TelemetryView()
+    session.declare_subscriber(f"hil/{rig_id}/telemetry/loop", view.on_telemetry)
+    session.declare_subscriber(f"hil/{rig_id}/events", view.on_event)
+    end = time.monotonic() + duration_s if duration_s else math.inf
+    try:
+        while time.monotonic() < end:
+            status = query_status(session, rig_id, timeout_s=0.5)
+            sys.stdout.write(json.dumps(snapshot(view, status)) + "\n")
+            sys.stdout.flush()
+            time.sleep(every_s)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        session.close()
