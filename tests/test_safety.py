@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
@@ -415,4 +416,7 @@ def test_the_first_paced_ticks_run_warm_code(tmp_path):
     first = topics["/hil/timing"]["compute_us"][:100]
     assert first[0] < 5000 and first.max() < 5000, first[:5]
     t = ticks["t"][:100]
-    assert (abs(t[1:] - t[:-1] - 1e-3) < 1e-9).all()  # no tick skipped in the first 100
+    # ticks skipped in the first 100: the cold-code failure skipped 8-22; a host stall of this
+    # shared VM skips one now and then, with warm code (seen in CI with SCHED_FIFO too)
+    skipped = int(np.sum(np.rint((t[1:] - t[:-1]) / 1e-3) - 1))
+    assert skipped <= 2, skipped
