@@ -33,6 +33,7 @@ from hil.campaign.parquet_rows import (
     ParquetRows,
     read_json_lines,
 )
+from hil.campaign.sweep import thawed
 from hil.campaign.spec import CampaignRun, CheckedCampaign, file_digest, reference_of
 from hil.thesis import thesis_value
 from hil.config.validation import ConfigError
@@ -166,10 +167,6 @@ def _log_name(mcap: Path, out: Path) -> str:
         return str(mcap.resolve())
 
 
-def _listed(v):
-    return [_listed(x) for x in v] if isinstance(v, tuple) else v
-
-
 def base_row(run: CampaignRun, status: str, reason: str, mcap: str | None = None) -> dict:
     """A result row's identity and outcome, before any figure: the run's parameters, and for a
     sweep sample its index, every value it sets (``p.<path>``) and its draws (``draw.<name>``)."""
@@ -188,7 +185,7 @@ def base_row(run: CampaignRun, status: str, reason: str, mcap: str | None = None
     }
     if run.sample is not None:
         row["sample"] = run.sample
-        row |= {f"p.{path}": _listed(v) for path, v in run.overrides}
+        row |= {f"p.{path}": thawed(v) for path, v in run.overrides}
         row |= {f"draw.{name}": v for name, v in run.draws}
     return row
 

@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, PrivateAttr, model_validator
 
-from hil.campaign.sweep import SweepSpec, check_paths, rejection_fast, sample_values
+from hil.campaign.sweep import SweepSpec, check_paths, frozen, rejection_fast, sample_values
 
 from hil.control.names import ControllerName, missing_table
 from hil.config.envelope import check_envelope
@@ -217,17 +217,12 @@ def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> C
                 rejected[k] = why
             extra = {
                 "sample": k,
-                "overrides": tuple((path, _frozen(v)) for path, v in values.items()),
+                "overrides": tuple((path, frozen(v)) for path, v in values.items()),
                 "draws": tuple(draws.items()),
             }
             swept += [CampaignRun(**(asdict(r) | extra)) for r in runs]
         runs = swept
     return CheckedCampaign(camp, p, rig, runs, envelope, rejected)
-
-
-def _frozen(v: Any) -> Any:
-    """Lists as tuples (a run is hashable)."""
-    return tuple(_frozen(x) for x in v) if isinstance(v, list) else v
 
 
 def reference_of(camp: Campaign) -> str | None:

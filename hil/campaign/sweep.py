@@ -26,7 +26,7 @@ import tomlkit
 from pydantic import Field, model_validator
 
 from hil.config.rigfile import LoadedRig, RigFile, StrictModel
-from hil.config.validation import ConfigError, validate
+from hil.config.validation import validate
 
 Value = float | int | bool | str
 
@@ -262,7 +262,7 @@ def overridden_rig(rig: LoadedRig, overrides: dict[str, Any] | tuple) -> LoadedR
     doc = tomlkit.parse(rig.text)
     items = overrides.items() if isinstance(overrides, dict) else overrides
     for path, value in items:
-        _set(doc, path.split("."), value)
+        _set(doc, path.split("."), thawed(value))
     text = tomlkit.dumps(doc)
     import tomllib
 
@@ -270,23 +270,15 @@ def overridden_rig(rig: LoadedRig, overrides: dict[str, Any] | tuple) -> LoadedR
     return LoadedRig(rig.path, spec, text)
 
 
-def rejection(rig: LoadedRig, overrides: dict[str, Any]) -> str | None:
-    """Why a sample cannot run (the validator's message), or None."""
-    try:
-        overridden_rig(rig, overrides)
-    except ConfigError as exc:
-        return "; ".join(exc.problems)
-    return None
-
-
 def rejection_fast(spec: RigFile, overrides: dict[str, Any]) -> str | None:
-    """:func:`rejection` on the validated rig's data instead of its text (no TOML round trip:
-    the client checks every sample of a large sweep before any run)."""
+    """Why a sample cannot run (the validator's messages), or None: checked on the validated
+    rig's data, not its text (no TOML round trip: the client checks every sample of a large
+    sweep before any run; the worker builds the sample's rig with :func:`overridden_rig`)."""
     import pydantic
 
     data = spec.model_dump(exclude_none=True)
     for path, value in overrides.items():
-        _set(data, path.split("."), _thawed(value))
+        _set(data, path.split("."), thawed(value))
     try:
         RigFile.model_validate(data)
     except pydantic.ValidationError as exc:
@@ -296,5 +288,11 @@ def rejection_fast(spec: RigFile, overrides: dict[str, Any]) -> str | None:
     return None
 
 
-def _thawed(v: Any) -> Any:
-    return [_thawed(x) for x in v] if isinstance(v, (list, tuple)) else v
+def thawed(v: Any) -> Any:
+    """A set value as TOML and JSON take it: tuples (how a run keeps it, hashable) as lists."""
+    return [thawed(x) for x in v] if isinstance(v, (list, tuple)) else v
+
+
+def frozen(v: Any) -> Any:
+    """A set value as a run keeps it (hashable): lists as tuples."""
+    return tuple(frozen(x) for x in v) if isinstance(v, list) else v

@@ -166,6 +166,15 @@ def render(view: TelemetryView, status: dict, endpoint: str = ""):
     return t
 
 
+def watch(rig_id: str, connect: str, config_file=None):
+    """A session subscribed to the rig's telemetry and events, and the view they feed."""
+    session = open_session(connect, config_file)
+    view = TelemetryView()
+    session.declare_subscriber(f"hil/{rig_id}/telemetry/loop", view.on_telemetry)
+    session.declare_subscriber(f"hil/{rig_id}/events", view.on_event)
+    return session, view
+
+
 def run_console(
     rig_id: str,
     connect: str,
@@ -175,10 +184,7 @@ def run_console(
 ) -> None:
     from rich.live import Live
 
-    session = open_session(connect, config_file)
-    view = TelemetryView()
-    session.declare_subscriber(f"hil/{rig_id}/telemetry/loop", view.on_telemetry)
-    session.declare_subscriber(f"hil/{rig_id}/events", view.on_event)
+    session, view = watch(rig_id, connect, config_file)
     end = time.monotonic() + duration_s if duration_s else math.inf
     status = {"rig_id": rig_id, "state": "offline"}
     try:
@@ -226,10 +232,7 @@ def stream_json(
     ends or Ctrl-C (a consumer such as ``jq`` sees each line at once)."""
     import sys
 
-    session = open_session(connect, config_file)
-    view = TelemetryView()
-    session.declare_subscriber(f"hil/{rig_id}/telemetry/loop", view.on_telemetry)
-    session.declare_subscriber(f"hil/{rig_id}/events", view.on_event)
+    session, view = watch(rig_id, connect, config_file)
     end = time.monotonic() + duration_s if duration_s else math.inf
     try:
         while time.monotonic() < end:

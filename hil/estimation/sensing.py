@@ -304,9 +304,6 @@ class InertialSensing:
         if self._earlier_bits:
             s.status |= self._earlier_bits
             self._earlier_bits = 0
-        self._take(out)
-
-    def _take(self, out: np.ndarray) -> None:
         # Python floats and bools across the kernel boundary: numpy scalars cost the pure-Python
         # controllers twice as much per operation (measured 2.8 us a step against 1.3 us)
         (

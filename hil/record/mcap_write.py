@@ -123,6 +123,17 @@ FOXGLOVE_LOG_SCHEMA = {
 
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
 
+
+def events_metadata(events: list[dict]) -> dict[str, str]:
+    """The run's events as the ``events`` metadata record: ``{"0000": "t=1.234 s az: ..."}``."""
+    return {
+        f"{i:04d}": f"t={float(e['t']):.3f} s "
+        + (f"{e['axis']}: " if e.get("axis") else "")
+        + str(e["message"])
+        for i, e in enumerate(events)
+    }
+
+
 PARTIAL_SUFFIX = ".partial"
 CHUNK_BYTES = 256 * 1024  # ~0.6 s of ticks at 1 kHz: every finished chunk is on disk
 
@@ -247,15 +258,7 @@ class McapRunLog:
                     "line": 0,
                 }
                 self.writer.add_message(channel, t_ns, json.dumps(msg).encode(), t_ns, i)
-            self.writer.add_metadata(
-                "events",
-                {
-                    f"{i:04d}": f"t={float(e['t']):.3f} s "
-                    + (f"{e['axis']}: " if e.get("axis") else "")
-                    + str(e["message"])
-                    for i, e in enumerate(events)
-                },
-            )
+            self.writer.add_metadata("events", events_metadata(events))
         except OSError as exc:
             raise self._fail(exc) from None
 

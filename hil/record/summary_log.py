@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from hil.record import layout as R
+from hil.record.mcap_write import events_metadata
 from hil.rig.interface import Status
 
 SAFE_STATE = int(Status.SAFE_STATE)
@@ -45,12 +46,7 @@ class RunSummaryLog:
         self.metadata[name] = dict(data)
 
     def add_events(self, events: list[dict]) -> None:
-        self.metadata["events"] = {
-            f"{i:04d}": f"t={float(e['t']):.3f} s "
-            + (f"{e['axis']}: " if e.get("axis") else "")
-            + str(e["message"])
-            for i, e in enumerate(events)
-        }
+        self.metadata["events"] = events_metadata(events)
 
     def close(self) -> None:
         pass
