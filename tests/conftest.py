@@ -10,6 +10,26 @@ from hil.config.rigfile import load_rig
 ROOT = Path(__file__).resolve().parent.parent
 PROFILES = ROOT / "profiles"
 
+WALL_CLOCK_SAFETY = "\n[safety]\nmax_stall_ms = 250\n"
+"""A ``[safety]`` table for wall-clock tests that are not about the stall limit (events,
+telemetry, storage, salvage): the default 20 ms trips on this shared 2-core VM's own host stalls
+(23 and 44.6 ms seen in CI), which is not what those tests guard against; 250 ms still stops a
+loop that is really blocked (the failures they guard against block for seconds). A test adds
+its own ``[safety]`` keys after this text."""
+
+
+def wall_clock_rig_text(*tables: str) -> str:
+    """simulated.toml's text with :data:`WALL_CLOCK_SAFETY`; ``tables``: more keys of the
+    ``[safety]`` table first (lines without a header), then other tables."""
+    return (PROFILES / "rigs" / "simulated.toml").read_text() + WALL_CLOCK_SAFETY + "".join(tables)
+
+
+def wall_clock_rig(folder: Path, *tables: str, name: str = "wall-clock.toml") -> Path:
+    """A rig file of :func:`wall_clock_rig_text` in ``folder``."""
+    path = folder / name
+    path.write_text(wall_clock_rig_text(*tables))
+    return path
+
 
 def pytest_configure(config):
     """Default outputs (logs of runs without --log, campaign folders, plots) go to a folder of
@@ -119,12 +139,18 @@ def hil_process(*parts, **popen) -> subprocess.Popen:
 
 
 def start_realtime_run(log: Path, min_log_bytes: int, timeout_s: float = 60.0, **popen):
-    """``hil run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log LOG`` in a
+    """``hil run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log LOG`` (on
+    :func:`wall_clock_rig`) in a
     child process, returned once ``LOG.partial`` holds ``min_log_bytes`` (the run is logging;
     start-up, with imports, the recorder process and the 1 s zeroing, takes 3-10 s on a loaded
     2-core VM). ``popen``: as for :class:`subprocess.Popen` (cwd is the checkout)."""
+    rig = wall_clock_rig(log.parent, name=log.stem + "-rig.toml")
     proc = hil_process(
-        "run --axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log", log, **popen
+        "run --rig",
+        rig,
+        "--axis az --profile yaw-1hz --duration 30 --realtime --no-fifo --log",
+        log,
+        **popen,
     )
     partial = log.with_name(log.name + ".partial")
     deadline = time.monotonic() + timeout_s

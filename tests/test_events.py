@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
 
-from .conftest import PROFILES
+from .conftest import PROFILES, wall_clock_rig_text, wall_clock_rig
 
 
 def _events(path):
@@ -63,7 +63,7 @@ def test_a_fault_is_an_error_with_its_reason_on_the_timeline(tmp_path):
 
 
 def test_a_wall_clock_run_writes_its_events_through_the_recorder(tmp_path):
-    res, log = _run(tmp_path, "--realtime", "--no-fifo")
+    res, log = _run(tmp_path, "--realtime", "--no-fifo", "--rig", wall_clock_rig(tmp_path))
     assert res.exit_code == 0, res.output
     assert [lvl for _t, lvl, _m in _events(log)] == [2, 2, 2]
 
@@ -91,7 +91,7 @@ def _free_port():
         return s.getsockname()[1]
 
 
-def _ended_state(tmp_path, rig_extra: str, rig_id: str):
+def _ended_state(tmp_path, safety: str, rig_id: str):
     """Run 3 s on the wall clock with telemetry; poll ``hil monitor --once --json`` until the
     rig reports how the run ended (its status lingers after the run: telemetry.linger_s)."""
     import subprocess
@@ -103,10 +103,11 @@ def _ended_state(tmp_path, rig_extra: str, rig_id: str):
     port = _free_port()
     rig = tmp_path / f"{rig_id}.toml"
     rig.write_text(
-        (PROFILES / "rigs" / "simulated.toml").read_text()
-        + f'\n[telemetry]\nenabled = true\nrig_id = "{rig_id}"\nlisten = "tcp/127.0.0.1:{port}"\n'
-        + "linger_s = 3.0\n"
-        + rig_extra
+        wall_clock_rig_text(
+            safety,
+            f'\n[telemetry]\nenabled = true\nrig_id = "{rig_id}"\nlisten = "tcp/127.0.0.1:{port}"\n'
+            "linger_s = 3.0\n",
+        )
     )
     args = [sys.executable, "-m", "hil.cli", "run", "--rig", str(rig), "--axis", "az"]
     args += ["--profile", "yaw-1hz", "--duration", "2", "--realtime", "--no-fifo"]
@@ -139,9 +140,7 @@ def _ended_state(tmp_path, rig_extra: str, rig_id: str):
 
 
 def test_the_console_learns_the_fault_and_exits_non_zero(tmp_path):
-    status, code, seen, proc = _ended_state(
-        tmp_path, "\n[safety]\nmax_angle_deg = [0.0005, 60.0]\n", "tripped"
-    )
+    status, code, seen, proc = _ended_state(tmp_path, "max_angle_deg = [0.0005, 60.0]\n", "tripped")
     assert status["state"] == "fault" and "az over-angle" in status["fault"], status
     assert code == 3
     assert proc.returncode == 3

@@ -13,7 +13,16 @@ from click.testing import CliRunner
 
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
-from tests.conftest import HIL, hil_argv, PROFILES, ROOT, start_realtime_run, invoke_hil
+from tests.conftest import (
+    HIL,
+    PROFILES,
+    ROOT,
+    hil_argv,
+    invoke_hil,
+    start_realtime_run,
+    wall_clock_rig,
+    wall_clock_rig_text,
+)
 
 SIM = PROFILES / "rigs" / "simulated.toml"
 BENCH_SIM = PROFILES / "rigs" / "bench-sim.toml"
@@ -189,7 +198,12 @@ def test_a_full_log_disk_stops_the_run_with_that_reason(tmp_path):
     (tmp_path / "full.mcap.partial").symlink_to("/dev/full")
     res = subprocess.run(
         HIL
-        + hil_argv("run --axis az --profile yaw-1hz --duration 5 --realtime --no-fifo --log", log),
+        + hil_argv(
+            "run --rig",
+            wall_clock_rig(tmp_path),
+            "--axis az --profile yaw-1hz --duration 5 --realtime --no-fifo --log",
+            log,
+        ),
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -227,12 +241,12 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
         port = s.getsockname()[1]
     rig = tmp_path / "rig.toml"
     # the failure guarded against is a loop blocked by the frozen subscriber for seconds (its 5 s
-    # freeze): a 100 ms stall limit catches it, where the default 20 ms also trips on this shared
-    # VM's own host stalls (23 ms seen once in CI)
+    # freeze): the wall-clock tests' 250 ms stall limit catches it, where the default 20 ms also
+    # trips on this shared VM's own host stalls (23 and 44.6 ms seen in CI)
     rig.write_text(
-        (PROFILES / "rigs" / "simulated.toml").read_text()
-        + f'\n[telemetry]\nenabled = true\nrig_id = "frz"\n'
-        f'listen = "tcp/127.0.0.1:{port}"\n' + "\n[safety]\nmax_stall_ms = 100\n"
+        wall_clock_rig_text(
+            f'\n[telemetry]\nenabled = true\nrig_id = "frz"\nlisten = "tcp/127.0.0.1:{port}"\n'
+        )
     )
     sub = subprocess.Popen(
         [
@@ -409,7 +423,10 @@ def test_the_first_paced_ticks_run_warm_code(tmp_path):
     # stall of 1-2 ms skipped a tick in the first 100 in 1 of 8 runs, before and after this
     # test's fix alike, which is not the cold-code failure it guards against
     log = tmp_path / "warm.mcap"
-    res = invoke_hil("run --axis az --profile yaw-1hz --duration 2 --realtime --log", log)
+    rig = wall_clock_rig(tmp_path)  # a stall trip is not the failure guarded against
+    res = invoke_hil(
+        "run --rig", rig, "--axis az --profile yaw-1hz --duration 2 --realtime --log", log
+    )
     assert res.exit_code == 0, res.output
     topics = read_run(log)[0]
     ticks = topics["/hil/tick"]

@@ -19,7 +19,7 @@ from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.record.recorder import SHM_PREFIX, remove_stale_rings
 from hil.rig.interface import Status
-from tests.conftest import HIL, ROOT, hil_argv, start_realtime_run, invoke_hil
+from tests.conftest import HIL, ROOT, hil_argv, invoke_hil, start_realtime_run, wall_clock_rig
 
 
 @pytest.fixture
@@ -42,7 +42,9 @@ def _run(args, **kw):
 @pytest.mark.parametrize("clock", [[], ["--realtime", "--no-fifo"]])
 def test_a_disk_that_fills_mid_run_stops_safely_and_names_the_partial(tiny_disk, clock):
     log = tiny_disk / "run.mcap"  # a 20 s run logs ~5 MB: the disk fills after ~3 s
-    res = _run(hil_argv("run --axis az --profile yaw-1hz --duration 20 --json --log", log, *clock))
+    rig = wall_clock_rig(tiny_disk.parent)  # a stall trip is not the failure guarded against
+    argv = hil_argv("run --rig", rig, "--axis az --profile yaw-1hz --duration 20 --json --log", log)
+    res = _run(argv + clock)
     assert res.returncode == 3, res.stderr
     assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
     partial = tiny_disk / "run.mcap.partial"

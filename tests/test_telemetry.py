@@ -16,7 +16,7 @@ import zenoh
 from hil.record import layout as R
 from hil.cli.monitor import query_status
 from hil.record.telemetry import FIELDS, TelemetryPacker, decode, session_config
-from tests.conftest import HIL, hil_argv, PROFILES, ROOT, PIPES, hil_process
+from tests.conftest import HIL, PIPES, PROFILES, ROOT, hil_argv, hil_process, wall_clock_rig_text
 
 
 def free_port() -> int:
@@ -85,8 +85,7 @@ def live_run(tmp_path_factory):
     port = free_port()
     rig = tmp / "rig.toml"
     rig.write_text(
-        (PROFILES / "rigs" / "simulated.toml").read_text()
-        + f'\n[telemetry]\nenabled = true\nrig_id = "test"\n'
+        wall_clock_rig_text() + f'\n[telemetry]\nenabled = true\nrig_id = "test"\n'
         f'listen = "tcp/127.0.0.1:{port}"\n'
     )
     endpoint = f"tcp/127.0.0.1:{port}"
@@ -151,8 +150,7 @@ def test_a_taken_telemetry_port_is_refused_before_arming(tmp_path, stand_in):
         holder = zenoh.open(session_config(listen=endpoint))
     rig = tmp_path / "rig.toml"
     rig.write_text(
-        (PROFILES / "rigs" / "simulated.toml").read_text()
-        + f'\n[telemetry]\nenabled = true\nlisten = "{endpoint}"\n'
+        wall_clock_rig_text() + f'\n[telemetry]\nenabled = true\nlisten = "{endpoint}"\n'
     )
     try:
         res = subprocess.run(
@@ -284,7 +282,7 @@ def test_abort_needs_credentials_and_the_operator_role(tmp_path):
     (tmp_path / "rig.json5").write_text(secure)
     rig = tmp_path / "rig.toml"
     rig.write_text(
-        (PROFILES / "rigs" / "simulated.toml").read_text()
+        wall_clock_rig_text()
         + f'\n[telemetry]\nenabled = true\nrig_id = "sec"\nlisten = "{endpoint}"\n'
         f'config_file = "{tmp_path / "rig.json5"}"\nabort = true\n'
     )
