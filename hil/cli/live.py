@@ -129,3 +129,67 @@ def abort_cmd(rig_id, config_file, timeout_s):
         f"abort accepted by rig {rig_id} (run {reply.get('run_id')}, pid "
         f"{reply.get('pid')} on {reply.get('host')}): it is stopping"
     )
+
+
+@click.group("bridge")
+def bridge_group():
+    """Serve a rig's live telemetry to other tools."""
+
+
+@bridge_group.command("foxglove")
+@opt.rig_id()
+@click.option(
+    "--connect",
+    default="tcp/127.0.0.1:7447",
+    show_default=True,
+    help="The rig's endpoint (loopback unless --config says otherwise).",
+)
+@opt.zenoh_config(False, "A Zenoh JSON5 config file (replaces the loopback defaults).")
+@click.option(
+    "--host", default="127.0.0.1", show_default=True, help="Address the WebSocket server binds."
+)
+@click.option(
+    "--port",
+    type=click.IntRange(0, 65535),
+    default=8765,
+    show_default=True,
+    help="WebSocket port (0: any free port, printed at start).",
+)
+@click.option(
+    "--allow-remote", is_flag=True, help="Allow a --host other than loopback (no authentication)."
+)
+@click.option("--duration", type=float, default=None, help="Stop after S seconds.")
+def bridge_foxglove_cmd(rig_id, connect, config_file, host, port, allow_remote, duration):
+    """Foxglove WebSocket server for a rig's live telemetry, status and events: in Foxglove,
+    "Open connection" -> Foxglove WebSocket -> ws://localhost:PORT (layout:
+    tools/foxglove-live-layout.json). Ctrl-C stops it."""
+    from hil.record.foxglove_bridge import FoxgloveBridge, refuse_non_loopback
+    from hil.rig import stop
+
+    try:
+        refuse_non_loopback(host, allow_remote)
+    except ValueError as exc:
+        fail(f"hil bridge foxglove: {exc}")
+    stop.flag_only()  # Ctrl-C is how the bridge ends: it sets the flag the serve loop reads
+    try:
+        bridge = FoxgloveBridge(rig_id, connect, host, port, config_file, allow_remote)
+    except ValueError as exc:
+        fail(f"hil bridge foxglove: {exc}")
+    except Exception as exc:  # noqa: BLE001 - the server's bind error (port taken, no address)
+        fail(f"hil bridge foxglove: cannot serve on {host}:{port}: {exc}")
+    click.echo(
+        f"bridge: ws://{host}:{bridge.port} serves rig {rig_id} from {connect} "
+        f"(channels /hil/telemetry, /hil/status, /hil/events); Ctrl-C stops",
+        err=True,
+    )
+    t0 = time.monotonic()
+    try:
+        bridge.serve(stop.requested, duration)
+    finally:
+        bridge.close()
+    why = f"signal {stop.requested()}" if stop.requested() else "duration reached"
+    click.echo(
+        f"bridge stopped ({why}) after {time.monotonic() - t0:.1f} s: "
+        f"{bridge.samples} telemetry samples, {bridge.events} events served",
+        err=True,
+    )

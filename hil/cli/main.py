@@ -34,6 +34,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {  # name: (module, attribute, short
         "bench_group",
         "Benchmarks that print figures (not pass/fail tests).",
     ),
+    "bridge": (
+        "hil.cli.live",
+        "bridge_group",
+        "Serve a rig's live telemetry to other tools.",
+    ),
     "campaign": (
         "hil.cli.campaign",
         "campaign_cmd",

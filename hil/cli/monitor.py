@@ -18,30 +18,11 @@ import time
 
 import numpy as np
 
-from hil.record.telemetry import decode, session_config
+from hil.record.telemetry import decode, open_session, query_status
+
+__all__ = ["open_session", "query_status", "render", "TelemetryView"]
 
 SPARK = " ▁▂▃▄▅▆▇█"
-
-
-def open_session(connect: str, config_file=None):
-    import zenoh
-
-    conf = session_config(connect=connect, config_file=config_file)
-    return zenoh.open(conf)
-
-
-def query_status(session, rig_id: str, timeout_s: float = 2.0) -> dict:
-    status = None
-    for reply in session.get(f"hil/{rig_id}/status", timeout=timeout_s):
-        if reply.ok is not None:
-            status = json.loads(reply.ok.payload.to_bytes())
-            break
-    alive = any(
-        r.ok is not None for r in session.liveliness().get(f"hil/{rig_id}/alive", timeout=timeout_s)
-    )
-    if status is None:
-        return {"rig_id": rig_id, "state": "offline", "alive": alive}
-    return status | {"rig_id": rig_id, "alive": alive}
 
 
 class TelemetryView:

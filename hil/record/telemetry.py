@@ -15,9 +15,15 @@ Key space (``<rig>`` is ``telemetry.rig_id``):
   ``{"accepted": true, "state": "stopping", run_id, pid, host}`` once the loop's abort flag is
   set, so ``hil abort`` reports success only when the rig confirmed it.
 
-Payload of ``telemetry/loop`` (little-endian): header ``<4sHHIH`` = magic ``b"HILT"``, version
-1, number of fields F, message sequence number, number of samples N; then N x F float32 in the
-order of :data:`FIELDS` (SI: s, rad, rad/s, rad/s^2, N m, V; lateness and compute in us).
+- ``hil/<rig>/schema/telemetry/loop``: queryable, JSON {name, encoding, schema, message_encoding,
+  fields}: the payload's schema, so a subscriber that does not know this package can decode it.
+
+Payload of ``telemetry/loop``: one CDR message (little-endian, Zenoh encoding
+``application/cdr;hil_msgs/msg/TelemetryBatch``) of the ros2msg schema :data:`BATCH_SCHEMA`:
+the 4-byte CDR header, uint32 sequence number, uint32 N, then N samples of float32 in the order
+of :data:`FIELDS` (SI: s, rad, rad/s, rad/s^2, N m, V; lateness and compute in us). The same
+schema family as the log's ``/hil/tick``; the Foxglove bridge forwards each sample as one
+``hil_msgs/msg/TelemetrySample`` message (:data:`SAMPLE_SCHEMA`).
 """
 
 from __future__ import annotations
@@ -54,9 +60,32 @@ _TICK_AT = np.array([i for i, f in enumerate(FIELDS) if f not in _TIMING])
 _TICK_COLS = np.array([R.INDEX[f] for f in FIELDS if f not in _TIMING])
 _TIMING_AT = np.array([FIELDS.index(f) for f in _TIMING])
 _TIMING_COLS = np.array(list(_TIMING.values()))
-HEADER = struct.Struct("<4sHHIH")
-MAGIC, VERSION = b"HILT", 1
+CDR_LE = b"\x00\x01\x00\x00"
+HEADER = struct.Struct("<4sII")
+"""CDR header, sequence number, number of samples."""
+SAMPLE_NAME, BATCH_NAME = "hil_msgs/msg/TelemetrySample", "hil_msgs/msg/TelemetryBatch"
+SAMPLE_SCHEMA = "".join(f"float32 {f}\n" for f in FIELDS)
+"""ros2msg text of one sample (every field float32; status and modes are small integers)."""
+BATCH_SCHEMA = (
+    "uint32 seq\n"
+    "hil_msgs/TelemetrySample[] samples\n"
+    "================================================================================\n"
+    "MSG: hil_msgs/TelemetrySample\n" + SAMPLE_SCHEMA
+)
+"""ros2msg text of one Zenoh telemetry payload (CDR: float32 members need no padding after the
+two uint32, so the samples are one packed float32 block)."""
 LOOPBACK = "tcp/127.0.0.1"
+
+
+def schema_description() -> dict:
+    """What ``hil/<rig>/schema/telemetry/loop`` answers."""
+    return {
+        "name": BATCH_NAME,
+        "encoding": "ros2msg",
+        "schema": BATCH_SCHEMA,
+        "message_encoding": "cdr",
+        "fields": list(FIELDS),
+    }
 
 
 def session_config(
@@ -123,7 +152,7 @@ class TelemetryPacker:
         return [self._payload()] if self._n else []
 
     def _payload(self) -> bytes:
-        head = HEADER.pack(MAGIC, VERSION, len(FIELDS), self.seq & 0xFFFFFFFF, self._n)
+        head = HEADER.pack(CDR_LE, self.seq & 0xFFFFFFFF, self._n)
         body = self._buf[: self._n].tobytes()
         self.seq += 1
         self._n = 0
@@ -132,11 +161,37 @@ class TelemetryPacker:
 
 def decode(payload: bytes) -> tuple[int, np.ndarray]:
     """(sequence number, structured array of the samples) of one telemetry payload."""
-    magic, version, nf, seq, n = HEADER.unpack_from(payload)
-    if magic != MAGIC or version != VERSION or nf != len(FIELDS):
-        raise ValueError(f"not a hil telemetry v{VERSION} payload ({magic!r}, v{version}, {nf})")
-    dt = np.dtype([(f, "<f4") for f in FIELDS])
-    return seq, np.frombuffer(payload, dtype=dt, count=n, offset=HEADER.size)
+    if len(payload) < HEADER.size:
+        raise ValueError(f"not a {BATCH_NAME} payload ({len(payload)} bytes)")
+    cdr, seq, n = HEADER.unpack_from(payload)
+    if cdr != CDR_LE or len(payload) != HEADER.size + n * SAMPLE_DTYPE.itemsize:
+        raise ValueError(f"not a {BATCH_NAME} payload (header {cdr!r}, {len(payload)} bytes)")
+    return seq, np.frombuffer(payload, dtype=SAMPLE_DTYPE, count=n, offset=HEADER.size)
+
+
+SAMPLE_DTYPE = np.dtype([(f, "<f4") for f in FIELDS])
+
+
+def open_session(connect: str, config_file=None):
+    """A client session to a rig's endpoint (loopback unless ``config_file`` says otherwise)."""
+    import zenoh
+
+    return zenoh.open(session_config(connect=connect, config_file=config_file))
+
+
+def query_status(session, rig_id: str, timeout_s: float = 2.0) -> dict:
+    """The rig's status queryable and liveliness token (``state: offline`` when none answers)."""
+    status = None
+    for reply in session.get(f"hil/{rig_id}/status", timeout=timeout_s):
+        if reply.ok is not None:
+            status = json.loads(reply.ok.payload.to_bytes())
+            break
+    alive = any(
+        r.ok is not None for r in session.liveliness().get(f"hil/{rig_id}/alive", timeout=timeout_s)
+    )
+    if status is None:
+        return {"rig_id": rig_id, "state": "offline", "alive": alive}
+    return status | {"rig_id": rig_id, "alive": alive}
 
 
 class TelemetryPublisher:
@@ -151,7 +206,13 @@ class TelemetryPublisher:
         self.status = dict(status)
         self.packer = TelemetryPacker(loop_rate_hz, cfg.rate_hz, cfg.batch)
         self._pub = self.session.declare_publisher(
-            f"{self.prefix}/telemetry/loop", congestion_control=zenoh.CongestionControl.DROP
+            f"{self.prefix}/telemetry/loop",
+            congestion_control=zenoh.CongestionControl.DROP,
+            encoding=zenoh.Encoding.APPLICATION_CDR.with_schema(BATCH_NAME),
+        )
+        self._schema = self.session.declare_queryable(
+            f"{self.prefix}/schema/telemetry/loop",
+            lambda q: q.reply(q.key_expr, json.dumps(schema_description())),
         )
         self._events = self.session.declare_publisher(
             f"{self.prefix}/events", congestion_control=zenoh.CongestionControl.DROP
