@@ -22,8 +22,9 @@ def _events(path):
             assert schema.name == "foxglove.Log" and schema.encoding == "jsonschema"
             assert channel.message_encoding == "json"
             m = json.loads(message.data)
-            t = m["timestamp"]["sec"] + m["timestamp"]["nsec"] * 1e-9
-            assert abs(message.log_time * 1e-9 - t) < 1e-9
+            t_ns = m["timestamp"]["sec"] * 10**9 + m["timestamp"]["nsec"]
+            assert message.log_time == t_ns
+            t = t_ns * 1e-9
             out.append((t, m["level"], m["message"]))
     return out
 
@@ -63,9 +64,23 @@ def test_a_fault_is_an_error_with_its_reason_on_the_timeline(tmp_path):
 
 
 def test_a_wall_clock_run_writes_its_events_through_the_recorder(tmp_path):
+    import time
+
     res, log = _run(tmp_path, "--realtime", "--no-fifo", "--rig", wall_clock_rig(tmp_path))
     assert res.exit_code == 0, res.output
-    assert [lvl for _t, lvl, _m in _events(log)] == [2, 2, 2]
+    events = _events(log)
+    assert [lvl for _t, lvl, _m in events] == [2, 2, 2]
+    # log times are Unix (a viewer shows the time of day), the messages' t is run time
+    topics, meta = read_run(log)
+    assert meta["run"]["log_times"].startswith("Unix")
+    tick0 = float(meta["clock"]["tick0_unix_s"])
+    assert abs(tick0 - time.time()) < 120
+    with open(log, "rb") as fh:
+        for _s, _c, m in make_reader(fh).iter_messages(topics=["/hil/tick"]):
+            t = topics["/hil/tick"]["t"][0]
+            assert m.log_time == int(round(t * 1e9)) + int(round(tick0 * 1e9))
+            break
+    assert abs(events[1][0] - (tick0 + topics["/hil/tick"]["t"][0])) < 2e-3  # loop started
 
 
 def test_a_controller_switch_is_a_warning_on_the_timeline(tmp_path):

@@ -73,6 +73,6 @@ def salvage_cmd(file, out_path, as_json):
     else:
         click.echo(
             f"{r['output']}: {r['ticks']} ticks ({r['messages']} messages) up to t = "
-            f"{r['last_log_time_s']} s "
+            f"{r['last_t_s']} s "
             f"(stopped by: {r['stopped_by']})"
         )

@@ -132,6 +132,9 @@ def run_metadata(req: RunRequest, n_ticks: int) -> dict[str, str]:
         "envelope_violations": "; ".join(check_envelope(req.profile, req.rig.spec.platform)),
         "allow_envelope": str(req.allow_envelope),
         "clock": "wall" if req.realtime else "virtual",
+        "log_times": (
+            "Unix: the clock record's tick0_unix_s + t" if req.realtime else "run time t (s)"
+        ),
     }
 
 

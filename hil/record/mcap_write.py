@@ -6,8 +6,10 @@ tick messages of the same seed are byte-identical). Messages are ros2msg schemas
 with CDR payloads (Foxglove plots them; encoding a whole block is
 one numpy structured-array copy, ~50x cheaper than JSON). Run metadata (rig file text, profile,
 controller, seed, package version, start time) is an MCAP metadata record named ``run``.
-Message log times are the rig's clock (virtual time on the software plant), so the same seed
-gives byte-identical payloads and times.
+Message log times are the rig's clock: run time on the software plant's virtual clock (so the
+same seed gives byte-identical payloads and times), Unix time (the wall-clock time of arming plus
+the run time) on a wall-clock run, so a viewer shows the time of day; the run metadata's
+``log_times`` says which. The messages' own ``t`` is run time in both.
 """
 
 from __future__ import annotations
@@ -165,11 +167,17 @@ class McapRunLog:
         )
         self._timing_channel = self.writer.register_channel(R.TIMING_TOPIC, "cdr", schema_id)
         self._tseq = 0
+        self.origin_ns = 0
         self.writer.add_metadata("run", metadata)
         self.messages = 0
         self._seq = 0
         self._closed = False
         self.failed: str | None = None
+
+    def set_time_origin(self, unix_s: float) -> None:
+        """Log times from now on: ``unix_s`` (the wall-clock time of run time 0) + run time.
+        Call before the first message (a wall-clock run's arming time)."""
+        self.origin_ns = int(round(unix_s * 1e9))
 
     def _fail(self, exc: OSError) -> R.LogWriteError:
         """Stop writing after a failed write (the writer's state is unknown): the ``.partial``
@@ -200,7 +208,7 @@ class McapRunLog:
         if self.failed:
             return
         try:
-            times = np.rint(block[:, 0] * 1e9).astype(np.int64).tolist()
+            times = (np.rint(block[:, 0] * 1e9).astype(np.int64) + self.origin_ns).tolist()
             payload = self._timing.encode(block)
             size = self._timing.dtype.itemsize
             add, ch, seq = self.writer.add_message, self._timing_channel, self._tseq
@@ -211,7 +219,7 @@ class McapRunLog:
             raise self._fail(exc) from None
 
     def _consume(self, block: np.ndarray) -> None:
-        times = np.rint(block[:, R.T] * 1e9).astype(np.int64).tolist()
+        times = (np.rint(block[:, R.T] * 1e9).astype(np.int64) + self.origin_ns).tolist()
         n = len(times)
         for enc, channel_id in self._topics:
             payload = enc.encode(block)
@@ -235,7 +243,7 @@ class McapRunLog:
 
     def add_events(self, events: list[dict]) -> None:
         """Run events as ``/hil/events`` messages of schema foxglove.Log (JSON), log time = the
-        event's run time, and as the ``events`` metadata record. Each event: ``t`` (s), ``level``
+        event's run time (+ the time origin), and as the ``events`` metadata record. Each event: ``t`` (s), ``level``
         (debug / info / warning / error / fatal), ``message``, optionally ``axis``."""
         if self.failed:
             return
@@ -247,7 +255,7 @@ class McapRunLog:
             )
             channel = self.writer.register_channel(R.EVENTS_TOPIC, "json", schema_id)
             for i, e in enumerate(sorted(events, key=lambda e: e["t"])):
-                t_ns = max(0, int(round(float(e["t"]) * 1e9)))
+                t_ns = max(0, int(round(float(e["t"]) * 1e9))) + self.origin_ns
                 axis = e.get("axis")
                 msg = {
                     "timestamp": {"sec": t_ns // 10**9, "nsec": t_ns % 10**9},

@@ -363,12 +363,14 @@ def _record(
         # closed, the rest (the safe-stop row has no timing)
         ready = written if closed else min(written, twritten)
         if read < ready:
-            if not anchored and h[H_CLOCK]:
+            if not anchored and h[H_CLOCK]:  # set at arming, before the first row
+                log.set_time_origin(float(h[H_CLOCK]))
                 log.add_metadata(
                     "clock",
                     {
                         "tick0_unix_s": repr(float(h[H_CLOCK])),
                         "tick_time": "t = tick * period since tick 0",
+                        "log_times": "Unix: tick0_unix_s + t",
                     },
                 )
                 anchored = True

@@ -9,6 +9,7 @@ metadata record says where they came from and how many messages survived.
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 from mcap.records import Channel, Message, Metadata, Schema
@@ -33,7 +34,7 @@ def default_output(partial: Path) -> Path:
 
 def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
     """Copy what is readable; returns {"output", "messages" (every topic), "ticks" (of
-    ``/hil/tick``), "last_log_time_s" (the last tick's), "stopped_by"}."""
+    ``/hil/tick``), "last_t_s" (the last tick's run time), "stopped_by"}."""
     src = Path(partial)
     dst = Path(out) if out else default_output(src)
     try:
@@ -80,7 +81,7 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
                     n += 1
                     if record.channel_id == tick_channel:
                         ticks += 1
-                        last_t = record.log_time
+                        last_t = struct.unpack_from("<d", record.data, 4)[0]  # t, after CDR
                 elif isinstance(record, Metadata):
                     writer.add_metadata(record.name, dict(record.metadata))
         except Exception as exc:  # noqa: BLE001 - the damage ends the readable part
@@ -99,6 +100,6 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
         "output": str(dst),
         "messages": n,
         "ticks": ticks,
-        "last_log_time_s": last_t / 1e9 if last_t is not None else None,
+        "last_t_s": last_t,
         "stopped_by": stopped,
     }
