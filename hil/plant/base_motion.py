@@ -13,8 +13,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.signal import butter, sosfiltfilt
 
 TABLE_DT = 1e-3
 """Sample interval of the tables (s); the plant interpolates linearly between samples."""
@@ -90,6 +88,9 @@ def recorded_table(
     """A recorded trajectory (strictly increasing times, any spacing) resampled by a cubic
     spline, optionally low-pass filtered (zero-phase Butterworth, 4th order) before it is
     differentiated, taken relative to its first sample and tapered at both ends."""
+    from scipy.interpolate import CubicSpline  # here: 0.6 s of imports a sine profile skips
+    from scipy.signal import butter, sosfiltfilt
+
     dt = TABLE_DT / _FINE
     t = np.arange(int(math.floor((time_s[-1] - time_s[0]) / dt)) + 1) * dt
     pos = CubicSpline(time_s - time_s[0], value)(t)
