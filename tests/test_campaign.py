@@ -252,6 +252,27 @@ def test_report_has_the_thesis_table_traces_and_bars(small_campaign):
     assert res.exit_code == 0 and "report.html" in res.output
 
 
+def test_each_row_keeps_the_report_trace_its_log_holds(small_campaign):
+    # the report draws the rows' traces, not the logs: they must be the log's samples (every
+    # 2nd tick of the 5 s after settling; 4 significant digits: 1e-3 relative)
+    import numpy as np
+
+    from hil.campaign.report import load_rows
+    from hil.record.mcap_read import read_run
+
+    _path, out, _ = small_campaign
+    _camp, rows = load_rows(out)
+    r = next(r for r in rows if r["status"] == "ok")
+    trace = r["error_trace"]
+    ticks = read_run(out / r["mcap"])[0]["/hil/tick"]
+    t = ticks["t"] - ticks["t"][0]
+    sel = (t >= r["settle_s"] - 1e-9) & (t < r["settle_s"] + 5.0 - 1e-9)
+    e = ticks[f"{r['axis']}_stabilization_error"][sel][(np.flatnonzero(sel) % 2) == 0] * 1e6
+    assert len(trace["error_urad"]) == len(e) > 100
+    np.testing.assert_allclose(trace["t_s"], t[sel][(np.flatnonzero(sel) % 2) == 0], atol=1e-6)
+    np.testing.assert_allclose(trace["error_urad"], e, rtol=1e-3, atol=1e-9)
+
+
 def test_ctrl_c_on_a_sequential_campaign_records_the_run_as_aborted_and_stops(
     tmp_path, monkeypatch
 ):

@@ -16,16 +16,17 @@ import io
 import json
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from hil.control.names import CONTROLLER_NAMES
-from hil.campaign.runner import read_results
+from hil.campaign.runner import REPORT_TRACE_S, read_results
 from hil.record.mcap_read import read_run
 from hil.record.layout import TICK_TOPIC
 from hil.thesis import REFERENCE_TITLES
 
-TRACE_S = 5.0
+TRACE_S = REPORT_TRACE_S
 AXIS_NAMES = {"az": "Azimuth", "el": "Elevation"}
 THESIS_ORDER = ("sdf-lqr", "accel-loop", "lte", "standard")
 
@@ -185,7 +186,8 @@ def bar_chart(axis: str, data: dict, ref_title: str | None) -> bytes:
     )
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.09, top=0.91)  # fixed: tight_layout
+    # measured every tick label first and cost more than the drawing
     out = _fig_bytes(fig)
     plt.close(fig)
     return out
@@ -198,25 +200,35 @@ def trace_figure(out_dir: Path, axis: str, controller: str, runs: list[dict]) ->
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(runs), 1, figsize=(8, 1.6 * len(runs) + 0.6), squeeze=False)
+    height = 1.6 * len(runs) + 0.6
+    fig, axes = plt.subplots(len(runs), 1, figsize=(8, height), squeeze=False)
     for panel, r in zip(axes[:, 0], runs):
-        try:
-            ticks = read_run(out_dir / r["mcap"])[0][TICK_TOPIC]
-        except Exception as exc:  # noqa: BLE001 - a damaged log is named, not drawn
-            panel.set_title(
-                f"{r['profile']}: log {r['mcap']} cannot be read ({type(exc).__name__})", fontsize=9
-            )
-            continue
-        t = ticks["t"] - ticks["t"][0]
-        e = ticks[f"{axis}_stabilization_error"]
-        sel = (t >= r["settle_s"]) & (t < r["settle_s"] + TRACE_S)
-        panel.plot(t[sel], (e[sel] - e[t >= r["settle_s"]].mean()) * 1e6, lw=0.7)
+        trace = r.get("error_trace") or {}
+        if trace.get("from_first_row"):  # kept by the run (every 2nd tick of the window)
+            t, e_urad = np.asarray(trace["t_s"]), np.asarray(trace["error_urad"])
+        else:  # an older campaign folder: from the log
+            try:
+                ticks = read_run(out_dir / r["mcap"])[0][TICK_TOPIC]
+            except Exception as exc:  # noqa: BLE001 - a damaged log is named, not drawn
+                panel.set_title(
+                    f"{r['profile']}: log {r['mcap']} cannot be read ({type(exc).__name__})",
+                    fontsize=9,
+                )
+                continue
+            t = ticks["t"] - ticks["t"][0]
+            e_urad = ticks[f"{axis}_stabilization_error"] * 1e6
+            sel = (t >= r["settle_s"]) & (t < r["settle_s"] + TRACE_S)
+            t, e_urad = t[sel], e_urad[sel]
+        panel.plot(t, e_urad - (e_urad.mean() if len(e_urad) else 0.0), lw=0.7)
         panel.set_ylabel("urad")
         panel.set_title(f"{r['profile']}: std {r['stabilization_std_urad']:.1f} urad", fontsize=9)
         panel.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time, s")
     fig.suptitle(f"{AXIS_NAMES.get(axis, axis)}, {controller}: stabilization error", fontsize=10)
-    fig.tight_layout()
+    # fixed margins in inches (tight_layout measured every tick label first: 40 % of the time)
+    fig.subplots_adjust(
+        left=0.09, right=0.98, bottom=0.5 / height, top=1 - 0.6 / height, hspace=0.55
+    )
     out = _fig_bytes(fig)
     plt.close(fig)
     return out
@@ -246,7 +258,7 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
     camp, rows = load_rows(out)
     ref_title = REFERENCE_TITLES.get(camp.get("reference") or "")
     data = collect(rows)
-    images: list[tuple[str, str, bytes]] = []  # (file name, caption, png)
+    images: list[tuple[str, str, Any]] = []  # (file name, caption, png or (function, args))
     lines = [
         f"# Campaign {_text(camp['name'])}",
         "",
@@ -280,7 +292,7 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
                 (
                     name,
                     f"{AXIS_NAMES.get(axis, axis)}: error by controller and frequency",
-                    bar_chart(axis, a, ref_title),
+                    (bar_chart, (axis, a, ref_title)),
                 )
             )
             lines += [f"![{name}](report/{name})", ""]
@@ -332,7 +344,7 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
         runs.sort(key=lambda r: (r.get("frequency_hz") or 0.0, r["profile"], r["seed"]))
         name = f"traces-{_slug(axis)}-{_slug(ctl)}.png"
         images.append(
-            (name, f"{AXIS_NAMES.get(axis, axis)}, {ctl}", trace_figure(out, axis, ctl, runs))
+            (name, f"{AXIS_NAMES.get(axis, axis)}, {ctl}", (trace_figure, (out, axis, ctl, runs)))
         )
         lines += [f"![{name}](report/{name})", ""]
     ident = sorted((out / "identify").glob("*.png")) if (out / "identify").is_dir() else []
@@ -341,6 +353,7 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
         for p in ident:
             images.append((p.name, _text(p.stem), p.read_bytes()))
             lines += [f"![{p.name}](report/{p.name})", ""]
+    images = _rendered(images)
     if fmt == "md":
         (out / "report").mkdir(exist_ok=True)
         for name, _cap, png in images:
@@ -351,6 +364,47 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
     path = out / "report.html"
     path.write_text(_html(lines, {n: png for n, _c, png in images}))
     return path
+
+
+def _draw(job) -> bytes:
+    fn, args = job
+    return fn(*args)
+
+
+def _rendered(images: list) -> list[tuple[str, str, bytes]]:
+    """Draw the figures still to draw (``(function, args)`` in place of the PNG), on up to two
+    forked processes (matplotlib imported once, before the fork): the figures are independent,
+    and drawing them was most of the report's time on one core."""
+    import os
+
+    todo = [i for i, (_n, _c, png) in enumerate(images) if not isinstance(png, bytes)]
+    jobs = [images[i][2] for i in todo]
+    workers = min(2, os.cpu_count() or 1, len(jobs))
+    pngs: list[bytes]
+    if workers > 1 and "fork" in _start_methods():
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401 - imported once, inherited by the forks
+
+        ctx = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            pngs = list(pool.map(_draw, jobs))
+    else:
+        pngs = [_draw(j) for j in jobs]
+    out = list(images)
+    for i, png in zip(todo, pngs):
+        out[i] = (images[i][0], images[i][1], png)
+    return out
+
+
+def _start_methods() -> list[str]:
+    import multiprocessing
+
+    return multiprocessing.get_all_start_methods()
 
 
 def _html(md_lines: list[str], images: dict[str, bytes]) -> str:

@@ -38,6 +38,10 @@ from hil.campaign.spec import CampaignRun, CheckedCampaign, file_digest, referen
 from hil.thesis import thesis_value
 from hil.config.validation import ConfigError
 
+REPORT_TRACE_S = 5.0
+"""Seconds of stabilization error after settling that each run keeps for the report's trace
+figures (Figs 3.31-3.46), in its row: the report draws them without reading the MCAP logs."""
+
 RESULTS_JSON = "results.json"
 RESULTS_CSV = "results.csv"
 CSV_FIELDS = (
@@ -131,6 +135,7 @@ def execute_run(
             log_path=mcap,
             allow_envelope=run.allow_envelope,
             log_mode=run.log,
+            report_trace_s=REPORT_TRACE_S,
         )
         result = run_test(req)
         row |= {

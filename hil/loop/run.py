@@ -20,7 +20,7 @@ from hil.loop.fused_loop import FusedLoop
 from hil.record.mcap_write import PARTIAL_SUFFIX, McapRunLog
 from hil.config.envelope import EnvelopeExceeded, check_envelope
 from hil.record.metrics import StabilizationMetric
-from hil.record.summary_log import RunSummaryLog
+from hil.record.summary_log import ErrorWindow, RunSummaryLog
 from hil.config.faults import FaultPlan
 from hil.config.profiles import DisturbanceProfile, runs_dir
 from hil.rig.factory import build_rig
@@ -54,6 +54,7 @@ class RunRequest:
     log_mode: str = (
         "full"  # full: the MCAP log; summary: metadata and a decimated error trace; none
     )
+    report_trace_s: float = 0.0  # > 0: also keep that long an error trace after settling
 
     def __post_init__(self) -> None:
         if self.axis not in ("az", "el"):
@@ -275,10 +276,15 @@ def run_test(req: RunRequest) -> RunResult:
     # on the wall clock the loop thread only puts rows into the recorder's rings: the log and
     # the figure of merit are computed on the recorder's side, never periodically on the loop's
     recorder = log if isinstance(log, RecorderClient) else None
+    window: list = (
+        [ErrorWindow(req.axis, req.settle_s, req.report_trace_s)]
+        if req.report_trace_s > 0 and full_log and recorder is None
+        else []
+    )
     stream = (
         R.RecordStream([], storage=recorder)
         if recorder is not None
-        else R.RecordStream([log, metric], timing=[log])  # type: ignore[list-item]
+        else R.RecordStream([log, metric, *window], timing=[log])  # type: ignore[list-item]
     )
     scheduler = Scheduler(
         rig,
@@ -391,6 +397,8 @@ def run_test(req: RunRequest) -> RunResult:
         | (
             {"error_trace": log.error_trace()}
             if isinstance(log, RunSummaryLog) and log.trace
+            else {"error_trace": window[0].trace()}
+            if window
             else {}
         ),
     )

@@ -58,3 +58,44 @@ class RunSummaryLog:
         t = np.concatenate(self._t) if self._t else np.zeros(0)
         e = np.concatenate(self._err) if self._err else np.zeros(0)
         return {"t_s": [round(float(x), 6) for x in t], "error_urad": [float(x) for x in e]}
+
+
+class ErrorWindow:
+    """The tested axis's stabilization error over ``length_s`` from ``start_s`` after the first
+    row, every ``every``-th tick: what a campaign report's trace figure draws, kept as the run
+    goes so the report need not read the whole MCAP log back. A record-stream consumer."""
+
+    def __init__(self, axis: str, start_s: float, length_s: float, every: int = 2) -> None:
+        self._col = R.INDEX[f"{axis}_stabilization_error"]
+        self.start_s, self.length_s, self.every = start_s, length_s, every
+        self._t0: float | None = None
+        self._seen = 0
+        self._t: list[np.ndarray] = []
+        self._err: list[np.ndarray] = []
+
+    def consume(self, block: np.ndarray) -> None:
+        if not len(block):
+            return
+        if self._t0 is None:
+            self._t0 = float(block[0, R.T])
+        first = (-self._seen) % self.every
+        self._seen += len(block)
+        rows = block[first :: self.every]
+        rel = rows[:, R.T] - self._t0
+        sel = (rel >= self.start_s - 1e-9) & (rel < self.start_s + self.length_s - 1e-9)
+        if sel.any():
+            self._t.append(rel[sel])
+            self._err.append(rows[sel, self._col] * 1e6)
+
+    def close(self) -> None:
+        pass
+
+    def trace(self) -> dict:
+        """{"t_s": time since the first row, "error_urad": ...} (4 significant digits)."""
+        t = np.concatenate(self._t) if self._t else np.zeros(0)
+        e = np.concatenate(self._err) if self._err else np.zeros(0)
+        return {
+            "t_s": [round(float(x), 6) for x in t],
+            "error_urad": [float(f"{x:.4g}") for x in e],
+            "from_first_row": True,
+        }
