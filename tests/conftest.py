@@ -33,12 +33,20 @@ def wall_clock_rig(folder: Path, *tables: str, name: str = "wall-clock.toml") ->
 
 def pytest_configure(config):
     """Default outputs (logs of runs without --log, campaign folders, plots) go to a folder of
-    the session's, not the checkout's runs/; subprocesses inherit it."""
+    the session's, not the checkout's runs/; subprocesses inherit it. The numba kernels are
+    compiled (or loaded) once here."""
     import os
     import tempfile
 
     if "HIL_RUNS" not in os.environ:
         os.environ["HIL_RUNS"] = tempfile.mkdtemp(prefix="hil-test-runs-")
+    # the kernels' "compiled here" marker in a folder of the session's (not the user's cache),
+    # written now: commands under test then print no first-run announcement
+    # (tests/test_cli_startup.py checks the announcement with a folder of its own)
+    os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="hil-test-cache-")
+    from hil.loop.kernels import compile_kernels
+
+    compile_kernels()
 
 
 @pytest.fixture(scope="session")

@@ -145,3 +145,23 @@ def test_monitor_json_without_once_streams_json_lines():
     assert all(
         x["status"]["state"] == "offline" and x["az"]["error_std_urad"] is None for x in lines
     )
+
+
+def test_the_first_run_announces_the_kernel_compile_once(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
+    argv = [sys.executable, "-m", "hil.cli", "run", "--axis", "az", "--profile", "yaw-1hz"]
+    argv += ["--duration", "1.5", "--log", str(tmp_path / "r.mcap")]
+    first = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert first.returncode == 0, first.stderr
+    lines = first.stderr.splitlines()
+    assert lines[0] == "compiling kernels, first run only, ~60 s ..."
+    assert lines[1].startswith("kernels ready (")
+    again = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0 and "compiling" not in again.stderr
+    assert list((tmp_path / "cache" / "hil").glob("kernels-*.ok"))

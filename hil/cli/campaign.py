@@ -220,6 +220,10 @@ def campaign_cmd(
         finally:
             hil_stop.flag_only()
 
+    from hil.loop.kernels import ensure_compiled
+
+    if executor in ("local", "dask-local"):  # first: the workers then load them from the cache
+        ensure_compiled(lambda line: console.print(line, highlight=False))
     display = _Display(console, jobs)
     t0 = time.perf_counter()
     code = 0

@@ -106,6 +106,9 @@ def run(
         raise
     except ValueError as exc:
         fail(f"hil run: {exc}")
+    from hil.loop.kernels import ensure_compiled
+
+    ensure_compiled(lambda line: click.echo(line, err=True))
     try:
         result = run_test(req)
     except LoopFault as exc:

@@ -1,0 +1,81 @@
+"""The compiled (numba) kernels of the plant, sensing, filters and safety check: compiled once,
+announced, before the first run that needs them, instead of silently inside its first tick.
+
+numba caches each kernel next to its module (``cache=True``); a cold cache costs ~60 s of
+compilation on a 2-core machine. :func:`kernels_ready` says whether this package's kernels,
+as they are now, were compiled here before (a marker keyed by the kernel modules' source, the
+numba and Python versions, under the user's cache folder); :func:`compile_kernels` compiles
+them all by two short software-plant runs in virtual time (the 1 kHz and the 5 kHz estimator
+paths, no log) and writes the marker.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import time
+from pathlib import Path
+
+KERNEL_MODULES = (
+    "hil/plant/dynamics.py",
+    "hil/estimation/sensing.py",
+    "hil/estimation/kalman.py",
+    "hil/loop/safety.py",
+)
+ANNOUNCEMENT = "compiling kernels, first run only, ~60 s ..."
+
+
+def _marker() -> Path:
+    import numba
+
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256(f"{numba.__version__} {sys.version}".encode())
+    for rel in KERNEL_MODULES:
+        h.update((root / rel).read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "hil"
+    return base / f"kernels-{h.hexdigest()[:16]}.ok"
+
+
+def kernels_ready() -> bool:
+    try:
+        return _marker().is_file()
+    except OSError:
+        return False
+
+
+def compile_kernels() -> float:
+    """Compile (or load) every kernel a simulated run uses; seconds it took."""
+    from hil.config.profiles import find_profile, profiles_dir
+    from hil.config.rigfile import load_rig
+    from hil.loop.run import RunRequest, run_test
+
+    t0 = time.perf_counter()
+    for rig in ("simulated.toml", "simulated-5khz.toml"):
+        req = RunRequest(
+            rig=load_rig(profiles_dir() / "rigs" / rig),
+            profile=find_profile("yaw-1hz"),
+            axis="az",
+            duration_s=0.01,
+            settle_s=0.0,
+            log_mode="none",
+        )
+        run_test(req)
+    seconds = time.perf_counter() - t0
+    try:
+        marker = _marker()
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.write_text(f"compiled in {seconds:.1f} s\n")
+    except OSError:
+        pass  # no writable cache folder: announced again next time, compiled by numba's cache
+    return seconds
+
+
+def ensure_compiled(say) -> None:
+    """Compile the kernels first if they were not compiled here yet, saying so with ``say``
+    (one line before, one after)."""
+    if kernels_ready():
+        return
+    say(ANNOUNCEMENT)
+    seconds = compile_kernels()
+    say(f"kernels ready ({seconds:.0f} s; cached for the next runs)")
