@@ -165,3 +165,56 @@ def test_the_first_run_announces_the_kernel_compile_once(tmp_path):
     again = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "compiling" not in again.stderr
     assert list((tmp_path / "cache" / "hil").glob("kernels-*.ok"))
+
+
+def _on_a_terminal(argv, timeout_s=300.0) -> tuple[int, str]:
+    """Run ``hil ARGV`` with stdout and stderr on a pseudo-terminal, as an operator would;
+    (exit code, everything it showed)."""
+    import os
+    import pty
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import ROOT
+
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hil.cli", *argv], cwd=ROOT, stdout=slave, stderr=slave
+    )
+    os.close(slave)
+    shown = b""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:  # the child closed the terminal
+            break
+        if not chunk:
+            break
+        shown += chunk
+    os.close(master)
+    return proc.wait(timeout=60), shown.decode(errors="replace")
+
+
+def test_long_commands_show_progress_on_a_terminal_only(tmp_path):
+    code, shown = _on_a_terminal(
+        ["identify", "noise", "--duration", "4", "--out", str(tmp_path / "n")]
+    )
+    assert code == 0, shown
+    assert "identify noise: 4 s at rest" in shown  # the spinner's label, while it works
+    assert "Ljung-Box" in shown  # then the result
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    piped = subprocess.run(
+        [sys.executable, "-m", "hil.cli", "identify", "noise", "--duration", "4"]
+        + ["--out", str(tmp_path / "m")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert piped.returncode == 0 and "at rest" not in piped.stderr  # a script: the result only

@@ -32,6 +32,13 @@ def bench_realtime(duration, no_fifo, controller, rig_path, as_json):
     MCAP log in its recorder process) paced by the wall clock: lateness p50/p99/p99.9/max,
     compute time p50/p99, overruns per 10^4 ticks."""
     rig = rig_or_exit(rig_path)
+    # one line, not a live display: a refreshing progress bar would share the loop's process
+    if sys.stderr.isatty():  # for the operator; a script gets the figures (or one line) alone
+        click.echo(
+            f"bench realtime: {duration:g} s of the loop on the wall clock at "
+            f"{rig.spec.loop.rate_hz:g} Hz; figures at the end (~{duration + 3:g} s)",
+            err=True,
+        )
     with tempfile.TemporaryDirectory() as tmp:
         req = RunRequest(
             rig=rig,

@@ -11,7 +11,7 @@ from pathlib import Path
 import click
 
 from hil.cli import options as opt
-from hil.cli.common import fail
+from hil.cli.common import fail, working
 from rich.console import Console
 from rich.progress import (
     BarColumn,
@@ -263,7 +263,8 @@ def campaign_cmd(
     if make_report:
         from hil.campaign.report import write_report
 
-        report_path = write_report(out, "md")
+        with working("report: tables and figures"):
+            report_path = write_report(out, "md")
         summary["report"] = str(report_path)
     if as_json:
         click.echo(json.dumps({"summary": summary, "runs": rows}, default=str))
@@ -294,7 +295,8 @@ def report_cmd(out_dir, fmt, as_json):
     from hil.campaign.report import write_report
 
     try:
-        path = write_report(out_dir, fmt)
+        with working(f"hil report {out_dir}: tables and figures"):
+            path = write_report(out_dir, fmt)
     except (FileNotFoundError, ConfigError) as exc:
         message = f"{out_dir}: {exc}" if isinstance(exc, FileNotFoundError) else str(exc)
         fail(message, file=str(out_dir))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 from pathlib import Path
 
@@ -53,3 +54,26 @@ def rig_or_exit(rig_path: Path | None):
         return load_rig(rig_path or default_rig_path())
     except ConfigError as exc:
         fail(str(exc))
+
+
+@contextlib.contextmanager
+def working(label: str, total: int | None = None):
+    """Progress on stderr for a command that works for seconds: on a terminal a spinner (a bar
+    over ``total`` steps) with the elapsed time, gone when done (transient), so an error is
+    still the command's one line; nothing when stderr is not a terminal. Yields the
+    function that marks one step done."""
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    if not console.is_terminal:  # a script or a log file: the result (or the one line) alone
+        yield lambda: None
+        return
+    from rich import progress as rp
+
+    columns = [rp.SpinnerColumn(), rp.TextColumn("{task.description}")]
+    if total:
+        columns += [rp.BarColumn(), rp.MofNCompleteColumn()]
+    columns.append(rp.TimeElapsedColumn())
+    with rp.Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task(label, total=total)
+        yield lambda: bar.advance(task)

@@ -15,10 +15,7 @@ from hil.estimation.filter_analysis import (
 )
 from hil.loop.run import CONTROLLERS
 from hil.cli import options as opt
-from hil.cli.common import (
-    fail,
-    rig_or_exit,
-)
+from hil.cli.common import fail, rig_or_exit, working
 
 
 @click.command()
@@ -66,15 +63,17 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
             tuned = []  # (table, axis, what tune reports)
             updates = []  # (table, axis, the table fields the tuning changed): what --write writes
             if tune:
-                for ax in axes:
-                    for name in names or TUNABLE:
-                        if missing_table(spec, name):
-                            continue
+                jobs = [
+                    (a, n) for a in axes for n in names or TUNABLE if not missing_table(spec, n)
+                ]
+                with working(f"hil design --tune: {len(jobs)} designs", len(jobs)) as done:
+                    for ax, name in jobs:
                         table = CONTROLLER_TABLES[name]
                         result, new_spec = tune_one(spec, ax, name, pm, gm, evaluations)
                         tuned.append((table, ax, result))
                         updates.append((table, ax, changed_fields(spec, new_spec, table, ax)))
                         spec = new_spec
+                        done()
             rows = design_report(spec, axes, names)
             for r in rows:
                 r["tuned"] = next(
