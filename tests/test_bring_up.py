@@ -1,0 +1,30 @@
+"""``docs/bench-bring-up.md`` on ``bench-sim.toml``: every command of the guide, verbatim, by
+``tools/bring_up_check.py`` (the ones that take minutes - ``design --tune`` and the 40-run
+campaign - are left out here; the closing note of issue 17 shows the whole sequence's run)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from tests.conftest import ROOT
+
+
+def test_every_bring_up_command_runs_on_bench_sim():
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "bring_up_check.py"), "--skip-long", "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    out = json.loads(res.stdout)
+    assert res.returncode == 0 and out["failed"] == 0, out["results"]
+    ran = [r for r in out["results"] if r["exit"] == 0 and r["last"] != "(set)"]
+    commands = " | ".join(r["command"] for r in ran)
+    for step in ("hil check", "identify noise", "identify sweep", "identify friction"):
+        assert step in commands
+    assert "hil run" in commands and "smoke.toml" in commands
+    skipped = [r["command"] for r in out["results"] if r["exit"] is None]
+    assert len(skipped) == 2 and all("--tune" in c or "thesis-experiment" in c for c in skipped)
