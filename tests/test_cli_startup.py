@@ -113,6 +113,9 @@ def test_no_command_prints_a_traceback_on_a_bad_argument_or_a_missing_file(tmp_p
         ["bench", "realtime", "--duration", "-5"],
         ["monitor", "--duration", "x"],
         ["profiles", "--bogus"],
+        ["bridge", "foxglove", "--port", "70000"],
+        ["bridge", "foxglove", "--config", missing],
+        ["abort", "--config", missing],
     ]
     for args in cases:
         res = CliRunner().invoke(main, args)

@@ -158,7 +158,7 @@ def bridge_group():
 @click.option(
     "--allow-remote", is_flag=True, help="Allow a --host other than loopback (no authentication)."
 )
-@click.option("--duration", type=float, default=None, help="Stop after S seconds.")
+@opt.number("--duration", 0.0, None, None, "Stop after S seconds.", low_open=True)
 def bridge_foxglove_cmd(rig_id, connect, config_file, host, port, allow_remote, duration):
     """Foxglove WebSocket server for a rig's live telemetry, status and events: in Foxglove,
     "Open connection" -> Foxglove WebSocket -> ws://localhost:PORT (layout:
