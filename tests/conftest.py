@@ -18,6 +18,15 @@ loop that is really blocked (the failures they guard against block for seconds).
 its own ``[safety]`` keys after this text."""
 
 
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def wall_clock_rig_text(*tables: str) -> str:
     """simulated.toml's text with :data:`WALL_CLOCK_SAFETY`; ``tables``: more keys of the
     ``[safety]`` table first (lines without a header), then other tables."""

@@ -19,15 +19,9 @@ from click.testing import CliRunner
 
 from hil.cli.main import main
 from hil.record.telemetry import FIELDS, open_session
-from tests.conftest import HIL, PIPES, hil_process, wall_clock_rig
+from tests.conftest import HIL, PIPES, free_port, hil_process, wall_clock_rig
 
 websockets = pytest.importorskip("websockets")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _dtype_from_ros2msg(text: str) -> np.dtype:
@@ -81,7 +75,7 @@ async def _read_channel(url: str, topic: str, seconds: float):
 
 @pytest.mark.realtime
 def test_a_foxglove_client_sees_the_run_live(tmp_path):
-    port, ws_port = _free_port(), _free_port()
+    port, ws_port = free_port(), free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     rig = wall_clock_rig(
         tmp_path, f'\n[telemetry]\nenabled = true\nrig_id = "fx"\nlisten = "{endpoint}"\n'
@@ -144,10 +138,10 @@ def test_the_bridge_refuses_a_non_loopback_bind_unless_allowed():
 
 
 def test_the_bridge_with_allow_remote_binds_where_told():
-    port = _free_port()
+    port = free_port()
     proc = hil_process(
         "bridge foxglove --rig-id nobody --connect",
-        f"tcp/127.0.0.1:{_free_port()}",
+        f"tcp/127.0.0.1:{free_port()}",
         "--host 0.0.0.0 --allow-remote --port",
         port,
         "--duration 3",
@@ -178,7 +172,7 @@ def test_a_taken_port_is_one_line_and_exit_2():
 
 @pytest.mark.realtime
 def test_the_telemetry_schema_is_fetched_from_the_rig_and_decodes_its_payloads(tmp_path):
-    port = _free_port()
+    port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     rig = wall_clock_rig(
         tmp_path, f'\n[telemetry]\nenabled = true\nrig_id = "sch"\nlisten = "{endpoint}"\n'

@@ -17,13 +17,7 @@ from hil.cli.common import (
 
 @click.command("monitor")
 @opt.rig_id()
-@click.option(
-    "--connect",
-    default="tcp/127.0.0.1:7447",
-    show_default=True,
-    help="The rig's endpoint (loopback unless --config says otherwise).",
-)
-@opt.zenoh_config(False, "A Zenoh JSON5 config file (replaces the loopback defaults).")
+@opt.rig_endpoint()
 @click.option("--once", is_flag=True, help="One status snapshot, then exit.")
 @opt.as_json(
     "With --once: one status object. Without: JSON Lines, one object per update (status, "
@@ -138,13 +132,7 @@ def bridge_group():
 
 @bridge_group.command("foxglove")
 @opt.rig_id()
-@click.option(
-    "--connect",
-    default="tcp/127.0.0.1:7447",
-    show_default=True,
-    help="The rig's endpoint (loopback unless --config says otherwise).",
-)
-@opt.zenoh_config(False, "A Zenoh JSON5 config file (replaces the loopback defaults).")
+@opt.rig_endpoint()
 @click.option(
     "--host", default="127.0.0.1", show_default=True, help="Address the WebSocket server binds."
 )

@@ -73,3 +73,18 @@ def zenoh_config(required: bool, help: str) -> Any:
     return click.option(
         "--config", "config_file", type=EXISTING_FILE, required=required, default=None, help=help
     )
+
+
+def rig_endpoint() -> Any:
+    """``--connect ENDPOINT`` and ``--config FILE``: how a client reaches a rig over Zenoh."""
+
+    def both(f: Any) -> Any:
+        f = zenoh_config(False, "A Zenoh JSON5 config file (replaces the loopback defaults).")(f)
+        return click.option(
+            "--connect",
+            default="tcp/127.0.0.1:7447",
+            show_default=True,
+            help="The rig's endpoint (loopback unless --config says otherwise).",
+        )(f)
+
+    return both
