@@ -42,3 +42,31 @@ def test_ljung_box_equals_the_reference_implementation():
     q, p = ljung_box(y, 20)
     assert q == pytest.approx(1192.715405813644, rel=1e-9)
     assert p == pytest.approx(2.701044424344687e-240, rel=1e-6)
+
+
+def test_no_dependency_pulls_pandas_or_statsmodels():
+    # the package's requirements, followed through the installed metadata (markers evaluated,
+    # extras not taken): statsmodels was dropped, and nothing else brings pandas (~150 MB)
+    import importlib.metadata as md
+    import re
+
+    from packaging.requirements import Requirement
+
+    seen: set[str] = set()
+    todo = ["hil-gimbal"]
+    while todo:
+        name = todo.pop()
+        key = re.sub(r"[-_.]+", "-", name).lower()
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            reqs = md.requires(name) or []
+        except md.PackageNotFoundError:
+            continue
+        for text in reqs:
+            req = Requirement(text)
+            if req.marker is None or req.marker.evaluate({"extra": ""}):
+                todo.append(req.name)
+    assert "numpy" in seen and "eclipse-zenoh" in seen and "foxglove-sdk" in seen
+    assert not {"pandas", "statsmodels"} & seen, sorted(seen)
