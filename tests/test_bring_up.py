@@ -28,3 +28,21 @@ def test_every_bring_up_command_runs_on_bench_sim():
     assert "hil run" in commands and "smoke.toml" in commands
     skipped = [r["command"] for r in out["results"] if r["exit"] is None]
     assert len(skipped) == 2 and all("--tune" in c or "thesis-experiment" in c for c in skipped)
+
+
+def test_rig_new_writes_a_checked_copy_and_never_overwrites(tmp_path):
+    from click.testing import CliRunner
+
+    from hil.cli.main import main
+
+    out = tmp_path / "mine.toml"
+    res = CliRunner().invoke(main, ["rig", "new", "--from", "bench-sim", str(out)])
+    assert res.exit_code == 0, res.output
+    text = out.read_text()
+    assert text.startswith("# Your rig file, from bench-sim.toml")
+    assert text.endswith((ROOT / "profiles" / "rigs" / "bench-sim.toml").read_text())
+    again = CliRunner().invoke(main, ["rig", "new", str(out)])
+    assert again.exit_code == 2 and "exists" in again.output
+    assert out.read_text() == text
+    forced = CliRunner().invoke(main, ["rig", "new", "--from", "bench", "--force", str(out)])
+    assert forced.exit_code == 0 and "bench rig" in forced.output

@@ -2,8 +2,8 @@
 """Runs every command of ``docs/bench-bring-up.md``, verbatim, on ``bench-sim.toml``.
 
 The guide's own advice: try the whole sequence on the software plant behind the real serial path
-first. Its ``cp profiles/rigs/bench.toml my-bench.toml`` becomes
-``cp profiles/rigs/bench-sim.toml my-bench.toml``; every other command runs as written, in a
+first. Its ``hil rig new --from bench my-bench.toml`` becomes
+``hil rig new --from bench-sim my-bench.toml``; every other command runs as written, in a
 fresh folder (``profiles`` linked to the checkout's), with ``hil`` from this interpreter's
 environment, one bash process each, and ``y`` answered to every confirmation a bench campaign
 asks. Prints per command its exit code, wall time and last line; exits 1 if any failed.
@@ -56,7 +56,7 @@ def main() -> None:
             env[m.group(1)] = m.group(2)
             results.append({"command": line, "exit": 0, "wall_s": 0.0, "last": "(set)"})
             continue
-        run = line.replace("profiles/rigs/bench.toml", "profiles/rigs/bench-sim.toml")
+        run = line.replace("--from bench ", "--from bench-sim ")
         if args.skip_long and any(k in run for k in LONG):
             if "--write my-bench-tuned.toml" in run:
                 shutil.copy(work / "my-bench.toml", work / "my-bench-tuned.toml")

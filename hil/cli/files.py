@@ -180,3 +180,51 @@ def list_profiles(as_json):
         freq = "" if r["frequency_hz"] is None else f"{r['frequency_hz']:g}"
         amp = "" if r["amplitude_pp"] is None else f"{r['amplitude_pp']:g} {r['amplitude_unit']}"
         click.echo(f"{r['name']:<28} {r['kind']:<9} {r['motion']:<22} {freq:>8} {amp:>12}")
+
+
+RIG_TEMPLATES = ("simulated", "simulated-5khz", "bench", "bench-sim")
+
+
+@click.group("rig")
+def rig_group():
+    """Rig files: start your own from a shipped one."""
+
+
+@rig_group.command("new")
+@click.option(
+    "--from",
+    "template",
+    type=click.Choice(RIG_TEMPLATES),
+    default="bench",
+    show_default=True,
+    help="The shipped rig file to start from (profiles/rigs/NAME.toml).",
+)
+@click.option("--force", is_flag=True, help="Replace OUT if it exists.")
+@click.argument("out", type=opt.FILE)
+def rig_new(template, force, out):
+    """Write a commented rig file to OUT from a shipped one, to edit for your rig
+    (docs/bench-bring-up.md says what goes where), and check it."""
+    import datetime as _dt
+
+    from hil.config.profiles import profiles_dir
+    from hil.config.rigfile import load_rig
+
+    src = profiles_dir() / "rigs" / f"{template}.toml"
+    if out.exists() and not force:
+        fail(f"hil rig new: {out} exists (--force replaces it)", file=str(out))
+    head = (
+        f"# Your rig file, from {src.name} by `hil rig new` on "
+        f"{_dt.date.today().isoformat()}.\n"
+        "# Edit it for your rig, top to bottom (docs/bench-bring-up.md: the calibration sheet,\n"
+        "# DAQ device and channels, serial port and frame, envelope, safety limits), then run\n"
+        f"# `hil check {out}` after every change.\n\n"
+    )
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(head + src.read_text())
+    except OSError as exc:
+        fail(f"hil rig new: cannot write {out} ({exc.strerror or exc})", file=str(out))
+    rig = load_rig(out)  # a template that does not load is a bug of ours: exit 2 names it
+    click.echo(
+        f"wrote {out}: {rig.spec.kind} rig '{rig.spec.name}' (from {src}); next: hil check {out}"
+    )

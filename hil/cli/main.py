@@ -76,6 +76,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {  # name: (module, attribute, short
         "Write a campaign's report: the Table 3.2/4.2-style comparison with the thesis, a "
         "5-second stabilization-error trace per run and a bar chart per axis.",
     ),
+    "rig": ("hil.cli.files", "rig_group", "Rig files: start your own from a shipped one."),
     "run": (
         "hil.cli.run",
         "run",
