@@ -244,3 +244,26 @@ def _lqr_weights(d, q_angle, q_rate, q_accel, q_integral, r):
         np.array([[r]]) + d.B.T @ Q @ d.B,
         d.A.T @ Q @ d.B,
     )
+
+
+def test_tune_all_keeps_the_gains_it_cannot_tune_and_says_so(tmp_path):
+    # a bring-up's `hil design --tune --write` over every controller went on 12 minutes and
+    # wrote nothing when one controller (az dob on bench-sim) had no design within its margins:
+    # now the others are tuned and written, and the one that was not is named
+    text = (PROFILES / "rigs" / "simulated.toml").read_text()
+    rig = tmp_path / "std-only.toml"  # the standard and lte tables only: one design to tune
+    rig.write_text(
+        text[: text.index("[controllers.accel_loop.az]")] + text[text.index("[plant]") :]
+    )
+    out = tmp_path / "tuned.toml"
+    args = ["design", "--rig", str(rig), "--axis", "el", "--tune", "--pm", "85"]
+    args += ["--evaluations", "5"]
+    res = CliRunner().invoke(main, args + ["--write", str(out), "--json"])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(res.stdout)
+    std = next(r for r in rows if r["controller"] == "standard")
+    assert "no design within the margins PM >= 85" in std["not_tuned"] and std["tuned"] is None
+    assert "not tuned, gains kept: el standard" in res.stderr
+    assert tomllib.loads(out.read_text()) == tomllib.loads(rig.read_text())  # nothing changed
+    one = CliRunner().invoke(main, args + ["--controller", "standard"])
+    assert one.exit_code == 2 and "no design within the margins" in one.output

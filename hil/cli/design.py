@@ -49,7 +49,13 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
 
     from hil.control.loop_model import design_report, plot_design
     from hil.control.design import CONTROLLER_TABLES, missing_table
-    from hil.control.tuning import TUNABLE, changed_fields, tune as tune_one, write_rig
+    from hil.control.tuning import (
+        TUNABLE,
+        NoDesignError,
+        changed_fields,
+        tune as tune_one,
+        write_rig,
+    )
 
     if write_path is not None and not tune:
         fail("hil design: --write needs --tune")
@@ -61,6 +67,7 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
         try:
             names = [controller] if controller else None
             tuned = []  # (table, axis, what tune reports)
+            kept = []  # (axis, controller, why): no design within the margins, gains kept
             updates = []  # (table, axis, the table fields the tuning changed): what --write writes
             if tune:
                 jobs = [
@@ -69,7 +76,14 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
                 with working(f"hil design --tune: {len(jobs)} designs", len(jobs)) as done:
                     for ax, name in jobs:
                         table = CONTROLLER_TABLES[name]
-                        result, new_spec = tune_one(spec, ax, name, pm, gm, evaluations)
+                        try:
+                            result, new_spec = tune_one(spec, ax, name, pm, gm, evaluations)
+                        except NoDesignError as exc:
+                            if controller:  # the one asked for: that is the answer
+                                raise
+                            kept.append((ax, name, str(exc)))  # the others are still tuned
+                            done()
+                            continue
                         tuned.append((table, ax, result))
                         updates.append((table, ax, changed_fields(spec, new_spec, table, ax)))
                         spec = new_spec
@@ -84,8 +98,13 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
                     ),
                     None,
                 )
+                why = next((w for a, n, w in kept if (a, n) == (r["axis"], r["controller"])), None)
+                if why:
+                    r["not_tuned"] = why + " (the rig file's gains kept)"
         except ValueError as exc:
             fail(f"hil design: {rig.path}: {exc}")
+        for _a, _n, why in kept:
+            click.echo(f"hil design: not tuned, gains kept: {why}", err=True)
         if write_path is not None:
             write_rig(rig.text, updates, write_path)
         if plot_dir is not None:

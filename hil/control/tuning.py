@@ -28,6 +28,10 @@ if TYPE_CHECKING:
     from hil.config.rigfile import RigFile
 
 
+class NoDesignError(ValueError):
+    """The search found no design within the margins (the rig file's gains stay)."""
+
+
 def standard_gains(inertia: float, fc: float, ri: float = 2.5, rv: float = 4.0) -> dict:
     """The standard controller's design rule: kp = J w_c, ki = kp w_c / ri, kv = kp (w_c / rv)^2.
 
@@ -380,7 +384,7 @@ def tune(
             break
     if info is None or info["bad"] > 1e-9:
         t = row_targets[name if name in row_targets else rows[0]][-1]
-        raise ValueError(
+        raise NoDesignError(
             f"{axis} {name}: no design within the margins "
             + (
                 f"{t.pm:g} +- {t.pm_tol:g} deg / {t.gm:g} +- {t.gm_tol:g} dB"
