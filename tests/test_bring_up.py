@@ -1,6 +1,7 @@
 """``docs/bench-bring-up.md`` on ``bench-sim.toml``: every command of the guide, verbatim, by
-``tools/bring_up_check.py`` (the ones that take minutes - ``design --tune`` and the 40-run
-campaign - are left out here; the closing note of issue 17 shows the whole sequence's run)."""
+``tools/bring_up_check.py`` (the ones that take more than ~15 s - ``design --tune``, the 40-run
+campaign and the two sweeps, which tests/test_identify.py runs as such - are left out here; the
+closing note of issue 17 shows the whole sequence's run)."""
 
 from __future__ import annotations
 
@@ -23,11 +24,12 @@ def test_every_bring_up_command_runs_on_bench_sim():
     assert res.returncode == 0 and out["failed"] == 0, out["results"]
     ran = [r for r in out["results"] if r["exit"] == 0 and r["last"] != "(set)"]
     commands = " | ".join(r["command"] for r in ran)
-    for step in ("hil check", "identify noise", "identify sweep", "identify friction"):
+    for step in ("hil rig new", "hil check", "identify noise", "identify friction"):
         assert step in commands
     assert "hil run" in commands and "smoke.toml" in commands
     skipped = [r["command"] for r in out["results"] if r["exit"] is None]
-    assert len(skipped) == 2 and all("--tune" in c or "thesis-experiment" in c for c in skipped)
+    assert len(skipped) == 4, skipped
+    assert all(k in c for c, k in zip(skipped, ("sweep", "sweep", "--tune", "thesis-exp")))
 
 
 def test_rig_new_writes_a_checked_copy_and_never_overwrites(tmp_path):

@@ -86,10 +86,13 @@ def test_a_signal_at_any_moment_stops_safely_or_arms_nothing(tmp_path):
     assert ref.returncode == 0, ref.stderr
     total = time.monotonic() - t0
     rng = random.Random(13)
+    # half the signals in the first 0.8 s (the start-up before arming: imports, the rig, the
+    # warm pass; ~0.5 s since issue 17 made it short, so offsets over the whole run alone left
+    # too few there), half from then to the run's end
     jobs = [
         (
             tmp_path / f"s{i}.mcap",
-            rng.uniform(0.0, total * 1.05),
+            rng.uniform(0.0, 0.8) if i % 2 else rng.uniform(0.8, max(0.9, total * 1.05)),
             (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)[i % 3],
         )
         for i in range(30)
