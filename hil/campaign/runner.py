@@ -135,7 +135,8 @@ def execute_run(
             log_path=mcap,
             allow_envelope=run.allow_envelope,
             log_mode=run.log,
-            report_trace_s=REPORT_TRACE_S,
+            # a grid's report draws each run's trace; a sweep's draws distributions
+            report_trace_s=REPORT_TRACE_S if run.sample is None else 0.0,
         )
         result = run_test(req)
         row |= {
