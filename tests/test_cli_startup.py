@@ -97,6 +97,9 @@ def test_no_command_prints_a_traceback_on_a_bad_argument_or_a_missing_file(tmp_p
     from click.testing import CliRunner
 
     missing = str(tmp_path / "missing.toml")
+    bad_zenoh = tmp_path / "bad.json5"
+    bad_zenoh.write_text("{ not json5 :::\n")
+    bad_zenoh = str(bad_zenoh)
     cases = [
         ["run", "--axis", "az", "--profile", missing],
         ["run", "--rig", missing, "--axis", "az", "--profile", "yaw-1hz"],
@@ -116,6 +119,10 @@ def test_no_command_prints_a_traceback_on_a_bad_argument_or_a_missing_file(tmp_p
         ["bridge", "foxglove", "--port", "70000"],
         ["bridge", "foxglove", "--config", missing],
         ["abort", "--config", missing],
+        # a Zenoh config that does not parse: "internal error", exit 3, before the fix
+        ["monitor", "--once", "--config", bad_zenoh],
+        ["bridge", "foxglove", "--config", bad_zenoh, "--duration", "1"],
+        ["abort", "--config", bad_zenoh],
     ]
     for args in cases:
         res = CliRunner().invoke(main, args)

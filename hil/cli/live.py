@@ -98,10 +98,13 @@ def abort_cmd(rig_id, config_file, timeout_s):
     """Ask a running rig to go to the safe state. Exit 0 only when the rig confirms it is
     stopping; exit 2 when no rig accepted it (none running, abort not enabled there, or your
     credentials are not an operator's)."""
-    import zenoh
+    from hil.record.telemetry import open_session
 
     key = f"hil/{rig_id}/command/abort"
-    session = zenoh.open(zenoh.Config.from_file(str(config_file)))
+    try:
+        session = open_session(None, config_file)
+    except ValueError as exc:
+        fail(f"hil abort: {exc}")
     reply = None
     try:
         end = time.monotonic() + timeout_s
@@ -151,20 +154,14 @@ def bridge_foxglove_cmd(rig_id, connect, config_file, host, port, allow_remote, 
     """Foxglove WebSocket server for a rig's live telemetry, status and events: in Foxglove,
     "Open connection" -> Foxglove WebSocket -> ws://localhost:PORT (layout:
     tools/foxglove-live-layout.json). Ctrl-C stops it."""
-    from hil.record.foxglove_bridge import FoxgloveBridge, refuse_non_loopback
+    from hil.record.foxglove_bridge import FoxgloveBridge
     from hil.rig import stop
 
-    try:
-        refuse_non_loopback(host, allow_remote)
-    except ValueError as exc:
-        fail(f"hil bridge foxglove: {exc}")
     stop.flag_only()  # Ctrl-C is how the bridge ends: it sets the flag the serve loop reads
     try:
         bridge = FoxgloveBridge(rig_id, connect, host, port, config_file, allow_remote)
-    except ValueError as exc:
+    except (ValueError, OSError) as exc:  # a bad endpoint or config; the port taken
         fail(f"hil bridge foxglove: {exc}")
-    except Exception as exc:  # noqa: BLE001 - the server's bind error (port taken, no address)
-        fail(f"hil bridge foxglove: cannot serve on {host}:{port}: {exc}")
     click.echo(
         f"bridge: ws://{host}:{bridge.port} serves rig {rig_id} from {connect} "
         f"(channels /hil/telemetry, /hil/status, /hil/events); Ctrl-C stops",

@@ -19,7 +19,7 @@ import json
 import threading
 import time
 
-from hil.record.mcap_write import FOXGLOVE_LOG_SCHEMA
+from hil.record.mcap_write import FOXGLOVE_LOG_SCHEMA, foxglove_log
 from hil.record.telemetry import (
     CDR_LE,
     HEADER,
@@ -49,7 +49,7 @@ STATUS_SCHEMA = {
         "fault": {"type": ["string", "null"]},
     },
 }
-_LEVEL = {"fault": 4, "finished": 2, "start": 2}  # foxglove.Log: 2 INFO, 3 WARNING, 4 ERROR
+_LEVEL = {"fault": "error"}  # the rig's other events (start, finished) are info
 
 
 def refuse_non_loopback(host: str, allow_remote: bool) -> None:
@@ -69,14 +69,7 @@ def log_message(event: dict, unix_ns: int) -> dict:
         text += f": {event['reason']}"
     elif event.get("result"):
         text += f": {json.dumps(event['result'])}"
-    return {
-        "timestamp": {"sec": unix_ns // 1_000_000_000, "nsec": unix_ns % 1_000_000_000},
-        "level": _LEVEL.get(kind, 2),
-        "message": text,
-        "name": f"hil/{event.get('run_id', '')}",
-        "file": "",
-        "line": 0,
-    }
+    return foxglove_log(unix_ns, _LEVEL.get(kind, "info"), text, f"hil/{event.get('run_id', '')}")
 
 
 class FoxgloveBridge:
@@ -104,7 +97,11 @@ class FoxgloveBridge:
         self._seq: int | None = None
         self._lock = threading.Lock()
         self.session = open_session(connect, config_file)
-        self.server = foxglove.start_server(name=f"hil {rig_id}", host=host, port=port)
+        try:
+            self.server = foxglove.start_server(name=f"hil {rig_id}", host=host, port=port)
+        except Exception as exc:  # noqa: BLE001 - the server's bind error (port taken, ...)
+            self.session.close()
+            raise OSError(f"cannot serve on {host}:{port}: {exc}") from None
         self.port = self.server.port
         schema = Schema(name=SAMPLE_NAME, encoding="ros2msg", data=SAMPLE_SCHEMA.encode())
         self._telemetry = Channel(TELEMETRY_TOPIC, schema=schema, message_encoding="cdr")

@@ -126,6 +126,18 @@ FOXGLOVE_LOG_SCHEMA = {
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
 
 
+def foxglove_log(t_ns: int, level: str, message: str, name: str = "hil") -> dict:
+    """One foxglove.Log message at ``t_ns`` (the log and the live bridge write the same)."""
+    return {
+        "timestamp": {"sec": t_ns // 10**9, "nsec": t_ns % 10**9},
+        "level": LOG_LEVELS.get(level, 2),
+        "message": message,
+        "name": name,
+        "file": "",
+        "line": 0,
+    }
+
+
 def events_metadata(events: list[dict]) -> dict[str, str]:
     """The run's events as the ``events`` metadata record: ``{"0000": "t=1.234 s az: ..."}``."""
     return {
@@ -243,8 +255,9 @@ class McapRunLog:
 
     def add_events(self, events: list[dict]) -> None:
         """Run events as ``/hil/events`` messages of schema foxglove.Log (JSON), log time = the
-        event's run time (+ the time origin), and as the ``events`` metadata record. Each event: ``t`` (s), ``level``
-        (debug / info / warning / error / fatal), ``message``, optionally ``axis``."""
+        event's run time (+ the time origin), and as the ``events`` metadata record. Each
+        event: ``t`` (s), ``level`` (debug / info / warning / error / fatal), ``message``,
+        optionally ``axis``."""
         if self.failed:
             return
         import json
@@ -257,14 +270,8 @@ class McapRunLog:
             for i, e in enumerate(sorted(events, key=lambda e: e["t"])):
                 t_ns = max(0, int(round(float(e["t"]) * 1e9))) + self.origin_ns
                 axis = e.get("axis")
-                msg = {
-                    "timestamp": {"sec": t_ns // 10**9, "nsec": t_ns % 10**9},
-                    "level": LOG_LEVELS.get(e.get("level", "info"), 2),
-                    "message": (f"{axis}: " if axis else "") + str(e["message"]),
-                    "name": "hil",
-                    "file": "",
-                    "line": 0,
-                }
+                text = (f"{axis}: " if axis else "") + str(e["message"])
+                msg = foxglove_log(t_ns, e.get("level", "info"), text)
                 self.writer.add_message(channel, t_ns, json.dumps(msg).encode(), t_ns, i)
             self.writer.add_metadata("events", events_metadata(events))
         except OSError as exc:

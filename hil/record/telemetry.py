@@ -96,7 +96,11 @@ def session_config(
     import zenoh
 
     if config_file:
-        return zenoh.Config.from_file(str(config_file))
+        try:
+            return zenoh.Config.from_file(str(config_file))
+        except Exception as exc:  # noqa: BLE001 - zenoh's ZError: a parse or schema error
+            detail = " ".join(str(exc).split())[:300]
+            raise ValueError(f"{config_file}: not a usable Zenoh config ({detail})") from None
     for ep in (listen, connect):
         if ep is not None and not ep.startswith(LOOPBACK + ":"):
             raise ValueError(
@@ -172,7 +176,7 @@ def decode(payload: bytes) -> tuple[int, np.ndarray]:
 SAMPLE_DTYPE = np.dtype([(f, "<f4") for f in FIELDS])
 
 
-def open_session(connect: str, config_file=None):
+def open_session(connect: str | None, config_file=None):
     """A client session to a rig's endpoint (loopback unless ``config_file`` says otherwise)."""
     import zenoh
 
