@@ -96,15 +96,7 @@ def verdicts(axis: str, data: dict) -> list[str]:
                 "Lowest error: " + ", ".join(f"{f:g} Hz {w}" for f, w in zip(freqs, winners)) + "."
             )
     if all(c in ctls for c in THESIS_ORDER):
-        broken = []
-        for f in freqs:
-            v = [cells.get((c, f), (None,))[0] for c in THESIS_ORDER]
-            if None in v:
-                continue
-            # sdf-lqr <= accel-loop within 10 % (the acceptance's tie), strict after that
-            ok = v[0] <= v[1] * 1.10 and v[1] < v[2] < v[3]
-            if not ok:
-                broken.append(f"{f:g} Hz")
+        broken = [f"{f:g} Hz" for f, ok in ordering(data).items() if not ok]
         lines.append(
             "The thesis's ordering sdf-lqr <= accel-loop < lte < standard "
             + (
@@ -113,6 +105,120 @@ def verdicts(axis: str, data: dict) -> list[str]:
                 else f"does not hold at {', '.join(broken)}."
             )
         )
+    return lines
+
+
+def ordering(data: dict) -> dict[float, bool]:
+    """Per frequency, whether the thesis's ordering holds (3.5): sdf-lqr <= accel-loop (within
+    10 %: the thesis's own 1 Hz elevation cells are a tie, 5 and 5) < lte < standard."""
+    out = {}
+    for f in data["freqs"]:
+        v = [data["cells"].get((c, f), (None,))[0] for c in THESIS_ORDER]
+        if None not in v:
+            out[f] = bool(v[0] <= v[1] * 1.10 and v[1] < v[2] < v[3])
+    return out
+
+
+def verdict(data: dict, validation: dict | None, ref_title: str) -> list[str]:
+    """The verdict against the reference table: each cell within the tolerance or not (the
+    calibrated columns marked as fits), the ordering per frequency and axis, elevation below
+    azimuth per frequency, and the totals.
+
+    Parameters
+    ----------
+    data : dict
+        :func:`collect`'s result.
+    validation : dict or None
+        The campaign's ``[validation]`` (tolerance, calibrated_hz, band).
+    ref_title : str
+        The reference's title.
+
+    Returns
+    -------
+    list of str
+        Markdown lines.
+    """
+    v = validation or {}
+    tol = float(v.get("tolerance", 0.30))
+    fitted = {float(f) for f in v.get("calibrated_hz", [])}
+    freqs = sorted({f for a in data.values() for f in a["freqs"]})
+    lines = [
+        f"## Verdict against {ref_title}",
+        "",
+        f"A cell passes within +-{100 * tol:.0f} % of the thesis's (ratio {1 - tol:.2f} to "
+        f"{1 + tol:.2f})"
+        + (
+            f"; the {', '.join(f'{f:g} Hz' for f in sorted(fitted))} column is what the rig's "
+            "designs were calibrated on (fit), the other cells are predictions."
+            if fitted
+            else "."
+        ),
+        "",
+        "| axis | controller | " + " | ".join(f"{f:g} Hz" for f in freqs) + " |",
+        "|---|---|" + "---|" * len(freqs),
+    ]
+    counts = {"predicted": [0, 0], "fit": [0, 0]}
+    for axis in sorted(data, key=lambda a: list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9):
+        cells = data[axis]["cells"]
+        for c in _controllers(cells):
+            parts = []
+            for f in freqs:
+                ours, thesis, _n = cells.get((c, f), (None, None, 0))
+                if ours is None or not thesis:
+                    parts.append("")
+                    continue
+                ok = abs(ours / thesis - 1.0) <= tol + 1e-12
+                kind = "fit" if f in fitted else "predicted"
+                counts[kind][0] += ok
+                counts[kind][1] += 1
+                mark = "pass" if ok else "**fail**"
+                parts.append(f"x{ours / thesis:.2f} {mark}" + (" (fit)" if kind == "fit" else ""))
+            lines.append(f"| {_text(axis)} | {_text(c)} | " + " | ".join(parts) + " |")
+    lines.append("")
+    totals = []
+    for axis in sorted(data, key=lambda a: list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9):
+        order = ordering(data[axis])
+        if order:
+            text = ", ".join(f"{f:g} Hz {'pass' if ok else '**fail**'}" for f, ok in order.items())
+            lines.append(
+                f"- {AXIS_NAMES.get(axis, axis)}: the thesis's ordering sdf-lqr <= accel-loop < "
+                f"lte < standard: {text}."
+            )
+            totals.append(
+                f"the ordering holds at {sum(order.values())} of {len(order)} frequencies on {axis}"
+            )
+    if "az" in data and "el" in data:
+        below = {}
+        for f in freqs:
+            pairs = [
+                (data["el"]["cells"][(c, f)][0], data["az"]["cells"][(c, f)][0])
+                for c in _controllers(data["el"]["cells"])
+                if (c, f) in data["el"]["cells"] and (c, f) in data["az"]["cells"]
+            ]
+            if pairs:
+                below[f] = all(e < a for e, a in pairs)
+        if below:
+            text = ", ".join(f"{f:g} Hz {'pass' if ok else '**fail**'}" for f, ok in below.items())
+            lines.append(f"- Elevation below azimuth for every controller: {text}.")
+            totals.append(f"el < az at {sum(below.values())} of {len(below)}")
+    p, fit = counts["predicted"], counts["fit"]
+    summary = []
+    if fitted:
+        summary.append(
+            f"calibrated on {', '.join(f'{f:g} Hz' for f in sorted(fitted))} ({fit[0]} of {fit[1]} fits within)"
+        )
+    summary.append(
+        f"{p[0]} of {p[1]} {'predicted ' if fitted else ''}cells within +-{100 * tol:.0f} %"
+    )
+    if v.get("band"):
+        summary.append(str(v["band"]))
+    lines += [
+        "",
+        "**Totals:** " + "; ".join(summary + totals) + ".",
+        "",
+        "What causes each miss: docs/table-3.2.md in the project's repository.",
+        "",
+    ]
     return lines
 
 
@@ -280,6 +386,8 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
             json.dumps({k: v for k, v in res.items()}, indent=1) + "\n"
         )
         data = {}  # the per-sample cells are the distribution above, not a thesis table
+    if data and ref_title:
+        lines += verdict(data, camp.get("validation"), ref_title)
     if data:
         lines += ["## Stabilization error (std, urad)", ""]
     for axis in sorted(data, key=lambda a: list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9):

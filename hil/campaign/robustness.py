@@ -37,11 +37,20 @@ def parameters(rows: list[dict]) -> list[str]:
     return list(seen)
 
 
-def spec_for(spec_urad, axis: str) -> float | None:
-    """The campaign's ``spec_urad`` for one axis (a number for both, or a table per axis)."""
+def spec_for(spec_urad, axis: str, profile: str) -> float | None:
+    """The campaign's ``spec_urad`` for one axis and profile (a number for all, a table per
+    axis, or per axis a table per profile)."""
     if isinstance(spec_urad, dict):
-        return spec_urad.get(axis)
+        spec_urad = spec_urad.get(axis)
+    if isinstance(spec_urad, dict):
+        return spec_urad.get(profile)
     return spec_urad
+
+
+def _spec_text(spec_urad) -> str:
+    if isinstance(spec_urad, dict):
+        return ", ".join(f"{k} {_spec_text(v)}" for k, v in spec_urad.items())
+    return f"{spec_urad:g}" if spec_urad else ""
 
 
 def analyse(rows: list[dict], spec_urad) -> dict:
@@ -75,7 +84,7 @@ def analyse(rows: list[dict], spec_urad) -> dict:
                 "worst_urad": float(v.max()),
                 "worst_sample": ok[int(v.argmax())].get("sample"),
             }
-            spec = spec_for(spec_urad, axis)
+            spec = spec_for(spec_urad, axis, prof)
             if spec is not None:
                 # a failed run (a safety stop: the loop went unstable) does not meet the spec
                 g["spec_urad"] = spec
@@ -126,10 +135,7 @@ def markdown(res: dict, text) -> list[str]:
     """The report's robustness section (``text`` escapes file-borne strings)."""
     params = res["parameters"]
     spec = res["spec_urad"]
-    if isinstance(spec, dict):
-        spec_text = ", ".join(f"{a} {v:g}" for a, v in spec.items())
-    else:
-        spec_text = f"{spec:g}" if spec else ""
+    spec_text = _spec_text(spec)
     lines = [
         "## Robustness over the sampled plants",
         "",
@@ -225,7 +231,7 @@ def figures(res: dict, spec_urad) -> list[tuple[str, str, bytes]]:
             v = np.sort(g["values_urad"])
             if len(v):
                 ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=g["controller"])
-        spec = spec_for(spec_urad, axis)
+        spec = spec_for(spec_urad, axis, prof)
         if spec:
             ax.axvline(spec, color="k", ls="--", lw=1, label=f"spec {spec:g}")
         ax.set_xscale("log")

@@ -268,6 +268,7 @@ class ResultStore:
             "rig": str(self.checked.rig.path),
             "rig_kind": self.checked.rig.spec.kind,
             "reference": reference_of(camp),
+            "validation": camp.validation.model_dump(),
             "runs_planned": len(self.order),
             "envelope_overrides": self.checked.envelope,
             "log": camp.log,

@@ -36,6 +36,16 @@ class CampaignGroup(StrictModel):
     settle_s: Annotated[float, Field(ge=0, le=86400)] | None = None
 
 
+class ValidationSpec(StrictModel):
+    """How the report judges the cells against the reference table: the tolerance on the
+    ratio, the Table 3.1 frequencies whose cells the rig's designs were calibrated on (fits,
+    not predictions), and what the rig's margins alone allow (``hil design --band``), in words."""
+
+    tolerance: Annotated[float, Field(gt=0, le=1)] = 0.30
+    calibrated_hz: list[Annotated[float, Field(gt=0, le=1000)]] = []
+    band: str = ""
+
+
 class Campaign(StrictModel):
     """A test campaign. ``rig`` is a rig file name in ``profiles/rigs/`` or a path (relative to
     the campaign file); ``reference`` names the thesis table the report compares with."""
@@ -51,6 +61,7 @@ class Campaign(StrictModel):
     log: Literal["full", "summary", "none"] = "full"
     group: Annotated[list[CampaignGroup], Field(min_length=1)]
     sweep: SweepSpec | None = None
+    validation: ValidationSpec = ValidationSpec()
     _source: Path | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")

@@ -98,9 +98,12 @@ class SweepSpec(StrictModel):
     method: Literal["random", "sobol", "lhs"] = "random"
     spec_urad: (
         Annotated[float, Field(gt=0)]
-        | dict[Literal["az", "el"], Annotated[float, Field(gt=0)]]
+        | dict[
+            Literal["az", "el"],
+            Annotated[float, Field(gt=0)] | dict[str, Annotated[float, Field(gt=0)]],
+        ]
         | None
-    ) = None  # the stabilization error a sample must meet: one number, or per axis
+    ) = None  # the stabilization error a sample must meet: one number, per axis, or per profile
     parameter: Annotated[list[SweepParameter], Field(min_length=1)]
 
     @model_validator(mode="after")

@@ -31,10 +31,19 @@ from hil.cli.common import fail, rig_or_exit, working
 @click.option(
     "--tune",
     is_flag=True,
-    help="Tune each controller to the stiffest design (the loop model's predicted Table 3.1 "
-    "cells) within the thesis's margins for its axis (+-3 deg / +-1 dB, never outside +-6 / "
-    "+-2; the standard held to the lte's too), or within --pm / --gm as minimums; the "
-    "beyond-thesis controllers at PM >= 30 / GM >= 6.",
+    help="Tune each thesis controller to the design nearest the thesis's margins for its axis "
+    "(3.4; the standard fitted to the lte's too; the rule of docs/table-3.2.md for what the "
+    "margins leave free; never below 3 dB of gain margin); with --pm / --gm, and for the "
+    "beyond-thesis controllers (PM >= 30 / GM >= 6), the stiffest design within the minimums.",
+)
+@opt.number(
+    "--calibrate",
+    0.01,
+    100,
+    None,
+    "Calibrate each thesis controller's free parameters on this Table 3.1 frequency's column of "
+    "Table 3.2 (the loop model's cell), within +-3 deg / +-1 dB of the thesis's margins; the "
+    "other columns are then predictions.",
 )
 @opt.number("--pm", 1, 89, None, "Minimum phase margin for --tune, deg, instead of the thesis's.")
 @opt.number("--gm", 0.5, 40, None, "Minimum gain margin for --tune, dB, instead of the thesis's.")
@@ -42,10 +51,40 @@ from hil.cli.common import fail, rig_or_exit, working
     "--evaluations", 5, 2000, 120, "Loop-model evaluations per starting point and target (--tune)."
 )
 @opt.path("--write", "write_path", "With --tune: write the rig file with the tuned values here.")
+@click.option(
+    "--band",
+    is_flag=True,
+    help="What the thesis's margins alone prove: for each thesis controller and Table 3.1 "
+    "frequency, the lowest and highest error predicted by the designs within +-3 deg / +-1 dB "
+    "of the thesis's margins (every free parameter sampled), against Table 3.2.",
+)
+@opt.number("--samples", 1, 4096, 32, "Sobol' samples per controller and axis (--band).")
+@opt.number("--seed", 0, 2**31 - 1, 1, "Seed of the band's sampling (--band).")
 @opt.as_json()
-def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, write_path, as_json):
+def design(
+    rig_path,
+    axis,
+    controller,
+    plot_dir,
+    tune,
+    pm,
+    gm,
+    evaluations,
+    write_path,
+    calibrate,
+    band,
+    samples,
+    seed,
+    as_json,
+):
     """Gains, margins, closed-loop stability and dynamic stiffness of each controller (3.4)."""
     import warnings
+
+    if band:
+        if tune or calibrate is not None or write_path is not None or plot_dir is not None:
+            fail("hil design: --band goes alone (not with --tune, --calibrate, --write or --plot)")
+        _band(rig_path, axis, controller, int(samples), int(seed), as_json)
+        return
 
     from hil.control.loop_model import design_report, plot_design
     from hil.control.design import CONTROLLER_TABLES, missing_table
@@ -57,8 +96,14 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
         write_rig,
     )
 
-    if write_path is not None and not tune:
-        fail("hil design: --write needs --tune")
+    from hil.control.calibration import CALIBRATED, calibrate as calibrate_one
+
+    if tune and calibrate is not None:
+        fail("hil design: --tune or --calibrate, not both")
+    if write_path is not None and not tune and calibrate is None:
+        fail("hil design: --write needs --tune or --calibrate")
+    if calibrate is not None and controller is not None and controller not in CALIBRATED:
+        fail(f"hil design --calibrate: {controller!r} is not one of {', '.join(CALIBRATED)}")
     rig = rig_or_exit(rig_path)
     axes = (axis,) if axis else ("az", "el")
     spec = rig.spec
@@ -69,15 +114,24 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
             tuned = []  # (table, axis, what tune reports)
             kept = []  # (axis, controller, why): no design within the margins, gains kept
             updates = []  # (table, axis, the table fields the tuning changed): what --write writes
-            if tune:
+            if tune or calibrate is not None:
+                what = "--tune" if tune else f"--calibrate {calibrate:g}"
                 jobs = [
-                    (a, n) for a in axes for n in names or TUNABLE if not missing_table(spec, n)
+                    (a, n)
+                    for a in axes
+                    for n in names or (TUNABLE if tune else CALIBRATED)
+                    if not missing_table(spec, n)
                 ]
-                with working(f"hil design --tune: {len(jobs)} designs", len(jobs)) as done:
+                with working(f"hil design {what}: {len(jobs)} designs", len(jobs)) as done:
                     for ax, name in jobs:
                         table = CONTROLLER_TABLES[name]
                         try:
-                            result, new_spec = tune_one(spec, ax, name, pm, gm, evaluations)
+                            if tune:
+                                result, new_spec = tune_one(spec, ax, name, pm, gm, evaluations)
+                            else:
+                                result, new_spec = calibrate_one(
+                                    spec, ax, name, calibrate, max_evaluations=evaluations
+                                )
                         except NoDesignError as exc:
                             if controller:  # the one asked for: that is the answer
                                 raise
@@ -127,6 +181,45 @@ def design(rig_path, axis, controller, plot_dir, tune, pm, gm, evaluations, writ
         )
     if plot_dir is not None:
         click.echo(f"plots in {plot_dir}/")
+
+
+def _band(rig_path, axis, controller, samples: int, seed: int, as_json: bool) -> None:
+    """``hil design --band``: the band of each thesis cell, and how many thesis cells lie inside."""
+    import warnings
+
+    from hil.control.band import band, band_rows
+    from hil.thesis import REFERENCES, THESIS_CONTROLLERS
+
+    rig = rig_or_exit(rig_path)
+    if controller is not None and controller not in THESIS_CONTROLLERS:
+        fail(
+            f"hil design --band: {controller!r} has no thesis margins (one of {', '.join(THESIS_CONTROLLERS)})"
+        )
+    names = [controller] if controller else THESIS_CONTROLLERS
+    jobs = [(a, c) for a in ((axis,) if axis else ("az", "el")) for c in names]
+    rows: list[dict] = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # python-control's notes on near-cancelling modes
+        with working(f"hil design --band: {len(jobs)} controllers x axes", len(jobs)) as done:
+            for a, c in jobs:
+                b = band(rig.spec, a, c, samples=samples, seed=seed)
+                rows += band_rows(b, REFERENCES["table-3.2"])
+                done()
+    inside = sum(r["inside"] for r in rows)
+    if as_json:
+        click.echo(json.dumps(rows))
+        return
+    click.echo(
+        f"{'axis':<4} {'controller':<11} {'Hz':>4}  {'band, urad':<16} {'thesis':>6}  inside"
+    )
+    for r in rows:
+        b = r["band_urad"]
+        text = f"{b[0]:.1f} - {b[1]:.1f}" if b else "no design"
+        click.echo(
+            f"{r['axis']:<4} {r['controller']:<11} {r['frequency_hz']:>4g}  {text:<16} "
+            f"{r['thesis_urad']:>6g}  {'yes' if r['inside'] else 'no'}"
+        )
+    click.echo(f"{inside} of {len(rows)} Table 3.2 cells inside their band")
 
 
 @click.group("analyze")

@@ -352,11 +352,15 @@ class PerAxis(StrictModel, Generic[AxisT]):
 
 class AccelLoopAxis(AccelNotch):
     """Inner acceleration loop (2.4.3): electronic inertia Ka = inertia_ratio * J; the outer
-    PII2 is the standard design rescaled by (J + Ka)/(J Ka) so the rate loop keeps its shape."""
+    PII2 is the standard design rescaled by (J + Ka)/(J Ka) so the rate loop keeps its shape
+    (eq. 2.120), times outer_gain_scale; outer_integral_scale and outer_double_scale move its
+    zeros (they multiply its ki and kv; 1: the standard's shape)."""
 
     inertia_ratio: Annotated[float, Field(gt=0, le=100)]
     inner_integral_hz: Annotated[float, Field(ge=0, le=1000)] = 5.0
     outer_gain_scale: Annotated[float, Field(gt=0, le=10)] = 1.0
+    outer_integral_scale: Annotated[float, Field(gt=0, le=1000)] = 1.0
+    outer_double_scale: Annotated[float, Field(gt=0, le=1000)] = 1.0
 
 
 AccelLoopSpec = PerAxis[AccelLoopAxis]

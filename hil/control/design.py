@@ -136,7 +136,8 @@ class AccelLoopGains:
 
 
 def accel_loop_gains(spec: RigFile, axis: str) -> AccelLoopGains:
-    """Inner-loop gain Ka = ratio * J; outer PII2 = standard * (J + Ka)/(J Ka) (eq. 2.120)."""
+    """Inner-loop gain Ka = ratio * J; outer PII2 = standard * (J + Ka)/(J Ka) (eq. 2.120), its
+    ki and kv times the table's outer_integral_scale and outer_double_scale."""
     cfg = getattr(spec.controllers.accel_loop, axis)
     J = getattr(spec.axes, axis).inertia_kgm2
     std = getattr(spec.controllers.standard, axis)
@@ -144,8 +145,8 @@ def accel_loop_gains(spec: RigFile, axis: str) -> AccelLoopGains:
     scale = cfg.outer_gain_scale * (J + ka) / (J * ka)
     return AccelLoopGains(
         std.kp * scale,
-        std.ki * scale,
-        std.kv * scale,
+        std.ki * scale * cfg.outer_integral_scale,
+        std.kv * scale * cfg.outer_double_scale,
         ka,
         ka * 2 * np.pi * cfg.inner_integral_hz,
         accel_notch(cfg.accel_notch_hz, cfg.accel_notch_q, 1.0 / spec.loop.rate_hz),

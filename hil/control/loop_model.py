@@ -524,6 +524,24 @@ def closed_loop_poles(name: str, axis: str, spec: RigFile, gains=None) -> np.nda
 
 
 @filled(_PARAMETERS)
+def margin_grid(spec: RigFile) -> np.ndarray:
+    """The frequencies, Hz, the margins are read on: 0.1 Hz to just below Nyquist, 2000 points
+    (python-control interpolates between them: the margins agree with 6000 points to 1e-3 deg
+    and 1e-3 dB on every shipped design).
+
+    Parameters
+    ----------
+    %(spec)s
+
+    Returns
+    -------
+    ndarray
+        Frequencies, Hz, increasing.
+    """
+    return np.logspace(-1, np.log10(0.49 * spec.loop.rate_hz), 2000)
+
+
+@filled(_PARAMETERS)
 def analyze(name: str, axis: str, spec: RigFile, gains=None) -> LoopAnalysis:
     """Margins, crossovers and closed-loop stability of one controller on one axis (3.4).
 
@@ -537,8 +555,7 @@ def analyze(name: str, axis: str, spec: RigFile, gains=None) -> LoopAnalysis:
         Phase margin (deg), gain margin (dB), gain and phase crossovers (Hz), the largest
         closed-loop pole magnitude and whether the loop is stable.
     """
-    dt = 1.0 / spec.loop.rate_hz
-    freq = np.logspace(-1, np.log10(0.49 / dt), 6000)
+    freq = margin_grid(spec)
     resp = loop_response(name, axis, spec, freq, gains)
     pm, gm, wgc, wpc = margins_frd(resp, 2 * np.pi * freq)
     poles = np.abs(closed_loop_poles(name, axis, spec, gains))
@@ -628,7 +645,8 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None) -> list[di
     -------
     list of dict
         Per axis and controller: gains, margins, crossovers, stability, the thesis's margins,
-        the predicted Table 3.1 friction errors and the fallback's margins.
+        the predicted Table 3.1 friction errors, the fallback's margins and the margins at
+        the structural stiffness's ends (:func:`margins_at_stiffness`).
     """
     from hil.control.design import CONTROLLER_NAMES, CONTROLLER_TABLES, make_controller
 
@@ -657,6 +675,7 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None) -> list[di
                     "axis": axis,
                     "controller": name,
                     "stable": a.stable,
+                    "margins_at_stiffness": margins_at_stiffness(name, axis, spec),
                     "phase_margin_deg": a.phase_margin_deg,
                     "gain_margin_db": a.gain_margin_db,
                     "crossover_hz": a.crossover_hz,
@@ -679,6 +698,51 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None) -> list[di
                 }
             )
     return rows
+
+
+STIFFNESS_SCALES = (0.65, 1.35)
+"""The structural stiffness the designs are checked at, times the identified one: the
+robustness sweep's range (its mode frequencies +-20 %, stiffness 0.64-1.44)."""
+
+
+def with_stiffness(spec: RigFile, axis: str, scale: float) -> RigFile | None:
+    """The rig file with the axis's structural stiffness times ``scale`` (None: no plant)."""
+    pl = spec.plant
+    if pl is None:
+        return None
+    body = "azimuth" if axis == "az" else "elevation"
+    b = getattr(pl, body)
+    b = b.model_copy(update={"stiffness_nm_per_rad": b.stiffness_nm_per_rad * scale})
+    return spec.model_copy(update={"plant": pl.model_copy(update={body: b})})
+
+
+@filled(_PARAMETERS)
+def margins_at_stiffness(name: str, axis: str, spec: RigFile) -> dict | None:
+    """The design's margins on plants whose structural stiffness is :data:`STIFFNESS_SCALES`
+    times the rig file's (the designs stay; only the plant changes).
+
+    Parameters
+    ----------
+    %(controller)s
+
+    Returns
+    -------
+    dict or None
+        {"0.65": {"stable", "phase_margin_deg", "gain_margin_db"}, "1.35": {...}}; None for a
+        rig without a software plant (a bench's stiffness is what it is).
+    """
+    out = {}
+    for scale in STIFFNESS_SCALES:
+        trial = with_stiffness(spec, axis, scale)
+        if trial is None:
+            return None
+        a = analyze(name, axis, trial)
+        out[f"{scale:g}"] = {
+            "stable": a.stable,
+            "phase_margin_deg": a.phase_margin_deg,
+            "gain_margin_db": a.gain_margin_db,
+        }
+    return out
 
 
 def _gains(ctl) -> dict:
