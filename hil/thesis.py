@@ -7,7 +7,7 @@
 - The Kalman filter's settings and output variances (3.2.3, 3.2.4).
 - The design margins of each controller (3.4).
 
-``../shared/docs/rig-parameters.md`` lists them with their sections.
+Each figure names its thesis section beside it.
 """
 
 from __future__ import annotations
