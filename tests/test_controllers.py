@@ -22,26 +22,27 @@ def test_lte_filter_is_the_thesis_butterworth(sim_rig):
     assert 2 * len(sos) == 8
 
 
-def test_lte_beats_standard_at_1hz_azimuth(closed_loop):
-    out = {
-        name: closed_loop(name, "yaw-1hz", 10.0)[1]["stabilization_std_urad"]
-        for name in ("standard", "lte")
-    }
-    assert out["lte"] < out["standard"]  # the thesis's order (Table 3.2: 22 < 31)
-
-
 _AZIMUTH_1HZ: dict = {}
 
 
 @pytest.fixture
 def azimuth_1hz(closed_loop):
-    """The four thesis controllers at 1 Hz on the azimuth, run once for the module's tests."""
+    """The four thesis controllers at 1 Hz on the azimuth of the main job's rig (its designs
+    calibrated on that column, within the thesis's margins), run once for the module's tests."""
     if not _AZIMUTH_1HZ:
+        from hil.config.rigfile import load_rig
+        from tests.conftest import PROFILES
+
+        spec = load_rig(PROFILES / "rigs" / "simulated-thesis.toml").spec
         for name in ("standard", "lte", "accel-loop", "sdf-lqr"):
-            _AZIMUTH_1HZ[name] = closed_loop(name, "yaw-1hz", 20.0, seed=1)[1][
+            _AZIMUTH_1HZ[name] = closed_loop(name, "yaw-1hz", 20.0, seed=1, spec=spec)[1][
                 "stabilization_std_urad"
             ]
     return _AZIMUTH_1HZ
+
+
+def test_lte_beats_standard_at_1hz_azimuth(azimuth_1hz):
+    assert azimuth_1hz["lte"] < azimuth_1hz["standard"]  # the thesis's order (Table 3.2: 22 < 31)
 
 
 def test_the_controllers_order_as_the_thesis_at_1hz_azimuth(azimuth_1hz):

@@ -95,24 +95,46 @@ def test_design_command_reports_and_plots(tmp_path):
     assert (tmp_path / "stiffness-el-standard.png").exists()
 
 
-@pytest.mark.parametrize("rig", ["simulated", "simulated-5khz"])
+@pytest.mark.parametrize("rig", ["simulated", "simulated-thesis", "simulated-5khz"])
 def test_all_eight_thesis_designs_are_stable_with_the_thesis_margins(rig):
     path = PROFILES / "rigs" / f"{rig}.toml"
     res = CliRunner().invoke(main, ["design", "--rig", str(path), "--json"])
     assert res.exit_code == 0, res.output
     rows = {(r["axis"], r["controller"]): r for r in json.loads(res.output)}
+    # issue 22: the default rig's designs are the thesis's design points and the main job's are
+    # calibrated within the same window, +-3 deg / +-1 dB (3.4); the 5 kHz rig keeps issue 15's
+    # +-6 / +-2. The azimuth sdf-lqr has no design there (the 160 Hz mode trades its phase
+    # margin against its gain margin: 27 deg at 1.2 dB, 38 deg at 3 dB): it keeps >= 3 dB
+    tol = (6.0, 2.0) if rig == "simulated-5khz" else (3.0, 1.0)
     for axis in ("az", "el"):
         for name in ("standard", "lte", "accel-loop", "sdf-lqr"):
             r = rows[(axis, name)]
             assert r["stable"], (axis, name)
-            # issue 5's acceptance: +-6 deg and +-2 dB of the thesis's margins (3.4)
-            assert abs(r["phase_margin_deg"] - r["thesis_phase_margin_deg"]) <= 6.0, (axis, name)
-            assert abs(r["gain_margin_db"] - r["thesis_gain_margin_db"]) <= 2.0, (axis, name)
+            if (axis, name) == ("az", "sdf-lqr") and rig != "simulated-5khz":
+                assert r["gain_margin_db"] >= 3.0 - 0.01, r
+                continue
+            assert abs(r["phase_margin_deg"] - r["thesis_phase_margin_deg"]) <= tol[0], (axis, name)
+            assert abs(r["gain_margin_db"] - r["thesis_gain_margin_db"]) <= tol[1], (axis, name)
         # the beyond-the-thesis controllers keep PM >= 30 deg and GM >= 6 dB (the 5 kHz rig
         # carries sdf-ff only: its azimuth standard leaves dob no design there)
         for name in ("dob", "sdf-ff") if rig == "simulated" else ("sdf-ff",):
             b = rows[(axis, name)]
             assert b["stable"] and b["phase_margin_deg"] >= 30 and b["gain_margin_db"] >= 6 - 0.01
+
+
+@pytest.mark.parametrize("rig", ["simulated", "simulated-thesis"])
+def test_every_shipped_design_keeps_its_margins_over_the_structures_range(rig):
+    # issue 22: the robustness sweep moves the structural modes +-20 % (stiffness x0.64-1.44);
+    # at stiffness x0.65 and x1.35 every design of the default rig and the main job's keeps
+    # GM >= 1 dB and PM >= 10 deg (the azimuth sdf-lqr at 1.2 dB went unstable at x0.65)
+    from hil.config.rigfile import load_rig
+    from hil.control.loop_model import design_report
+
+    spec = load_rig(PROFILES / "rigs" / f"{rig}.toml").spec
+    for r in design_report(spec):
+        for scale, m in r["margins_at_stiffness"].items():
+            what = (r["axis"], r["controller"], scale, m)
+            assert m["stable"] and m["gain_margin_db"] >= 1.0 and m["phase_margin_deg"] >= 10, what
 
 
 def test_tune_meets_the_targets_and_writes_a_valid_rig(tmp_path):
@@ -138,21 +160,24 @@ def test_tune_meets_the_targets_and_writes_a_valid_rig(tmp_path):
     assert written["q_integral"] == pytest.approx(r["tuned"]["q_integral"], rel=1e-5)
 
 
-def test_thesis_tuning_lands_in_the_target_window(sim_rig):
-    # issue 15: tuned to the thesis's margins, +-3 deg / +-1 dB where a design exists there
-    from hil.control.tuning import tune
+def test_thesis_tuning_picks_the_design_nearest_the_thesis_margins(sim_rig):
+    # issue 22: the design point is the one nearest the thesis's margins (3.4), not the
+    # stiffest; from a design far from it the elevation's sdf-lqr comes back to 25 / 3
+    from hil.control.tuning import tune, with_values
 
-    values, spec = tune(sim_rig.spec, "el", "sdf-lqr", max_evaluations=20)
+    far = with_values(sim_rig.spec, "sdf_lqr", "el", q_integral=2e11, inertia_ratio=0.3)
+    values, spec = tune(far, "el", "sdf-lqr", max_evaluations=40)
     a = analyze("sdf-lqr", "el", spec)
     assert a.stable and values["margins"]["sdf-lqr"] == pytest.approx(
         [a.phase_margin_deg, a.gain_margin_db], abs=0.01
     )
-    assert abs(a.phase_margin_deg - 25.0) <= 3.0 and abs(a.gain_margin_db - 3.0) <= 1.0
-    # the azimuth's has no design inside +-3 deg / +-1 dB (its mode caps the gain margin):
-    # the nearest one inside +-6 / +-2
+    # 40 evaluations from each start: within a degree and 0.3 dB of it (the full search, 120
+    # evaluations, lands at 25.0 / 3.06)
+    assert abs(a.phase_margin_deg - 25.0) <= 1.0 and abs(a.gain_margin_db - 3.0) <= 0.3
+    # the azimuth's has no design inside +-3 deg / +-1 dB: the nearest one keeps >= 3 dB
     values, spec = tune(sim_rig.spec, "az", "sdf-lqr", max_evaluations=12)
     a = analyze("sdf-lqr", "az", spec)
-    assert abs(a.phase_margin_deg - 24.0) <= 6.0 and abs(a.gain_margin_db - 3.0) <= 2.0
+    assert a.stable and a.gain_margin_db >= 3.0 - 1e-6
 
 
 @pytest.mark.parametrize("rig, least", [("simulated", 13), ("simulated-5khz", 12)])

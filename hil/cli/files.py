@@ -182,7 +182,7 @@ def list_profiles(as_json):
         click.echo(f"{r['name']:<28} {r['kind']:<9} {r['motion']:<22} {freq:>8} {amp:>12}")
 
 
-RIG_TEMPLATES = ("simulated", "simulated-5khz", "bench", "bench-sim")
+RIG_TEMPLATES = ("simulated", "simulated-thesis", "simulated-5khz", "bench", "bench-sim")
 
 
 @click.group("rig")

@@ -382,11 +382,14 @@ SdfLqrSpec = PerAxis[SdfLqrAxis]
 
 
 class DobAxis(StrictModel):
-    """Disturbance observer with a binomial Q filter and an output notch (beyond the thesis)."""
+    """Disturbance observer with a binomial Q filter and an output notch (beyond the thesis),
+    on the standard PII2 times gain_scale, its ki and kv times integral_scale and double_scale."""
 
     q_filter_hz: Annotated[float, Field(gt=0, le=1000)]
     q_order: Annotated[int, Field(ge=1, le=4)] = 2
     gain_scale: Annotated[float, Field(gt=0, le=10)] = 1.0
+    integral_scale: Annotated[float, Field(gt=0, le=1000, description="times the ki")] = 1.0
+    double_scale: Annotated[float, Field(gt=0, le=1000, description="times the kv")] = 1.0
     output_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
     output_notch_q: Annotated[float, Field(gt=0, le=100)] = 1.0
 

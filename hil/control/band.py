@@ -31,8 +31,11 @@ from hil.thesis import FREQUENCIES_HZ, THESIS_MARGINS
 if TYPE_CHECKING:
     from hil.config.rigfile import RigFile
 
-GAIN_STEPS = 10
+GAIN_STEPS = 8
 """Points of the coarse loop-gain scan per sample (log-spaced over the parameter's bounds)."""
+
+POINTS = 800
+"""Frequencies of the band's margin grid (:func:`hil.control.loop_model.margin_grid`)."""
 
 
 @dataclass
@@ -62,9 +65,9 @@ def band(
     spec: RigFile,
     axis: str,
     controller: str,
-    samples: int = 32,
+    samples: int = 16,
     seed: int = 1,
-    refine: int = 6,
+    refine: int = 4,
     pm_tol: float = 3.0,
     gm_tol: float = 1.0,
     progress: Callable[[], None] | None = None,
@@ -176,7 +179,7 @@ def _scaled(spec: RigFile, axis: str, controller: str, base: dict, window) -> li
     pm, gm, pt, gt = window
     space = SPACES[SPACE_OF[controller]]
     table, values = space.apply(spec, axis, {**space.fixed, **base})
-    freq = margin_grid(spec)
+    freq = margin_grid(spec, POINTS)
     w = 2 * np.pi * freq
     resp = loop_response(controller, axis, with_values(spec, table, axis, **values), freq)
     gm0 = margins_frd(resp, w)[1]
@@ -232,7 +235,8 @@ def band_rows(b: Band, reference: dict) -> list[dict]:
     -------
     list of dict
         ``axis``, ``controller``, ``frequency_hz``, ``band_urad`` ([low, high] or None),
-        ``thesis_urad``, ``inside``, ``designs`` (how many were kept).
+        ``thesis_urad``, ``inside``, ``window`` ([PM, GM, PM tolerance, GM tolerance]),
+        ``designs`` (how many were kept).
     """
     rows = []
     for i, f in enumerate(FREQUENCIES_HZ):
@@ -245,6 +249,7 @@ def band_rows(b: Band, reference: dict) -> list[dict]:
                 "frequency_hz": f,
                 "band_urad": lowhigh,
                 "thesis_urad": t,
+                "window": list(b.window),
                 "inside": bool(
                     lowhigh is not None and t is not None and lowhigh[0] <= t <= lowhigh[1]
                 ),

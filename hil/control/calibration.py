@@ -5,8 +5,10 @@ The thesis states each design's margins (3.4) and its simulated cells (Table 3.2
 parameters between them (:mod:`hil.control.design_space`). This picks, per axis and thesis
 controller, the design within +-3 deg / +-1 dB of the thesis's margins whose loop-model cell at
 one Table 3.1 frequency is nearest the thesis's (squared log ratio; the standard and the lte
-share one PII2 and are fitted together, 3.4.2), the margins' distance to the thesis's settling
-what is left. The cells at the other frequencies are then predictions the campaign tests.
+share one PII2 and are fitted together, 3.4.2), the design space's rule (its preferred values)
+and the margins' distance to the thesis's settling what is left. Where no design lies in the
+window (the azimuth sdf-lqr), the one nearest the cell that keeps the tuning's gain-margin
+floor. The cells at the other frequencies are then predictions the campaign tests.
 """
 
 from __future__ import annotations
@@ -16,17 +18,28 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from hil.control.design_space import SPACES, design_point, predicted_cells, rows_of
+from hil.control.design_space import (
+    SPACES,
+    design_point,
+    predicted_cells,
+    rows_of,
+    rule_violation,
+)
 from hil.control.names import missing_table
-from hil.control.tuning import THESIS_TOLERANCES, NoDesignError, Target
-from hil.thesis import REFERENCES, THESIS_CONTROLLERS, THESIS_MARGINS
+from hil.control.tuning import GM_FLOOR_DB, THESIS_TOLERANCES, NoDesignError, Target
+from hil.thesis import FREQUENCIES_HZ, REFERENCES, THESIS_CONTROLLERS, THESIS_MARGINS
 
 if TYPE_CHECKING:
     from hil.config.rigfile import RigFile
 
-MARGIN_WEIGHT = 1e-2
+MARGIN_WEIGHT = 1e-3
 """Weight of the margins' squared distance to the thesis's (in tolerances) against the squared
-log ratio of the calibrated cell: it only settles what the cell leaves free."""
+log ratio of the calibrated cell."""
+
+RULE_WEIGHT = 1e-2
+"""Weight of the design space's preferred values (squared log distance): with the margins',
+what settles the parameters the fitted cell leaves free (the tuning's rule, as for the design
+point: a PII2's zeros near w_c/2.5 and w_c/4, not a lightly damped pair the fit could use)."""
 
 CALIBRATED = tuple(n for n in THESIS_CONTROLLERS if n in SPACES)
 """The controllers ``--calibrate`` sets (the lte through the standard's PII2)."""
@@ -72,7 +85,7 @@ def calibrate(
     Raises
     ------
     NoDesignError
-        No design within the window (the rig file's stays).
+        No stable design at all (the rig file's stays).
     """
     from scipy.optimize import minimize
 
@@ -90,8 +103,10 @@ def calibrate(
     lo, hi = space.bounds_of(names)
     (pt, gt), _ = THESIS_TOLERANCES
     window = {r: Target(*THESIS_MARGINS[(axis, r)], pt, gt) for r in rows}
+    prefer = [(names.index(k), math.log(v)) for k, v in space.prefer.items()]
     count = [0]
     best: list = [math.inf, None, None]
+    floor = [False]  # no design in the window: the tuning's gain-margin floor instead
 
     def f(x: np.ndarray) -> float:
         count[0] += 1
@@ -101,23 +116,46 @@ def calibrate(
         p = design_point(spec, axis, name, dict(zip(names, np.exp(np.clip(x, lo, hi)).tolist())))
         if not p.stable:
             return 1e3 + outside
-        bad = sum(window[r].violation(*p.margins[r]) for r in rows)
+        if floor[0]:
+            bad = sum(max(0.0, GM_FLOOR_DB - p.margins[r][1]) for r in rows)
+        else:
+            bad = sum(window[r].violation(*p.margins[r]) for r in rows)
+        bad += rule_violation(p.spec, axis, name)
         cells = {r: predicted_cells(p.spec, axis, r, [column_hz])[0] for r in rows}
         fit = sum(math.log(cells[r] / table[(axis, r, column_hz)]) ** 2 for r in rows)
         near = sum(window[r].distance(*p.margins[r]) for r in rows)
-        value = fit + MARGIN_WEIGHT * near + 10.0 * (bad + outside)
+        rule = sum((x[i] - v) ** 2 for i, v in prefer)
+        value = fit + MARGIN_WEIGHT * near + RULE_WEIGHT * rule + 10.0 * (bad + outside)
         if bad <= 1e-9 and outside <= 0 and value < best[0]:
             best[:] = [value, p, cells]
         return value
 
-    start = space.start(spec, axis)
-    for x0 in [start, *(o for o in space.others if len(o) == len(names))]:
-        minimize(
-            f,
-            np.clip(np.log(x0), lo, hi),
-            method="Nelder-Mead",
-            options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-6},
+    # starting points: the space's own, and the designs of a small band (designs within the
+    # window, every free parameter sampled) whose cells at the column are nearest the target;
+    # a local search from the rig file's design alone stays near its cell
+    from hil.control.band import band
+
+    seeds = []
+    for r in rows:
+        b = band(spec, axis, r, samples=8, refine=2)
+        target = math.log(table[(axis, r, column_hz)])
+        i = FREQUENCIES_HZ.index(column_hz) if column_hz in FREQUENCIES_HZ else None
+        near = (
+            sorted(b.designs, key=lambda d: abs(math.log(d[2][i]) - target))
+            if i is not None
+            else []
         )
+        seeds += [np.clip(np.log([d[0][k] for k in names]), lo, hi) for d in near[:2]]
+    for floor[0] in (False, True):
+        for x0 in [*seeds, *space.starts(spec, axis, names, f)]:
+            minimize(
+                f,
+                x0,
+                method="Nelder-Mead",
+                options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-6},
+            )
+        if best[1] is not None:
+            break
     _value, p, cells = best
     if p is None:
         w = window[rows[0]]

@@ -111,11 +111,14 @@ def binomial_q(hz: float, order: int, dt: float) -> np.ndarray:
 
 def dob_parts(spec: RigFile, axis: str, dt: float, table: str = "dob"):
     """(scaled standard gains, Q sections, delay ticks, output notch sections) of ``dob``
-    (``table="dob_ff"``: of ``dob-ff``)."""
+    (``table="dob_ff"``: of ``dob-ff``); the PII2 is the standard's times gain_scale, its ki and
+    kv also times integral_scale and double_scale."""
     cfg = getattr(getattr(spec.controllers, table), axis)
     std = getattr(spec.controllers.standard, axis)
     gains = type(std)(
-        kp=std.kp * cfg.gain_scale, ki=std.ki * cfg.gain_scale, kv=std.kv * cfg.gain_scale
+        kp=std.kp * cfg.gain_scale,
+        ki=std.ki * cfg.gain_scale * cfg.integral_scale,
+        kv=std.kv * cfg.gain_scale * cfg.double_scale,
     )
     return (
         gains,

@@ -9,17 +9,20 @@ thesis's design point (docs/table-3.2.md states each rule):
 
 * the standard PII2 (and the lte, which keeps its gains, 3.4.2): kp = J w_c, ki = kp w_c / ri,
   kv = kp (w_c / rv)^2; three parameters against two margins (four with the lte's); the rule
-  prefers ri = 2.5 and rv = 4 where the margins leave a choice;
+  keeps the zero pair's damping at or above :data:`ZERO_DAMPING_MIN` and prefers ri = 2.5 and
+  rv = 4 where the margins leave a choice;
 * the inner acceleration loop (2.4.3): electronic inertia Ka = ratio J, the outer PII2 scaled by
   outer_gain_scale (J + Ka)/(J Ka) (eq. 2.120: scale 1) with its zeros moved by
-  outer_integral_scale and outer_double_scale, the inner PI's zero; the rule prefers the three
-  scales at 1, eq. 2.120 as written on the standard's PII2;
+  outer_integral_scale and outer_double_scale, the inner PI's zero; the rule keeps the outer
+  PII2's zero damping at or above :data:`ZERO_DAMPING_MIN` and prefers the three scales at 1,
+  eq. 2.120 as written on the standard's PII2;
 * the state-derivative LQR (2.4.4): the integral weight (as the Butterworth radius of the
   triple integrator, ``bandwidth_hz``), the electronic inertia, and the angle and rate weights
   relative to the integral's (``angle_weight``, ``rate_weight``); the rule prefers those two at
   0 (the integral alone weighted: the Butterworth pattern), and uses them only as far as the
   margins need (the beyond-thesis sdf-ff holds them at 0);
-* the beyond-thesis disturbance observers: Q-filter frequency and gain scale.
+* the beyond-thesis disturbance observers: Q-filter frequency, gain scale and the zeros of
+  their PII2 (the standard's times integral_scale and double_scale).
 """
 
 from __future__ import annotations
@@ -110,6 +113,21 @@ class DesignSpace:
     def tuned(self) -> tuple[str, ...]:
         """The parameters ``hil design --tune`` searches (the rule fixes the rest)."""
         return tuple(n for n in self.names if n not in self.fixed)
+
+    def starts(self, spec: RigFile, axis: str, names: tuple[str, ...], f, n: int = 16) -> list:
+        """Starting points (log) for a local search of ``f`` over ``names``: the rig file's
+        design, :attr:`others`, and the two best of ``n`` scrambled Sobol' points (a local
+        search from the rig file's design alone stays in its basin, e.g. when the standard it
+        builds on has moved)."""
+        from scipy.stats import qmc
+
+        lo, hi = self.bounds_of(names)
+        start = dict(zip(self.names, self.start(spec, axis)))
+        out = [np.clip(np.log([start[k] for k in names]), lo, hi)]
+        out += [np.clip(np.log(o), lo, hi) for o in self.others if len(o) == len(names)]
+        points = lo + qmc.Sobol(len(names), seed=0).random(n) * (hi - lo)
+        scored = sorted(((f(x), i) for i, x in enumerate(points)))
+        return out + [points[i] for _v, i in scored[:2]]
 
     def bounds_of(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
         """Log bounds of ``names``."""
@@ -210,10 +228,25 @@ _ACCEL = (
     "outer_integral_scale",
     "outer_double_scale",
 )
-_DOB = ("q_filter_hz", "gain_scale")
+_DOB = ("q_filter_hz", "gain_scale", "integral_scale", "double_scale")
 # other starting points, soft to stiff: the rig file's design may be unstable on a changed plant
 # (a flat penalty Nelder-Mead cannot leave), e.g. the 1 kHz filter's gains at 5 kHz
-_DOB_STARTS = ((30.0, 0.4), (80.0, 0.8), (150.0, 0.3))
+_DOB_STARTS = ((30.0, 0.4, 1.0, 1.0), (80.0, 0.8, 1.0, 1.0), (150.0, 0.3, 1.0, 0.2))
+
+
+def _dob_space(table: str) -> DesignSpace:
+    """A disturbance observer's space: its Q filter, and its PII2 (the standard's scaled, its
+    zeros moved: the fallback law keeps the margins whatever the standard's shape)."""
+    return DesignSpace(
+        _DOB,
+        ((5.0, 400.0), (0.1, 5.0), (0.05, 20.0), (0.01, 20.0)),
+        _table_start(table, _DOB),
+        _table_apply(table),
+        "gain_scale",
+        _DOB_STARTS,
+    )
+
+
 SPACES: dict[str, DesignSpace] = {
     "standard": DesignSpace(
         ("design_hz", "integral_ratio", "double_ratio"),
@@ -241,22 +274,8 @@ SPACES: dict[str, DesignSpace] = {
         True,
     ),
     "sdf-ff": _sdf_space("sdf_ff", ((20.0, 0.05), (20.0, 0.5)), False),
-    "dob": DesignSpace(
-        _DOB,
-        ((5.0, 400.0), (0.1, 5.0)),
-        _table_start("dob", _DOB),
-        _table_apply("dob"),
-        "gain_scale",
-        _DOB_STARTS,
-    ),
-    "dob-ff": DesignSpace(
-        _DOB,
-        ((5.0, 400.0), (0.1, 5.0)),
-        _table_start("dob_ff", _DOB),
-        _table_apply("dob_ff"),
-        "gain_scale",
-        _DOB_STARTS,
-    ),
+    "dob": _dob_space("dob"),
+    "dob-ff": _dob_space("dob_ff"),
 }
 """Each designable controller's design space; the rest of its table stays as the rig file has
 it. The lte has none of its own: it keeps the standard's gains (3.4.2)."""
@@ -282,7 +301,9 @@ class DesignPoint:
     stable: bool
 
 
-def design_point(spec: RigFile, axis: str, name: str, variables: dict, rows=None) -> DesignPoint:
+def design_point(
+    spec: RigFile, axis: str, name: str, variables: dict, rows=None, points: int = 2000
+) -> DesignPoint:
     """The loop model's margins and stability of one design (3.4).
 
     Parameters
@@ -297,6 +318,8 @@ def design_point(spec: RigFile, axis: str, name: str, variables: dict, rows=None
         Values of the space's parameters (missing fixed ones take the rule's value).
     rows : sequence of str, optional
         The controllers whose margins to take (default :func:`rows_of`).
+    points : int, optional
+        Frequencies of the margins' grid.
 
     Returns
     -------
@@ -314,7 +337,7 @@ def design_point(spec: RigFile, axis: str, name: str, variables: dict, rows=None
     for row in rows or rows_of(name):
         if np.abs(closed_loop_poles(row, axis, trial)).max() >= 1.0 - 1e-9:  # before the margins
             return DesignPoint(v, table, values, trial, margins, False)
-        a = analyze(row, axis, trial)
+        a = analyze(row, axis, trial, points=points)
         if not a.stable:
             return DesignPoint(v, table, values, trial, margins, False)
         margins[row] = (a.phase_margin_deg, a.gain_margin_db)
@@ -325,6 +348,49 @@ def design_point(spec: RigFile, axis: str, name: str, variables: dict, rows=None
             return DesignPoint(v, table, values, trial, margins, False)
         margins["fallback"] = (a.phase_margin_deg, a.gain_margin_db)
     return DesignPoint(v, table, values, trial, margins, True)
+
+
+ZERO_DAMPING_MIN = 0.7
+"""The rule's floor on the damping of a PII2's zero pair, ki / (2 sqrt(kp kv)) (our reading; the
+thesis gives no zeros): a lightly damped pair notches the rate controller's gain, and with it
+the dynamic stiffness, just below its frequency (a design point at 0.13, and fits of the 1 Hz
+cell at 0.27 near 8.6 Hz, left the 10 Hz cells 2.7-2.9x the thesis's)."""
+
+
+def zero_damping(spec: RigFile, axis: str, name: str) -> float | None:
+    """The damping of the zero pair of the PII2 that ``name``'s design sets (the standard's, or
+    the inner acceleration loop's outer one); None for the others.
+
+    Parameters
+    ----------
+    spec : RigFile
+        The validated rig file.
+    axis : {'az', 'el'}
+        The axis.
+    name : str
+        A controller with a design space.
+
+    Returns
+    -------
+    float or None
+        ki / (2 sqrt(kp kv)): 1 for a double real zero, above 1 for two real zeros.
+    """
+    if name == "standard":
+        g = getattr(spec.controllers.standard, axis)
+    elif name == "accel-loop":
+        from hil.control.design import accel_loop_gains
+
+        g = accel_loop_gains(spec, axis)
+    else:
+        return None
+    return g.ki / (2.0 * math.sqrt(g.kp * g.kv))
+
+
+def rule_violation(spec: RigFile, axis: str, name: str) -> float:
+    """How far a design breaks the rule's hard part (:data:`ZERO_DAMPING_MIN`): 0 when it
+    keeps it."""
+    z = zero_damping(spec, axis, name)
+    return 0.0 if z is None else max(0.0, ZERO_DAMPING_MIN - z)
 
 
 def predicted_cells(spec: RigFile, axis: str, row: str, frequencies=None) -> list[float]:

@@ -524,30 +524,34 @@ def closed_loop_poles(name: str, axis: str, spec: RigFile, gains=None) -> np.nda
 
 
 @filled(_PARAMETERS)
-def margin_grid(spec: RigFile) -> np.ndarray:
-    """The frequencies, Hz, the margins are read on: 0.1 Hz to just below Nyquist, 2000 points
-    (python-control interpolates between them: the margins agree with 6000 points to 1e-3 deg
-    and 1e-3 dB on every shipped design).
+def margin_grid(spec: RigFile, points: int = 2000) -> np.ndarray:
+    """The frequencies, Hz, the margins are read on: 0.1 Hz to just below Nyquist, log-spaced
+    (python-control interpolates between them: 2000 or 800 points give the margins of 6000 to
+    1e-3 deg and 1e-3 dB on every shipped design).
 
     Parameters
     ----------
     %(spec)s
+    points : int, optional
+        How many frequencies.
 
     Returns
     -------
     ndarray
         Frequencies, Hz, increasing.
     """
-    return np.logspace(-1, np.log10(0.49 * spec.loop.rate_hz), 2000)
+    return np.logspace(-1, np.log10(0.49 * spec.loop.rate_hz), points)
 
 
 @filled(_PARAMETERS)
-def analyze(name: str, axis: str, spec: RigFile, gains=None) -> LoopAnalysis:
+def analyze(name: str, axis: str, spec: RigFile, gains=None, points: int = 2000) -> LoopAnalysis:
     """Margins, crossovers and closed-loop stability of one controller on one axis (3.4).
 
     Parameters
     ----------
     %(controller_gains)s
+    points : int, optional
+        Frequencies of the margins' grid (:func:`margin_grid`).
 
     Returns
     -------
@@ -555,7 +559,7 @@ def analyze(name: str, axis: str, spec: RigFile, gains=None) -> LoopAnalysis:
         Phase margin (deg), gain margin (dB), gain and phase crossovers (Hz), the largest
         closed-loop pole magnitude and whether the loop is stable.
     """
-    freq = margin_grid(spec)
+    freq = margin_grid(spec, points)
     resp = loop_response(name, axis, spec, freq, gains)
     pm, gm, wgc, wpc = margins_frd(resp, 2 * np.pi * freq)
     poles = np.abs(closed_loop_poles(name, axis, spec, gains))

@@ -26,6 +26,7 @@ from hil.control.design_space import (  # noqa: F401 - re-exported for the tools
     design_point,
     predicted_cells,
     rows_of,
+    rule_violation,
     standard_gains,
     with_values,
 )
@@ -185,6 +186,7 @@ def tune(
             return 1e3 + outside
         if nearest:  # the gain-margin floor, not the window, is the limit never to cross
             hard = sum(max(0.0, GM_FLOOR_DB - m[1]) for m in p.margins.values())
+            hard += rule_violation(p.spec, axis, name)
         else:
             hard = sum(row_targets[r][-1].violation(*m) for r, m in p.margins.items())
         if nearest:
@@ -198,11 +200,10 @@ def tune(
             best[:] = [value, p]
         return value
 
-    start = dict(zip(space.names, space.start(spec, axis)))
-    for x0 in [[start[n] for n in names], *space.others]:
+    for x0 in space.starts(spec, axis, names, f):
         minimize(
             f,
-            np.clip(np.log(x0), lo, hi),
+            x0,
             method="Nelder-Mead",
             options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5},
         )
