@@ -27,7 +27,9 @@ def test_every_kept_design_lies_in_the_window_and_the_band_spans_them(sim_rig):
     assert again.low == b.low and again.high == b.high  # the same seed, the same band
     rows = band_rows(b, REFERENCES["table-3.2"])
     assert [r["frequency_hz"] for r in rows] == [0.5, 1.0, 2.0, 5.0, 10.0]
-    assert all(r["inside"] == (r["band_urad"][0] <= r["thesis_urad"] <= r["band_urad"][1]) for r in rows)
+    assert all(
+        r["inside"] == (r["band_urad"][0] <= r["thesis_urad"] <= r["band_urad"][1]) for r in rows
+    )
 
 
 def test_band_json_rows_and_the_widest_window_where_the_thesis_one_is_empty():
@@ -38,7 +40,14 @@ def test_band_json_rows_and_the_widest_window_where_the_thesis_one_is_empty():
     rows = json.loads(res.output)
     assert len(rows) == 5
     for r in rows:
-        assert set(r) >= {"axis", "controller", "frequency_hz", "band_urad", "thesis_urad", "inside"}
+        assert set(r) >= {
+            "axis",
+            "controller",
+            "frequency_hz",
+            "band_urad",
+            "thesis_urad",
+            "inside",
+        }
         assert r["window"] == [24.0, 3.0, 6.0, 2.0] and r["designs"] > 0
 
 

@@ -4,7 +4,8 @@
 The thesis states each design's margins (3.4) and its simulated cells (Table 3.2), not the
 parameters between them (:mod:`hil.control.design_space`). This picks, per axis and thesis
 controller, the design within +-3 deg / +-1 dB of the thesis's margins whose loop-model cell at
-one Table 3.1 frequency is nearest the thesis's (squared log ratio; the standard and the lte
+one Table 3.1 frequency is nearest the thesis's, keeping GM >= 1 dB and PM >= 10 deg at the
+structure's stiffness x0.65 and x1.35 (squared log ratio; the standard and the lte
 share one PII2 and are fitted together, 3.4.2), the design space's rule (its preferred values)
 and the margins' distance to the thesis's settling what is left. Where no design lies in the
 window (the azimuth sdf-lqr), the one nearest the cell that keeps the tuning's gain-margin
@@ -43,6 +44,25 @@ point: a PII2's zeros near w_c/2.5 and w_c/4, not a lightly damped pair the fit 
 
 CALIBRATED = tuple(n for n in THESIS_CONTROLLERS if n in SPACES)
 """The controllers ``--calibrate`` sets (the lte through the standard's PII2)."""
+
+
+ROBUST_FLOOR = (10.0, 1.0)
+"""PM (deg) and GM (dB) every calibrated design keeps at the structure's stiffness x0.65 and
+x1.35 (:func:`hil.control.loop_model.margins_at_stiffness`)."""
+
+
+def _fragility(spec: RigFile, axis: str, row: str) -> float:
+    """How far a design falls below :data:`ROBUST_FLOOR` at the structure's range ends."""
+    from hil.control.loop_model import margins_at_stiffness
+
+    ends = margins_at_stiffness(row, axis, spec) or {}
+    out = 0.0
+    for m in ends.values():
+        if not m["stable"]:
+            return 10.0
+        out += max(0.0, ROBUST_FLOOR[0] - m["phase_margin_deg"]) / 3.0
+        out += max(0.0, ROBUST_FLOOR[1] - m["gain_margin_db"])
+    return out
 
 
 def calibrate(
@@ -121,6 +141,8 @@ def calibrate(
         else:
             bad = sum(window[r].violation(*p.margins[r]) for r in rows)
         bad += rule_violation(p.spec, axis, name)
+        if bad <= 1e-9 and outside <= 0:  # robust: the structure's range keeps the floor margins
+            bad += sum(_fragility(p.spec, axis, r) for r in rows)
         cells = {r: predicted_cells(p.spec, axis, r, [column_hz])[0] for r in rows}
         fit = sum(math.log(cells[r] / table[(axis, r, column_hz)]) ** 2 for r in rows)
         near = sum(window[r].distance(*p.margins[r]) for r in rows)
