@@ -82,21 +82,15 @@ NON_SINUSOIDS = [
     ("az", "recorded-vehicle-yaw-pitch"),
     ("el", "pitch-chirp-0.5-5hz"),
     ("el", "recorded-vehicle-yaw-pitch"),
-    pytest.param(
-        "el",
-        "ship-motion-sines",
-        marks=pytest.mark.xfail(
-            strict=True,
-            reason="issue 15, not met: 0.52 against 0.46 urad, x1.13 (docs/table-3.2.md)",
-        ),
-    ),
+    ("el", "ship-motion-sines"),  # issue 22: 0.52 against the 3 dB sdf-lqr's 0.60 urad
     pytest.param(
         "az",
         "ship-motion-sines",
         marks=pytest.mark.xfail(
             strict=True,
-            reason="issue 15, not met: 5.7 against 2.2 urad (docs/table-3.2.md); sdf-ff's law at "
-            "GM 6 dB is less stiff than sdf-lqr's at 1.2 dB against the roll/pitch coupling",
+            reason="issues 15 and 22, not met: 5.7 against 3.1 urad with sdf-lqr at its 3 dB floor "
+            "(docs/table-3.2.md); sdf-ff's law at GM 6 dB is less stiff than sdf-lqr's against "
+            "the roll/pitch coupling into the azimuth",
         ),
     ),
 ]

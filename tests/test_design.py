@@ -206,7 +206,7 @@ def _loop_model_table(rig):
     }
 
 
-PREDICTED_WITHIN = 19  # the loop model's count on simulated-thesis.toml (the issue asks 24)
+PREDICTED_WITHIN = 20  # the loop model's count on simulated-thesis.toml (the issue asks 24)
 ORDER_EL = 3  # 0.5-2 Hz; at 5 and 10 Hz the sdf-lqr is above the accel-loop (docs/table-3.2.md)
 AZ_REST = 4  # accel-loop < lte < standard at 0.5-5 Hz; at 10 Hz the lte is 1.02x the standard
 
