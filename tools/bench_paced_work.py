@@ -4,8 +4,8 @@
 
 Pinned to the last CPU with SCHED_FIFO when allowed, GC off; each tick sleeps to 200 us before
 its deadline, spins, then runs 300 Python multiply-adds. Prints the work's median per second,
-its median paced and back to back, and their ratio. Unlike `a bare paced reference loop (fixed busy work per tick, no project code)`, whose
-work is a busy-wait of fixed *time*, this work gets slower when the host makes the CPU slower or
+its median paced and back to back, and their ratio. Unlike a bare paced reference loop (fixed busy work per tick, no
+project code), whose work is a busy-wait of fixed *time*, this work gets slower when the host makes the CPU slower or
 colder, so it shows what the machine does to a paced loop's compute (the pipeline's own is in
 ``hil bench realtime``; docs/wall-clock-tick.md).
 """

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -208,7 +208,7 @@ def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> C
     runs = [
         r
         if not r.profile.endswith(".toml") or Path(r.profile).is_absolute()
-        else CampaignRun(**(asdict(r) | {"profile": str((p.parent / r.profile).resolve())}))
+        else replace(r, profile=str((p.parent / r.profile).resolve()))
         for r in runs
     ]
     ids = [r.run_id for r in runs]
@@ -226,12 +226,10 @@ def load_campaign(path: Path | str, rig_override: Path | str | None = None) -> C
             why = rejection_fast(rig.spec, values)
             if why:
                 rejected[k] = why
-            extra = {
-                "sample": k,
-                "overrides": tuple((path, frozen(v)) for path, v in values.items()),
-                "draws": tuple(draws.items()),
-            }
-            swept += [CampaignRun(**(asdict(r) | extra)) for r in runs]
+            overrides = tuple((path, frozen(v)) for path, v in values.items())
+            swept += [
+                replace(r, sample=k, overrides=overrides, draws=tuple(draws.items())) for r in runs
+            ]
         runs = swept
     return CheckedCampaign(camp, p, rig, runs, envelope, rejected)
 

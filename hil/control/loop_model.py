@@ -709,8 +709,21 @@ STIFFNESS_SCALES = (0.65, 1.35)
 robustness sweep's range (its mode frequencies +-20 %, stiffness 0.64-1.44)."""
 
 
+@filled(_PARAMETERS)
 def with_stiffness(spec: RigFile, axis: str, scale: float) -> RigFile | None:
-    """The rig file with the axis's structural stiffness times ``scale`` (None: no plant)."""
+    """The rig file with the axis's structural stiffness times ``scale``.
+
+    Parameters
+    ----------
+    %(plant)s
+    scale : float
+        The factor on the axis body's ``stiffness_nm_per_rad``.
+
+    Returns
+    -------
+    RigFile or None
+        A copy (the designs unchanged); None for a rig without a software plant.
+    """
     pl = spec.plant
     if pl is None:
         return None

@@ -99,6 +99,10 @@ class TimingConsumer(Protocol):
         """Timing rows (n x N_TIMING: t, lateness_us, compute_us), one per tick, in order."""
         ...
 
+    def close(self) -> None:
+        """Finish (the stream closes every consumer it has)."""
+        ...
+
 
 class RecordStream:
     """Fixed-size blocks of per-tick rows handed to consumers when full (and on flush).
