@@ -21,7 +21,7 @@ import numpy as np
 
 from hil.control.design_space import (
     SPACES,
-    design_point,
+    point_at,
     predicted_cells,
     rows_of,
     rule_violation,
@@ -132,8 +132,7 @@ def calibrate(
         count[0] += 1
         if progress is not None:
             progress(count[0])
-        outside = float(np.sum(np.maximum(0, lo - x) + np.maximum(0, x - hi)))
-        p = design_point(spec, axis, name, dict(zip(names, np.exp(np.clip(x, lo, hi)).tolist())))
+        p, outside = point_at(spec, axis, name, names, lo, hi, x)
         if not p.stable:
             return 1e3 + outside
         if floor[0]:

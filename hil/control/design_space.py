@@ -393,6 +393,16 @@ def rule_violation(spec: RigFile, axis: str, name: str) -> float:
     return 0.0 if z is None else max(0.0, ZERO_DAMPING_MIN - z)
 
 
+def point_at(
+    spec: RigFile, axis: str, name: str, names: tuple[str, ...], lo, hi, x: np.ndarray
+) -> tuple[DesignPoint, float]:
+    """The design at a search's point ``x`` (log values of ``names``, clipped to ``lo`` ..
+    ``hi``) and how far ``x`` lies outside those bounds (the search's penalty)."""
+    outside = float(np.sum(np.maximum(0, lo - x) + np.maximum(0, x - hi)))
+    values = dict(zip(names, np.exp(np.clip(x, lo, hi)).tolist()))
+    return design_point(spec, axis, name, values), outside
+
+
 def predicted_cells(spec: RigFile, axis: str, row: str, frequencies=None) -> list[float]:
     """The loop model's Table 3.1 cells of one controller, urad
     (:func:`hil.control.loop_model.friction_error_std`)."""
