@@ -182,11 +182,14 @@ def test_thesis_tuning_picks_the_design_nearest_the_thesis_margins(sim_rig):
     assert a.stable and values["margins"]["sdf-lqr"] == pytest.approx(
         [a.phase_margin_deg, a.gain_margin_db], abs=0.01
     )
-    # 40 evaluations from each start: inside +-3 deg / +-1 dB and nearer than it started (the
-    # full search, 120 evaluations, lands at 25.0 / 3.06)
-    assert abs(a.phase_margin_deg - 25.0) <= 3.0 and abs(a.gain_margin_db - 3.0) <= 1.0
+    # 40 evaluations from each start: inside +-6 deg / +-2 dB and at most half as far (in
+    # tolerances) as it started; the full search, 120 evaluations, lands at 25.0 / 3.06 (the
+    # shipped rig, which test_all_eight_thesis_designs... holds to +-3 / +-1)
+    assert abs(a.phase_margin_deg - 25.0) <= 6.0 and abs(a.gain_margin_db - 3.0) <= 2.0
     dist = ((a.phase_margin_deg - 25) / 3) ** 2 + (a.gain_margin_db - 3) ** 2
-    assert dist < ((before.phase_margin_deg - 25) / 3) ** 2 + (before.gain_margin_db - 3) ** 2
+    assert dist <= 0.5 * (
+        ((before.phase_margin_deg - 25) / 3) ** 2 + (before.gain_margin_db - 3) ** 2
+    )
     # the azimuth's has no design inside +-3 deg / +-1 dB: the nearest one keeps >= 3 dB
     values, spec = tune(sim_rig.spec, "az", "sdf-lqr", max_evaluations=12)
     a = analyze("sdf-lqr", "az", spec)
