@@ -276,12 +276,13 @@ def test_friction_error_prediction_agrees_with_the_simulated_run(
 def test_tune_writes_a_tuned_field_the_rig_file_left_at_its_default(tmp_path):
     # dob's gain_scale defaults to 1.0; a rig file without it must get the tuned value written
     # (before: only keys already in the file were written, and the tuned gain was dropped)
-    text = (PROFILES / "rigs" / "simulated.toml").read_text()
-    head, rest = text.split("[controllers.dob.el]", 1)
-    body, tail = rest.split("\n\n", 1)
-    body = "\n".join(line for line in body.splitlines() if not line.startswith("gain_scale"))
+    import tomlkit
+
+    doc = tomlkit.parse((PROFILES / "rigs" / "simulated.toml").read_text())
+    for k in ("gain_scale", "integral_scale", "double_scale"):
+        del doc["controllers"]["dob"]["el"][k]
     rig = tmp_path / "rig.toml"
-    rig.write_text(head + "[controllers.dob.el]" + body + "\n\n" + tail)
+    rig.write_text(tomlkit.dumps(doc))
     out = tmp_path / "tuned.toml"
     res = invoke_hil(
         "design --tune --axis el --controller dob --evaluations 15 --json --rig",

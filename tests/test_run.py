@@ -8,7 +8,7 @@ from click.testing import CliRunner
 
 import hil.loop.run as run_module
 from drivers.simulated import SimulatedRig
-from tests.conftest import ROOT, hil_argv, invoke_hil
+from tests.conftest import PROFILES, ROOT, hil_argv, invoke_hil
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.rig.interface import Status
@@ -44,14 +44,20 @@ def test_azimuth_standard_1hz_matches_the_thesis(az_runs):
     assert r["true_angle_std_urad"] > 0
 
 
-def test_elevation_is_stabilized_better_than_azimuth(az_runs, tmp_path):
-    res = invoke_hil(
-        "run --axis el --profile pitch-1hz --duration 20 --seed 1 --json --log", tmp_path / "e.mcap"
-    )
-    assert res.exit_code == 0, res.output
-    el = json.loads(res.output)
+def test_elevation_is_stabilized_better_than_azimuth(tmp_path):
+    # on the main job's rig, whose designs are calibrated on Table 3.2's 1 Hz column (the default
+    # rig's are the thesis's design points, which do not pin the cells: its elevation standard is
+    # soft at 1 Hz, 33.7 against the azimuth's 27.7 urad by the loop model; docs/table-3.2.md)
+    rig = PROFILES / "rigs" / "simulated-thesis.toml"
+    out = {}
+    for axis, profile in (("az", "yaw-1hz"), ("el", "pitch-1hz")):
+        res = invoke_hil(
+            f"run --axis {axis} --profile {profile} --duration 20 --seed 1 --json --rig", rig
+        )
+        assert res.exit_code == 0, res.output
+        out[axis] = json.loads(res.output)["stabilization_std_urad"]
     # the thesis's reason (3.5.3): elevation's friction-to-inertia ratio is ~1 vs 3.5
-    assert el["stabilization_std_urad"] < az_runs[0]["stabilization_std_urad"]
+    assert out["el"] < out["az"], out
 
 
 def test_log_has_one_message_per_tick_and_the_run_metadata(az_runs):
