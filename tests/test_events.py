@@ -65,12 +65,6 @@ def test_a_fault_is_an_error_with_its_reason_on_the_timeline(tmp_path):
     assert abs(ev[-1][0] - (ev[1][0] + 0.5)) < 0.01
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="issue 23 (open): the 'loop started' event lands 3-213 ms off the first tick's log time "
-    "now and then, on the unchanged code too (1 of 8 runs of 403f052 alone on a quiet machine, 4 of 4 "
-    "loaded); the 2 ms bound stays, the cause is issue 23's to find",
-)
 def test_a_wall_clock_run_writes_its_events_through_the_recorder(tmp_path):
     import time
 
@@ -88,7 +82,10 @@ def test_a_wall_clock_run_writes_its_events_through_the_recorder(tmp_path):
             t = topics["/hil/tick"]["t"][0]
             assert m.log_time == int(round(t * 1e9)) + int(round(tick0 * 1e9))
             break
-    assert abs(events[1][0] - (tick0 + topics["/hil/tick"]["t"][0])) < 2e-3  # loop started
+    # loop started: at the first tick's log time, to the ns rounding of both stamps; on a loaded
+    # machine the wall clock may skip ticks between zeroing and the first tick, and the event
+    # said the nominal end of zeroing (3-213 ms early) until it took the first tick's time
+    assert abs(events[1][0] - (tick0 + topics["/hil/tick"]["t"][0])) < 2e-6
 
 
 def test_a_controller_switch_is_a_warning_on_the_timeline(tmp_path):

@@ -183,7 +183,14 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
     assert r["messages"] == len(ticks) + len(topics["/hil/timing"])
     t = ticks["t"]
     steps = t[1:] - t[:-1]
-    assert (abs(steps - 1e-3) < 1e-9).mean() > 0.99  # contiguous (a skipped tick at most)
+    # contiguous: every step a whole tick, and no hole a lost chunk would leave (~0.6 s). On a
+    # loaded machine the wall clock skips ticks (a late deadline is dropped, not run late: 2.1 %
+    # of steps in one CI run under load), each hole bounded by the stall limit that would have
+    # stopped the run (WALL_CLOCK_SAFETY: 250 ms), 2.4x short of a lost chunk
+    ticks_per_step = steps / 1e-3
+    assert np.all(abs(ticks_per_step - np.round(ticks_per_step)) < 1e-6)
+    assert steps.min() > 0.5e-3 and steps.max() <= 0.251, steps.max()
+    assert (abs(steps - 1e-3) < 1e-9).mean() > 0.9
     # the log says when tick 0 was (metadata `clock`); on the wall clock tick time runs with
     # real time, so the kill came at tick time killed_unix - tick0: every tick up to at most
     # 1 s before it is in the salvaged log (what is lost: the chunk being filled, ~0.63 s, and

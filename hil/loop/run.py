@@ -415,6 +415,9 @@ def run_events(req: RunRequest, switches, start_s: float, scheduler, fault: str)
     """The run's events for the log's timeline (run time, s): armed, the loop started after
     zeroing, each controller switch, then finished or the fault with its reason."""
     rate = req.rig.spec.loop.rate_hz
+    first = scheduler.first_tick_s
+    if first == first:  # the first tick ran: the loop started then (after any skipped ticks)
+        start_s = first
     end_s = start_s + scheduler.ticks_done / rate
     events = []
     if scheduler.armed:

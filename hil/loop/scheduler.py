@@ -129,6 +129,9 @@ class Scheduler:
         self.clock_anchor = clock_anchor
         self.stop = stop if stop is not None else hil_stop.cell()
         self.ticks_done = 0
+        self.first_tick_s = math.nan
+        """The run time of the first control tick (its row's ``t``): later than the end of zeroing
+        when the wall clock skipped ticks in between (a loaded machine)."""
         self.wall_s = 0.0
         self.armed = False
         self.fault: LoopFault | None = None
@@ -233,6 +236,8 @@ class Scheduler:
                 comp_a[i] = comp
                 i += 1
                 trow[0] = row[t_col]
+                if i == 1:
+                    self.first_tick_s = trow[0]
                 trow[1] = late * 1e-3
                 trow[2] = comp * 1e-3
                 push_timing(trow)
