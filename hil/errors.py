@@ -43,12 +43,15 @@ class NoDriverError(RuntimeError):
 
 
 class LoopFault(RuntimeError):
-    """The loop stopped before its last tick; ``reason`` is the one-line explanation."""
+    """The loop stopped before its last tick; ``reason`` is the one-line explanation,
+    ``by_operator`` whether the operator asked for it (a signal, Ctrl-C, a remote abort): a stop,
+    not a fault of the rig."""
 
-    def __init__(self, reason: str, tick: int) -> None:
+    def __init__(self, reason: str, tick: int, by_operator: bool = False) -> None:
         super().__init__(f"run stopped at tick {tick}: {reason}")
         self.reason = reason
         self.tick = tick
+        self.by_operator = by_operator
 
     def __reduce__(self):  # picklable, so a worker process (or a Dask/Ray worker) can return it
-        return (type(self), (self.reason, self.tick))
+        return (type(self), (self.reason, self.tick, self.by_operator))

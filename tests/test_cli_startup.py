@@ -4,10 +4,12 @@ libraries, and the lazily listed commands say what the commands themselves say."
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 
 import click
+import pytest
 
 from hil.cli.main import COMMANDS, main
 
@@ -228,3 +230,54 @@ def test_long_commands_show_progress_on_a_terminal_only(tmp_path):
         timeout=300,
     )
     assert piped.returncode == 0 and "at rest" not in piped.stderr  # a script: the result only
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_stop_while_the_kernels_compile_exits_130_at_once_and_leaves_no_process(tmp_path, sig):
+    """A cold numba cache (NUMBA_CACHE_DIR of the test's own): the stop comes while the kernels
+    compile (numba holds its interpreter for seconds); nothing was armed, so 130, within 2 s
+    (the issue's bound on a quiet machine; the compile itself takes ~60 s), and the compiling
+    child is gone with it."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import ROOT
+
+    env = dict(
+        os.environ,
+        XDG_CACHE_HOME=str(tmp_path / "cache"),
+        NUMBA_CACHE_DIR=str(tmp_path / "numba"),
+    )
+    argv = [sys.executable, "-m", "hil.cli", "run", "--axis", "az", "--profile", "yaw-1hz"]
+    argv += ["--duration", "1.5", "--log", str(tmp_path / "r.mcap")]
+    proc = subprocess.Popen(
+        argv, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    line = proc.stderr.readline()  # the announcement: the child is compiling now
+    assert line.startswith("compiling kernels"), line
+    time.sleep(1.0)
+    children = subprocess.run(
+        ["pgrep", "-P", str(proc.pid)], capture_output=True, text=True
+    ).stdout.split()
+    assert children, "no compiling child"
+    t0 = time.monotonic()
+    proc.send_signal(sig)
+    _out, err = proc.communicate(timeout=60)
+    took = time.monotonic() - t0
+    assert proc.returncode == 130, err
+    assert "while compiling kernels" in err and "nothing was armed" in err
+    assert took < 2.0, took
+    time.sleep(0.5)
+    for pid in children:
+        assert not os.path.exists(f"/proc/{pid}") or "zombie" in _state(pid), pid
+    assert not (tmp_path / "r.mcap").exists()
+
+
+def _state(pid: str) -> str:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return fh.read().lower()
+    except OSError:
+        return "zombie"

@@ -351,3 +351,77 @@ def test_a_console_started_first_survives_a_rig_restart():
             time.sleep(0.5)
     finally:
         console.close()
+
+
+def _console_text(view, status) -> str:
+    import io
+
+    from rich.console import Console
+
+    from hil.cli.monitor import render
+
+    out = io.StringIO()
+    Console(file=out, width=100).print(render(view, status))  # the issue's 100 columns
+    return " ".join(out.getvalue().split())  # the caption wraps
+
+
+def _follow_until(view, session, rig_id, want, timeout_s=10.0):
+    end = time.monotonic() + timeout_s
+    shown = {}
+    while time.monotonic() < end:
+        shown = view.follow(query_status(session, rig_id, timeout_s=0.3))
+        if want(shown):
+            return shown
+        time.sleep(0.05)
+    raise AssertionError(f"the console never showed what was wanted: {shown}")
+
+
+@pytest.mark.parametrize("first_end", ["fault", "stopped"])
+def test_the_console_shows_each_run_alone_and_how_it_ended(first_end):
+    """Two runs on one rig id, one console (real Zenoh sessions, the rig's own publisher): run 2
+    shows nothing of run 1's end; after each run the console keeps its end state (fault and its
+    reason, an operator's stop, or finished) while the rig is offline, until the next run."""
+    import numpy as np
+
+    from hil.cli.monitor import watch
+    from hil.config.rigfile import TelemetrySpec
+    from hil.record import layout as R
+    from hil.record.telemetry import TelemetryPublisher
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    cfg = TelemetrySpec(enabled=True, rig_id="two", listen=endpoint)
+    session, view = watch("two", endpoint)
+    reason = {"fault": "az over-angle 0.01 deg", "stopped": "stopped by the operator (SIGINT)"}
+    try:
+        pub = TelemetryPublisher(cfg, {"run_id": "run-1", "state": "running"}, 1000.0)
+        time.sleep(1.0)  # the console's connect retry (<= 0.5 s) finds the rig
+        pub.event("start")
+        block = np.zeros((200, R.N_FIELDS))
+        pub.publish(block)
+        _follow_until(view, session, "two", lambda s: s.get("state") == "running")
+        pub.close(first_end, reason[first_end], linger_s=0.0)
+        shown = _follow_until(view, session, "two", lambda s: s.get("rig") == "offline")
+        assert shown["state"] == first_end and shown["fault"] == reason[first_end], shown
+        text = _console_text(view, shown)
+        if first_end == "fault":
+            assert "FAULT: az over-angle" in text and "offline" in text
+        else:  # a stop the operator asked for is not a fault
+            assert "STOPPED: stopped by the operator (SIGINT)" in text and "FAULT" not in text
+
+        pub = TelemetryPublisher(cfg, {"run_id": "run-2", "state": "running"}, 1000.0)
+        time.sleep(1.0)
+        pub.event("start")
+        pub.publish(block[:50])
+        shown = _follow_until(
+            view, session, "two", lambda s: s.get("run_id") == "run-2" and "rig" not in s
+        )
+        text = _console_text(view, shown)
+        assert shown["state"] == "running" and not shown.get("fault")
+        assert "FAULT" not in text and "STOPPED" not in text and "run-2" in text
+        assert view.messages <= 5  # run 2's telemetry only (50 ticks: at most 5 samples)
+        pub.close("finished", None, linger_s=0.0, result={"stabilization_std_urad": 4.5})
+        shown = _follow_until(view, session, "two", lambda s: s.get("rig") == "offline")
+        assert shown["state"] == "finished" and shown["run_id"] == "run-2"
+        assert "FINISHED: stabilization error std 4.5 urad" in _console_text(view, shown)
+    finally:
+        session.close()

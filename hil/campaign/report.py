@@ -299,6 +299,18 @@ def bar_chart(axis: str, data: dict, ref_title: str | None) -> bytes:
     return out
 
 
+MAX_TRACES = 12
+"""Panels per trace figure: a campaign of thousands of runs draws a readable page, in seconds."""
+
+
+def _trace_runs(runs: list[dict]) -> list[dict]:
+    """The runs a trace figure draws: the first seed of each profile, at most MAX_TRACES."""
+    first: dict = {}
+    for r in runs:
+        first.setdefault(r["profile"], r)
+    return list(first.values())[:MAX_TRACES]
+
+
 def trace_figure(out_dir: Path, axis: str, controller: str, runs: list[dict]) -> bytes:
     """5-second stabilization-error traces (Figs 3.31-3.46), one panel per run."""
     import matplotlib
@@ -358,8 +370,9 @@ def load_rows(out: Path) -> tuple[dict, list[dict]]:
     raise FileNotFoundError(f"no results.json (run `hil campaign ... --out {out}` first)")
 
 
-def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
-    """Write the report of a campaign folder; returns its path."""
+def write_report(out_dir: Path | str, fmt: str = "md", images_out: list | None = None) -> Path:
+    """Write the report of a campaign folder; returns its path. ``images_out``: a list that
+    gets each figure's name (written to ``report/`` for Markdown, embedded for HTML)."""
     out = Path(out_dir)
     camp, rows = load_rows(out)
     ref_title = REFERENCE_TITLES.get(camp.get("reference") or "")
@@ -450,11 +463,18 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
         groups[(r["axis"], r["controller"])].append(r)
     for (axis, ctl), runs in sorted(groups.items()):
         runs.sort(key=lambda r: (r.get("frequency_hz") or 0.0, r["profile"], r["seed"]))
+        shown = _trace_runs(runs)
         name = f"traces-{_slug(axis)}-{_slug(ctl)}.png"
         images.append(
-            (name, f"{AXIS_NAMES.get(axis, axis)}, {ctl}", (trace_figure, (out, axis, ctl, runs)))
+            (name, f"{AXIS_NAMES.get(axis, axis)}, {ctl}", (trace_figure, (out, axis, ctl, shown)))
         )
         lines += [f"![{name}](report/{name})", ""]
+        if len(shown) < len(runs):
+            lines += [
+                f"{len(shown)} of {len(runs)} runs drawn (the first seed of each profile, at "
+                f"most {MAX_TRACES}); every run's figure is in results.json.",
+                "",
+            ]
     ident = sorted((out / "identify").glob("*.png")) if (out / "identify").is_dir() else []
     if ident:
         lines += ["## Identification", ""]
@@ -462,6 +482,8 @@ def write_report(out_dir: Path | str, fmt: str = "md") -> Path:
             images.append((p.name, _text(p.stem), p.read_bytes()))
             lines += [f"![{p.name}](report/{p.name})", ""]
     images = _rendered(images)
+    if images_out is not None:
+        images_out.extend(name for name, _cap, _png in images)
     if fmt == "md":
         (out / "report").mkdir(exist_ok=True)
         for name, _cap, png in images:
@@ -491,16 +513,25 @@ def _rendered(images: list) -> list[tuple[str, str, bytes]]:
     pngs: list[bytes]
     if workers > 1 and "fork" in _start_methods():
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
 
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot  # noqa: F401 - imported once, inherited by the forks
 
+        from hil.rig import stop as hil_stop
+        from hil.rig.children import plain_worker
+
         ctx = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            pngs = list(pool.map(_draw, jobs))
+        # the workers die with this process (kill -9 too) and at once on a signal; a stop here
+        # (the flag, or KeyboardInterrupt on an interruptible command) terminates them (Pool's
+        # exit), where a ProcessPoolExecutor would wait for the figures in progress
+        with ctx.Pool(workers, initializer=plain_worker, initargs=(os.getpid(),)) as pool:
+            pending = pool.map_async(_draw, jobs, chunksize=1)
+            while not pending.ready():
+                pending.wait(0.1)
+                hil_stop.check("while drawing the report's figures")
+            pngs = pending.get()
     else:
         pngs = [_draw(j) for j in jobs]
     out = list(images)

@@ -18,7 +18,6 @@ import json
 import multiprocessing
 import os
 import signal
-import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -26,6 +25,7 @@ from pathlib import Path
 from typing import Callable
 
 from hil.rig import stop as hil_stop
+from hil.rig.children import die_with_parent
 from hil.campaign.parquet_rows import (
     RESULTS_JSONL,
     RESULTS_PARQUET,
@@ -201,40 +201,25 @@ def rejected_row(run: CampaignRun, why: str) -> dict:
     return base_row(run, "rejected", why) | {"wall_s": 0.0}
 
 
-PR_SET_PDEATHSIG = 1
-
-
 def _worker_init(stop_cell, parent_pid: int) -> None:
     """A campaign worker: the runner's stop flag is shared with it (the run in flight stops at
     its next tick, safely), its own SIGINT/SIGTERM/SIGHUP set the same flag, and the kernel
     sends it SIGTERM when the runner dies (``kill -9``): no worker outlives its campaign."""
     hil_stop.install(memoryview(stop_cell).cast("B"))
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):  # pragma: no cover - not Linux
-        pass
-    threading.Thread(
-        target=_watch_parent, args=(parent_pid,), daemon=True, name="hil-parent-watch"
-    ).start()
+    die_with_parent(parent_pid, signal.SIGTERM, _orphaned)
 
 
 _IN_FLIGHT = [False]
 
 
-def _watch_parent(parent_pid: int) -> None:
-    """Backs up the kernel's death signal (and covers the runner dying before the prctl): when
-    the runner is gone, stop the run in flight through the flag, then leave - an idle pool
-    worker would otherwise wait for work forever."""
-    while os.getppid() == parent_pid:
-        time.sleep(0.5)
+def _orphaned() -> None:
+    """The runner is gone: stop the run in flight through the flag (safely, at its next tick)
+    and wait for it, then the worker leaves - an idle pool worker would otherwise wait for
+    work forever."""
     hil_stop.request()
     deadline = time.monotonic() + 60
     while _IN_FLIGHT[0] and time.monotonic() < deadline:
         time.sleep(0.05)
-    os._exit(3)
 
 
 class ResultStore:

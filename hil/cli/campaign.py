@@ -288,20 +288,24 @@ def campaign_cmd(
     show_default=True,
     help="Markdown with PNG files, or one self-contained HTML file.",
 )
-@opt.as_json('Print {"report": PATH, "images": [...]} (or {"error": ...}).')
+@opt.as_json(
+    'Print {"report": PATH, "format": md|html, "images": [...]} (or {"error": ...}): the PNG '
+    "files written for Markdown, the names of the figures embedded for HTML."
+)
 def report_cmd(out_dir, fmt, as_json):
     """Write a campaign's report: the Table 3.2/4.2-style comparison with the thesis, a
     5-second stabilization-error trace per run and a bar chart per axis."""
     from hil.campaign.report import write_report
 
+    names: list[str] = []
     try:
         with working(f"hil report {out_dir}: tables and figures"):
-            path = write_report(out_dir, fmt)
+            path = write_report(out_dir, fmt, names)
     except (FileNotFoundError, ConfigError) as exc:
         message = f"{out_dir}: {exc}" if isinstance(exc, FileNotFoundError) else str(exc)
         fail(message, file=str(out_dir))
     if as_json:
-        images = sorted(str(p) for p in (Path(out_dir) / "report").glob("*.png"))
-        click.echo(json.dumps({"report": str(path), "images": images if fmt == "md" else []}))
+        images = [str(Path(out_dir) / "report" / n) for n in names] if fmt == "md" else names
+        click.echo(json.dumps({"report": str(path), "format": fmt, "images": images}))
         return
     click.echo(f"report written: {path}")

@@ -18,20 +18,27 @@ RIG_COMMANDS = frozenset({"run", "campaign", "identify", "bench"})
 """Commands that drive a rig: a signal only sets the stop flag there (hil.rig.stop)."""
 
 
-JSON_ERRORS = [False]
-"""Set when the command was given ``--json``: :func:`fail` then also prints the error as one
-JSON object on stdout (``{"error": ..., "exit_code": ...}``, with ``file`` and ``problems`` for
-a file that cannot be used), so a script reading stdout gets JSON either way."""
+JSON_KEY = "hil.json"
+"""The root context's ``meta`` key set when the command line holds ``--json`` (HilGroup)."""
+
+
+def json_errors() -> bool:
+    """Whether this command was given ``--json``: then an error is one JSON object on stdout."""
+    ctx = click.get_current_context(silent=True)
+    return bool(ctx is not None and ctx.find_root().meta.get(JSON_KEY))
 
 
 def fail(message: str, code: int = EXIT_BAD_INPUT, **extra) -> None:
-    """The one way a command ends on an error: one message on stderr (JSON on stdout too with
-    ``--json``), then the exit code."""
-    if JSON_ERRORS[0]:
+    """The one way a command ends on an error, in one place: without ``--json`` one line on
+    stderr; with ``--json`` one JSON object on stdout (``{"error": ..., "exit_code": ...}``, with
+    ``file`` and ``problems`` for a file that cannot be used) and nothing on stderr, so a
+    script reads stdout alone, the result or the error. Then the exit code."""
+    if json_errors():
         import json
 
         click.echo(json.dumps({"error": message, "exit_code": code} | extra, default=str))
-    click.echo(message, err=True)
+    else:
+        click.echo(message, err=True)
     sys.exit(code)
 
 

@@ -23,10 +23,13 @@ from hil.cli.common import (
     "With --once: one status object. Without: JSON Lines, one object per update (status, "
     "per-axis error std and the latest fused rates, telemetry counts) until --duration or Ctrl-C."
 )
-@click.option("--duration", type=float, default=None, help="Live view: stop after S seconds.")
+@opt.number("--duration", 0.0, None, None, "Live view: stop after S seconds.", low_open=True)
 def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
     """The operator console (read-only): live per-axis error, rates, torque, timing, faults."""
     try:
+        from hil.record.telemetry import check_endpoint
+
+        check_endpoint(connect, config_file)
         if once:
             if config_file is None and not _endpoint_listens(connect):
                 status = {"rig_id": rig_id, "state": "offline", "alive": False}  # nothing there
@@ -45,9 +48,7 @@ def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
                         status = query_status(session, rig_id)
                 finally:
                     session.close()
-            click.echo(
-                json.dumps(status) if as_json else "  ".join(f"{k}={v}" for k, v in status.items())
-            )
+            click.echo(json.dumps(status) if as_json else plain_status(status))
             if status.get("state") == "fault":
                 sys.exit(EXIT_FAULT)  # the rig reports a fault: a script's check fails
             return
@@ -61,6 +62,24 @@ def monitor_cmd(rig_id, connect, config_file, once, as_json, duration):
         run_console(rig_id, connect, config_file, duration_s=duration)
     except ValueError as exc:
         fail(f"hil monitor: {exc}")
+
+
+def plain_status(status: dict) -> str:
+    """One line of ``key=value`` for ``--once`` without ``--json``: nested objects as
+    ``key.sub=value``, numbers to 6 significant digits (``torque_limit_nm.el=1.82``)."""
+
+    def items(prefix: str, value):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                yield from items(f"{prefix}.{k}" if prefix else str(k), v)
+        elif isinstance(value, float):
+            yield f"{prefix}={value:.6g}"
+        elif value is None:
+            yield f"{prefix}=-"
+        else:
+            yield f"{prefix}={value}"
+
+    return "  ".join(items("", status))
 
 
 def _endpoint_listens(connect: str) -> bool:
@@ -94,7 +113,8 @@ def _wait_connected(session, timeout_s: float) -> None:
 @opt.rig_id()
 @opt.zenoh_config(True, "Your Zenoh config with your credentials (operator).")
 @opt.number("--timeout", 0.5, 60, 5.0, "Seconds to wait for the rig's confirmation.", "timeout_s")
-def abort_cmd(rig_id, config_file, timeout_s):
+@opt.as_json("Print the rig's confirmation as one JSON object (or the error).")
+def abort_cmd(rig_id, config_file, timeout_s, as_json):
     """Ask a running rig to go to the safe state. Exit 0 only when the rig confirms it is
     stopping; exit 2 when no rig accepted it (none running, abort not enabled there, or your
     credentials are not an operator's)."""
@@ -122,6 +142,9 @@ def abort_cmd(rig_id, config_file, timeout_s):
             f"hil abort: not accepted: no rig answered on {key} within {timeout_s:g} s "
             "(no run live, telemetry.abort off on the rig, or these credentials may not abort)"
         )
+    if as_json:
+        click.echo(json.dumps({"rig_id": rig_id} | reply))
+        return
     click.echo(
         f"abort accepted by rig {rig_id} (run {reply.get('run_id')}, pid "
         f"{reply.get('pid')} on {reply.get('host')}): it is stopping"

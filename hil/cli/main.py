@@ -17,7 +17,7 @@ from hil import __version__
 from hil.rig import stop as hil_stop
 from hil.errors import ConfigError, EnvelopeExceeded, LoopFault, NoDriverError, RunSetupError
 from hil.cli.common import (
-    JSON_ERRORS,
+    JSON_KEY,
     EXIT_FAULT,
     EXIT_STOPPED_BEFORE_ARMING,
     RIG_COMMANDS,
@@ -119,15 +119,23 @@ class HilGroup(click.Group):
         with formatter.section("Commands"):
             formatter.write_dl(rows)
 
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        ctx.meta[JSON_KEY] = (
+            "--json" in args[: args.index("--")] if "--" in args else "--json" in args
+        )
+        return super().parse_args(ctx, args)
+
     def invoke(self, ctx: click.Context):
         debug = bool(ctx.params.get("debug")) or bool(os.environ.get("HIL_DEBUG"))
-        head = ctx._protected_args if hasattr(ctx, "_protected_args") else ctx.protected_args
-        args = [*head, *ctx.args]
-        JSON_ERRORS[0] = "--json" in args
         try:
             return super().invoke(ctx)
-        except (click.exceptions.Exit, click.ClickException, SystemExit):
+        except (click.exceptions.Exit, SystemExit):
             raise
+        except click.UsageError as exc:  # a bad option or argument: one line (JSON with --json)
+            where = exc.ctx.command_path if exc.ctx is not None else "hil"
+            fail(f"{where}: {exc.format_message()} (see {where} --help)", exc.exit_code)
+        except click.ClickException as exc:
+            fail(f"hil: {exc.format_message()}", exc.exit_code)
         except click.Abort:
             fail("hil: aborted by the operator", EXIT_STOPPED_BEFORE_ARMING)
         except hil_stop.StopRequested as exc:

@@ -25,20 +25,35 @@ __all__ = ["open_session", "query_status", "render", "TelemetryView"]
 SPARK = " ▁▂▃▄▅▆▇█"
 
 
+ENDED = ("finished", "fault", "stopped")
+"""How a run ends (its last status and event): a clean end, a fault of the rig (with its
+reason), or a stop the operator asked for (a signal, Ctrl-C, ``hil abort``)."""
+
+
 class TelemetryView:
-    """What the console shows, fed by the telemetry subscriber (thread-safe enough: one writer)."""
+    """What the console shows of one run, fed by the telemetry subscriber (one writer thread)
+    and :meth:`follow` (the status query): a new run (a ``start`` event or another ``run_id``)
+    clears everything of the last one; once the run has ended its end state stays shown, after
+    the rig went offline too, until the next run starts."""
 
     def __init__(self, window_s: float = 5.0, rate_hz: float = 100.0) -> None:
-        n = int(window_s * rate_hz)
+        self._n = int(window_s * rate_hz)
+        self.lock = threading.Lock()
+        self.events: collections.deque = collections.deque(maxlen=8)
+        self._reset(None)
+
+    def _reset(self, run_id: str | None) -> None:
+        self.run_id = run_id
         self.err: dict[str, collections.deque[float]] = {
-            a: collections.deque(maxlen=n) for a in ("az", "el")
+            a: collections.deque(maxlen=self._n) for a in ("az", "el")
         }
         self.last = None
         self.messages = 0
         self.lost = 0
         self._seq: int | None = None
-        self.events: collections.deque = collections.deque(maxlen=8)
-        self.lock = threading.Lock()
+        self.ended: dict | None = None
+        self.last_status: dict | None = None
+        self.events.clear()
 
     def on_telemetry(self, sample) -> None:
         seq, rows = decode(sample.payload.to_bytes())
@@ -53,8 +68,38 @@ class TelemetryView:
             self.last = rows[-1] if len(rows) else self.last
 
     def on_event(self, sample) -> None:
+        event = json.loads(sample.payload.to_bytes())
+        if not isinstance(event, dict):
+            return
         with self.lock:
-            self.events.append(json.loads(sample.payload.to_bytes()))
+            run_id = event.get("run_id")
+            if event.get("event") == "start" and run_id != self.run_id:
+                self._reset(run_id)
+            elif event.get("event") in ENDED and run_id in (self.run_id, None):
+                self.ended = event
+            self.events.append(event)
+
+    def follow(self, status: dict) -> dict:
+        """The status to show, from the rig's answer: the current run's, or, once the rig is
+        offline after a run, that run's last status with how it ended (``rig: offline``)."""
+        with self.lock:
+            run_id = status.get("run_id")
+            if run_id and run_id != self.run_id:
+                self._reset(run_id)  # a run this view has not shown: nothing of the last one
+            if status.get("state") != "offline":
+                self.last_status = dict(status)
+                return status
+            if self.last_status is None and self.ended is None:
+                return status  # no run seen yet
+            shown = dict(self.last_status or {"rig_id": status.get("rig_id")})
+            shown |= {"rig": "offline", "alive": status.get("alive", False)}
+            if self.ended is not None:
+                shown |= {"state": self.ended["event"], "fault": self.ended.get("reason")}
+                if "result" in self.ended:
+                    shown["result"] = self.ended["result"]
+            elif shown.get("state") not in ENDED:
+                shown |= {"state": "offline", "fault": None, "lost_end": True}
+            return shown
 
 
 def nice_scale(peak: float) -> float:
@@ -135,15 +180,19 @@ def render(view: TelemetryView, status: dict, endpoint: str = ""):
             f"lost {view.lost}"
         )
         t.caption = foot
-        alarms = [e for e in view.events if e.get("event") == "fault"]
-        if alarms or status.get("fault"):
-            reason = alarms[-1].get("reason") if alarms else status.get("fault")
-            t.caption += f"  [bold red]FAULT: {reason}[/]"
-        elif status.get("state") == "finished":
+        state, reason = status.get("state"), status.get("fault")
+        offline = " (rig now offline)" if status.get("rig") == "offline" else ""
+        if state == "fault":
+            t.caption += f"  [bold red]FAULT: {reason}[/]{offline}"
+        elif state == "stopped":
+            t.caption += f"  [bold yellow]STOPPED: {reason}; outputs at 0 V[/]{offline}"
+        elif state == "finished":
             res = status.get("result") or {}
             value = res.get("stabilization_std_urad")
             figure = f": stabilization error std {value:.1f} urad" if value is not None else ""
-            t.caption += f"  [bold green]FINISHED{figure}[/]"
+            t.caption += f"  [bold green]FINISHED{figure}[/]{offline}"
+        elif status.get("lost_end"):
+            t.caption += "  [bold yellow]the rig went offline; how the run ended was not seen[/]"
     return t
 
 
@@ -173,7 +222,7 @@ def run_console(
             next_query = 0.0
             while time.monotonic() < end:
                 if time.monotonic() >= next_query:
-                    status = query_status(session, rig_id, timeout_s=0.5)
+                    status = view.follow(query_status(session, rig_id, timeout_s=0.5))
                     next_query = time.monotonic() + 1.0
                 live.update(render(view, status, connect))
                 time.sleep(refresh_s)
@@ -217,7 +266,7 @@ def stream_json(
     end = time.monotonic() + duration_s if duration_s else math.inf
     try:
         while time.monotonic() < end:
-            status = query_status(session, rig_id, timeout_s=0.5)
+            status = view.follow(query_status(session, rig_id, timeout_s=0.5))
             sys.stdout.write(json.dumps(snapshot(view, status)) + "\n")
             sys.stdout.flush()
             time.sleep(every_s)

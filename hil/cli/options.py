@@ -13,6 +13,18 @@ FOLDER = click.Path(file_okay=False, path_type=Path)
 EXISTING_FILE = click.Path(dir_okay=False, exists=True, path_type=Path)
 
 
+class FiniteRange(click.FloatRange):
+    """A float range that refuses NaN (which every comparison lets through) and infinities."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        import math
+
+        out = super().convert(value, param, ctx)
+        if not math.isfinite(out):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return out
+
+
 def rig(help: str = "Rig file (default: profiles/rigs/simulated.toml).") -> Any:
     return click.option("--rig", "rig_path", type=FILE, default=None, help=help)
 
@@ -48,7 +60,7 @@ def number(
 ) -> Any:
     """A number option within [low, high] (``low_open``: low itself excluded)."""
     decls = (flag, dest) if dest else (flag,)
-    kind = click.IntRange if isinstance(low, int) and isinstance(default, int) else click.FloatRange
+    kind = click.IntRange if isinstance(low, int) and isinstance(default, int) else FiniteRange
     rng = kind(min=low, max=high, min_open=low_open)
     return click.option(
         *decls, type=rng, default=default, show_default=default is not None, help=help
@@ -65,8 +77,26 @@ def controller(choices, default: str | None, help: str | None = None) -> Any:
     )
 
 
+def _rig_id(ctx: click.Context, param: click.Parameter, value: str | None) -> str | None:
+    if value is None:
+        return None
+    from hil.record.telemetry import check_rig_id
+
+    try:
+        return check_rig_id(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
 def rig_id(default: str | None = "gimbal", help: str | None = None) -> Any:
-    return click.option("--rig-id", default=default, show_default=default is not None, help=help)
+    """``--rig-id``: one chunk of a Zenoh key (the rig file's ``telemetry.rig_id`` rule)."""
+    return click.option(
+        "--rig-id",
+        default=default,
+        show_default=default is not None,
+        help=help,
+        callback=_rig_id,
+    )
 
 
 def zenoh_config(required: bool, help: str) -> Any:

@@ -73,9 +73,48 @@ def compile_kernels() -> float:
 
 def ensure_compiled(say) -> None:
     """Compile the kernels first if they were not compiled here yet, saying so with ``say``
-    (one line before, one after)."""
+    (one line before, one after). The compile runs in a child process (numba holds the
+    interpreter for seconds at a time, so a stop flag read here would wait for it): an operator
+    stop kills the child within ~0.1 s and raises :class:`hil.rig.stop.StopRequested` (exit 130:
+    nothing was armed); the next run compiles again (numba's cache files are replaced whole)."""
     if kernels_ready():
         return
     say(ANNOUNCEMENT)
-    seconds = compile_kernels()
+    seconds = compile_in_child()
     say(f"kernels ready ({seconds:.0f} s; cached for the next runs)")
+
+
+def compile_in_child(poll_s: float = 0.05) -> float:
+    """:func:`compile_kernels` in a child process that dies with this one; seconds it took."""
+    import subprocess
+    import tempfile
+
+    from hil.rig import stop as hil_stop
+
+    code = (
+        "import os, sys; from hil.rig.children import die_with_parent; "
+        "die_with_parent(int(sys.argv[1])); "
+        "from hil.loop.kernels import compile_kernels; compile_kernels()"
+    )
+    t0 = time.perf_counter()
+    with tempfile.TemporaryFile() as err:
+        child = subprocess.Popen(
+            [sys.executable, "-c", code, str(os.getpid())],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+        )
+        try:
+            while child.poll() is None:
+                hil_stop.check("while compiling kernels")
+                time.sleep(poll_s)
+            hil_stop.check("while compiling kernels")
+        except BaseException:
+            child.kill()
+            child.wait()
+            raise
+        if child.returncode != 0:
+            err.seek(0)
+            tail = err.read().decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
+            raise RuntimeError(f"compiling the kernels failed (exit {child.returncode}): {tail[0]}")
+    return time.perf_counter() - t0

@@ -328,8 +328,10 @@ def run_test(req: RunRequest) -> RunResult:
                 figures = (
                     {} if recorder is not None else {k: json.dumps(v) for k, v in summary.items()}
                 )
+                ended = "stopped" if fault and fault.by_operator else "fault" if reason else ""
                 log.add_metadata(
-                    "result", figures | {"ticks": str(scheduler.ticks_done), "fault": reason}
+                    "result",
+                    figures | {"ticks": str(scheduler.ticks_done), "fault": reason, "ended": ended},
                 )
                 log.add_metadata(
                     "rig",

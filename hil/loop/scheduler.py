@@ -272,7 +272,10 @@ class Scheduler:
             else:
                 reason = f"{type(exc).__name__}: {exc}"
             self._push_safe_row(row, sent, clock.period)
-            self.fault = LoopFault(reason, self.ticks_done)
+            by_operator = isinstance(exc, (OperatorStop, KeyboardInterrupt)) or (
+                isinstance(exc, SafetyStop) and float(self.safety.abort[0]) == 1.0
+            )  # a signal, Ctrl-C or the remote abort command
+            self.fault = LoopFault(reason, self.ticks_done, by_operator)
             raise self.fault from exc
         finally:
             clock.pre_deadline = None

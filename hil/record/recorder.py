@@ -398,6 +398,7 @@ def _record(
             break
         time.sleep(0.002)
     fault = "the run's process died" if orphaned else None
+    ended = "fault" if orphaned else "finished"
     if orphaned:
         try:  # nobody else will: the run that created the ring is gone
             shm.unlink()
@@ -419,6 +420,7 @@ def _record(
             if name == "result":  # the figure of merit was computed here
                 data = {k: json.dumps(v) for k, v in summary.items()} | data
                 fault = data.get("fault") or None
+                ended = data.get("ended") or ("fault" if fault else "finished")
             log.add_metadata(name, data)
         if results is not None:
             results.put(summary)
@@ -427,5 +429,5 @@ def _record(
     finally:
         if pub is not None:
             final = {} if orphaned else {"result": summary}
-            pub.close("fault" if fault else "finished", fault, cfg.linger_s, **final)
+            pub.close(ended if fault else "finished", fault, cfg.linger_s, **final)
     del h, ring, buf

@@ -29,8 +29,9 @@ schema family as the log's ``/hil/tick``; the Foxglove bridge forwards each samp
 from __future__ import annotations
 
 import json
-import time
+import re
 import struct
+import time
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +76,37 @@ BATCH_SCHEMA = (
 """ros2msg text of one Zenoh telemetry payload (CDR: float32 members need no padding after the
 two uint32, so the samples are one packed float32 block)."""
 LOOPBACK = "tcp/127.0.0.1"
+RIG_ID_PATTERN = r"^[A-Za-z0-9_\-]+$"
+"""A rig id: one chunk of a Zenoh key expression (``hil/<rig>/...``), so none of ``/ * $ ? #``."""
+_ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream|unixpipe)/(.+)$")
+
+
+def check_rig_id(rig_id: str) -> str:
+    """``rig_id``, or ValueError naming the allowed characters."""
+    if not re.fullmatch(RIG_ID_PATTERN, rig_id):
+        raise ValueError(
+            f"rig id {rig_id!r}: allowed letters, digits, '_' and '-' (one key chunk of hil/<rig>/...)"
+        )
+    return rig_id
+
+
+def check_endpoint(endpoint: str, config_file=None) -> str:
+    """``endpoint``, or ValueError: ``tcp/127.0.0.1:PORT`` (1-65535) without a config file; with
+    one, any ``PROTOCOL/ADDRESS`` Zenoh knows, a tcp/udp address as ``HOST:PORT``."""
+    m = _ENDPOINT.match(endpoint)
+    host, _, port = (m.group(2) if m else "").rpartition(":")
+    port_ok = port.isdigit() and 1 <= int(port) <= 65535
+    if config_file is None:
+        if not (endpoint.startswith(LOOPBACK + ":") and port_ok):
+            raise ValueError(
+                f"endpoint {endpoint!r}: allowed {LOOPBACK}:PORT (loopback, PORT 1-65535) "
+                "unless a config file is given"
+            )
+    elif not m or (m.group(1) in ("tcp", "udp") and (not host or not port_ok)):
+        raise ValueError(
+            f"endpoint {endpoint!r}: allowed PROTOCOL/ADDRESS (tcp/HOST:PORT, PORT 1-65535)"
+        )
+    return endpoint
 
 
 def schema_description() -> dict:
@@ -102,10 +134,8 @@ def session_config(
             detail = " ".join(str(exc).split())[:300]
             raise ValueError(f"{config_file}: not a usable Zenoh config ({detail})") from None
     for ep in (listen, connect):
-        if ep is not None and not ep.startswith(LOOPBACK + ":"):
-            raise ValueError(
-                f"endpoint {ep!r}: allowed {LOOPBACK}:PORT (loopback) unless a config file is given"
-            )
+        if ep is not None:
+            check_endpoint(ep)
     c = zenoh.Config()
     c.insert_json5("mode", '"peer"')
     c.insert_json5("scouting/multicast/enabled", "false")
@@ -178,9 +208,21 @@ SAMPLE_DTYPE = np.dtype([(f, "<f4") for f in FIELDS])
 
 def open_session(connect: str | None, config_file=None):
     """A client session to a rig's endpoint (loopback unless ``config_file`` says otherwise)."""
+    return open_zenoh(session_config(connect=connect, config_file=config_file), config_file)
+
+
+def open_zenoh(config, config_file=None):
+    """``zenoh.open(config)``; a config that parses but cannot open a session (a missing
+    credentials dictionary, a bad endpoint, a taken port) is ValueError naming the file."""
     import zenoh
 
-    return zenoh.open(session_config(connect=connect, config_file=config_file))
+    try:
+        return zenoh.open(config)
+    except Exception as exc:  # noqa: BLE001 - zenoh's ZError, with the Rust source location
+        detail = " ".join(str(exc).split())
+        detail = re.sub(r"\s*at /\S+\.rs:\d+\.?", "", detail)[:300]
+        where = f"{config_file}: " if config_file else ""
+        raise ValueError(f"{where}Zenoh could not open a session ({detail})") from None
 
 
 def query_status(session, rig_id: str, timeout_s: float = 2.0) -> dict:
@@ -206,7 +248,9 @@ class TelemetryPublisher:
 
         self.zenoh = zenoh
         self.prefix = f"hil/{cfg.rig_id}"
-        self.session = zenoh.open(session_config(listen=cfg.listen, config_file=cfg.config_file))
+        self.session = open_zenoh(
+            session_config(listen=cfg.listen, config_file=cfg.config_file), cfg.config_file
+        )
         self.status = dict(status)
         self.packer = TelemetryPacker(loop_rate_hz, cfg.rate_hz, cfg.batch)
         self._pub = self.session.declare_publisher(
