@@ -90,6 +90,7 @@ class SerialCard:
             "implausible": d.implausible,
             "garbage_bytes": d.garbage_bytes,
             "sequence_gaps": d.sequence_gaps,
+            "repeated_frames": d.repeated_frames,
             "stale_ticks": self.stale_ticks,
         }
 

@@ -147,6 +147,7 @@ class FrameDecoder:
         self.crc_errors = 0
         self.garbage_bytes = 0
         self.sequence_gaps = 0
+        self.repeated_frames = 0
         self.frames = 0
         self._last_seq: int | None = None
         self.corrected = 0
@@ -201,7 +202,8 @@ class FrameDecoder:
         while True:
             j = buf.find(self._sync, i)
             if j < 0:
-                keep = 1 if n and buf[-1] == self._sync[0] else 0  # a sync may start at the end
+                # a sync may start at the end (a byte not yet counted: i < n)
+                keep = 1 if n > i and buf[-1] == self._sync[0] else 0
                 self.garbage_bytes += n - i - keep
                 i = n - keep
                 break
@@ -231,8 +233,11 @@ class FrameDecoder:
                     continue
             self._last = (gx, gy, gz, ea, ee)
             if self._last_seq is not None:
-                gap = (seq - self._last_seq - 1) & 0xFFFF
-                self.sequence_gaps += gap
+                step = (seq - self._last_seq) & 0xFFFF
+                if step == 0:  # the same number again: a repeated frame, not 65535 lost ones
+                    self.repeated_frames += 1
+                else:
+                    self.sequence_gaps += step - 1
             self._last_seq = seq
             self.frames += 1
             out.append(Frame(seq, (gx * lsb, gy * lsb, gz * lsb), (ea, ee), status))

@@ -249,3 +249,208 @@ def test_bench_realtime_checks_its_controller_and_rig_before_running(tmp_path):
     bad.write_text("kind = 'simulated'\n[loop]\nrate_hz = -1\n")
     res = CliRunner().invoke(main, hil_argv("bench realtime --duration 1 --rig", bad))
     assert res.exit_code == 2 and "rate_hz" in res.output and "Traceback" not in res.output
+
+
+# --- issue 23: bad input that ended in "internal error" (exit 3) -------------------------
+
+ZENOH_MISSING_DICTIONARY = """{
+  mode: "peer",
+  connect: { endpoints: ["tcp/127.0.0.1:7447"] },
+  listen: { endpoints: [] },
+  scouting: { multicast: { enabled: false }, gossip: { enabled: false } },
+  transport: { auth: { usrpwd: { user: "viewer", password: "x",
+                                 dictionary_file: "/nonexistent/credentials.txt" } } },
+}
+"""
+
+
+@pytest.mark.parametrize(
+    "command",
+    ["monitor --once --config", "bridge foxglove --duration 1 --config", "abort --config"],
+)
+def test_a_zenoh_config_that_cannot_open_a_session_is_bad_input(tmp_path, command):
+    cfg = tmp_path / "bad.json5"
+    cfg.write_text(ZENOH_MISSING_DICTIONARY)  # parses; the session cannot open
+    res = invoke(hil_argv(command, cfg))
+    assert res.exit_code == 2, res.output
+    assert str(cfg) in res.output and "dictionary file" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("rig_id", ["", "$*", "x?y", "#", "a/b"])
+@pytest.mark.parametrize("command", ["bridge foxglove --duration 1", "abort", "monitor --once"])
+def test_rig_ids_that_are_not_one_key_chunk_are_bad_input(rig_id, command):
+    res = invoke(hil_argv(command) + ["--rig-id", rig_id])
+    assert res.exit_code == 2 and "--rig-id" in res.output, res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-1", "0"])
+@pytest.mark.parametrize("command", ["bridge foxglove", "monitor"])
+def test_a_duration_that_is_not_a_positive_finite_number_is_bad_input(value, command):
+    res = invoke(hil_argv(command, "--duration", value))
+    assert res.exit_code == 2 and "--duration" in res.output, res.output
+
+
+@pytest.mark.parametrize(
+    "endpoint", ["tcp/bogus:::1", "tcp/127.0.0.1:99999", "tcp/127.0.0.1:", "udp/10.0.0.1:7447", "x"]
+)
+def test_a_bad_or_remote_endpoint_is_bad_input(endpoint):
+    for args in (["monitor", "--once"], ["monitor", "--once", "--json"]):
+        res = invoke(args + ["--connect", endpoint])
+        assert res.exit_code == 2 and "endpoint" in res.output, (args, res.output)
+
+
+def _sweep_campaign(tmp_path, parameter: str) -> Path:
+    camp = tmp_path / "bad.toml"
+    camp.write_text(
+        'name = "bad"\nrig = "simulated"\nduration_s = 1.0\nsettle_s = 0.2\nlog = "summary"\n'
+        '[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n'
+        '[sweep]\nsamples = 3\n[[sweep.parameter]]\npath = "plant.gyro_delay_s"\n' + parameter
+    )
+    return camp
+
+
+@pytest.mark.parametrize(
+    "parameter, words",
+    [
+        ('distribution = "lognormal"\nmu = 800.0\nsigma = 1.0\n', "beyond a float"),
+        ('distribution = "normal"\nmean = 1.0\nstd = 0.1\nstep = 1e-320\n', "step = 1e-320"),
+        ('distribution = "choice"\nvalues = [1, "a", true]\n', "mixed kinds"),
+    ],
+)
+def test_sweep_parameters_that_overflow_or_mix_kinds_are_refused_by_check_and_campaign(
+    tmp_path, parameter, words
+):
+    camp = _sweep_campaign(tmp_path, parameter)
+    for args in (["check", camp], ["campaign", camp, "--out", tmp_path / "out"]):
+        res = invoke(args)
+        assert res.exit_code == 2 and words in res.output, (args, res.output)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_huge_value_rounded_to_a_small_step_is_kept_not_an_overflow(tmp_path):
+    from hil.campaign.sweep import _stepped
+
+    assert _stepped(1e300, 1e-12) == 1e300 and _stepped(0.00061, 0.000125) == 0.000625
+    camp = _sweep_campaign(tmp_path, 'distribution = "normal"\nmean = 1e300\nstd = 1e299\n')
+    res = invoke(["check", camp])  # every sample rejected (beyond the field's range), no crash
+    assert res.exit_code == 0 and "3 rejected" in res.output, res.output
+
+
+@pytest.fixture(scope="module")
+def campaign_folder(tmp_path_factory):
+    out = tmp_path_factory.mktemp("camp") / "c"
+    camp = out.parent / "c.toml"
+    camp.write_text(
+        'name = "c"\nrig = "simulated"\nduration_s = 1.5\nsettle_s = 0.5\n'
+        '[[group]]\naxes = ["az", "el"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz"]\n'
+    )
+    res = invoke(["campaign", camp, "--out", out])
+    assert res.exit_code == 0, res.output
+    return camp, out
+
+
+HOSTILE_ROWS = {
+    "null figure": (lambda d: d["runs"][0].update(stabilization_std_urad=None), "missing"),
+    "1e400": (lambda d: d["runs"][0].update(stabilization_std_urad=math.inf), "not a finite"),
+    "roll": (lambda d: d["runs"][0].update(axis="roll"), "allowed az, el"),
+    "html controller": (lambda d: d["runs"][0].update(controller="<b>x</b>"), "allowed standard"),
+    "spec x": (lambda d: d["campaign"].update(sweep={"spec_urad": "x"}), "spec_urad"),
+    "log outside": (lambda d: d["runs"][0].update(mcap="../../elsewhere.mcap"), "inside the"),
+}
+
+
+@pytest.mark.parametrize("case", list(HOSTILE_ROWS))
+def test_a_hand_edited_results_file_is_bad_input_for_report_and_resume(
+    tmp_path, campaign_folder, case
+):
+    import json
+    import shutil
+
+    camp, src = campaign_folder
+    out = tmp_path / "c"
+    shutil.copytree(src, out)
+    edit, words = HOSTILE_ROWS[case]
+    doc = json.loads((out / "results.json").read_text())
+    edit(doc)
+    (out / "results.json").write_text(json.dumps(doc).replace("Infinity", "1e400"))
+    (out / "results.jsonl").unlink()
+    for fmt in ("md", "html"):
+        res = invoke(["report", out, "--format", fmt])
+        assert res.exit_code == 2 and words in res.output, (fmt, res.output)
+        assert "results.json" in res.output and len(res.output.strip().splitlines()) == 1
+    res = invoke(["campaign", camp, "--out", out, "--resume"])
+    assert res.exit_code == 2 and words in res.output, res.output
+
+
+def test_a_run_id_that_starts_with_html_is_shown_as_text(tmp_path, campaign_folder):
+    import json
+    import shutil
+
+    _camp, src = campaign_folder
+    out = tmp_path / "c"
+    shutil.copytree(src, out)
+    doc = json.loads((out / "results.json").read_text())
+    doc["runs"][0] |= {"run_id": "<script>alert(1)</script>", "status": "failed", "reason": "<i>"}
+    (out / "results.json").write_text(json.dumps(doc))
+    (out / "results.jsonl").unlink()
+    res = invoke(["report", out, "--format", "html"])
+    assert res.exit_code == 0, res.output
+    html = (out / "report.html").read_text()
+    assert "<script>alert" not in html and "alert(1)" in html
+
+
+def test_rig_new_refuses_a_name_with_a_newline_and_leaves_nothing(tmp_path):
+    out = tmp_path / "x\ny.toml"
+    res = invoke(["rig", "new", "--from", "simulated", out])
+    assert res.exit_code == 2 and "control characters" in res.output, res.output
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_rig_new_write_leaves_no_file_for_the_retry_to_call_existing(tmp_path):
+    import resource
+    import subprocess
+
+    from tests.conftest import HIL, ROOT
+
+    out = tmp_path / "r.toml"
+
+    def limit():  # a write of more than 1 kB fails (EFBIG), as on a full disk
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1024, 1024))
+
+    res = subprocess.run(
+        HIL + ["rig", "new", "--from", "simulated", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        preexec_fn=limit,
+    )
+    assert res.returncode == 2 and "cannot write" in res.stderr, res.stderr
+    assert list(tmp_path.iterdir()) == []
+    again = invoke(["rig", "new", "--from", "simulated", out])
+    assert again.exit_code == 0 and out.is_file(), again.output
+
+
+@pytest.mark.parametrize("sync", [0, 0xFFFF])
+def test_serial_frame_settings_under_which_silence_is_a_frame_are_refused(tmp_path, sync):
+    text = BENCH_SIM.read_text()
+    bad = tmp_path / "rig.toml"
+    bad.write_text(text.replace("sync = 0xA55A", f"sync = {sync}\ncrc_init = 0", 1))
+    res = invoke(["check", bad])
+    assert res.exit_code == 2 and "sync" in res.output and "stuck line" in res.output, res.output
+
+
+def test_two_mb_of_zeros_decode_as_nothing_and_no_counter_goes_negative():
+    from drivers.serial_frames import FrameDecoder, FrameEncoder, FrameFormat
+
+    fmt = FrameFormat()
+    dec = FrameDecoder(fmt)
+    for _ in range(64):
+        assert dec.feed(bytes(32768)) == []
+    assert dec.frames == 0 and dec.garbage_bytes == 2 * 2**20 and dec.sequence_gaps == 0
+    # the same frame twice is a repeated frame, not 65535 lost ones
+    frame = FrameEncoder(fmt).encode(7, (0.0, 0.0, 0.0), (0, 0), 0)
+    assert len(dec.feed(frame + frame)) == 2
+    assert dec.sequence_gaps == 0 and dec.repeated_frames == 1 and dec.garbage_bytes >= 0

@@ -108,10 +108,30 @@ class ParquetRows:
             self._buf = []
 
     def close(self) -> None:
-        self.flush()
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+        """The last row group and the footer; the writer is released even when they fail (a
+        full disk), so nothing is left for the garbage collector to try again (pyarrow's
+        ``__del__`` would, printing "Exception ignored ...")."""
+        try:
+            self.flush()
+        except BaseException:
+            self._release()
+            raise
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            try:
+                writer.close()
+            except BaseException:
+                writer.is_open = False
+                raise
+
+    def _release(self) -> None:
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            try:
+                writer.close()
+            except Exception:  # noqa: BLE001 - the flush's error is the one reported
+                pass
+            writer.is_open = False
 
 
 class JsonLines:
@@ -134,7 +154,11 @@ class JsonLines:
 
 
 def read_json_lines(path: Path) -> tuple[dict | None, list[dict]]:
-    """(the header's campaign table, the rows) of a ``results.jsonl``; a torn line is skipped."""
+    """(the header's campaign table, the rows) of a ``results.jsonl``; a torn line is skipped,
+    a row out of shape is a ConfigError naming the file, the line and the field."""
+    from hil.campaign.rows import campaign_problems, row_problems
+    from hil.config.validation import ConfigError
+
     if not path.is_file():
         return None, []
     header, rows = None, []
@@ -144,8 +168,14 @@ def read_json_lines(path: Path) -> tuple[dict | None, list[dict]]:
                 obj = json.loads(line)
             except json.JSONDecodeError:
                 continue  # the line being written when the campaign was killed
-            if i == 0 and isinstance(obj, dict) and "campaign" in obj:
+            if i == 0 and isinstance(obj, dict) and isinstance(obj.get("campaign"), dict):
                 header = obj["campaign"]
+                problems = campaign_problems(header)
             elif isinstance(obj, dict) and isinstance(obj.get("run_id"), str):
                 rows.append(obj)
+                problems = row_problems(f"line {i + 1}", obj)
+            else:
+                continue
+            if problems:
+                raise ConfigError(path, problems)
     return header, rows

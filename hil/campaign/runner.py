@@ -14,6 +14,7 @@ current run through the scheduler's safe path and leaves the completed ones reco
 from __future__ import annotations
 
 import csv
+import io
 import json
 import multiprocessing
 import os
@@ -33,6 +34,7 @@ from hil.campaign.parquet_rows import (
     ParquetRows,
     read_json_lines,
 )
+from hil.campaign.rows import campaign_problems, inside_folder, row_problems
 from hil.campaign.sweep import thawed
 from hil.campaign.spec import CampaignRun, CheckedCampaign, file_digest, reference_of
 from hil.thesis import thesis_value
@@ -305,7 +307,11 @@ class ResultStore:
             and row.get("key") == run.key(self.rig_digest)
             and (
                 run.log != "full"
-                or (isinstance(row.get("mcap"), str) and (self.out / row["mcap"]).is_file())
+                or (
+                    isinstance(row.get("mcap"), str)
+                    and inside_folder(row["mcap"])
+                    and (self.out / row["mcap"]).is_file()
+                )
             )
         ):
             return row
@@ -350,12 +356,19 @@ class ResultStore:
         return sorted(self.rows.values(), key=lambda r: self.order.get(r["run_id"], 1 << 30))
 
     def close(self) -> None:
-        """The last whole results.json / results.csv; the Parquet footer."""
-        self.write()
-        if self._parquet is not None:
-            self._parquet.close()
-        if self._jsonl is not None:
-            self._jsonl.close()
+        """The last whole results.json / results.csv; the Parquet footer. Every file is closed
+        whatever fails first (a full disk): the first error is raised after."""
+        closers = [self.write]
+        closers += [self._parquet.close] if self._parquet is not None else []
+        closers += [self._jsonl.close] if self._jsonl is not None else []
+        first: BaseException | None = None
+        for close in closers:
+            try:
+                close()
+            except BaseException as exc:  # noqa: BLE001 - raised below, after the others
+                first = first or exc
+        if first is not None:
+            raise first
 
     def write(self) -> None:
         self._last_whole = time.monotonic()
@@ -370,15 +383,12 @@ class ResultStore:
         if self.checked.campaign.sweep is not None:
             first = self.checked.runs[0]
             fields += ["sample"] + [f"draw.{k}" for k, _ in first.draws]
-        with open(self.out / (RESULTS_CSV + ".tmp"), "w", newline="") as fh:
-            w = csv.DictWriter(fh, fields, extrasaction="ignore", lineterminator="\n")
-            w.writeheader()
-            for r in rows:
-                w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in fields})
-        os.replace(self.out / (RESULTS_CSV + ".tmp"), self.out / RESULTS_CSV)
-
-
-ROW_TEXT_FIELDS = ("run_id", "status", "axis", "controller", "profile")
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fields, extrasaction="ignore", lineterminator="\n")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in fields})
+        _atomic_write(self.out / RESULTS_CSV, buf.getvalue())
 
 
 def read_results(path: Path) -> dict:
@@ -407,33 +417,9 @@ def read_results(path: Path) -> dict:
     elif not isinstance(data.get("runs"), list):
         problems.append("field `runs`: missing or not a list")
     else:
+        problems += campaign_problems(data["campaign"])
         for i, row in enumerate(data["runs"]):
-            if not isinstance(row, dict) or not all(
-                isinstance(row.get(k), str) for k in ROW_TEXT_FIELDS
-            ):
-                problems.append(
-                    f"field `runs.{i}`: not a result row (needs the text fields "
-                    f"{', '.join(ROW_TEXT_FIELDS)})"
-                )
-                break
-            for key in (
-                "stabilization_std_urad",
-                "thesis_urad",
-                "ratio",
-                "frequency_hz",
-                "wall_s",
-                "settle_s",
-                "duration_s",
-                "seed",
-            ):
-                v = row.get(key)
-                if v is not None and (
-                    isinstance(v, bool) or not isinstance(v, (int, float)) or v != v
-                ):
-                    problems.append(f"field `runs.{i}.{key}` = {v!r}: not a number")
-                    break
-            if not isinstance(row.get("mcap", ""), (str, type(None))):
-                problems.append(f"field `runs.{i}.mcap`: not a file name")
+            problems += row_problems(f"runs.{i}", row)
             if problems:
                 break
     if problems:
@@ -442,9 +428,20 @@ def read_results(path: Path) -> dict:
 
 
 def _atomic_write(path: Path, text: str) -> None:
+    """``path`` replaced whole by ``text``, or left as it was (a failed write, a full disk,
+    leaves no ``.tmp`` behind)."""
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.filename is None:  # a write's error names no file: name the one we write
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
+        raise
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 Progress = Callable[[str, dict], None]

@@ -31,6 +31,15 @@ from hil.config.validation import validate
 Value = float | int | bool | str
 
 
+LOGNORMAL_Z = 7.1
+LOGNORMAL_MAX_EXPONENT = 700.0
+MIN_STEP = 1e-12
+
+
+def _kind(v: Value) -> str:
+    return "boolean" if isinstance(v, bool) else "string" if isinstance(v, str) else "number"
+
+
 class SweepParameter(StrictModel):
     """One uncertain quantity: the rig-file path(s) it sets and its distribution."""
 
@@ -87,6 +96,26 @@ class SweepParameter(StrictModel):
             raise ValueError(f"low = {self.low} is above high = {self.high} (allowed: low <= high)")
         if self.distribution == "scale" and self.low is not None and self.low < 0:
             raise ValueError(f"low = {self.low}: a scale factor (allowed: >= 0)")
+        if self.mu is not None and self.sigma is not None:
+            # the sampled quantiles stay in (1e-12, 1 - 1e-12): z within +-7.04
+            top = self.mu + LOGNORMAL_Z * self.sigma
+            if top > LOGNORMAL_MAX_EXPONENT:
+                raise ValueError(
+                    f"mu = {self.mu}, sigma = {self.sigma}: exp(mu + {LOGNORMAL_Z} sigma) = "
+                    f"exp({top:.4g}) is beyond a float (allowed: mu + {LOGNORMAL_Z} sigma "
+                    f"<= {LOGNORMAL_MAX_EXPONENT})"
+                )
+        if self.step is not None and self.step < MIN_STEP:
+            raise ValueError(
+                f"step = {self.step} (allowed: >= {MIN_STEP:g}: values are rounded to 12 decimals)"
+            )
+        if self.values is not None:
+            kinds = {_kind(v) for v in self.values}
+            if len(kinds) > 1:
+                raise ValueError(
+                    f"values = {list(self.values)!r}: mixed kinds ({', '.join(sorted(kinds))}; "
+                    "allowed: all numbers, all booleans or all strings)"
+                )
         return self
 
 
@@ -174,7 +203,10 @@ def _stepped(v: Any, step: float | None) -> Any:
         return v
     if isinstance(v, list):
         return [_stepped(x, step) for x in v]
-    return float(round(round(v / step) * step, 12))
+    q = v / step
+    if not abs(q) < 2.0**52:  # a float that large is a multiple of step to its last digit
+        return v
+    return float(round(round(q) * step, 12))
 
 
 def _get(data: Any, parts: list[str]) -> Any:

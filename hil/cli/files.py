@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 
 import click
@@ -210,6 +211,12 @@ def rig_new(template, force, out):
     from hil.config.rigfile import load_rig
 
     src = profiles_dir() / "rigs" / f"{template}.toml"
+    if any(ord(c) < 32 or ord(c) == 127 for c in str(out)) or out.suffix != ".toml":
+        fail(
+            f"hil rig new: OUT = {str(out)!r}: allowed a file name ending in .toml, without "
+            "control characters (newlines, tabs)",
+            file=str(out),
+        )
     if out.exists() and not force:
         fail(f"hil rig new: {out} exists (--force replaces it)", file=str(out))
     head = (
@@ -219,12 +226,19 @@ def rig_new(template, force, out):
         "# DAQ device and channels, serial port and frame, envelope, safety limits), then run\n"
         f"# `hil check {out}` after every change.\n\n"
     )
-    try:
+    tmp = out.with_name(f".{out.name}.tmp")
+    try:  # whole or not at all: a failed write (a full disk) leaves nothing to say "exists"
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(head + src.read_text())
+        tmp.write_text(head + src.read_text())
+        os.replace(tmp, out)
     except OSError as exc:
+        tmp.unlink(missing_ok=True)
         fail(f"hil rig new: cannot write {out} ({exc.strerror or exc})", file=str(out))
-    rig = load_rig(out)  # a template that does not load is a bug of ours: exit 2 names it
+    try:
+        rig = load_rig(out)  # a template that does not load is a bug of ours: exit 2 names it
+    except ConfigError:
+        out.unlink(missing_ok=True)
+        raise
     click.echo(
         f"wrote {out}: {rig.spec.kind} rig '{rig.spec.name}' (from {src}); next: hil check {out}"
     )

@@ -571,6 +571,18 @@ class FrameSpec(StrictModel):
         float, Field(gt=0, le=360, description="largest encoder change between frames")
     ] = 1.0
 
+    @model_validator(mode="after")
+    def _silence_is_no_frame(self) -> FrameSpec:
+        """A line stuck low (a break, a cut cable: 0x00 bytes) or high (0xFF) must never decode
+        as frames: a sync word of 0x0000 or 0xFFFF would let it (with ``crc_init`` 0 the CRC of
+        zeros is 0: 2 MB of zeros were 71,428 valid frames)."""
+        if self.sync in (0x0000, 0xFFFF):
+            raise ValueError(
+                f"sync = {self.sync:#06x}: what a stuck line sends, so silence would decode as "
+                "frames (allowed: 0x0001-0xfffe; the card's documented word is 0xa55a)"
+            )
+        return self
+
 
 class SerialSpec(StrictModel):
     """Gyro/encoder serial interface card (thesis 4.1.7)."""
