@@ -214,7 +214,8 @@ def test_long_commands_show_progress_on_a_terminal_only(tmp_path):
         ["identify", "noise", "--duration", "4", "--out", str(tmp_path / "n")]
     )
     assert code == 0, shown
-    assert "identify noise: 4 s at rest" in shown  # the spinner's label, while it works
+    assert "identify noise (4 s at rest)" in shown  # the spinner's label, while it works
+    assert "% of the ticks" in shown  # and how far it has got
     assert "Ljung-Box" in shown  # then the result
     import subprocess
     import sys
@@ -230,6 +231,17 @@ def test_long_commands_show_progress_on_a_terminal_only(tmp_path):
         timeout=300,
     )
     assert piped.returncode == 0 and "at rest" not in piped.stderr  # a script: the result only
+
+
+def test_design_shows_which_design_and_how_far_on_a_terminal():
+    code, shown = _on_a_terminal(
+        ["design", "--tune", "--axis", "el", "--controller", "accel-loop", "--evaluations", "10"]
+    )
+    assert code == 0, shown
+    assert "hil design --tune: el accel-loop" in shown and "loop-model evaluations" in shown
+    assert "accel-loop" in shown.rsplit("evaluations", 1)[-1]  # then the table
+    code, shown = _on_a_terminal(["design", "--axis", "az"])
+    assert code == 0 and "hil design: margins and predicted errors: az" in shown, shown
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

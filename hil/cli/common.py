@@ -63,17 +63,33 @@ def rig_or_exit(rig_path: Path | None):
         fail(str(exc))
 
 
+class Steps:
+    """What :func:`working` yields: call it to mark one step done; :meth:`say` names what is
+    being done now (the bar's text, e.g. the design and its evaluations so far)."""
+
+    def __init__(self, bar=None, task=None, label: str = "") -> None:
+        self._bar, self._task, self.label = bar, task, label
+
+    def __call__(self) -> None:
+        if self._bar is not None:
+            self._bar.advance(self._task)
+
+    def say(self, text: str) -> None:
+        if self._bar is not None:
+            self._bar.update(self._task, description=f"{self.label}: {text}")
+
+
 @contextlib.contextmanager
 def working(label: str, total: int | None = None):
     """Progress on stderr for a command that works for seconds: on a terminal a spinner (a bar
     over ``total`` steps) with the elapsed time, gone when done (transient), so an error is
-    still the command's one line; nothing when stderr is not a terminal. Yields the
-    function that marks one step done."""
+    still the command's one line; nothing when stderr is not a terminal. Yields a
+    :class:`Steps`."""
     from rich.console import Console
 
     console = Console(stderr=True)
     if not console.is_terminal:  # a script or a log file: the result (or the one line) alone
-        yield lambda: None
+        yield Steps()
         return
     from rich import progress as rp
 
@@ -83,4 +99,4 @@ def working(label: str, total: int | None = None):
     columns.append(rp.TimeElapsedColumn())
     with rp.Progress(*columns, console=console, transient=True) as bar:
         task = bar.add_task(label, total=total)
-        yield lambda: bar.advance(task)
+        yield Steps(bar, task, label)

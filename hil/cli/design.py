@@ -122,15 +122,27 @@ def design(
                     for n in names or (TUNABLE if tune else CALIBRATED)
                     if not missing_table(spec, n)
                 ]
-                with working(f"hil design {what}: {len(jobs)} designs", len(jobs)) as done:
+                with working(f"hil design {what}", len(jobs)) as done:
                     for ax, name in jobs:
                         table = CONTROLLER_TABLES[name]
+
+                        def evaluated(n: int, ax=ax, name=name) -> None:
+                            done.say(f"{ax} {name}, {n} loop-model evaluations")
+
+                        evaluated(0)
                         try:
                             if tune:
-                                result, new_spec = tune_one(spec, ax, name, pm, gm, evaluations)
+                                result, new_spec = tune_one(
+                                    spec, ax, name, pm, gm, evaluations, progress=evaluated
+                                )
                             else:
                                 result, new_spec = calibrate_one(
-                                    spec, ax, name, calibrate, max_evaluations=evaluations
+                                    spec,
+                                    ax,
+                                    name,
+                                    calibrate,
+                                    max_evaluations=evaluations,
+                                    progress=evaluated,
                                 )
                         except NoDesignError as exc:
                             if controller:  # the one asked for: that is the answer
@@ -142,7 +154,10 @@ def design(
                         updates.append((table, ax, changed_fields(spec, new_spec, table, ax)))
                         spec = new_spec
                         done()
-            rows = design_report(spec, axes, names)
+            with working("hil design: margins and predicted errors") as done:
+                rows = design_report(
+                    spec, axes, names, progress=lambda ax, name: done.say(f"{ax} {name}")
+                )
             for r in rows:
                 r["tuned"] = next(
                     (
@@ -200,11 +215,26 @@ def _band(rig_path, axis, controller, samples: int, seed: int, as_json: bool) ->
     rows: list[dict] = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # python-control's notes on near-cancelling modes
-        with working(f"hil design --band: {len(jobs)} controllers x axes", len(jobs)) as done:
+        with working("hil design --band", len(jobs)) as done:
             for a, c in jobs:
-                b = band(rig.spec, a, c, samples=samples, seed=seed)
+                count = [0]
+
+                def sampled(a=a, c=c, count=count) -> None:
+                    count[0] += 1
+                    done.say(f"{a} {c}, {count[0]} designs sampled")
+
+                b = band(rig.spec, a, c, samples=samples, seed=seed, progress=sampled)
                 if not b.found:  # no design within +-3 / +-1 (the azimuth sdf-lqr): the widest
-                    b = band(rig.spec, a, c, samples=samples, seed=seed, pm_tol=6, gm_tol=2)
+                    b = band(
+                        rig.spec,
+                        a,
+                        c,
+                        samples=samples,
+                        seed=seed,
+                        pm_tol=6,
+                        gm_tol=2,
+                        progress=sampled,
+                    )
                 rows += band_rows(b, REFERENCES["table-3.2"])
                 done()
     inside = sum(r["inside"] for r in rows)

@@ -14,6 +14,11 @@ from hil.cli import options as opt
 from hil.cli.common import rig_or_exit, working
 
 
+def _percent(steps):
+    """A procedure's progress (fraction of its ticks) as the bar's text."""
+    return lambda fraction: steps.say(f"{100 * fraction:.0f} % of the ticks")
+
+
 @click.group("identify")
 def identify_group() -> None:
     """Identification procedures on a rig (thesis 3.1, 3.2.1)."""
@@ -29,8 +34,8 @@ def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
     """Noise covariance, periodogram, whiteness and Gaussianity of the sensors at rest (3.2.1)."""
     rig = rig_or_exit(rig_path)
     out_dir = out_dir or runs_dir() / "noise"
-    with working(f"identify noise: {duration:g} s at rest on {rig.spec.name}"):
-        results = identify_noise(rig, duration, seed, out_dir)
+    with working(f"identify noise ({duration:g} s at rest)") as done:
+        results = identify_noise(rig, duration, seed, out_dir, progress=_percent(done))
     if as_json:
         click.echo(json.dumps({"signals": [r.as_dict() for r in results], "plots": str(out_dir)}))
         return
@@ -58,9 +63,15 @@ def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_js
     """Torque-command sweep 5-200 Hz -> Bode to array angular acceleration; inertia (3.1.1-3.1.2)."""
     rig = rig_or_exit(rig_path)
     plot_path = plot_path or runs_dir() / "identify" / f"sweep-{axis}.png"
-    with working(f"identify sweep: {axis}, {points} frequencies 5-200 Hz on {rig.spec.name}"):
+    with working(f"identify sweep {axis} ({points} frequencies)") as done:
         r = identify_sweep(
-            rig, axis, seed=seed, amplitude_v=amplitude, points=points, plot=plot_path
+            rig,
+            axis,
+            seed=seed,
+            amplitude_v=amplitude,
+            points=points,
+            plot=plot_path,
+            progress=_percent(done),
         )
     if as_json:
         click.echo(json.dumps(r))
@@ -88,8 +99,10 @@ def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_js
 def identify_friction_cmd(rig_path, axis, seed, rate_dps, span_deg, as_json):
     """Coulomb friction from constant-rate motion both ways (3.1.3)."""
     rig = rig_or_exit(rig_path)
-    with working(f"identify friction: {axis} at +-{rate_dps:g} deg/s on {rig.spec.name}"):
-        r = identify_friction(rig, axis, seed=seed, rate_dps=rate_dps, span_deg=span_deg)
+    with working(f"identify friction {axis} (+-{rate_dps:g} deg/s)") as done:
+        r = identify_friction(
+            rig, axis, seed=seed, rate_dps=rate_dps, span_deg=span_deg, progress=_percent(done)
+        )
     if as_json:
         click.echo(json.dumps(r))
         return

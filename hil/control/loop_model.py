@@ -634,7 +634,7 @@ def friction_error_std(name: str, axis: str, spec: RigFile, base_hz: float) -> f
 
 
 @filled(_PARAMETERS)
-def design_report(spec: RigFile, axes=("az", "el"), controllers=None) -> list[dict]:
+def design_report(spec: RigFile, axes=("az", "el"), controllers=None, progress=None) -> list[dict]:
     """What ``hil design --json`` prints: one object per axis and controller.
 
     Parameters
@@ -644,6 +644,8 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None) -> list[di
         The axes (default both).
     controllers : sequence of str, optional
         Controller names (default: every controller the rig file configures).
+    progress : callable, optional
+        Called with (axis, controller) as each row begins.
 
     Returns
     -------
@@ -660,6 +662,8 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None) -> list[di
         for name in controllers or CONTROLLER_NAMES:
             if getattr(spec.controllers, CONTROLLER_TABLES[name]) is None:
                 continue
+            if progress is not None:
+                progress(axis, name)
             a = analyze(name, axis, spec)
             ctl = make_controller(name, axis, spec, 1.0 / spec.loop.rate_hz)
             ctl = getattr(ctl, "law", ctl)  # sdf-ff: the law under the friction feedforward

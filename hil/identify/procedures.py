@@ -10,6 +10,7 @@ the safety monitor on the rig file's ``[safety]`` limits as loosened by its
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +30,11 @@ from hil.units import DEG
 
 
 def identify_noise(
-    rig_file: LoadedRig, duration_s: float, seed: int, out_dir: Path | None
+    rig_file: LoadedRig,
+    duration_s: float,
+    seed: int,
+    out_dir: Path | None,
+    progress: Callable[[float], None] | None = None,
 ) -> list[NoiseStats]:
     """Record the rig at rest and analyze the gyro rates and the array angular accelerations."""
     spec = rig_file.spec
@@ -47,6 +52,8 @@ def identify_noise(
         gyro[i] = sample.gyro_dps
         alpha[i] = sensing.alpha
         i += 1
+        if progress is not None and i % 500 == 0:
+            progress(i / n)
 
     hil_stop.check("before the rig was armed")
     try:
@@ -183,8 +190,34 @@ class AccelCapture:
         pass
 
 
-def _run_procedure(rig_file: LoadedRig, loop, n_ticks: int, seed: int, consumers: list) -> None:
+class TickProgress:
+    """Record-stream consumer that reports the fraction of the procedure's ticks done (per
+    block the stream hands over, never per tick)."""
+
+    def __init__(self, n_ticks: int, report: Callable[[float], None]) -> None:
+        self.n = max(1, n_ticks)
+        self.count = 0
+        self.report = report
+
+    def consume(self, block: np.ndarray) -> None:
+        self.count += len(block)
+        self.report(min(1.0, self.count / self.n))
+
+    def close(self) -> None:
+        pass
+
+
+def _run_procedure(
+    rig_file: LoadedRig,
+    loop,
+    n_ticks: int,
+    seed: int,
+    consumers: list,
+    progress: Callable[[float], None] | None = None,
+) -> None:
     spec = rig_file.spec
+    if progress is not None:
+        consumers = [*consumers, TickProgress(n_ticks, progress)]
     zero_ticks = int(round(spec.zeroing.duration_s * spec.loop.rate_hz))
     rig = build_rig(rig_file, at_rest(), seed)
     stream = R.RecordStream(consumers)
@@ -206,6 +239,7 @@ def identify_sweep(
     points: int = 120,
     amplitude_v: float = 2.0,
     plot: Path | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> dict:
     """Bode of torque command -> array angular acceleration (3.1.1); inertia from its
     low-frequency gain (3.1.2.3): J = drive gain * 57.296 / gain (deg/s^2 per command unit)."""
@@ -213,7 +247,7 @@ def identify_sweep(
     freqs = np.logspace(math.log10(f_lo), math.log10(f_hi), points)
     loop = SweepLoop(spec, axis, freqs, amplitude_v, settle_s=0.1, measure_s=0.25)
     capture = AccelCapture(axis, loop.n_ticks)
-    _run_procedure(rig_file, loop, loop.n_ticks, seed, [capture])
+    _run_procedure(rig_file, loop, loop.n_ticks, seed, [capture], progress)
     dt = loop.dt
     H = np.empty(len(freqs), dtype=complex)
     for i, (_, m0, m1, f) in enumerate(loop.segments):
@@ -324,6 +358,7 @@ def identify_friction(
     rate_dps: float = 2.0,
     span_deg: float = 10.0,
     transient_s: float = 1.0,
+    progress: Callable[[float], None] | None = None,
 ) -> dict:
     """Coulomb friction from constant-rate motion both ways (3.1.3): half the offset between the
     torque-versus-angle traces, compared at the same angles over the span both legs cover, so
@@ -333,7 +368,7 @@ def identify_friction(
     n = int(round(2 * leg_s * spec.loop.rate_hz))
     loop = ConstantRateLoop(spec, axis, rate_dps * DEG, n)
     cap = TorqueCapture(axis, n)
-    _run_procedure(rig_file, loop, n, seed, [cap])
+    _run_procedure(rig_file, loop, n, seed, [cap], progress)
     skip = int(transient_s * spec.loop.rate_hz)
     fwd_t, fwd_a = cap.values[skip : loop.half], cap.angles[skip : loop.half]
     bwd_t, bwd_a = cap.values[loop.half + skip :][::-1], cap.angles[loop.half + skip :][::-1]
