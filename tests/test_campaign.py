@@ -379,3 +379,75 @@ def test_the_html_report_runs_no_script_from_a_campaign_file(small_campaign, tmp
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in html and "&lt;img src=x" in html
     md = write_report(folder, "md").read_text()
     assert "<script>" not in md
+
+
+FIGURE_WORKERS_SCRIPT = """
+import sys, time
+from hil.rig import stop
+stop.install()
+stop.interruptible()  # as `hil report` runs
+from hil.campaign import report
+
+def slow(seconds):
+    time.sleep(seconds)
+    return b"png"
+
+print("ready", flush=True)
+try:
+    report._rendered([("a", "a", (slow, (120,))), ("b", "b", (slow, (120,)))])
+except KeyboardInterrupt:
+    sys.exit(130)
+except stop.StopRequested:
+    sys.exit(130)
+"""
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    return [int(x) for x in out.split()]
+
+
+def _gone(pids, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        alive = [p for p in pids if os.path.exists(f"/proc/{p}") and _not_zombie(p)]
+        if not alive:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def _not_zombie(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return "zombie" not in fh.read().lower()
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+def test_the_report_figure_workers_stop_with_the_report(sig):
+    """The report draws its figures on two forked workers: a stop of the report (SIGINT,
+    SIGTERM: exit 130 within 2 s) or its death (SIGKILL) ends them too, within 2 s, however
+    long the figure in progress would take (here 120 s)."""
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-c", FIGURE_WORKERS_SCRIPT], cwd=ROOT, stdout=subprocess.PIPE
+    )
+    try:
+        assert proc.stdout.readline().strip() == b"ready"
+        end = time.monotonic() + 30
+        while len(workers := _children(proc.pid)) < 2 and time.monotonic() < end:
+            time.sleep(0.05)
+        assert len(workers) == 2, workers
+        time.sleep(0.5)  # both are inside their figure now
+        t0 = time.monotonic()
+        proc.send_signal(sig)
+        code = proc.wait(timeout=30)
+        if sig != signal.SIGKILL:
+            assert code == 130 and time.monotonic() - t0 < 2.0, (code, time.monotonic() - t0)
+        assert _gone(workers, 2.0), [p for p in workers if _not_zombie(p)]
+    finally:
+        proc.kill()
+        proc.wait()

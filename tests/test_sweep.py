@@ -313,3 +313,51 @@ def test_a_bad_executor_choice_is_refused_before_any_run(tmp_path, args, words):
     result = CliRunner().invoke(main, cmd + args)
     assert result.exit_code == 2 and words in result.output, result.output
     assert not out.exists()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_a_dask_local_campaign_stops_with_every_worker_within_2_s(tmp_path, sig):
+    """``--executor dask-local``: a stop (SIGINT) ends the campaign and its local cluster's
+    worker processes, the runs in flight stopped at their next tick (exit 3, they were armed);
+    a kill -9 of the campaign takes the workers with it (their death signal)."""
+    import subprocess
+    import time
+
+    from tests.conftest import HIL, ROOT
+
+    camp = sweep_file(tmp_path, samples=4, duration=900.0, log="summary")
+    proc = subprocess.Popen(
+        HIL
+        + ["campaign", str(camp), "--out", str(tmp_path / "out")]
+        + ["--executor", "dask-local", "--jobs", "2", "--no-report"],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        end = time.monotonic() + 120
+        kids: list[str] = []
+        while time.monotonic() < end and len(kids) < 2:
+            kids = subprocess.run(
+                ["pgrep", "-P", str(proc.pid)], capture_output=True, text=True
+            ).stdout.split()
+            time.sleep(0.2)
+        assert len(kids) >= 2, kids
+        time.sleep(4.0)  # the workers are running their first 900 s runs
+        t0 = time.monotonic()
+        proc.send_signal(sig)
+        code = proc.wait(timeout=60)
+        took = time.monotonic() - t0
+        if sig == signal.SIGINT:
+            assert code == 3 and took < 2.0, (code, took, proc.stderr.read()[-500:])
+        end = time.monotonic() + 2.5
+        while time.monotonic() < end and any(os.path.exists(f"/proc/{k}") for k in kids):
+            time.sleep(0.05)
+        left = [k for k in kids if os.path.exists(f"/proc/{k}")]
+        assert not left or all(
+            "zombie" in open(f"/proc/{k}/status").read().lower() for k in left
+        ), left
+    finally:
+        proc.kill()
+        proc.wait()

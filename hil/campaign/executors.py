@@ -12,10 +12,35 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 from collections.abc import Iterator
 from concurrent.futures import Executor
 
 EXECUTORS = ("local", "dask", "dask-local")
+
+
+def stop_workers(executor) -> None:
+    """Set the stop flag in every worker of a Dask executor (the runs in flight stop at their
+    next tick, safely); nothing for another executor."""
+    client = getattr(executor, "_client", None)
+    if client is None:
+        return
+    from hil.rig import stop as hil_stop
+
+    try:
+        client.run(hil_stop.request, wait=True)
+    except Exception:  # noqa: BLE001 - a cluster that is going away: its runs stop with it
+        pass
+
+
+def clear_workers(executor) -> None:
+    """Clear the stop flag in every worker of a Dask executor (a new campaign on a cluster that
+    a stopped one left with the flag set)."""
+    client = getattr(executor, "_client", None)
+    if client is not None:
+        from hil.rig import stop as hil_stop
+
+        client.run(hil_stop.clear)
 
 
 class ExecutorError(RuntimeError):
@@ -32,6 +57,8 @@ def campaign_executor(
         return
     from distributed import Client, LocalCluster
 
+    from hil.campaign.dask_worker import HilWorker
+
     if kind == "dask":
         if not scheduler:
             raise ExecutorError("--executor dask needs --scheduler tcp://HOST:PORT")
@@ -44,6 +71,7 @@ def campaign_executor(
         except (OSError, TimeoutError) as exc:
             raise ExecutorError(f"no Dask scheduler at {scheduler}: {exc}") from None
         try:
+            client.register_plugin(HilWorker())  # hil.campaign.dask_worker
             yield client.get_executor(pure=False)
         finally:
             client.close()
@@ -61,6 +89,7 @@ def campaign_executor(
     try:
         client = Client(cluster)
         try:
+            client.register_plugin(HilWorker(os.getpid()))
             yield client.get_executor(pure=False)
         finally:
             client.close()

@@ -55,15 +55,17 @@ def row_problems(where: str, row) -> list[str]:
     if log is not None and (not isinstance(log, str) or not inside_folder(log)):
         return [
             f"field `{where}.mcap` = {log!r}: allowed a relative path inside the campaign "
-            "folder (mcap/NAME.mcap)"
+            "folder (mcap/NAME.mcap) or the absolute path of a --log-dir log"
         ]
     return []
 
 
 def inside_folder(relative: str) -> bool:
-    """Whether a path written in a results file stays inside its folder (relative, no ``..``)."""
+    """Whether a log path written in a results file is one a campaign writes: relative to the
+    campaign folder without ``..`` (``mcap/NAME.mcap``), or absolute (``--log-dir``; a resume
+    trusts such a log only inside its own log folder: :meth:`ResultStore.completed`)."""
     p = Path(relative)
-    return bool(relative) and not p.is_absolute() and ".." not in p.parts and "\\" not in relative
+    return bool(relative) and (p.is_absolute() or ".." not in p.parts) and "\\" not in relative
 
 
 def campaign_problems(camp: dict) -> list[str]:

@@ -34,6 +34,7 @@ from hil.campaign.parquet_rows import (
     ParquetRows,
     read_json_lines,
 )
+from hil.campaign.executors import clear_workers, stop_workers
 from hil.campaign.rows import campaign_problems, inside_folder, row_problems
 from hil.campaign.sweep import thawed
 from hil.campaign.spec import CampaignRun, CheckedCampaign, file_digest, reference_of
@@ -242,6 +243,7 @@ class ResultStore:
         self.campaign_digest = file_digest(checked.path)
         self.order = {r.run_id: i for i, r in enumerate(checked.runs)}
         self.rows: dict[str, dict] = {}
+        self.log_dir: Path | str | None = None  # where full logs go (--log-dir), if not mcap/
         self._last_whole = 0.0
         self._jsonl: JsonLines | None = None
         self._parquet: ParquetRows | None = None
@@ -307,15 +309,20 @@ class ResultStore:
             and row.get("key") == run.key(self.rig_digest)
             and (
                 run.log != "full"
-                or (
-                    isinstance(row.get("mcap"), str)
-                    and inside_folder(row["mcap"])
-                    and (self.out / row["mcap"]).is_file()
-                )
+                or (isinstance(row.get("mcap"), str) and self._own_log(row["mcap"]))
             )
         ):
             return row
         return None
+
+    def _own_log(self, name: str) -> bool:
+        """A log this campaign wrote: a file inside its folder or its log folder (a row that
+        points elsewhere, hand-edited or copied, is run again)."""
+        if not inside_folder(name):
+            return False
+        path = (self.out / name).resolve()
+        homes = [self.out.resolve()] + ([Path(self.log_dir).resolve()] if self.log_dir else [])
+        return path.is_file() and any(path.is_relative_to(h) for h in homes)
 
     def open(self) -> None:
         """Start the streamed files with the rows already known (a resumed campaign's)."""
@@ -467,6 +474,7 @@ def run_campaign(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     store = ResultStore(out, checked)
+    store.log_dir = log_dir
     previous = store.load_previous()
     if previous and not resume:
         raise FileExistsError(
@@ -545,6 +553,8 @@ def _parallel(todo, job, store, jobs, executor, emit) -> None:
             initializer=_worker_init,
             initargs=(shared, os.getpid()),
         )
+    else:
+        clear_workers(executor)
     pending: dict[Future, CampaignRun] = {}
     try:
         for run in todo:
@@ -567,6 +577,8 @@ def _parallel(todo, job, store, jobs, executor, emit) -> None:
                     "done", {"row": store.rows[run.run_id], "done": len(store.rows), "total": total}
                 )
         if hil_stop.requested():
+            if not own:
+                stop_workers(executor)  # a Dask worker's runs in flight stop at their next tick
             _collect_in_flight(pending, store)
             raise CampaignInterrupted(
                 f"stopped by the operator ({hil_stop.signal_name(hil_stop.requested())})"
