@@ -10,17 +10,7 @@ import click
 
 from hil.cli import options as opt
 
-from hil.config.faults import FaultPlan, check_rig_kind
-from hil.config.envelope import check_envelope
-from hil.campaign.spec import load_campaign
-from hil.config.profiles import (
-    KINDS as PROFILE_KINDS,
-    DisturbanceProfile,
-    load_profile,
-    profile_files,
-)
 from hil.rig.factory import available_kinds
-from hil.config.rigfile import RigFile, load_rig
 from hil.config.validation import ConfigError, read_toml, validate
 from hil.cli.common import (
     EXIT_BAD_INPUT,
@@ -34,6 +24,8 @@ def _classify(data: dict) -> str:
         return "rig"
     if "group" in data:
         return "campaign"
+    from hil.config.profiles import KINDS as PROFILE_KINDS
+
     if data.get("kind") in PROFILE_KINDS:
         return "profile"
     if "faults" in data:
@@ -54,13 +46,21 @@ def check(files, rig_path, as_json):
     simulated rig, which has none); an excess is reported and counts as a failure. A campaign
     is dry-run: its rig (or --rig), controllers, profiles and envelope, every run listed.
     """
+    from hil.config.rigfile import RigFile, load_rig
+
     results: list[dict] = []
-    platform = None
-    try:
-        envelope_rig = load_rig(rig_path or default_rig_path())
-        platform = envelope_rig.spec.platform
-    except ConfigError as exc:
-        fail(str(exc), file=exc.path, problems=exc.problems)
+    envelope: list = []  # the --rig file, loaded when a profile or fault plan needs it
+
+    def envelope_rig():
+        if not envelope:
+            try:
+                envelope.append(load_rig(rig_path or default_rig_path()))
+            except ConfigError as exc:
+                fail(str(exc), file=exc.path, problems=exc.problems)
+        return envelope[0]
+
+    if rig_path is not None:
+        envelope_rig()  # a bad --rig is the command's error, before any file
     for path in files:
         r: dict = {"path": str(path), "kind": None, "ok": True, "what": "", "problems": []}
         results.append(r)
@@ -71,19 +71,29 @@ def check(files, rig_path, as_json):
                 spec = validate(RigFile, data, path)
                 r["what"] = f"{spec.kind} rig {spec.name!r}"
             elif kind == "profile":
+                from hil.config.envelope import check_envelope
+                from hil.config.profiles import load_profile
+
                 prof = load_profile(path)
                 prof.check_readable()  # reads its recording / draws its motion as a run would
+                erig = envelope_rig()
+                platform = erig.spec.platform
                 violations = check_envelope(prof, platform)
                 if violations:
                     r["ok"] = False
-                    r["what"] = (
-                        f"profile {prof.name!r} exceeds the motion platform of {envelope_rig.path}"
-                    )
+                    r["what"] = f"profile {prof.name!r} exceeds the motion platform of {erig.path}"
                     r["problems"] = violations
                 else:
-                    where = f" (inside {envelope_rig.path}'s envelope)" if platform else ""
+                    where = (
+                        f" (inside {erig.path}'s envelope)"
+                        if platform
+                        else f" (no platform envelope checked: {erig.path} has no [platform])"
+                    )
                     r["what"] = f"{prof.kind} profile {prof.name!r}{where}"
+                    r["envelope_checked"] = platform is not None
             elif kind == "campaign":
+                from hil.campaign.spec import load_campaign
+
                 checked = load_campaign(path, rig_path)
                 r["what"] = (
                     f"campaign {checked.campaign.name!r}, {len(checked.runs)} runs on "
@@ -110,16 +120,20 @@ def check(files, rig_path, as_json):
                     )
                 r["notes"] = notes
             elif kind == "faults":
+                from hil.config.faults import FaultPlan, check_rig_kind
+
                 plan = validate(FaultPlan, data, path)
                 if rig_path is not None:  # what that rig kind can inject
-                    check_rig_kind(plan, envelope_rig.spec.kind, path)
+                    check_rig_kind(plan, envelope_rig().spec.kind, path)
                 r["what"] = f"fault plan with {len(plan.faults)} faults"
             else:
+                from hil.config.profiles import KINDS as PROFILE_KINDS
+
                 raise ConfigError(
                     path,
                     [
-                        "field `kind`: missing or unknown; a rig file has "
-                        "kind = 'simulated' | 'bench', a profile kind = "
+                        "field `kind`: missing or unknown; a rig file has kind = "
+                        f"{' | '.join(repr(k) for k in available_kinds())}, a profile kind = "
                         f"{' | '.join(repr(k) for k in PROFILE_KINDS)}, a "
                         "campaign [[group]], a fault plan [[faults]]"
                     ],
@@ -154,6 +168,8 @@ def _echo_check(r: dict) -> None:
 @opt.as_json()
 def list_profiles(as_json):
     """List the shipped disturbance profiles."""
+    from hil.config.profiles import DisturbanceProfile, load_profile, profile_files
+
     rows = []
     try:
         for path in profile_files():

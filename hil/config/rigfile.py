@@ -13,7 +13,7 @@ from typing import Annotated, Generic, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from hil.rig.interface import N_ACCEL_CHANNELS, N_GYROS
+from hil.rig.channels import N_ACCEL_CHANNELS, N_GYROS
 from hil.config.validation import read_text_file, read_toml, validate
 
 BodyAxis = Literal["x", "y", "z"]
@@ -466,12 +466,18 @@ Tensor3 = Annotated[list[Vector3], Field(min_length=3, max_length=3)]
 
 
 def _check_tensor(name: str, t: list[list[float]]) -> None:
-    import numpy as np
-
-    m = np.array(t)
-    if not np.allclose(m, m.T, rtol=0, atol=1e-12):
+    """Symmetric and positive definite (Sylvester: the leading minors positive), in plain
+    floats: a file check needs no numpy."""
+    if any(abs(t[i][j] - t[j][i]) > 1e-12 for i in range(3) for j in range(i)):
         raise ValueError(f"{name} is not symmetric (allowed: a symmetric inertia tensor)")
-    if np.linalg.eigvalsh(m).min() <= 0:
+    m1 = t[0][0]
+    m2 = t[0][0] * t[1][1] - t[0][1] * t[1][0]
+    m3 = (
+        t[0][0] * (t[1][1] * t[2][2] - t[1][2] * t[2][1])
+        - t[0][1] * (t[1][0] * t[2][2] - t[1][2] * t[2][0])
+        + t[0][2] * (t[1][0] * t[2][1] - t[1][1] * t[2][0])
+    )
+    if not (m1 > 0 and m2 > 0 and m3 > 0):
         raise ValueError(f"{name} is not positive definite (allowed: positive principal inertias)")
 
 

@@ -11,12 +11,12 @@ from importlib.metadata import entry_points
 from typing import TYPE_CHECKING
 
 from hil.errors import NoDriverError
-from hil.rig.interface import Rig
 
 __all__ = ["NoDriverError", "available_kinds", "build_rig"]
 
-if TYPE_CHECKING:  # only the type: the rig layer sits below the file loaders
+if TYPE_CHECKING:  # only the types: the rig layer sits below the file loaders
     from hil.config.rigfile import LoadedRig
+    from hil.rig.interface import Rig
 
 
 def available_kinds() -> list[str]:

@@ -23,10 +23,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-N_ACCEL_CHANNELS = 12
-N_GYROS = 3
-N_ENCODERS = 2
-AXES = ("az", "el")
+from hil.rig.channels import AXES, N_ACCEL_CHANNELS, N_ENCODERS, N_GYROS  # noqa: F401 - re-exported
 
 
 class RigState(enum.Enum):
