@@ -454,3 +454,12 @@ def test_two_mb_of_zeros_decode_as_nothing_and_no_counter_goes_negative():
     frame = FrameEncoder(fmt).encode(7, (0.0, 0.0, 0.0), (0, 0), 0)
     assert len(dec.feed(frame + frame)) == 2
     assert dec.sequence_gaps == 0 and dec.repeated_frames == 1 and dec.garbage_bytes >= 0
+
+
+def test_salvage_of_a_complete_log_says_so_and_writes_nothing(tmp_path):
+    log = tmp_path / "done.mcap"
+    res = invoke(["run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "1.5", "--log", log])
+    assert res.exit_code == 0, res.output
+    res = invoke(["salvage", log, "--out", tmp_path / "copy.mcap"])
+    assert res.exit_code == 0 and "already complete" in res.output, res.output
+    assert not (tmp_path / "copy.mcap").exists()

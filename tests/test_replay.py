@@ -29,8 +29,12 @@ def test_offline_replay_with_the_same_controller_reproduces_the_run(recorded, tm
     log, result = recorded
     r = replay_offline(log, tmp_path / "same.mcap")
     # the same loop on the same raw signals: the same numbers (to float summation order)
-    assert r["stabilization_std_urad"] == pytest.approx(result["stabilization_std_urad"], rel=1e-12)
-    assert r["torque_difference_rms_nm"] < 1e-12
+    assert r["recorded_stabilization_std_urad"] == pytest.approx(
+        result["stabilization_std_urad"], rel=1e-12
+    )
+    assert r["torque_difference_rms_nm"] < 1e-12 and r["torque_correlation"] > 0.999999
+    assert r["fused_rate_difference_rms_dps"] < 1e-9  # the estimator agrees with the recording
+    assert "stabilization_std_urad" not in r  # open loop cannot measure the replay's own
     a = read_run(log)[0]["/hil/tick"]
     b = read_run(tmp_path / "same.mcap")[0]["/hil/tick"]
     assert np.array_equal(a["el_command_v"], b["el_command_v"])
@@ -41,7 +45,25 @@ def test_offline_replay_with_another_controller_compares_commands(recorded, tmp_
     r = replay_offline(log, tmp_path / "other.mcap", "standard")
     assert r["controller"] == "standard" and r["recorded_controller"] == "accel-loop"
     assert r["torque_difference_rms_nm"] > 1e-4  # different commands on identical data
+    assert r["torque_correlation"] < 0.999
     assert read_run(tmp_path / "other.mcap")[1]["run"]["replay"] == "offline"
+
+
+def test_the_offline_replay_says_what_it_measures_and_names_its_log_as_the_help_does(
+    recorded, tmp_path
+):
+    import shutil
+
+    log, _ = recorded
+    copy = tmp_path / "run.mcap"
+    shutil.copy(log, copy)
+    res = invoke_hil("replay --offline", copy)
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "run.replay-accel-loop.mcap").is_file()  # the recorded controller
+    assert "not accel-loop's" in res.output and "hil run measures that" in res.output
+    res = invoke_hil("replay --offline --controller sdf-lqr", copy)
+    assert (tmp_path / "run.replay-sdf-lqr.mcap").is_file()
+    assert "correlation" in res.output and "not sdf-lqr's" in res.output
 
 
 def test_republish_reaches_a_subscriber(recorded):

@@ -276,7 +276,7 @@ def test_full_logs_go_to_log_dir_and_resume_completes_a_sweep(tmp_path):
 
 def test_the_robustness_report(tmp_path, local_rows):
     out = tmp_path / "local-report"
-    path = sweep_file(tmp_path)
+    path = sweep_file(tmp_path, samples=24, duration=1.5)  # >= 20: percentiles and rho
     run_campaign(load_campaign(path), out, jobs=2)
     result = CliRunner().invoke(main, ["report", str(out)])
     assert result.exit_code == 0, result.output
@@ -297,6 +297,39 @@ def test_the_robustness_report(tmp_path, local_rows):
     # the friction the stabilization error grows with, on the standard loop (thesis 3.5:
     # friction is the disturbance torque the controllers reject)
     assert groups["standard"]["sensitivity"]["friction"]["rho"] > 0.5
+    # the parameter columns say their units: a scale is a factor, a delay in seconds
+    assert "friction (x)" in md and "gyro delay (s)" in md and "Few samples" not in md
+    assert res["units"] == {"friction": "x", "gyro delay": "s", "inertia": "x"}
+
+
+def test_a_sweep_of_few_samples_says_so_and_flags_the_likely_unstable(tmp_path):
+    from hil.campaign import robustness
+
+    out = tmp_path / "few"
+    run_campaign(load_campaign(sweep_file(tmp_path, samples=4, duration=1.5)), out, jobs=2)
+    result = CliRunner().invoke(main, ["report", str(out)])
+    assert result.exit_code == 0, result.output
+    md = (out / "report.md").read_text()
+    assert "**Few samples:**" in md and "fewer than 20" in md
+    res = json.loads((out / "robustness.json").read_text())
+    for g in res["groups"]:  # n = 4: no "p95", no rho of +-1 by chance
+        assert g["few_samples"] and g["p95_urad"] is None and g["sensitivity"] == {}
+    # a sample 10x its group's median: flagged, in the analysis and the worst-samples table
+    rows = [
+        {
+            "axis": "az",
+            "controller": "standard",
+            "profile": "p",
+            "status": "ok",
+            "sample": i,
+            "run_id": f"r{i}",
+            "stabilization_std_urad": v,
+        }
+        for i, v in enumerate([20.0] * 24 + [900.0])
+    ]
+    a = robustness.analyse(rows, 40.0)
+    assert a["groups"][0]["likely_unstable"] == [24] and a["worst"]["az"][0]["likely_unstable"]
+    assert "**Likely unstable:** 1 samples" in "\n".join(robustness.markdown(a, str))
 
 
 @pytest.mark.parametrize(

@@ -390,7 +390,7 @@ def write_report(out_dir: Path | str, fmt: str = "md", images_out: list | None =
     if sweep:
         from hil.campaign import robustness
 
-        res = robustness.analyse(rows, sweep.get("spec_urad"))
+        res = robustness.analyse(rows, sweep.get("spec_urad"), sweep.get("parameter"))
         lines += robustness.markdown(res, _text)
         for name, cap, png in robustness.figures(res, sweep.get("spec_urad")):
             images.append((name, cap, png))

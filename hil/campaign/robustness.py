@@ -21,6 +21,44 @@ import numpy as np
 from hil.control.names import CONTROLLER_NAMES
 
 AXIS_NAMES = {"az": "Azimuth", "el": "Elevation"}
+MIN_SAMPLES = 20
+"""Below this many finished samples in a group, its p5 / p95 and rank correlations are left
+out (with 4 samples Spearman's rho is +-1 by chance one time in twelve, and a "p95" is the max)."""
+UNSTABLE_TIMES_MEDIAN = 10.0
+"""A sample this many times its group's median is flagged as likely unstable (a margin lost on
+that plant), not just worse."""
+UNITS = (  # a rig-file field's unit from its name's suffix (files-and-formats.md)
+    ("_kgm2", "kg m^2"),
+    ("_nms_per_rad", "N m s/rad"),
+    ("_nm_per_rad", "N m/rad"),
+    ("_nm_per_v", "N m/V"),
+    ("_nm", "N m"),
+    ("_kg", "kg"),
+    ("_s", "s"),
+    ("_hz", "Hz"),
+    ("_deg", "deg"),
+    ("_dps2", "(deg/s)^2"),
+    ("_m", "m"),
+    ("_v", "V"),
+)
+
+
+def parameter_units(sweep_parameters) -> dict[str, str]:
+    """{parameter name: unit} of a sweep's parameters (the campaign header's ``sweep.parameter``):
+    a ``scale`` draw is a factor on the rig's value ("x"), another the field's own unit."""
+    out: dict[str, str] = {}
+    for p in sweep_parameters or []:
+        if not isinstance(p, dict):
+            continue
+        paths = p.get("path")
+        paths = [paths] if isinstance(paths, str) else list(paths or [])
+        name = p.get("name") or (paths[0] if paths else "")
+        if p.get("distribution") == "scale":
+            out[name] = "x"
+            continue
+        field = paths[0].rsplit(".", 1)[-1] if paths else ""
+        out[name] = next((u for suffix, u in UNITS if field.endswith(suffix)), "")
+    return out
 
 
 def _order(ctl: str) -> int:
@@ -53,8 +91,10 @@ def _spec_text(spec_urad) -> str:
     return f"{spec_urad:g}" if spec_urad else ""
 
 
-def analyse(rows: list[dict], spec_urad) -> dict:
-    """Statistics per (axis, controller, profile), the worst samples and the sensitivities."""
+def analyse(rows: list[dict], spec_urad, sweep_parameters=None) -> dict:
+    """Statistics per (axis, controller, profile), the worst samples and the sensitivities;
+    percentiles and sensitivities only with MIN_SAMPLES finished samples or more, and every
+    sample above UNSTABLE_TIMES_MEDIAN x its group's median flagged."""
     from scipy import stats
 
     params = parameters(rows)
@@ -76,13 +116,19 @@ def analyse(rows: list[dict], spec_urad) -> dict:
             "rejected": sum(r["status"] == "rejected" for r in rs),
             "failed": sum(r["status"] not in ("ok", "rejected") for r in rs),
         }
+        g["few_samples"] = len(v) < MIN_SAMPLES
         if len(v):
+            median = float(np.median(v))
             g |= {
-                "median_urad": float(np.median(v)),
-                "p5_urad": float(np.percentile(v, 5)),
-                "p95_urad": float(np.percentile(v, 95)),
+                "median_urad": median,
+                "p5_urad": None if g["few_samples"] else float(np.percentile(v, 5)),
+                "p95_urad": None if g["few_samples"] else float(np.percentile(v, 95)),
                 "worst_urad": float(v.max()),
                 "worst_sample": ok[int(v.argmax())].get("sample"),
+                "likely_unstable": [
+                    ok[i].get("sample")
+                    for i in np.flatnonzero(v > UNSTABLE_TIMES_MEDIAN * median)
+                ],
             }
             spec = spec_for(spec_urad, axis, prof)
             if spec is not None:
@@ -93,7 +139,7 @@ def analyse(rows: list[dict], spec_urad) -> dict:
         for p in params:
             x = [r.get(f"draw.{p}") for r in ok]
             numeric = all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in x)
-            if len(v) >= 3 and numeric and np.ptp(np.array(x, float)) > 0:
+            if len(v) >= MIN_SAMPLES and numeric and np.ptp(np.array(x, float)) > 0:
                 rho, pval = stats.spearmanr(x, v)
                 if not math.isnan(rho):
                     sens[p] = {"rho": float(rho), "p": float(pval)}
@@ -120,11 +166,19 @@ def analyse(rows: list[dict], spec_urad) -> dict:
                 "sample": r.get("sample"),
                 "error_urad": r["stabilization_std_urad"],
                 "times_median": ratio,
+                "likely_unstable": ratio > UNSTABLE_TIMES_MEDIAN,
                 "draws": {p: r.get(f"draw.{p}") for p in params},
             }
             for ratio, r in cand[:10]
         ]
-    return {"parameters": params, "spec_urad": spec_urad, "groups": out, "worst": worst}
+    return {
+        "parameters": params,
+        "units": parameter_units(sweep_parameters),
+        "spec_urad": spec_urad,
+        "groups": out,
+        "worst": worst,
+        "min_samples": MIN_SAMPLES,
+    }
 
 
 def _f(v) -> str:
@@ -134,19 +188,43 @@ def _f(v) -> str:
 def markdown(res: dict, text) -> list[str]:
     """The report's robustness section (``text`` escapes file-borne strings)."""
     params = res["parameters"]
+    units = res.get("units", {})
+
+    def head(p: str) -> str:
+        return text(p) + (f" ({units[p]})" if units.get(p) else "")
+
     spec = res["spec_urad"]
     spec_text = _spec_text(spec)
+    few = [g for g in res["groups"] if g.get("few_samples")]
+    warn = (
+        [
+            f"**Few samples:** {len(few)} of {len(res['groups'])} groups have fewer than "
+            f"{MIN_SAMPLES} finished samples (as few as {min(g['ok'] for g in few)}): their p5 / "
+            "p95 and rank correlations are left out; a sweep needs more samples to say them.",
+            "",
+        ]
+        if few
+        else []
+    )
+    unstable = sum(len(g.get("likely_unstable", [])) for g in res["groups"])
+    if unstable:
+        warn += [
+            f"**Likely unstable:** {unstable} samples above {UNSTABLE_TIMES_MEDIAN:g} x their "
+            "group's median (the design lost its margin on that plant; marked ! below).",
+            "",
+        ]
     lines = [
         "## Robustness over the sampled plants",
         "",
+        *warn,
         "Stabilization error (std, urad) over the sweep's samples; parameters: "
-        + ", ".join(text(p) for p in params)
+        + ", ".join(head(p) for p in params)
         + (f"; yield: the share of samples at or below {spec_text} urad." if spec else "."),
         "",
         "| axis | profile | controller | ok / samples | median | p5 | p95 | worst (sample) |"
         + (" yield |" if spec else "")
-        + " most sensitive to (rho) |",
-        "|---|---|---|---|---|---|---|---|" + ("---|" if spec else "") + "---|",
+        + " likely unstable | most sensitive to (rho) |",
+        "|---|---|---|---|---|---|---|---|" + ("---|" if spec else "") + "---|---|",
     ]
     for g in res["groups"]:
         top = g.get("most_sensitive_to")
@@ -156,6 +234,7 @@ def markdown(res: dict, text) -> list[str]:
             f"{g['ok']} / {g['samples']} | {_f(g.get('median_urad'))} | {_f(g.get('p5_urad'))} | "
             f"{_f(g.get('p95_urad'))} | {_f(g.get('worst_urad'))} ({g.get('worst_sample', '-')}) |"
             + (f" {100 * g['yield']:.0f} % |" if spec and "yield" in g else " - |" if spec else "")
+            + f" {len(g.get('likely_unstable', [])) or '-'} |"
             + f" {sens} |"
         )
     lines += [
@@ -165,7 +244,7 @@ def markdown(res: dict, text) -> list[str]:
         "Positive: the error grows with the parameter. |rho| near 1: that uncertainty decides "
         "the result; near 0: it does not matter within the swept range.",
         "",
-        "| axis | profile | controller | " + " | ".join(text(p) for p in params) + " |",
+        "| axis | profile | controller | " + " | ".join(head(p) for p in params) + " |",
         "|---|---|---|" + "---|" * len(params),
     ]
     for g in res["groups"]:
@@ -187,12 +266,13 @@ def markdown(res: dict, text) -> list[str]:
         lines += [
             f"### {AXIS_NAMES.get(axis, axis)}: the ten worst samples (error / its group's median)",
             "",
-            "| run | error, urad | x median | " + " | ".join(text(p) for p in params) + " |",
+            "| run | error, urad | x median | " + " | ".join(head(p) for p in params) + " |",
             "|---|---|---|" + "---|" * len(params),
         ]
         for w in worst:
             lines.append(
-                f"| {text(w['run_id'])} | {_f(w['error_urad'])} | {w['times_median']:.2f} | "
+                f"| {text(w['run_id'])} | {_f(w['error_urad'])} | {w['times_median']:.2f}"
+                f"{' !' if w.get('likely_unstable') else ''} | "
                 + " | ".join(
                     _f(w["draws"].get(p))
                     if isinstance(w["draws"].get(p), (int, float))
@@ -248,14 +328,42 @@ def figures(res: dict, spec_urad) -> list[tuple[str, str, bytes]]:
         if not gs:
             continue
         fig, ax = plt.subplots(figsize=(max(6.4, 0.6 * len(gs)), 3.8))
-        ax.boxplot([g["values_urad"] for g in gs], whis=(5, 95))
+        # the box statistics stated, not left to the plotting defaults: box p25-p75, line the
+        # median, whiskers p5 / p95 (min / max below MIN_SAMPLES samples), dots beyond them
+        stats = []
+        for g in gs:
+            v = np.asarray(g["values_urad"], float)
+            lo, hi = (v.min(), v.max()) if g["few_samples"] else np.percentile(v, (5, 95))
+            stats.append(
+                {
+                    "med": float(np.median(v)),
+                    "q1": float(np.percentile(v, 25)),
+                    "q3": float(np.percentile(v, 75)),
+                    "whislo": float(lo),
+                    "whishi": float(hi),
+                    "fliers": v[(v < lo) | (v > hi)],
+                }
+            )
+        ax.bxp(stats, showfliers=True)
+        specs = [spec_for(spec_urad, axis, g["profile"]) for g in gs]
+        for i, sp in enumerate(specs, start=1):
+            if sp:
+                ax.hlines(sp, i - 0.4, i + 0.4, colors="k", linestyles="--", lw=1)
+        if any(specs):
+            ax.plot([], [], "k--", lw=1, label="spec")
+            ax.legend(fontsize=8)
         ax.set_xticks(range(1, len(gs) + 1))
         ax.set_xticklabels(
             [f"{g['controller']}\n{g['profile']}" for g in gs], fontsize=7, rotation=45, ha="right"
         )
         ax.set_yscale("log")
         ax.set_ylabel("error std, urad")
-        ax.set_title(f"{AXIS_NAMES.get(axis, axis)}: error over the samples (whiskers p5 / p95)")
+        whiskers = (
+            "whiskers min / max: few samples"
+            if any(g["few_samples"] for g in gs)
+            else "whiskers p5 / p95"
+        )
+        ax.set_title(f"{AXIS_NAMES.get(axis, axis)}: error over the samples ({whiskers})")
         ax.grid(True, axis="y", which="both", alpha=0.3)
         fig.tight_layout()
         out.append((f"box-{axis}.png", f"{AXIS_NAMES.get(axis, axis)}: box plots", _png(fig)))

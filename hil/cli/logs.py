@@ -24,7 +24,10 @@ from hil.cli.common import (
 @click.option(
     "--offline",
     is_flag=True,
-    help="Software-in-the-loop: run the estimator and controller again on the raw signals.",
+    help="Software-in-the-loop: run the estimator and controller again on the raw signals. Open "
+    "loop: the recorded motion did not respond to the replayed commands, so it measures the "
+    "commands (their difference and correlation with the recorded ones) and the estimator's "
+    "agreement, not another controller's stabilization error (run it with hil run).",
 )
 @opt.controller(
     CONTROLLERS, None, "With --offline: the controller to run (default: the recorded one)."
@@ -32,7 +35,8 @@ from hil.cli.common import (
 @opt.path(
     "--out",
     "out_path",
-    "With --offline: the new log (default: FILE's name + .replay-CONTROLLER.mcap).",
+    "With --offline: the new log (default: FILE's name + .replay-CONTROLLER.mcap, CONTROLLER "
+    "the one replayed).",
 )
 @opt.as_json()
 def replay_cmd(file, speed, rig_id, listen, offline, controller, out_path, as_json):
@@ -41,15 +45,25 @@ def replay_cmd(file, speed, rig_id, listen, offline, controller, out_path, as_js
 
     try:
         if offline:
-            out = out_path or file.with_name(f"{file.stem}.replay-{controller or 'same'}.mcap")
-            r = replay_offline(file, out, controller)
+            from hil.record.mcap_read import read_run
+
+            if out_path is None:
+                recorded = controller or read_run(file)[1]["run"]["controller"]
+                out_path = file.with_name(f"{file.stem}.replay-{recorded}.mcap")
+            r = replay_offline(file, out_path, controller)
+            corr = r["torque_correlation"]
             text = (
                 f"{r['log']}: {r['controller']} on the recorded signals of "
                 f"{r['recorded_controller']}: torque rms {r['torque_rms_nm']:.4f} N m "
                 f"(recorded {r['recorded_torque_rms_nm']:.4f}, difference "
-                f"{r['torque_difference_rms_nm']:.4f}); stabilization error "
-                f"{r['stabilization_std_urad']:.2f} urad (recorded "
-                f"{r['recorded_stabilization_std_urad']:.2f})"
+                f"{r['torque_difference_rms_nm']:.4f}"
+                + (f", correlation {corr:.3f}" if corr is not None else "")
+                + f"); the estimator against the recording: fused rate "
+                f"{r['fused_rate_difference_rms_dps']:.3g} deg/s, acceleration "
+                f"{r['fused_accel_difference_rms_dps2']:.3g} deg/s^2 rms apart. "
+                f"Open loop, the recorded motion did not respond: its stabilization error "
+                f"({r['recorded_stabilization_std_urad']:.2f} urad) is the recording's, not "
+                f"{r['controller']}'s (hil run measures that)"
             )
         else:
             r = replay_publish(file, speed, rig_id, listen)
@@ -70,6 +84,11 @@ def salvage_cmd(file, out_path, as_json):
     r = salvage(file, out_path)
     if as_json:
         click.echo(json.dumps(r))
+    elif r["complete"]:
+        click.echo(
+            f"{file}: already complete ({r['ticks']} ticks, {r['messages']} messages up to t = "
+            f"{r['last_t_s']} s): nothing to salvage, no file written"
+        )
     else:
         click.echo(
             f"{r['output']}: {r['ticks']} ticks ({r['messages']} messages) up to t = "

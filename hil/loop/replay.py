@@ -140,7 +140,10 @@ def replay_offline(path: Path | str, out: Path | str, controller: str | None = N
     src = src[(src[:, R.STATUS].astype(np.int64) & int(Status.SAFE_STATE)) == 0]  # read samples
     ti, ai, gi, ei, si = R.T, R.ACCEL_V, R.GYRO_DPS, R.ENCODER, R.STATUS
     tq = R.INDEX[f"{axis}_torque"]
+    rate_col, acc_col = R.INDEX[f"{axis}_rate_fused"], R.INDEX[f"{axis}_accel_fused"]
     torque = np.zeros(len(src))
+    rate = np.zeros(len(src))
+    acc = np.zeros(len(src))
     try:
         for k in range(len(src)):
             r = src[k]
@@ -152,6 +155,8 @@ def replay_offline(path: Path | str, out: Path | str, controller: str | None = N
             sample.status = int(r[si])
             loop.step(sample, row)
             torque[k] = row[tq]
+            rate[k] = row[rate_col]
+            acc[k] = row[acc_col]
             stream.push(row)
     finally:
         summary = metric.summary()
@@ -161,18 +166,33 @@ def replay_offline(path: Path | str, out: Path | str, controller: str | None = N
     recorded.consume(src)
     keep = src[:, ti] - src[0, ti] >= settle
     rec_torque = src[:, tq]
+
+    def rms(x) -> float:
+        return float(np.sqrt(np.mean(x[keep] ** 2)))
+
     return {
         "log": str(out),
         "controller": controller,
         "axis": axis,
         "recorded_controller": run["controller"],
         "ticks": len(src),
-        "stabilization_std_urad": summary["stabilization_std_urad"],
+        # open loop: the recorded motion did not respond to the replayed commands, so the
+        # stabilization error is the recording's whatever the controller; what a replay
+        # measures is the commands and the estimator on the same raw signals
         "recorded_stabilization_std_urad": recorded.summary()["stabilization_std_urad"],
-        "torque_rms_nm": float(np.sqrt(np.mean(torque[keep] ** 2))),
-        "recorded_torque_rms_nm": float(np.sqrt(np.mean(rec_torque[keep] ** 2))),
-        "torque_difference_rms_nm": float(np.sqrt(np.mean((torque - rec_torque)[keep] ** 2))),
+        "torque_rms_nm": rms(torque),
+        "recorded_torque_rms_nm": rms(rec_torque),
+        "torque_difference_rms_nm": rms(torque - rec_torque),
+        "torque_correlation": _correlation(torque[keep], rec_torque[keep]),
+        "fused_rate_difference_rms_dps": math.degrees(rms(rate - src[:, rate_col])),
+        "fused_accel_difference_rms_dps2": math.degrees(rms(acc - src[:, acc_col])),
     }
+
+
+def _correlation(a: np.ndarray, b: np.ndarray) -> float | None:
+    if len(a) < 2 or np.std(a) == 0 or np.std(b) == 0:
+        return None
+    return float(np.corrcoef(a, b)[0, 1])
 
 
 def replay_publish(

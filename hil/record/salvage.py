@@ -12,7 +12,7 @@ from __future__ import annotations
 import struct
 from pathlib import Path
 
-from mcap.records import Channel, Message, Metadata, Schema
+from mcap.records import Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -33,8 +33,9 @@ def default_output(partial: Path) -> Path:
 
 
 def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
-    """Copy what is readable; returns {"output", "messages" (every topic), "ticks" (of
-    ``/hil/tick``), "last_t_s" (the last tick's run time), "stopped_by"}."""
+    """Copy what is readable; returns {"output", "complete", "messages" (every topic), "ticks"
+    (of ``/hil/tick``), "last_t_s" (the last tick's run time), "stopped_by"}. A log that is
+    complete already (read to its footer) is not copied: ``output`` None, ``complete`` True."""
     src = Path(partial)
     dst = Path(out) if out else default_output(src)
     try:
@@ -51,6 +52,7 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
     schemas: dict[int, int] = {}
     channels: dict[int, int] = {}
     n, ticks, last_t, stopped, tick_channel = 0, 0, None, "end of file", None
+    complete = False
     tmp = dst.with_name(dst.name + ".tmp")
     with open(src, "rb") as fh, open(tmp, "wb") as oh:
         writer = Writer(oh, compression=CompressionType.ZSTD)
@@ -84,12 +86,24 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
                         last_t = struct.unpack_from("<d", record.data, 4)[0]  # t, after CDR
                 elif isinstance(record, Metadata):
                     writer.add_metadata(record.name, dict(record.metadata))
+                elif isinstance(record, Footer):
+                    complete = True  # a closed log: its footer (and the magic after it) read
         except Exception as exc:  # noqa: BLE001 - the damage ends the readable part
             stopped = f"{type(exc).__name__}: {exc}"[:200]
         writer.add_metadata(
             "salvage", {"source": str(src), "messages": str(n), "stopped_by": stopped}
         )
         writer.finish()
+    if complete and stopped == "end of file":
+        tmp.unlink()  # nothing was lost: no copy
+        return {
+            "output": None,
+            "complete": True,
+            "messages": n,
+            "ticks": ticks,
+            "last_t_s": last_t,
+            "stopped_by": "nothing: the log is complete",
+        }
     if n == 0:
         tmp.unlink()
         raise ConfigError(
@@ -98,6 +112,7 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
     tmp.replace(dst)
     return {
         "output": str(dst),
+        "complete": False,
         "messages": n,
         "ticks": ticks,
         "last_t_s": last_t,
