@@ -31,19 +31,19 @@ def _dtype_from_ros2msg(text: str) -> np.dtype:
     return np.dtype([(n, "<f4") for n in names])
 
 
-async def _read_channel(url: str, topic: str, seconds: float):
-    """Connect, subscribe to ``topic``, return (advertised channels, messages as (log_time,
-    payload)) received over ``seconds`` after the first one."""
+async def _read_channel(url: str, topic: str, seconds: float, protocol: str = "foxglove.sdk.v1"):
+    """Connect offering ``protocol``, subscribe to ``topic``, return (advertised channels,
+    messages as (log_time, payload)) received over ``seconds`` after the first one."""
     end = time.monotonic() + 60  # the bridge's start-up (imports, Zenoh, the server)
     while True:
         try:
-            ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1"])
+            ws = await websockets.connect(url, subprotocols=[protocol])
             break
         except OSError:
             assert time.monotonic() < end, f"no server at {url}"
             await asyncio.sleep(0.2)
     async with ws:
-        assert ws.subprotocol == "foxglove.sdk.v1"
+        assert ws.subprotocol == protocol
         channels, got, first = {}, [], None
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
@@ -74,7 +74,10 @@ async def _read_channel(url: str, topic: str, seconds: float):
 
 
 @pytest.mark.realtime
-def test_a_foxglove_client_sees_the_run_live(tmp_path):
+@pytest.mark.parametrize("protocol", ["foxglove.sdk.v1", "foxglove.websocket.v1"])
+def test_a_foxglove_client_sees_the_run_live(tmp_path, protocol):
+    """Either subprotocol name: the SDK's, and its former one that older Foxglove releases and
+    PlotJuggler offer (refused with HTTP 400 by the SDK alone)."""
     port, ws_port = free_port(), free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     rig = wall_clock_rig(
@@ -97,7 +100,7 @@ def test_a_foxglove_client_sees_the_run_live(tmp_path):
     )
     try:
         channels, got, span = asyncio.run(
-            _read_channel(f"ws://127.0.0.1:{ws_port}", "/hil/telemetry", 2.0)
+            _read_channel(f"ws://127.0.0.1:{ws_port}", "/hil/telemetry", 2.0, protocol)
         )
     finally:
         run.wait(timeout=120)

@@ -126,8 +126,7 @@ def analyse(rows: list[dict], spec_urad, sweep_parameters=None) -> dict:
                 "worst_urad": float(v.max()),
                 "worst_sample": ok[int(v.argmax())].get("sample"),
                 "likely_unstable": [
-                    ok[i].get("sample")
-                    for i in np.flatnonzero(v > UNSTABLE_TIMES_MEDIAN * median)
+                    ok[i].get("sample") for i in np.flatnonzero(v > UNSTABLE_TIMES_MEDIAN * median)
                 ],
             }
             spec = spec_for(spec_urad, axis, prof)

@@ -1,5 +1,7 @@
 """A rig's live Zenoh telemetry, status and events served as Foxglove WebSocket channels
-(``foxglove-sdk``'s server), so Foxglove's "Open connection" shows a run live.
+(``foxglove-sdk``'s server), so Foxglove's "Open connection" shows a run live. Clients may
+offer the subprotocol ``foxglove.sdk.v1`` or its former name ``foxglove.websocket.v1`` (older
+Foxglove, PlotJuggler): :mod:`hil.record.ws_subprotocol`.
 
 Channels (what ``tools/foxglove-live-layout.json`` plots):
 
@@ -20,6 +22,7 @@ import threading
 import time
 
 from hil.record.mcap_write import FOXGLOVE_LOG_SCHEMA, foxglove_log
+from hil.record.ws_subprotocol import SubprotocolFront
 from hil.record.telemetry import (
     CDR_LE,
     HEADER,
@@ -98,11 +101,19 @@ class FoxgloveBridge:
         self._lock = threading.Lock()
         self.session = open_session(connect, config_file)
         try:
-            self.server = foxglove.start_server(name=f"hil {rig_id}", host=host, port=port)
-        except Exception as exc:  # noqa: BLE001 - the server's bind error (port taken, ...)
+            # the SDK on an ephemeral loopback port, the public one through the front that also
+            # accepts the protocol's former name (hil.record.ws_subprotocol)
+            self.server = foxglove.start_server(name=f"hil {rig_id}", host="127.0.0.1", port=0)
+        except Exception as exc:  # noqa: BLE001 - the server's bind error
             self.session.close()
             raise OSError(f"cannot serve on {host}:{port}: {exc}") from None
-        self.port = self.server.port
+        try:
+            self.front = SubprotocolFront(host, port, self.server.port)
+        except OSError as exc:  # the port taken, an address not on this machine
+            self.server.stop()
+            self.session.close()
+            raise OSError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
+        self.port = self.front.port
         schema = Schema(name=SAMPLE_NAME, encoding="ros2msg", data=SAMPLE_SCHEMA.encode())
         self._telemetry = Channel(TELEMETRY_TOPIC, schema=schema, message_encoding="cdr")
         self._status = Channel(STATUS_TOPIC, schema=STATUS_SCHEMA)
@@ -159,4 +170,5 @@ class FoxgloveBridge:
         self.session.close()
         for ch in (self._telemetry, self._status, self._events):
             ch.close()
+        self.front.close()
         self.server.stop()
