@@ -293,3 +293,40 @@ def _state(pid: str) -> str:
             return fh.read().lower()
     except OSError:
         return "zombie"
+
+
+@pytest.mark.parametrize(
+    "argv, code",
+    [
+        # nothing armed: a design is computation only
+        (["design", "--tune", "--controller", "dob", "--axis", "az"], 130),
+        # the rig is armed once the procedure runs: a safe stop
+        (["identify", "sweep", "--axis", "az", "--points", "400"], 3),
+    ],
+)
+def test_a_stop_of_a_long_command_ends_it_within_2_s(tmp_path, argv, code):
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import ROOT
+
+    env = dict(os.environ, HIL_RUNS=str(tmp_path))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hil.cli", *argv],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(6.0)  # imports done, the work under way (each takes minutes)
+    assert proc.poll() is None, proc.communicate()
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _out, err = proc.communicate(timeout=60)
+    took = time.monotonic() - t0
+    assert proc.returncode == code, err
+    assert took < 2.0, took
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
