@@ -7,8 +7,8 @@ Runs the simulated rig's full pipeline under the scheduler with each stage wrapp
 write, record push): once in virtual time, and once on the wall clock (SCHED_FIFO, pinned, GC
 frozen, as `hil run --realtime`) per `--spin-us` (how long before each deadline the loop stops
 sleeping and spins). Prints each stage's median and p99 in us. The wrappers cost about 0.1 us
-each, the same in every mode. The bare reference loop (`tools/bench_reference_loop.py`: fixed busy work per tick, no project code) gives
-what the machine allows; run it beside this.
+each, the same in every mode. The bare reference loop (`tools/bench_reference_loop.py`:
+fixed busy work per tick, no project code) gives what the machine allows; run it beside this.
 """
 
 from __future__ import annotations
