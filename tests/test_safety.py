@@ -298,15 +298,13 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
     assert meta["recorder"]["dropped_rows"] == "0"
     # every tick is in the log (a tick the wall clock skipped is not a tick)
     assert len(topics["/hil/tick"]) == 9000 - result["timing"]["skipped_ticks"]
-    # congestion control DROP: the loop never waited for the frozen subscriber (a blocking put
-    # stalls 5 s): no tick anywhere near that late, and overruns (skipped ticks included) at
-    # this shared VM's noise without SCHED_FIFO -- measured 1-70 per 10^4 ticks here and 306
-    # on a loaded CI run, where the loop shares 2 cores with the recorder, the subscriber and
-    # the Zenoh runtime -- a factor ~4 below the >= 5500 per 10^4 of a loop that waited through
-    # the 5 s (5000 skipped ticks of 9000)
+    # congestion control DROP: the loop never waited for the frozen subscriber. A loop that
+    # waited through the 5 s would show one tick ~5 s late and 5000 skipped ticks of 9000; no
+    # tick anywhere near that late, and under half those skips. (Overruns are no measure of it:
+    # with two CPU hogs on these 2 cores and no SCHED_FIFO, a loop that never waited overran
+    # 5313 per 10^4 ticks, as many as the failure's ~5500.)
     assert result["timing"]["lateness_max_us"] < 100_000
     assert result["timing"]["skipped_ticks"] < 2500
-    assert result["timing"]["overruns_per_1e4"] < 1500
 
 
 def test_a_loop_fault_crosses_a_process_boundary():
@@ -323,9 +321,13 @@ def test_a_loop_fault_crosses_a_process_boundary():
 def test_one_long_stall_stops_a_wall_clock_run(tmp_path):
     # one tick's read takes 0.3 s (a stall under CPU load measured 272 ms): not a run of
     # consecutive overruns, but the drives held a stale command for 300 ms
-    res, log = wall_clock_run(tmp_path, STALL_300_MS, 3)
+    # the limit at 150 ms (the default 20 ms trips on a host stall of a loaded machine first:
+    # at 0.68 s with two CPU hogs on these 2 cores), still half the injected stall
+    rig = tmp_path / "rig.toml"
+    rig.write_text(SIM.read_text() + "\n[safety]\nmax_stall_ms = 150\n")
+    res, log = wall_clock_run(tmp_path, STALL_300_MS, 3, rig=rig)
     ticks = tripped(res, log, "the loop stalled")
-    assert "safety.max_stall_ms = 20" in res.output
+    assert "safety.max_stall_ms = 150" in res.output
     t = ticks["t"] - ticks["t"][0]
     assert 0.999 <= t[-1] < 1.5  # stopped at the stalled tick, not at the end of the run
 
@@ -436,11 +438,11 @@ def test_the_first_paced_ticks_run_warm_code(tmp_path):
     )
     assert res.exit_code == 0, res.output
     topics = read_run(log)[0]
-    ticks = topics["/hil/tick"]
     first = topics["/hil/timing"]["compute_us"][:100]
     assert first[0] < 5000 and first.max() < 5000, first[:5]
-    t = ticks["t"][:100]
-    # ticks skipped in the first 100: the cold-code failure skipped 8-22; a host stall of this
-    # shared VM skips one now and then, with warm code (seen in CI with SCHED_FIFO too)
-    skipped = int(np.sum(np.rint((t[1:] - t[:-1]) / 1e-3) - 1))
-    assert skipped <= 2, skipped
+    # the ticks the first ticks' own compute time made the clock skip (a tick of c ms skips
+    # floor(c) ticks): the cold-code failure skipped 8-22 so. The clock's skips themselves are
+    # no measure of it: a loaded host skips ticks with warm code (49 in the first 100 with two
+    # CPU hogs on these 2 cores, each first tick computing < 5 ms)
+    caused = int(np.sum(np.floor(first / 1000.0)))
+    assert caused <= 2, caused

@@ -46,12 +46,16 @@ def test_a_disk_that_fills_mid_run_stops_safely_and_names_the_partial(tiny_disk,
     argv = hil_argv("run --rig", rig, "--axis az --profile yaw-1hz --duration 20 --json --log", log)
     res = _run(argv + clock)
     assert res.returncode == 3, res.stderr
-    assert "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1
+    # with --json the error is one JSON object on stdout, with the run's figures so far, and
+    # stderr stays empty (README: errors in one place)
+    assert res.stderr == "" and len(res.stdout.strip().splitlines()) == 1, res.stderr
+    doc = json.loads(res.stdout)
     partial = tiny_disk / "run.mcap.partial"
     assert not log.exists() and partial.exists()
-    assert str(partial) in res.stderr and "log finished" not in res.stderr
+    assert str(partial) in doc["error"] and "log finished" not in doc["error"]
+    assert doc["exit_code"] == 3
     if not clock:  # the run's figures are still printed
-        assert json.loads(res.stdout)["fault"]
+        assert doc["fault"]
     out = Path(str(tiny_disk.parent / "salvaged.mcap"))
     sal = CliRunner().invoke(main, ["salvage", str(partial), "--out", str(out), "--json"])
     assert sal.exit_code == 0, sal.output
