@@ -463,3 +463,82 @@ def test_salvage_of_a_complete_log_says_so_and_writes_nothing(tmp_path):
     res = invoke(["salvage", log, "--out", tmp_path / "copy.mcap"])
     assert res.exit_code == 0 and "already complete" in res.output, res.output
     assert not (tmp_path / "copy.mcap").exists()
+
+
+def test_monitor_once_plain_prints_key_values_not_python_dicts():
+    from hil.cli.live import plain_status
+
+    line = plain_status(
+        {
+            "rig_id": "g",
+            "state": "running",
+            "torque_limit_nm": {"az": 9.3, "el": 1.8199999999999998},
+        }
+        | {"fault": None}
+    )
+    assert (
+        line == "rig_id=g  state=running  torque_limit_nm.az=9.3  torque_limit_nm.el=1.82  fault=-"
+    )
+    assert "{" not in line
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "--axis", "xx", "--profile", "yaw-1hz", "--json"],
+        ["run", "--axis", "az", "--bogus", "--json"],
+        ["nosuchcommand", "--json"],
+        ["abort", "--rig-id", "", "--json"],
+        ["run", "--axis", "az", "--profile", "yaw-1hzz", "--json"],
+    ],
+)
+def test_with_json_every_error_is_one_json_object_on_stdout_and_nothing_on_stderr(args):
+    import json
+    import subprocess
+
+    from tests.conftest import HIL, ROOT
+
+    res = subprocess.run(HIL + args, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2, res
+    assert res.stderr == "", res.stderr
+    doc = json.loads(res.stdout)
+    assert doc["exit_code"] == 2 and doc["error"]
+    plain = subprocess.run(
+        HIL + [a for a in args if a != "--json"], cwd=ROOT, capture_output=True, text=True
+    )
+    assert plain.returncode == 2 and plain.stdout == ""
+    assert len(plain.stderr.strip().splitlines()) == 1, plain.stderr  # one line, also for usage
+
+
+def test_abort_json_answers_in_json(tmp_path):
+    import json
+
+    cfg = tmp_path / "operator.json5"
+    from tests.conftest import free_port
+
+    port = free_port()
+    cfg.write_text((PROFILES / "zenoh" / "operator.json5").read_text().replace("7447", str(port)))
+    res = invoke(["abort", "--config", cfg, "--timeout", "0.5", "--json"])
+    assert res.exit_code == 2
+    doc = json.loads(res.stdout)
+    assert "not accepted" in doc["error"] and doc["exit_code"] == 2
+
+
+def test_report_html_json_names_the_embedded_figures(tmp_path, campaign_folder):
+    import json
+    import shutil
+
+    _camp, src = campaign_folder
+    out = tmp_path / "c"
+    shutil.copytree(src, out)
+    res = invoke(["report", out, "--format", "html", "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    assert doc["format"] == "html" and doc["images"]
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == len(doc["images"])
+
+
+def test_check_of_a_profile_says_when_no_envelope_was_checked():
+    res = invoke(["check", "--rig", BENCH_SIM, PROFILES / "disturbances" / "yaw-0.5hz.toml"])
+    assert res.exit_code == 0 and "no platform envelope checked" in res.output, res.output

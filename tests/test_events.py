@@ -110,9 +110,11 @@ def _free_port():
         return s.getsockname()[1]
 
 
-def _ended_state(tmp_path, safety: str, rig_id: str):
+def _ended_state(tmp_path, safety: str, rig_id: str, interrupt: bool = False):
     """Run 3 s on the wall clock with telemetry; poll ``hil monitor --once --json`` until the
-    rig reports how the run ended (its status lingers after the run: telemetry.linger_s)."""
+    rig reports how the run ended (its status lingers after the run: telemetry.linger_s).
+    ``interrupt``: SIGINT the run once the console sees it running, armed (the operator's
+    Ctrl-C)."""
     import subprocess
     import sys
     import time
@@ -150,7 +152,13 @@ def _ended_state(tmp_path, safety: str, rig_id: str):
             )
             status = json.loads(res.stdout.splitlines()[-1])
             seen.append(status["state"])
-            if status["state"] in ("fault", "finished"):
+            armed = status.get("ticks", 0) > 200  # the loop has logged ticks: it is armed
+            if interrupt and status["state"] == "running" and armed and proc.poll() is None:
+                import signal
+
+                proc.send_signal(signal.SIGINT)
+                interrupt = False
+            if status["state"] in ("fault", "finished", "stopped"):
                 return status, res.exit_code, seen, proc
             time.sleep(0.2)
         raise AssertionError(f"no end state seen: {seen[-5:]}")
@@ -163,6 +171,14 @@ def test_the_console_learns_the_fault_and_exits_non_zero(tmp_path):
     assert status["state"] == "fault" and "az over-angle" in status["fault"], status
     assert code == 3
     assert proc.returncode == 3
+
+
+def test_an_operator_stop_is_a_stop_on_the_console_not_a_fault(tmp_path):
+    status, code, seen, proc = _ended_state(tmp_path, "", "ctrlc", interrupt=True)
+    assert status["state"] == "stopped" and "stopped by the operator (SIGINT)" in status["fault"]
+    assert code == 0  # --once exits non-zero on a fault only
+    assert proc.returncode == 3  # the run itself: stopped safely
+    assert "running" in seen
 
 
 def test_the_console_learns_a_clean_finish_with_the_result(tmp_path):

@@ -222,3 +222,31 @@ def test_a_ring_left_by_runs_killed_together_is_removed_at_the_next_start(tmp_pa
     finally:
         for n in (name, mine):
             Path("/dev/shm", n).unlink(missing_ok=True)
+
+
+def test_a_sweep_into_a_full_disk_is_one_line_and_leaves_no_temporary_file(tmp_path):
+    """A sweep's results fill a 200 kB file system after ~50 rows: exit 2 naming the file,
+    one line, no "Exception ignored in ParquetWriter.__del__" traceback, no results.json.tmp."""
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(mnt)], capture_output=True
+    ).returncode:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        camp = tmp_path / "full.toml"
+        camp.write_text(
+            'name = "full"\nrig = "simulated"\nduration_s = 1.0\nsettle_s = 0.2\n'
+            'log = "summary"\n[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\n'
+            'profiles = ["yaw-1hz"]\n[sweep]\nsamples = 400\n[[sweep.parameter]]\n'
+            'path = "axes.az.coulomb_friction_nm"\ndistribution = "scale"\nlow = 0.9\n'
+            "high = 1.1\n"
+        )
+        res = _run(["campaign", str(camp), "--out", str(mnt / "out"), "--jobs", "2"])
+        assert res.returncode == 2, res.stderr[-2000:]
+        last = res.stderr.strip().splitlines()[-1]
+        assert "No space left on device" in last and str(mnt / "out") in last, last
+        assert "Traceback" not in res.stderr and "Exception ignored" not in res.stderr
+        assert not list((mnt / "out").glob("*.tmp")), list((mnt / "out").iterdir())
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], capture_output=True)

@@ -328,7 +328,10 @@ def run_test(req: RunRequest) -> RunResult:
                 figures = (
                     {} if recorder is not None else {k: json.dumps(v) for k, v in summary.items()}
                 )
-                ended = "stopped" if fault and fault.by_operator else "fault" if reason else ""
+                by_operator = (fault is not None and fault.by_operator) or isinstance(
+                    not_started, hil_stop.StopRequested
+                )  # a signal, Ctrl-C or the abort command, armed or not yet
+                ended = "stopped" if by_operator else "fault" if reason else ""
                 log.add_metadata(
                     "result",
                     figures | {"ticks": str(scheduler.ticks_done), "fault": reason, "ended": ended},
