@@ -50,7 +50,7 @@ class NiDaqIO:
         self.nidaqmx = nidaqmx
         self.spec = spec
         self.daq = spec.daq
-        self.period = 1.0 / spec.loop.rate_hz
+        self.period = spec.loop.period_s
         self.ai_names = [c.daq_channel for c in spec.accelerometers.channels]
         self.ao_names = [
             f"{self.daq.device}/{c}" if "/" not in c else c for c in self.daq.ao_channels

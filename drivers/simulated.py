@@ -51,7 +51,7 @@ class SimulatedRig(RigLifecycle):
     ) -> None:
         super().__init__()
         pl = spec.plant
-        period = 1.0 / spec.loop.rate_hz
+        period = spec.loop.period_s
         self.period = period
         h = period / pl.substeps_per_tick
         self._h = h

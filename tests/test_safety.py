@@ -446,3 +446,32 @@ def test_the_first_paced_ticks_run_warm_code(tmp_path):
     # CPU hogs on these 2 cores, each first tick computing < 5 ms)
     caused = int(np.sum(np.floor(first / 1000.0)))
     assert caused <= 2, caused
+
+
+def test_the_scheduler_takes_its_limits_from_the_rig_file_identification_too(tmp_path):
+    """No defaults of its own: a run and an identification procedure both stop at the rig
+    file's loop.max_consecutive_overruns and safety.max_stall_ms (identification's Scheduler
+    used to keep 5 and 20 ms whatever the file said)."""
+    from hil.config.rigfile import load_rig
+    from hil.identify import procedures
+    from hil.loop import scheduler as sch
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text(
+        SIM.read_text().replace("[loop]\n", "[loop]\nmax_consecutive_overruns = 77\n", 1)
+        + "\n[safety]\nmax_stall_ms = 123\n"
+    )
+    loaded = load_rig(rig)
+    seen = []
+    real = sch.Scheduler.run
+
+    def spy(self):
+        seen.append((self.max_overruns, self.max_stall_ns))
+        return real(self)
+
+    sch.Scheduler.run = spy
+    try:
+        procedures.identify_friction(loaded, "az")
+    finally:
+        sch.Scheduler.run = real
+    assert seen == [(77, 123_000_000)]

@@ -103,6 +103,7 @@ def one(spec, controller: str, duration: float, wall: bool, spin_us: float) -> d
     loop = FusedLoop(spec, controller)
     loop.step = st.wrap("step", loop.step)
     safety = SafetyMonitor(spec)
+    safety.max_stall_s, safety.max_consecutive_overruns = 1.0, 100000  # a benchmark never trips
     safety.check = st.wrap("check", safety.check)
     stream = R.RecordStream([], storage=NullStorage())
     stream.push = st.wrap("push", stream.push)
@@ -113,8 +114,6 @@ def one(spec, controller: str, duration: float, wall: bool, spin_us: float) -> d
         n,
         safety,
         OffsetZeroing(spec, zero),
-        max_stall_s=1.0,
-        max_consecutive_overruns=100000,
     )
     if wall:
         with RealtimeSession(spec.loop.realtime, period_s=1.0 / rate):

@@ -52,6 +52,15 @@ class LoopSpec(StrictModel):
     max_consecutive_overruns: Annotated[int, Field(ge=1, le=100000)] = 20
     realtime: RealtimeSpec = RealtimeSpec()
 
+    @property
+    def period_s(self) -> float:
+        """The tick's period, s: the one place it is worked out (everything else reads it)."""
+        return 1.0 / self.rate_hz
+
+    def substep_s(self, substeps: int) -> float:
+        """The plant's integration step, s, at ``substeps`` per tick."""
+        return 1.0 / (self.rate_hz * substeps)
+
 
 class TelemetrySpec(StrictModel):
     """Live telemetry over Zenoh (README: key space and payload). Loopback only unless
@@ -697,7 +706,7 @@ class RigFile(StrictModel):
                 f"(allowed: substeps_per_tick a multiple of {n_sub})"
             )
         if self.plant is not None:
-            h = 1.0 / (self.loop.rate_hz * self.plant.substeps_per_tick)
+            h = self.loop.substep_s(self.plant.substeps_per_tick)
             for key in ("gyro_delay_s", "accel_delay_s"):
                 d = getattr(self.plant, key)
                 if abs(d / h - round(d / h)) > 1e-6:

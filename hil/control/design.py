@@ -138,9 +138,10 @@ class AccelLoopGains:
     notch: object = None
 
 
-def accel_loop_gains(spec: RigFile, axis: str) -> AccelLoopGains:
+def accel_loop_gains(spec: RigFile, axis: str, dt: float | None = None) -> AccelLoopGains:
     """Inner-loop gain Ka = ratio * J; outer PII2 = standard * (J + Ka)/(J Ka) (eq. 2.120), its
-    ki and kv times the table's outer_integral_scale and outer_double_scale."""
+    ki and kv times the table's outer_integral_scale and outer_double_scale; the notch
+    discretized at ``dt`` (default the loop's period)."""
     cfg = getattr(spec.controllers.accel_loop, axis)
     J = getattr(spec.axes, axis).inertia_kgm2
     std = getattr(spec.controllers.standard, axis)
@@ -152,7 +153,7 @@ def accel_loop_gains(spec: RigFile, axis: str) -> AccelLoopGains:
         std.kv * scale * cfg.outer_double_scale,
         ka,
         ka * 2 * np.pi * cfg.inner_integral_hz,
-        accel_notch(cfg.accel_notch_hz, cfg.accel_notch_q, 1.0 / spec.loop.rate_hz),
+        accel_notch(cfg.accel_notch_hz, cfg.accel_notch_q, dt or spec.loop.period_s),
     )
 
 
@@ -248,7 +249,7 @@ def make_controller(name: str, axis: str, spec: RigFile, dt: float):
             lte_delay_ticks(spec, dt),
         )
     if name == "accel-loop":
-        g = accel_loop_gains(spec, axis)
+        g = accel_loop_gains(spec, axis, dt)
         return AccelerationLoopController(g.kp, g.ki, g.kv, g.ka, g.kai, dt, limit, std, g.notch)
     if name in ("sdf-lqr", "sdf-ff"):
         table = CONTROLLER_TABLES[name]

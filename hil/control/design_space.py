@@ -342,7 +342,7 @@ def design_point(
             return DesignPoint(v, table, values, trial, margins, False)
         margins[row] = (a.phase_margin_deg, a.gain_margin_db)
     if name in ("dob", "dob-ff"):  # the scaled standard law it falls back to keeps them too
-        std = make_controller(name, axis, trial, 1.0 / trial.loop.rate_hz).std
+        std = make_controller(name, axis, trial, trial.loop.period_s).std
         a = analyze("standard", axis, trial, gains=std)
         if not a.stable:
             return DesignPoint(v, table, values, trial, margins, False)

@@ -157,7 +157,7 @@ def sensor_paths(
     plant : control.TransferFunction
         The continuous torque -> sensor-body rate plant (3.3.6).
     """
-    dt = dt or 1.0 / spec.loop.rate_hz
+    dt = dt or spec.loop.period_s
     P = _plant_s(axis, spec)
     pl = spec.plant
     gyro_delay = pl.gyro_delay_s if pl else 0.0015
@@ -190,7 +190,7 @@ def kalman_ss(spec: RigFile, dt: float | None = None) -> control.StateSpace:
     control.StateSpace
         Two inputs (rate, acceleration measurements), two outputs (rate, acceleration estimates).
     """
-    dt = dt or 1.0 / spec.loop.rate_hz
+    dt = dt or spec.loop.period_s
     est = spec.estimator
     f = steady_state(
         dt, est.q_jerk_deg, est.r_rate_dps2, est.r_accel_dps2, rate_only=est.kind == "rate-only"
@@ -242,7 +242,7 @@ def controller_ss(name: str, axis: str, spec: RigFile, gains=None) -> control.St
     control.StateSpace
         Inputs [rate estimate, acceleration estimate], output the torque command (N m).
     """
-    dt = 1.0 / spec.loop.rate_hz
+    dt = spec.loop.period_s
     std = gains or getattr(spec.controllers.standard, axis)
     pii2 = _pii2(std.kp, std.ki, std.kv, dt)
     if name == "standard":
@@ -399,7 +399,7 @@ def estimator_ss(axis: str, spec: RigFile) -> tuple[control.StateSpace, control.
     )
     if key not in _ESTIMATORS:
         n = samples_per_tick(spec)
-        dt = 1.0 / spec.loop.rate_hz
+        dt = spec.loop.period_s
         meas, P = sensor_paths(axis, spec, dt / n)
         est = control.series(meas, kalman_ss(spec, dt / n))
         if n > 1:
@@ -665,7 +665,7 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None, progress=N
             if progress is not None:
                 progress(axis, name)
             a = analyze(name, axis, spec)
-            ctl = make_controller(name, axis, spec, 1.0 / spec.loop.rate_hz)
+            ctl = make_controller(name, axis, spec, spec.loop.period_s)
             ctl = getattr(ctl, "law", ctl)  # sdf-ff: the law under the friction feedforward
             thesis = THESIS_MARGINS.get((axis, name), (None, None))
             # the standard law the controller falls back to (array invalid; dob-ff: the bearing
@@ -796,7 +796,7 @@ def plot_design(spec: RigFile, rows: list[dict], out_dir) -> None:
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    dt = 1.0 / spec.loop.rate_hz
+    dt = spec.loop.period_s
     freq = np.logspace(0, np.log10(0.49 / dt), 800)
     for r in rows:
         axis, name = r["axis"], r["controller"]

@@ -48,7 +48,7 @@ _SWITCH = (
 
 class FusedLoop:
     def __init__(self, spec: RigFile, controller: str = "standard") -> None:
-        dt = 1.0 / spec.loop.rate_hz
+        dt = spec.loop.period_s
         self.dt = dt
         self.sensing = InertialSensing(spec)
         est = spec.estimator

@@ -293,9 +293,7 @@ def run_test(req: RunRequest) -> RunResult:
         n_ticks,
         SafetyMonitor(spec, recorder.abort_flag if recorder else None),
         zeroing,
-        spec.loop.max_consecutive_overruns,
         recorder.clock_cell if recorder else None,
-        max_stall_s=spec.safety.max_stall_ms * 1e-3,
         warm_before_deadline=spec.loop.realtime.warm_before_deadline,
     )
     fault: LoopFault | None = None
@@ -309,7 +307,7 @@ def run_test(req: RunRequest) -> RunResult:
                 _sleep_unless_stopped(0.5)  # a waiting console's connect retry (<= 0.5 s)
         if req.realtime:
             with RealtimeSession(
-                spec.loop.realtime, fifo=req.fifo, period_s=1.0 / spec.loop.rate_hz
+                spec.loop.realtime, fifo=req.fifo, period_s=spec.loop.period_s
             ) as rt_report:
                 scheduler.run()
         else:

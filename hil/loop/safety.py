@@ -70,7 +70,10 @@ class SafetyMonitor:
         (``spec.safety.for_identification()`` for the identification procedures)."""
         self.abort = abort_flag if abort_flag is not None else np.zeros(1)
         s = limits if limits is not None else spec.safety
-        self.dt = 1.0 / spec.loop.rate_hz
+        self.dt = spec.loop.period_s
+        # the scheduler's limits, from the rig file alone (it has no defaults of its own)
+        self.max_consecutive_overruns = spec.loop.max_consecutive_overruns
+        self.max_stall_s = s.max_stall_ms * 1e-3
         self.max_stale = s.max_stale_ticks
         self.max_errors = s.max_frame_errors
         self.window = np.zeros(s.frame_error_window_ticks, dtype=np.int8)

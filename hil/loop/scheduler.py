@@ -99,15 +99,15 @@ class Scheduler:
         n_ticks: int,
         safety,
         zeroing: OffsetZeroing | None = None,
-        max_consecutive_overruns: int = 5,
         clock_anchor: np.ndarray | None = None,
-        max_stall_s: float = 0.02,
         stop=None,
         warm_before_deadline: bool = False,
     ) -> None:
         """``safety``: the :class:`hil.loop.safety.SafetyMonitor` checked every tick (required: no
-        procedure drives a rig without one). ``max_stall_s``: on the wall clock, the longest a
-        single tick may be late, skipped or computing before the run stops safely.
+        procedure drives a rig without one); its rig file's limits are the scheduler's too:
+        ``max_consecutive_overruns`` (``loop.``) and ``max_stall_s`` (``safety.max_stall_ms``, or
+        ``[safety.identification]``'s: on the wall clock, the longest a single tick may be
+        late, skipped or computing before the run stops safely).
         ``clock_anchor``: a one-element array set to the wall-clock time (Unix s) of tick 0
         when the rig is armed (the recorder logs it). ``stop``: the operator stop flag
         (default :func:`hil.rig.stop.cell`), read before arming and every tick.
@@ -123,8 +123,8 @@ class Scheduler:
         self.n_ticks = n_ticks
         self.zeroing = zeroing
         self.safety = safety
-        self.max_overruns = max_consecutive_overruns
-        self.max_stall_ns = int(max_stall_s * 1e9)
+        self.max_overruns = safety.max_consecutive_overruns
+        self.max_stall_ns = int(safety.max_stall_s * 1e9)
         self.warm_before_deadline = warm_before_deadline
         self.clock_anchor = clock_anchor
         self.stop = stop if stop is not None else hil_stop.cell()

@@ -110,7 +110,7 @@ class PlantParameters:
             np.column_stack([self.mass, self.cog, self.inertia.reshape(4, 9)])
         )
         p = np.zeros(gd.N_PARAMS)
-        p[gd.P_DT_STEP] = 1.0 / (spec.loop.rate_hz * pl.substeps_per_tick)
+        p[gd.P_DT_STEP] = spec.loop.substep_s(pl.substeps_per_tick)
         p[gd.P_G] = pl.gravity_mps2
         p[gd.P_DT_DRIVE] = pl.drive_time_constant_s
         p[gd.P_COUPLED] = 1.0 if pl.coupled else 0.0
