@@ -231,13 +231,13 @@ def test_an_unexpected_error_is_one_line_without_debug(tmp_path, monkeypatch):
     def broken(req):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr("hil.cli.run.run_test", broken)
+    monkeypatch.setattr("hil.cli.run.run_outcome", broken)
     res = CliRunner().invoke(main, ["run", "--axis", "az", "--profile", "yaw-1hz"])
     assert res.exit_code == 3 and "internal error" in res.output and "--debug" in res.output
     assert "Traceback" not in res.output and len(res.output.strip().splitlines()) == 1
     res = CliRunner().invoke(main, ["--debug", "run", "--axis", "az", "--profile", "yaw-1hz"])
     assert isinstance(res.exception, ZeroDivisionError)  # --debug lets it through
-    assert hil.loop.run.run_test is not broken
+    assert hil.loop.run.run_outcome is not broken
 
 
 def test_bench_realtime_checks_its_controller_and_rig_before_running(tmp_path):

@@ -13,7 +13,7 @@ from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.rig.interface import Status
 from hil.config.profiles import find_profile
-from hil.loop.run import RunRequest, run_test
+from hil.loop.run import RunRequest, run_outcome, run_test
 from hil.loop.scheduler import LoopFault
 
 
@@ -147,7 +147,7 @@ def test_fault_drives_outputs_to_zero_and_keeps_every_recorded_tick(sim_rig, tmp
     req = RunRequest(
         rig=sim_rig, profile=find_profile("yaw-1hz"), axis="az", duration_s=5, log_path=log
     )
-    with pytest.raises(LoopFault, match="serial card stopped answering") as info:
+    with pytest.raises(LoopFault, match="serial card stopped answering"):
         run_test(req)
     assert rigs[0].last_volts == (0.0, 0.0)
     topics, meta = read_run(log)  # the official reader accepts the file: it was finished
@@ -156,7 +156,7 @@ def test_fault_drives_outputs_to_zero_and_keeps_every_recorded_tick(sim_rig, tmp
     assert len(ticks) == loop_ticks + 1  # every tick, then the zeroing write as its own row
     assert ticks["status"][-1] & int(Status.SAFE_STATE) and ticks["az_command_v"][-1] == 0.0
     assert meta["result"]["fault"].startswith("OSError")
-    assert info.value.result.ticks == loop_ticks
+    assert run_outcome(req).ticks == loop_ticks  # the figures so far, as a value
 
 
 def test_profiles_lists_the_table_3_1_set():

@@ -24,12 +24,12 @@ from pathlib import Path
 import numpy as np
 
 from hil.record import layout as R
-from hil.record.recorder import RecorderClient
+from hil.record.recorder import RecorderClient, TelemetrySetup
 from hil.config.rigfile import TelemetrySpec
 
 
 def one(ticks: int, tmp: Path, port: int) -> np.ndarray:
-    tele = (
+    tele = TelemetrySetup(
         TelemetrySpec(enabled=True, rig_id="bench", listen=f"tcp/127.0.0.1:{port}"),
         {"run_id": "bench"},
         1000.0,

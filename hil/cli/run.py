@@ -11,8 +11,7 @@ from hil.config.profiles import (
     find_profile,
 )
 from hil.config.rigfile import load_rig
-from hil.loop.run import CONTROLLERS, RunRequest, run_test
-from hil.loop.scheduler import LoopFault
+from hil.loop.run import CONTROLLERS, RunRequest, run_outcome
 from hil.config.validation import ConfigError
 from hil.cli import options as opt
 from hil.cli.common import (
@@ -109,15 +108,12 @@ def run(
     from hil.loop.kernels import ensure_compiled
 
     ensure_compiled(lambda line: click.echo(line, err=True))
-    try:
-        result = run_test(req)
-    except LoopFault as exc:
-        partial = getattr(exc, "result", None)
+    result = run_outcome(req)
+    if result.fault is not None:
         fail(  # with --json one object: the run's figures so far, the error and the exit code
-            f"hil run: {exc.reason} (outputs at zero; "
-            f"{getattr(exc, 'log_state', 'no log was written')})",
+            f"hil run: {result.fault} (outputs at zero; {result.log_state})",
             EXIT_FAULT,
-            **(partial.as_dict() if as_json and partial is not None else {}),
+            **(result.as_dict() if as_json else {}),
         )
     if realtime and result.realtime:
         for w in result.realtime["warnings"]:

@@ -24,8 +24,8 @@ from hil.record.summary_log import ErrorWindow, RunSummaryLog
 from hil.config.faults import FaultPlan
 from hil.config.profiles import DisturbanceProfile, runs_dir
 from hil.rig.factory import build_rig
-from hil.loop.realtime import RealtimeSession, loop_cpu
-from hil.record.recorder import RecorderClient, RecorderError
+from hil.loop.realtime import RealtimeReport, RealtimeSession, loop_cpu
+from hil.record.recorder import MetricSetup, RecorderClient, RecorderError, TelemetrySetup
 from hil.config.rigfile import LoadedRig
 from hil.loop.safety import SafetyMonitor
 from hil.loop.scheduler import LoopFault, Scheduler
@@ -94,6 +94,8 @@ class RunResult:
     wall_s: float
     realtime_factor: float
     fault: str | None = None
+    stopped_by_operator: bool = False  # the fault is an operator's stop (a signal, an abort)
+    log_state: str = ""  # where the log's data is (finished, or the .partial to salvage)
     events: list = field(default_factory=list)
     timing: dict = field(default_factory=dict)
     realtime: dict | None = None
@@ -209,209 +211,281 @@ def run_test(req: RunRequest) -> RunResult:
     """Run one test; the log is finished and the outputs are at zero whatever happens.
 
     Raises :class:`RunSetupError` (nothing built), :class:`hil.rig.stop.StopRequested` (a stop
-    request before the rig was armed) or :class:`LoopFault` (stopped safely, ``.result`` set).
-    """
-    spec = req.rig.spec
-    violations = check_envelope(req.profile, spec.platform)
-    if violations and not req.allow_envelope:
-        raise EnvelopeExceeded(req.profile.name, violations)
-    n_ticks = int(round(req.duration_s * spec.loop.rate_hz))
-    log_path = Path(req.log_path or default_log_path(req))
-    full_log = req.log_mode == "full"
-    if full_log:
-        check_log_path(log_path)
-    telemetry_on = req.telemetry or spec.telemetry.enabled
-    if telemetry_on and not spec.telemetry.config_file:
-        check_port_free(spec.telemetry.listen)
-    hil_stop.check("before the run was built")
-    zero_ticks = int(round(spec.zeroing.duration_s * spec.loop.rate_hz))
-    zeroing = OffsetZeroing(spec, zero_ticks) if zero_ticks else None
-    # the software plant's base starts moving when the loop starts, after zeroing at rest
-    start_s = zero_ticks / spec.loop.rate_hz
-    motion = req.profile.base_arrays().delayed(start_s)
-    rig = build_rig(req.rig, motion, req.seed, req.faults, start_s, realtime=req.realtime)
-    loop = FusedLoop(spec, req.controller)
-    metric = StabilizationMetric(req.axis, req.settle_s)
-    # on the wall clock the log is written by another process (hil.record.recorder): the loop never
-    # waits for the MCAP writer's chunk compression; in virtual time it is written inline
-    meta, with_truth = run_metadata(req, n_ticks), rig.ground_truth is not None
-    telemetry = None
-    if telemetry_on:
-        telemetry = (
-            spec.telemetry,
-            {
-                "run_id": log_path.stem,
-                "controller": req.controller,
-                "profile": req.profile.name,
-                "axis": req.axis,
-                "rig": spec.name,
-                "pid": os.getpid(),
-                "host": platform.node(),
-                "duration_s": req.duration_s,
-                "torque_limit_nm": {a: torque_limit(spec, a) for a in ("az", "el")},
-            },
-            spec.loop.rate_hz,
+    request before the rig was armed) or :class:`LoopFault` (stopped safely; the run's figures
+    so far: :func:`run_outcome`)."""
+    result = run_outcome(req)
+    if result.fault is not None:
+        raise LoopFault(result.fault, result.ticks, result.stopped_by_operator)
+    return result
+
+
+def run_outcome(req: RunRequest) -> RunResult:
+    """:func:`run_test`, with a loop that stopped early as a value: the result's ``fault`` (and
+    ``log_state``, where its data is) set instead of a raised :class:`LoopFault`. Steps: check,
+    build, open the log, run the loop, close, summarise (:class:`_Run`)."""
+    run = _Run(req)
+    run.check()
+    run.build()
+    run.open_log()
+    run.loop()
+    run.close()
+    return run.summarise()
+
+
+class _Run:
+    """One run's parts, built step by step (each step one job, in the order run_outcome calls
+    them); the result travels as a value."""
+
+    def __init__(self, req: RunRequest) -> None:
+        self.req = req
+        self.spec = req.rig.spec
+        self.fault: LoopFault | None = None
+        self.not_started: BaseException | None = None
+        self.rt_report: RealtimeReport | None = None
+        self.close_error: BaseException | None = None
+
+    def check(self) -> None:
+        """Everything that can be refused before anything is built."""
+        req, spec = self.req, self.spec
+        violations = check_envelope(req.profile, spec.platform)
+        if violations and not req.allow_envelope:
+            raise EnvelopeExceeded(req.profile.name, violations)
+        self.n_ticks = int(round(req.duration_s * spec.loop.rate_hz))
+        self.log_path = Path(req.log_path or default_log_path(req))
+        self.full_log = req.log_mode == "full"
+        if self.full_log:
+            check_log_path(self.log_path)
+        self.telemetry_on = req.telemetry or spec.telemetry.enabled
+        if self.telemetry_on and not spec.telemetry.config_file:
+            check_port_free(spec.telemetry.listen)
+        hil_stop.check("before the run was built")
+
+    def build(self) -> None:
+        """The rig (its base starts moving when the loop starts, after zeroing at rest), the
+        fused loop and the figure of merit."""
+        req, spec = self.req, self.spec
+        self.zero_ticks = int(round(spec.zeroing.duration_s * spec.loop.rate_hz))
+        self.zeroing = OffsetZeroing(spec, self.zero_ticks) if self.zero_ticks else None
+        self.start_s = self.zero_ticks / spec.loop.rate_hz
+        motion = req.profile.base_arrays().delayed(self.start_s)
+        self.rig = build_rig(
+            req.rig, motion, req.seed, req.faults, self.start_s, realtime=req.realtime
         )
-    try:
-        log = (
-            RecorderClient(
-                log_path,
+        self.loop_ = FusedLoop(spec, req.controller)
+        self.metric = StabilizationMetric(req.axis, req.settle_s)
+
+    def _telemetry(self) -> TelemetrySetup | None:
+        req, spec = self.req, self.spec
+        if not self.telemetry_on:
+            return None
+        status = {
+            "run_id": self.log_path.stem,
+            "controller": req.controller,
+            "profile": req.profile.name,
+            "axis": req.axis,
+            "rig": spec.name,
+            "pid": os.getpid(),
+            "host": platform.node(),
+            "duration_s": req.duration_s,
+            "torque_limit_nm": {a: torque_limit(spec, a) for a in ("az", "el")},
+        }
+        return TelemetrySetup(spec.telemetry, status, spec.loop.rate_hz)
+
+    def _make_log(self):
+        """On the wall clock the log is written by another process (hil.record.recorder): the
+        loop never waits for the MCAP writer's chunk compression; in virtual time inline."""
+        req, spec = self.req, self.spec
+        meta, with_truth = run_metadata(req, self.n_ticks), self.rig.ground_truth is not None
+        if req.realtime:
+            return RecorderClient(
+                self.log_path,
                 meta,
                 with_truth,
                 avoid_cpu=loop_cpu(spec.loop.realtime),
-                telemetry=telemetry,
-                metric=(req.axis, req.settle_s),
+                telemetry=self.telemetry,
+                metric=MetricSetup(req.axis, req.settle_s),
             )
-            if req.realtime
-            else McapRunLog(log_path, meta, with_truth)
-            if full_log
-            else RunSummaryLog(req.axis, req.log_mode == "summary", spec.loop.rate_hz)
+        if self.full_log:
+            return McapRunLog(self.log_path, meta, with_truth)
+        return RunSummaryLog(req.axis, req.log_mode == "summary", spec.loop.rate_hz)
+
+    def open_log(self) -> None:
+        """The log, the record stream that feeds it, and the scheduler."""
+        req, spec = self.req, self.spec
+        self.telemetry = self._telemetry()
+        try:
+            self.log = self._make_log()
+        except OSError as exc:
+            self.rig.close()
+            raise RunSetupError(
+                f"log {self.log_path}: cannot open ({exc.strerror or exc})"
+            ) from None
+        except BaseException:
+            self.rig.close()
+            raise
+        # on the wall clock the loop thread only puts rows into the recorder's rings: the log
+        # and the figure of merit are computed on the recorder's side, never on the loop's
+        log = self.log
+        self.recorder = recorder = log if isinstance(log, RecorderClient) else None
+        self.window: list = (
+            [ErrorWindow(req.axis, req.settle_s, req.report_trace_s)]
+            if req.report_trace_s > 0 and self.full_log and recorder is None
+            else []
         )
-    except OSError as exc:
-        rig.close()
-        raise RunSetupError(f"log {log_path}: cannot open ({exc.strerror or exc})") from None
-    except BaseException:
-        rig.close()
-        raise
-    # on the wall clock the loop thread only puts rows into the recorder's rings: the log and
-    # the figure of merit are computed on the recorder's side, never periodically on the loop's
-    recorder = log if isinstance(log, RecorderClient) else None
-    window: list = (
-        [ErrorWindow(req.axis, req.settle_s, req.report_trace_s)]
-        if req.report_trace_s > 0 and full_log and recorder is None
-        else []
-    )
-    stream = (
-        R.RecordStream([], storage=recorder)
-        if recorder is not None
-        else R.RecordStream([log, metric, *window], timing=[log])  # type: ignore[list-item]
-    )
-    scheduler = Scheduler(
-        rig,
-        loop,
-        stream,
-        n_ticks,
-        SafetyMonitor(spec, recorder.abort_flag if recorder else None),
-        zeroing,
-        recorder.clock_cell if recorder else None,
-        warm_before_deadline=spec.loop.realtime.warm_before_deadline,
-    )
-    fault: LoopFault | None = None
-    not_started: BaseException | None = None
-    rt_report = None
-    close_error = None
-    try:
-        if recorder is not None:
-            recorder.wait_ready(stop=hil_stop.cell())
-            if telemetry is not None:
-                _sleep_unless_stopped(0.5)  # a waiting console's connect retry (<= 0.5 s)
-        if req.realtime:
-            with RealtimeSession(
-                spec.loop.realtime, fifo=req.fifo, period_s=spec.loop.period_s
-            ) as rt_report:
-                scheduler.run()
-        else:
-            scheduler.run()
-    except LoopFault as exc:
-        fault = exc
-    except (hil_stop.StopRequested, RecorderError) as exc:
-        not_started = exc
-    finally:
-        summary = metric.summary()  # (the recorder's, on the wall clock, after close)
-        timing = scheduler.timing.summary()
-        diagnostics = rig.diagnostics()
+        self.stream = (
+            R.RecordStream([], storage=recorder)
+            if recorder is not None
+            else R.RecordStream([log, self.metric, *self.window], timing=[log])
+        )
+        self.scheduler = Scheduler(
+            self.rig,
+            self.loop_,
+            self.stream,
+            self.n_ticks,
+            SafetyMonitor(spec, recorder.abort_flag if recorder else None),
+            self.zeroing,
+            recorder.clock_cell if recorder else None,
+            warm_before_deadline=spec.loop.realtime.warm_before_deadline,
+        )
+
+    def loop(self) -> None:
+        """The scheduler's loop (on the wall clock inside the real-time session); a fault or a
+        stop before arming is kept for :meth:`close`."""
+        req, spec, recorder = self.req, self.spec, self.recorder
+        try:
+            if recorder is not None:
+                recorder.wait_ready(stop=hil_stop.cell())
+                if self.telemetry is not None:
+                    _sleep_unless_stopped(0.5)  # a waiting console's connect retry (<= 0.5 s)
+            if req.realtime:
+                with RealtimeSession(
+                    spec.loop.realtime, fifo=req.fifo, period_s=spec.loop.period_s
+                ) as self.rt_report:
+                    self.scheduler.run()
+            else:
+                self.scheduler.run()
+        except LoopFault as exc:
+            self.fault = exc
+        except (hil_stop.StopRequested, RecorderError) as exc:
+            self.not_started = exc
+        except BaseException:
+            self.close()
+            raise
+
+    def _metadata(self) -> None:
+        """The log's result, rig, timing, events and zeroing records."""
+        req, log, sch, loop = self.req, self.log, self.scheduler, self.loop_
+        fault, not_started = self.fault, self.not_started
+        reason = fault.reason if fault else str(not_started) if not_started else ""
+        figures = (
+            {} if self.recorder is not None else {k: json.dumps(v) for k, v in self.summary.items()}
+        )
+        by_operator = (fault is not None and fault.by_operator) or isinstance(
+            not_started, hil_stop.StopRequested
+        )  # a signal, Ctrl-C or the abort command, armed or not yet
+        ended = "stopped" if by_operator else "fault" if reason else ""
+        log.add_metadata(
+            "result",
+            figures | {"ticks": str(sch.ticks_done), "fault": reason, "ended": ended},
+        )
+        log.add_metadata(
+            "rig",
+            {
+                "diagnostics": json.dumps(self.diagnostics),
+                "outputs_at_stop_v": json.dumps(self.rig.last_volts),
+            },
+        )
+        log.add_metadata(
+            "timing",
+            {k: json.dumps(v) for k, v in self.timing.items()}
+            | {
+                "clock": "wall" if req.realtime else "virtual",
+                "realtime": json.dumps(self.rt_report.as_dict() if self.rt_report else None),
+            },
+        )
+        log.add_events(run_events(req, loop.events, self.start_s, sch, reason))
+        log.add_metadata(
+            "zeroing",
+            {
+                "samples": str(self.zero_ticks),
+                "accel_offset_v": json.dumps(loop.sensing.accel_offset_v.tolist()),
+                "gyro_offset_dps": json.dumps(loop.sensing.gyro_offset_dps),
+            },
+        )
+
+    def close(self) -> None:
+        """Finish the log (its metadata, then the stream) and close the rig, whatever fails."""
+        if getattr(self, "_closed", False):
+            return
+        self._closed = True
+        self.summary = self.metric.summary()  # (the recorder's, on the wall clock, after close)
+        self.timing = self.scheduler.timing.summary()
+        self.diagnostics = self.rig.diagnostics()
         try:
             try:
-                reason = fault.reason if fault else str(not_started) if not_started else ""
-                figures = (
-                    {} if recorder is not None else {k: json.dumps(v) for k, v in summary.items()}
-                )
-                by_operator = (fault is not None and fault.by_operator) or isinstance(
-                    not_started, hil_stop.StopRequested
-                )  # a signal, Ctrl-C or the abort command, armed or not yet
-                ended = "stopped" if by_operator else "fault" if reason else ""
-                log.add_metadata(
-                    "result",
-                    figures | {"ticks": str(scheduler.ticks_done), "fault": reason, "ended": ended},
-                )
-                log.add_metadata(
-                    "rig",
-                    {
-                        "diagnostics": json.dumps(diagnostics),
-                        "outputs_at_stop_v": json.dumps(rig.last_volts),
-                    },
-                )
-                log.add_metadata(
-                    "timing",
-                    {k: json.dumps(v) for k, v in timing.items()}
-                    | {
-                        "clock": "wall" if req.realtime else "virtual",
-                        "realtime": json.dumps(rt_report.as_dict() if rt_report else None),
-                    },
-                )
-                log.add_events(run_events(req, loop.events, start_s, scheduler, reason))
-                log.add_metadata(
-                    "zeroing",
-                    {
-                        "samples": str(zero_ticks),
-                        "accel_offset_v": json.dumps(loop.sensing.accel_offset_v.tolist()),
-                        "gyro_offset_dps": json.dumps(loop.sensing.gyro_offset_dps),
-                    },
-                )
+                self._metadata()
             finally:
-                stream.close()
+                self.stream.close()
         except (OSError, R.LogWriteError, RecorderError) as exc:
-            close_error = exc  # the log could not be finished: say where its data is
+            self.close_error = exc  # the log could not be finished: say where its data is
         finally:
-            rig.close()
-        if recorder is not None and recorder.summary:
-            summary = recorder.summary
-    if not_started is not None:
-        if isinstance(not_started, RecorderError):
-            raise RunSetupError(f"{not_started}; {log_location(log_path)}") from None
-        raise not_started
-    if close_error is not None and fault is None:
-        fault = LoopFault(f"the log could not be finished ({close_error})", scheduler.ticks_done)
-    wall = scheduler.wall_s
-    sim_s = scheduler.ticks_done / spec.loop.rate_hz
-    result = RunResult(
-        axis=req.axis,
-        controller=req.controller,
-        profile=req.profile.name,
-        seed=req.seed,
-        ticks=scheduler.ticks_done,
-        duration_s=req.duration_s,
-        settle_s=req.settle_s,
-        stabilization_std_urad=summary["stabilization_std_urad"],
-        gyro_integral_std_urad=summary["gyro_integral_std_urad"],
-        true_angle_std_urad=summary["true_angle_std_urad"],
-        log=None
-        if not full_log
-        else str(log_path)
-        if log_path.exists()
-        else str(log_path.with_name(log_path.name + PARTIAL_SUFFIX)),
-        wall_s=wall,
-        realtime_factor=sim_s / wall if wall > 0 else float("inf"),
-        fault=fault.reason if fault else None,
-        events=[f"t={t:.3f} s {axis}: {what}" for t, axis, what in loop.events],
-        timing=timing,
-        realtime=rt_report.as_dict() if rt_report else None,
-        extra=({"rig": diagnostics} if diagnostics else {})
-        | (
+            self.rig.close()
+        if self.recorder is not None and self.recorder.summary:
+            self.summary = self.recorder.summary
+
+    def _log_name(self) -> str | None:
+        if not self.full_log:
+            return None
+        if self.log_path.exists():
+            return str(self.log_path)
+        return str(self.log_path.with_name(self.log_path.name + PARTIAL_SUFFIX))
+
+    def summarise(self) -> RunResult:
+        """The run's result (a stop before arming, or a recorder that never started, raises)."""
+        req, sch, log = self.req, self.scheduler, self.log
+        if self.not_started is not None:
+            if isinstance(self.not_started, RecorderError):
+                raise RunSetupError(f"{self.not_started}; {log_location(self.log_path)}") from None
+            raise self.not_started
+        fault = self.fault
+        if self.close_error is not None and fault is None:
+            fault = LoopFault(f"the log could not be finished ({self.close_error})", sch.ticks_done)
+        wall = sch.wall_s
+        sim_s = sch.ticks_done / self.spec.loop.rate_hz
+        summary = self.summary
+        trace = (
             {"error_trace": log.error_trace()}
             if isinstance(log, RunSummaryLog) and log.trace
-            else {"error_trace": window[0].trace()}
-            if window
+            else {"error_trace": self.window[0].trace()}
+            if self.window
             else {}
-        ),
-    )
-    if fault is not None:
-        fault.result = result  # type: ignore[attr-defined]
-        fault.log_state = (  # type: ignore[attr-defined]
-            log_location(log_path) if full_log else f"no log kept (log = {req.log_mode!r})"
         )
-        raise fault
-    return result
+        return RunResult(
+            axis=req.axis,
+            controller=req.controller,
+            profile=req.profile.name,
+            seed=req.seed,
+            ticks=sch.ticks_done,
+            duration_s=req.duration_s,
+            settle_s=req.settle_s,
+            stabilization_std_urad=summary["stabilization_std_urad"],
+            gyro_integral_std_urad=summary["gyro_integral_std_urad"],
+            true_angle_std_urad=summary["true_angle_std_urad"],
+            log=self._log_name(),
+            wall_s=wall,
+            realtime_factor=sim_s / wall if wall > 0 else float("inf"),
+            fault=fault.reason if fault else None,
+            stopped_by_operator=bool(fault and fault.by_operator),
+            log_state=(
+                log_location(self.log_path)
+                if self.full_log
+                else f"no log kept (log = {req.log_mode!r})"
+            ),
+            events=[f"t={t:.3f} s {axis}: {what}" for t, axis, what in self.loop_.events],
+            timing=self.timing,
+            realtime=self.rt_report.as_dict() if self.rt_report else None,
+            extra=({"rig": self.diagnostics} if self.diagnostics else {}) | trace,
+        )
 
 
 def run_events(req: RunRequest, switches, start_s: float, scheduler, fault: str) -> list[dict]:

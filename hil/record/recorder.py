@@ -34,8 +34,10 @@ import os
 import queue
 import sys
 import time
+from dataclasses import dataclass
 from multiprocessing import shared_memory
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +53,32 @@ ABORT_REQUESTED, RECORDER_DISK_FULL, RECORDER_FAILED = 1.0, 2.0, 3.0
 SHM_PREFIX = "hil-ring-"
 
 
-_EVENTS = "__events__"  # the control message that carries the run's events to the child
+@dataclass(frozen=True)
+class TelemetrySetup:
+    """What the recorder process needs to publish a run live (picklable: it crosses the
+    process boundary): the rig file's ``[telemetry]``, the run's status, the loop's rate."""
+
+    spec: Any  # hil.config.rigfile.TelemetrySpec
+    status: dict
+    loop_rate_hz: float
+
+
+@dataclass(frozen=True)
+class MetricSetup:
+    """The run's figure of merit, computed on the recorder's side: its axis and settling time."""
+
+    axis: str
+    settle_s: float
+
+
+@dataclass(frozen=True)
+class LogItem:
+    """One control message to the recorder at close: a metadata record, or the run's events
+    (``events`` set: written as the log's ``/hil/events`` topic)."""
+
+    name: str
+    data: dict
+    events: list | None = None
 
 
 class RecorderError(RuntimeError):
@@ -102,14 +129,13 @@ class RecorderClient:
         with_truth: bool,
         capacity: int = 16000,
         avoid_cpu: int | None = None,
-        telemetry: tuple | None = None,
-        metric: tuple[str, float] | None = None,
+        telemetry: TelemetrySetup | None = None,
+        metric: MetricSetup | None = None,
     ) -> None:
         """``capacity``: rows the ring holds (16 s at 1 kHz; a multiple of the record stream's
         1000-row blocks, so that ``take`` returns a view, not a copy, in the loop). ``avoid_cpu``: the CPU the loop is
-        pinned to; the recorder runs on the others. ``telemetry``: (TelemetrySpec, status dict,
-        loop rate) to publish over Zenoh as well. ``metric``: (axis, settle_s) of the run's
-        figure of merit, computed on the recorder's side (no periodic work on the loop's
+        pinned to; the recorder runs on the others. ``telemetry``: what to publish over Zenoh as
+        well. ``metric``: the run's figure of merit, computed on the recorder's side (no periodic work on the loop's
         thread); :attr:`summary` holds it after :meth:`close`."""
         self.path = Path(path)
         self.capacity = capacity
@@ -136,7 +162,7 @@ class RecorderClient:
         self.summary: dict | None = None
         self._taken = 0
         self.dropped_rows = 0
-        self._meta: list[tuple[str, dict[str, str]]] = []
+        self._meta: list[LogItem] = []
         ctx = mp.get_context("spawn")
         self._control = ctx.Queue()
         self._results = ctx.Queue()
@@ -228,11 +254,11 @@ class RecorderClient:
             time.sleep(0.005)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._meta.append((name, dict(data)))
+        self._meta.append(LogItem(name, dict(data)))
 
     def add_events(self, events: list[dict]) -> None:
         """The run's events, written by the recorder as the log's ``/hil/events`` topic."""
-        self._meta.append((_EVENTS, {"json": json.dumps(events)}))
+        self._meta.append(LogItem("events", {}, list(events)))
 
     def close(self, timeout_s: float = 60.0) -> None:
         if self._closed:
@@ -240,7 +266,7 @@ class RecorderClient:
         self._closed = True
         try:
             self._meta.append(
-                (
+                LogItem(
                     "recorder",
                     {"dropped_rows": str(self.dropped_rows), "capacity_rows": str(self.capacity)},
                 )
@@ -338,13 +364,13 @@ def _record(
     buf = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)
     h = buf[:HEADER]
     ring, tring = _rings(buf, capacity)
-    figure = StabilizationMetric(*metric) if metric else None
+    figure = StabilizationMetric(metric.axis, metric.settle_s) if metric else None
     log = McapRunLog(path, metadata, with_truth)
     pub = None
     if telemetry is not None:
         from hil.record.telemetry import TelemetryPublisher
 
-        cfg, status, rate = telemetry
+        cfg, status, rate = telemetry.spec, telemetry.status, telemetry.loop_rate_hz
 
         def abort(header=h) -> None:  # the header, bound now (h is deleted at the end)
             header[H_ABORT] = ABORT_REQUESTED  # read by the loop's safety check next tick
@@ -413,10 +439,11 @@ def _record(
         )
     else:
         summary = figure.summary() if figure is not None else {}
-        for name, data in control.get(timeout=30):
-            if name == _EVENTS:
-                log.add_events(json.loads(data["json"]))
+        for item in control.get(timeout=30):
+            if item.events is not None:
+                log.add_events(item.events)
                 continue
+            name, data = item.name, item.data
             if name == "result":  # the figure of merit was computed here
                 data = {k: json.dumps(v) for k, v in summary.items()} | data
                 fault = data.get("fault") or None
