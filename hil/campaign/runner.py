@@ -19,6 +19,7 @@ import json
 import multiprocessing
 import os
 import signal
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -40,6 +41,10 @@ from hil.campaign.sweep import thawed
 from hil.campaign.spec import CampaignRun, CheckedCampaign, file_digest, reference_of
 from hil.thesis import thesis_value
 from hil.config.validation import ConfigError
+
+IN_FLIGHT = threading.Event()
+"""Set in a campaign worker while a run is in flight: a worker orphaned by its runner waits for
+that run's safe stop before it leaves (:func:`_orphaned`)."""
 
 REPORT_TRACE_S = 5.0
 """Seconds of stabilization error after settling that each run keeps for the report's trace
@@ -98,7 +103,7 @@ def execute_run(
     full = run.log == "full"
     row = base_row(run, "failed", "", _log_name(mcap, out) if full else None)
     t0 = time.perf_counter()
-    _IN_FLIGHT[0] = True
+    IN_FLIGHT.set()
     try:
         hil_stop.check("before the run started")
         if full:
@@ -162,7 +167,7 @@ def execute_run(
     except Exception as exc:  # noqa: BLE001 - a failed run is recorded, the campaign goes on
         row["reason"] = f"{type(exc).__name__}: {exc}"
     finally:
-        _IN_FLIGHT[0] = False
+        IN_FLIGHT.clear()
     if full and not mcap.exists():
         row["mcap"] = None  # stopped before its log was opened (or a setup error)
     row["wall_s"] = time.perf_counter() - t0
@@ -212,16 +217,13 @@ def _worker_init(stop_cell, parent_pid: int) -> None:
     die_with_parent(parent_pid, signal.SIGTERM, _orphaned)
 
 
-_IN_FLIGHT = [False]
-
-
 def _orphaned() -> None:
     """The runner is gone: stop the run in flight through the flag (safely, at its next tick)
     and wait for it, then the worker leaves - an idle pool worker would otherwise wait for
     work forever."""
     hil_stop.request()
     deadline = time.monotonic() + 60
-    while _IN_FLIGHT[0] and time.monotonic() < deadline:
+    while IN_FLIGHT.is_set() and time.monotonic() < deadline:
         time.sleep(0.05)
 
 

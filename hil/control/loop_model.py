@@ -422,18 +422,21 @@ def _lifted(fast: control.StateSpace, n: int, dt: float) -> control.StateSpace:
     return control.ss(An, S @ B, np.asarray(fast.C), np.asarray(fast.D), dt)
 
 
-_RESPONSES: dict[tuple, np.ndarray] = {}
+_RESPONSES: dict[tuple, tuple[control.StateSpace, np.ndarray]] = {}
 
 
 def _estimator_response(est: control.StateSpace, w: np.ndarray) -> np.ndarray:
     """est's frequency response at w, kept per (estimator, grid): a gain search evaluates many
-    controllers on one plant and one grid."""
+    controllers on one plant and one grid. The entry holds the estimator itself, so its id
+    cannot be reused by another object while the entry lives (an id alone could name a newer
+    estimator after the first was collected, and return its predecessor's response)."""
     key = (id(est), w.size, float(w[0]), float(w[-1]), hash(w.tobytes()))
-    if key not in _RESPONSES:
+    hit = _RESPONSES.get(key)
+    if hit is None or hit[0] is not est:
         if len(_RESPONSES) > 64:
             _RESPONSES.clear()
-        _RESPONSES[key] = est.frequency_response(w, squeeze=False).complex
-    return _RESPONSES[key]
+        hit = _RESPONSES[key] = (est, est.frequency_response(w, squeeze=False).complex)
+    return hit[1]
 
 
 @filled(_PARAMETERS)
