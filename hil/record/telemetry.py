@@ -8,7 +8,8 @@ Key space (``<rig>`` is ``telemetry.rig_id``):
 - ``hil/<rig>/status``: queryable, JSON {state, run_id, pid, host, controller, profile, axis,
   elapsed_s, ticks, fault} (pid and host: the rig's identity, so a stand-in is visible);
 - ``hil/<rig>/alive``: liveliness token while a run is live;
-- ``hil/<rig>/events``: JSON run events {event: start | finished | fault, run_id, t, reason};
+- ``hil/<rig>/events``: JSON run events {event: start | finished | fault | stopped, run_id, t,
+  reason} (stopped: the operator asked: a signal, Ctrl-C, the abort command);
 - ``hil/<rig>/command/abort``: the only remote command (go to the safe state), a queryable
   declared only when ``telemetry.abort`` is on, which needs a config file with authentication
   and access control; otherwise nothing answers on command keys. The rig replies
