@@ -3,6 +3,7 @@ that fills mid-run stops the run safely and names the file that holds the data; 
 group-signalled runs and campaigns leave no worker, no shared-memory ring and no unfinished
 log behind."""
 
+import contextlib
 import json
 import os
 import resource
@@ -22,17 +23,26 @@ from hil.rig.interface import Status
 from tests.conftest import HIL, ROOT, hil_argv, invoke_hil, start_realtime_run, wall_clock_rig
 
 
-@pytest.fixture
-def tiny_disk(tmp_path):
-    """A real 1 MB file system (tmpfs), as a full disk is met on a rig PC."""
-    mnt = tmp_path / "mnt"
-    mnt.mkdir()
+@contextlib.contextmanager
+def small_disk(folder: Path, size: str):
+    """A real file system of ``size`` (tmpfs) at ``folder``, as a full disk is met on a rig PC;
+    the test is skipped where it cannot be mounted (needs root)."""
+    folder.mkdir()
     if subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mnt)], capture_output=True
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(folder)], capture_output=True
     ).returncode:
         pytest.skip("cannot mount a tmpfs here (needs root)")
-    yield mnt
-    subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], capture_output=True)
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A real 1 MB file system."""
+    with small_disk(tmp_path / "mnt", "1m") as mnt:
+        yield mnt
 
 
 def _run(args, **kw):
@@ -227,13 +237,7 @@ def test_a_ring_left_by_runs_killed_together_is_removed_at_the_next_start(tmp_pa
 def test_a_sweep_into_a_full_disk_is_one_line_and_leaves_no_temporary_file(tmp_path):
     """A sweep's results fill a 200 kB file system after ~50 rows: exit 2 naming the file,
     one line, no "Exception ignored in ParquetWriter.__del__" traceback, no results.json.tmp."""
-    mnt = tmp_path / "small"
-    mnt.mkdir()
-    if subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(mnt)], capture_output=True
-    ).returncode:
-        pytest.skip("cannot mount a tmpfs here (needs root)")
-    try:
+    with small_disk(tmp_path / "small", "200k") as mnt:
         camp = tmp_path / "full.toml"
         camp.write_text(
             'name = "full"\nrig = "simulated"\nduration_s = 1.0\nsettle_s = 0.2\n'
@@ -248,5 +252,3 @@ def test_a_sweep_into_a_full_disk_is_one_line_and_leaves_no_temporary_file(tmp_p
         assert "No space left on device" in last and str(mnt / "out") in last, last
         assert "Traceback" not in res.stderr and "Exception ignored" not in res.stderr
         assert not list((mnt / "out").glob("*.tmp")), list((mnt / "out").iterdir())
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], capture_output=True)
