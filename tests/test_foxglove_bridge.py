@@ -18,6 +18,7 @@ import zenoh
 from click.testing import CliRunner
 
 from hil.cli.main import main
+from hil.record.mcap_read import read_run
 from hil.record.telemetry import FIELDS, open_session
 from tests.conftest import HIL, PIPES, free_port, hil_process, wall_clock_rig
 
@@ -122,8 +123,15 @@ def test_a_foxglove_client_sees_the_run_live(tmp_path, protocol):
     assert all(p[:4] == b"\x00\x01\x00\x00" for _t, p in got)  # CDR, little-endian
     t = samples["t"].astype(float)
     assert np.all(np.diff(t) > 0) and 0.0 < t[0] < 12.0  # run time, s
-    err_urad = np.abs(samples["az_stabilization_error"]) * 1e6
-    assert np.all(err_urad < 1000.0) and err_urad.max() > 0.1  # a live, stabilized axis
+    # what the console sees is what the run logged, tick for tick (the live sample is the
+    # log's float32; a bound on the error itself would depend on when the client joined: the
+    # profile's start transient peaks near 1.4 mrad, then it settles under 0.2 mrad)
+    logged = read_run(tmp_path / "fx.mcap")[0]["/hil/tick"]
+    at = np.searchsorted(logged["t"], t - 5e-4)
+    assert np.allclose(logged["t"][at], t, atol=5e-4)
+    for name in ("az_stabilization_error", "az_rate_fused", "az_torque"):
+        assert np.array_equal(logged[name][at].astype(np.float32), samples[name]), name
+    assert np.abs(samples["az_stabilization_error"]).max() > 1e-7  # a live axis, rad
     assert set(np.unique(samples["status"])) <= {0.0}
     log_s = np.array([lt for lt, _p in got]) * 1e-9  # Unix times, spaced as the run times
     assert abs(log_s[-1] - time.time()) < 60
