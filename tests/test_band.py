@@ -7,7 +7,7 @@ import pytest
 
 from hil.control.band import band, band_rows
 from hil.control.loop_model import analyze
-from hil.control.design_space import SPACE_OF, SPACES, with_values
+from hil.control.design_space import space_of, with_values
 from hil.thesis import REFERENCES
 from tests.conftest import invoke_hil
 
@@ -16,7 +16,7 @@ def test_every_kept_design_lies_in_the_window_and_the_band_spans_them(sim_rig):
     b = band(sim_rig.spec, "el", "lte", samples=2, refine=1)
     assert b.found >= 2 and b.samples == 3 + 10  # the rig's design, 2 Sobol' points, 10 steps
     for variables, margins, cells in b.designs[:4]:
-        space = SPACES[SPACE_OF["lte"]]
+        space = space_of("lte")
         table, values = space.apply(sim_rig.spec, "el", {**space.fixed, **variables})
         a = analyze("lte", "el", with_values(sim_rig.spec, table, "el", **values))
         # the band reads margins on 800 frequencies, the report on 2000: the same to 1e-2

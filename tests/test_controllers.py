@@ -8,7 +8,7 @@ import pytest
 
 from tests.conftest import invoke_hil
 
-from hil.control.design import lte_filter
+from hil.control.kinds.lte import lte_filter
 from hil.record.mcap_read import read_run
 
 
@@ -183,7 +183,7 @@ def test_with_friction_fed_forward_the_observer_estimates_only_the_models_error(
     """A rigid axis held still while its bearing slides at +0.2 rad/s (the base turning under
     it): the plant's friction is -0.14 N m; the model's 0.10 N m is fed forward, the observer
     gets the rest."""
-    from hil.control.design import binomial_q
+    from hil.control.kinds.dob import binomial_q
     from hil.control.laws import (
         CoulombFrictionFeedforward,
         LoadTorqueController,

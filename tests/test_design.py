@@ -10,7 +10,7 @@ from tests.conftest import PROFILES, invoke_hil
 from click.testing import CliRunner
 
 from hil.cli.main import main
-from hil.control.design import sdf_lqr_design
+from hil.control.kinds.sdf_lqr import sdf_lqr_design
 from hil.control.loop_model import analyze, closed_loop_poles, friction_error_std, loop_response
 from hil.config.profiles import find_profile
 from hil.loop.run import RunRequest, run_test

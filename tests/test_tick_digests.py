@@ -24,9 +24,9 @@ SUBSET = [
 
 
 def test_the_subset_covers_every_controller_and_the_record_every_case():
-    from hil.control.names import CONTROLLER_NAMES
+    from hil.config.controllers import controller_names
 
-    assert {c for _p, _a, c in SUBSET} == set(CONTROLLER_NAMES)
+    assert {c for _p, _a, c in SUBSET} == set(controller_names())
     assert set(RECORDED) == {f"{p}/{a}/{c}" for p, a, c in tick_digests.cases()}
 
 

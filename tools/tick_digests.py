@@ -28,7 +28,7 @@ DURATION_S = 2.0
 def cases() -> list[tuple[str, str, str]]:
     """(profile, axis, controller) of every shipped profile and controller."""
     from hil.config.profiles import profiles_dir
-    from hil.control.names import CONTROLLER_NAMES
+    from hil.config.controllers import controller_names
 
     out = []
     for path in sorted((profiles_dir() / "disturbances").glob("*.toml")):
@@ -41,7 +41,7 @@ def cases() -> list[tuple[str, str, str]]:
             else ("az", "el")
         )
         for axis in axes:
-            for controller in CONTROLLER_NAMES:
+            for controller in controller_names():
                 out.append((name, axis, controller))
     return out
 

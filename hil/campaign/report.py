@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from hil.control.names import CONTROLLER_NAMES
+from hil.config.controllers import controller_names
 from hil.campaign.runner import REPORT_TRACE_S, read_results
 from hil.record.mcap_read import read_run
 from hil.record.layout import TICK_TOPIC
@@ -75,7 +75,7 @@ def collect(rows: list[dict]) -> dict:
 
 def _controllers(cells: dict) -> list[str]:
     present = {c for c, _ in cells}
-    return [c for c in CONTROLLER_NAMES if c in present]
+    return [c for c in controller_names() if c in present]
 
 
 def verdicts(axis: str, data: dict) -> list[str]:

@@ -18,7 +18,7 @@ from collections import defaultdict
 
 import numpy as np
 
-from hil.control.names import CONTROLLER_NAMES
+from hil.config.controllers import controller_names
 
 AXIS_NAMES = {"az": "Azimuth", "el": "Elevation"}
 MIN_SAMPLES = 20
@@ -62,7 +62,8 @@ def parameter_units(sweep_parameters) -> dict[str, str]:
 
 
 def _order(ctl: str) -> int:
-    return CONTROLLER_NAMES.index(ctl) if ctl in CONTROLLER_NAMES else 99
+    names = controller_names()
+    return names.index(ctl) if ctl in names else len(names)
 
 
 def parameters(rows: list[dict]) -> list[str]:

@@ -26,7 +26,7 @@ def row_problems(where: str, row) -> list[str]:
     text fields, the axis, status and controller from their sets, every number finite, the
     figure of merit >= 0 (or absent on a run that did not finish), the log a relative path
     inside the campaign folder."""
-    from hil.control.names import CONTROLLER_NAMES
+    from hil.config.controllers import controller_names
 
     if not isinstance(row, dict) or not all(isinstance(row.get(k), str) for k in ROW_TEXT_FIELDS):
         return [
@@ -36,7 +36,7 @@ def row_problems(where: str, row) -> list[str]:
     for key, allowed in (
         ("axis", ("az", "el")),
         ("status", ROW_STATUSES),
-        ("controller", CONTROLLER_NAMES),
+        ("controller", controller_names()),
     ):
         if row[key] not in allowed:
             return [f"field `{where}.{key}` = {row[key][:80]!r}: allowed {', '.join(allowed)}"]

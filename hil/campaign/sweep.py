@@ -25,7 +25,8 @@ import numpy as np
 import tomlkit
 from pydantic import Field, model_validator
 
-from hil.config.rigfile import LoadedRig, RigFile, StrictModel
+from hil.config.model import StrictModel
+from hil.config.rigfile import LoadedRig, RigFile
 from hil.config.validation import validate
 
 Value = float | int | bool | str

@@ -11,7 +11,7 @@ import click
 
 from hil.config.profiles import find_profile
 from hil.cli.common import rig_or_exit
-from hil.loop.run import CONTROLLERS, RunRequest, run_test
+from hil.loop.run import RunRequest, run_test
 from hil.cli import options as opt
 from hil.loop.scheduler import LoopFault
 
@@ -24,7 +24,7 @@ def bench_group() -> None:
 @bench_group.command("realtime")
 @opt.number("--duration", 1, 86400, 60.0, "Seconds of loop at the rig's rate on the wall clock.")
 @click.option("--no-fifo", is_flag=True, help="Do not ask for SCHED_FIFO (normal priority).")
-@opt.controller(CONTROLLERS, "sdf-lqr")
+@opt.controller("sdf-lqr")
 @opt.rig()
 @opt.as_json()
 def bench_realtime(duration, no_fifo, controller, rig_path, as_json):

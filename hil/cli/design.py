@@ -13,7 +13,6 @@ from hil.estimation.filter_analysis import (
     steady_state,
     thesis_comparison,
 )
-from hil.loop.run import CONTROLLERS
 from hil.cli import options as opt
 from hil.cli.common import fail, rig_or_exit, working
 
@@ -21,7 +20,7 @@ from hil.cli.common import fail, rig_or_exit, working
 @click.command()
 @opt.rig()
 @opt.axis(required=False, help="Default: both.")
-@opt.controller(CONTROLLERS, None, "Default: every controller the rig file configures.")
+@opt.controller(None, "Default: every controller the rig file configures.")
 @opt.path(
     "--plot",
     "plot_dir",
@@ -87,23 +86,23 @@ def design(
         return
 
     from hil.control.loop_model import design_report, plot_design
-    from hil.control.design import CONTROLLER_TABLES, missing_table
+    from hil.config.controllers import missing_table
+    from hil.control.design_space import design_table, designable
     from hil.control.tuning import (
-        TUNABLE,
         NoDesignError,
         changed_fields,
         tune as tune_one,
         write_rig,
     )
 
-    from hil.control.calibration import CALIBRATED, calibrate as calibrate_one
+    from hil.control.calibration import calibrate as calibrate_one, calibrated
 
     if tune and calibrate is not None:
         fail("hil design: --tune or --calibrate, not both")
     if write_path is not None and not tune and calibrate is None:
         fail("hil design: --write needs --tune or --calibrate")
-    if calibrate is not None and controller is not None and controller not in CALIBRATED:
-        fail(f"hil design --calibrate: {controller!r} is not one of {', '.join(CALIBRATED)}")
+    if calibrate is not None and controller is not None and controller not in calibrated():
+        fail(f"hil design --calibrate: {controller!r} is not one of {', '.join(calibrated())}")
     rig = rig_or_exit(rig_path)
     axes = (axis,) if axis else ("az", "el")
     spec = rig.spec
@@ -119,12 +118,12 @@ def design(
                 jobs = [
                     (a, n)
                     for a in axes
-                    for n in names or (TUNABLE if tune else CALIBRATED)
+                    for n in names or (designable() if tune else calibrated())
                     if not missing_table(spec, n)
                 ]
                 with working(f"hil design {what}", len(jobs)) as done:
                     for ax, name in jobs:
-                        table = CONTROLLER_TABLES[name]
+                        table = design_table(name)
 
                         def evaluated(n: int, ax=ax, name=name) -> None:
                             done.say(f"{ax} {name}, {n} loop-model evaluations")
@@ -163,7 +162,7 @@ def design(
                     (
                         v
                         for t, a, v in tuned
-                        if a == r["axis"] and t == CONTROLLER_TABLES[r["controller"]]
+                        if a == r["axis"] and t == design_table(r["controller"])
                     ),
                     None,
                 )

@@ -6,7 +6,6 @@ import json
 
 import click
 
-from hil.loop.run import CONTROLLERS
 from hil.config.validation import ConfigError
 from hil.cli import options as opt
 from hil.cli.common import (
@@ -29,9 +28,7 @@ from hil.cli.common import (
     "commands (their difference and correlation with the recorded ones) and the estimator's "
     "agreement, not another controller's stabilization error (run it with hil run).",
 )
-@opt.controller(
-    CONTROLLERS, None, "With --offline: the controller to run (default: the recorded one)."
-)
+@opt.controller(None, "With --offline: the controller to run (default: the recorded one).")
 @opt.path(
     "--out",
     "out_path",

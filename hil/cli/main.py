@@ -118,6 +118,10 @@ class HilGroup(click.Group):
             rows.append((name, text))
         with formatter.section("Commands"):
             formatter.write_dl(rows)
+        from hil.config.registry import CONTROLLER_GROUP, declared_names
+
+        with formatter.section("Controllers (--controller; their tables: hil design)"):
+            formatter.write_text(", ".join(declared_names(CONTROLLER_GROUP)))
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
         ctx.meta[JSON_KEY] = (

@@ -67,10 +67,30 @@ def number(
     )
 
 
-def controller(choices, default: str | None, help: str | None = None) -> Any:
+class ControllerChoice(click.Choice):
+    """The registered controllers (:data:`hil.config.controllers.CONTROLLERS`), read when the
+    option is parsed or its help shown, so a plug-in's controller is a choice too."""
+
+    name = "controller"
+
+    def __init__(self) -> None:
+        super().__init__([])
+
+    @property  # type: ignore[override]
+    def choices(self) -> list[str]:
+        from hil.config.controllers import controller_names
+
+        return list(controller_names())
+
+    @choices.setter
+    def choices(self, _value) -> None:  # click.Choice's __init__ assigns it
+        pass
+
+
+def controller(default: str | None, help: str | None = None) -> Any:
     return click.option(
         "--controller",
-        type=click.Choice(list(choices)),
+        type=ControllerChoice(),
         default=default,
         show_default=default is not None,
         help=help,

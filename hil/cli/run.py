@@ -11,7 +11,7 @@ from hil.config.profiles import (
     find_profile,
 )
 from hil.config.rigfile import load_rig
-from hil.loop.run import CONTROLLERS, RunRequest, run_outcome
+from hil.loop.run import RunRequest, run_outcome
 from hil.config.validation import ConfigError
 from hil.cli import options as opt
 from hil.cli.common import (
@@ -26,7 +26,7 @@ SETTLE_HELP = "Seconds excluded from the statistics at the start."
 @click.command()
 @opt.rig()
 @opt.axis()
-@opt.controller(CONTROLLERS, "standard")
+@opt.controller("standard")
 @click.option(
     "--profile",
     "profile_name",

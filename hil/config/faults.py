@@ -26,7 +26,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
-from hil.config.rigfile import StrictModel
+from hil.config.model import StrictModel
 from hil.config.validation import ConfigError, load_model
 
 FaultKind = Literal[

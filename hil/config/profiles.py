@@ -18,7 +18,7 @@ import numpy as np
 from pydantic import Field, PrivateAttr, model_validator
 
 from typing import TYPE_CHECKING
-from hil.config.rigfile import StrictModel
+from hil.config.model import StrictModel
 from hil.units import DEG
 from hil.config.validation import ConfigError, load_model, read_text_file
 

@@ -9,22 +9,16 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Generic, Literal, TypeVar
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from hil.rig.channels import N_ACCEL_CHANNELS, N_GYROS
+from hil.config.controllers import ControllerTables, tables_model
+from hil.config.model import StrictModel
 from hil.config.validation import read_text_file, read_toml, validate
 
 BodyAxis = Literal["x", "y", "z"]
-AxisT = TypeVar("AxisT")
-
-
-class StrictModel(BaseModel):
-    """Every data file's tables: unknown keys refused, NaN and infinity refused in every number
-    (a NaN limit compares false and would switch its protection off)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class RealtimeSpec(StrictModel):
@@ -317,149 +311,6 @@ class EstimatorSpec(StrictModel):
     ) = None
 
 
-class PII2Gains(StrictModel):
-    """Gains of eq. 2.106, (Kp s^2 + Ki s + Kv)/s^2 on the inertial rate error (SI)."""
-
-    kp: Annotated[float, Field(gt=0, le=1e6, description="N m per rad/s")]
-    ki: Annotated[float, Field(ge=0, le=1e9, description="N m per rad")]
-    kv: Annotated[float, Field(ge=0, le=1e12, description="N m per rad s")]
-
-
-class StandardControllerSpec(StrictModel):
-    az: PII2Gains
-    el: PII2Gains
-
-
-class LteSpec(StrictModel):
-    """Load torque estimator low-pass (3.4.2): Butterworth by scipy's order selection."""
-
-    passband_hz: Annotated[float, Field(gt=0, le=5000)] = 60.0
-    stopband_hz: Annotated[float, Field(gt=0, le=5000)] = 120.0
-    passband_ripple_db: Annotated[float, Field(gt=0, le=20)] = 3.0
-    stopband_attenuation_db: Annotated[float, Field(gt=0, le=200)] = 40.0
-
-    @model_validator(mode="after")
-    def _order(self) -> LteSpec:
-        if self.stopband_hz <= self.passband_hz:
-            raise ValueError(
-                f"stopband_hz = {self.stopband_hz} must exceed passband_hz = {self.passband_hz}"
-            )
-        return self
-
-
-class AccelNotch(StrictModel):
-    """A notch on an acceleration feedback at a structural resonance (0 Hz: none)."""
-
-    accel_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
-    accel_notch_q: Annotated[float, Field(gt=0, le=100)] = 2.0
-
-
-class PerAxis(StrictModel, Generic[AxisT]):
-    az: AxisT
-    el: AxisT
-
-
-class AccelLoopAxis(AccelNotch):
-    """Inner acceleration loop (2.4.3): electronic inertia Ka = inertia_ratio * J; the outer
-    PII2 is the standard design rescaled by (J + Ka)/(J Ka) so the rate loop keeps its shape
-    (eq. 2.120), times outer_gain_scale; outer_integral_scale and outer_double_scale move its
-    zeros (they multiply its ki and kv; 1: the standard's shape)."""
-
-    inertia_ratio: Annotated[float, Field(gt=0, le=100)]
-    inner_integral_hz: Annotated[float, Field(ge=0, le=1000)] = 5.0
-    outer_gain_scale: Annotated[float, Field(gt=0, le=10)] = 1.0
-    outer_integral_scale: Annotated[float, Field(gt=0, le=1000)] = 1.0
-    outer_double_scale: Annotated[float, Field(gt=0, le=1000)] = 1.0
-
-
-AccelLoopSpec = PerAxis[AccelLoopAxis]
-
-
-class SdfLqrAxis(AccelNotch):
-    """Weights of the state-derivative LQR cost (2.132): angle, rate, acceleration, input, and
-    the integral of angle that makes the problem well posed (hil.control.design)."""
-
-    q_angle: Annotated[float, Field(ge=0, le=1e15, description="per rad^2")]
-    q_rate: Annotated[float, Field(ge=0, le=1e15, description="per (rad/s)^2")]
-    q_accel: Annotated[float, Field(ge=0, le=1e15, description="per (rad/s^2)^2")]
-    q_integral: Annotated[float, Field(gt=0, le=1e18, description="per (rad s)^2")]
-    r: Annotated[float, Field(gt=0, le=1e15, description="per (N m)^2")]
-    inertia_ratio: Annotated[float, Field(ge=0, le=100, description="K_alpha / J")] = 0.0
-
-
-SdfLqrSpec = PerAxis[SdfLqrAxis]
-
-
-class DobAxis(StrictModel):
-    """Disturbance observer with a binomial Q filter and an output notch (beyond the thesis),
-    on the standard PII2 times gain_scale, its ki and kv times integral_scale and double_scale."""
-
-    q_filter_hz: Annotated[float, Field(gt=0, le=1000)]
-    q_order: Annotated[int, Field(ge=1, le=4)] = 2
-    gain_scale: Annotated[float, Field(gt=0, le=10)] = 1.0
-    integral_scale: Annotated[float, Field(gt=0, le=1000, description="times the ki")] = 1.0
-    double_scale: Annotated[float, Field(gt=0, le=1000, description="times the kv")] = 1.0
-    output_notch_hz: Annotated[float, Field(ge=0, le=5000, description="0 = none")] = 0.0
-    output_notch_q: Annotated[float, Field(gt=0, le=100)] = 1.0
-
-
-DobSpec = PerAxis[DobAxis]
-
-
-class FrictionFeedforwardFields(StrictModel):
-    """The bearing's Coulomb friction fed forward, gated on the base's rate (beyond the thesis;
-    hil.control.laws.CoulombFrictionFeedforward)."""
-
-    coulomb_nm: Annotated[float, Field(ge=0, le=100, description="friction torque fed forward")]
-    band_radps: Annotated[float, Field(gt=0, le=10, description="linear band of the sign")] = 1e-3
-    lead_s: Annotated[float, Field(ge=0, le=0.01, description="rate extrapolation")] = 1e-3
-    engage_radps: Annotated[
-        float, Field(ge=0, le=10, description="base drives the bearing above")
-    ] = 0.002
-    release_radps: Annotated[
-        float | None, Field(ge=0, le=10, description="and no longer below (default: half engage)")
-    ] = None
-    hold_s: Annotated[float, Field(gt=0, le=60, description="decay of the held peak rate")] = 2.0
-    gate_hz: Annotated[float, Field(gt=0, le=500, description="low-pass of the base rate")] = 5.0
-    ramp_s: Annotated[float, Field(ge=0, le=10, description="feedforward fade in/out")] = 0.05
-    sign_hz: Annotated[float, Field(gt=0, le=500, description="base rate for the sign")] = 50.0
-    align_s: Annotated[float, Field(ge=0, le=0.02, description="encoder rate delayed by")] = 0.0015
-
-    @model_validator(mode="after")
-    def _hysteresis(self) -> FrictionFeedforwardFields:
-        if self.release_radps is not None and self.release_radps > self.engage_radps:
-            raise ValueError(
-                f"release_radps = {self.release_radps} must not exceed engage_radps = "
-                f"{self.engage_radps}"
-            )
-        return self
-
-
-class DobFfAxis(DobAxis, FrictionFeedforwardFields):
-    """``dob`` plus the bearing's Coulomb friction fed forward (beyond the thesis)."""
-
-
-DobFfSpec = PerAxis[DobFfAxis]
-
-
-class SdfFfAxis(SdfLqrAxis, FrictionFeedforwardFields):
-    """``sdf-lqr`` weights of its own plus the bearing's Coulomb friction fed forward (beyond
-    the thesis)."""
-
-
-SdfFfSpec = PerAxis[SdfFfAxis]
-
-
-class ControllersSpec(StrictModel):
-    standard: StandardControllerSpec
-    lte: LteSpec = LteSpec()
-    accel_loop: AccelLoopSpec | None = None
-    sdf_lqr: SdfLqrSpec | None = None
-    dob: DobSpec | None = None
-    dob_ff: DobFfSpec | None = None
-    sdf_ff: SdfFfSpec | None = None
-
-
 class ZeroingSpec(StrictModel):
     """Offset removal at the start of each run by averaging at rest (3.2.2, 4.2)."""
 
@@ -649,11 +500,19 @@ class RigFile(StrictModel):
     zeroing: ZeroingSpec = ZeroingSpec()
     safety: SafetySpec = SafetySpec()
     telemetry: TelemetrySpec = TelemetrySpec()
-    controllers: ControllersSpec
+    controllers: ControllerTables  # the registered controller kinds' tables
     plant: PlantSpec | None = None
     platform: PlatformSpec | None = None
     daq: DaqSpec | None = None
     serial: SerialSpec | None = None
+
+    @field_validator("controllers", mode="wrap")
+    @classmethod
+    def _controller_tables(cls, value, handler):
+        """Validated by the model of the registered kinds' tables (:func:`tables_model`)."""
+        if isinstance(value, ControllerTables):
+            return value
+        return tables_model().model_validate(value)
 
     @model_validator(mode="after")
     def _sections_for_kind(self) -> RigFile:
@@ -736,3 +595,9 @@ def load_rig(path: Path | str) -> LoadedRig:
     text = read_text_file(p, what="rig file")
     spec = validate(RigFile, read_toml(p), p)
     return LoadedRig(p, spec, text)
+
+
+def torque_limit(spec: RigFile, axis: str) -> float:
+    """The axis's peak torque, N m: its output limit through the drive gain."""
+    ax = getattr(spec.axes, axis)
+    return ax.output_limit_v * ax.drive_gain_nm_per_v

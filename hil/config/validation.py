@@ -133,10 +133,17 @@ def _field_model(model: type[pydantic.BaseModel], loc: tuple) -> type[pydantic.B
         info = current.model_fields.get(part)
         if info is None:
             continue  # a union tag such as 'simulated' in the error location
-        current = _unwrap(info.annotation)
+        current = _resolved(_unwrap(info.annotation))
     if isinstance(current, type) and issubclass(current, pydantic.BaseModel):
         return current
     return None
+
+
+def _resolved(model: Any) -> Any:
+    """A table whose fields are built at validation time (``[controllers]``: the registered
+    kinds') as its built model (its ``schema_model()``)."""
+    hook = getattr(model, "schema_model", None)
+    return hook() if callable(hook) else model
 
 
 def _unwrap(annotation: Any) -> Any:

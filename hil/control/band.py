@@ -19,13 +19,13 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from hil.control.design_space import (
-    SPACE_OF,
-    SPACES,
     DesignPoint,
     design_point,
     predicted_cells,
+    space_of,
     with_values,
 )
+from hil.control.kind import controller_kind
 from hil.thesis import FREQUENCIES_HZ, THESIS_MARGINS
 
 if TYPE_CHECKING:
@@ -105,7 +105,7 @@ def band(
 
     pm, gm = THESIS_MARGINS[(axis, controller)]
     window = (pm, gm, pm_tol, gm_tol)
-    space = SPACES[SPACE_OF[controller]]
+    space = space_of(controller)
     shape = [n for n in space.names if n != space.gain]
     lo, hi = space.bounds_of(tuple(shape))
     glo, ghi = space.bounds_of((space.gain,))
@@ -177,7 +177,7 @@ def _scaled(spec: RigFile, axis: str, controller: str, base: dict, window) -> li
     from hil.control.loop_model import loop_response, margin_grid, margins_frd
 
     pm, gm, pt, gt = window
-    space = SPACES[SPACE_OF[controller]]
+    space = space_of(controller)
     table, values = space.apply(spec, axis, {**space.fixed, **base})
     freq = margin_grid(spec, POINTS)
     w = 2 * np.pi * freq
@@ -201,12 +201,12 @@ def _scanned(spec: RigFile, axis: str, controller: str, base: dict, gains, windo
     """Designs of one shape within the window, by a scan of the loop-gain parameter: coarse,
     then finer between the coarse points around the window's gain margins."""
     pm, gm, pt, gt = window
-    space = SPACES[SPACE_OF[controller]]
+    space = space_of(controller)
+
+    owner = controller_kind(controller).space_of or controller
 
     def at(g: float) -> DesignPoint:
-        return design_point(
-            spec, axis, SPACE_OF[controller], {**base, space.gain: g}, (controller,)
-        )
+        return design_point(spec, axis, owner, {**base, space.gain: g}, (controller,))
 
     scan = [(float(g), at(float(g))) for g in gains]
     out = [(p.variables, p.margins[controller]) for _g, p in scan if _inside(p, controller, window)]

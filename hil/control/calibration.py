@@ -19,14 +19,15 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
+from hil.config.controllers import missing_table
 from hil.control.design_space import (
-    SPACES,
+    designable,
     point_at,
     predicted_cells,
     rows_of,
     rule_violation,
+    space_of,
 )
-from hil.control.names import missing_table
 from hil.control.tuning import GM_FLOOR_DB, THESIS_TOLERANCES, NoDesignError, Target
 from hil.thesis import FREQUENCIES_HZ, REFERENCES, THESIS_CONTROLLERS, THESIS_MARGINS
 
@@ -42,8 +43,11 @@ RULE_WEIGHT = 1e-2
 what settles the parameters the fitted cell leaves free (the tuning's rule, as for the design
 point: a PII2's zeros near w_c/2.5 and w_c/4, not a lightly damped pair the fit could use)."""
 
-CALIBRATED = tuple(n for n in THESIS_CONTROLLERS if n in SPACES)
-"""The controllers ``--calibrate`` sets (the lte through the standard's PII2)."""
+
+def calibrated() -> tuple[str, ...]:
+    """The controllers ``--calibrate`` sets: the thesis's with a design space of their own (the
+    lte through the standard's PII2)."""
+    return tuple(n for n in THESIS_CONTROLLERS if n in designable())
 
 
 ROBUST_FLOOR = (10.0, 1.0)
@@ -84,7 +88,7 @@ def calibrate(
     axis : {'az', 'el'}
         The axis.
     name : str
-        One of :data:`CALIBRATED`.
+        One of :func:`calibrated`.
     column_hz : float
         The Table 3.1 frequency whose cells the design is fitted to.
     reference : str, optional
@@ -109,8 +113,8 @@ def calibrate(
     """
     from scipy.optimize import minimize
 
-    if name not in CALIBRATED:
-        raise ValueError(f"{name!r} cannot be calibrated (one of {', '.join(CALIBRATED)})")
+    if name not in calibrated():
+        raise ValueError(f"{name!r} cannot be calibrated (one of {', '.join(calibrated())})")
     why = missing_table(spec, name)
     if why:
         raise ValueError(f"{why} to calibrate")
@@ -118,7 +122,7 @@ def calibrate(
     rows = rows_of(name)
     if any((axis, r, column_hz) not in table for r in rows):
         raise ValueError(f"{reference} has no {column_hz:g} Hz column")
-    space = SPACES[name]
+    space = space_of(name)
     names = space.names
     lo, hi = space.bounds_of(names)
     (pt, gt), _ = THESIS_TOLERANCES

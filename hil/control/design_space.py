@@ -135,18 +135,9 @@ class DesignSpace:
         return np.log([b[n][0] for n in names]), np.log([b[n][1] for n in names])
 
 
-def _standard_start(spec: RigFile, axis: str) -> list[float]:
-    g, J = getattr(spec.controllers.standard, axis), getattr(spec.axes, axis).inertia_kgm2
-    wc = g.kp / J
-    return [wc / (2 * math.pi), g.kp * wc / g.ki, wc / math.sqrt(g.kv / g.kp)]
+def table_start(table: str, names: tuple[str, ...]):
+    """A space's start: the table's current values of ``names`` (at least 1e-3: log space)."""
 
-
-def _standard_apply(spec: RigFile, axis: str, x: dict) -> tuple[str, dict]:
-    J = getattr(spec.axes, axis).inertia_kgm2
-    return "standard", standard_gains(J, x["design_hz"], x["integral_ratio"], x["double_ratio"])
-
-
-def _table_start(table: str, names: tuple[str, ...]):
     def start(spec: RigFile, axis: str) -> list[float]:
         t = getattr(getattr(spec.controllers, table), axis)
         return [max(float(getattr(t, n)), 1e-3) for n in names]
@@ -154,139 +145,50 @@ def _table_start(table: str, names: tuple[str, ...]):
     return start
 
 
-def _table_apply(table: str):
+def table_apply(table: str):
+    """A space whose parameters are the table's own fields."""
+
     def apply(spec: RigFile, axis: str, x: dict) -> tuple[str, dict]:
         return table, dict(x)
 
     return apply
 
 
-_SDF = ("bandwidth_hz", "inertia_ratio", "angle_weight", "rate_weight")
+def space_of(name: str) -> DesignSpace:
+    """The design space that sets controller ``name``'s gains (lte: the standard's); ValueError
+    naming the designable controllers when it has none."""
+    from hil.control.kind import controller_kind
 
-
-def _sdf_start(table: str):
-    """Start of an SDF-LQR table: its bandwidth (the radius of the Butterworth pattern,
-    (q_integral / (r J^2))^(1/6)), its electronic inertia, and its angle and rate weights
-    relative to the integral's at that radius (q_angle = a q_integral / w_b^2, q_rate =
-    b q_integral / w_b^4)."""
-
-    def start(spec: RigFile, axis: str) -> list[float]:
-        w, J = (
-            getattr(getattr(spec.controllers, table), axis),
-            getattr(spec.axes, axis).inertia_kgm2,
+    owner = controller_kind(name).space_of
+    space = controller_kind(owner).space if owner is not None else None
+    if space is None:
+        raise ValueError(
+            f"{name!r} has no design variables (designable: {', '.join(designable())})"
         )
-        wb = (w.q_integral / (w.r * J * J)) ** (1 / 6)
-        return [
-            wb / (2 * math.pi),
-            max(w.inertia_ratio, 1e-3),
-            max(w.q_angle * wb**2 / w.q_integral, 1e-3),
-            max(w.q_rate * wb**4 / w.q_integral, 1e-3),
-        ]
-
-    return start
+    return space
 
 
-def _sdf_apply(table: str):
-    def apply(spec: RigFile, axis: str, x: dict) -> tuple[str, dict]:
-        J = getattr(spec.axes, axis).inertia_kgm2
-        r = getattr(getattr(spec.controllers, table), axis).r
-        wb = 2 * math.pi * x["bandwidth_hz"]
-        q = wb**6 * J * J * r
-        # a weight at the lower bound is the rule's zero (log space cannot hold 0)
-        a = 0.0 if x.get("angle_weight", 0.0) <= 1e-3 else x["angle_weight"]
-        b = 0.0 if x.get("rate_weight", 0.0) <= 1e-3 else x["rate_weight"]
-        return table, {
-            "q_integral": q,
-            "q_angle": a * q / wb**2,
-            "q_rate": b * q / wb**4,
-            "inertia_ratio": x["inertia_ratio"],
-        }
+def design_table(name: str) -> str | None:
+    """The ``[controllers.X]`` table the design of ``name``'s gains sets (lte: the standard's)."""
+    from hil.control.kind import controller_kind
 
-    return apply
+    owner = controller_kind(name).space_of
+    return controller_kind(owner).tables[0].name if owner is not None else None
 
 
-def _sdf_space(table: str, others: tuple[tuple[float, ...], ...], weighted: bool) -> DesignSpace:
-    """An SDF-LQR's space. ``weighted``: the tuning may weight angle and rate where the margins
-    need it (preferring none); otherwise it holds them at zero (the Butterworth pattern)."""
-    zero = {"angle_weight": 1e-3, "rate_weight": 1e-3}  # the lower bound: no weight
-    return DesignSpace(
-        _SDF,
-        ((2.0, 150.0), (0.001, 3.0), (0.001, 10.0), (0.001, 10.0)),
-        _sdf_start(table),
-        _sdf_apply(table),
-        "bandwidth_hz",
-        others,
-        fixed={} if weighted else {"angle_weight": 0.0, "rate_weight": 0.0},
-        prefer=zero if weighted else {},
-    )
+def designable() -> tuple[str, ...]:
+    """The registered controllers with a design space of their own (``hil design --tune``)."""
+    from hil.control.kind import controller_kinds
 
-
-_ACCEL = (
-    "inertia_ratio",
-    "outer_gain_scale",
-    "inner_integral_hz",
-    "outer_integral_scale",
-    "outer_double_scale",
-)
-_DOB = ("q_filter_hz", "gain_scale", "integral_scale", "double_scale")
-# other starting points, soft to stiff: the rig file's design may be unstable on a changed plant
-# (a flat penalty Nelder-Mead cannot leave), e.g. the 1 kHz filter's gains at 5 kHz
-_DOB_STARTS = ((30.0, 0.4, 1.0, 1.0), (80.0, 0.8, 1.0, 1.0), (150.0, 0.3, 1.0, 0.2))
-
-
-def _dob_space(table: str) -> DesignSpace:
-    """A disturbance observer's space: its Q filter, and its PII2 (the standard's scaled, its
-    zeros moved: the fallback law keeps the margins whatever the standard's shape)."""
-    return DesignSpace(
-        _DOB,
-        ((5.0, 400.0), (0.1, 5.0), (0.05, 20.0), (0.01, 20.0)),
-        _table_start(table, _DOB),
-        _table_apply(table),
-        "gain_scale",
-        _DOB_STARTS,
-    )
-
-
-SPACES: dict[str, DesignSpace] = {
-    "standard": DesignSpace(
-        ("design_hz", "integral_ratio", "double_ratio"),
-        ((5.0, 150.0), (0.5, 20.0), (0.5, 60.0)),
-        _standard_start,
-        _standard_apply,
-        "design_hz",
-        ((50.0, 2.0, 3.0), (35.0, 1.5, 3.0), (40.0, 2.5, 4.0)),
-        prefer={"integral_ratio": 2.5, "double_ratio": 4.0},
-        scale={"design_hz": 1, "integral_ratio": 1, "double_ratio": 1},
-    ),
-    "accel-loop": DesignSpace(
-        _ACCEL,
-        ((0.01, 5.0), (0.1, 5.0), (0.1, 100.0), (0.05, 20.0), (0.05, 20.0)),
-        _table_start("accel_loop", _ACCEL),
-        _table_apply("accel_loop"),
-        "outer_gain_scale",
-        ((0.1, 1.0, 5.0, 1.0, 1.0), (1.0, 1.0, 5.0, 1.0, 1.0), (0.3, 1.0, 20.0, 1.0, 1.0)),
-        prefer={"outer_gain_scale": 1.0, "outer_integral_scale": 1.0, "outer_double_scale": 1.0},
-        scale={"outer_gain_scale": 1},
-    ),
-    "sdf-lqr": _sdf_space(
-        "sdf_lqr",
-        ((25.0, 0.05, 0.001, 0.001), (25.0, 0.5, 0.001, 0.001), (20.0, 0.01, 1.0, 0.001)),
-        True,
-    ),
-    "sdf-ff": _sdf_space("sdf_ff", ((20.0, 0.05), (20.0, 0.5)), False),
-    "dob": _dob_space("dob"),
-    "dob-ff": _dob_space("dob_ff"),
-}
-"""Each designable controller's design space; the rest of its table stays as the rig file has
-it. The lte has none of its own: it keeps the standard's gains (3.4.2)."""
-
-SPACE_OF = {name: name for name in SPACES} | {"lte": "standard"}
-"""The design space that sets each controller's gains."""
+    return tuple(k.name for k in controller_kinds() if k.space is not None)
 
 
 def rows_of(name: str) -> tuple[str, ...]:
-    """The controllers whose margins one design sets: the standard's gains are the lte's too."""
-    return ("standard", "lte") if name == "standard" else (name,)
+    """The controllers whose margins one design of ``name`` sets (the standard's gains are the
+    lte's too)."""
+    from hil.control.kind import controller_kind
+
+    return controller_kind(name).rows
 
 
 @dataclass
@@ -313,7 +215,7 @@ def design_point(
     axis : {'az', 'el'}
         The axis.
     name : str
-        A controller with a design space (:data:`SPACES`).
+        A controller with a design space of its own (:func:`designable`).
     variables : dict
         Values of the space's parameters (missing fixed ones take the rule's value).
     rows : sequence of str, optional
@@ -326,10 +228,11 @@ def design_point(
     DesignPoint
         Unstable as soon as one row is (its margins are then not computed).
     """
-    from hil.control.design import make_controller
+    from hil.control.kind import controller_kind
     from hil.control.loop_model import analyze, closed_loop_poles
 
-    space = SPACES[name]
+    kind = controller_kind(name)
+    space = space_of(name)
     v = {**space.fixed, **variables}
     table, values = space.apply(spec, axis, v)
     trial = with_values(spec, table, axis, **values)
@@ -341,9 +244,8 @@ def design_point(
         if not a.stable:
             return DesignPoint(v, table, values, trial, margins, False)
         margins[row] = (a.phase_margin_deg, a.gain_margin_db)
-    if name in ("dob", "dob-ff"):  # the scaled standard law it falls back to keeps them too
-        std = make_controller(name, axis, trial, trial.loop.period_s).std
-        a = analyze("standard", axis, trial, gains=std)
+    if kind.fallback_tuned:  # the law it falls back to, of its own gains, keeps them too
+        a = analyze("standard", axis, trial, gains=kind.fallback_gains(trial, axis))
         if not a.stable:
             return DesignPoint(v, table, values, trial, margins, False)
         margins["fallback"] = (a.phase_margin_deg, a.gain_margin_db)
@@ -375,15 +277,9 @@ def zero_damping(spec: RigFile, axis: str, name: str) -> float | None:
     float or None
         ki / (2 sqrt(kp kv)): 1 for a double real zero, above 1 for two real zeros.
     """
-    if name == "standard":
-        g = getattr(spec.controllers.standard, axis)
-    elif name == "accel-loop":
-        from hil.control.design import accel_loop_gains
+    from hil.control.kind import controller_kind
 
-        g = accel_loop_gains(spec, axis)
-    else:
-        return None
-    return g.ki / (2.0 * math.sqrt(g.kp * g.kv))
+    return controller_kind(name).zero_damping(spec, axis)
 
 
 def rule_violation(spec: RigFile, axis: str, name: str) -> float:

@@ -1,10 +1,12 @@
 """Control laws (pure, per axis): fused estimates in, torque out (thesis 2.4, 3.4).
 
-Every controller has ``step(rate, accel, accel_valid, rate_ref, rel_angle=...) -> torque`` on the
+Every controller satisfies :class:`hil.control.kind.Controller`:
+``step(rate, accel, accel_valid, rate_ref, rel_angle=...) -> torque`` on the
 fused inertial rate (rad/s) and acceleration (rad/s^2) and the bearing's encoder angle (rad, used
 only by friction compensation), with the torque limit (N m) and anti-windup by conditional
 integration: while the output is saturated, integrators do not integrate in the direction that
-drives it further into the limit. ``mode`` is 0 when the controller runs its own law, 1 when an
+drives it further into the limit; ``reset()`` returns it to the state it was built in and
+``state()`` gives its internal states. ``mode`` is 0 when the controller runs its own law, 1 when an
 acceleration-feedback controller has fallen back to the standard law because the array's
 acceleration is invalid (saturated channel, 5.2), and 2 when ``dob-ff`` runs the standard law
 because the base does not drive the bearing; every switch is bumpless (the controller taking
@@ -31,6 +33,12 @@ from __future__ import annotations
 import math
 
 
+def delay_taps(ticks: float) -> tuple[int, float]:
+    """A delay of ``ticks`` as (n, f): (1 - f) x_{k-n} + f x_{k-n-1}; at least one tick (the
+    command of this tick acts on the plant at the next)."""
+    return max(1, int(ticks)), (ticks - int(ticks) if ticks >= 1 else 0.0)
+
+
 class StandardController:
     """PII2: u = Kp e + Ki int e + Kv int int e + bias, e = rate_ref - rate (eq. 2.106)."""
 
@@ -54,8 +62,9 @@ class StandardController:
         accel: float = 0.0,
         accel_valid: bool = True,
         rate_ref: float = 0.0,
-        bias: float = 0.0,
         rel_angle: float = 0.0,
+        *,
+        bias: float = 0.0,
     ) -> float:
         e = rate_ref - rate
         dt = self.dt
@@ -74,6 +83,14 @@ class StandardController:
         self.i1, self.i2 = i1, i2
         self.torque = u
         return u
+
+    def reset(self) -> None:
+        self.i1 = self.i2 = self.torque = 0.0
+        self.saturated = False
+        self.mode = 0
+
+    def state(self) -> tuple[float, ...]:
+        return (self.i1, self.i2, self.torque)
 
     def track(self, torque: float, rate: float, rate_ref: float = 0.0) -> None:
         """Set the integral so that the next output continues from ``torque`` (bumpless)."""
@@ -106,6 +123,10 @@ class SOSFilter:
     def reset(self) -> None:
         for z in self.state:
             z[0] = z[1] = 0.0
+
+    def values(self) -> tuple[float, ...]:
+        """The sections' delay states, in order."""
+        return tuple(v for z in self.state for v in z)
 
 
 class CoulombFrictionFeedforward:
@@ -199,6 +220,20 @@ class CoulombFrictionFeedforward:
         """The gate is engaged or the weight has not yet ramped to zero."""
         return self.engaged or self.weight > 0.0
 
+    def reset(self) -> None:
+        self.past_v = [0.0] * (self.align_n + 2)
+        self.level = self.base = self.weight = self.stage1 = self.stage2 = self.slope = 0.0
+        self.angle = self.torque = 0.0
+        self.engaged = False
+        self.switches = 0
+        self.primed = False
+
+    def state(self) -> tuple[float, ...]:
+        return (
+            self.level, self.base, self.weight, self.stage1, self.stage2, self.slope,
+            self.angle, self.torque, float(self.engaged), float(self.primed), *self.past_v,
+        )  # fmt: skip
+
     def step(self, angle: float, inertial_rate: float = 0.0, rate_ref: float = 0.0) -> float:
         if not self.primed:
             self.angle, self.primed = angle, True
@@ -259,6 +294,14 @@ class FrictionCompensated:
     def mode(self) -> int:
         return self.law.mode
 
+    def reset(self) -> None:
+        self.law.reset()
+        self.friction.reset()
+        self.torque = 0.0
+
+    def state(self) -> tuple[float, ...]:
+        return (self.torque, *self.law.state(), *self.friction.state())
+
     def step(
         self,
         rate: float,
@@ -290,6 +333,24 @@ class _AccelerationFeedback:
         self.mode = 0
         self.std = std
         self.notch = SOSFilter(notch_sos) if notch_sos is not None else None
+
+    def reset(self) -> None:
+        self.torque = 0.0
+        self.mode = 0
+        self.std.reset()
+        if self.notch is not None:
+            self.notch.reset()
+        self._reset_law()
+
+    def state(self) -> tuple[float, ...]:
+        notch = self.notch.values() if self.notch is not None else ()
+        return (self.torque, *self._law_state(), *self.std.state(), *notch)
+
+    def _reset_law(self) -> None:
+        """The law's own states back to zero."""
+
+    def _law_state(self) -> tuple[float, ...]:
+        return ()
 
     def _fallback(self, rate: float, rate_ref: float, mode: int = 1) -> float:
         """The standard law, entered bumplessly from the torque last written (mode 1: the array
@@ -366,9 +427,19 @@ class LoadTorqueController(_AccelerationFeedback):
         self.lpf = SOSFilter(sos)
         self.estimate = 0.0
         self.friction = friction
-        self._n = max(1, int(delay_ticks))
-        self._frac = delay_ticks - int(delay_ticks) if delay_ticks >= 1 else 0.0
+        self._n, self._frac = delay_taps(delay_ticks)
         self._past = [0.0] * (self._n + 2)  # _past[0] = last torque, _past[k] = k+1 ticks ago
+
+    def _reset_law(self) -> None:
+        self.lpf.reset()
+        self.estimate = 0.0
+        self._past = [0.0] * (self._n + 2)
+        if self.friction is not None:
+            self.friction.reset()
+
+    def _law_state(self) -> tuple[float, ...]:
+        friction = self.friction.state() if self.friction is not None else ()
+        return (self.estimate, *self.lpf.values(), *self._past, *friction)
 
     def _delayed_torque(self) -> float:
         p, n, f = self._past, self._n, self._frac
@@ -423,6 +494,12 @@ class AccelerationLoopController(_AccelerationLaw):
         self.kp, self.ki, self.kv, self.ka, self.kai = kp, ki, kv, ka, kai
         self.i1 = self.i2 = self.ia = 0.0
 
+    def _reset_law(self) -> None:
+        self.i1 = self.i2 = self.ia = 0.0
+
+    def _law_state(self) -> tuple[float, ...]:
+        return (self.i1, self.i2, self.ia)
+
     def _law(self, rate: float, accel: float, rate_ref: float) -> float:
         e = rate_ref - rate
         dt = self.dt
@@ -474,6 +551,12 @@ class StateDerivativeController(_AccelerationLaw):
         self.k_int, self.k_theta, self.k_omega, self.k_alpha = k_int, k_theta, k_omega, k_alpha
         self.theta = 0.0
         self.integral = 0.0
+
+    def _reset_law(self) -> None:
+        self.theta = self.integral = 0.0
+
+    def _law_state(self) -> tuple[float, ...]:
+        return (self.theta, self.integral)
 
     def _hold(self, rate: float, rate_ref: float) -> None:
         # the attitude error and its integral go on while the standard law has the axis

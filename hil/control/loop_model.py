@@ -24,20 +24,11 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from scipy import signal
 
 from hil.plant import dynamics as gd
-from hil.control.design import (
-    CONTROLLER_TABLES,
-    accel_loop_gains,
-    accel_notch,
-    dob_parts,
-    lte_delay_ticks,
-    lte_filter,
-    sdf_lqr_for,
-    torque_limit,
-)
-from hil.config.rigfile import samples_per_tick
+from hil.config.controllers import configured
+from hil.config.rigfile import samples_per_tick, torque_limit
+from hil.control.kind import controller_kind
 from hil.estimation.filter_analysis import steady_state
 from hil.docstrings import filled
 from hil.thesis import FREQUENCIES_HZ, THESIS_MARGINS
@@ -48,7 +39,9 @@ if TYPE_CHECKING:
     from hil.config.rigfile import RigFile
 
 
-_NAME = "name : str\n    A controller name of :data:`hil.control.design.CONTROLLER_NAMES`."
+_NAME = (
+    "name : str\n    A registered controller's name (:data:`hil.config.controllers.CONTROLLERS`)."
+)
 _AXIS = "axis : {'az', 'el'}\n    The axis."
 _SPEC = "spec : RigFile\n    The validated rig file (plant, axes, estimator, loop rate, controller tables)."
 _GAINS = (
@@ -203,35 +196,13 @@ def kalman_ss(spec: RigFile, dt: float | None = None) -> control.StateSpace:
     return control.ss(A, K, C, D, dt)
 
 
-def _pii2(kp: float, ki: float, kv: float, dt: float) -> control.StateSpace:
-    """kp + ki I + kv I^2, I = dt z / (z - 1) (x_k = x_{k-1} + e_k dt): minimal, 2 states."""
-    num = (
-        kp * np.array([1.0, -2.0, 1.0])
-        + ki * dt * np.array([1.0, -1.0, 0.0])
-        + kv * dt * dt * np.array([1.0, 0.0, 0.0])
-    )
-    return control.ss(control.tf(num, [1.0, -2.0, 1.0], dt))
-
-
-def _pi(ka: float, kai: float, dt: float) -> control.StateSpace:
-    return control.ss(
-        control.tf(ka * np.array([1.0, -1.0]) + kai * dt * np.array([1.0, 0.0]), [1.0, -1.0], dt)
-    )
-
-
-def _notch_ss(sos, dt: float) -> control.StateSpace:
-    if sos is None:
-        return control.ss([], [], [], [[1.0]], dt)
-    return control.ss(*signal.zpk2ss(*signal.sos2zpk(sos)), dt)
-
-
 @filled(_PARAMETERS)
 def controller_ss(name: str, axis: str, spec: RigFile, gains=None) -> control.StateSpace:
     """The controller as one discrete state-space system, [w^, a^] -> u (u = -(...) inside).
 
-    Built with python-control's ``interconnect`` from the blocks the controller is made of,
-    so shared states are shared (no transfer-function algebra, which loses accuracy with the
-    estimator's high-order filter).
+    The kind's blocks (:meth:`hil.control.kind.ControllerKind.blocks`), joined with
+    python-control's ``interconnect`` so shared states are shared (no transfer-function algebra,
+    which loses accuracy with the estimator's high-order filter).
 
     Parameters
     ----------
@@ -242,78 +213,7 @@ def controller_ss(name: str, axis: str, spec: RigFile, gains=None) -> control.St
     control.StateSpace
         Inputs [rate estimate, acceleration estimate], output the torque command (N m).
     """
-    dt = spec.loop.period_s
-    std = gains or getattr(spec.controllers.standard, axis)
-    pii2 = _pii2(std.kp, std.ki, std.kv, dt)
-    if name == "standard":
-        C = control.ss(
-            pii2.A,
-            np.hstack([pii2.B, np.zeros((pii2.nstates, 1))]),
-            -pii2.C,
-            -np.hstack([pii2.D, [[0.0]]]),
-            dt,
-        )
-        return C
-    if name in ("lte", "dob", "dob-ff"):
-        if name == "lte":
-            fsos, d, nsos = lte_filter(spec, dt), lte_delay_ticks(spec, dt), None
-        else:
-            dgains, fsos, d, nsos = dob_parts(spec, axis, dt, CONTROLLER_TABLES[name])
-            pii2 = _pii2(dgains.kp, dgains.ki, dgains.kv, dt)
-        F = control.ss(*signal.zpk2ss(*signal.sos2zpk(fsos)), dt)
-        N = _notch_ss(nsos, dt)
-        n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
-        den = np.zeros(n + 2)
-        den[0] = 1.0
-        D = control.ss(control.tf([1.0 - f, f], den, dt))
-        J = getattr(spec.axes, axis).inertia_kgm2
-        blocks = [
-            control.ss(pii2.A, pii2.B, pii2.C, pii2.D, dt, inputs="w", outputs="uc", name="C"),
-            control.ss(F.A, F.B, F.C, F.D, dt, inputs="fin", outputs="dhat", name="F"),
-            control.ss(D.A, D.B, D.C, D.D, dt, inputs="u", outputs="ud", name="D"),
-            control.ss([], [], [], [[J, -1.0]], dt, inputs=["a", "ud"], outputs="fin", name="s1"),
-            control.ss(
-                [], [], [], [[-1.0, -1.0]], dt, inputs=["uc", "dhat"], outputs="un", name="s2"
-            ),
-            control.ss(N.A, N.B, N.C, N.D, dt, inputs="un", outputs="u", name="N"),
-        ]
-        return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
-    if name == "accel-loop":
-        g = accel_loop_gains(spec, axis)
-        outer = _pii2(g.kp, g.ki, g.kv, dt)
-        inner = _pi(g.ka, g.kai, dt)
-        notch = _notch_ss(g.notch, dt)
-        blocks = [
-            control.ss(
-                outer.A, outer.B, outer.C, outer.D, dt, inputs="w", outputs="aref", name="O"
-            ),
-            control.ss(notch.A, notch.B, notch.C, notch.D, dt, inputs="a", outputs="af", name="N"),
-            control.ss([], [], [], [[1.0, 1.0]], dt, inputs=["aref", "af"], outputs="e", name="s"),
-            control.ss(inner.A, inner.B, -inner.C, -inner.D, dt, inputs="e", outputs="u", name="I"),
-        ]
-        return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
-    if name in ("sdf-lqr", "sdf-ff"):  # sdf-ff: its friction feedforward is not linear
-        table = CONTROLLER_TABLES[name]
-        k = sdf_lqr_for(spec, axis, table).gains  # [k_int, k_theta, k_omega, k_alpha]
-        wcfg = getattr(getattr(spec.controllers, table), axis)
-        notch = _notch_ss(accel_notch(wcfg.accel_notch_hz, wcfg.accel_notch_q, dt), dt)
-        rate_part = _pii2(k[2], k[1], k[0], dt)  # k_omega + k_theta I + k_int I^2 on the rate
-        blocks = [
-            control.ss(
-                rate_part.A,
-                rate_part.B,
-                rate_part.C,
-                rate_part.D,
-                dt,
-                inputs="w",
-                outputs="uw",
-                name="R",
-            ),
-            control.ss(notch.A, notch.B, notch.C, notch.D, dt, inputs="a", outputs="af", name="N"),
-            control.ss([], [], [], [[-1.0, -k[3]]], dt, inputs=["uw", "af"], outputs="u", name="s"),
-        ]
-        return control.interconnect(blocks, inputs=["w", "a"], outputs="u", dt=dt)
-    raise ValueError(f"unknown controller {name!r}")
+    return controller_kind(name).blocks(spec, axis, gains)
 
 
 @dataclass
@@ -446,9 +346,10 @@ def loop_response(
     """The open loop at ``freq_hz``, broken where the thesis breaks it (3.4).
 
     Single-loop controllers (standard, sdf-lqr) at the torque command: L = -(C_w E_w + C_a E_a).
-    Cascades at the outer (speed) controller's output with the inner loop closed, which is how
-    the thesis's Figs 3.25-3.28 show the "controlled system": the load torque estimator's loop
-    (u = u_c - F (J a^ - D u)) and the inner acceleration loop (u = inner (a_ref - a^)).
+    Cascades where their kind breaks them (:meth:`hil.control.kind.ControllerKind.open_loop`):
+    at the outer (speed) controller's output with the inner loop closed, which is how the
+    thesis's Figs 3.25-3.28 show the "controlled system" (the load torque estimator's loop
+    u = u_c - F (J a^ - D u), the inner acceleration loop u = inner (a_ref - a^)).
 
     Parameters
     ----------
@@ -465,44 +366,11 @@ def loop_response(
     est, _P = estimator_ss(axis, spec)
     w = 2 * np.pi * freq_hz
     E = _estimator_response(est, w)  # (2, 1, n): torque -> [rate^, accel^]
-    Ew, Ea = E[0, 0], E[1, 0]
-    dt = est.dt
-    if name in ("standard", "sdf-lqr", "sdf-ff"):
-        Cf = controller_ss(name, axis, spec, gains).frequency_response(w, squeeze=False).complex
-        return -(Cf[0, 0] * Ew + Cf[0, 1] * Ea)
-    std = gains or getattr(spec.controllers.standard, axis)
-    if name == "lte":
-        C = _pii2(std.kp, std.ki, std.kv, dt).frequency_response(w, squeeze=False).complex[0, 0]
-        _, h = signal.sosfreqz(lte_filter(spec, dt), worN=freq_hz, fs=1.0 / dt)
-        d = lte_delay_ticks(spec, dt)
-        n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
-        zi = np.exp(-1j * w * dt)
-        D = (1.0 - f) * zi**n + f * zi ** (n + 1)
-        J = getattr(spec.axes, axis).inertia_kgm2
-        return C * Ew / (1.0 - h * D + h * J * Ea)
-    if name in ("dob", "dob-ff"):
-        dgains, q, d, notch = dob_parts(spec, axis, dt, CONTROLLER_TABLES[name])
-        C = (
-            _pii2(dgains.kp, dgains.ki, dgains.kv, dt)
-            .frequency_response(w, squeeze=False)
-            .complex[0, 0]
-        )
-        h = signal.sosfreqz(q, worN=freq_hz, fs=1.0 / dt)[1]
-        N = signal.sosfreqz(notch, worN=freq_hz, fs=1.0 / dt)[1] if notch is not None else 1.0
-        n, f = max(1, int(d)), (d - int(d) if d >= 1 else 0.0)
-        zi = np.exp(-1j * w * dt)
-        D = (1.0 - f) * zi**n + f * zi ** (n + 1)
-        J = getattr(spec.axes, axis).inertia_kgm2
-        return C * Ew * N / (1.0 - N * h * D + N * h * J * Ea)
-    if name == "accel-loop":
-        g = accel_loop_gains(spec, axis)
-        outer = _pii2(g.kp, g.ki, g.kv, dt).frequency_response(w, squeeze=False).complex[0, 0]
-        inner = _pi(g.ka, g.kai, dt).frequency_response(w, squeeze=False).complex[0, 0]
-        notch = (
-            signal.sosfreqz(g.notch, worN=freq_hz, fs=1.0 / dt)[1] if g.notch is not None else 1.0
-        )
-        return outer * inner * Ew / (1.0 + inner * notch * Ea)
-    raise ValueError(f"unknown controller {name!r}")
+    cascade = controller_kind(name).open_loop(spec, axis, freq_hz, E, gains)
+    if cascade is not None:
+        return cascade
+    Cf = controller_ss(name, axis, spec, gains).frequency_response(w, squeeze=False).complex
+    return -(Cf[0, 0] * E[0, 0] + Cf[0, 1] * E[1, 0])
 
 
 @filled(_PARAMETERS)
@@ -657,23 +525,22 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None, progress=N
         the predicted Table 3.1 friction errors, the fallback's margins and the margins at
         the structural stiffness's ends (:func:`margins_at_stiffness`).
     """
-    from hil.control.design import CONTROLLER_NAMES, CONTROLLER_TABLES, make_controller
+    from hil.control.design import make_controller
 
     rows = []
     fallbacks: dict[tuple, LoopAnalysis] = {}  # lte, accel-loop, sdf-lqr share one standard law
+    present = configured(spec)
     for axis in axes:
-        for name in controllers or CONTROLLER_NAMES:
-            if getattr(spec.controllers, CONTROLLER_TABLES[name]) is None:
-                continue
+        for name in [n for n in controllers or present if n in present]:
             if progress is not None:
                 progress(axis, name)
+            kind = controller_kind(name)
             a = analyze(name, axis, spec)
             ctl = make_controller(name, axis, spec, spec.loop.period_s)
-            ctl = getattr(ctl, "law", ctl)  # sdf-ff: the law under the friction feedforward
             thesis = THESIS_MARGINS.get((axis, name), (None, None))
             # the standard law the controller falls back to (array invalid; dob-ff: the bearing
             # not driven) with the gains it falls back with
-            std = getattr(ctl, "std", None)
+            std = kind.fallback_gains(spec, axis)
             if std is None:
                 fb = a
             else:
@@ -692,7 +559,7 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None, progress=N
                     "crossover_hz": a.crossover_hz,
                     "phase_crossover_hz": a.phase_crossover_hz,
                     "max_closed_loop_pole": a.max_closed_loop_pole,
-                    "gains": _gains(ctl),
+                    "gains": kind.report_gains(ctl),
                     "torque_limit_nm": torque_limit(spec, axis),
                     "thesis_phase_margin_deg": thesis[0],
                     "thesis_gain_margin_db": thesis[1],
@@ -701,7 +568,7 @@ def design_report(spec: RigFile, axes=("az", "el"), controllers=None, progress=N
                     "fallback_stable": fb.stable,
                     # the Table 3.1 frequencies; a friction feedforward is not linear
                     "predicted_std_urad": None
-                    if name in ("dob-ff", "sdf-ff")
+                    if not kind.linear
                     else {
                         str(f): 1e6 * friction_error_std(name, axis, spec, f)
                         for f in FREQUENCIES_HZ
@@ -766,15 +633,6 @@ def margins_at_stiffness(name: str, axis: str, spec: RigFile) -> dict | None:
             "phase_margin_deg": a.phase_margin_deg,
             "gain_margin_db": a.gain_margin_db,
         }
-    return out
-
-
-def _gains(ctl) -> dict:
-    keys = ("kp", "ki", "kv", "ka", "kai", "k_theta", "k_omega", "k_alpha", "inertia")
-    out = {k: float(getattr(ctl, k)) for k in keys if hasattr(ctl, k)}
-    std = getattr(ctl, "std", None)
-    if std is not None and "kp" not in out:
-        out.update({f"standard_{k}": float(getattr(std, k)) for k in ("kp", "ki", "kv")})
     return out
 
 

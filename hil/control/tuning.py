@@ -21,16 +21,18 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 import tomlkit
 
+from hil.config.controllers import missing_table
 from hil.control.design_space import (  # noqa: F401 - re-exported for the tools
-    SPACES,
+    designable,
     point_at,
     predicted_cells,
     rows_of,
     rule_violation,
+    space_of,
     standard_gains,
     with_values,
 )
-from hil.control.names import missing_table
+from hil.control.kind import controller_kind
 from hil.thesis import THESIS_MARGINS
 
 if TYPE_CHECKING:
@@ -40,10 +42,6 @@ if TYPE_CHECKING:
 class NoDesignError(ValueError):
     """The search found no design within the margins (the rig file's gains stay)."""
 
-
-TUNABLE = ("standard", "accel-loop", "sdf-lqr", "dob", "dob-ff", "sdf-ff")
-"""The controllers `hil design --tune` tunes by default (lte has no gain of its own: the thesis
-keeps the standard's, 3.4.2, so the standard's tuning holds the lte's margins too)."""
 
 THESIS_TOLERANCES = ((3.0, 1.0), (6.0, 2.0))
 """Margin windows around the thesis's (deg, dB): the target, then the limit never to leave."""
@@ -137,7 +135,8 @@ def tune(
     axis : {'az', 'el'}
         The axis.
     name : str
-        A tunable controller name (:data:`TUNABLE`).
+        A controller with a design space of its own (:func:`designable`; the lte has none:
+        the thesis keeps the standard's gains, 3.4.2, so the standard's tuning holds its margins).
     pm, gm : float, optional
         Minimum phase (deg) and gain (dB) margins instead of the thesis's window.
     max_evaluations : int, optional
@@ -159,17 +158,20 @@ def tune(
     """
     from scipy.optimize import minimize
 
-    if name not in SPACES:
-        raise ValueError(f"{name!r} has no design variables to tune (tunable: {', '.join(SPACES)})")
+    kind = controller_kind(name)
+    if kind.space is None:
+        raise ValueError(
+            f"{name!r} has no design variables to tune (tunable: {', '.join(designable())})"
+        )
     why = missing_table(spec, name)
     if why:
         raise ValueError(f"{why} to tune")
-    space = SPACES[name]
+    space = kind.space
     names = space.tuned
     lo, hi = space.bounds_of(names)
     rows = rows_of(name)
     row_targets = {row: targets_for(axis, row, pm, gm) for row in rows}
-    if name in ("dob", "dob-ff"):
+    if kind.fallback_tuned:
         row_targets["fallback"] = targets_for(axis, name, pm, gm)
     nearest = all(t[0].pm_tol is not None for t in row_targets.values())
     prefer = [(names.index(k), math.log(v)) for k, v in space.prefer.items() if k in names]

@@ -27,7 +27,7 @@ from hil.loop.fused_loop import FusedLoop
 from hil.record.mcap_write import McapRunLog
 from hil.record.mcap_read import read_run
 from hil.record.metrics import StabilizationMetric
-from hil.control.names import CONTROLLER_NAMES
+from hil.config.controllers import CONTROLLERS
 from hil.rig.interface import RawSample, Status
 from hil.config.rigfile import RigFile, samples_per_tick
 from hil.config.validation import ConfigError, validate
@@ -69,7 +69,7 @@ def load_logged_run(path: Path | str) -> tuple[np.ndarray, dict, RigFile]:
     except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ConfigError(where, [f"not valid TOML: {exc}"]) from None
     spec = validate(RigFile, data, where)
-    if run["axis"] not in ("az", "el") or run["controller"] not in CONTROLLER_NAMES:
+    if run["axis"] not in ("az", "el") or run["controller"] not in CONTROLLERS:
         raise ConfigError(
             path,
             [f"metadata `run`: axis {run['axis']!r} / controller {run['controller']!r} unknown"],

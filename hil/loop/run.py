@@ -15,7 +15,7 @@ from hil import __version__
 from hil.errors import RunSetupError
 from hil.record import layout as R
 from hil.rig import stop as hil_stop
-from hil.control.design import CONTROLLER_NAMES, missing_table, torque_limit
+from hil.config.controllers import CONTROLLERS, missing_table
 from hil.loop.fused_loop import FusedLoop
 from hil.record.mcap_write import PARTIAL_SUFFIX, McapRunLog
 from hil.config.envelope import EnvelopeExceeded, check_envelope
@@ -26,12 +26,10 @@ from hil.config.profiles import DisturbanceProfile, runs_dir
 from hil.rig.factory import build_rig
 from hil.loop.realtime import RealtimeReport, RealtimeSession, loop_cpu
 from hil.record.recorder import MetricSetup, RecorderClient, RecorderError, TelemetrySetup
-from hil.config.rigfile import LoadedRig
+from hil.config.rigfile import LoadedRig, torque_limit
 from hil.loop.safety import SafetyMonitor
 from hil.loop.scheduler import LoopFault, Scheduler
 from hil.estimation.sensing import OffsetZeroing
-
-CONTROLLERS = CONTROLLER_NAMES
 
 
 @dataclass
@@ -60,7 +58,9 @@ class RunRequest:
         if self.axis not in ("az", "el"):
             raise ValueError(f"axis = {self.axis!r}: allowed 'az' or 'el'")
         if self.controller not in CONTROLLERS:
-            raise ValueError(f"controller = {self.controller!r}: allowed {', '.join(CONTROLLERS)}")
+            raise ValueError(
+                f"controller = {self.controller!r}: allowed {', '.join(CONTROLLERS.names())}"
+            )
         why = missing_table(self.rig.spec, self.controller)
         if why:
             raise ValueError(f"{why} in {self.rig.path}")

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from hil.record import layout as R
-from hil.control.design import torque_limit
+from hil.config.rigfile import torque_limit
 from hil.rig.interface import Status
 from hil.units import DEG
 

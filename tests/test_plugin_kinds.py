@@ -1,0 +1,153 @@
+"""A controller kind defined under ``tests/`` (:mod:`tests.plugins.pi_rate`) and registered
+without touching ``hil/``: accepted by the rig file, designed, tuned, run and listed; in-process
+by a ``register`` call, and in fresh processes by an entry point of a plug-in distribution
+(a ``.dist-info`` on PYTHONPATH, as ``pip install`` of a plug-in package leaves)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+
+import pytest
+from click.testing import CliRunner
+
+from hil.cli.main import main
+from hil.config.controllers import CONTROLLERS
+from hil.config.registry import PluginError
+from hil.config.rigfile import load_rig
+from hil.config.validation import ConfigError
+from tests.conftest import HIL, PROFILES, ROOT
+from tests.plugins import pi_rate
+
+
+@pytest.fixture
+def registered():
+    CONTROLLERS.register("pi-rate", pi_rate.KIND)
+    yield pi_rate.KIND
+    CONTROLLERS.unregister("pi-rate")
+
+
+def _rig(tmp_path, extra: str = pi_rate.RIG_TABLES):
+    path = tmp_path / "pi.toml"
+    path.write_text((PROFILES / "rigs" / "simulated.toml").read_text() + extra)
+    return path
+
+
+def test_the_rig_file_checks_a_registered_kinds_table(tmp_path, registered):
+    spec = load_rig(_rig(tmp_path)).spec
+    assert spec.controllers.pi_rate.az.kp == 5.0
+    bad = _rig(tmp_path, pi_rate.RIG_TABLES.replace("kp = 5.0", "kp = -1.0"))
+    with pytest.raises(ConfigError) as err:
+        load_rig(bad)
+    text = str(err.value)
+    assert "controllers.pi_rate.az.kp" in text and "-1.0" in text, text
+    assert "allowed: > 0 and <= 1000000.0" in text, text  # the kind's own bounds
+
+
+def test_an_unregistered_table_is_refused_naming_the_tables_there_are(tmp_path):
+    with pytest.raises(ConfigError) as err:
+        load_rig(_rig(tmp_path))
+    text = str(err.value)
+    assert "controllers.pi_rate" in text and "unknown key" in text and "sdf_lqr" in text, text
+
+
+def test_the_kind_is_designed_tuned_and_run(tmp_path, registered):
+    from hil.control.loop_model import design_report
+    from hil.control.tuning import tune
+
+    spec = load_rig(_rig(tmp_path)).spec
+    rows = {r["axis"]: r for r in design_report(spec, controllers=["pi-rate"])}
+    assert set(rows) == {"az", "el"}
+    for r in rows.values():
+        assert r["stable"] and r["gains"]["kp"] > 0 and "kv" not in r["gains"]
+        assert r["phase_margin_deg"] > 20 and r["gain_margin_db"] > 3  # a sane ~20 Hz PI
+        assert all(v > 0 for v in r["predicted_std_urad"].values())  # linear: predicted
+    values, tuned = tune(spec, "az", "pi-rate", pm=40.0, gm=8.0, max_evaluations=30)
+    pm, gm = values["margins"]["pi-rate"]
+    assert pm >= 40.0 - 0.5 and gm >= 8.0 - 0.1, values  # the minimums, within the rounding
+    assert tuned.controllers.pi_rate.az.kp != spec.controllers.pi_rate.az.kp
+    res = CliRunner().invoke(
+        main,
+        ["run", "--rig", str(_rig(tmp_path)), "--controller", "pi-rate", "--axis", "az",
+         "--profile", "yaw-1hz", "--duration", "3", "--log", str(tmp_path / "pi.mcap"), "--json"],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.output)
+    err = out["stabilization_std_urad"]
+    assert out["controller"] == "pi-rate" and math.isfinite(err) and 0 < err < 1000, out
+
+
+def test_a_kind_that_is_not_one_is_refused_by_name():
+    with pytest.raises(PluginError, match="not a controller kind"):
+        CONTROLLERS.register("half", object())
+    assert "half" not in CONTROLLERS
+    with pytest.raises(PluginError, match="registered twice"):
+        CONTROLLERS.register("standard", pi_rate.KIND)
+
+
+@pytest.fixture
+def plugin_path(tmp_path):
+    """PYTHONPATH with a plug-in distribution declaring ``pi-rate`` under ``hil.controllers``."""
+    site = tmp_path / "site"
+    info = site / "hil_test_plugins-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: hil-test-plugins\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(
+        "[hil.controllers]\npi-rate = tests.plugins.pi_rate:KIND\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), str(ROOT)]))
+    return env
+
+
+def _hil(args: list[str], env) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [*HIL, *args], env=env, cwd=ROOT, capture_output=True, text=True, timeout=600
+    )
+
+
+def test_an_installed_plugin_is_listed_designed_tuned_and_run(tmp_path, plugin_path):
+    rig = str(_rig(tmp_path))
+    r = _hil(["--help"], plugin_path)
+    assert r.returncode == 0 and "pi-rate" in r.stdout.split("Controllers")[1], r.stdout
+    r = _hil(["run", "--help"], plugin_path)
+    assert "pi-rate" in r.stdout, r.stdout
+    r = _hil(["check", rig], plugin_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    r = _hil(
+        ["design", "--rig", rig, "--controller", "pi-rate", "--axis", "el", "--json"], plugin_path
+    )
+    assert r.returncode == 0, r.stderr
+    (row,) = json.loads(r.stdout)
+    assert row["controller"] == "pi-rate" and row["stable"], row
+    r = _hil(
+        ["design", "--rig", rig, "--tune", "--controller", "pi-rate", "--axis", "az",
+         "--pm", "40", "--gm", "8", "--evaluations", "20", "--json"],
+        plugin_path,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    (row,) = json.loads(r.stdout)
+    assert row["tuned"] is not None and row["phase_margin_deg"] >= 39.5, row
+    r = _hil(
+        ["run", "--rig", rig, "--controller", "pi-rate", "--profile", "pitch-1hz", "--axis",
+         "el", "--duration", "2", "--log", str(tmp_path / "el.mcap"), "--json"],
+        plugin_path,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["controller"] == "pi-rate"
+    # without the plug-in the same file is refused, naming the table
+    r = _hil(["check", rig], dict(plugin_path, PYTHONPATH=str(ROOT)))
+    assert r.returncode == 2 and "controllers.pi_rate" in r.stdout + r.stderr
+
+
+def test_a_plugin_that_cannot_load_is_one_line_naming_it(tmp_path, plugin_path):
+    info = next((tmp_path / "site").glob("*.dist-info"))
+    (info / "entry_points.txt").write_text(
+        "[hil.controllers]\nbroken = tests.plugins.nowhere:KIND\n"
+    )
+    r = _hil(["check", str(PROFILES / "rigs" / "simulated.toml")], plugin_path)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert (
+        "broken" in r.stderr and "tests.plugins.nowhere" in r.stderr and "Traceback" not in r.stderr
+    )
