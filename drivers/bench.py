@@ -95,16 +95,3 @@ class BenchRig(RigLifecycle):
         if self.card is not None:
             d["serial"] = self.card.stats()
         return d
-
-
-def build_bench_rig(
-    spec: RigFile,
-    base_motion=None,
-    seed: int = 0,
-    faults=None,
-    loop_start_s: float = 0.0,
-    realtime: bool = True,
-) -> BenchRig:
-    """Entry point ``hil.rigs: bench``: base motion, seed and fault plans are the software
-    plant's; the bench's base is the motion platform, run by its own controller."""
-    return BenchRig(spec)

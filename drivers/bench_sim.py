@@ -31,11 +31,6 @@ class BenchSimRig(SimulatedRig):
         super().__init__(spec, *args, **kwargs)
         ser = spec.serial
         fmt = FrameFormat.from_rig(spec)
-        if ser.port != "pty":
-            raise ValueError(
-                f"serial.port = {ser.port!r}: a bench-sim rig creates its card "
-                "emulator's pseudo-terminal (allowed: 'pty')"
-            )
         self.emulator = CardEmulator(fmt, seed=self.seed)
         self.card = SerialCard(self.emulator.port, ser.baudrate, fmt, ser.read_timeout_s)
         self._card_faults = [
@@ -87,7 +82,3 @@ class BenchSimRig(SimulatedRig):
         finally:
             self.card.close()
             self.emulator.close()
-
-
-build_bench_sim_rig = BenchSimRig
-"""Entry point ``hil.rigs: bench-sim`` (see pyproject.toml): the class is the builder."""

@@ -391,7 +391,3 @@ class SimulatedRig(RigLifecycle):
         if f.kind == "channel_dropped":
             return 0.0
         return self._bias_v[ch] + self._offset_v[ch] + self._scale[ch] * self._accel_range
-
-
-build_simulated_rig = SimulatedRig
-"""Entry point ``hil.rigs: simulated`` (see pyproject.toml): the class is the builder."""

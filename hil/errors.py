@@ -27,7 +27,7 @@ class RunSetupError(ValueError):
 
 
 class EnvelopeExceeded(ValueError):
-    """A profile beyond the motion platform's envelope (:mod:`hil.config.envelope`)."""
+    """A profile beyond the motion platform's envelope (:mod:`hil.profiles.envelope`)."""
 
     def __init__(self, profile: str, violations: list[str]) -> None:
         self.violations = violations

@@ -88,7 +88,7 @@ def closed_loop(sim_rig):
     settle_s, spec) -> (record rows, the figure of merit's summary). Like bluesky's ``RE``
     fixture: tests of controllers and of the scheduler call this, not the command line."""
     from drivers.simulated import SimulatedRig
-    from hil.config.profiles import find_profile
+    from hil.profiles.loader import find_profile
     from hil.estimation.sensing import OffsetZeroing
     from hil.loop.fused_loop import FusedLoop
     from hil.loop.safety import SafetyMonitor

@@ -5,7 +5,8 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from hil.estimation.kinematics import AccelerometerArray, ArrayGeometryError, specific_force
+from hil.config.array_geometry import ArrayGeometryError
+from hil.estimation.kinematics import AccelerometerArray, specific_force
 from hil.config.rigfile import thesis_placement
 
 

@@ -148,7 +148,7 @@ def test_the_run_counts_every_skipped_tick_of_its_range(sim_rig, skip):
     end): those count as skipped too, and a skip before the run's first tick does not (a
     wall-clock run under load once logged one row fewer than its ticks minus its skips)."""
     from drivers.simulated import SimulatedRig
-    from hil.config.profiles import at_rest
+    from hil.profiles.loader import at_rest
     from hil.loop.fused_loop import FusedLoop
     from hil.loop.safety import SafetyMonitor
     from hil.loop.scheduler import Scheduler

@@ -226,3 +226,39 @@ def test_dob_ff_leaves_a_bearing_the_base_does_not_turn_to_the_standard_law(tmp_
     assert (tick["el_controller_mode"][late] == 0).all()
     events = list(read_run(log)[1]["events"].values())
     assert any("az" in e and "bearing not driven" in e for e in events)
+
+
+def test_every_kinds_law_is_a_controller_that_resets_to_how_it_was_built(sim_rig):
+    """reset() returns every state (integrators, filters, delay lines, the friction gate) to
+    the built law's: after any history, the same inputs give the same torques bit for bit."""
+    import numpy as np
+
+    from hil.config.controllers import configured
+    from hil.control.design import make_controller
+    from hil.control.kind import Controller
+
+    rng = np.random.default_rng(3)
+    inputs = [
+        (float(w), float(a), bool(v), 0.0, float(th))
+        for w, a, v, th in zip(
+            rng.normal(0, 0.05, 400),
+            rng.normal(0, 5.0, 400),
+            rng.random(400) > 0.1,  # the array invalid now and then: the fallback and back
+            np.cumsum(rng.normal(0, 1e-3, 400)),
+        )
+    ]
+    names = configured(sim_rig.spec)
+    assert len(names) == 7
+    for name in names:
+        for axis in ("az", "el"):
+            used = make_controller(name, axis, sim_rig.spec, 1e-3)
+            fresh = make_controller(name, axis, sim_rig.spec, 1e-3)
+            assert isinstance(used, Controller), name
+            built = fresh.state()
+            for x in inputs:
+                used.step(*x)
+            assert used.state() != built, (name, axis)  # the history moved it
+            used.reset()
+            assert used.state() == built and used.mode == 0, (name, axis)
+            again = [used.step(*x) for x in inputs]
+            assert again == [fresh.step(*x) for x in inputs], (name, axis)

@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from hil.cli.main import main
 from hil.control.kinds.sdf_lqr import sdf_lqr_design
 from hil.control.loop_model import analyze, closed_loop_poles, friction_error_std, loop_response
-from hil.config.profiles import find_profile
+from hil.profiles.loader import find_profile
 from hil.loop.run import RunRequest, run_test
 
 

@@ -19,7 +19,7 @@ from click.testing import CliRunner
 
 from drivers.simulated import SimulatedRig
 from hil.cli.main import main
-from hil.config.profiles import find_profile
+from hil.profiles.loader import find_profile
 from hil.config.rigfile import LoadedRig, RigFile, load_rig, samples_per_tick
 from hil.config.validation import ConfigError
 from hil.control.loop_model import _lifted, estimator_ss

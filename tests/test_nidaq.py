@@ -239,7 +239,7 @@ def test_without_the_ni_driver_the_error_is_clear():
     reason="needs a real NI device: set HIL_NIDAQ_DEVICE (and HIL_SERIAL_PORT)",
 )
 def test_on_real_hardware(tmp_path):  # pragma: no cover - not on CI
-    from hil.config.profiles import find_profile
+    from hil.profiles.loader import find_profile
     from hil.loop.run import RunRequest, run_test
 
     rig = load_rig(BENCH)

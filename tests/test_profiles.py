@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from hil.plant.base_motion import TABLE_DT
-from hil.config.envelope import check_envelope, profile_peaks
-from hil.config.profiles import DisturbanceProfile, find_profile, load_profile, profile_files
+from hil.profiles.envelope import check_envelope, profile_peaks
+from hil.profiles.loader import find_profile, load_profile, parse_profile, profile_files
+from hil.profiles.profile import TABLE_DT, Profile
 from hil.units import DEG
 from hil.config.validation import ConfigError
 
@@ -23,9 +23,9 @@ def test_every_shipped_profile_loads_and_builds_its_base_motion():
     assert names == {"sinusoid", "sines", "chirp", "random", "recorded"}
 
 
-def chirp(**fields) -> DisturbanceProfile:
+def chirp(**fields) -> Profile:
     """A chirp profile (2 deg peak to peak on the yaw axis unless ``fields`` say otherwise)."""
-    return DisturbanceProfile(**{"name": "c", "kind": "chirp", "amplitude_pp_deg": 2.0, **fields})
+    return parse_profile({"name": "c", "kind": "chirp", "amplitude_pp_deg": 2.0, **fields})
 
 
 def test_linear_chirp_sweeps_its_instantaneous_frequency():
@@ -64,9 +64,9 @@ def test_random_profile_is_band_limited_reproducible_and_has_its_rms():
         length_s=40.0,
         taper_s=0.0,
     )
-    a = DisturbanceProfile(**kw, seed=3).tables()["yaw"][0]
-    b = DisturbanceProfile(**kw, seed=3).tables()["yaw"][0]
-    c = DisturbanceProfile(**kw, seed=4).tables()["yaw"][0]
+    a = parse_profile({**kw, "seed": 3}).tables()["yaw"][0]
+    b = parse_profile({**kw, "seed": 3}).tables()["yaw"][0]
+    c = parse_profile({**kw, "seed": 4}).tables()["yaw"][0]
     assert np.array_equal(a, b) and not np.array_equal(a, c)
     assert np.std(a) == pytest.approx(0.5 * DEG, rel=1e-3)  # scaled on the 4x finer grid
     f, p = welch(a, fs=1 / TABLE_DT, nperseg=8192)
@@ -164,7 +164,8 @@ def test_platform_pitch_profiles_surge_with_the_pitch_about_a_centre_below(f):
 def test_shipped_profiles_are_found_from_any_working_directory(tmp_path, monkeypatch):
     """A profile name resolves outside the checkout too (the package's own profiles/ folder);
     it once looked in hil/profiles and found nothing there."""
-    from hil.config.profiles import find_profile, profile_files, profiles_dir
+    from hil.config.paths import profiles_dir
+    from hil.profiles.loader import find_profile, profile_files
 
     monkeypatch.delenv("HIL_PROFILES", raising=False)
     monkeypatch.chdir(tmp_path)

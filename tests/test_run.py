@@ -12,7 +12,7 @@ from tests.conftest import PROFILES, ROOT, hil_argv, invoke_hil
 from hil.cli.main import main
 from hil.record.mcap_read import read_run
 from hil.rig.interface import Status
-from hil.config.profiles import find_profile
+from hil.profiles.loader import find_profile
 from hil.loop.run import RunRequest, run_outcome, run_test
 from hil.loop.scheduler import LoopFault
 

@@ -415,7 +415,7 @@ def test_a_scheduler_cannot_be_built_without_a_safety_monitor(sim_rig):
     from drivers.simulated import SimulatedRig
     from hil.record import layout as R
     from hil.loop.fused_loop import FusedLoop
-    from hil.config.profiles import at_rest
+    from hil.profiles.loader import at_rest
     from hil.loop.scheduler import Scheduler
 
     rig = SimulatedRig(sim_rig.spec, at_rest(), 1)

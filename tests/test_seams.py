@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.config.profiles import at_rest
+from hil.profiles.loader import at_rest
 from hil.rig.interface import RawSample, Rig, TickSource, VirtualClock, WallClock
 from hil.estimation.sensing import InertialSensing
 from tests.conftest import ROOT
@@ -121,7 +121,7 @@ def test_the_shadow_pass_leaves_the_loop_and_its_rows_untouched(sim_rig):
     # the warm pass before each deadline steps copies of the loop and the safety monitor on the
     # last sample: the real loop's rows must be what they are without it, to the bit
     from drivers.simulated import SimulatedRig
-    from hil.config.profiles import find_profile
+    from hil.profiles.loader import find_profile
     from hil.loop.fused_loop import FusedLoop
     from hil.loop.safety import SafetyMonitor
     from hil.loop.scheduler import Scheduler

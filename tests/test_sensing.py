@@ -9,7 +9,7 @@ from drivers.simulated import SimulatedRig
 from hil.record import layout as R
 from hil.loop.fused_loop import FusedLoop
 from hil.config.faults import Fault, FaultPlan
-from hil.config.profiles import at_rest, find_profile
+from hil.profiles.loader import at_rest, find_profile
 from hil.rig.interface import RawSample, Status
 from hil.loop.safety import SafetyMonitor
 from hil.loop.scheduler import LoopFault, Scheduler, acquire_at_rest

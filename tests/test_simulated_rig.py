@@ -7,7 +7,7 @@ import pytest
 
 from drivers.simulated import SimulatedRig
 from hil.estimation.kinematics import AccelerometerArray
-from hil.config.profiles import at_rest, find_profile
+from hil.profiles.loader import at_rest, find_profile
 from hil.rig.interface import RawSample, Rig, RigState, RigStateError, Status, TickSource
 from hil.config.rigfile import LoadedRig
 from hil.units import DEG

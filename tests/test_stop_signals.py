@@ -15,7 +15,7 @@ from hil.record import layout as R
 from hil.rig import stop as hil_stop
 from hil.loop.fused_loop import FusedLoop
 from hil.record.mcap_read import read_run
-from hil.config.profiles import find_profile
+from hil.profiles.loader import find_profile
 from hil.rig.interface import Status
 from hil.loop.run import RunRequest, run_test
 from hil.loop.safety import SafetyMonitor

@@ -16,7 +16,7 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from hil.config.profiles import find_profile
+from hil.profiles.loader import find_profile
 from hil.config.rigfile import load_rig
 from hil.loop.run import RunRequest, run_test
 

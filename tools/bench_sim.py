@@ -23,7 +23,7 @@ from drivers.simulated import SimulatedRig
 from hil.record import layout as R
 from hil.loop.fused_loop import FusedLoop
 from hil.record.mcap_write import McapRunLog
-from hil.config.profiles import find_profile
+from hil.profiles.loader import find_profile
 from hil.config.rigfile import load_rig
 from hil.loop.safety import SafetyMonitor
 from hil.loop.scheduler import Scheduler

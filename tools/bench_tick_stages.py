@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from drivers.simulated import SimulatedRig
-from hil.config.profiles import find_profile
+from hil.profiles.loader import find_profile
 from hil.config.rigfile import load_rig
 from hil.estimation.sensing import OffsetZeroing
 from hil.loop.fused_loop import FusedLoop

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hil.config.profiles import find_profile
+from hil.profiles.loader import find_profile
 from hil.config.rigfile import load_rig
 from hil.loop import scheduler
 from hil.loop.run import RunRequest, run_test

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from drivers.card_emulator import CardEmulator
 from drivers.simulated import SimulatedRig
-from hil.config.profiles import at_rest, find_profile
+from hil.profiles.loader import at_rest, find_profile
 from hil.rig.interface import RawSample
 from hil.config.rigfile import load_rig
 from drivers.serial_frames import FrameFormat

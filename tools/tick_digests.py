@@ -27,7 +27,7 @@ DURATION_S = 2.0
 
 def cases() -> list[tuple[str, str, str]]:
     """(profile, axis, controller) of every shipped profile and controller."""
-    from hil.config.profiles import profiles_dir
+    from hil.config.paths import profiles_dir
     from hil.config.controllers import controller_names
 
     out = []
@@ -50,9 +50,9 @@ def digest(profile: str, axis: str, controller: str, folder: Path) -> str:
     """SHA-256 of the run's `/hil/tick` message bytes."""
     from mcap.reader import make_reader
 
-    from hil.config.profiles import find_profile
+    from hil.profiles.loader import find_profile
     from hil.config.rigfile import load_rig
-    from hil.config.profiles import profiles_dir
+    from hil.config.paths import profiles_dir
     from hil.loop.run import RunRequest, run_test
 
     log = folder / f"{profile}-{axis}-{controller}.mcap"

@@ -40,6 +40,7 @@ from hil.campaign.rows import campaign_problems, inside_folder, row_problems
 from hil.campaign.sweep import thawed
 from hil.campaign.spec import CampaignRun, CheckedCampaign, file_digest, reference_of
 from hil.thesis import thesis_value
+from hil.config.rig_kinds import rig_kind
 from hil.config.validation import ConfigError
 
 IN_FLIGHT = threading.Event()
@@ -92,7 +93,7 @@ def execute_run(
     in memory. ``log_dir``: where a full log goes (default ``out_dir/mcap``); the row names it
     relative to ``out_dir`` when it lies there, else absolute."""
     from hil.campaign.sweep import overridden_rig
-    from hil.config.profiles import find_profile
+    from hil.profiles.loader import find_profile
     from hil.config.rigfile import LoadedRig, load_rig
     from hil.config.validation import validate
     from hil.loop.run import RunRequest, run_test
@@ -499,7 +500,7 @@ def run_campaign(
         store.write()
         emit = on_event or (lambda kind, info: None)
         emit("start", {"total": len(checked.runs), "skipped": len(checked.runs) - len(todo)})
-        bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
+        bench = rig_kind(checked.rig.spec.kind).hardware  # one run at a time, confirmed
         jobs = jobs or default_jobs()
         job = _Job(str(out), checked.rig.text, str(log_dir) if log_dir else None)
         if bench or (jobs == 1 and executor is None):

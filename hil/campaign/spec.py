@@ -21,8 +21,9 @@ from pydantic import Field, PrivateAttr, model_validator
 from hil.campaign.sweep import SweepSpec, check_paths, frozen, rejection_fast, sample_values
 
 from hil.config.controllers import ControllerName, missing_table
-from hil.config.envelope import check_envelope
-from hil.config.profiles import find_profile, profiles_dir
+from hil.profiles.envelope import check_envelope
+from hil.config.paths import profiles_dir
+from hil.profiles.loader import find_profile
 from hil.config.model import StrictModel
 from hil.config.rigfile import LoadedRig, load_rig
 from hil.thesis import REFERENCES

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from hil.config.profiles import find_profile
+from hil.profiles.loader import find_profile
 from hil.cli.common import rig_or_exit
 from hil.loop.run import RunRequest, run_test
 from hil.cli import options as opt

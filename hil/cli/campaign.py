@@ -33,7 +33,8 @@ from hil.campaign.runner import (
     run_campaign,
 )
 from hil.campaign.executors import ExecutorError, campaign_executor
-from hil.config.profiles import runs_dir
+from hil.config.paths import runs_dir
+from hil.config.rig_kinds import rig_kind
 from hil.config.validation import ConfigError
 
 EXIT_BAD_INPUT = 2
@@ -174,10 +175,16 @@ def campaign_cmd(
     out = out_dir or runs_dir() / checked.campaign.name / time.strftime("%Y%m%d-%H%M%S")
     if resume:  # the folder must be this campaign's, and readable, before anything starts
         ResultStore(out, checked).load_previous()
-    bench = checked.rig.spec.kind == "bench"  # real hardware: one run at a time, confirmed
+    kind = rig_kind(checked.rig.spec.kind)
+    bench = kind.hardware  # real hardware: one run at a time, confirmed
     if bench and executor != "local":
         fail(
-            f"--executor {executor}: a bench rig's runs go one at a time on this machine "
+            f"--executor {executor}: a {kind.name} rig's runs go one at a time on this machine "
+            "(allowed: --executor local)"
+        )
+    if not kind.dask and executor.startswith("dask"):
+        fail(
+            f"--executor {executor}: a {kind.name} rig cannot run on Dask workers "
             "(allowed: --executor local)"
         )
     if executor == "dask" and not scheduler:

@@ -48,7 +48,7 @@ def one_line(exc: BaseException) -> str:
 
 
 def default_rig_path() -> Path:
-    from hil.config.profiles import profiles_dir
+    from hil.config.paths import profiles_dir
 
     return profiles_dir() / "rigs" / "simulated.toml"
 

@@ -10,7 +10,7 @@ import click
 
 from hil.cli import options as opt
 
-from hil.rig.factory import available_kinds
+from hil.config.rig_kinds import RIG_KINDS, rig_templates
 from hil.config.validation import ConfigError, read_toml, validate
 from hil.cli.common import (
     EXIT_BAD_INPUT,
@@ -20,11 +20,11 @@ from hil.cli.common import (
 
 
 def _classify(data: dict) -> str:
-    if "axes" in data or data.get("kind") in available_kinds():  # the drivers' entry points
+    if "axes" in data or data.get("kind") in RIG_KINDS:  # the registered rig kinds
         return "rig"
     if "group" in data:
         return "campaign"
-    from hil.config.profiles import KINDS as PROFILE_KINDS
+    from hil.profiles.loader import PROFILE_KINDS
 
     if data.get("kind") in PROFILE_KINDS:
         return "profile"
@@ -71,8 +71,8 @@ def check(files, rig_path, as_json):
                 spec = validate(RigFile, data, path)
                 r["what"] = f"{spec.kind} rig {spec.name!r}"
             elif kind == "profile":
-                from hil.config.envelope import check_envelope
-                from hil.config.profiles import load_profile
+                from hil.profiles.envelope import check_envelope
+                from hil.profiles.loader import load_profile
 
                 prof = load_profile(path)
                 prof.check_readable()  # reads its recording / draws its motion as a run would
@@ -127,14 +127,14 @@ def check(files, rig_path, as_json):
                     check_rig_kind(plan, envelope_rig().spec.kind, path)
                 r["what"] = f"fault plan with {len(plan.faults)} faults"
             else:
-                from hil.config.profiles import KINDS as PROFILE_KINDS
+                from hil.profiles.loader import PROFILE_KINDS
 
                 raise ConfigError(
                     path,
                     [
                         "field `kind`: missing or unknown; a rig file has kind = "
-                        f"{' | '.join(repr(k) for k in available_kinds())}, a profile kind = "
-                        f"{' | '.join(repr(k) for k in PROFILE_KINDS)}, a "
+                        f"{' | '.join(repr(k) for k in RIG_KINDS.names())}, a profile kind = "
+                        f"{' | '.join(repr(k) for k in PROFILE_KINDS.names())}, a "
                         "campaign [[group]], a fault plan [[faults]]"
                     ],
                 )
@@ -168,12 +168,13 @@ def _echo_check(r: dict) -> None:
 @opt.as_json()
 def list_profiles(as_json):
     """List the shipped disturbance profiles."""
-    from hil.config.profiles import DisturbanceProfile, load_profile, profile_files
+    from hil.profiles.loader import load_profile, profile_files
+    from hil.profiles.profile import Profile
 
     rows = []
     try:
         for path in profile_files():
-            prof: DisturbanceProfile = load_profile(path)
+            prof: Profile = load_profile(path)
             rows.append(prof.summary())
     except ConfigError as exc:
         fail(str(exc))
@@ -199,9 +200,6 @@ def list_profiles(as_json):
         click.echo(f"{r['name']:<28} {r['kind']:<9} {r['motion']:<22} {freq:>8} {amp:>12}")
 
 
-RIG_TEMPLATES = ("simulated", "simulated-thesis", "simulated-5khz", "bench", "bench-sim")
-
-
 @click.group("rig")
 def rig_group():
     """Rig files: start your own from a shipped one."""
@@ -211,7 +209,7 @@ def rig_group():
 @click.option(
     "--from",
     "template",
-    type=click.Choice(RIG_TEMPLATES),
+    type=opt.LiveChoice(lambda: list(rig_templates()), "template"),
     default="bench",
     show_default=True,
     help="The shipped rig file to start from (profiles/rigs/NAME.toml).",
@@ -223,7 +221,7 @@ def rig_new(template, force, out):
     (docs/bench-bring-up.md says what goes where), and check it."""
     import datetime as _dt
 
-    from hil.config.profiles import profiles_dir
+    from hil.config.paths import profiles_dir
     from hil.config.rigfile import load_rig
 
     src = profiles_dir() / "rigs" / f"{template}.toml"

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from hil.config.profiles import runs_dir
+from hil.config.paths import runs_dir
 
 from hil.thesis import IDENTIFIED
 from hil.identify.procedures import identify_friction, identify_noise, identify_sweep

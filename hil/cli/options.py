@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Iterable
 
 import click
 
@@ -67,30 +67,34 @@ def number(
     )
 
 
-class ControllerChoice(click.Choice):
-    """The registered controllers (:data:`hil.config.controllers.CONTROLLERS`), read when the
-    option is parsed or its help shown, so a plug-in's controller is a choice too."""
+class LiveChoice(click.Choice):
+    """A choice among names read when the option is parsed or its help shown (a registry's:
+    a plug-in's kinds are choices too)."""
 
-    name = "controller"
-
-    def __init__(self) -> None:
+    def __init__(self, names: Callable[[], Iterable[str]], what: str) -> None:
+        self._names = names
+        self.name = what
         super().__init__([])
 
     @property  # type: ignore[override]
     def choices(self) -> list[str]:
-        from hil.config.controllers import controller_names
-
-        return list(controller_names())
+        return list(self._names())
 
     @choices.setter
     def choices(self, _value) -> None:  # click.Choice's __init__ assigns it
         pass
 
 
+def _controller_names() -> tuple[str, ...]:
+    from hil.config.controllers import controller_names
+
+    return controller_names()
+
+
 def controller(default: str | None, help: str | None = None) -> Any:
     return click.option(
         "--controller",
-        type=ControllerChoice(),
+        type=LiveChoice(_controller_names, "controller"),
         default=default,
         show_default=default is not None,
         help=help,

@@ -7,9 +7,7 @@ import json
 import click
 
 from hil.config.faults import load_faults
-from hil.config.profiles import (
-    find_profile,
-)
+from hil.profiles.loader import find_profile
 from hil.config.rigfile import load_rig
 from hil.loop.run import RunRequest, run_outcome
 from hil.config.validation import ConfigError

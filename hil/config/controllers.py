@@ -95,10 +95,20 @@ def tables_model() -> type[ControllerTables]:
                     fields[t.name] = (t.model, t.model())
                 else:
                     fields[t.name] = (t.model | None, None)
-        model = create_model("ControllersSpec", __base__=ControllerTables, **fields)
+        model = create_model(
+            "ControllersSpec", __base__=ControllerTables, __module__=__name__, **fields
+        )
         _MODELS.clear()
         _MODELS[key] = model
     return model
+
+
+def __getattr__(name: str) -> Any:
+    """``ControllersSpec``: the model of the registered kinds' tables, by that name, so that
+    a rig file pickles by reference (a Dask worker builds the same model from its registry)."""
+    if name == "ControllersSpec":
+        return tables_model()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def missing_table(spec: RigFile, name: str) -> str | None:

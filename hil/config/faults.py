@@ -22,7 +22,7 @@ A plan is a TOML file with ``[[faults]]`` entries, each active from ``start_s`` 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import Field, model_validator
 
@@ -46,6 +46,22 @@ FaultKind = Literal[
 ]
 
 
+def _given(value) -> bool:
+    return value is not None
+
+
+_NEEDS = {  # fault kind: (the field it needs, what is allowed, whether a value is usable)
+    "channel_stuck": ("channel", "0 to 11", _given),
+    "channel_dropped": ("channel", "0 to 11", _given),
+    "channel_saturated": ("channel", "0 to 11", _given),
+    "noise_burst": ("signal", "'accel' or 'gyro'", _given),
+    "delay_step": ("delay_s", "> 0 and <= 0.04 s", _given),
+    "nan_value": ("channel", "gyro 0 to 2", lambda c: c is not None and c <= 2),
+    "encoder_jump": ("axis", "'az' or 'el'", _given),
+    "disturbance_torque": ("axis", "'az' or 'el'", _given),
+}
+
+
 class Fault(StrictModel):
     kind: FaultKind
     start_s: Annotated[float, Field(ge=0, le=86400)] = 0.0
@@ -62,16 +78,9 @@ class Fault(StrictModel):
 
     @model_validator(mode="after")
     def _needs(self) -> Fault:
-        if self.kind.startswith("channel_") and self.channel is None:
-            raise ValueError(f"a {self.kind} fault needs channel (allowed: 0 to 11)")
-        if self.kind == "noise_burst" and self.signal is None:
-            raise ValueError("a noise_burst fault needs signal (allowed: 'accel' or 'gyro')")
-        if self.kind == "delay_step" and self.delay_s is None:
-            raise ValueError("a delay_step fault needs delay_s (allowed: > 0 and <= 0.04 s)")
-        if self.kind == "nan_value" and (self.channel is None or self.channel > 2):
-            raise ValueError("a nan_value fault needs channel (allowed: gyro 0 to 2)")
-        if self.kind in ("encoder_jump", "disturbance_torque") and self.axis is None:
-            raise ValueError(f"a {self.kind} fault needs axis (allowed: 'az' or 'el')")
+        field, allowed, ok = _NEEDS.get(self.kind, (None, "", None))
+        if field is not None and ok is not None and not ok(getattr(self, field)):
+            raise ValueError(f"a {self.kind} fault needs {field} (allowed: {allowed})")
         if self.end_s is not None and self.end_s <= self.start_s:
             raise ValueError(f"end_s = {self.end_s} is not after start_s = {self.start_s}")
         return self
@@ -95,17 +104,18 @@ class FaultPlan(StrictModel):
     faults: Annotated[list[Fault], Field(max_length=1000)] = []
 
 
+FAULT_KINDS: frozenset[str] = frozenset(get_args(FaultKind))
+"""Every injectable fault."""
 CARD_FAULTS = frozenset({"card_stopped", "card_corruption"})
-FAULTS_BY_RIG_KIND = {
-    "simulated": frozenset(FaultKind.__args__) - CARD_FAULTS,  # type: ignore[attr-defined]
-    "bench-sim": frozenset(FaultKind.__args__),  # type: ignore[attr-defined]
-    "bench": frozenset(),  # real hardware fails by itself: no injected faults
-}
+"""The faults of the serial card emulator (a rig kind with one can inject them)."""
 
 
 def check_rig_kind(plan: FaultPlan, rig_kind: str, path: Path | str) -> None:
-    """Refuse a fault the rig kind cannot produce (a plan silently half-ignored is a lie)."""
-    allowed = FAULTS_BY_RIG_KIND.get(rig_kind, frozenset())
+    """Refuse a fault the rig kind cannot produce (a plan silently half-ignored is a lie): the
+    kind declares its faults (:attr:`hil.config.rig_kinds.RigKindSchema.faults`)."""
+    from hil.config.rig_kinds import RIG_KINDS
+
+    allowed = RIG_KINDS.get(rig_kind).faults if rig_kind in RIG_KINDS else frozenset()
     problems = [
         f"field `faults.{i}.kind` = {f.kind!r}: a {rig_kind} rig cannot inject it "
         f"(allowed on {rig_kind}: {', '.join(sorted(allowed)) or 'none'})"

@@ -16,6 +16,10 @@ T = TypeVar("T")
 
 CONTROLLER_GROUP = "hil.controllers"
 """The entry-point group of controller kinds (:mod:`hil.control.kind`)."""
+RIG_GROUP = "hil.rigs"
+"""The entry-point group of rig kinds (:mod:`hil.config.rig_kinds`, :mod:`hil.rig.kind`)."""
+PROFILE_GROUP = "hil.profile_kinds"
+"""The entry-point group of disturbance-profile kinds (:mod:`hil.profiles.profile`)."""
 
 
 class PluginError(ValueError):
@@ -78,7 +82,7 @@ class Registry(Generic[T]):
 
     def __contains__(self, name: object) -> bool:
         self._load()
-        return name in self._kinds
+        return isinstance(name, str) and name in self._kinds  # a file's [1, 2] is no kind
 
     def _load(self) -> None:
         if self._loaded:

@@ -11,11 +11,19 @@ import math
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    ConfigDict,
+    Field,
+    SerializeAsAny,
+    field_validator,
+    model_validator,
+)
 
-from hil.rig.channels import N_ACCEL_CHANNELS, N_GYROS
+from hil.config.channels import N_ACCEL_CHANNELS, N_GYROS
 from hil.config.controllers import ControllerTables, tables_model
 from hil.config.model import StrictModel
+from hil.config.rig_kinds import RIG_KINDS, rig_kind
 from hil.config.validation import read_text_file, read_toml, validate
 
 BodyAxis = Literal["x", "y", "z"]
@@ -214,10 +222,10 @@ class AccelerometersSpec(StrictModel):
                 raise ValueError(f"channel names unknown sensor {c.sensor!r} (allowed: {names})")
         if len(set(pairs)) != len(pairs):
             raise ValueError("each (sensor, axis) pair may appear in one channel only")
-        from hil.estimation.kinematics import AccelerometerArray, ArrayGeometryError
+        from hil.config.array_geometry import ArrayGeometryError, channel_lines, checked_design
 
         try:
-            AccelerometerArray.from_spec(self)
+            checked_design(*channel_lines(self))
         except ArrayGeometryError as exc:
             raise ValueError(str(exc)) from None
         return self
@@ -485,12 +493,21 @@ class PlatformSpec(StrictModel):
     heave: AxisEnvelope
 
 
-class RigFile(StrictModel):
-    """A rig: ``simulated`` (the software plant), ``bench`` (NI-DAQmx and the serial card) or
-    ``bench-sim`` (the software plant for the NI part, the serial path real through pyserial
-    and the card emulator on a pseudo-terminal)."""
+def _registered_rig_kind(name: str) -> str:
+    if name not in RIG_KINDS:
+        raise ValueError(
+            f"no rig kind {name!r} is installed (allowed: {', '.join(RIG_KINDS.names())})"
+        )
+    return name
 
-    kind: Literal["simulated", "bench", "bench-sim"]
+
+class RigFile(StrictModel):
+    """A rig of a registered kind (:mod:`hil.config.rig_kinds`): the shipped ``simulated`` (the
+    software plant), ``bench`` (NI-DAQmx and the serial card) or ``bench-sim`` (the software
+    plant for the NI part, the serial path real through pyserial and the card emulator on a
+    pseudo-terminal)."""
+
+    kind: Annotated[str, AfterValidator(_registered_rig_kind)]
     name: Annotated[str, Field(min_length=1)]
     loop: LoopSpec = LoopSpec()
     axes: AxesSpec
@@ -500,7 +517,7 @@ class RigFile(StrictModel):
     zeroing: ZeroingSpec = ZeroingSpec()
     safety: SafetySpec = SafetySpec()
     telemetry: TelemetrySpec = TelemetrySpec()
-    controllers: ControllerTables  # the registered controller kinds' tables
+    controllers: SerializeAsAny[ControllerTables]  # the registered controller kinds' tables
     plant: PlantSpec | None = None
     platform: PlatformSpec | None = None
     daq: DaqSpec | None = None
@@ -516,32 +533,13 @@ class RigFile(StrictModel):
 
     @model_validator(mode="after")
     def _sections_for_kind(self) -> RigFile:
-        need = {
-            "simulated": ("plant",),
-            "bench": ("daq", "serial"),
-            "bench-sim": ("plant", "serial"),
-        }[self.kind]
-        forbid = {"simulated": ("daq", "serial"), "bench": ("plant",), "bench-sim": ("daq",)}[
-            self.kind
-        ]
-        for section in need:
+        kind = rig_kind(self.kind)
+        for section in kind.requires:
             if getattr(self, section) is None:
                 raise ValueError(f"a {self.kind} rig needs a [{section}] table")
-        for section in forbid:
+        for section in kind.refuses:
             if getattr(self, section) is not None:
                 raise ValueError(f"a {self.kind} rig takes no [{section}] table")
-        if self.kind == "bench-sim" and self.serial is not None and self.serial.port != "pty":
-            raise ValueError(
-                f"serial.port = {self.serial.port!r}: a bench-sim rig creates its "
-                "card emulator's pseudo-terminal (allowed: 'pty')"
-            )
-        if self.kind == "bench":
-            missing = [i for i, c in enumerate(self.accelerometers.channels) if not c.daq_channel]
-            if missing:
-                raise ValueError(
-                    f"a bench rig needs daq_channel on every accelerometer channel; "
-                    f"missing on accelerometers.channels {missing}"
-                )
         est_hz = self.estimator.rate_hz or self.loop.rate_hz
         ratio = est_hz / self.loop.rate_hz
         n_sub = int(round(ratio))
@@ -550,12 +548,6 @@ class RigFile(StrictModel):
                 f"estimator.rate_hz = {self.estimator.rate_hz} is not loop.rate_hz "
                 f"({self.loop.rate_hz}) times a whole number "
                 f"(allowed: {self.loop.rate_hz} x 1..10)"
-            )
-        if n_sub > 1 and self.kind != "simulated":
-            raise ValueError(
-                f"estimator.rate_hz = {self.estimator.rate_hz}: a {self.kind} rig's serial gyro "
-                "card sends one frame per tick, so the filter cannot run faster than the loop "
-                f"(allowed: loop.rate_hz = {self.loop.rate_hz})"
             )
         if n_sub > 1 and self.plant is not None and self.plant.substeps_per_tick % n_sub:
             raise ValueError(
@@ -573,6 +565,9 @@ class RigFile(StrictModel):
                         f"plant.{key} = {d} is not a whole number of plant substeps of {h:g} s "
                         "(allowed: multiples of 1/(loop.rate_hz * plant.substeps_per_tick))"
                     )
+        why = kind.check(self)  # the kind's own rules
+        if why:
+            raise ValueError(why)
         return self
 
 

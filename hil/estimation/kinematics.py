@@ -10,10 +10,8 @@ import math
 
 import numpy as np
 
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from hil.config.rigfile import AccelerometersSpec
+from hil.config.array_geometry import channel_lines, checked_design
+from hil.config.rigfile import AccelerometersSpec
 
 
 def specific_force(w: tuple, a: tuple, f0: tuple, r: tuple) -> tuple[float, float, float]:
@@ -49,88 +47,19 @@ def specific_force(w: tuple, a: tuple, f0: tuple, r: tuple) -> tuple[float, floa
     )
 
 
-class ArrayGeometryError(ValueError):
-    """An accelerometer array whose channels do not determine the angular acceleration."""
-
-
-UNKNOWNS = (
-    "a0x",
-    "a0y",
-    "a0z",
-    "alpha_x",
-    "alpha_y",
-    "alpha_z",
-    "s_xx",
-    "s_yy",
-    "s_zz",
-    "s_xy",
-    "s_xz",
-    "s_yz",
-)
-"""Unknowns of eq. 2.13 per array sample: specific force at the body origin, angular
-acceleration, and the symmetric W^2 = w w' - |w|^2 I (so s_xy = wx wy, s_xz = wx wz, ...)."""
-
-
-def design_matrix(positions: list, directions: list) -> np.ndarray:
-    """Rows of eq. 2.13 per channel: f = u.a0 + u.(alpha x r) + u.(W^2 r), linear in UNKNOWNS.
-
-    Parameters
-    ----------
-    positions : list of 3-vectors
-        Each channel's accelerometer position in body axes, m.
-    directions : list of 3-vectors
-        Each channel's unit sensing direction.
-
-    Returns
-    -------
-    ndarray, shape (channels, len(UNKNOWNS))
-        The matrix whose least-squares inverse gives the array's unknowns (eq. 2.14).
-    """
-    rows = []
-    for r, u in zip(positions, directions):
-        rx, ry, rz = r
-        ux, uy, uz = u
-        rows.append(
-            [
-                ux,
-                uy,
-                uz,
-                ry * uz - rz * uy,
-                rz * ux - rx * uz,
-                rx * uy - ry * ux,  # u.(alpha x r) = alpha.(r x u)
-                ux * rx,
-                uy * ry,
-                uz * rz,
-                ux * ry + uy * rx,
-                ux * rz + uz * rx,
-                uy * rz + uz * ry,
-            ]
-        )
-    return np.array(rows, dtype=float)
-
-
 class AccelerometerArray:
     """Angular acceleration from an array of triaxial accelerometers (eq. 2.13, least squares).
 
     Any number >= 4 of sensors with any positions and orientations whose channels determine
-    the 12 unknowns of eq. 2.13 (:data:`UNKNOWNS`). The least-squares solution is one fixed
-    linear map, so ``solve`` is a 3 x N matrix product on the channel accelerations (m/s^2);
+    the 12 unknowns of eq. 2.13 (:data:`hil.config.array_geometry.UNKNOWNS`). The least-squares
+    solution is one fixed linear map, so ``solve`` is a 3 x N matrix product on the channel
+    accelerations (m/s^2);
     for the thesis placement it equals eqs. 2.44-2.46 divided by r (:meth:`thesis`).
     ``affects[i]`` lists the channels that enter axis i of the solution (for validity, 5.2).
     """
 
     def __init__(self, positions: list, directions: list) -> None:
-        D = design_matrix(positions, directions)
-        if D.shape[0] < len(UNKNOWNS):
-            raise ArrayGeometryError(
-                f"{D.shape[0]} channels cannot determine the {len(UNKNOWNS)} unknowns of eq. 2.13"
-            )
-        sv = np.linalg.svd(D, compute_uv=False)
-        if sv[-1] < 1e-9 * sv[0]:
-            raise ArrayGeometryError(
-                "the accelerometer positions and directions do not determine the angular "
-                "acceleration (eq. 2.13 is rank deficient): use non-coplanar sensors"
-            )
+        D = checked_design(positions, directions)
         self.design = D
         self.pinv = np.linalg.pinv(D)
         self.matrix = np.ascontiguousarray(self.pinv[3:6])
@@ -142,10 +71,7 @@ class AccelerometerArray:
 
     @classmethod
     def from_spec(cls, spec: AccelerometersSpec) -> AccelerometerArray:
-        sensors = {s.name: s for s in spec.sensors}
-        positions = [tuple(sensors[c.sensor].position_m) for c in spec.channels]
-        directions = [sensors[c.sensor].direction(c.axis) for c in spec.channels]
-        return cls(positions, directions)
+        return cls(*channel_lines(spec))
 
     def solve(self, accel_mps2: np.ndarray, out: np.ndarray) -> np.ndarray:
         """Angular acceleration (rad/s^2, elevation-body axes) into ``out`` (length 3)."""

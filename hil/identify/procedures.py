@@ -19,7 +19,7 @@ from scipy import signal
 from hil.record import layout as R
 from hil.loop.fused_loop import FusedLoop
 from hil.identify.noise import NoiseStats, analyze_signal, plot_noise
-from hil.config.profiles import at_rest
+from hil.profiles.loader import at_rest
 from hil.rig.factory import build_rig
 from hil.config.rigfile import LoadedRig, RigFile
 from hil.rig import stop as hil_stop

@@ -46,7 +46,8 @@ def kernels_ready() -> bool:
 
 def compile_kernels() -> float:
     """Compile (or load) every kernel a simulated run uses; seconds it took."""
-    from hil.config.profiles import find_profile, profiles_dir
+    from hil.config.paths import profiles_dir
+    from hil.profiles.loader import find_profile
     from hil.config.rigfile import load_rig
     from hil.loop.run import RunRequest, run_test
 

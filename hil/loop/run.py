@@ -18,11 +18,12 @@ from hil.rig import stop as hil_stop
 from hil.config.controllers import CONTROLLERS, missing_table
 from hil.loop.fused_loop import FusedLoop
 from hil.record.mcap_write import PARTIAL_SUFFIX, McapRunLog
-from hil.config.envelope import EnvelopeExceeded, check_envelope
+from hil.profiles.envelope import EnvelopeExceeded, check_envelope
 from hil.record.metrics import StabilizationMetric
 from hil.record.summary_log import ErrorWindow, RunSummaryLog
 from hil.config.faults import FaultPlan
-from hil.config.profiles import DisturbanceProfile, runs_dir
+from hil.config.paths import runs_dir
+from hil.profiles.profile import Profile
 from hil.rig.factory import build_rig
 from hil.loop.realtime import RealtimeReport, RealtimeSession, loop_cpu
 from hil.record.recorder import MetricSetup, RecorderClient, RecorderError, TelemetrySetup
@@ -35,7 +36,7 @@ from hil.estimation.sensing import OffsetZeroing
 @dataclass
 class RunRequest:
     rig: LoadedRig
-    profile: DisturbanceProfile
+    profile: Profile
     axis: str
     controller: str = "standard"
     duration_s: float = 20.0

@@ -23,7 +23,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from hil.rig.channels import AXES, N_ACCEL_CHANNELS, N_ENCODERS, N_GYROS  # noqa: F401 - re-exported
+from hil.config.channels import AXES, N_ACCEL_CHANNELS, N_ENCODERS, N_GYROS  # noqa: F401 - re-exported
 
 
 class RigState(enum.Enum):

@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from hil.config.profiles import MOTIONS, DisturbanceProfile
+from hil.profiles.profile import MOTIONS, Profile
 from hil.errors import EnvelopeExceeded
 
 __all__ = ["EnvelopeExceeded", "check_envelope", "profile_peaks"]
 from hil.units import DEG
 
 
-def profile_peaks(profile: DisturbanceProfile, duration_s: float | None = None) -> dict:
+def profile_peaks(profile: Profile, duration_s: float | None = None) -> dict:
     """{motion: (min, max, peak |rate|, peak |acceleration|)} in deg or m units.
 
     Sines are sampled densely over two periods of the slowest component (or ``duration_s``);
@@ -57,7 +57,7 @@ def _peaks(pos, vel, acc, dof: int) -> tuple[float, float, float, float]:
     )
 
 
-def check_envelope(profile: DisturbanceProfile, platform) -> list[str]:
+def check_envelope(profile: Profile, platform) -> list[str]:
     """Violations of the rig file's [platform] limits (empty list: inside the envelope)."""
     if platform is None:
         return []
