@@ -1,14 +1,19 @@
-"""A controller kind defined under ``tests/`` (:mod:`tests.plugins.pi_rate`) and registered
-without touching ``hil/``: accepted by the rig file, designed, tuned, run and listed; in-process
-by a ``register`` call, and in fresh processes by an entry point of a plug-in distribution
-(a ``.dist-info`` on PYTHONPATH, as ``pip install`` of a plug-in package leaves)."""
+"""Kinds defined under ``tests/plugins`` and registered without touching ``hil/``, each as
+CONTRIBUTING.md's recipe has it: a controller (:mod:`tests.plugins.pi_rate`: accepted by the rig
+file, designed, tuned, run and listed), a rig kind (:mod:`tests.plugins.lab_rig`: its tables,
+rule, faults, hardware and Dask flags asked by the rig file, fault plans and campaigns) and a
+profile kind (:mod:`tests.plugins.burst`: checked, listed and run). In-process by a
+``register`` call, and in fresh processes by the entry points of a plug-in distribution (a
+``.dist-info`` on PYTHONPATH, as ``pip install`` of a plug-in package leaves)."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+from pathlib import Path
 import subprocess
+import tomllib
 
 import pytest
 from click.testing import CliRunner
@@ -16,10 +21,10 @@ from click.testing import CliRunner
 from hil.cli.main import main
 from hil.config.controllers import CONTROLLERS
 from hil.config.registry import PluginError
-from hil.config.rigfile import load_rig
-from hil.config.validation import ConfigError
+from hil.config.rigfile import RigFile, load_rig
+from hil.config.validation import ConfigError, validate
 from tests.conftest import HIL, PROFILES, ROOT
-from tests.plugins import pi_rate
+from tests.plugins import burst, lab_rig, pi_rate
 
 
 @pytest.fixture
@@ -95,7 +100,9 @@ def plugin_path(tmp_path):
     info.mkdir(parents=True)
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: hil-test-plugins\nVersion: 0.1\n")
     (info / "entry_points.txt").write_text(
-        "[hil.controllers]\npi-rate = tests.plugins.pi_rate:KIND\n"
+        "[hil.controllers]\npi-rate = tests.plugins.pi_rate:KIND\n\n"
+        "[hil.rigs]\nlab-sim = tests.plugins.lab_rig:KIND\n\n"
+        "[hil.profile_kinds]\nburst = tests.plugins.burst:BurstProfile\n"
     )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), str(ROOT)]))
     return env
@@ -151,3 +158,108 @@ def test_a_plugin_that_cannot_load_is_one_line_naming_it(tmp_path, plugin_path):
     assert (
         "broken" in r.stderr and "tests.plugins.nowhere" in r.stderr and "Traceback" not in r.stderr
     )
+
+
+@pytest.fixture
+def lab_kinds():
+    from hil.config.rig_kinds import RIG_KINDS
+    from hil.profiles.loader import PROFILE_KINDS
+
+    RIG_KINDS.register("lab-sim", lab_rig.KIND)
+    PROFILE_KINDS.register("burst", burst.BurstProfile)
+    yield
+    RIG_KINDS.unregister("lab-sim")
+    PROFILE_KINDS.unregister("burst")
+
+
+def _lab_rig(tmp_path, extra: str = "") -> str:
+    text = (PROFILES / "rigs" / "simulated.toml").read_text()
+    text = text.replace('kind = "simulated"', 'kind = "lab-sim"', 1) + extra
+    path = tmp_path / "lab.toml"
+    path.write_text(text)
+    return str(path)
+
+
+def test_a_registered_rig_kind_is_asked_by_the_rig_file_fault_plans_and_campaigns(
+    tmp_path, lab_kinds
+):
+    from hil.campaign.runner import CampaignInterrupted, run_campaign
+    from hil.campaign.spec import load_campaign
+    from hil.config.faults import load_faults
+
+    assert load_rig(_lab_rig(tmp_path)).spec.kind == "lab-sim"
+    data = tomllib.loads(Path(_lab_rig(tmp_path)).read_text())
+    bench = tomllib.loads((PROFILES / "rigs" / "bench.toml").read_text())
+    for change, problem in (
+        ({"daq": bench["daq"]}, "a lab-sim rig takes no [daq] table"),
+        ({"safety": {"max_stall_ms": 80}}, "safety.max_stall_ms = 80: a lab-sim rig stops"),
+    ):
+        with pytest.raises(ConfigError) as err:
+            validate(RigFile, {**data, **change}, "lab.toml")
+        assert problem in str(err.value), str(err.value)
+    plan = tmp_path / "stuck.toml"
+    plan.write_text('[[faults]]\nkind = "channel_stuck"\nchannel = 0\nstart_s = 1.0\n')
+    with pytest.raises(
+        ConfigError, match="a lab-sim rig cannot inject it .allowed on lab-sim: compute_stall"
+    ):
+        load_faults(plan, "lab-sim")
+    (tmp_path / "c").mkdir()
+    camp = tmp_path / "c" / "lab.toml"
+    camp.write_text(
+        f'name = "lab"\nrig = "{_lab_rig(tmp_path)}"\nduration_s = 1.0\nsettle_s = 0.2\n'
+        '[[group]]\naxes = ["az"]\ncontrollers = ["standard"]\nprofiles = ["yaw-1hz", "yaw-2hz"]\n'
+    )
+    checked = load_campaign(camp)
+    asked = []
+    with pytest.raises(CampaignInterrupted):  # hardware: one at a time, asked before each
+        run_campaign(
+            checked, tmp_path / "o", jobs=4, confirm=lambda run: asked.append(run) and False
+        )
+    assert len(asked) == 1
+    res = CliRunner().invoke(
+        main, ["campaign", str(camp), "--executor", "dask-local", "--yes", "--no-report"]
+    )
+    assert res.exit_code == 2 and "a lab-sim rig's runs go one at a time" in res.output
+
+
+def test_a_registered_profile_kind_is_checked_and_run(tmp_path, lab_kinds):
+    from hil.profiles.loader import load_profile
+
+    path = tmp_path / "burst-2hz.toml"
+    path.write_text(burst.PROFILE.format(name="burst-2hz"))
+    prof = load_profile(path)
+    pos = prof.tables()["yaw"][0]
+    assert abs(pos).max() == pytest.approx(2.0 * math.pi / 180, rel=2e-3)  # half of 4 deg p-p
+    assert prof.summary()["frequency_hz"] == 2.0
+    assert prof.base_arrays().active_dofs() == [0]
+    bad = tmp_path / "burst-bad.toml"
+    bad.write_text(burst.PROFILE.format(name="burst-bad").replace("cycles = 6", "cycles = 1"))
+    with pytest.raises(ConfigError, match="cycles"):
+        load_profile(bad)
+    res = CliRunner().invoke(
+        main,
+        ["run", "--profile", str(path), "--axis", "az", "--duration", "4", "--json",
+         "--log", str(tmp_path / "b.mcap")],
+    )  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output)["stabilization_std_urad"] > 0
+
+
+def test_installed_rig_and_profile_kinds_run_in_a_fresh_process(tmp_path, plugin_path):
+    prof = tmp_path / "burst-2hz.toml"
+    prof.write_text(burst.PROFILE.format(name="burst-2hz"))
+    rig = _lab_rig(tmp_path)
+    r = _hil(["check", rig, str(prof)], plugin_path)
+    assert r.returncode == 0 and "lab-sim rig" in r.stdout and "burst profile" in r.stdout, (
+        r.stdout + r.stderr
+    )
+    r = _hil(["rig", "new", "--help"], plugin_path)
+    assert r.returncode == 0
+    r = _hil(
+        ["run", "--rig", rig, "--profile", str(prof), "--axis", "az", "--duration", "2", "--json",
+         "--log", str(tmp_path / "lab.mcap")],
+        plugin_path,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["profile"] == "burst-2hz" and out["stabilization_std_urad"] > 0
