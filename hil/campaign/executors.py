@@ -16,7 +16,7 @@ import os
 from collections.abc import Iterator
 from concurrent.futures import Executor
 
-EXECUTORS = ("local", "dask", "dask-local")
+EXECUTORS = ("local", "dask", "dask-local")  # the keys of _EXECUTORS, for the CLI
 
 
 def stop_workers(executor) -> None:
@@ -48,36 +48,41 @@ class ExecutorError(RuntimeError):
 
 
 @contextlib.contextmanager
-def campaign_executor(
-    kind: str, scheduler: str | None = None, jobs: int | None = None
-) -> Iterator[Executor | None]:
-    """The executor for ``kind`` (None: the runner's own local pool), closed afterwards."""
-    if kind == "local":
-        yield None
-        return
+def _own_pool(scheduler: str | None, jobs: int | None) -> Iterator[Executor | None]:
+    yield None  # the runner's own process pool
+
+
+@contextlib.contextmanager
+def _dask_cluster(scheduler: str | None, jobs: int | None) -> Iterator[Executor | None]:
+    """The Dask cluster at ``scheduler``, its workers with the stop plugin."""
+    from distributed import Client
+
+    from hil.campaign.dask_worker import HilWorker
+
+    if not scheduler:
+        raise ExecutorError("--executor dask needs --scheduler tcp://HOST:PORT")
+    try:
+        client = Client(scheduler, timeout=10)
+    except ValueError as exc:  # distributed's address parser
+        raise ExecutorError(
+            f"--scheduler {scheduler!r}: not an address ({exc}; allowed: tcp://HOST:PORT)"
+        ) from None
+    except (OSError, TimeoutError) as exc:
+        raise ExecutorError(f"no Dask scheduler at {scheduler}: {exc}") from None
+    try:
+        client.register_plugin(HilWorker())  # hil.campaign.dask_worker
+        yield client.get_executor(pure=False)
+    finally:
+        client.close()
+
+
+@contextlib.contextmanager
+def _dask_local(scheduler: str | None, jobs: int | None) -> Iterator[Executor | None]:
+    """A Dask cluster of ``jobs`` worker processes on this machine, tied to this process."""
     from distributed import Client, LocalCluster
 
     from hil.campaign.dask_worker import HilWorker
 
-    if kind == "dask":
-        if not scheduler:
-            raise ExecutorError("--executor dask needs --scheduler tcp://HOST:PORT")
-        try:
-            client = Client(scheduler, timeout=10)
-        except ValueError as exc:  # distributed's address parser
-            raise ExecutorError(
-                f"--scheduler {scheduler!r}: not an address ({exc}; allowed: tcp://HOST:PORT)"
-            ) from None
-        except (OSError, TimeoutError) as exc:
-            raise ExecutorError(f"no Dask scheduler at {scheduler}: {exc}") from None
-        try:
-            client.register_plugin(HilWorker())  # hil.campaign.dask_worker
-            yield client.get_executor(pure=False)
-        finally:
-            client.close()
-        return
-    if kind != "dask-local":
-        raise ExecutorError(f"executor {kind!r}: allowed {', '.join(EXECUTORS)}")
     cluster = LocalCluster(
         n_workers=jobs or 1,
         threads_per_worker=1,
@@ -95,3 +100,18 @@ def campaign_executor(
             client.close()
     finally:
         cluster.close()
+
+
+_EXECUTORS = {"local": _own_pool, "dask": _dask_cluster, "dask-local": _dask_local}
+
+
+@contextlib.contextmanager
+def campaign_executor(
+    kind: str, scheduler: str | None = None, jobs: int | None = None
+) -> Iterator[Executor | None]:
+    """The executor for ``kind`` (None: the runner's own local pool), closed afterwards."""
+    start = _EXECUTORS.get(kind)
+    if start is None:
+        raise ExecutorError(f"executor {kind!r}: allowed {', '.join(EXECUTORS)}")
+    with start(scheduler, jobs) as executor:
+        yield executor

@@ -168,11 +168,12 @@ def verdict(data: dict, validation: dict | None, ref_title: str) -> list[str]:
                     parts.append("")
                     continue
                 ok = abs(ours / thesis - 1.0) <= tol + 1e-12
-                kind = "fit" if f in fitted else "predicted"
-                counts[kind][0] += ok
-                counts[kind][1] += 1
+                is_fit = f in fitted
+                basis = counts["fit" if is_fit else "predicted"]
+                basis[0] += ok
+                basis[1] += 1
                 mark = "pass" if ok else "**fail**"
-                parts.append(f"x{ours / thesis:.2f} {mark}" + (" (fit)" if kind == "fit" else ""))
+                parts.append(f"x{ours / thesis:.2f} {mark}" + (" (fit)" if is_fit else ""))
             lines.append(f"| {_text(axis)} | {_text(c)} | " + " | ".join(parts) + " |")
     lines.append("")
     totals = []

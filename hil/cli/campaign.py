@@ -62,48 +62,54 @@ class _Display:
         self.progress: Progress | None = None
         self.task: Any = None  # rich's TaskID once the progress bar exists
 
-    def __call__(self, kind: str, info: dict) -> None:
-        if kind == "start":
-            self.total = info["total"]
-            if info["skipped"]:
-                self.console.print(f"resume: {info['skipped']} of {self.total} runs already done")
-            if self.console.is_terminal:
-                self.progress = Progress(
-                    SpinnerColumn(),
-                    TextColumn("run"),
-                    MofNCompleteColumn(),
-                    BarColumn(),
-                    TextColumn("{task.description}"),
-                    TimeElapsedColumn(),
-                    TextColumn("ETA"),
-                    TimeRemainingColumn(),
-                    console=self.console,
-                    transient=False,
-                )
-                self.progress.start()
-                self.task = self.progress.add_task(
-                    f"{self.jobs} in parallel" if self.jobs > 1 else "",
-                    total=self.total,
-                    completed=info["skipped"],
-                )
-        elif kind == "run":
-            if self.progress:
-                self.progress.update(self.task, description=info["run_id"])
-            else:
-                self.console.print(
-                    f"[{info['n']}/{info['total']}] running {info['run_id']}", highlight=False
-                )
-        elif kind == "done":
-            line = f"[{info['done']}/{info['total']}] {_row_line(info['row'])}"
-            if self.progress:
-                self.progress.update(
-                    self.task, completed=info["done"], description=f"last: {info['row']['run_id']}"
-                )
-                self.progress.console.print(line, highlight=False)
-            else:
-                self.console.print(line, highlight=False)
-        elif kind == "end":
-            self.stop()
+    def __call__(self, event: str, info: dict) -> None:
+        """The runner's events: start, run, done, end."""
+        getattr(self, f"_on_{event}")(info)
+
+    def _on_start(self, info: dict) -> None:
+        self.total = info["total"]
+        if info["skipped"]:
+            self.console.print(f"resume: {info['skipped']} of {self.total} runs already done")
+        if self.console.is_terminal:
+            self.progress = Progress(
+                SpinnerColumn(),
+                TextColumn("run"),
+                MofNCompleteColumn(),
+                BarColumn(),
+                TextColumn("{task.description}"),
+                TimeElapsedColumn(),
+                TextColumn("ETA"),
+                TimeRemainingColumn(),
+                console=self.console,
+                transient=False,
+            )
+            self.progress.start()
+            self.task = self.progress.add_task(
+                f"{self.jobs} in parallel" if self.jobs > 1 else "",
+                total=self.total,
+                completed=info["skipped"],
+            )
+
+    def _on_run(self, info: dict) -> None:
+        if self.progress:
+            self.progress.update(self.task, description=info["run_id"])
+        else:
+            self.console.print(
+                f"[{info['n']}/{info['total']}] running {info['run_id']}", highlight=False
+            )
+
+    def _on_done(self, info: dict) -> None:
+        line = f"[{info['done']}/{info['total']}] {_row_line(info['row'])}"
+        if self.progress:
+            self.progress.update(
+                self.task, completed=info["done"], description=f"last: {info['row']['run_id']}"
+            )
+            self.progress.console.print(line, highlight=False)
+        else:
+            self.console.print(line, highlight=False)
+
+    def _on_end(self, info: dict) -> None:
+        self.stop()
 
     def stop(self) -> None:
         if self.progress:

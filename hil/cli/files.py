@@ -46,98 +46,17 @@ def check(files, rig_path, as_json):
     simulated rig, which has none); an excess is reported and counts as a failure. A campaign
     is dry-run: its rig (or --rig), controllers, profiles and envelope, every run listed.
     """
-    from hil.config.rigfile import RigFile, load_rig
-
-    results: list[dict] = []
-    envelope: list = []  # the --rig file, loaded when a profile or fault plan needs it
-
-    def envelope_rig():
-        if not envelope:
-            try:
-                envelope.append(load_rig(rig_path or default_rig_path()))
-            except ConfigError as exc:
-                fail(str(exc), file=exc.path, problems=exc.problems)
-        return envelope[0]
-
+    rigs = _EnvelopeRig(rig_path)
     if rig_path is not None:
-        envelope_rig()  # a bad --rig is the command's error, before any file
+        rigs.get()  # a bad --rig is the command's error, before any file
+    results: list[dict] = []
     for path in files:
         r: dict = {"path": str(path), "kind": None, "ok": True, "what": "", "problems": []}
         results.append(r)
         try:
             data = read_toml(path)
-            kind = r["kind"] = _classify(data)
-            if kind == "rig":
-                spec = validate(RigFile, data, path)
-                r["what"] = f"{spec.kind} rig {spec.name!r}"
-            elif kind == "profile":
-                from hil.profiles.envelope import check_envelope
-                from hil.profiles.loader import load_profile
-
-                prof = load_profile(path)
-                prof.check_readable()  # reads its recording / draws its motion as a run would
-                erig = envelope_rig()
-                platform = erig.spec.platform
-                violations = check_envelope(prof, platform)
-                if violations:
-                    r["ok"] = False
-                    r["what"] = f"profile {prof.name!r} exceeds the motion platform of {erig.path}"
-                    r["problems"] = violations
-                else:
-                    where = (
-                        f" (inside {erig.path}'s envelope)"
-                        if platform
-                        else f" (no platform envelope checked: {erig.path} has no [platform])"
-                    )
-                    r["what"] = f"{prof.kind} profile {prof.name!r}{where}"
-                    r["envelope_checked"] = platform is not None
-            elif kind == "campaign":
-                from hil.campaign.spec import load_campaign
-
-                checked = load_campaign(path, rig_path)
-                r["what"] = (
-                    f"campaign {checked.campaign.name!r}, {len(checked.runs)} runs on "
-                    f"{checked.rig.path} ({checked.rig.spec.kind})"
-                )
-                r["runs"] = len(checked.runs)
-                notes = []
-                sweep = checked.campaign.sweep
-                if sweep is not None:
-                    n_rej = len(checked.rejected)
-                    notes.append(
-                        f"sweep: {sweep.samples} samples ({sweep.method}, seed {sweep.seed}) "
-                        f"of {len(sweep.parameter)} parameters; {n_rej} rejected"
-                    )
-                    notes += [
-                        f"rejected sample {k}: {why}"
-                        for k, why in list(checked.rejected.items())[:5]
-                    ]
-                    r["rejected_samples"] = n_rej
-                for name, violations in checked.envelope.items():
-                    notes.append(
-                        f"note: {name} exceeds the platform envelope (allowed by "
-                        f"allow_envelope): " + "; ".join(violations)
-                    )
-                r["notes"] = notes
-            elif kind == "faults":
-                from hil.config.faults import FaultPlan, check_rig_kind
-
-                plan = validate(FaultPlan, data, path)
-                if rig_path is not None:  # what that rig kind can inject
-                    check_rig_kind(plan, envelope_rig().spec.kind, path)
-                r["what"] = f"fault plan with {len(plan.faults)} faults"
-            else:
-                from hil.profiles.loader import PROFILE_KINDS
-
-                raise ConfigError(
-                    path,
-                    [
-                        "field `kind`: missing or unknown; a rig file has kind = "
-                        f"{' | '.join(repr(k) for k in RIG_KINDS.names())}, a profile kind = "
-                        f"{' | '.join(repr(k) for k in PROFILE_KINDS.names())}, a "
-                        "campaign [[group]], a fault plan [[faults]]"
-                    ],
-                )
+            r["kind"] = _classify(data)
+            _CHECKS[r["kind"]](path, data, r, rigs)
         except ConfigError as exc:
             r["ok"] = False
             r["problems"] = list(exc.problems)
@@ -149,6 +68,113 @@ def check(files, rig_path, as_json):
         click.echo(json.dumps({"ok": ok, "files": results}))
     if not ok:
         sys.exit(EXIT_BAD_INPUT)
+
+
+class _EnvelopeRig:
+    """The --rig file (default: the simulated rig), loaded when a profile or a fault plan needs
+    it; a bad one is the command's error."""
+
+    def __init__(self, path) -> None:
+        self.path, self._rig = path, None
+
+    def get(self):
+        if self._rig is None:
+            from hil.config.rigfile import load_rig
+
+            try:
+                self._rig = load_rig(self.path or default_rig_path())
+            except ConfigError as exc:
+                fail(str(exc), file=exc.path, problems=exc.problems)
+        return self._rig
+
+
+def _check_rig(path, data: dict, r: dict, rigs: _EnvelopeRig) -> None:
+    from hil.config.rigfile import RigFile
+
+    spec = validate(RigFile, data, path)
+    r["what"] = f"{spec.kind} rig {spec.name!r}"
+
+
+def _check_profile(path, data: dict, r: dict, rigs: _EnvelopeRig) -> None:
+    from hil.profiles.envelope import check_envelope
+    from hil.profiles.loader import load_profile
+
+    prof = load_profile(path)
+    prof.check_readable()  # reads its recording / draws its motion as a run would
+    erig = rigs.get()
+    platform = erig.spec.platform
+    violations = check_envelope(prof, platform)
+    if violations:
+        r["ok"] = False
+        r["what"] = f"profile {prof.name!r} exceeds the motion platform of {erig.path}"
+        r["problems"] = violations
+        return
+    where = (
+        f" (inside {erig.path}'s envelope)"
+        if platform
+        else f" (no platform envelope checked: {erig.path} has no [platform])"
+    )
+    r["what"] = f"{prof.kind} profile {prof.name!r}{where}"
+    r["envelope_checked"] = platform is not None
+
+
+def _check_campaign(path, data: dict, r: dict, rigs: _EnvelopeRig) -> None:
+    from hil.campaign.spec import load_campaign
+
+    checked = load_campaign(path, rigs.path)
+    r["what"] = (
+        f"campaign {checked.campaign.name!r}, {len(checked.runs)} runs on "
+        f"{checked.rig.path} ({checked.rig.spec.kind})"
+    )
+    r["runs"] = len(checked.runs)
+    notes = []
+    sweep = checked.campaign.sweep
+    if sweep is not None:
+        n_rej = len(checked.rejected)
+        notes.append(
+            f"sweep: {sweep.samples} samples ({sweep.method}, seed {sweep.seed}) "
+            f"of {len(sweep.parameter)} parameters; {n_rej} rejected"
+        )
+        notes += [f"rejected sample {k}: {why}" for k, why in list(checked.rejected.items())[:5]]
+        r["rejected_samples"] = n_rej
+    for name, violations in checked.envelope.items():
+        notes.append(
+            f"note: {name} exceeds the platform envelope (allowed by "
+            f"allow_envelope): " + "; ".join(violations)
+        )
+    r["notes"] = notes
+
+
+def _check_faults(path, data: dict, r: dict, rigs: _EnvelopeRig) -> None:
+    from hil.config.faults import FaultPlan, check_rig_kind
+
+    plan = validate(FaultPlan, data, path)
+    if rigs.path is not None:  # what that rig kind can inject
+        check_rig_kind(plan, rigs.get().spec.kind, path)
+    r["what"] = f"fault plan with {len(plan.faults)} faults"
+
+
+def _check_unknown(path, data: dict, r: dict, rigs: _EnvelopeRig) -> None:
+    from hil.profiles.loader import PROFILE_KINDS
+
+    raise ConfigError(
+        path,
+        [
+            "field `kind`: missing or unknown; a rig file has kind = "
+            f"{' | '.join(repr(k) for k in RIG_KINDS.names())}, a profile kind = "
+            f"{' | '.join(repr(k) for k in PROFILE_KINDS.names())}, a "
+            "campaign [[group]], a fault plan [[faults]]"
+        ],
+    )
+
+
+_CHECKS = {  # what _classify says a file is: how it is checked
+    "rig": _check_rig,
+    "profile": _check_profile,
+    "campaign": _check_campaign,
+    "faults": _check_faults,
+    "unknown": _check_unknown,
+}
 
 
 def _echo_check(r: dict) -> None:

@@ -318,6 +318,14 @@ class EstimatorSpec(StrictModel):
         | None
     ) = None
 
+    @property
+    def rate_only(self) -> bool:
+        """The gyro-only filter of 3.2.4 (no array acceleration in the measurement)."""
+        return _RATE_ONLY[self.kind]
+
+
+_RATE_ONLY = {"fused": False, "rate-only": True}  # EstimatorSpec.kind: measures the array?
+
 
 class ZeroingSpec(StrictModel):
     """Offset removal at the start of each run by averaging at rest (3.2.2, 4.2)."""

@@ -95,15 +95,15 @@ def load_model(model: type[M], path: Path | str) -> M:
 def _describe(model: type[pydantic.BaseModel], err: dict[str, Any]) -> str:
     loc = [str(part) for part in err["loc"]]
     field = ".".join(loc) if loc else "(top level)"
-    kind = err["type"]
+    error_type = err["type"]
     value = err.get("input")
-    if kind == "extra_forbidden":
+    if error_type == "extra_forbidden":
         parent = _field_model(model, err["loc"][:-1])
         allowed = ", ".join(sorted(parent.model_fields)) if parent else "see the documentation"
         return f"field `{field}`: unknown key (allowed keys: {allowed})"
-    if kind == "missing":
+    if error_type == "missing":
         return f"field `{field}`: missing (required)"
-    if kind == "value_error" and isinstance(value, dict):  # a cross-field rule of a table
+    if error_type == "value_error" and isinstance(value, dict):  # a cross-field rule of a table
         msg = err["msg"].removeprefix("Value error, ")
         return f"{msg}" if not loc else f"table `{field}`: {msg}"
     allowed = _allowed_range(model, err["loc"])

@@ -185,9 +185,7 @@ def kalman_ss(spec: RigFile, dt: float | None = None) -> control.StateSpace:
     """
     dt = dt or spec.loop.period_s
     est = spec.estimator
-    f = steady_state(
-        dt, est.q_jerk_deg, est.r_rate_dps2, est.r_accel_dps2, rate_only=est.kind == "rate-only"
-    )
+    f = steady_state(dt, est.q_jerk_deg, est.r_rate_dps2, est.r_accel_dps2, rate_only=est.rate_only)
     A, K = f.A, f.K
     if f.rate_only:
         K = np.hstack([K, np.zeros((3, 1))])

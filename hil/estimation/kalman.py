@@ -213,7 +213,7 @@ class FusedRateFilter:
             spec.q_jerk_deg,
             spec.r_rate_dps2,
             spec.r_accel_dps2,
-            rate_only=spec.kind == "rate-only",
+            rate_only=spec.rate_only,
         )
 
     def step(self, rate_meas: float, accel_meas: float, accel_valid: bool = True) -> None:
