@@ -78,7 +78,7 @@ class SimulatedRig(RigLifecycle):
         self.ground_truth = GroundTruth()
         self.seed = seed
         self._rng = np.random.default_rng(seed)
-        self._noise = np.zeros(15)
+        self._noise = np.zeros(gd.N_NOISE)
         acc = spec.accelerometers
         sensors = {s.name: s for s in acc.sensors}
         n = len(acc.channels)
@@ -119,7 +119,7 @@ class SimulatedRig(RigLifecycle):
         self._sub_accel = np.zeros((self._per_tick - 1, n))
         self._sub_gyro = np.zeros((self._per_tick - 1, 3))
         self._sub_status = np.zeros(self._per_tick - 1, dtype=np.int64)
-        self._sub_noise = np.zeros((self._per_tick - 1, 15))
+        self._sub_noise = np.zeros((self._per_tick - 1, gd.N_NOISE))
         self._iv_scratch = np.zeros_like(self.plant.iv)
         self._cpr_az = spec.axes.az.encoder_counts_per_rev
         self._cpr_el = spec.axes.el.encoder_counts_per_rev

@@ -33,10 +33,10 @@ from __future__ import annotations
 import math
 
 
-def delay_taps(ticks: float) -> tuple[int, float]:
-    """A delay of ``ticks`` as (n, f): (1 - f) x_{k-n} + f x_{k-n-1}; at least one tick (the
-    command of this tick acts on the plant at the next)."""
-    return max(1, int(ticks)), (ticks - int(ticks) if ticks >= 1 else 0.0)
+def delay_taps(ticks: float, at_least: int = 1) -> tuple[int, float]:
+    """A delay of ``ticks`` as (n, f): (1 - f) x_{k-n} + f x_{k-n-1}, n >= ``at_least`` (a
+    command delay is at least one tick: this tick's acts on the plant at the next)."""
+    return max(at_least, int(ticks)), (ticks - int(ticks) if ticks >= at_least else 0.0)
 
 
 class StandardController:
@@ -205,8 +205,7 @@ class CoulombFrictionFeedforward:
         self.k_gate = 1.0 - math.exp(-2.0 * math.pi * gate_hz * dt)
         self.step_w = dt / ramp_s if ramp_s > 0 else 1.0
         self.k_sign = 1.0 - math.exp(-2.0 * math.pi * sign_hz * dt)
-        ticks = align_s / dt
-        self.align_n, self.align_f = int(ticks), ticks - int(ticks)
+        self.align_n, self.align_f = delay_taps(align_s / dt, at_least=0)
         self.past_v = [0.0] * (self.align_n + 2)  # past_v[k]: the encoder rate k ticks ago
         self.k_slope = 1.0 - math.exp(-2.0 * math.pi * 0.25 * sign_hz * dt)
         self.level = self.base = self.weight = self.stage1 = self.stage2 = self.slope = 0.0

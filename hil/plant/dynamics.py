@@ -33,9 +33,26 @@ import numpy as np
 from numba import njit
 
 N_JOINTS = 4
-# history row: gyro-filtered body rate (3), body rate (3), body angular acceleration (3),
-# specific force at O in body axes (3), all of the elevation body E
+# history row (of the elevation body E): gyro-filtered body rate (3), body rate (3), body
+# angular acceleration (3), specific force at O in body axes (3)
+H_GYRO, H_RATE, H_ALPHA, H_FORCE = 0, 3, 6, 9
 HIST = 12
+# state vector (float64): time, joint angles q (4) and rates q' (4), the two bearings' stuck
+# flags, the two drives' lagged torques, the gyro filter (3)
+ST_T, ST_Q, ST_QD, ST_STUCK, ST_TM, ST_GYRO = 0, 1, 5, 9, 11, 13
+N_STATE = 16
+
+
+def _layout(*sizes: int) -> tuple[int, ...]:
+    """Start offsets of regions of ``sizes`` laid end to end, then the total."""
+    starts = [0]
+    for n in sizes:
+        starts.append(starts[-1] + n)
+    return tuple(starts)
+
+
+# advance()'s float64 work space, one region per working array (no allocation per call); a
+# region ends where the next begins. The kernels take these as compile-time constants.
 
 # parameter vector layout (float64), built by hil.plant.model.PlantParameters
 P_G, P_DT_DRIVE, P_COUPLED, P_GYRO_TAU = 0, 1, 2, 3
@@ -49,10 +66,28 @@ P_DT_STEP = 23  # substep length, s
 P_TAB_DT = 24  # sample interval of the tabulated base motion (0: none)
 P_ACCEL_TAU = 25  # accelerometer first-order lag (their bandwidth and the DAQ's input), s
 N_PARAMS = 26
-SCRATCH = 385  # float64 work space of advance()
+(
+    SC_INERTIA, SC_Q, SC_QD, SC_BM, SC_R_B, SC_W_B, SC_A_B, SC_A_O,  # bodies, joints, base
+    SC_M, SC_HB, SC_R, SC_U, SC_W, SC_A0, SC_C,  # mass matrix, bias, the chain's kinematics
+    SC_TAU, SC_RHS, SC_QDD, SC_ALPHA, SC_W_E, SC_FIXED, SC_RZ, SC_RY, SC_RZY,  # dynamics
+    SC_IW, SC_V, SC_ACOG, SC_T1, SC_T2, SC_IW_W, SC_IA, SC_IU, SC_RI, SC_RJ, SC_TMP,  # Newton-Euler
+    SC_SOL_A, SC_SOL_B,  # the constrained solve
+    SCRATCH,
+) = _layout(
+    36, 4, 4, 18, 9, 3, 3, 3,
+    16, 4, 36, 12, 12, 12, 12,
+    4, 4, 4, 3, 3, 4, 9, 9, 9,
+    36, 48, 3, 3, 3, 3, 3, 12, 9, 9, 3,
+    16, 4,
+)  # fmt: skip
 # integer vector: substeps, history head, gyro lag, accel lag, gyro axes (3)
 I_NSUB, I_HEAD, I_GLAG, I_ALAG, I_GAX = 0, 1, 2, 3, 4
-# sensor parameters: per channel [position (3), direction (3), scale, bias_v, offset_v]
+# sensor table, per accelerometer channel: [position (3), direction (3), scale, bias_v, offset_v]
+SE_POS, SE_DIR, SE_SCALE, SE_BIAS, SE_OFFSET = 0, 3, 6, 7, 8
+# noise row: one value per accelerometer channel, then the three gyros
+NOISE_GYRO = 12
+N_NOISE = NOISE_GYRO + 3
+# sensor parameters
 S_NOISE, S_RANGE, S_ADC_LSB, S_ADC_RANGE, S_GYRO_STD, S_GYRO_RANGE = 0, 1, 2, 3, 4, 5
 
 
@@ -368,7 +403,7 @@ def _solve_constrained(M, rhs, fixed, qdd, sol):
 def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
     """Integrate one tick of ``iv[I_NSUB]`` substeps; the history head moves in ``iv``.
 
-    state: [t, q(4), qd(4), stuck0, stuck2, Tm0, Tm2, gyro filter (3)] (16 values).
+    state: [t, q(4), qd(4), stuck0, stuck2, Tm0, Tm2, gyro filter (3)] (N_STATE values, ST_*).
     bodies: (4, 13) [mass, cog (3), inertia (9)] of Am, Al, E, Ea. base: (3, 6, K) amplitudes,
     angular frequencies and phases of the base DOFs; table: its tabulated part (see
     :func:`base_motion`). cmd: the DAC-quantized torques (2).
@@ -380,52 +415,52 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
     mass = bodies[:, 0]
     cog = bodies[:, 1:4]
     sc = scratch
-    inertia = sc[0:36].reshape((4, 3, 3))
+    inertia = sc[SC_INERTIA:SC_Q].reshape((4, 3, 3))
     for i in range(4):
         for a in range(3):
             for b in range(3):
                 inertia[i, a, b] = bodies[i, 4 + 3 * a + b]
     amp, omega, phase, t0, tab_dt = base[0], base[1], base[2], p[P_T0], p[P_TAB_DT]
     hist_head = iv[I_HEAD]
-    q = sc[36:40]
-    qd = sc[40:44]
-    q[:] = state[1:5]
-    qd[:] = state[5:9]
-    bm = sc[44:62].reshape((3, 6))
-    R_B = sc[62:71].reshape((3, 3))
-    w_B = sc[71:74]
-    a_B = sc[74:77]
-    a_O = sc[77:80]
-    M = sc[80:96].reshape((4, 4))
-    hb = sc[96:100]
-    R = sc[100:136].reshape((4, 3, 3))
-    u = sc[136:148].reshape((4, 3))
-    w = sc[148:160].reshape((4, 3))
-    a0 = sc[160:172].reshape((4, 3))
-    c = sc[172:184].reshape((4, 3))
-    tau = sc[184:188]
-    rhs = sc[188:192]
-    qdd = sc[192:196]
-    alpha = sc[196:199]
-    wE = sc[199:202]
-    fixed = sc[202:206]
-    Rz = sc[206:215].reshape((3, 3))
-    Ry = sc[215:224].reshape((3, 3))
-    Rzy = sc[224:233].reshape((3, 3))
+    q = sc[SC_Q:SC_QD]
+    qd = sc[SC_QD:SC_BM]
+    q[:] = state[ST_Q:ST_QD]
+    qd[:] = state[ST_QD:ST_STUCK]
+    bm = sc[SC_BM:SC_R_B].reshape((3, 6))
+    R_B = sc[SC_R_B:SC_W_B].reshape((3, 3))
+    w_B = sc[SC_W_B:SC_A_B]
+    a_B = sc[SC_A_B:SC_A_O]
+    a_O = sc[SC_A_O:SC_M]
+    M = sc[SC_M:SC_HB].reshape((4, 4))
+    hb = sc[SC_HB:SC_R]
+    R = sc[SC_R:SC_U].reshape((4, 3, 3))
+    u = sc[SC_U:SC_W].reshape((4, 3))
+    w = sc[SC_W:SC_A0].reshape((4, 3))
+    a0 = sc[SC_A0:SC_C].reshape((4, 3))
+    c = sc[SC_C:SC_TAU].reshape((4, 3))
+    tau = sc[SC_TAU:SC_RHS]
+    rhs = sc[SC_RHS:SC_QDD]
+    qdd = sc[SC_QDD:SC_ALPHA]
+    alpha = sc[SC_ALPHA:SC_W_E]
+    wE = sc[SC_W_E:SC_FIXED]
+    fixed = sc[SC_FIXED:SC_RZ]
+    Rz = sc[SC_RZ:SC_RY].reshape((3, 3))
+    Ry = sc[SC_RY:SC_RZY].reshape((3, 3))
+    Rzy = sc[SC_RZY:SC_IW].reshape((3, 3))
     ws = (
-        sc[233:269].reshape((4, 3, 3)),
-        sc[269:317].reshape((4, 4, 3)),
-        sc[317:320],
-        sc[320:323],
-        sc[323:326],
-        sc[326:329],
-        sc[329:332],
-        sc[332:344].reshape((4, 3)),
-        sc[344:353].reshape((3, 3)),
-        sc[353:362].reshape((3, 3)),
-        sc[362:365],
+        sc[SC_IW:SC_V].reshape((4, 3, 3)),
+        sc[SC_V:SC_ACOG].reshape((4, 4, 3)),
+        sc[SC_ACOG:SC_T1],
+        sc[SC_T1:SC_T2],
+        sc[SC_T2:SC_IW_W],
+        sc[SC_IW_W:SC_IA],
+        sc[SC_IA:SC_IU],
+        sc[SC_IU:SC_RI].reshape((4, 3)),
+        sc[SC_RI:SC_RJ].reshape((3, 3)),
+        sc[SC_RJ:SC_TMP].reshape((3, 3)),
+        sc[SC_TMP:SC_SOL_A],
     )
-    sol = (iv[8:12], sc[365:381].reshape((4, 4)), sc[381:385])
+    sol = (iv[8:12], sc[SC_SOL_A:SC_SOL_B].reshape((4, 4)), sc[SC_SOL_B:SCRATCH])
     g = p[P_G]
     # drive lag, exact over a substep of held command: the lag's state moves by kd of the way,
     # and the torque that acts during the substep is its mean, ka of the way (kd - ka -> 0 as
@@ -438,13 +473,13 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
     fc = (p[P_FC0], p[P_FC2])
     fs = (p[P_FS0], p[P_FS2])
     bearings = (0, 2)
-    t = state[0]
+    t = state[ST_T]
     for _ in range(n_sub):
         # drive: first-order lag on the commanded torque; tau[0], tau[2] the substep's mean
-        tau[0] = state[11] + (cmd[0] - state[11]) * km
-        tau[2] = state[12] + (cmd[1] - state[12]) * km
-        state[11] += (cmd[0] - state[11]) * kd
-        state[12] += (cmd[1] - state[12]) * kd
+        tau[0] = state[ST_TM] + (cmd[0] - state[ST_TM]) * km
+        tau[2] = state[ST_TM + 1] + (cmd[1] - state[ST_TM + 1]) * km
+        state[ST_TM] += (cmd[0] - state[ST_TM]) * kd
+        state[ST_TM + 1] += (cmd[1] - state[ST_TM + 1]) * kd
         # the base at the substep's midpoint (midpoint rule: second order in h for the carrier)
         base_motion(t + 0.5 * h, amp, omega, phase, t0, table, tab_dt, bm)
         _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy)
@@ -468,7 +503,7 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
         fr2 = 0.0
         for b in range(2):
             j = bearings[b]
-            fixed[j] = state[9 + b] > 0.5
+            fixed[j] = state[ST_STUCK + b] > 0.5
             if not fixed[j]:
                 f = -fc[b] if qd[j] > 0.0 else fc[b]
                 if b == 0:
@@ -484,13 +519,13 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
             changed = False
             for b in range(2):
                 j = bearings[b]
-                if fixed[j] and state[9 + b] > 0.5:
+                if fixed[j] and state[ST_STUCK + b] > 0.5:
                     # torque the bearing must hold: (M q'' + h - tau)_j
                     need = hb[j] - tau[j]
                     for k in range(4):
                         need += M[j, k] * qdd[k]
                     if abs(need) > fs[b]:
-                        state[9 + b] = 0.0
+                        state[ST_STUCK + b] = 0.0
                         fixed[j] = False
                         f = fc[b] if need > 0.0 else -fc[b]
                         if b == 0:
@@ -509,7 +544,7 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
             v_new = v_old + qdd[j] * h
             if (j == 0 or j == 2) and v_old != 0.0 and v_old * v_new <= 0.0:
                 v_new = 0.0
-                state[9 + (0 if j == 0 else 1)] = 1.0
+                state[ST_STUCK + (0 if j == 0 else 1)] = 1.0
             qd[j] = v_new
             q[j] += v_new * h
         t += h
@@ -529,13 +564,13 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
         row = hist[hist_head]
         for k in range(3):
             wb = RE[0, k] * wE[0] + RE[1, k] * wE[1] + RE[2, k] * wE[2]
-            state[13 + k] += (wb - state[13 + k]) * kg
-            row[k] = state[13 + k]
-            row[3 + k] = wb
+            state[ST_GYRO + k] += (wb - state[ST_GYRO + k]) * kg
+            row[H_GYRO + k] = state[ST_GYRO + k]
+            row[H_RATE + k] = wb
             ab = RE[0, k] * alpha[0] + RE[1, k] * alpha[1] + RE[2, k] * alpha[2]
             fb = RE[0, k] * a_O[0] + RE[1, k] * a_O[1] + RE[2, k] * (a_O[2] + g)
-            row[6 + k] = prev[6 + k] + (ab - prev[6 + k]) * ka
-            row[9 + k] = prev[9 + k] + (fb - prev[9 + k]) * ka
+            row[H_ALPHA + k] = prev[H_ALPHA + k] + (ab - prev[H_ALPHA + k]) * ka
+            row[H_FORCE + k] = prev[H_FORCE + k] + (fb - prev[H_FORCE + k]) * ka
         hist_head = (hist_head + 1) % hist.shape[0]
         # ground truth: inertial rates of the sensor body about the azimuth and elevation axes
         raz = wE[0] * u[0, 0] + wE[1] * u[0, 1] + wE[2] * u[0, 2]
@@ -544,9 +579,9 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
         truth[1] += 0.5 * (truth[3] + rel) * h
         truth[2] = raz
         truth[3] = rel
-    state[0] = t
-    state[1:5] = q
-    state[5:9] = qd
+    state[ST_T] = t
+    state[ST_Q:ST_QD] = q
+    state[ST_QD:ST_STUCK] = qd
     iv[I_HEAD] = hist_head
 
 
@@ -565,7 +600,7 @@ def read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps):
     gyro_std, gyro_range = sp[S_GYRO_STD], sp[S_GYRO_RANGE]
     gr = hist[(head - 1 - iv[I_GLAG]) % n_hist]
     for i in range(3):
-        v = gr[iv[I_GAX + i]] * 57.29577951308232 + gyro_std * noise[12 + i]
+        v = gr[H_GYRO + iv[I_GAX + i]] * 57.29577951308232 + gyro_std * noise[NOISE_GYRO + i]
         if v > gyro_range:
             v = gyro_range
             status |= 2
@@ -574,23 +609,24 @@ def read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps):
             status |= 2
         gyro_dps[i] = v
     ar = hist[(head - 1 - iv[I_ALAG]) % n_hist]
-    wx, wy, wz = ar[3], ar[4], ar[5]
-    ax, ay, az = ar[6], ar[7], ar[8]
+    wx, wy, wz = ar[H_RATE], ar[H_RATE + 1], ar[H_RATE + 2]
+    ax, ay, az = ar[H_ALPHA], ar[H_ALPHA + 1], ar[H_ALPHA + 2]
     noise_std, accel_range = sp[S_NOISE], sp[S_RANGE]
     adc_lsb, adc_range = sp[S_ADC_LSB], sp[S_ADC_RANGE]
     for ch in range(accel_v.shape[0]):
-        rx, ry, rz = sens[ch, 0], sens[ch, 1], sens[ch, 2]
+        rx, ry, rz = sens[ch, SE_POS], sens[ch, SE_POS + 1], sens[ch, SE_POS + 2]
         cx, cy, cz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
-        fx = ar[9] + (ay * rz - az * ry) + (wy * cz - wz * cy)
-        fy = ar[10] + (az * rx - ax * rz) + (wz * cx - wx * cz)
-        fz = ar[11] + (ax * ry - ay * rx) + (wx * cy - wy * cx)
-        f = sens[ch, 3] * fx + sens[ch, 4] * fy + sens[ch, 5] * fz
+        fx = ar[H_FORCE] + (ay * rz - az * ry) + (wy * cz - wz * cy)
+        fy = ar[H_FORCE + 1] + (az * rx - ax * rz) + (wz * cx - wx * cz)
+        fz = ar[H_FORCE + 2] + (ax * ry - ay * rx) + (wx * cy - wy * cx)
+        d = SE_DIR
+        f = sens[ch, d] * fx + sens[ch, d + 1] * fy + sens[ch, d + 2] * fz
         f += noise_std * noise[ch]
         if f > accel_range:
             f = accel_range
         elif f < -accel_range:
             f = -accel_range
-        v = sens[ch, 7] + sens[ch, 8] + sens[ch, 6] * f
+        v = sens[ch, SE_BIAS] + sens[ch, SE_OFFSET] + sens[ch, SE_SCALE] * f
         if adc_lsb > 0.0:
             if v > adc_range:
                 v = adc_range

@@ -159,35 +159,35 @@ class GimbalPlant:
         self.iv = np.zeros(12, dtype=np.int64)
         self.scratch = np.zeros(gd.SCRATCH)
         self.iv[gd.I_NSUB] = substeps
-        self.state = np.zeros(16)
-        self.state[1] = initial_rad[0]
-        self.state[3] = initial_rad[1]
-        self.state[9] = 1.0  # both bearings start stuck (at rest relative to the base)
-        self.state[10] = 1.0
+        self.state = np.zeros(gd.N_STATE)
+        self.state[gd.ST_Q] = initial_rad[0]  # azimuth bearing
+        self.state[gd.ST_Q + 2] = initial_rad[1]  # elevation bearing
+        self.state[gd.ST_STUCK : gd.ST_STUCK + 2] = 1.0  # both bearings start stuck (at rest)
         self.hist = np.zeros((history_len, gd.HIST))
         self.truth = np.zeros(4)
         self.cmd = np.zeros(2)
         # the history starts at the rest state: gravity on the sensors, nothing else
         g = params.p[gd.P_G]
-        self.hist[:, 11] = g * math.cos(initial_rad[1])
-        self.hist[:, 9] = -g * math.sin(initial_rad[1])
+        self.hist[:, gd.H_FORCE + 2] = g * math.cos(initial_rad[1])
+        self.hist[:, gd.H_FORCE] = -g * math.sin(initial_rad[1])
 
     @property
     def t(self) -> float:
-        return float(self.state[0])
+        return float(self.state[gd.ST_T])
 
     @property
     def q(self) -> np.ndarray:
         """[azimuth bearing, azimuth twist, elevation bearing, elevation twist], rad."""
-        return self.state[1:5]
+        return self.state[gd.ST_Q : gd.ST_QD]
 
     @property
     def qd(self) -> np.ndarray:
-        return self.state[5:9]
+        return self.state[gd.ST_QD : gd.ST_STUCK]
 
     @property
     def stuck(self) -> tuple[bool, bool]:
-        return bool(self.state[9] > 0.5), bool(self.state[10] > 0.5)
+        s = gd.ST_STUCK
+        return bool(self.state[s] > 0.5), bool(self.state[s + 1] > 0.5)
 
     def advance(self, tm_az: float, tm_el: float) -> None:
         """One tick with the motor torque commands held (N m, already DAC-quantized)."""
