@@ -79,33 +79,8 @@ class SimulatedRig(RigLifecycle):
         self.seed = seed
         self._rng = np.random.default_rng(seed)
         self._noise = np.zeros(gd.N_NOISE)
-        acc = spec.accelerometers
-        sensors = {s.name: s for s in acc.sensors}
-        n = len(acc.channels)
-        self._scale = np.array([c.scale_v_per_mps2 for c in acc.channels])
-        self._bias_v = np.array([c.bias_v for c in acc.channels])
-        # true offsets of this unit (what zeroing removes), drawn once from the seed
-        self._offset_v = self._rng.standard_normal(n) * pl.accel_offset_std_v
-        self._accel_range = g_to_mps2(acc.range_g)
-        self._sens = np.ascontiguousarray(
-            np.column_stack(
-                [
-                    np.array([sensors[c.sensor].position_m for c in acc.channels], float),
-                    np.array([sensors[c.sensor].direction(c.axis) for c in acc.channels], float),
-                    self._scale,
-                    self._bias_v,
-                    self._offset_v,
-                ]
-            )
-        )
-        sp = np.zeros(6)
-        sp[gd.S_NOISE] = self._channel_noise(spec)
-        sp[gd.S_RANGE] = self._accel_range
-        sp[gd.S_ADC_LSB] = 2 * pl.adc_range_v / 2**pl.adc_bits if pl.adc_bits else 0.0
-        sp[gd.S_ADC_RANGE] = pl.adc_range_v
-        sp[gd.S_GYRO_STD] = math.sqrt(pl.gyro_noise_var_dps2)
-        sp[gd.S_GYRO_RANGE] = spec.gyros.range_dps
-        self._sp = sp
+        n = len(spec.accelerometers.channels)
+        self._sens, self._sp = self._sensor_tables(spec)
         iv = self.plant.iv
         iv[gd.I_GLAG] = self._gyro_lag
         iv[gd.I_ALAG] = self._accel_lag
@@ -137,6 +112,38 @@ class SimulatedRig(RigLifecycle):
         self._stuck_value: dict[int, float] = {}
         self._frame_lost = False
         self._extra_torque = [0.0, 0.0]
+
+    def _sensor_tables(self, spec: RigFile) -> tuple[np.ndarray, np.ndarray]:
+        """The kernels' sensor table (per channel: position, direction, scale, bias, this unit's
+        true offset, drawn now from the seed) and sensor parameters (hil.plant.dynamics S_*)."""
+        pl = spec.plant
+        acc = spec.accelerometers
+        sensors = {s.name: s for s in acc.sensors}
+        n = len(acc.channels)
+        self._scale = np.array([c.scale_v_per_mps2 for c in acc.channels])
+        self._bias_v = np.array([c.bias_v for c in acc.channels])
+        # true offsets of this unit (what zeroing removes), drawn once from the seed
+        self._offset_v = self._rng.standard_normal(n) * pl.accel_offset_std_v
+        self._accel_range = g_to_mps2(acc.range_g)
+        sens = np.ascontiguousarray(
+            np.column_stack(
+                [
+                    np.array([sensors[c.sensor].position_m for c in acc.channels], float),
+                    np.array([sensors[c.sensor].direction(c.axis) for c in acc.channels], float),
+                    self._scale,
+                    self._bias_v,
+                    self._offset_v,
+                ]
+            )
+        )
+        sp = np.zeros(6)
+        sp[gd.S_NOISE] = self._channel_noise(spec)
+        sp[gd.S_RANGE] = self._accel_range
+        sp[gd.S_ADC_LSB] = 2 * pl.adc_range_v / 2**pl.adc_bits if pl.adc_bits else 0.0
+        sp[gd.S_ADC_RANGE] = pl.adc_range_v
+        sp[gd.S_GYRO_STD] = math.sqrt(pl.gyro_noise_var_dps2)
+        sp[gd.S_GYRO_RANGE] = spec.gyros.range_dps
+        return sens, sp
 
     @staticmethod
     def _channel_noise(spec: RigFile) -> float:

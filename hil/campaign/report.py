@@ -119,6 +119,66 @@ def ordering(data: dict) -> dict[float, bool]:
     return out
 
 
+def _axis_order(a: str) -> int:
+    return list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9
+
+
+def _verdict_rows(data: dict, freqs: list, tol: float, fitted: set, counts: dict) -> list[str]:
+    """The verdict table's rows: each cell's ratio to the thesis's, pass or fail (fits marked);
+    ``counts`` gets [passed, cells] of the predicted and the fitted cells."""
+    lines = []
+    for axis in sorted(data, key=_axis_order):
+        cells = data[axis]["cells"]
+        for c in _controllers(cells):
+            parts = []
+            for f in freqs:
+                ours, thesis, _n = cells.get((c, f), (None, None, 0))
+                if ours is None or not thesis:
+                    parts.append("")
+                    continue
+                ok = abs(ours / thesis - 1.0) <= tol + 1e-12
+                is_fit = f in fitted
+                basis = counts["fit" if is_fit else "predicted"]
+                basis[0] += ok
+                basis[1] += 1
+                mark = "pass" if ok else "**fail**"
+                parts.append(f"x{ours / thesis:.2f} {mark}" + (" (fit)" if is_fit else ""))
+            lines.append(f"| {_text(axis)} | {_text(c)} | " + " | ".join(parts) + " |")
+    return lines
+
+
+def _orderings(data: dict, freqs: list, lines: list[str]) -> list[str]:
+    """The thesis's ordering per axis and elevation below azimuth per frequency, as lines
+    (appended to ``lines``); returns their totals."""
+    totals = []
+    for axis in sorted(data, key=_axis_order):
+        order = ordering(data[axis])
+        if order:
+            text = ", ".join(f"{f:g} Hz {'pass' if ok else '**fail**'}" for f, ok in order.items())
+            lines.append(
+                f"- {AXIS_NAMES.get(axis, axis)}: the thesis's ordering sdf-lqr <= accel-loop < "
+                f"lte < standard: {text}."
+            )
+            totals.append(
+                f"the ordering holds at {sum(order.values())} of {len(order)} frequencies on {axis}"
+            )
+    if "az" in data and "el" in data:
+        below = {}
+        for f in freqs:
+            pairs = [
+                (data["el"]["cells"][(c, f)][0], data["az"]["cells"][(c, f)][0])
+                for c in _controllers(data["el"]["cells"])
+                if (c, f) in data["el"]["cells"] and (c, f) in data["az"]["cells"]
+            ]
+            if pairs:
+                below[f] = all(e < a for e, a in pairs)
+        if below:
+            text = ", ".join(f"{f:g} Hz {'pass' if ok else '**fail**'}" for f, ok in below.items())
+            lines.append(f"- Elevation below azimuth for every controller: {text}.")
+            totals.append(f"el < az at {sum(below.values())} of {len(below)}")
+    return totals
+
+
 def verdict(data: dict, validation: dict | None, ref_title: str) -> list[str]:
     """The verdict against the reference table: each cell within the tolerance or not (the
     calibrated columns marked as fits), the ordering per frequency and axis, elevation below
@@ -158,50 +218,9 @@ def verdict(data: dict, validation: dict | None, ref_title: str) -> list[str]:
         "|---|---|" + "---|" * len(freqs),
     ]
     counts = {"predicted": [0, 0], "fit": [0, 0]}
-    for axis in sorted(data, key=lambda a: list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9):
-        cells = data[axis]["cells"]
-        for c in _controllers(cells):
-            parts = []
-            for f in freqs:
-                ours, thesis, _n = cells.get((c, f), (None, None, 0))
-                if ours is None or not thesis:
-                    parts.append("")
-                    continue
-                ok = abs(ours / thesis - 1.0) <= tol + 1e-12
-                is_fit = f in fitted
-                basis = counts["fit" if is_fit else "predicted"]
-                basis[0] += ok
-                basis[1] += 1
-                mark = "pass" if ok else "**fail**"
-                parts.append(f"x{ours / thesis:.2f} {mark}" + (" (fit)" if is_fit else ""))
-            lines.append(f"| {_text(axis)} | {_text(c)} | " + " | ".join(parts) + " |")
+    lines += _verdict_rows(data, freqs, tol, fitted, counts)
     lines.append("")
-    totals = []
-    for axis in sorted(data, key=lambda a: list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9):
-        order = ordering(data[axis])
-        if order:
-            text = ", ".join(f"{f:g} Hz {'pass' if ok else '**fail**'}" for f, ok in order.items())
-            lines.append(
-                f"- {AXIS_NAMES.get(axis, axis)}: the thesis's ordering sdf-lqr <= accel-loop < "
-                f"lte < standard: {text}."
-            )
-            totals.append(
-                f"the ordering holds at {sum(order.values())} of {len(order)} frequencies on {axis}"
-            )
-    if "az" in data and "el" in data:
-        below = {}
-        for f in freqs:
-            pairs = [
-                (data["el"]["cells"][(c, f)][0], data["az"]["cells"][(c, f)][0])
-                for c in _controllers(data["el"]["cells"])
-                if (c, f) in data["el"]["cells"] and (c, f) in data["az"]["cells"]
-            ]
-            if pairs:
-                below[f] = all(e < a for e, a in pairs)
-        if below:
-            text = ", ".join(f"{f:g} Hz {'pass' if ok else '**fail**'}" for f, ok in below.items())
-            lines.append(f"- Elevation below azimuth for every controller: {text}.")
-            totals.append(f"el < az at {sum(below.values())} of {len(below)}")
+    totals = _orderings(data, freqs, lines)
     p, fit = counts["predicted"], counts["fit"]
     summary = []
     if fitted:
@@ -389,34 +408,57 @@ def write_report(out_dir: Path | str, fmt: str = "md", images_out: list | None =
     ]
     sweep = camp.get("sweep")
     if sweep:
-        from hil.campaign import robustness
-
-        res = robustness.analyse(rows, sweep.get("spec_urad"), sweep.get("parameter"))
-        lines += robustness.markdown(res, _text)
-        for name, cap, png in robustness.figures(res, sweep.get("spec_urad")):
-            images.append((name, cap, png))
-            lines += [f"![{name}](report/{name})", ""]
-        (out / "robustness.json").write_text(
-            json.dumps({k: v for k, v in res.items()}, indent=1) + "\n"
-        )
+        lines += _sweep_section(out, rows, sweep, images)
         data = {}  # the per-sample cells are the distribution above, not a thesis table
     if data and ref_title:
         lines += verdict(data, camp.get("validation"), ref_title)
-    if data:
-        lines += ["## Stabilization error (std, urad)", ""]
+    lines += _tables_section(data, ref_title, images)
+    lines += _incomplete_section(rows, bool(sweep))
+    if not sweep:  # a sweep's runs are its distribution, not traces
+        lines += _traces_section(out, rows, images)
+    lines += _identification_section(out, images)
+    images = _rendered(images)
+    if images_out is not None:
+        images_out.extend(name for name, _cap, _png in images)
+    if fmt == "md":
+        (out / "report").mkdir(exist_ok=True)
+        for name, _cap, png in images:
+            (out / "report" / name).write_bytes(png)
+        path = out / "report.md"
+        path.write_text("\n".join(lines) + "\n")
+        return path
+    path = out / "report.html"
+    path.write_text(_html(lines, {n: png for n, _c, png in images}))
+    return path
+
+
+def _sweep_section(out: Path, rows: list[dict], sweep: dict, images: list) -> list[str]:
+    """The robustness sweep's distribution, its figures, and robustness.json."""
+    from hil.campaign import robustness
+
+    res = robustness.analyse(rows, sweep.get("spec_urad"), sweep.get("parameter"))
+    lines = robustness.markdown(res, _text)
+    for name, cap, png in robustness.figures(res, sweep.get("spec_urad")):
+        images.append((name, cap, png))
+        lines += [f"![{name}](report/{name})", ""]
+    (out / "robustness.json").write_text(
+        json.dumps({k: v for k, v in res.items()}, indent=1) + "\n"
+    )
+    return lines
+
+
+def _tables_section(data: dict, ref_title: str | None, images: list) -> list[str]:
+    """Per axis: the error table against the reference, its verdicts and bar chart, and the
+    profiles outside the table."""
+    lines = ["## Stabilization error (std, urad)", ""] if data else []
     for axis in sorted(data, key=lambda a: list(AXIS_NAMES).index(a) if a in AXIS_NAMES else 9):
         a = data[axis]
         if a["cells"]:
             lines += _table_md(axis, a, ref_title)
             lines += [f"- {v}" for v in verdicts(axis, a)] + [""]
             name = f"bars-{axis}.png"
-            images.append(
-                (
-                    name,
-                    f"{AXIS_NAMES.get(axis, axis)}: error by controller and frequency",
-                    (bar_chart, (axis, a, ref_title)),
-                )
-            )
+            caption = f"{AXIS_NAMES.get(axis, axis)}: error by controller and frequency"
+            images.append((name, caption, (bar_chart, (axis, a, ref_title))))
             lines += [f"![{name}](report/{name})", ""]
         if a["other"]:
             lines += [
@@ -428,34 +470,38 @@ def write_report(out_dir: Path | str, fmt: str = "md", images_out: list | None =
             for (c, prof), v in sorted(a["other"].items()):
                 lines.append(f"| {_text(c)} | {_text(prof)} | {v:.1f} |")
             lines.append("")
+    return lines
+
+
+def _incomplete_section(rows: list[dict], sweep: bool) -> list[str]:
+    """The runs (a sweep's samples: the first 50) that did not run to the end."""
     bad = [r for r in rows if r["status"] != "ok"]
-    if bad and sweep:
-        lines += ["## Samples that did not run to the end", ""]
-        lines += [
-            f"- {_text(r['run_id'])}: {_text(r['status'])} - {_text(r.get('reason', ''))}"
-            for r in bad[:50]
-        ]
-        if len(bad) > 50:
-            lines.append(f"- ... and {len(bad) - 50} more (results.json / results.parquet)")
-        lines.append("")
-        bad = []
-    if bad:
-        lines += ["## Runs that did not complete", ""]
-        lines += [
-            f"- {_text(r['run_id'])}: {_text(r['status'])} - {_text(r.get('reason', ''))}"
-            for r in bad
-        ]
-        lines.append("")
-    if not sweep:
-        lines += [
-            "## Traces",
-            "",
-            f"{TRACE_S:g} seconds of stabilization error after the settling "
-            "time, per run (like the thesis's Figs 3.31-3.46).",
-            "",
-        ]
+    if not bad:
+        return []
+    title = "Samples that did not run to the end" if sweep else "Runs that did not complete"
+    shown = bad[:50] if sweep else bad
+    lines = [f"## {title}", ""]
+    lines += [
+        f"- {_text(r['run_id'])}: {_text(r['status'])} - {_text(r.get('reason', ''))}"
+        for r in shown
+    ]
+    if len(bad) > len(shown):
+        lines.append(f"- ... and {len(bad) - 50} more (results.json / results.parquet)")
+    lines.append("")
+    return lines
+
+
+def _traces_section(out: Path, rows: list[dict], images: list) -> list[str]:
+    """A figure of error traces per axis and controller, from the runs' own logs."""
+    lines = [
+        "## Traces",
+        "",
+        f"{TRACE_S:g} seconds of stabilization error after the settling "
+        "time, per run (like the thesis's Figs 3.31-3.46).",
+        "",
+    ]
     groups = defaultdict(list)
-    for r in rows if not sweep else []:  # a sweep's runs are its distribution, not traces
+    for r in rows:
         if r["status"] != "ok" or not isinstance(r.get("mcap"), str):
             continue
         log = out / r["mcap"]
@@ -476,25 +522,19 @@ def write_report(out_dir: Path | str, fmt: str = "md", images_out: list | None =
                 f"most {MAX_TRACES}); every run's figure is in results.json.",
                 "",
             ]
+    return lines
+
+
+def _identification_section(out: Path, images: list) -> list[str]:
+    """The identification figures a campaign folder holds (``identify/*.png``)."""
     ident = sorted((out / "identify").glob("*.png")) if (out / "identify").is_dir() else []
-    if ident:
-        lines += ["## Identification", ""]
-        for p in ident:
-            images.append((p.name, _text(p.stem), p.read_bytes()))
-            lines += [f"![{p.name}](report/{p.name})", ""]
-    images = _rendered(images)
-    if images_out is not None:
-        images_out.extend(name for name, _cap, _png in images)
-    if fmt == "md":
-        (out / "report").mkdir(exist_ok=True)
-        for name, _cap, png in images:
-            (out / "report" / name).write_bytes(png)
-        path = out / "report.md"
-        path.write_text("\n".join(lines) + "\n")
-        return path
-    path = out / "report.html"
-    path.write_text(_html(lines, {n: png for n, _c, png in images}))
-    return path
+    if not ident:
+        return []
+    lines = ["## Identification", ""]
+    for p in ident:
+        images.append((p.name, _text(p.stem), p.read_bytes()))
+        lines += [f"![{p.name}](report/{p.name})", ""]
+    return lines
 
 
 def _draw(job) -> bytes:

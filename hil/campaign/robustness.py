@@ -96,62 +96,85 @@ def analyse(rows: list[dict], spec_urad, sweep_parameters=None) -> dict:
     """Statistics per (axis, controller, profile), the worst samples and the sensitivities;
     percentiles and sensitivities only with MIN_SAMPLES finished samples or more, and every
     sample above UNSTABLE_TIMES_MEDIAN x its group's median flagged."""
-    from scipy import stats
-
     params = parameters(rows)
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for r in rows:
         groups[(r["axis"], r["controller"], r["profile"])].append(r)
-    out = []
-    for (axis, ctl, prof), rs in sorted(
-        groups.items(), key=lambda kv: (kv[0][0], kv[0][2], _order(kv[0][1]))
-    ):
-        ok = [r for r in rs if r["status"] == "ok" and r.get("stabilization_std_urad") is not None]
-        v = np.array([r["stabilization_std_urad"] for r in ok], float)
-        g: dict = {
-            "axis": axis,
-            "controller": ctl,
-            "profile": prof,
-            "samples": len(rs),
-            "ok": len(ok),
-            "rejected": sum(r["status"] == "rejected" for r in rs),
-            "failed": sum(r["status"] not in ("ok", "rejected") for r in rs),
+    out = [
+        _group(axis, ctl, prof, rs, params, spec_urad)
+        for (axis, ctl, prof), rs in sorted(
+            groups.items(), key=lambda kv: (kv[0][0], kv[0][2], _order(kv[0][1]))
+        )
+    ]
+    return {
+        "parameters": params,
+        "units": parameter_units(sweep_parameters),
+        "spec_urad": spec_urad,
+        "groups": out,
+        "worst": _worst(rows, out, params),
+        "min_samples": MIN_SAMPLES,
+    }
+
+
+def _group(axis: str, ctl: str, prof: str, rs: list[dict], params, spec_urad) -> dict:
+    """One (axis, controller, profile) group's statistics, yield and sensitivities."""
+    ok = [r for r in rs if r["status"] == "ok" and r.get("stabilization_std_urad") is not None]
+    v = np.array([r["stabilization_std_urad"] for r in ok], float)
+    g: dict = {
+        "axis": axis,
+        "controller": ctl,
+        "profile": prof,
+        "samples": len(rs),
+        "ok": len(ok),
+        "rejected": sum(r["status"] == "rejected" for r in rs),
+        "failed": sum(r["status"] not in ("ok", "rejected") for r in rs),
+    }
+    g["few_samples"] = len(v) < MIN_SAMPLES
+    if len(v):
+        median = float(np.median(v))
+        g |= {
+            "median_urad": median,
+            "p5_urad": None if g["few_samples"] else float(np.percentile(v, 5)),
+            "p95_urad": None if g["few_samples"] else float(np.percentile(v, 95)),
+            "worst_urad": float(v.max()),
+            "worst_sample": ok[int(v.argmax())].get("sample"),
+            "likely_unstable": [
+                ok[i].get("sample") for i in np.flatnonzero(v > UNSTABLE_TIMES_MEDIAN * median)
+            ],
         }
-        g["few_samples"] = len(v) < MIN_SAMPLES
-        if len(v):
-            median = float(np.median(v))
-            g |= {
-                "median_urad": median,
-                "p5_urad": None if g["few_samples"] else float(np.percentile(v, 5)),
-                "p95_urad": None if g["few_samples"] else float(np.percentile(v, 95)),
-                "worst_urad": float(v.max()),
-                "worst_sample": ok[int(v.argmax())].get("sample"),
-                "likely_unstable": [
-                    ok[i].get("sample") for i in np.flatnonzero(v > UNSTABLE_TIMES_MEDIAN * median)
-                ],
-            }
-            spec = spec_for(spec_urad, axis, prof)
-            if spec is not None:
-                # a failed run (a safety stop: the loop went unstable) does not meet the spec
-                g["spec_urad"] = spec
-                g["yield"] = float((v <= spec).sum() / max(1, len(ok) + g["failed"]))
-        sens = {}
-        for p in params:
-            x = [r.get(f"draw.{p}") for r in ok]
-            numeric = all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in x)
-            if len(v) >= MIN_SAMPLES and numeric and np.ptp(np.array(x, float)) > 0:
-                rho, pval = stats.spearmanr(x, v)
-                if not math.isnan(rho):
-                    sens[p] = {"rho": float(rho), "p": float(pval)}
-        g["sensitivity"] = sens
-        if sens:
-            top = max(sens, key=lambda k: abs(sens[k]["rho"]))
-            g["most_sensitive_to"] = top
-        g["values_urad"] = v.tolist()
-        out.append(g)
+        spec = spec_for(spec_urad, axis, prof)
+        if spec is not None:
+            # a failed run (a safety stop: the loop went unstable) does not meet the spec
+            g["spec_urad"] = spec
+            g["yield"] = float((v <= spec).sum() / max(1, len(ok) + g["failed"]))
+    sens = _sensitivities(ok, v, params)
+    g["sensitivity"] = sens
+    if sens:
+        g["most_sensitive_to"] = max(sens, key=lambda k: abs(sens[k]["rho"]))
+    g["values_urad"] = v.tolist()
+    return g
+
+
+def _sensitivities(ok: list[dict], v: np.ndarray, params) -> dict:
+    """Spearman's rho (and its p) of the error against each numeric swept parameter."""
+    from scipy import stats
+
+    sens = {}
+    for p in params:
+        x = [r.get(f"draw.{p}") for r in ok]
+        numeric = all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in x)
+        if len(v) >= MIN_SAMPLES and numeric and np.ptp(np.array(x, float)) > 0:
+            rho, pval = stats.spearmanr(x, v)
+            if not math.isnan(rho):
+                sens[p] = {"rho": float(rho), "p": float(pval)}
+    return sens
+
+
+def _worst(rows: list[dict], groups: list[dict], params) -> dict:
+    """Per axis the ten samples furthest above their group's median."""
     worst = {}
-    medians = {(g["axis"], g["controller"], g["profile"]): g.get("median_urad") for g in out}
-    for axis in sorted({g["axis"] for g in out}):
+    medians = {(g["axis"], g["controller"], g["profile"]): g.get("median_urad") for g in groups}
+    for axis in sorted({g["axis"] for g in groups}):
         cand = []
         for r in rows:
             m = medians.get((r["axis"], r["controller"], r["profile"]))
@@ -171,14 +194,7 @@ def analyse(rows: list[dict], spec_urad, sweep_parameters=None) -> dict:
             }
             for ratio, r in cand[:10]
         ]
-    return {
-        "parameters": params,
-        "units": parameter_units(sweep_parameters),
-        "spec_urad": spec_urad,
-        "groups": out,
-        "worst": worst,
-        "min_samples": MIN_SAMPLES,
-    }
+    return worst
 
 
 def _f(v) -> str:
@@ -237,7 +253,15 @@ def markdown(res: dict, text) -> list[str]:
             + f" {len(g.get('likely_unstable', [])) or '-'} |"
             + f" {sens} |"
         )
-    lines += [
+    lines += _sensitivity_md(res, text, head)
+    lines += _worst_md(res, text, head)
+    return lines
+
+
+def _sensitivity_md(res: dict, text, head) -> list[str]:
+    """The sensitivity table: each group's rank correlation with each parameter."""
+    params = res["parameters"]
+    lines = [
         "",
         "### Sensitivity (Spearman's rank correlation of the error with each parameter)",
         "",
@@ -260,6 +284,13 @@ def markdown(res: dict, text) -> list[str]:
             + " |"
         )
     lines.append("")
+    return lines
+
+
+def _worst_md(res: dict, text, head) -> list[str]:
+    """Per axis the ten worst samples and their draws."""
+    params = res["parameters"]
+    lines: list[str] = []
     for axis, worst in res["worst"].items():
         if not worst:
             continue

@@ -94,8 +94,6 @@ def execute_run(
     relative to ``out_dir`` when it lies there, else absolute."""
     from hil.campaign.sweep import overridden_rig
     from hil.profiles.loader import find_profile
-    from hil.config.rigfile import LoadedRig, load_rig
-    from hil.config.validation import validate
     from hil.loop.run import RunRequest, run_test
     from hil.loop.scheduler import LoopFault
 
@@ -110,27 +108,8 @@ def execute_run(
         if full:
             mcap.parent.mkdir(parents=True, exist_ok=True)
         profile = find_profile(run.profile)
-        summary = profile.summary()
-        row |= {
-            "profile_kind": summary["kind"],
-            "motion": summary["motion"],
-            "frequency_hz": summary["frequency_hz"],
-            "amplitude_pp_deg": summary["amplitude_pp"]
-            if summary["amplitude_unit"] == "deg"
-            else None,
-        }
-        if rig_text is None:
-            rig = load_rig(run.rig_path)
-        else:
-            import tomllib
-
-            from hil.config.rigfile import RigFile
-
-            rig = LoadedRig(
-                Path(run.rig_path),
-                validate(RigFile, tomllib.loads(rig_text), run.rig_path),
-                rig_text,
-            )
+        row |= _profile_fields(profile.summary())
+        rig = _campaign_rig(run, rig_text)
         if run.overrides:
             rig = overridden_rig(rig, run.overrides)
         req = RunRequest(
@@ -147,17 +126,7 @@ def execute_run(
             # a grid's report draws each run's trace; a sweep's draws distributions
             report_trace_s=REPORT_TRACE_S if run.sample is None else 0.0,
         )
-        result = run_test(req)
-        row |= {
-            "stabilization_std_urad": result.stabilization_std_urad,
-            "gyro_integral_std_urad": result.gyro_integral_std_urad,
-            "true_angle_std_urad": result.true_angle_std_urad,
-            "realtime_factor": result.realtime_factor,
-            "events": result.events,
-            "status": "ok",
-        }
-        if "error_trace" in result.extra:
-            row["error_trace"] = result.extra["error_trace"]
+        row |= _result_fields(run_test(req))
     except LoopFault as exc:
         if hil_stop.requested():
             row |= {"status": "aborted", "reason": f"{exc.reason}; outputs at 0 V"}
@@ -173,6 +142,45 @@ def execute_run(
         row["mcap"] = None  # stopped before its log was opened (or a setup error)
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _profile_fields(summary: dict) -> dict:
+    """A row's profile columns from the profile's summary."""
+    return {
+        "profile_kind": summary["kind"],
+        "motion": summary["motion"],
+        "frequency_hz": summary["frequency_hz"],
+        "amplitude_pp_deg": summary["amplitude_pp"] if summary["amplitude_unit"] == "deg" else None,
+    }
+
+
+def _campaign_rig(run: CampaignRun, rig_text: str | None):
+    """The campaign's rig: its file, or the text the client read (remote workers)."""
+    from hil.config.rigfile import LoadedRig, RigFile, load_rig
+    from hil.config.validation import validate
+
+    if rig_text is None:
+        return load_rig(run.rig_path)
+    import tomllib
+
+    return LoadedRig(
+        Path(run.rig_path), validate(RigFile, tomllib.loads(rig_text), run.rig_path), rig_text
+    )
+
+
+def _result_fields(result) -> dict:
+    """A finished run's row columns (its figures, events and trace), status ok."""
+    fields = {
+        "stabilization_std_urad": result.stabilization_std_urad,
+        "gyro_integral_std_urad": result.gyro_integral_std_urad,
+        "true_angle_std_urad": result.true_angle_std_urad,
+        "realtime_factor": result.realtime_factor,
+        "events": result.events,
+        "status": "ok",
+    }
+    if "error_trace" in result.extra:
+        fields["error_trace"] = result.extra["error_trace"]
+    return fields
 
 
 def _log_name(mcap: Path, out: Path) -> str:

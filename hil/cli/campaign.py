@@ -181,43 +181,10 @@ def campaign_cmd(
     out = out_dir or runs_dir() / checked.campaign.name / time.strftime("%Y%m%d-%H%M%S")
     if resume:  # the folder must be this campaign's, and readable, before anything starts
         ResultStore(out, checked).load_previous()
-    kind = rig_kind(checked.rig.spec.kind)
-    bench = kind.hardware  # real hardware: one run at a time, confirmed
-    if bench and executor != "local":
-        fail(
-            f"--executor {executor}: a {kind.name} rig's runs go one at a time on this machine "
-            "(allowed: --executor local)"
-        )
-    if not kind.dask and executor.startswith("dask"):
-        fail(
-            f"--executor {executor}: a {kind.name} rig cannot run on Dask workers "
-            "(allowed: --executor local)"
-        )
-    if executor == "dask" and not scheduler:
-        fail("--executor dask needs --scheduler tcp://HOST:PORT")
-    if scheduler and executor != "dask":
-        fail("--scheduler is for --executor dask")
+    bench = _check_executor(checked, executor, scheduler)  # hardware: one run at a time
     jobs = 1 if bench else (jobs or default_jobs())
     console = Console(stderr=True)
-    console.print(
-        f"campaign {checked.campaign.name!r}: {len(checked.runs)} runs on "
-        f"{checked.rig.path} ({checked.rig.spec.kind}), "
-        + (f"{jobs} at a time" if executor != "dask" else f"on the Dask cluster {scheduler}")
-        + f" -> {out}",
-        highlight=False,
-    )
-    if checked.rejected:
-        console.print(
-            f"sweep: {len(checked.rejected)} of {checked.campaign.sweep.samples} samples "
-            "rejected (a field outside its allowed range; recorded, not run)",
-            highlight=False,
-        )
-    for name, violations in checked.envelope.items():
-        console.print(
-            f"note: {name} exceeds the platform envelope (allow_envelope): "
-            + "; ".join(violations),
-            highlight=False,
-        )
+    _announce(console, checked, jobs, executor, scheduler, out)
 
     def confirm(run) -> bool:
         if yes:
@@ -239,7 +206,6 @@ def campaign_cmd(
         ensure_compiled(lambda line: console.print(line, highlight=False))
     display = _Display(console, jobs)
     t0 = time.perf_counter()
-    code = 0
     try:
         with campaign_executor(executor, scheduler, jobs) as pool:
             rows = run_campaign(
@@ -268,7 +234,56 @@ def campaign_cmd(
         sys.exit(EXIT_INTERRUPTED)
     finally:
         display.stop()
-    wall = time.perf_counter() - t0
+    _finish(rows, time.perf_counter() - t0, out, executor, make_report, as_json)
+
+
+def _check_executor(checked, executor: str, scheduler: str | None) -> bool:
+    """Whether the campaign's rig is hardware (a run at a time, confirmed); exit 2 for an
+    executor its kind cannot use or a scheduler without Dask."""
+    kind = rig_kind(checked.rig.spec.kind)
+    if kind.hardware and executor != "local":
+        fail(
+            f"--executor {executor}: a {kind.name} rig's runs go one at a time on this machine "
+            "(allowed: --executor local)"
+        )
+    if not kind.dask and executor.startswith("dask"):
+        fail(
+            f"--executor {executor}: a {kind.name} rig cannot run on Dask workers "
+            "(allowed: --executor local)"
+        )
+    if executor == "dask" and not scheduler:
+        fail("--executor dask needs --scheduler tcp://HOST:PORT")
+    if scheduler and executor != "dask":
+        fail("--scheduler is for --executor dask")
+    return kind.hardware
+
+
+def _announce(console: Console, checked, jobs: int, executor: str, scheduler, out) -> None:
+    """What is about to run, where, and what the checks noted (stderr)."""
+    console.print(
+        f"campaign {checked.campaign.name!r}: {len(checked.runs)} runs on "
+        f"{checked.rig.path} ({checked.rig.spec.kind}), "
+        + (f"{jobs} at a time" if executor != "dask" else f"on the Dask cluster {scheduler}")
+        + f" -> {out}",
+        highlight=False,
+    )
+    if checked.rejected:
+        console.print(
+            f"sweep: {len(checked.rejected)} of {checked.campaign.sweep.samples} samples "
+            "rejected (a field outside its allowed range; recorded, not run)",
+            highlight=False,
+        )
+    for name, violations in checked.envelope.items():
+        console.print(
+            f"note: {name} exceeds the platform envelope (allow_envelope): "
+            + "; ".join(violations),
+            highlight=False,
+        )
+
+
+def _finish(rows, wall: float, out, executor: str, make_report: bool, as_json: bool) -> None:
+    """The summary (and the report), then exit 0, or 3 when a run failed or was aborted."""
+    code = 0
     summary = rows_summary(rows) | {"wall_s": wall, "out": str(out), "executor": executor}
     if summary["failed"] or summary["aborted"]:
         code = EXIT_RUN_FAILED

@@ -85,17 +85,9 @@ def design(
         _band(rig_path, axis, controller, int(samples), int(seed), as_json)
         return
 
+    from hil.control.calibration import calibrated
     from hil.control.loop_model import design_report, plot_design
-    from hil.config.controllers import missing_table
-    from hil.control.design_space import design_table, designable
-    from hil.control.tuning import (
-        NoDesignError,
-        changed_fields,
-        tune as tune_one,
-        write_rig,
-    )
-
-    from hil.control.calibration import calibrate as calibrate_one, calibrated
+    from hil.control.tuning import write_rig
 
     if tune and calibrate is not None:
         fail("hil design: --tune or --calibrate, not both")
@@ -105,81 +97,103 @@ def design(
         fail(f"hil design --calibrate: {controller!r} is not one of {', '.join(calibrated())}")
     rig = rig_or_exit(rig_path)
     axes = (axis,) if axis else ("az", "el")
-    spec = rig.spec
+    names = [controller] if controller else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # python-control's notes on near-cancelling modes
         try:
-            names = [controller] if controller else None
-            tuned = []  # (table, axis, what tune reports)
-            kept = []  # (axis, controller, why): no design within the margins, gains kept
-            updates = []  # (table, axis, the table fields the tuning changed): what --write writes
+            designs = _Designs(rig.spec, controller)
             if tune or calibrate is not None:
-                what = "--tune" if tune else f"--calibrate {calibrate:g}"
-                jobs = [
-                    (a, n)
-                    for a in axes
-                    for n in names or (designable() if tune else calibrated())
-                    if not missing_table(spec, n)
-                ]
-                with working(f"hil design {what}", len(jobs)) as done:
-                    for ax, name in jobs:
-                        table = design_table(name)
-
-                        def evaluated(n: int, ax=ax, name=name) -> None:
-                            done.say(f"{ax} {name}, {n} loop-model evaluations")
-
-                        evaluated(0)
-                        try:
-                            if tune:
-                                result, new_spec = tune_one(
-                                    spec, ax, name, pm, gm, evaluations, progress=evaluated
-                                )
-                            else:
-                                result, new_spec = calibrate_one(
-                                    spec,
-                                    ax,
-                                    name,
-                                    calibrate,
-                                    max_evaluations=evaluations,
-                                    progress=evaluated,
-                                )
-                        except NoDesignError as exc:
-                            if controller:  # the one asked for: that is the answer
-                                raise
-                            kept.append((ax, name, str(exc)))  # the others are still tuned
-                            done()
-                            continue
-                        tuned.append((table, ax, result))
-                        updates.append((table, ax, changed_fields(spec, new_spec, table, ax)))
-                        spec = new_spec
-                        done()
+                designs.run(axes, names, tune, calibrate, pm, gm, evaluations)
             with working("hil design: margins and predicted errors") as done:
                 rows = design_report(
-                    spec, axes, names, progress=lambda ax, name: done.say(f"{ax} {name}")
+                    designs.spec, axes, names, progress=lambda ax, name: done.say(f"{ax} {name}")
                 )
-            for r in rows:
-                r["tuned"] = next(
-                    (
-                        v
-                        for t, a, v in tuned
-                        if a == r["axis"] and t == design_table(r["controller"])
-                    ),
-                    None,
-                )
-                why = next((w for a, n, w in kept if (a, n) == (r["axis"], r["controller"])), None)
-                if why:
-                    r["not_tuned"] = why + " (the rig file's gains kept)"
+            designs.annotate(rows)
         except ValueError as exc:
             fail(f"hil design: {rig.path}: {exc}")
-        for _a, _n, why in kept:
+        for _a, _n, why in designs.kept:
             click.echo(f"hil design: not tuned, gains kept: {why}", err=True)
         if write_path is not None:
-            write_rig(rig.text, updates, write_path)
+            write_rig(rig.text, designs.updates, write_path)
         if plot_dir is not None:
             plot_design(rig.spec, rows, plot_dir)
     if as_json:
         click.echo(json.dumps(rows))
         return
+    _print_design(rows)
+    if plot_dir is not None:
+        click.echo(f"plots in {plot_dir}/")
+
+
+class _Designs:
+    """``--tune`` / ``--calibrate`` over axes x controllers: the rig file as each design leaves
+    it, what each reported, the designs not found (gains kept) and what ``--write`` writes."""
+
+    def __init__(self, spec, controller: str | None) -> None:
+        self.spec, self.controller = spec, controller
+        self.tuned: list = []  # (table, axis, what tune reports)
+        self.kept: list = []  # (axis, controller, why): no design within the margins
+        self.updates: list = []  # (table, axis, the table fields the tuning changed)
+
+    def run(self, axes, names, tune: bool, calibrate, pm, gm, evaluations) -> None:
+        from hil.config.controllers import missing_table
+        from hil.control.calibration import calibrated
+        from hil.control.design_space import designable
+
+        what = "--tune" if tune else f"--calibrate {calibrate:g}"
+        jobs = [
+            (a, n)
+            for a in axes
+            for n in names or (designable() if tune else calibrated())
+            if not missing_table(self.spec, n)
+        ]
+        with working(f"hil design {what}", len(jobs)) as done:
+            for ax, name in jobs:
+                self._one(ax, name, tune, calibrate, pm, gm, evaluations, done)
+                done()
+
+    def _one(self, ax, name, tune: bool, calibrate, pm, gm, evaluations, done) -> None:
+        from hil.control.calibration import calibrate as calibrate_one
+        from hil.control.design_space import design_table
+        from hil.control.tuning import NoDesignError, changed_fields, tune as tune_one
+
+        def evaluated(n: int) -> None:
+            done.say(f"{ax} {name}, {n} loop-model evaluations")
+
+        evaluated(0)
+        try:
+            if tune:
+                result, new_spec = tune_one(
+                    self.spec, ax, name, pm, gm, evaluations, progress=evaluated
+                )
+            else:
+                result, new_spec = calibrate_one(
+                    self.spec, ax, name, calibrate, max_evaluations=evaluations, progress=evaluated
+                )
+        except NoDesignError as exc:
+            if self.controller:  # the one asked for: that is the answer
+                raise
+            self.kept.append((ax, name, str(exc)))  # the others are still tuned
+            return
+        table = design_table(name)
+        assert table is not None, name  # it has a design space: tune / calibrate ran
+        self.tuned.append((table, ax, result))
+        self.updates.append((table, ax, changed_fields(self.spec, new_spec, table, ax)))
+        self.spec = new_spec
+
+    def annotate(self, rows: list[dict]) -> None:
+        """Each report row's ``tuned`` result (None: not tuned) and ``not_tuned`` reason."""
+        from hil.control.design_space import design_table
+
+        for r in rows:
+            table = design_table(r["controller"])
+            r["tuned"] = next((v for t, a, v in self.tuned if a == r["axis"] and t == table), None)
+            why = next((w for a, n, w in self.kept if (a, n) == (r["axis"], r["controller"])), None)
+            if why:
+                r["not_tuned"] = why + " (the rig file's gains kept)"
+
+
+def _print_design(rows: list[dict]) -> None:
     click.echo(
         f"{'axis':<4} {'controller':<11} {'stable':<6} {'PM deg':>7} {'GM dB':>6} "
         f"{'fc Hz':>6}   {'thesis PM / GM':<15} friction error, urad (0.5/1/2/5/10 Hz)"
@@ -193,8 +207,6 @@ def design(
             f"{r['phase_margin_deg']:>7.1f} {r['gain_margin_db']:>6.2f} "
             f"{r['crossover_hz']:>6.1f}   {thesis:<15} {pred_text}"
         )
-    if plot_dir is not None:
-        click.echo(f"plots in {plot_dir}/")
 
 
 def _band(rig_path, axis, controller, samples: int, seed: int, as_json: bool) -> None:

@@ -119,6 +119,11 @@ def run(
     if as_json:
         click.echo(json.dumps(result.as_dict()))
         return
+    _print_result(result, realtime)
+
+
+def _print_result(result, realtime: bool) -> None:
+    """The run's figures, one per line (what --json prints as one object)."""
     click.echo(
         f"axis {result.axis}, controller {result.controller}, profile {result.profile}, "
         f"seed {result.seed}"

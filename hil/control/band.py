@@ -101,8 +101,6 @@ def band(
     """
     from scipy.stats import qmc
 
-    from hil.control.loop_model import closed_loop_poles
-
     pm, gm = THESIS_MARGINS[(axis, controller)]
     window = (pm, gm, pm_tol, gm_tol)
     space = space_of(controller)
@@ -117,8 +115,21 @@ def band(
     # the rig file's own design first: it is often inside the window already
     first = np.clip((np.log([start[k] for k in shape]) - lo) / (hi - lo), 0.0, 1.0)
 
+    keep = _keeper(spec, axis, controller, space, start, gains, window, out, progress)
+    # the global phase: the rig file's design, then the Sobol' points
+    for u in np.vstack([first, points]):
+        out.samples += 1
+        keep(dict(zip(shape, np.exp(lo + u * (hi - lo)).tolist())))
+    _extremes(out, keep, space, shape, refine, np.random.default_rng(seed))
+    return _finished(out)
+
+
+def _keeper(spec: RigFile, axis: str, controller: str, space, start, gains, window, out, progress):
+    """keep(base): the designs of one shape within the window, with their cells (kept in
+    ``out``): scaled to the window from where it is, or scanned over the loop gain."""
+    from hil.control.loop_model import closed_loop_poles
+
     def keep(base: dict) -> list[tuple[dict, list[float]]]:
-        """The designs of one shape within the window, with their cells (kept in ``out``)."""
         if space.scale is not None:  # scaled to the window from where it is
             trials = _scaled(
                 spec, axis, controller, {space.gain: start[space.gain], **base}, window
@@ -137,17 +148,16 @@ def band(
             progress()
         return found
 
-    # the global phase: the rig file's design, then the Sobol' points
-    for u in np.vstack([first, points]):
-        out.samples += 1
-        keep(dict(zip(shape, np.exp(lo + u * (hi - lo)).tolist())))
-    # the extremes: from the lowest and the highest design of each cell, a random search that
-    # moves only to designs within the window that lower (raise) that cell further
-    rng = np.random.default_rng(seed)
+    return keep
+
+
+def _extremes(out: Band, keep, space, shape: list, refine: int, rng) -> None:
+    """From the lowest and the highest design of each cell, a random search that moves only to
+    designs within the window that lower (raise) that cell further."""
     for i in range(len(FREQUENCIES_HZ)):
         for sign in (1.0, -1.0):
             if not out.designs:
-                return _finished(out)
+                return
             best = min(out.designs, key=lambda d: sign * d[2][i])
             cur, value = best[0], sign * best[2][i]
             # a scaled space moves its gain too (the shape is the parameters' ratios to it)
@@ -160,7 +170,6 @@ def band(
                 for v, cells in keep(dict(zip(moved, np.exp(np.clip(x, mlo, mhi)).tolist()))):
                     if sign * cells[i] < value:
                         cur, value = v, sign * cells[i]
-    return _finished(out)
 
 
 def _finished(out: Band) -> Band:

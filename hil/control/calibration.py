@@ -127,37 +127,75 @@ def calibrate(
     lo, hi = space.bounds_of(names)
     (pt, gt), _ = THESIS_TOLERANCES
     window = {r: Target(*THESIS_MARGINS[(axis, r)], pt, gt) for r in rows}
-    prefer = [(names.index(k), math.log(v)) for k, v in space.prefer.items()]
-    count = [0]
-    best: list = [math.inf, None, None]
-    floor = [False]  # no design in the window: the tuning's gain-margin floor instead
+    f = _Fit(spec, axis, name, column_hz, table, window, space, progress)
+    seeds = _band_seeds(spec, axis, rows, table, column_hz, names, lo, hi)
+    for f.floor in (False, True):
+        for x0 in [*seeds, *space.starts(spec, axis, names, f)]:
+            minimize(
+                f,
+                x0,
+                method="Nelder-Mead",
+                options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-6},
+            )
+        if f.best[1] is not None:
+            break
+    _value, p, cells = f.best
+    if p is None:
+        w = window[rows[0]]
+        raise NoDesignError(f"{axis} {name}: no design within the margins {w.text()}")
+    result = dict(p.variables) | dict(p.values)
+    result["margins"] = {k: [round(m[0], 2), round(m[1], 2)] for k, m in p.margins.items()}
+    result["cells_urad"] = {r: [round(cells[r], 2), table[(axis, r, column_hz)]] for r in rows}
+    return result, p.spec
 
-    def f(x: np.ndarray) -> float:
-        count[0] += 1
-        if progress is not None:
-            progress(count[0])
-        p, outside = point_at(spec, axis, name, names, lo, hi, x)
+
+class _Fit:
+    """The calibration's objective at a search point (log values of the space's parameters):
+    the fitted cells' squared log ratio to the reference, plus small weights on the margins'
+    distance to the thesis's and on the rule's preferred values, plus the penalty of what
+    leaves the window (or, ``floor``, the tuning's gain-margin floor), the rule, robustness
+    and the bounds. Keeps the best admissible design as [value, DesignPoint, cells]."""
+
+    def __init__(self, spec, axis, name, column_hz, table, window, space, progress) -> None:
+        self.spec, self.axis, self.name, self.column_hz = spec, axis, name, column_hz
+        self.table, self.window, self.progress = table, window, progress
+        self.names = space.names
+        self.lo, self.hi = space.bounds_of(self.names)
+        self.rows = rows_of(name)
+        self.prefer = [(self.names.index(k), math.log(v)) for k, v in space.prefer.items()]
+        self.count = 0
+        self.best: list = [math.inf, None, None]
+        self.floor = False  # no design in the window: the tuning's gain-margin floor instead
+
+    def __call__(self, x: np.ndarray) -> float:
+        self.count += 1
+        if self.progress is not None:
+            self.progress(self.count)
+        spec, axis, rows, column_hz = self.spec, self.axis, self.rows, self.column_hz
+        p, outside = point_at(spec, axis, self.name, self.names, self.lo, self.hi, x)
         if not p.stable:
             return 1e3 + outside
-        if floor[0]:
+        if self.floor:
             bad = sum(max(0.0, GM_FLOOR_DB - p.margins[r][1]) for r in rows)
         else:
-            bad = sum(window[r].violation(*p.margins[r]) for r in rows)
-        bad += rule_violation(p.spec, axis, name)
+            bad = sum(self.window[r].violation(*p.margins[r]) for r in rows)
+        bad += rule_violation(p.spec, axis, self.name)
         if bad <= 1e-9 and outside <= 0:  # robust: the structure's range keeps the floor margins
             bad += sum(_fragility(p.spec, axis, r) for r in rows)
         cells = {r: predicted_cells(p.spec, axis, r, [column_hz])[0] for r in rows}
-        fit = sum(math.log(cells[r] / table[(axis, r, column_hz)]) ** 2 for r in rows)
-        near = sum(window[r].distance(*p.margins[r]) for r in rows)
-        rule = sum((x[i] - v) ** 2 for i, v in prefer)
+        fit = sum(math.log(cells[r] / self.table[(axis, r, column_hz)]) ** 2 for r in rows)
+        near = sum(self.window[r].distance(*p.margins[r]) for r in rows)
+        rule = sum((x[i] - v) ** 2 for i, v in self.prefer)
         value = fit + MARGIN_WEIGHT * near + RULE_WEIGHT * rule + 10.0 * (bad + outside)
-        if bad <= 1e-9 and outside <= 0 and value < best[0]:
-            best[:] = [value, p, cells]
+        if bad <= 1e-9 and outside <= 0 and value < self.best[0]:
+            self.best[:] = [value, p, cells]
         return value
 
-    # starting points: the space's own, and the designs of a small band (designs within the
-    # window, every free parameter sampled) whose cells at the column are nearest the target;
-    # a local search from the rig file's design alone stays near its cell
+
+def _band_seeds(spec: RigFile, axis: str, rows, table, column_hz: float, names, lo, hi) -> list:
+    """Starting points from a small band (designs within the window, every free parameter
+    sampled): per row the two whose cells at the column are nearest the target (a local search
+    from the rig file's design alone stays near its cell)."""
     from hil.control.band import band
 
     seeds = []
@@ -171,21 +209,4 @@ def calibrate(
             else []
         )
         seeds += [np.clip(np.log([d[0][k] for k in names]), lo, hi) for d in near[:2]]
-    for floor[0] in (False, True):
-        for x0 in [*seeds, *space.starts(spec, axis, names, f)]:
-            minimize(
-                f,
-                x0,
-                method="Nelder-Mead",
-                options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-6},
-            )
-        if best[1] is not None:
-            break
-    _value, p, cells = best
-    if p is None:
-        w = window[rows[0]]
-        raise NoDesignError(f"{axis} {name}: no design within the margins {w.text()}")
-    result = dict(p.variables) | dict(p.values)
-    result["margins"] = {k: [round(m[0], 2), round(m[1], 2)] for k, m in p.margins.items()}
-    result["cells_urad"] = {r: [round(cells[r], 2), table[(axis, r, column_hz)]] for r in rows}
-    return result, p.spec
+    return seeds

@@ -173,34 +173,7 @@ def tune(
     row_targets = {row: targets_for(axis, row, pm, gm) for row in rows}
     if kind.fallback_tuned:
         row_targets["fallback"] = targets_for(axis, name, pm, gm)
-    nearest = all(t[0].pm_tol is not None for t in row_targets.values())
-    prefer = [(names.index(k), math.log(v)) for k, v in space.prefer.items() if k in names]
-    count = [0]
-    best: list = [math.inf, None]
-
-    def f(x: np.ndarray) -> float:
-        count[0] += 1
-        if progress is not None:
-            progress(count[0])
-        p, outside = point_at(spec, axis, name, names, lo, hi, x)
-        if not p.stable:
-            return 1e3 + outside
-        if nearest:  # the gain-margin floor, not the window, is the limit never to cross
-            hard = sum(max(0.0, GM_FLOOR_DB - m[1]) for m in p.margins.values())
-            hard += rule_violation(p.spec, axis, name)
-        else:
-            hard = sum(row_targets[r][-1].violation(*m) for r, m in p.margins.items())
-        if nearest:
-            value = sum(row_targets[r][0].distance(*m) for r, m in p.margins.items())
-            value += RULE_WEIGHT * sum((x[i] - v) ** 2 for i, v in prefer)
-        else:
-            cells = [predicted_cells(p.spec, axis, name)]
-            value = float(np.mean(np.log(np.asarray(cells))))
-        value += 10.0 * (outside + hard)
-        if hard <= 1e-9 and outside <= 0 and value < best[0]:
-            best[:] = [value, p]
-        return value
-
+    f = _Objective(spec, axis, name, names, lo, hi, row_targets, space, progress)
     for x0 in space.starts(spec, axis, names, f):
         minimize(
             f,
@@ -208,13 +181,51 @@ def tune(
             method="Nelder-Mead",
             options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5},
         )
-    p = best[1]
+    p = f.best[1]
     if p is None:
         t = row_targets[name if name in row_targets else rows[0]][-1]
         raise NoDesignError(f"{axis} {name}: no design within the margins {t.text()}")
     result = {k: v for k, v in p.variables.items() if k in names} | dict(p.values)
     result["margins"] = {k: [round(m[0], 2), round(m[1], 2)] for k, m in p.margins.items()}
     return result, p.spec
+
+
+class _Objective:
+    """The tuning's objective at a search point (log values of ``names``): for the thesis's
+    windows the squared distance of each row's margins to the window's centre plus the rule's
+    preferred values (weighted by :data:`RULE_WEIGHT`), never below GM_FLOOR_DB; for minimums
+    the mean log of the predicted Table 3.1 cells; plus the penalty of what breaks a limit or
+    leaves the bounds. Keeps the best admissible design as [value, DesignPoint]."""
+
+    def __init__(self, spec, axis, name, names, lo, hi, row_targets, space, progress) -> None:
+        self.spec, self.axis, self.name, self.names = spec, axis, name, names
+        self.lo, self.hi, self.row_targets, self.progress = lo, hi, row_targets, progress
+        self.nearest = all(t[0].pm_tol is not None for t in row_targets.values())
+        self.prefer = [(names.index(k), math.log(v)) for k, v in space.prefer.items() if k in names]
+        self.count = 0
+        self.best: list = [math.inf, None]
+
+    def __call__(self, x: np.ndarray) -> float:
+        self.count += 1
+        if self.progress is not None:
+            self.progress(self.count)
+        axis, name, targets = self.axis, self.name, self.row_targets
+        p, outside = point_at(self.spec, axis, name, self.names, self.lo, self.hi, x)
+        if not p.stable:
+            return 1e3 + outside
+        if self.nearest:  # the gain-margin floor, not the window, is the limit never to cross
+            hard = sum(max(0.0, GM_FLOOR_DB - m[1]) for m in p.margins.values())
+            hard += rule_violation(p.spec, axis, name)
+            value = sum(targets[r][0].distance(*m) for r, m in p.margins.items())
+            value += RULE_WEIGHT * sum((x[i] - v) ** 2 for i, v in self.prefer)
+        else:
+            hard = sum(targets[r][-1].violation(*m) for r, m in p.margins.items())
+            cells = [predicted_cells(p.spec, axis, name)]
+            value = float(np.mean(np.log(np.asarray(cells))))
+        value += 10.0 * (outside + hard)
+        if hard <= 1e-9 and outside <= 0 and value < self.best[0]:
+            self.best[:] = [value, p]
+        return value
 
 
 def changed_fields(before: RigFile, after: RigFile, table: str, axis: str) -> dict:

@@ -51,6 +51,51 @@ def kernel_layout() -> np.ndarray:
     )
 
 
+@njit(cache=True, inline="always")
+def _saturation_status(accel_v, bias_v, inv_scale, limit, masks, status, layout):
+    """``status`` with the saturation bit and each angular-acceleration axis's invalid bit set
+    for the channels at their range (checked before zeroing: the range is absolute, 5.2)."""
+    ACCEL_SATURATED, ALPHA_X, ALPHA_Y, ALPHA_Z = layout[4], layout[5], layout[6], layout[7]
+    bad = 0
+    for ch in range(accel_v.shape[0]):
+        f = (accel_v[ch] - bias_v[ch]) * inv_scale[ch]
+        if f >= limit or f <= -limit:
+            bad |= 1
+            for i in range(3):
+                if masks[i, ch]:
+                    bad |= 2 << i
+    if bad:
+        status |= ACCEL_SATURATED
+        if bad & 2:
+            status |= ALPHA_X
+        if bad & 4:
+            status |= ALPHA_Y
+        if bad & 8:
+            status |= ALPHA_Z
+    return status
+
+
+@njit(cache=True, inline="always")
+def _record_sensing(row, accel_v, gyro_dps, enc, out, layout):
+    """The raw signals and the sensing results (``out``) into the record row."""
+    R_ACCEL, R_GYRO, R_ENC, R_LOOP = layout[0], layout[1], layout[2], layout[3]
+    for ch in range(accel_v.shape[0]):
+        row[R_ACCEL + ch] = accel_v[ch]
+    for i in range(3):
+        row[R_GYRO + i] = gyro_dps[i]
+    row[R_ENC] = enc[0]
+    row[R_ENC + 1] = enc[1]
+    row[R_LOOP] = out[6]  # the array's angular acceleration, x y z
+    row[R_LOOP + 1] = out[7]
+    row[R_LOOP + 2] = out[8]
+    row[R_LOOP + 3] = out[0]  # the azimuth rate and acceleration, the elevation's
+    row[R_LOOP + 4] = out[1]
+    row[R_LOOP + 5] = out[2]
+    row[R_LOOP + 6] = out[3]
+    row[R_LOOP + 7] = out[9]  # the encoders' angles
+    row[R_LOOP + 8] = out[10]
+
+
 @njit(cache=True)
 def _sense(
     accel_v,
@@ -73,25 +118,9 @@ def _sense(
     """The numeric core of :meth:`InertialSensing.update` (one call per tick). ``layout``:
     :func:`kernel_layout` (record columns of the raw signals and the loop's first field, and
     the status bits of saturation and of each invalid angular-acceleration axis)."""
-    R_ACCEL, R_GYRO, R_ENC, R_LOOP = layout[0], layout[1], layout[2], layout[3]
-    ACCEL_SATURATED, ALPHA_X, ALPHA_Y, ALPHA_Z = layout[4], layout[5], layout[6], layout[7]
+    ALPHA_X, ALPHA_Y, ALPHA_Z = layout[5], layout[6], layout[7]
+    status = _saturation_status(accel_v, bias_v, inv_scale, limit, masks, status, layout)
     n = accel_v.shape[0]
-    bad = 0
-    for ch in range(n):
-        f = (accel_v[ch] - bias_v[ch]) * inv_scale[ch]  # range check before zeroing: absolute
-        if f >= limit or f <= -limit:
-            bad |= 1
-            for i in range(3):
-                if masks[i, ch]:
-                    bad |= 2 << i
-    if bad:
-        status |= ACCEL_SATURATED
-        if bad & 2:
-            status |= ALPHA_X
-        if bad & 4:
-            status |= ALPHA_Y
-        if bad & 8:
-            status |= ALPHA_Z
     ax = 0.0
     ay = 0.0
     az = 0.0
@@ -124,22 +153,7 @@ def _sense(
     out[8] = az
     out[9] = q_az
     out[10] = eps
-    # record: raw signals and the sensing results
-    for ch in range(n):
-        row[R_ACCEL + ch] = accel_v[ch]
-    for i in range(3):
-        row[R_GYRO + i] = gyro_dps[i]
-    row[R_ENC] = enc[0]
-    row[R_ENC + 1] = enc[1]
-    row[R_LOOP] = ax
-    row[R_LOOP + 1] = ay
-    row[R_LOOP + 2] = az
-    row[R_LOOP + 3] = rate_az
-    row[R_LOOP + 4] = acc_az
-    row[R_LOOP + 5] = wy
-    row[R_LOOP + 6] = ay
-    row[R_LOOP + 7] = q_az
-    row[R_LOOP + 8] = eps
+    _record_sensing(row, accel_v, gyro_dps, enc, out, layout)
     return status
 
 

@@ -120,12 +120,7 @@ def replay_offline(path: Path | str, out: Path | str, controller: str | None = N
         )
     run = meta["run"]
     controller = controller or run["controller"]
-    loop = FusedLoop(spec, controller)
-    z = meta.get("zeroing", {})
-    if "accel_offset_v" in z:
-        loop.sensing.set_offsets(
-            np.array(json.loads(z["accel_offset_v"])), json.loads(z["gyro_offset_dps"])
-        )
+    loop = _zeroed_loop(spec, controller, meta.get("zeroing", {}))
     axis, settle = run["axis"], float(run["settle_s"])
     metric = StabilizationMetric(axis, settle)
     log = McapRunLog(
@@ -187,6 +182,16 @@ def replay_offline(path: Path | str, out: Path | str, controller: str | None = N
         "fused_rate_difference_rms_dps": math.degrees(rms(rate - src[:, rate_col])),
         "fused_accel_difference_rms_dps2": math.degrees(rms(acc - src[:, acc_col])),
     }
+
+
+def _zeroed_loop(spec, controller: str, zeroing: dict) -> FusedLoop:
+    """The fused loop with the offsets the recorded run's zeroing found (its metadata)."""
+    loop = FusedLoop(spec, controller)
+    if "accel_offset_v" in zeroing:
+        loop.sensing.set_offsets(
+            np.array(json.loads(zeroing["accel_offset_v"])), json.loads(zeroing["gyro_offset_dps"])
+        )
+    return loop
 
 
 def _correlation(a: np.ndarray, b: np.ndarray) -> float | None:

@@ -163,42 +163,72 @@ class Scheduler:
         failure: an exception (driver, NaN guard), an operator stop (SIGINT/SIGTERM flag), a
         safety limit, a stall or ``max_consecutive_overruns`` overruns in a row. A stop request
         seen before the rig is armed raises :class:`hil.rig.stop.StopRequested` instead."""
-        rig, loop, stream = self.rig, self.loop, self.stream
-        sample = RawSample(loop.per_tick)
+        rig, clock = self.rig, self.rig.tick_source
+        sample = RawSample(self.loop.per_tick)
         row = np.full(R.N_FIELDS, math.nan)
+        self._at = (0, -1, True)  # the loop's (tick, first tick, row logged) when it stopped
+        t0 = time.perf_counter()
+        self.warm()
+        if self.stop[0]:
+            raise hil_stop.StopRequested(self.stop[0], "before the rig was armed")
+        try:
+            self._arm(sample)
+            self._ticks(sample, row)
+            self.ticks_done = self.n_ticks
+        except BaseException as exc:  # noqa: BLE001 - any failure ends in the safe state
+            rig.safe()
+            k, k0, sent = self._at
+            self.ticks_done = max(0, k - k0) if k0 >= 0 else 0
+            self._push_safe_row(row, sent, clock.period)
+            self.fault = LoopFault(_reason(exc), self.ticks_done, self._by_operator(exc))
+            raise self.fault from exc
+        finally:
+            clock.pre_deadline = None
+            self.wall_s = time.perf_counter() - t0
+            rig.safe()
+            self.stream.flush()
+
+    def _arm(self, sample: RawSample) -> None:
+        """Arm the rig, zero the sensors at rest, warm the deadline's shadow pass, activate."""
+        rig, loop, clock = self.rig, self.loop, self.rig.tick_source
+        rig.arm()
+        self.armed = True
+        if self.clock_anchor is not None:
+            self.clock_anchor[0] = time.time()
+        if self.zeroing is not None:
+            acquire_at_rest(rig, self.zeroing.n_samples, self.zeroing.add, sample, self.stop)
+            loop.sensing.set_offsets(*self.zeroing.result())
+        if clock.realtime and self.warm_before_deadline:  # copies of the zeroed loop
+            clock.pre_deadline = self.shadow_pass(sample)
+        rig.activate()
+
+    def _by_operator(self, exc: BaseException) -> bool:
+        """A signal, Ctrl-C or the remote abort command stopped the run."""
+        return isinstance(exc, (OperatorStop, KeyboardInterrupt)) or (
+            isinstance(exc, SafetyStop) and float(self.safety.abort[0]) == 1.0
+        )
+
+    def _ticks(self, sample: RawSample, row: np.ndarray) -> None:
+        """The loop itself: wait, stop flag, read, step, check, write, push, time (the life of
+        a tick, docs/architecture.md); its locals bound once, nothing allocated per tick."""
+        rig, loop, stream = self.rig, self.loop, self.stream
         truth = rig.ground_truth
         tr, t_col = R.TRUTH0, R.T
         trow = np.zeros(R.N_TIMING)  # the tick's timing row (its own channel)
         clock = rig.tick_source
         wait, read, step, write, push = clock.wait, rig.read, loop.step, rig.write, stream.push
-        push_timing = stream.push_timing
-        check = self.safety.check
-        stop = self.stop
-        timing = self.timing
-        lat_a, comp_a = timing.lateness_ns, timing.compute_ns
-        period_ns = timing.period_ns
-        max_stall = self.max_stall_ns
-        wall = clock.realtime
-        now = time.perf_counter_ns
+        push_timing, check, stop, timing = (
+            stream.push_timing,
+            self.safety.check,
+            self.stop,
+            self.timing,
+        )
+        lat_a, comp_a, period_ns = timing.lateness_ns, timing.compute_ns, timing.period_ns
+        max_stall, wall, now = self.max_stall_ns, clock.realtime, time.perf_counter_ns
         n, k, k0, i, run_of_overruns = self.n_ticks, 0, -1, 0, 0
         sent = True  # the row holds nothing unlogged (after a tick's push, or none yet)
-        t0 = time.perf_counter()
-        self.warm()
-        if stop[0]:
-            raise hil_stop.StopRequested(stop[0], "before the rig was armed")
+        skipped0 = clock.skipped
         try:
-            rig.arm()
-            self.armed = True
-            if self.clock_anchor is not None:
-                self.clock_anchor[0] = time.time()
-            if self.zeroing is not None:
-                acquire_at_rest(rig, self.zeroing.n_samples, self.zeroing.add, sample, stop)
-                loop.sensing.set_offsets(*self.zeroing.result())
-            if wall and self.warm_before_deadline:  # copies of the zeroed loop
-                clock.pre_deadline = self.shadow_pass(sample)
-            rig.activate()
-            skipped0 = clock.skipped
-            k0 = -1
             while True:
                 k = wait()
                 if k0 < 0:
@@ -225,10 +255,7 @@ class Scheduler:
                 write(v_az, v_el)
                 if truth is not None:
                     a, r = truth.angle, truth.rate
-                    row[tr] = a[0]
-                    row[tr + 1] = a[1]
-                    row[tr + 2] = r[0]
-                    row[tr + 3] = r[1]
+                    row[tr], row[tr + 1], row[tr + 2], row[tr + 3] = a[0], a[1], r[0], r[1]
                 push(row)
                 sent = True
                 comp = now() - woke  # everything this thread did for the tick, its push too
@@ -245,44 +272,21 @@ class Scheduler:
                     skipped = clock.skipped - skipped0
                     stall = late + skipped * period_ns
                     if stall > max_stall or comp > max_stall:
-                        raise SafetyStop(
-                            f"the loop stalled {max(stall, comp) / 1e6:.1f} ms in one tick "
-                            f"(safety.max_stall_ms = {max_stall / 1e6:g})"
-                        )
+                        raise SafetyStop(_stall_reason(max(stall, comp), max_stall))
                     if late + comp > period_ns or skipped:
                         timing.overruns += 1 + skipped
                         timing.skipped += skipped
                         skipped0 = clock.skipped
                         run_of_overruns += 1
                         if run_of_overruns >= self.max_overruns:
-                            raise SafetyStop(
-                                f"{run_of_overruns} consecutive overruns "
-                                f"(loop.max_consecutive_overruns = {self.max_overruns})"
-                            )
+                            raise SafetyStop(_overrun_reason(run_of_overruns, self.max_overruns))
                     else:
                         run_of_overruns = 0
-            self.ticks_done = n
-        except BaseException as exc:  # noqa: BLE001 - any failure ends in the safe state
-            rig.safe()
-            self.ticks_done = max(0, k - k0) if k0 >= 0 else 0
-            if isinstance(exc, (SafetyStop, R.LogWriteError)):
-                reason = str(exc)
-            elif isinstance(exc, KeyboardInterrupt):
-                reason = "interrupted by the operator (KeyboardInterrupt)"
-            else:
-                reason = f"{type(exc).__name__}: {exc}"
-            self._push_safe_row(row, sent, clock.period)
-            by_operator = isinstance(exc, (OperatorStop, KeyboardInterrupt)) or (
-                isinstance(exc, SafetyStop) and float(self.safety.abort[0]) == 1.0
-            )  # a signal, Ctrl-C or the remote abort command
-            self.fault = LoopFault(reason, self.ticks_done, by_operator)
-            raise self.fault from exc
+        except BaseException:
+            self._at = (k, k0, sent)
+            raise
         finally:
-            clock.pre_deadline = None
             timing.n = i
-            self.wall_s = time.perf_counter() - t0
-            rig.safe()
-            stream.flush()
 
     def _push_safe_row(self, row: np.ndarray, sent: bool, period: float) -> None:
         """Log the zeroing write as its own last row: at the tick that tripped (its signals kept,
@@ -310,3 +314,23 @@ class OperatorStop(SafetyStop):
 
     def __init__(self, signum: int) -> None:
         super().__init__(f"stopped by the operator ({hil_stop.signal_name(int(signum))})")
+
+
+def _reason(exc: BaseException) -> str:
+    """The one line a fault is logged and reported with."""
+    if isinstance(exc, (SafetyStop, R.LogWriteError)):
+        return str(exc)
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted by the operator (KeyboardInterrupt)"
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _stall_reason(stall_ns: float, max_stall_ns: float) -> str:
+    return (
+        f"the loop stalled {stall_ns / 1e6:.1f} ms in one tick "
+        f"(safety.max_stall_ms = {max_stall_ns / 1e6:g})"
+    )
+
+
+def _overrun_reason(run: int, limit: int) -> str:
+    return f"{run} consecutive overruns (loop.max_consecutive_overruns = {limit})"

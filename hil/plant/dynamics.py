@@ -399,6 +399,179 @@ def _solve_constrained(M, rhs, fixed, qdd, sol):
         qdd[idx[r]] = acc / A[r, r]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _scratch_views(sc):
+    """advance()'s working arrays: views of the scratch regions (SC_*), shaped."""
+    ws = (
+        sc[SC_IW:SC_V].reshape((4, 3, 3)),
+        sc[SC_V:SC_ACOG].reshape((4, 4, 3)),
+        sc[SC_ACOG:SC_T1],
+        sc[SC_T1:SC_T2],
+        sc[SC_T2:SC_IW_W],
+        sc[SC_IW_W:SC_IA],
+        sc[SC_IA:SC_IU],
+        sc[SC_IU:SC_RI].reshape((4, 3)),
+        sc[SC_RI:SC_RJ].reshape((3, 3)),
+        sc[SC_RJ:SC_TMP].reshape((3, 3)),
+        sc[SC_TMP:SC_SOL_A],
+    )
+    base = (
+        sc[SC_BM:SC_R_B].reshape((3, 6)),
+        sc[SC_R_B:SC_W_B].reshape((3, 3)),
+        sc[SC_W_B:SC_A_B],
+        sc[SC_A_B:SC_A_O],
+        sc[SC_A_O:SC_M],
+        sc[SC_RZ:SC_RY].reshape((3, 3)),
+        sc[SC_RY:SC_RZY].reshape((3, 3)),
+        sc[SC_RZY:SC_IW].reshape((3, 3)),
+    )
+    chain = (
+        sc[SC_R:SC_U].reshape((4, 3, 3)),
+        sc[SC_U:SC_W].reshape((4, 3)),
+        sc[SC_W:SC_A0].reshape((4, 3)),
+        sc[SC_A0:SC_C].reshape((4, 3)),
+        sc[SC_C:SC_TAU].reshape((4, 3)),
+    )
+    dyn = (
+        sc[SC_M:SC_HB].reshape((4, 4)),
+        sc[SC_HB:SC_R],
+        sc[SC_TAU:SC_RHS],
+        sc[SC_RHS:SC_QDD],
+        sc[SC_QDD:SC_ALPHA],
+        sc[SC_FIXED:SC_RZ],
+    )
+    return ws, base, chain, dyn
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sliding_friction(state, qd, fixed, fc):
+    """The bearings' friction torques (-Fc sign(q') when sliding, 0 when stuck; stuck ones are
+    constraints, ``fixed``), as (bearing 0, bearing 2)."""
+    fr0 = 0.0
+    fr2 = 0.0
+    for b in range(2):
+        j = 2 * b  # the bearings are joints 0 and 2
+        fixed[j] = state[ST_STUCK + b] > 0.5
+        if not fixed[j]:
+            f = -fc[b] if qd[j] > 0.0 else fc[b]
+            if b == 0:
+                fr0 = f
+            else:
+                fr2 = f
+    return fr0, fr2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _accelerations(state, tau, hb, M, rhs, fixed, qdd, sol, fc, fs, fr0, fr2):
+    """q'' of the constrained system, releasing a stuck bearing whose holding torque exceeds
+    its stiction (then sliding at -Fc sign of the torque), at most three rounds."""
+    for _it in range(3):
+        for j in range(4):
+            rhs[j] = tau[j] - hb[j]
+        rhs[0] += fr0
+        rhs[2] += fr2
+        _solve_constrained(M, rhs, fixed, qdd, sol)
+        changed = False
+        for b in range(2):
+            j = 2 * b
+            if fixed[j] and state[ST_STUCK + b] > 0.5:
+                # torque the bearing must hold: (M q'' + h - tau)_j
+                need = hb[j] - tau[j]
+                for k in range(4):
+                    need += M[j, k] * qdd[k]
+                if abs(need) > fs[b]:
+                    state[ST_STUCK + b] = 0.0
+                    fixed[j] = False
+                    f = fc[b] if need > 0.0 else -fc[b]
+                    if b == 0:
+                        fr0 = f
+                    else:
+                        fr2 = f
+                    changed = True
+        if not changed:
+            break
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _step_joints(state, q, qd, qdd, fixed, h):
+    """Semi-implicit Euler over one substep, a bearing sticking where its rate reverses."""
+    for j in range(4):
+        if fixed[j]:
+            qd[j] = 0.0
+            continue
+        v_old = qd[j]
+        v_new = v_old + qdd[j] * h
+        if (j == 0 or j == 2) and v_old != 0.0 and v_old * v_new <= 0.0:
+            v_new = 0.0
+            state[ST_STUCK + (0 if j == 0 else 1)] = 1.0
+        qd[j] = v_new
+        q[j] += v_new * h
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _record_sensor_body(state, hist, head, R, u, w, a0, qdd, a_O, g, kg, ka, alpha, wE, truth, h):
+    """The sensor body E's inertial rate, angular acceleration and specific force at O into
+    history row ``head`` (the gyro and accelerometer lags applied), and the ground truth."""
+    RE = R[2]
+    for k in range(3):
+        wE[k] = w[2, k]
+        alpha[k] = a0[2, k] + u[0, k] * qdd[0] + u[1, k] * qdd[1] + u[2, k] * qdd[2]
+    # the accelerometers' lag acts on the angular acceleration and the specific force at O
+    # (their state is the previous history row); the small centripetal part of each
+    # sensor's reading is formed from the unfiltered rate when the sensors are read
+    prev = hist[head - 1]  # index -1 is the last row: the history is a ring
+    row = hist[head]
+    for k in range(3):
+        wb = RE[0, k] * wE[0] + RE[1, k] * wE[1] + RE[2, k] * wE[2]
+        state[ST_GYRO + k] += (wb - state[ST_GYRO + k]) * kg
+        row[H_GYRO + k] = state[ST_GYRO + k]
+        row[H_RATE + k] = wb
+        ab = RE[0, k] * alpha[0] + RE[1, k] * alpha[1] + RE[2, k] * alpha[2]
+        fb = RE[0, k] * a_O[0] + RE[1, k] * a_O[1] + RE[2, k] * (a_O[2] + g)
+        row[H_ALPHA + k] = prev[H_ALPHA + k] + (ab - prev[H_ALPHA + k]) * ka
+        row[H_FORCE + k] = prev[H_FORCE + k] + (fb - prev[H_FORCE + k]) * ka
+    # ground truth: inertial rates of the sensor body about the azimuth and elevation axes
+    raz = wE[0] * u[0, 0] + wE[1] * u[0, 1] + wE[2] * u[0, 2]
+    rel = wE[0] * u[2, 0] + wE[1] * u[2, 1] + wE[2] * u[2, 2]
+    truth[0] += 0.5 * (truth[2] + raz) * h
+    truth[1] += 0.5 * (truth[3] + rel) * h
+    truth[2] = raz
+    truth[3] = rel
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _lag_gains(p, h):
+    """Per-substep gains of the first-order lags: the drive's state (kd) and its mean over the
+    substep (km), the gyro's (kg), the accelerometers' (ka)."""
+    # drive lag, exact over a substep of held command: the lag's state moves by kd of the way,
+    # and the torque that acts during the substep is its mean, km of the way (kd - km -> 0 as
+    # the lag -> 0); integrating with the end value would advance the drive by ~h/2
+    tau_d = p[P_DT_DRIVE]
+    kd = 1.0 - math.exp(-h / tau_d) if tau_d > 0.0 else 1.0
+    km = 1.0 - tau_d / h * kd if tau_d > 0.0 else 1.0
+    kg = 1.0 - math.exp(-h / p[P_GYRO_TAU]) if p[P_GYRO_TAU] > 0.0 else 1.0
+    ka = 1.0 - math.exp(-h / p[P_ACCEL_TAU]) if p[P_ACCEL_TAU] > 0.0 else 1.0
+    return kd, km, kg, ka
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _joint_torques(state, cmd, q, qd, p, tau, fixed, kd, km):
+    """The substep's joint torques without friction: the drives' lagged torques (their mean
+    over the substep), cogging ripple (Fig 3.4), the twists' springs and dampers, the locks."""
+    tau[0] = state[ST_TM] + (cmd[0] - state[ST_TM]) * km
+    tau[2] = state[ST_TM + 1] + (cmd[1] - state[ST_TM + 1]) * km
+    state[ST_TM] += (cmd[0] - state[ST_TM]) * kd
+    state[ST_TM + 1] += (cmd[1] - state[ST_TM + 1]) * kd
+    if p[P_COG_A0] != 0.0:  # cogging ripple (Fig 3.4)
+        tau[0] += p[P_COG_A0] * math.sin(p[P_COG_N0] * q[0])
+    if p[P_COG_A2] != 0.0:
+        tau[2] += p[P_COG_A2] * math.sin(p[P_COG_N2] * q[2])
+    tau[1] = -p[P_K1] * q[1] - p[P_C1] * qd[1]
+    tau[3] = -p[P_K3] * q[3] - p[P_C3] * qd[3]
+    fixed[1] = p[P_LOCK1] > 0.5
+    fixed[3] = p[P_LOCK3] > 0.5
+
+
 @njit(cache=True, error_model="numpy")
 def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
     """Integrate one tick of ``iv[I_NSUB]`` substeps; the history head moves in ``iv``.
@@ -410,7 +583,6 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
     truth: [az angle, el angle, az rate, el rate] inertial, updated in place. scratch: float64
     work space of SCRATCH values (no allocation per call); iv[8:12] is integer work space.
     """
-    n_sub = iv[I_NSUB]
     h = p[P_DT_STEP]
     mass = bodies[:, 0]
     cog = bodies[:, 1:4]
@@ -426,60 +598,18 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
     qd = sc[SC_QD:SC_BM]
     q[:] = state[ST_Q:ST_QD]
     qd[:] = state[ST_QD:ST_STUCK]
-    bm = sc[SC_BM:SC_R_B].reshape((3, 6))
-    R_B = sc[SC_R_B:SC_W_B].reshape((3, 3))
-    w_B = sc[SC_W_B:SC_A_B]
-    a_B = sc[SC_A_B:SC_A_O]
-    a_O = sc[SC_A_O:SC_M]
-    M = sc[SC_M:SC_HB].reshape((4, 4))
-    hb = sc[SC_HB:SC_R]
-    R = sc[SC_R:SC_U].reshape((4, 3, 3))
-    u = sc[SC_U:SC_W].reshape((4, 3))
-    w = sc[SC_W:SC_A0].reshape((4, 3))
-    a0 = sc[SC_A0:SC_C].reshape((4, 3))
-    c = sc[SC_C:SC_TAU].reshape((4, 3))
-    tau = sc[SC_TAU:SC_RHS]
-    rhs = sc[SC_RHS:SC_QDD]
-    qdd = sc[SC_QDD:SC_ALPHA]
+    ws, (bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy), chain, dyn = _scratch_views(sc)
+    R, u, w, a0, c = chain
+    M, hb, tau, rhs, qdd, fixed = dyn
     alpha = sc[SC_ALPHA:SC_W_E]
     wE = sc[SC_W_E:SC_FIXED]
-    fixed = sc[SC_FIXED:SC_RZ]
-    Rz = sc[SC_RZ:SC_RY].reshape((3, 3))
-    Ry = sc[SC_RY:SC_RZY].reshape((3, 3))
-    Rzy = sc[SC_RZY:SC_IW].reshape((3, 3))
-    ws = (
-        sc[SC_IW:SC_V].reshape((4, 3, 3)),
-        sc[SC_V:SC_ACOG].reshape((4, 4, 3)),
-        sc[SC_ACOG:SC_T1],
-        sc[SC_T1:SC_T2],
-        sc[SC_T2:SC_IW_W],
-        sc[SC_IW_W:SC_IA],
-        sc[SC_IA:SC_IU],
-        sc[SC_IU:SC_RI].reshape((4, 3)),
-        sc[SC_RI:SC_RJ].reshape((3, 3)),
-        sc[SC_RJ:SC_TMP].reshape((3, 3)),
-        sc[SC_TMP:SC_SOL_A],
-    )
     sol = (iv[8:12], sc[SC_SOL_A:SC_SOL_B].reshape((4, 4)), sc[SC_SOL_B:SCRATCH])
     g = p[P_G]
-    # drive lag, exact over a substep of held command: the lag's state moves by kd of the way,
-    # and the torque that acts during the substep is its mean, ka of the way (kd - ka -> 0 as
-    # the lag -> 0); integrating with the end value would advance the drive by ~h/2
-    tau_d = p[P_DT_DRIVE]
-    kd = 1.0 - math.exp(-h / tau_d) if tau_d > 0.0 else 1.0
-    km = 1.0 - tau_d / h * kd if tau_d > 0.0 else 1.0
-    kg = 1.0 - math.exp(-h / p[P_GYRO_TAU]) if p[P_GYRO_TAU] > 0.0 else 1.0
-    ka = 1.0 - math.exp(-h / p[P_ACCEL_TAU]) if p[P_ACCEL_TAU] > 0.0 else 1.0
+    kd, km, kg, ka = _lag_gains(p, h)
     fc = (p[P_FC0], p[P_FC2])
     fs = (p[P_FS0], p[P_FS2])
-    bearings = (0, 2)
     t = state[ST_T]
-    for _ in range(n_sub):
-        # drive: first-order lag on the commanded torque; tau[0], tau[2] the substep's mean
-        tau[0] = state[ST_TM] + (cmd[0] - state[ST_TM]) * km
-        tau[2] = state[ST_TM + 1] + (cmd[1] - state[ST_TM + 1]) * km
-        state[ST_TM] += (cmd[0] - state[ST_TM]) * kd
-        state[ST_TM + 1] += (cmd[1] - state[ST_TM + 1]) * kd
+    for _ in range(iv[I_NSUB]):
         # the base at the substep's midpoint (midpoint rule: second order in h for the carrier)
         base_motion(t + 0.5 * h, amp, omega, phase, t0, table, tab_dt, bm)
         _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy)
@@ -489,96 +619,20 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
             )
         else:
             _decoupled(q, qd, R_B, w_B, a_B, p, M, hb, R, u, w, a0, ws[9], ws[10])
-        # joint torques without friction (the motor torques are set above)
-        if p[P_COG_A0] != 0.0:  # cogging ripple (Fig 3.4)
-            tau[0] += p[P_COG_A0] * math.sin(p[P_COG_N0] * q[0])
-        if p[P_COG_A2] != 0.0:
-            tau[2] += p[P_COG_A2] * math.sin(p[P_COG_N2] * q[2])
-        tau[1] = -p[P_K1] * q[1] - p[P_C1] * qd[1]
-        tau[3] = -p[P_K3] * q[3] - p[P_C3] * qd[3]
-        fixed[1] = p[P_LOCK1] > 0.5
-        fixed[3] = p[P_LOCK3] > 0.5
-        # friction: sliding bearings get -Fc sign(q'); stuck ones are constraints
-        fr0 = 0.0
-        fr2 = 0.0
-        for b in range(2):
-            j = bearings[b]
-            fixed[j] = state[ST_STUCK + b] > 0.5
-            if not fixed[j]:
-                f = -fc[b] if qd[j] > 0.0 else fc[b]
-                if b == 0:
-                    fr0 = f
-                else:
-                    fr2 = f
-        for _it in range(3):
-            for j in range(4):
-                rhs[j] = tau[j] - hb[j]
-            rhs[0] += fr0
-            rhs[2] += fr2
-            _solve_constrained(M, rhs, fixed, qdd, sol)
-            changed = False
-            for b in range(2):
-                j = bearings[b]
-                if fixed[j] and state[ST_STUCK + b] > 0.5:
-                    # torque the bearing must hold: (M q'' + h - tau)_j
-                    need = hb[j] - tau[j]
-                    for k in range(4):
-                        need += M[j, k] * qdd[k]
-                    if abs(need) > fs[b]:
-                        state[ST_STUCK + b] = 0.0
-                        fixed[j] = False
-                        f = fc[b] if need > 0.0 else -fc[b]
-                        if b == 0:
-                            fr0 = f
-                        else:
-                            fr2 = f
-                        changed = True
-            if not changed:
-                break
-        # semi-implicit Euler with stick detection at reversal
-        for j in range(4):
-            if fixed[j]:
-                qd[j] = 0.0
-                continue
-            v_old = qd[j]
-            v_new = v_old + qdd[j] * h
-            if (j == 0 or j == 2) and v_old != 0.0 and v_old * v_new <= 0.0:
-                v_new = 0.0
-                state[ST_STUCK + (0 if j == 0 else 1)] = 1.0
-            qd[j] = v_new
-            q[j] += v_new * h
+        _joint_torques(state, cmd, q, qd, p, tau, fixed, kd, km)
+        fr0, fr2 = _sliding_friction(state, qd, fixed, fc)
+        _accelerations(state, tau, hb, M, rhs, fixed, qdd, sol, fc, fs, fr0, fr2)
+        _step_joints(state, q, qd, qdd, fixed, h)
         t += h
         # sensor body E (index 2) at the end of the substep: kinematics with the base and the
         # joints at t + h; angular acceleration with the substep's joint accelerations
         base_motion(t, amp, omega, phase, t0, table, tab_dt, bm)
         _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy)
         _chain(q, qd, R_B, w_B, a_B, R, u, w, a0, ws[9], ws[10])
-        RE = R[2]
-        for k in range(3):
-            wE[k] = w[2, k]
-            alpha[k] = a0[2, k] + u[0, k] * qdd[0] + u[1, k] * qdd[1] + u[2, k] * qdd[2]
-        # the accelerometers' lag acts on the angular acceleration and the specific force at O
-        # (their state is the previous history row); the small centripetal part of each
-        # sensor's reading is formed from the unfiltered rate when the sensors are read
-        prev = hist[hist_head - 1]  # index -1 is the last row: the history is a ring
-        row = hist[hist_head]
-        for k in range(3):
-            wb = RE[0, k] * wE[0] + RE[1, k] * wE[1] + RE[2, k] * wE[2]
-            state[ST_GYRO + k] += (wb - state[ST_GYRO + k]) * kg
-            row[H_GYRO + k] = state[ST_GYRO + k]
-            row[H_RATE + k] = wb
-            ab = RE[0, k] * alpha[0] + RE[1, k] * alpha[1] + RE[2, k] * alpha[2]
-            fb = RE[0, k] * a_O[0] + RE[1, k] * a_O[1] + RE[2, k] * (a_O[2] + g)
-            row[H_ALPHA + k] = prev[H_ALPHA + k] + (ab - prev[H_ALPHA + k]) * ka
-            row[H_FORCE + k] = prev[H_FORCE + k] + (fb - prev[H_FORCE + k]) * ka
+        _record_sensor_body(
+            state, hist, hist_head, R, u, w, a0, qdd, a_O, g, kg, ka, alpha, wE, truth, h
+        )
         hist_head = (hist_head + 1) % hist.shape[0]
-        # ground truth: inertial rates of the sensor body about the azimuth and elevation axes
-        raz = wE[0] * u[0, 0] + wE[1] * u[0, 1] + wE[2] * u[0, 2]
-        rel = wE[0] * u[2, 0] + wE[1] * u[2, 1] + wE[2] * u[2, 2]
-        truth[0] += 0.5 * (truth[2] + raz) * h
-        truth[1] += 0.5 * (truth[3] + rel) * h
-        truth[2] = raz
-        truth[3] = rel
     state[ST_T] = t
     state[ST_Q:ST_QD] = q
     state[ST_QD:ST_STUCK] = qd

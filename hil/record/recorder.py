@@ -353,33 +353,76 @@ def _record(
     from hil.record.mcap_write import McapRunLog
     from hil.record.metrics import StabilizationMetric
 
-    if avoid_cpu is not None:
-        try:
-            others = set(range(os.cpu_count() or 1)) - {avoid_cpu}
-            if others:
-                os.sched_setaffinity(0, others)
-        except (AttributeError, OSError):
-            pass
-
+    _avoid(avoid_cpu)
     buf = np.ndarray((shm.size // 8,), dtype=np.float64, buffer=shm.buf)
     h = buf[:HEADER]
     ring, tring = _rings(buf, capacity)
     figure = StabilizationMetric(metric.axis, metric.settle_s) if metric else None
     log = McapRunLog(path, metadata, with_truth)
-    pub = None
-    if telemetry is not None:
-        from hil.record.telemetry import TelemetryPublisher
-
-        cfg, status, rate = telemetry.spec, telemetry.status, telemetry.loop_rate_hz
-
-        def abort(header=h) -> None:  # the header, bound now (h is deleted at the end)
-            header[H_ABORT] = ABORT_REQUESTED  # read by the loop's safety check next tick
-
-        pub = TelemetryPublisher(cfg, status | {"state": "running"}, rate, abort)
-        pub.event("start")
+    pub = _publisher(telemetry, h)
     h[H_READY] = 1.0
+    orphaned = _drain(h, ring, tring, capacity, log, figure, pub)
+    summary: dict = {}
+    fault = "the run's process died" if orphaned else None
+    ended = "fault" if orphaned else "finished"
+    if orphaned:
+        try:  # nobody else will: the run that created the ring is gone
+            shm.unlink()
+        except OSError:
+            pass
+        log.add_metadata(
+            "recorder",
+            {
+                "stopped_by": "the run's process died; every tick it handed over is here",
+                "rows": str(log.messages),
+            },
+        )
+    else:
+        summary = figure.summary() if figure is not None else {}
+        fault, ended = _add_control(log, control, summary)
+        if results is not None:
+            results.put(summary)
+    try:
+        log.close()  # the data is on disk before anyone is told how the run ended
+    finally:
+        if pub is not None:
+            final = {} if orphaned else {"result": summary}
+            pub.close(ended if fault else "finished", fault, telemetry.spec.linger_s, **final)
+    del h, ring, buf
+
+
+def _avoid(cpu: int | None) -> None:
+    """Keep this process off the loop's CPU (best effort)."""
+    if cpu is None:
+        return
+    try:
+        others = set(range(os.cpu_count() or 1)) - {cpu}
+        if others:
+            os.sched_setaffinity(0, others)
+    except (AttributeError, OSError):
+        pass
+
+
+def _publisher(telemetry, h):
+    """The run's telemetry publisher (None without telemetry); its abort command sets the
+    header's abort cell, which the loop's safety check reads next tick."""
+    if telemetry is None:
+        return None
+    from hil.record.telemetry import TelemetryPublisher
+
+    def abort(header=h) -> None:  # the header, bound now (h is deleted at the end)
+        header[H_ABORT] = ABORT_REQUESTED
+
+    status = telemetry.status | {"state": "running"}
+    pub = TelemetryPublisher(telemetry.spec, status, telemetry.loop_rate_hz, abort)
+    pub.event("start")
+    return pub
+
+
+def _drain(h, ring, tring, capacity: int, log, figure, pub) -> bool:
+    """Consume the ring until it is closed and empty (False) or the run's process died (True):
+    each contiguous batch of new rows into the log, the metric and the telemetry."""
     parent = os.getppid()
-    orphaned = False
     anchored = False
     read = tread = 0
     while True:
@@ -390,15 +433,7 @@ def _record(
         ready = written if closed else min(written, twritten)
         if read < ready:
             if not anchored and h[H_CLOCK]:  # set at arming, before the first row
-                log.set_time_origin(float(h[H_CLOCK]))
-                log.add_metadata(
-                    "clock",
-                    {
-                        "tick0_unix_s": repr(float(h[H_CLOCK])),
-                        "tick_time": "t = tick * period since tick 0",
-                        "log_times": "Unix: tick0_unix_s + t",
-                    },
-                )
+                _anchor(log, float(h[H_CLOCK]))
                 anchored = True
             first = read % capacity  # a contiguous run of new rows, up to the ring's end
             n = min(ready - read, capacity - first, MAX_BATCH)
@@ -418,43 +453,37 @@ def _record(
             h[H_TREAD] = tread
             continue
         if closed and int(h[H_WRITTEN]) == read:
-            break
+            return False
         if os.getppid() != parent:  # the run was killed: finish what it sent
-            orphaned = True
-            break
+            return True
         time.sleep(0.002)
-    fault = "the run's process died" if orphaned else None
-    ended = "fault" if orphaned else "finished"
-    if orphaned:
-        try:  # nobody else will: the run that created the ring is gone
-            shm.unlink()
-        except OSError:
-            pass
-        log.add_metadata(
-            "recorder",
-            {
-                "stopped_by": "the run's process died; every tick it handed over is here",
-                "rows": str(log.messages),
-            },
-        )
-    else:
-        summary = figure.summary() if figure is not None else {}
-        for item in control.get(timeout=30):
-            if item.events is not None:
-                log.add_events(item.events)
-                continue
-            name, data = item.name, item.data
-            if name == "result":  # the figure of merit was computed here
-                data = {k: json.dumps(v) for k, v in summary.items()} | data
-                fault = data.get("fault") or None
-                ended = data.get("ended") or ("fault" if fault else "finished")
-            log.add_metadata(name, data)
-        if results is not None:
-            results.put(summary)
-    try:
-        log.close()  # the data is on disk before anyone is told how the run ended
-    finally:
-        if pub is not None:
-            final = {} if orphaned else {"result": summary}
-            pub.close(ended if fault else "finished", fault, cfg.linger_s, **final)
-    del h, ring, buf
+
+
+def _anchor(log, tick0_unix_s: float) -> None:
+    """The log's time origin: tick 0's Unix time (set when the rig was armed)."""
+    log.set_time_origin(tick0_unix_s)
+    log.add_metadata(
+        "clock",
+        {
+            "tick0_unix_s": repr(tick0_unix_s),
+            "tick_time": "t = tick * period since tick 0",
+            "log_times": "Unix: tick0_unix_s + t",
+        },
+    )
+
+
+def _add_control(log, control, summary: dict) -> tuple[str | None, str]:
+    """The run's closing items (events, metadata records) into the log; the result record
+    gets the figure of merit computed here. Returns (fault, how the run ended)."""
+    fault, ended = None, "finished"
+    for item in control.get(timeout=30):
+        if item.events is not None:
+            log.add_events(item.events)
+            continue
+        record, data = item.name, item.data
+        if record == "result":  # the figure of merit was computed here
+            data = {k: json.dumps(v) for k, v in summary.items()} | data
+            fault = data.get("fault") or None
+            ended = data.get("ended") or ("fault" if fault else "finished")
+        log.add_metadata(record, data)
+    return fault, ended

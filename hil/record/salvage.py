@@ -49,47 +49,23 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
         )
     if dst.resolve() == src.resolve():
         raise ConfigError(dst, ["--out is the file being salvaged (allowed: another file)"])
-    schemas: dict[int, int] = {}
-    channels: dict[int, int] = {}
-    n, ticks, last_t, stopped, tick_channel = 0, 0, None, "end of file", None
-    complete = False
     tmp = dst.with_name(dst.name + ".tmp")
     with open(src, "rb") as fh, open(tmp, "wb") as oh:
         writer = Writer(oh, compression=CompressionType.ZSTD)
         writer.start(profile="", library="hil salvage")
+        copy = _Copy(writer)
         try:
             for record in StreamReader(fh, validate_crcs=True).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = writer.register_schema(
-                        record.name, record.encoding, record.data
-                    )
-                elif isinstance(record, Channel):
-                    if record.topic == TICK_TOPIC:
-                        tick_channel = record.id
-                    channels[record.id] = writer.register_channel(
-                        record.topic,
-                        record.message_encoding,
-                        schemas.get(record.schema_id, 0),
-                        record.metadata,
-                    )
-                elif isinstance(record, Message) and record.channel_id in channels:
-                    writer.add_message(
-                        channels[record.channel_id],
-                        record.log_time,
-                        record.data,
-                        record.publish_time,
-                        record.sequence,
-                    )
-                    n += 1
-                    if record.channel_id == tick_channel:
-                        ticks += 1
-                        last_t = struct.unpack_from("<d", record.data, 4)[0]  # t, after CDR
-                elif isinstance(record, Metadata):
-                    writer.add_metadata(record.name, dict(record.metadata))
-                elif isinstance(record, Footer):
-                    complete = True  # a closed log: its footer (and the magic after it) read
+                copy.add(record)
         except Exception as exc:  # noqa: BLE001 - the damage ends the readable part
-            stopped = f"{type(exc).__name__}: {exc}"[:200]
+            copy.stopped = f"{type(exc).__name__}: {exc}"[:200]
+        n, ticks, last_t, stopped, complete = (
+            copy.n,
+            copy.ticks,
+            copy.last_t,
+            copy.stopped,
+            copy.complete,
+        )
         writer.add_metadata(
             "salvage", {"source": str(src), "messages": str(n), "stopped_by": stopped}
         )
@@ -118,3 +94,47 @@ def salvage(partial: Path | str, out: Path | str | None = None) -> dict:
         "last_t_s": last_t,
         "stopped_by": stopped,
     }
+
+
+class _Copy:
+    """Copies each readable record into ``writer``: schemas and channels renumbered, messages
+    counted (the ticks and the last tick's run time too), metadata; a footer means complete."""
+
+    def __init__(self, writer: Writer) -> None:
+        self.writer = writer
+        self.schemas: dict[int, int] = {}
+        self.channels: dict[int, int] = {}
+        self.n, self.ticks = 0, 0
+        self.last_t: float | None = None
+        self.tick_channel: int | None = None
+        self.stopped, self.complete = "end of file", False
+
+    def add(self, record) -> None:
+        w = self.writer
+        if isinstance(record, Schema):
+            self.schemas[record.id] = w.register_schema(record.name, record.encoding, record.data)
+        elif isinstance(record, Channel):
+            if record.topic == TICK_TOPIC:
+                self.tick_channel = record.id
+            self.channels[record.id] = w.register_channel(
+                record.topic,
+                record.message_encoding,
+                self.schemas.get(record.schema_id, 0),
+                record.metadata,
+            )
+        elif isinstance(record, Message) and record.channel_id in self.channels:
+            w.add_message(
+                self.channels[record.channel_id],
+                record.log_time,
+                record.data,
+                record.publish_time,
+                record.sequence,
+            )
+            self.n += 1
+            if record.channel_id == self.tick_channel:
+                self.ticks += 1
+                self.last_t = struct.unpack_from("<d", record.data, 4)[0]  # t, after CDR
+        elif isinstance(record, Metadata):
+            w.add_metadata(record.name, dict(record.metadata))
+        elif isinstance(record, Footer):
+            self.complete = True  # a closed log: its footer (and the magic after it) read
