@@ -251,7 +251,7 @@ class SimulatedRig(RigLifecycle):
             self._sample_earlier()
 
     def _sample_earlier(self) -> None:
-        """The tick's earlier inertial samples, 1 / estimator.rate_hz apart: the same delayed
+        """The tick's earlier inertial samples, one filter step apart: the same delayed
         history read that many substeps further back, each with noise of its own (a noise
         burst scales it as it does the tick's own sample's)."""
         noise = self._sub_noise

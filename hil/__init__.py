@@ -6,14 +6,20 @@ point installs its stop-signal handlers before anything slow runs (:mod:`hil.cli
 """
 
 
-def __getattr__(name: str):
-    if name == "__version__":
-        from importlib.metadata import PackageNotFoundError, version
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
 
-        try:
-            value = version("hil-gimbal")
-        except PackageNotFoundError:  # running from a source tree that is not installed
-            value = "0.0.0+source"
-        globals()["__version__"] = value
-        return value
-    raise AttributeError(f"module 'hil' has no attribute {name!r}")
+    try:
+        return version("hil-gimbal")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "0.0.0+source"
+
+
+_LAZY = {"__version__": _version}  # module attributes looked up on first use
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module 'hil' has no attribute {name!r}")
+    value = globals()[name] = _LAZY[name]()
+    return value

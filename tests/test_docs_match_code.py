@@ -17,7 +17,9 @@ from .conftest import ROOT
 DOCS = ("docs/architecture.md", "CONTRIBUTING.md")
 GROUPS = {CONTROLLER_GROUP, RIG_GROUP, PROFILE_GROUP}
 DOTTED = re.compile(r"\b((?:hil|drivers)(?:\.[A-Za-z_][A-Za-z0-9_]*)+)")
-PATH = re.compile(r"(?<![/\w])((?:hil|drivers|tests|tools|profiles|docs)/[A-Za-z0-9_./-]*[A-Za-z0-9_/])")
+PATH = re.compile(
+    r"(?<![/\w])((?:hil|drivers|tests|tools|profiles|docs)/[A-Za-z0-9_./-]*[A-Za-z0-9_/])"
+)
 
 
 def _resolves(name: str) -> bool:

@@ -224,12 +224,18 @@ def test_the_telemetry_schema_is_fetched_from_the_rig_and_decodes_its_payloads(t
     sample_text = schema["schema"].split("MSG: hil_msgs/TelemetrySample\n")[1]
     dt = _dtype_from_ros2msg(sample_text)
     seqs = []
+    logged = read_run(tmp_path / "s.mcap")[0]["/hil/tick"]
     for p in payloads[:5]:
         assert p[:4] == b"\x00\x01\x00\x00"
         seq, n = struct.unpack_from("<II", p, 4)
         rows = np.frombuffer(p, dtype=dt, count=n, offset=12)
         assert n == 10 and len(p) == 12 + n * dt.itemsize
-        assert np.all(np.abs(rows["el_stabilization_error"]) < 1e-3)
+        # the decoded samples are the run's own ticks (an error bound would depend on when the
+        # subscriber joined: the profile's start transient passes 1 mrad)
+        at = np.searchsorted(logged["t"], rows["t"].astype(float) - 5e-4)
+        assert np.allclose(logged["t"][at], rows["t"], atol=5e-4)
+        err = logged["el_stabilization_error"][at].astype(np.float32)
+        assert np.array_equal(err, rows["el_stabilization_error"])
         seqs.append(seq)
     assert seqs == list(range(seqs[0], seqs[0] + 5))
     assert zenoh  # the subscriber above is a plain Zenoh session, no hil decoder

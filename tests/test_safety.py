@@ -329,7 +329,10 @@ def test_one_long_stall_stops_a_wall_clock_run(tmp_path):
     ticks = tripped(res, log, "the loop stalled")
     assert "safety.max_stall_ms = 150" in res.output
     t = ticks["t"] - ticks["t"][0]
-    assert 0.999 <= t[-1] < 1.5  # stopped at the stalled tick, not at the end of the run
+    # stopped at the stalled tick (1 s of loop time), not at the end of the run (3 s); t counts
+    # from the first logged tick, which a loaded host can deliver a few ticks late (0.998 s
+    # measured), so the bound is the failure's distance, not a tick's
+    assert 0.9 <= t[-1] < 1.5
 
 
 @pytest.mark.realtime

@@ -106,9 +106,12 @@ def tables_model() -> type[ControllerTables]:
 def __getattr__(name: str) -> Any:
     """``ControllersSpec``: the model of the registered kinds' tables, by that name, so that
     a rig file pickles by reference (a Dask worker builds the same model from its registry)."""
-    if name == "ControllersSpec":
-        return tables_model()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    if name not in _MODELS_BY_NAME:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return _MODELS_BY_NAME[name]()
+
+
+_MODELS_BY_NAME = {"ControllersSpec": tables_model}
 
 
 def missing_table(spec: RigFile, name: str) -> str | None:

@@ -63,7 +63,7 @@ class RawSample:
     t: sample time (s) on the rig's clock; tick: tick index; status: :class:`Status` bits.
 
     With ``per_tick`` > 1 (``estimator.rate_hz`` a multiple of the loop rate) the rig also
-    fills the tick's earlier inertial samples, oldest first, ``1 / estimator.rate_hz`` apart:
+    fills the tick's earlier inertial samples, oldest first, one filter step apart:
     ``sub_accel_v`` (per_tick - 1, 12), ``sub_gyro_dps`` (per_tick - 1, 3) and their status bits
     ``sub_status``; the fields above are the last one, at the tick's time. The encoders are
     read once per tick.
