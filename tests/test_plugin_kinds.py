@@ -263,3 +263,27 @@ def test_installed_rig_and_profile_kinds_run_in_a_fresh_process(tmp_path, plugin
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["profile"] == "burst-2hz" and out["stabilization_std_urad"] > 0
+
+
+def test_an_unregistered_kind_is_one_line_naming_the_field_and_the_registered_ones(tmp_path):
+    camp = tmp_path / "c.toml"
+    camp.write_text(
+        'name = "c"\nrig = "simulated"\n[[group]]\naxes = ["az"]\ncontrollers = ["bogus"]\n'
+        'profiles = ["yaw-1hz"]\n'
+    )
+    rig = tmp_path / "hexapod.toml"
+    rig.write_text(
+        (PROFILES / "rigs" / "simulated.toml")
+        .read_text()
+        .replace('kind = "simulated"', 'kind = "hexapod"', 1)
+    )
+    res = CliRunner().invoke(main, ["check", str(camp), str(rig)])
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    assert (
+        "field `group.0.controllers.0` = 'bogus': allowed standard, lte, accel-loop, sdf-lqr, "
+        "dob, dob-ff, sdf-ff" in res.output
+    ), res.output
+    assert (
+        "field `kind` = 'hexapod': no rig kind 'hexapod' is installed (allowed: bench, "
+        "bench-sim, simulated)" in res.output
+    ), res.output

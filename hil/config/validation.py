@@ -108,7 +108,7 @@ def _describe(model: type[pydantic.BaseModel], err: dict[str, Any]) -> str:
         return f"{msg}" if not loc else f"table `{field}`: {msg}"
     allowed = _allowed_range(model, err["loc"])
     shown = _show(value)
-    text = f"field `{field}` = {shown}: {err['msg']}"
+    text = f"field `{field}` = {shown}: {err['msg'].removeprefix('Value error, ')}"
     if allowed:
         text += f" (allowed: {allowed})"
     return text
