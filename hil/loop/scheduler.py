@@ -211,11 +211,9 @@ class Scheduler:
     def _ticks(self, sample: RawSample, row: np.ndarray) -> None:
         """The loop itself: wait, stop flag, read, step, check, write, push, time (the life of
         a tick, docs/architecture.md); its locals bound once, nothing allocated per tick."""
-        rig, loop, stream = self.rig, self.loop, self.stream
-        truth = rig.ground_truth
-        tr, t_col = R.TRUTH0, R.T
+        rig, loop, stream, clock = self.rig, self.loop, self.stream, self.rig.tick_source
+        truth, tr, t_col = rig.ground_truth, R.TRUTH0, R.T
         trow = np.zeros(R.N_TIMING)  # the tick's timing row (its own channel)
-        clock = rig.tick_source
         wait, read, step, write, push = clock.wait, rig.read, loop.step, rig.write, stream.push
         push_timing, check, stop, timing = (
             stream.push_timing,
@@ -255,7 +253,10 @@ class Scheduler:
                 write(v_az, v_el)
                 if truth is not None:
                     a, r = truth.angle, truth.rate
-                    row[tr], row[tr + 1], row[tr + 2], row[tr + 3] = a[0], a[1], r[0], r[1]
+                    row[tr] = a[0]  # one by one: no tuple built on the tick's path
+                    row[tr + 1] = a[1]
+                    row[tr + 2] = r[0]
+                    row[tr + 3] = r[1]
                 push(row)
                 sent = True
                 comp = now() - woke  # everything this thread did for the tick, its push too
