@@ -446,9 +446,11 @@ def test_the_first_paced_ticks_run_warm_code(tmp_path):
     # the ticks the first ticks' own compute time made the clock skip (a tick of c ms skips
     # floor(c) ticks): the cold-code failure skipped 8-22 so. The clock's skips themselves are
     # no measure of it: a loaded host skips ticks with warm code (49 in the first 100 with two
-    # CPU hogs on these 2 cores, each first tick computing < 5 ms)
+    # CPU hogs on these 2 cores, each first tick computing < 5 ms). Bound 5, between what a
+    # slow host's stalls add with warm code (0-2 in five runs here, 3 in one CI run: ticks of
+    # 1-2.5 ms scattered through the first 100, not at their start) and the failure's 8-22
     caused = int(np.sum(np.floor(first / 1000.0)))
-    assert caused <= 2, caused
+    assert caused <= 5, caused
 
 
 def test_the_scheduler_takes_its_limits_from_the_rig_file_identification_too(tmp_path):
