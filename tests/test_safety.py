@@ -190,7 +190,9 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
     ticks_per_step = steps / 1e-3
     assert np.all(abs(ticks_per_step - np.round(ticks_per_step)) < 1e-6)
     assert steps.min() > 0.5e-3 and steps.max() <= 0.251, steps.max()
-    assert (abs(steps - 1e-3) < 1e-9).mean() > 0.9
+    # most steps are one tick: 83 % in one CI run on a slow host (17 % of deadlines dropped);
+    # the failures this tells apart are a log of every other tick (0 %) and the lost chunk above
+    assert (abs(steps - 1e-3) < 1e-9).mean() > 0.5
     # the log says when tick 0 was (metadata `clock`); on the wall clock tick time runs with
     # real time, so the kill came at tick time killed_unix - tick0: every tick up to at most
     # 1 s before it is in the salvaged log (what is lost: the chunk being filled, ~0.63 s, and
