@@ -23,6 +23,7 @@ from hil.plant import dynamics as gd
 from hil.estimation.kinematics import AccelerometerArray
 from hil.plant.model import BaseMotionArrays, GimbalPlant, PlantParameters
 from hil.rig.interface import (
+    BatchSource,
     GroundTruth,
     RawSample,
     RigLifecycle,
@@ -32,10 +33,18 @@ from hil.rig.interface import (
     WallClock,
 )
 from hil.config.rigfile import RigFile, samples_per_tick
-from hil.units import deg2_to_rad2, deg_to_rad, g_to_mps2, rad_to_counts, volts_to_torque
+from hil.units import (
+    TWO_PI,
+    deg2_to_rad2,
+    deg_to_rad,
+    g_to_mps2,
+    rad_to_counts,
+    volts_to_torque,
+)
 
 MAX_EXTRA_DELAY_S = 0.04
 _CLIPPED = int(Status.OUTPUT_CLIPPED)
+_BATCHED_EDGES = ("read", "write", "_advance", "_set_output", "_draw_noise", "_sample_earlier")
 _SAMPLE_FAULTS = ("nan_value", "encoder_jump", "driver_exception", "compute_stall")
 
 
@@ -342,6 +351,32 @@ class SimulatedRig(RigLifecycle):
         truth.rate[0] = tr[2]
         truth.rate[1] = tr[3]
 
+    # batches ---------------------------------------------------------------------------------
+    def batch_source(self) -> BatchSource | None:
+        """The plant as arrays for the batched virtual-time loop; None on the wall clock, and
+        for a subclass that changes an edge (its own read, write or physics step: the block
+        would not run it)."""
+        cls = type(self)
+        changed = any(
+            getattr(cls, name) is not getattr(SimulatedRig, name) for name in _BATCHED_EDGES
+        )
+        return None if self._realtime or changed else SimulatedBatch(self)
+
+    def fault_free_ticks(self, n: int) -> int:
+        """How many of the next ``n`` ticks are at least two periods from every fault window
+        (their loop times and the read before them): those need nothing but the kernels."""
+        period = self.period
+        t_next = (self._tick + 1) * period - self._loop_start_s
+        for f in self.faults:
+            lo = f.start_s - 2 * period
+            hi = math.inf if f.end_s is None else f.end_s + 2 * period
+            if t_next - period >= hi:
+                continue  # passed
+            if t_next >= lo:
+                return 0
+            n = min(n, int((lo - t_next) / period))
+        return max(n, 0)
+
     # faults ----------------------------------------------------------------------------------
     def _faults_before(self, t: float, noise: np.ndarray, iv: np.ndarray) -> None:
         for f in self.faults:
@@ -398,3 +433,79 @@ class SimulatedRig(RigLifecycle):
         if f.kind == "channel_dropped":
             return 0.0
         return self._bias_v[ch] + self._offset_v[ch] + self._scale[ch] * self._accel_range
+
+
+class SimulatedBatch:
+    """:class:`SimulatedRig` as a :class:`hil.rig.interface.BatchSource`: its arrays, shared
+    in place, and its Python-side state (tick, held torques, clip flag and count, last volts,
+    the random stream) taken out before a block and put back after."""
+
+    def __init__(self, rig: SimulatedRig, block: int = 1000) -> None:
+        self.rig = rig
+        pl = rig.plant
+        # fmt: off
+        self.arrays = (
+            pl.state, pl.p, pl.params.bodies, pl.base_packed, pl.base_table, pl.cmd, pl.hist,
+            pl.truth, pl.iv, pl.scratch, rig._sens, rig._sp, rig._accel_buf, rig._gyro_buf,
+            rig._iv_scratch, rig._sub_accel, rig._sub_gyro, rig._sub_status,
+        )
+        self.edge_params = np.array([
+            rig.period, rig._limit[0], rig._limit[1], rig._dac_lsb, rig._gain[0], rig._gain[1],
+            float(rig._cpr_az), float(rig._cpr_el), float(rig._gyro_lag), float(rig._accel_lag),
+            float(rig._per_tick), float(rig._sub_every), float(_CLIPPED), TWO_PI,
+        ])
+        # fmt: on
+        self.edge_state = np.zeros(8)
+        self._per_tick = rig._per_tick
+        self.noise = np.zeros((block, gd.N_NOISE))
+        self.sub_noise = np.zeros((block, max(self._per_tick - 1, 1), gd.N_NOISE))
+        self._draws = np.zeros((block, self._per_tick * gd.N_NOISE))
+        self._rng_state: dict | None = None
+        self._n = 0
+
+    def prepare(self, n: int) -> int:
+        rig = self.rig
+        n = min(n, self.noise.shape[0])
+        if rig.faults:
+            n = rig.fault_free_ticks(n)
+        if n <= 0:
+            return 0
+        self._rng_state = rig._rng.bit_generator.state
+        self._draw(n)
+        es = self.edge_state
+        es[0] = rig._tick
+        es[1], es[2] = rig._torque
+        es[3] = rig._clip_status
+        es[4] = rig.clipped
+        es[5], es[6] = rig.last_volts
+        es[7] = rig._status
+        self._n = n
+        return n
+
+    def _draw(self, n: int) -> None:
+        """The noise of ``n`` ticks in the order the tick path draws it: each tick's own sample,
+        then its earlier samples' (one stream: the same numbers as n draws one by one)."""
+        d = self._draws[:n]
+        self.rig._rng.standard_normal(out=d)
+        k = gd.N_NOISE
+        self.noise[:n] = d[:, :k]
+        if self._per_tick > 1:
+            self.sub_noise[:n] = d[:, k:].reshape(n, self._per_tick - 1, k)
+
+    def commit(self, m: int) -> None:
+        rig, es = self.rig, self.edge_state
+        if m < self._n:  # the block stopped early: its undone ticks' noise goes back
+            rig._rng.bit_generator.state = self._rng_state
+            if m:
+                self._draw(m)
+        rig._tick = int(es[0])
+        rig._torque[0], rig._torque[1] = float(es[1]), float(es[2])
+        rig._clip_status = int(es[3])
+        rig.clipped = int(es[4])
+        rig.last_volts = (float(es[5]), float(es[6]))
+        rig._status = int(es[7])
+        tr, truth = rig.plant.truth, rig.ground_truth
+        truth.angle[0], truth.angle[1] = tr[0], tr[1]
+        truth.rate[0], truth.rate[1] = tr[2], tr[3]
+        if rig.faults and m:
+            rig._t_last_read = rig._tick * rig.period - rig._loop_start_s

@@ -133,6 +133,14 @@ class ControllerKindBase:
         """Damping of the PII2 zero pair its design sets (the design rule's floor), or None."""
         return None
 
+    def compiled(self, ctl: Any):
+        """The compiled form of a controller this kind built (:class:`hil.control.kernels.
+        CompiledLaw`), for the batched virtual-time runs; None: it runs tick by tick. The
+        default knows every law of :mod:`hil.control.laws`."""
+        from hil.control.kernels import pack
+
+        return pack(ctl)
+
 
 KIND_MEMBERS = (
     "name", "rank", "summary", "reference", "tables", "requires", "linear", "space", "space_of",

@@ -27,6 +27,8 @@ import numpy as np
 from hil.record import layout as R
 from hil.config.rigfile import samples_per_tick
 from hil.control.design import make_controller
+from hil.control.kernels import CompiledController
+from hil.control.kind import controller_kind
 from hil.estimation.kalman import FusedRateFilter
 from hil.rig.interface import RawSample
 from hil.estimation.sensing import InertialSensing
@@ -62,6 +64,8 @@ class FusedLoop:
         self.controller = controller
         self.ctl_az = make_controller(controller, "az", spec, dt)
         self.ctl_el = make_controller(controller, "el", spec, dt)
+        self.compiled = False
+        """Both axes' controllers are their compiled forms (:meth:`use_compiled`)."""
         self.events: list[tuple[float, str, str]] = []  # (time, axis, what): rare, not per tick
         self.err_az = 0.0
         self.err_el = 0.0
@@ -71,6 +75,23 @@ class FusedLoop:
         self.volts_el = 0.0
         self.rate_ref_az = 0.0  # inertial rate references (rad/s): 0 for stabilization
         self.rate_ref_el = 0.0
+
+    def use_compiled(self) -> bool:
+        """Swap both axes' controllers for their compiled forms (:mod:`hil.control.kernels`,
+        as the kind declares them), so that the batched virtual-time path can step them; False
+        (nothing swapped) when the kind declares none."""
+        if self.compiled:
+            return True
+        kind = controller_kind(self.controller)
+        compiled = getattr(kind, "compiled", None)
+        law_az = compiled(self.ctl_az) if compiled else None
+        law_el = compiled(self.ctl_el) if compiled else None
+        if law_az is None or law_el is None:
+            return False
+        self.ctl_az = CompiledController(law_az, self.ctl_az)
+        self.ctl_el = CompiledController(law_el, self.ctl_el)
+        self.compiled = True
+        return True
 
     def step(self, s: RawSample, row: np.ndarray) -> None:
         """Process one raw sample; set ``volts_az``/``volts_el`` and fill the record ``row``."""
@@ -123,8 +144,11 @@ class FusedLoop:
         row[i + 12] = ctl_az.mode
         row[i + 13] = ctl_el.mode
 
+    def switch_text(self, mode: int) -> str:
+        """What a switch to controller ``mode`` is logged as."""
+        return _SWITCH[mode].format(self.controller)
+
     def _log_switch(self, t: float, mode_az: int, mode_el: int) -> None:
         for axis, ctl, before in (("az", self.ctl_az, mode_az), ("el", self.ctl_el, mode_el)):
             if ctl.mode != before:
-                what = _SWITCH[ctl.mode].format(self.controller)
-                self.events.append((t, axis, what))
+                self.events.append((t, axis, self.switch_text(ctl.mode)))

@@ -7,6 +7,7 @@ import json
 import os
 import platform
 import socket
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,6 +55,9 @@ class RunRequest:
         "full"  # full: the MCAP log; summary: metadata and a decimated error trace; none
     )
     report_trace_s: float = 0.0  # > 0: also keep that long an error trace after settling
+    batch: bool = (
+        True  # virtual time: compiled blocks of ticks (False: tick by tick, the same rows)
+    )
 
     def __post_init__(self) -> None:
         if self.axis not in ("az", "el"):
@@ -347,7 +351,11 @@ class _Run:
             self.zeroing,
             recorder.clock_cell if recorder else None,
             warm_before_deadline=spec.loop.realtime.warm_before_deadline,
+            batch=req.batch and not req.realtime,
         )
+        note = self.scheduler.batch_note
+        if note and req.batch and not req.realtime:
+            say_once(note)
 
     def loop(self) -> None:
         """The scheduler's loop (on the wall clock inside the real-time session); a fault or a
@@ -485,7 +493,9 @@ class _Run:
             events=[f"t={t:.3f} s {axis}: {what}" for t, axis, what in self.loop_.events],
             timing=self.timing,
             realtime=self.rt_report.as_dict() if self.rt_report else None,
-            extra=({"rig": self.diagnostics} if self.diagnostics else {}) | trace,
+            extra=({"rig": self.diagnostics} if self.diagnostics else {})
+            | trace
+            | {"batched": sch.batches is not None},
         )
 
 
@@ -518,6 +528,16 @@ def run_events(req: RunRequest, switches, start_s: float, scheduler, fault: str)
     elif scheduler.armed:
         events.append({"t": end_s, "level": "info", "message": "finished, outputs at 0 V"})
     return events
+
+
+_SAID: set[str] = set()
+
+
+def say_once(note: str) -> None:
+    """One line on stderr, once per process (a campaign's runs do not repeat it)."""
+    if note not in _SAID:
+        _SAID.add(note)
+        print(f"note: {note}", file=sys.stderr)
 
 
 def _sleep_unless_stopped(seconds: float) -> None:

@@ -63,6 +63,65 @@ def _all_finite(row, lo, hi, accel, gyro) -> bool:
     return True
 
 
+@njit(cache=True)
+def check_kernel(lim, st, window, lay, status, row, accel, gyro, t, abort) -> int:
+    """:meth:`SafetyMonitor.check` compiled, for the batched runs: 0, or the code of the first
+    limit it trips (the monitor's Python check then says why in words, on the same tick). The
+    state ``st`` (stale, errors, head, at_limit az el, previous angle az el, their times az el)
+    and ``window`` change only when nothing trips. ``lim``: max_stale, max_errors, max_rate,
+    max_angle az el, torque limit az el, max_at_limit; ``lay``: the record's angle and torque
+    columns az el, the loop's first and end column, the stale, frame-error and encoder-stale
+    bits."""
+    if abort[0] != 0.0:
+        return 1
+    stale = st[0] + 1.0 if status & lay[6] else 0.0
+    if stale >= lim[0]:
+        return 2
+    err = 1 if status & lay[7] else 0
+    head = int(st[2])
+    errors = st[1] + err - window[head]
+    if errors > lim[1]:
+        return 3
+    for i in range(lay[4], lay[5]):
+        if not math.isfinite(row[i]):
+            return 4
+    for x in accel:
+        if not math.isfinite(x):
+            return 4
+    for x in gyro:
+        if not math.isfinite(x):
+            return 4
+    fresh = not status & lay[8]
+    at0, at1 = st[3], st[4]
+    for i in range(2):
+        a = row[lay[i]]
+        if abs(a) > lim[3 + i]:
+            return 5
+        if fresh:
+            prev, elapsed = st[5 + i], t - st[7 + i]
+            if prev == prev and elapsed > 0 and abs(a - prev) > lim[2] * elapsed:
+                return 6
+        at = (at0 if i == 0 else at1) + 1.0 if abs(row[lay[2 + i]]) >= lim[5 + i] else 0.0
+        if at > lim[7]:
+            return 7
+        if i == 0:
+            at0 = at
+        else:
+            at1 = at
+    st[0] = stale
+    st[1] = errors
+    window[head] = err
+    st[2] = (head + 1) % window.shape[0]
+    st[3] = at0
+    st[4] = at1
+    if fresh:
+        st[5] = row[lay[0]]
+        st[6] = row[lay[1]]
+        st[7] = t
+        st[8] = t
+    return 0
+
+
 class SafetyMonitor:
     def __init__(self, spec: RigFile, abort_flag: np.ndarray | None = None, limits=None) -> None:
         """``abort_flag``: a one-element array set non-zero by the remote abort command.
@@ -91,6 +150,33 @@ class SafetyMonitor:
         self.at_limit = [0, 0]
         self.prev_angle = [math.nan, math.nan]  # last fresh encoder angle per axis, and its time
         self.prev_t = [math.nan, math.nan]
+
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(limits, state, window, layout) for :func:`check_kernel`, the state as it is now
+        (:meth:`load_state` takes it back after a batch)."""
+        lim = np.array(
+            [
+                self.max_stale, self.max_errors, self.max_rate, *self.max_angle, *self.limit,
+                self.max_at_limit,
+            ],
+            dtype=float,
+        )  # fmt: skip
+        st = np.array(
+            [self.stale, self.errors, self.head, *self.at_limit, *self.prev_angle, *self.prev_t],
+            dtype=float,
+        )
+        lay = np.array(
+            [*_ANGLE, *_TORQUE, _LOOP0, _LOOP1, _STALE, _FRAME_ERROR, _ENC_STALE], dtype=np.int64
+        )
+        return lim, st, self.window, lay
+
+    def load_state(self, st: np.ndarray) -> None:
+        """The state :func:`check_kernel` left (the window is shared, in place)."""
+        v = st.tolist()
+        self.stale, self.errors, self.head = int(v[0]), int(v[1]), int(v[2])
+        self.at_limit = [int(v[3]), int(v[4])]
+        self.prev_angle = [v[5], v[6]]
+        self.prev_t = [v[7], v[8]]
 
     def check(self, sample, row: np.ndarray) -> str | None:
         """None, or why the loop must stop now."""

@@ -27,6 +27,7 @@ from hil.record import layout as R
 from hil.rig import stop as hil_stop
 from hil.rig.interface import RawSample, Rig, RigState, Status
 from hil.estimation.sensing import OffsetZeroing
+from hil.loop.batch import NAN_COMMAND, TickBatches
 
 
 def acquire_at_rest(rig: Rig, n: int, sink, sample: RawSample | None = None, stop=None) -> None:
@@ -102,6 +103,7 @@ class Scheduler:
         clock_anchor: np.ndarray | None = None,
         stop=None,
         warm_before_deadline: bool = False,
+        batch: bool = False,
     ) -> None:
         """``safety``: the :class:`hil.loop.safety.SafetyMonitor` checked every tick (required: no
         procedure drives a rig without one); its rig file's limits are the scheduler's too:
@@ -112,7 +114,10 @@ class Scheduler:
         when the rig is armed (the recorder logs it). ``stop``: the operator stop flag
         (default :func:`hil.rig.stop.cell`), read before arming and every tick.
         ``warm_before_deadline``: on a clock that spins before its deadlines, run the tick's
-        code on shadow copies at the start of each spin window (:meth:`shadow_pass`)."""
+        code on shadow copies at the start of each spin window (:meth:`shadow_pass`).
+        ``batch``: in virtual time, on a rig with a :class:`hil.rig.interface.BatchSource`,
+        step blocks of ticks in one compiled call (:mod:`hil.loop.batch`; the same rows as tick
+        by tick); ``batch_note`` says why a run that asked for it runs tick by tick."""
         if safety is None:
             raise TypeError(
                 "Scheduler needs a SafetyMonitor: no procedure drives a rig without one"
@@ -136,6 +141,22 @@ class Scheduler:
         self.armed = False
         self.fault: LoopFault | None = None
         self.timing = TimingStats(n_ticks, rig.tick_source.period)
+        self.batches: TickBatches | None = None
+        self.batch_note = ""
+        if batch:
+            self._batches_for(rig, loop, safety)
+
+    def _batches_for(self, rig: Rig, loop, safety) -> None:
+        source_of = getattr(rig, "batch_source", None)
+        source = source_of() if source_of is not None and not rig.tick_source.realtime else None
+        if source is None:
+            self.batch_note = "this rig steps tick by tick (no compiled plant)"
+        elif not loop.use_compiled():
+            self.batch_note = (
+                f"controller {loop.controller!r} declares no compiled step: it runs tick by tick"
+            )
+        else:
+            self.batches = TickBatches(source, loop, safety)
 
     def warm(self) -> None:
         """Load every compiled kernel on the tick's path (sensing, filters, controller, safety)
@@ -215,19 +236,20 @@ class Scheduler:
         truth, tr, t_col = rig.ground_truth, R.TRUTH0, R.T
         trow = np.zeros(R.N_TIMING)  # the tick's timing row (its own channel)
         wait, read, step, write, push = clock.wait, rig.read, loop.step, rig.write, stream.push
-        push_timing, check, stop, timing = (
-            stream.push_timing,
-            self.safety.check,
-            self.stop,
-            self.timing,
-        )
+        push_timing, check, stop = stream.push_timing, self.safety.check, self.stop
+        timing = self.timing
         lat_a, comp_a, period_ns = timing.lateness_ns, timing.compute_ns, timing.period_ns
         max_stall, wall, now = self.max_stall_ns, clock.realtime, time.perf_counter_ns
         n, k, k0, i, run_of_overruns = self.n_ticks, 0, -1, 0, 0
         sent = True  # the row holds nothing unlogged (after a tick's push, or none yet)
-        skipped0 = clock.skipped
+        skipped0, batches = clock.skipped, self.batches
         try:
             while True:
+                if batches is not None and i > 0 and k - k0 + 1 < n:
+                    k, i, code = self._blocks(batches, k, k0, i, row)
+                    if code:
+                        sent = code < 0  # a stop: the row is the last logged tick's
+                        self._trip(code, row)
                 k = wait()
                 if k0 < 0:
                     k0 = k  # zeroing used the clock's first ticks
@@ -235,9 +257,8 @@ class Scheduler:
                 if stop[0]:
                     raise OperatorStop(stop[0])
                 if k - k0 >= n:
-                    if wall and n - i > timing.skipped:  # the last wait skipped ticks in range
-                        timing.overruns += n - i - timing.skipped
-                        timing.skipped = n - i
+                    if wall:
+                        self._count_last_skips(i)
                     break
                 woke = clock.wake_ns if wall else now()
                 late = clock.lateness_ns
@@ -288,6 +309,81 @@ class Scheduler:
             raise
         finally:
             timing.n = i
+
+    def _count_last_skips(self, i: int) -> None:
+        """The last wait skipped ticks in range (the wall clock): they are overruns too."""
+        timing = self.timing
+        if self.n_ticks - i > timing.skipped:
+            timing.overruns += self.n_ticks - i - timing.skipped
+            timing.skipped = self.n_ticks - i
+
+    def _blocks(self, batches: TickBatches, k: int, k0: int, i: int, row: np.ndarray):
+        """Compiled blocks from clock tick ``k`` (``i`` ticks done) until the run's last tick,
+        a tick the blocks leave to the tick path (0 done), a trip or the stop flag (read before
+        each block). Returns the new (k, i, code): ``row`` holds the last logged tick, or with
+        a trip's code the tripped tick (:meth:`_tripped_row`, k that tick's); code -1: the stop
+        flag was seen."""
+        n, stop = self.n_ticks, self.stop
+        while k - k0 + 1 < n:
+            if stop[0]:
+                return k, i, -1
+            done, code = self._block(batches, n - (k - k0 + 1), i)
+            k += done
+            i += done
+            if code:
+                self._tripped_row(batches.rows, done, row)
+                return k + 1, i, code
+            if not done:
+                break
+            row[:] = batches.rows[done - 1]
+        return k, i, 0
+
+    def _block(self, batches: TickBatches, remaining: int, i: int) -> tuple[int, int]:
+        """One compiled block of up to ``remaining`` ticks: its rows and timing rows pushed,
+        the clock moved on. (ticks done, code), as :meth:`TickBatches.run`."""
+        t0 = time.perf_counter_ns()
+        done, code = batches.run(remaining)
+        advanced = done + (1 if code else 0)
+        if not advanced:
+            return 0, 0
+        clock = self.rig.tick_source
+        clock.tick += advanced
+        if done:
+            rows = batches.rows[:done]
+            self.stream.push_block(rows)
+            comp = (time.perf_counter_ns() - t0) // advanced  # the block's time, per tick
+            timing = self.timing
+            timing.lateness_ns[i : i + done] = 0
+            timing.compute_ns[i : i + done] = comp
+            trows = np.zeros((done, R.N_TIMING))
+            trows[:, 0] = rows[:, R.T]
+            trows[:, 2] = comp * 1e-3
+            self.stream.push_timing_block(trows)
+        return done, code
+
+    @staticmethod
+    def _tripped_row(rows: np.ndarray, done: int, row: np.ndarray) -> None:
+        """The tick path's row at a trip: that tick's fields, and the truth of the tick before
+        (a tick that trips never reaches the truth's fields: they hold the last logged one)."""
+        tr = slice(R.TRUTH0, R.TRUTH0 + len(R.TRUTH_FIELDS))
+        truth = (rows[done - 1, tr] if done else row[tr]).copy()
+        row[:] = rows[done]
+        row[tr] = truth
+
+    def _trip(self, code: int, row: np.ndarray) -> None:
+        """Raise what the tick path raises where the blocks stopped: the operator's stop (code
+        -1), or at the tick that stopped a block (its row) the safety monitor's reason, checked
+        again in Python on the same row and state."""
+        if code < 0:
+            raise OperatorStop(self.stop[0])
+        if code == NAN_COMMAND:
+            raise FloatingPointError("NaN torque command")
+        s = RawSample()
+        s.t, s.status = float(row[R.T]), int(row[R.STATUS])
+        s.accel_v[:] = row[R.ACCEL_V : R.ACCEL_V + s.accel_v.size]
+        s.gyro_dps[:] = row[R.GYRO_DPS : R.GYRO_DPS + s.gyro_dps.size]
+        reason = self.safety.check(s, row)
+        raise SafetyStop(reason or f"safety limit (compiled check, code {code})")
 
     def _push_safe_row(self, row: np.ndarray, sent: bool, period: float) -> None:
         """Log the zeroing write as its own last row: at the tick that tripped (its signals kept,

@@ -149,6 +149,37 @@ class RecordStream:
         if self.fill == self.block_rows and self.consumers:
             self.flush()
 
+    def push_block(self, rows: np.ndarray) -> None:
+        """Rows of many ticks at once (a compiled block): the consumers see the same blocks as
+        one ``push`` a row would give them."""
+        if self.storage is not None:
+            for row in rows:
+                self.push(row)
+            return
+        k, n = 0, rows.shape[0]
+        while k < n:
+            take = min(self.block_rows - self.fill, n - k)
+            self.block[self.fill : self.fill + take] = rows[k : k + take]
+            self.fill += take
+            k += take
+            if self.fill == self.block_rows:
+                self.flush()
+
+    def push_timing_block(self, trows: np.ndarray) -> None:
+        """Timing rows of many ticks at once (:meth:`push_block`'s)."""
+        if self.storage is not None:
+            for trow in trows:
+                self.push_timing(trow)
+            return
+        k, n = 0, trows.shape[0]
+        while k < n:
+            take = min(self.block_rows - self.tfill, n - k)
+            self.tblock[self.tfill : self.tfill + take] = trows[k : k + take]
+            self.tfill += take
+            k += take
+            if self.tfill == self.block_rows:
+                self._flush_timing()
+
     def push_timing(self, trow: np.ndarray) -> None:
         self.tblock[self.tfill] = trow
         self.tfill += 1

@@ -170,6 +170,32 @@ class Rig(Protocol):
         ...
 
 
+@runtime_checkable
+class BatchSource(Protocol):
+    """What a software plant offers the batched virtual-time loop (:mod:`hil.loop.batch`): its
+    physics as arrays the compiled block steps in place, so that a block of ticks runs in one
+    call with the same kernels, in the same order, as the tick-by-tick path (``wait`` then
+    ``read`` then ``write``). A rig without one (hardware, a serial card) runs tick by tick.
+
+    ``arrays``: the plant's arrays in the order the block kernel takes them; ``edge_params`` /
+    ``edge_state``: the rig's edges (clock, DAC, drive gains, encoders; the tick, held torques,
+    clip flag and count, last volts), ``edge_state`` loaded from the rig before a block and
+    stored back by ``commit``. ``prepare(n)`` says how many of the next ``n`` ticks a block may
+    run (fewer before a fault window: its ticks run tick by tick) and draws their noise into
+    ``noise`` / ``sub_noise`` in the order the ticks would; ``commit(m)`` takes the block's
+    ``m`` ticks into the rig (with the noise of any undone tick given back)."""
+
+    arrays: tuple
+    edge_params: np.ndarray
+    edge_state: np.ndarray
+    noise: np.ndarray
+    sub_noise: np.ndarray
+
+    def prepare(self, n: int) -> int: ...
+
+    def commit(self, m: int) -> None: ...
+
+
 class RigLifecycle:
     """State bookkeeping shared by rig implementations; they call the guards before acting."""
 
