@@ -71,6 +71,8 @@ def test_the_typescript_reader_decodes_the_events_topic(ts_reader, tmp_path, kin
     ts = [(int(e["log_time"]), e["level"], e["message"]) for e in out["events"]]
     assert ts == _python_events(log) and len(ts) == 3
     assert ts[-1][1] == (4 if kind == "fault" else 2)  # the fault is an error on the timeline
-    assert out["ticks"] > 400
+    with open(log, "rb") as fh:  # every tick message, the same count as the Python reader's
+        ticks = sum(1 for _ in make_reader(fh).iter_messages(topics=["/hil/tick"]))
+    assert out["ticks"] == ticks > 400
     if kind == "wall-clock":
         assert ts[0][0] > 1.6e18  # Unix ns (after 2020), not run time

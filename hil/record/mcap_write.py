@@ -19,10 +19,10 @@ import re
 from pathlib import Path
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
 
 from hil import __version__
 from hil.record import layout as R
+from hil.record.mcap_chunks import BlockWriter
 
 CDR_LE_HEADER = b"\x00\x01\x00\x00"
 _ARRAY = re.compile(r"^(\w+)\[(\d+)\]$")
@@ -164,7 +164,7 @@ class McapRunLog:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.partial = self.path.with_name(self.path.name + PARTIAL_SUFFIX)
         self._fh = open(self.partial, "wb")
-        self.writer = Writer(self._fh, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+        self.writer = BlockWriter(self._fh, CHUNK_BYTES)
         self.writer.start(profile="", library=f"hil {__version__}")
         self._topics: list[tuple[TopicEncoder, int]] = []
         enc = tick_encoder(with_truth)
@@ -220,27 +220,22 @@ class McapRunLog:
         if self.failed:
             return
         try:
-            times = (np.rint(block[:, 0] * 1e9).astype(np.int64) + self.origin_ns).tolist()
-            payload = self._timing.encode(block)
-            size = self._timing.dtype.itemsize
-            add, ch, seq = self.writer.add_message, self._timing_channel, self._tseq
-            for i, t in enumerate(times):
-                add(ch, t, payload[i * size : (i + 1) * size], t, seq + i)
-            self._tseq += len(times)
+            times = np.rint(block[:, 0] * 1e9).astype(np.int64) + self.origin_ns
+            enc = self._timing
+            self.writer.add_block(
+                self._timing_channel, times, enc.encode(block), enc.dtype.itemsize, self._tseq
+            )
+            self._tseq += times.shape[0]
         except OSError as exc:
             raise self._fail(exc) from None
 
     def _consume(self, block: np.ndarray) -> None:
-        times = (np.rint(block[:, R.T] * 1e9).astype(np.int64) + self.origin_ns).tolist()
-        n = len(times)
+        times = np.rint(block[:, R.T] * 1e9).astype(np.int64) + self.origin_ns
+        n = times.shape[0]
         for enc, channel_id in self._topics:
-            payload = enc.encode(block)
-            size = enc.dtype.itemsize
-            add = self.writer.add_message
-            seq = self._seq
-            for i in range(n):
-                t = times[i]
-                add(channel_id, t, payload[i * size : (i + 1) * size], t, seq + i)
+            self.writer.add_block(
+                channel_id, times, enc.encode(block), enc.dtype.itemsize, self._seq
+            )
             self.messages += n
         self._seq += n
         self._fh.flush()
