@@ -142,8 +142,8 @@ def block_writer(rows: np.ndarray, path: Path) -> None:
         seq = 0
         for block, tblock, enc, tenc in _blocks(rows):
             times = np.rint(block[:, R.T] * 1e9).astype(np.int64)
-            w.add_block(ch, times, enc.encode(block), enc.dtype.itemsize, seq)
-            w.add_block(tch, times, tenc.encode(tblock), tenc.dtype.itemsize, seq)
+            w.add_records(ch, enc.records(block, ch, times, seq))
+            w.add_records(tch, tenc.records(tblock, tch, times, seq))
             seq += times.shape[0]
         w.finish()
 

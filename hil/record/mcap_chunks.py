@@ -45,18 +45,29 @@ here against 2.5 ms at the official writer's default (3), for ~5 % more bytes
 (tools/bench_mcap_log.py; docs/speed.md)."""
 
 
+MESSAGE_HEADER = [
+    ("op", "u1"),
+    ("length", "<u8"),
+    ("channel", "<u2"),
+    ("sequence", "<u4"),
+    ("log_time", "<u8"),
+    ("publish_time", "<u8"),
+]
+"""The fields of an MCAP Message record before its data (packed, little-endian)."""
+
+
 def _message_dtype(size: int) -> np.dtype:
-    return np.dtype(
-        [
-            ("op", "u1"),
-            ("length", "<u8"),
-            ("channel", "<u2"),
-            ("sequence", "<u4"),
-            ("log_time", "<u8"),
-            ("publish_time", "<u8"),
-            ("data", f"V{size}"),
-        ]
-    )
+    return np.dtype(MESSAGE_HEADER + [("data", f"V{size}")])
+
+
+def message_header(rec: np.ndarray, channel: int, times: np.ndarray, seq0: int, size: int) -> None:
+    """Fill the Message record header fields of ``rec`` (messages of ``size`` bytes)."""
+    rec["op"] = int(Opcode.MESSAGE)
+    rec["length"] = _MESSAGE_HEAD - 9 + size
+    rec["channel"] = channel
+    rec["sequence"] = (seq0 + np.arange(rec.shape[0])) & 0xFFFFFFFF
+    rec["log_time"] = times
+    rec["publish_time"] = times
 
 
 class BlockWriter:
@@ -186,14 +197,15 @@ class BlockWriter:
             return
         dtype = self._dtypes.get(size) or self._dtypes.setdefault(size, _message_dtype(size))
         rec = np.empty(n, dtype=dtype)
-        rec["op"] = int(Opcode.MESSAGE)
-        rec["length"] = _MESSAGE_HEAD - 9 + size
-        rec["channel"] = channel_id
-        rec["sequence"] = (sequence0 + np.arange(n)) & 0xFFFFFFFF
-        rec["log_time"] = log_times
-        rec["publish_time"] = log_times
+        message_header(rec, channel_id, log_times, sequence0, size)
         rec["data"] = np.frombuffer(payload, dtype=f"V{size}")
-        step = dtype.itemsize
+        self.add_records(channel_id, rec)
+
+    def add_records(self, channel_id: int, rec: np.ndarray) -> None:
+        """Message records built already (a packed structured array whose fields start with
+        :data:`MESSAGE_HEADER`), on ``channel_id``."""
+        n = rec.shape[0]
+        step = rec.dtype.itemsize
         k = 0
         while k < n:
             # the official writer's rule: the chunk ends after the message that passes its size

@@ -22,7 +22,7 @@ import numpy as np
 
 from hil import __version__
 from hil.record import layout as R
-from hil.record.mcap_chunks import BlockWriter
+from hil.record.mcap_chunks import MESSAGE_HEADER, BlockWriter, message_header
 
 CDR_LE_HEADER = b"\x00\x01\x00\x00"
 _ARRAY = re.compile(r"^(\w+)\[(\d+)\]$")
@@ -77,17 +77,52 @@ class TopicEncoder:
         # and the only 4-byte field (status) last, so the packed layout is the aligned one.
         self.schema_text = "\n".join(lines) + "\n"
         self.dtype = np.dtype(dtype)
+        self.record_dtype = np.dtype(MESSAGE_HEADER + dtype)
+        self._runs_of: dict[np.dtype, list[tuple[int, int, int]]] = {}
+        """An MCAP Message record a tick: the record's header, then this message's bytes."""
 
     def encode(self, block: np.ndarray) -> bytes:
         msgs = np.zeros(block.shape[0], dtype=self.dtype)
-        msgs["_cdr"] = np.frombuffer(CDR_LE_HEADER, dtype="V4")[0]
-        for name, cols, typ in self._columns:
-            data = block[:, cols] if len(cols) > 1 else block[:, cols[0]]
-            if typ == "float64":
-                msgs[name] = data
-            else:
-                msgs[name] = np.rint(data).astype(_NUMPY[typ])
+        self._fill(msgs, block)
         return msgs.tobytes()
+
+    def _runs(self, dtype: np.dtype) -> list[tuple[int, int, int]]:
+        """The float64 fields as runs of (byte offset in ``dtype``, first column, columns):
+        fields that follow each other in the message and in the row are one byte copy."""
+        runs: list[list[int]] = []
+        for name, cols, typ in self._columns:
+            if typ != "float64":
+                continue
+            off = dtype.fields[name][1]
+            for j, c in enumerate(cols):
+                o = off + 8 * j
+                last = runs[-1] if runs else None
+                if last and last[0] + 8 * last[2] == o and last[1] + last[2] == c:
+                    last[2] += 1
+                else:
+                    runs.append([o, c, 1])
+        return [(o, c, k) for o, c, k in runs]
+
+    def _fill(self, msgs: np.ndarray, block: np.ndarray) -> None:
+        runs = self._runs_of.get(msgs.dtype)
+        if runs is None:
+            runs = self._runs_of.setdefault(msgs.dtype, self._runs(msgs.dtype))
+        msgs["_cdr"] = np.frombuffer(CDR_LE_HEADER, dtype="V4")[0]
+        raw = msgs.view(np.uint8).reshape(msgs.shape[0], msgs.dtype.itemsize)
+        for off, c0, k in runs:  # the doubles' bytes as they are in the row
+            raw[:, off : off + 8 * k] = block[:, c0 : c0 + k].view(np.uint8)
+        for name, cols, typ in self._columns:
+            if typ != "float64":
+                data = block[:, cols] if len(cols) > 1 else block[:, cols[0]]
+                msgs[name] = np.rint(data).astype(_NUMPY[typ])
+
+    def records(self, block: np.ndarray, channel: int, times: np.ndarray, seq0: int) -> np.ndarray:
+        """The block's rows as MCAP Message records (:attr:`record_dtype`) on ``channel``, log
+        and publish time ``times`` (ns), sequences from ``seq0``: encoded in place, one copy."""
+        rec = np.empty(block.shape[0], dtype=self.record_dtype)
+        message_header(rec, channel, times, seq0, self.dtype.itemsize)
+        self._fill(rec, block)
+        return rec
 
 
 def tick_encoder(with_truth: bool) -> TopicEncoder:
@@ -221,10 +256,8 @@ class McapRunLog:
             return
         try:
             times = np.rint(block[:, 0] * 1e9).astype(np.int64) + self.origin_ns
-            enc = self._timing
-            self.writer.add_block(
-                self._timing_channel, times, enc.encode(block), enc.dtype.itemsize, self._tseq
-            )
+            recs = self._timing.records(block, self._timing_channel, times, self._tseq)
+            self.writer.add_records(self._timing_channel, recs)
             self._tseq += times.shape[0]
         except OSError as exc:
             raise self._fail(exc) from None
@@ -233,9 +266,7 @@ class McapRunLog:
         times = np.rint(block[:, R.T] * 1e9).astype(np.int64) + self.origin_ns
         n = times.shape[0]
         for enc, channel_id in self._topics:
-            self.writer.add_block(
-                channel_id, times, enc.encode(block), enc.dtype.itemsize, self._seq
-            )
+            self.writer.add_records(channel_id, enc.records(block, channel_id, times, self._seq))
             self.messages += n
         self._seq += n
         self._fh.flush()
