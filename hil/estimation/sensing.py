@@ -374,6 +374,15 @@ class OffsetZeroing:
         self._enc[i] = s.encoder_counts
         self.count += 1
 
+    def slots(self, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Views of the next ``m`` samples' rows (accelerometer volts, gyro deg/s, encoder
+        counts) for a compiled block to fill; :meth:`taken` counts them in."""
+        i = self.count
+        return self._accel[i : i + m], self._gyro[i : i + m], self._enc[i : i + m]
+
+    def taken(self, m: int) -> None:
+        self.count += m
+
     def result(self) -> tuple[np.ndarray, np.ndarray]:
         n = self.count
         if n == 0:

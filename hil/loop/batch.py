@@ -152,6 +152,24 @@ def _control(ls, ctl, kf_az, kf_el, out, row, col, t, status):
 
 
 @njit(cache=True, error_model="numpy")
+def rest_block(arrays, ep, es, noise, sub_noise, accel, gyro, enc, n):
+    """``n`` ticks at rest (armed, outputs held at zero: the offset zeroing, 3.2.2): each the
+    rig's advance and read, its sample's accelerometer volts, gyro rates and encoder counts into
+    row k of ``accel``, ``gyro``, ``enc``, then the zero write."""
+    accel_buf, gyro_buf, q = arrays[12], arrays[13], arrays[0]
+    for k in range(n):
+        _advance(arrays, ep, es, noise, sub_noise, k)
+        es[3] = 0.0  # the read takes the clip flag
+        for i in range(accel_buf.shape[0]):
+            accel[k, i] = accel_buf[i]
+        for i in range(3):
+            gyro[k, i] = gyro_buf[i]
+        enc[k, 0] = math.floor(q[1] * ep[6] / ep[13])
+        enc[k, 1] = math.floor(q[3] * ep[7] / ep[13])
+        _write(ep, es, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
 def run_block(arrays, ep, es, noise, sub_noise, sensing, scratch, kf_az, kf_el, ls, ctl, safety,
               col, rows, n):  # fmt: skip
     """Up to ``n`` ticks into ``rows``; returns (ticks done, code): code 0, or the safety code
@@ -230,6 +248,20 @@ class TickBatches:
             self.modes[a] = int(modes[-1])
         for k, _a, axis, mode in sorted(found):  # in time order, az before el (the tick path's)
             loop.events.append((float(rows[k, R.T]), axis, loop.switch_text(mode)))
+
+    def rest(self, zeroing, n: int) -> int:
+        """Up to ``n`` ticks at rest into ``zeroing`` (:class:`hil.estimation.sensing.
+        OffsetZeroing`); how many (0: the tick path must run the next one)."""
+        src = self.source
+        n = src.prepare(min(n, self.rows.shape[0]))
+        if n <= 0:
+            return 0
+        accel, gyro, enc = zeroing.slots(n)
+        rest_block(src.arrays, src.edge_params, src.edge_state, src.noise, src.sub_noise,
+                   accel, gyro, enc, n)  # fmt: skip
+        src.commit(n)
+        zeroing.taken(n)
+        return n
 
     def run(self, n: int) -> tuple[int, int]:
         """Up to ``n`` ticks (fewer before a fault window; 0: the tick path must run the next

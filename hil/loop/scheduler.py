@@ -217,11 +217,30 @@ class Scheduler:
         if self.clock_anchor is not None:
             self.clock_anchor[0] = time.time()
         if self.zeroing is not None:
-            acquire_at_rest(rig, self.zeroing.n_samples, self.zeroing.add, sample, self.stop)
+            if self.batches is not None:
+                self._zero_in_blocks(sample)
+            else:
+                acquire_at_rest(rig, self.zeroing.n_samples, self.zeroing.add, sample, self.stop)
             loop.sensing.set_offsets(*self.zeroing.result())
         if clock.realtime and self.warm_before_deadline:  # copies of the zeroed loop
             clock.pre_deadline = self.shadow_pass(sample)
         rig.activate()
+
+    def _zero_in_blocks(self, sample: RawSample) -> None:
+        """:func:`acquire_at_rest` into the zeroing in compiled blocks (virtual time): its
+        first tick (the clock's tick 0, read without advancing) on the tick path, then blocks,
+        the stop flag read before each."""
+        zeroing, batches, clock = self.zeroing, self.batches, self.rig.tick_source
+        assert zeroing is not None and batches is not None
+        acquire_at_rest(self.rig, 1, zeroing.add, sample, self.stop)
+        while zeroing.count < zeroing.n_samples:
+            if self.stop[0]:
+                raise OperatorStop(self.stop[0])
+            done = batches.rest(zeroing, zeroing.n_samples - zeroing.count)
+            if done:
+                clock.tick += done
+            else:
+                acquire_at_rest(self.rig, 1, zeroing.add, sample, self.stop)
 
     def _by_operator(self, exc: BaseException) -> bool:
         """A signal, Ctrl-C or the remote abort command stopped the run."""
