@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from hil.config.controllers import missing_table
+from hil.control.filter_designs import remembered
 from hil.control.kind import Controller, controller_kind
 
 if TYPE_CHECKING:
@@ -17,12 +18,16 @@ if TYPE_CHECKING:
 
 def accel_notch(hz: float, q: float, dt: float):
     """A notch on the acceleration feedback at a structural resonance (None when hz = 0)."""
-    from scipy import signal  # here: a run of a controller without filters never pays for it
-
     if hz <= 0:
         return None
-    b, a = signal.iirnotch(hz, q, fs=1.0 / dt)
-    return signal.tf2sos(b, a)
+
+    def design():
+        from scipy import signal  # here: a run of a controller without filters never pays for it
+
+        b, a = signal.iirnotch(hz, q, fs=1.0 / dt)
+        return signal.tf2sos(b, a)
+
+    return remembered("notch", (float(hz), float(q), float(dt)), design)
 
 
 def make_controller(name: str, axis: str, spec: RigFile, dt: float) -> Controller:
