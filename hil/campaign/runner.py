@@ -92,7 +92,7 @@ def execute_run(
     read it (remote workers need no shared file system); a sweep sample's values are set in it
     in memory. ``log_dir``: where a full log goes (default ``out_dir/mcap``); the row names it
     relative to ``out_dir`` when it lies there, else absolute."""
-    from hil.campaign.sweep import overridden_rig
+    from hil.campaign.warm_rigs import campaign_rig
     from hil.profiles.loader import find_profile
     from hil.loop.run import RunRequest, run_test
     from hil.loop.scheduler import LoopFault
@@ -109,9 +109,7 @@ def execute_run(
             mcap.parent.mkdir(parents=True, exist_ok=True)
         profile = find_profile(run.profile)
         row |= _profile_fields(profile.summary())
-        rig = _campaign_rig(run, rig_text)
-        if run.overrides:
-            rig = overridden_rig(rig, run.overrides)
+        rig = campaign_rig(run, rig_text)
         req = RunRequest(
             rig=rig,
             profile=profile,
@@ -152,20 +150,6 @@ def _profile_fields(summary: dict) -> dict:
         "frequency_hz": summary["frequency_hz"],
         "amplitude_pp_deg": summary["amplitude_pp"] if summary["amplitude_unit"] == "deg" else None,
     }
-
-
-def _campaign_rig(run: CampaignRun, rig_text: str | None):
-    """The campaign's rig: its file, or the text the client read (remote workers)."""
-    from hil.config.rigfile import LoadedRig, RigFile, load_rig
-    from hil.config.validation import validate
-
-    if rig_text is None:
-        return load_rig(run.rig_path)
-    import tomllib
-
-    return LoadedRig(
-        Path(run.rig_path), validate(RigFile, tomllib.loads(rig_text), run.rig_path), rig_text
-    )
 
 
 def _result_fields(result) -> dict:

@@ -189,7 +189,8 @@ class Scheduler:
         row = np.full(R.N_FIELDS, math.nan)
         self._at = (0, -1, True)  # the loop's (tick, first tick, row logged) when it stopped
         t0 = time.perf_counter()
-        self.warm()
+        if clock.realtime or self.batches is None:  # a block's kernels load at its first call
+            self.warm()
         if self.stop[0]:
             raise hil_stop.StopRequested(self.stop[0], "before the rig was armed")
         try:
