@@ -175,3 +175,110 @@ def test_a_controller_without_a_compiled_step_runs_tick_by_tick_and_says_so(
         assert res.extra["batched"] is False
     err = capsys.readouterr().err
     assert err.count("declares no compiled step") == 1, err
+
+
+def test_a_stop_between_blocks_ends_the_run_at_the_next_block_with_the_zeroing_write(sim_rig):
+    """The stop flag is read before every block: set while block 3 is pushed, the run stops
+    before block 4, and the log ends with the zeroing write one period after the last tick."""
+    import signal
+
+    from drivers.simulated import SimulatedRig
+    from hil.loop.fused_loop import FusedLoop
+    from hil.loop.safety import SafetyMonitor
+    from hil.loop.scheduler import LoopFault, Scheduler
+    from hil.record import layout as R
+    from hil.rig.interface import Status
+
+    spec = sim_rig.spec
+    rig = SimulatedRig(spec, find_profile("yaw-1hz").base_arrays(), 1)
+    flag = bytearray(1)
+    rows = []
+
+    class Keep:
+        def consume(self, block):
+            rows.append(block.copy())
+            if sum(len(r) for r in rows) >= 3000:
+                flag[0] = signal.SIGINT
+
+        def close(self):
+            pass
+
+    sched = Scheduler(
+        rig,
+        FusedLoop(spec, "lte"),
+        R.RecordStream([Keep()]),
+        20_000,
+        SafetyMonitor(spec),
+        stop=flag,
+        batch=True,
+    )
+    assert sched.batches is not None
+    with pytest.raises(LoopFault, match=r"stopped by the operator \(SIGINT\)"):
+        sched.run()
+    log = np.concatenate(rows)
+    assert 3000 <= sched.ticks_done <= 3001  # the first tick, then whole blocks of 1000
+    assert len(log) == sched.ticks_done + 1
+    assert int(log[-1, R.STATUS]) & int(Status.SAFE_STATE)
+    assert log[-1, R.INDEX["az_command_v"]] == log[-1, R.INDEX["el_command_v"]] == 0.0
+    assert np.allclose(np.diff(log[:, R.T]), 1e-3)  # every tick once, the safe row one after
+    assert rig.last_volts == (0.0, 0.0)
+
+
+def test_sigint_during_a_batched_campaign_stops_every_process_and_resume_completes(tmp_path):
+    """The local pool: runs in flight stop at their next block (exit 3), the workers go with
+    the campaign, the rows say which runs were aborted, and --resume runs those again."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from tests.conftest import HIL, ROOT
+
+    camp = tmp_path / "c.toml"
+    camp.write_text(
+        'name = "c"\nrig = "simulated"\nduration_s = 120.0\nsettle_s = 0.5\n'
+        '[[group]]\naxes = ["az"]\ncontrollers = ["standard", "lte"]\n'
+        'profiles = ["yaw-1hz", "yaw-5hz"]\n'
+    )
+    out = tmp_path / "out"
+    cmd = HIL + ["campaign", str(camp), "--out", str(out), "--jobs", "2", "--no-report"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        end, kids = time.monotonic() + 120, []
+        while time.monotonic() < end and len(kids) < 2:
+            kids = subprocess.run(
+                ["pgrep", "-P", str(proc.pid)], capture_output=True, text=True
+            ).stdout.split()
+            time.sleep(0.1)
+        assert len(kids) >= 2, kids
+        while time.monotonic() < end and not list((out / "mcap").glob("*.mcap.partial")):
+            time.sleep(0.05)  # a run is in flight: its log is being written
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=60)
+        took = time.monotonic() - t0
+        # ~0.5 s here (a block is ~20 ms); the bound is the dask test's (two CPU hogs on the
+        # 2 cores: 5 s); the failure guarded against runs the 120 s runs in flight to their end
+        assert code == 3 and took < 10.0, (code, took, proc.stderr.read()[-500:])
+        end = time.monotonic() + 2.5
+        while time.monotonic() < end and any(os.path.exists(f"/proc/{k}") for k in kids):
+            time.sleep(0.05)
+        left = [k for k in kids if os.path.exists(f"/proc/{k}")]
+        assert not left or all(
+            "zombie" in open(f"/proc/{k}/status").read().lower() for k in left
+        ), left
+    finally:
+        proc.kill()
+        proc.wait()
+    rows = json.loads((out / "results.json").read_text())["runs"]
+    assert rows and {r["status"] for r in rows} <= {"ok", "aborted"}
+    assert any(r["status"] == "aborted" for r in rows)
+    for r in rows:  # every log finished properly, the aborted ones ending in the safe state
+        assert (out / r["mcap"]).exists(), r
+    res = subprocess.run(
+        cmd + ["--resume", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=600
+    )
+    assert res.returncode == 0, res.stderr[-1000:]
+    after = json.loads((out / "results.json").read_text())["runs"]
+    assert len(after) == 4 and all(r["status"] == "ok" for r in after)

@@ -79,9 +79,11 @@ def test_the_kind_is_designed_tuned_and_run(tmp_path, registered):
          "--profile", "yaw-1hz", "--duration", "3", "--log", str(tmp_path / "pi.mcap"), "--json"],
     )  # fmt: skip
     assert res.exit_code == 0, res.output
-    out = json.loads(res.output)
+    out = json.loads(res.stdout)
     err = out["stabilization_std_urad"]
     assert out["controller"] == "pi-rate" and math.isfinite(err) and 0 < err < 1000, out
+    # a law of its own has no compiled step: it runs tick by tick, and the run says so
+    assert out["batched"] is False and "declares no compiled step" in res.stderr
 
 
 def test_a_kind_that_is_not_one_is_refused_by_name():

@@ -5,8 +5,8 @@ numba caches each kernel next to its module (``cache=True``); a cold cache costs
 compilation on a 2-core machine. :func:`kernels_ready` says whether this package's kernels,
 as they are now, were compiled here before (a marker keyed by the kernel modules' source, the
 numba and Python versions, under the user's cache folder); :func:`compile_kernels` compiles
-them all by two short software-plant runs in virtual time (the 1 kHz and the 5 kHz estimator
-paths, no log) and writes the marker.
+them all by short software-plant runs in virtual time (the 1 kHz and the 5 kHz estimator
+paths, in compiled blocks and tick by tick, no log) and writes the marker.
 """
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ KERNEL_MODULES = (
     "hil/estimation/sensing.py",
     "hil/estimation/kalman.py",
     "hil/loop/safety.py",
+    "hil/control/kernels.py",
+    "hil/loop/batch.py",
 )
 ANNOUNCEMENT = "compiling kernels, first run only, ~60 s ..."
 
@@ -53,15 +55,17 @@ def compile_kernels() -> float:
 
     t0 = time.perf_counter()
     for rig in ("simulated.toml", "simulated-5khz.toml"):
-        req = RunRequest(
-            rig=load_rig(profiles_dir() / "rigs" / rig),
-            profile=find_profile("yaw-1hz"),
-            axis="az",
-            duration_s=0.01,
-            settle_s=0.0,
-            log_mode="none",
-        )
-        run_test(req)
+        for batch in (True, False):  # the virtual-time blocks, and the wall clock's tick path
+            req = RunRequest(
+                rig=load_rig(profiles_dir() / "rigs" / rig),
+                profile=find_profile("yaw-1hz"),
+                axis="az",
+                duration_s=0.01,
+                settle_s=0.0,
+                log_mode="none",
+                batch=batch,
+            )
+            run_test(req)
     seconds = time.perf_counter() - t0
     try:
         marker = _marker()

@@ -117,7 +117,8 @@ class Scheduler:
         code on shadow copies at the start of each spin window (:meth:`shadow_pass`).
         ``batch``: in virtual time, on a rig with a :class:`hil.rig.interface.BatchSource`,
         step blocks of ticks in one compiled call (:mod:`hil.loop.batch`; the same rows as tick
-        by tick); ``batch_note`` says why a run that asked for it runs tick by tick."""
+        by tick); ``batch_note`` says why a run on such a rig runs tick by tick (a controller
+        with no compiled step)."""
         if safety is None:
             raise TypeError(
                 "Scheduler needs a SafetyMonitor: no procedure drives a rig without one"
@@ -150,8 +151,8 @@ class Scheduler:
         source_of = getattr(rig, "batch_source", None)
         source = source_of() if source_of is not None and not rig.tick_source.realtime else None
         if source is None:
-            self.batch_note = "this rig steps tick by tick (no compiled plant)"
-        elif not loop.use_compiled():
+            return  # hardware, a serial card, the wall clock: tick by tick, as they must
+        if not loop.use_compiled():
             self.batch_note = (
                 f"controller {loop.controller!r} declares no compiled step: it runs tick by tick"
             )
