@@ -93,7 +93,9 @@ class TopicEncoder:
         for name, cols, typ in self._columns:
             if typ != "float64":
                 continue
-            off = dtype.fields[name][1]
+            fields = dtype.fields
+            assert fields is not None  # a structured dtype
+            off = fields[name][1]
             for j, c in enumerate(cols):
                 o = off + 8 * j
                 last = runs[-1] if runs else None
