@@ -362,9 +362,74 @@ class SimulatedRig(RigLifecycle):
         )
         return None if self._realtime or changed else SimulatedBatch(self)
 
+    @property
+    def inertial_samples_per_tick(self) -> int:
+        return self._per_tick
+
+    def block_arrays(self) -> tuple:
+        """The plant's and the sensors' arrays in the order :func:`hil.loop.batch.run_block`
+        takes them (shared: a block steps them in place)."""
+        pl = self.plant
+        return (
+            pl.state, pl.p, pl.params.bodies, pl.base_packed, pl.base_table, pl.cmd, pl.hist,
+            pl.truth, pl.iv, pl.scratch, self._sens, self._sp, self._accel_buf, self._gyro_buf,
+            self._iv_scratch, self._sub_accel, self._sub_gyro, self._sub_status,
+        )  # fmt: skip
+
+    def block_edges(self) -> np.ndarray:
+        """The edges' constants for a block: period, output limits, DAC step, drive gains,
+        encoder counts a turn, sensor lags, samples a tick, substeps between them, the clip
+        flag, 2 pi."""
+        return np.array([
+            self.period, self._limit[0], self._limit[1], self._dac_lsb, self._gain[0],
+            self._gain[1], float(self._cpr_az), float(self._cpr_el), float(self._gyro_lag),
+            float(self._accel_lag), float(self._per_tick), float(self._sub_every),
+            float(_CLIPPED), TWO_PI,
+        ])  # fmt: skip
+
+    def save_edges(self, es: np.ndarray) -> None:
+        """The edges' state into ``es``: tick, held torques, clip flag, clip count, last volts,
+        the last sample's status."""
+        es[0] = self._tick
+        es[1], es[2] = self._torque
+        es[3] = self._clip_status
+        es[4] = self.clipped
+        es[5], es[6] = self.last_volts
+        es[7] = self._status
+
+    def load_edges(self, es: np.ndarray, ticks: int) -> None:
+        """The edges' state back from a block of ``ticks`` ticks (:meth:`save_edges`'s
+        layout), with the ground truth and the fault plan's last read time."""
+        self._tick = int(es[0])
+        self._torque[0], self._torque[1] = float(es[1]), float(es[2])
+        self._clip_status = int(es[3])
+        self.clipped = int(es[4])
+        self.last_volts = (float(es[5]), float(es[6]))
+        self._status = int(es[7])
+        tr, truth = self.plant.truth, self.ground_truth
+        truth.angle[0], truth.angle[1] = tr[0], tr[1]
+        truth.rate[0], truth.rate[1] = tr[2], tr[3]
+        if self.faults and ticks:
+            self._t_last_read = self._tick * self.period - self._loop_start_s
+
+    @property
+    def random_state(self) -> dict:
+        """The noise stream's state (numpy's bit-generator state)."""
+        return self._rng.bit_generator.state
+
+    @random_state.setter
+    def random_state(self, state: dict) -> None:
+        self._rng.bit_generator.state = state
+
+    def draw_standard_normal(self, out: np.ndarray) -> None:
+        """Fill ``out`` from the noise stream, in order."""
+        self._rng.standard_normal(out=out)
+
     def fault_free_ticks(self, n: int) -> int:
         """How many of the next ``n`` ticks are at least two periods from every fault window
         (their loop times and the read before them): those need nothing but the kernels."""
+        if not self.faults:
+            return n
         period = self.period
         t_next = (self._tick + 1) * period - self._loop_start_s
         for f in self.faults:
@@ -438,47 +503,30 @@ class SimulatedRig(RigLifecycle):
 class SimulatedBatch:
     """:class:`SimulatedRig` as a :class:`hil.rig.interface.BatchSource`: its arrays, shared
     in place, and its Python-side state (tick, held torques, clip flag and count, last volts,
-    the random stream) taken out before a block and put back after."""
+    the random stream) taken out before a block and put back after, through the rig's own
+    block methods."""
 
     def __init__(self, rig: SimulatedRig, block: int = 1000) -> None:
         self.rig = rig
-        pl = rig.plant
-        # fmt: off
-        self.arrays = (
-            pl.state, pl.p, pl.params.bodies, pl.base_packed, pl.base_table, pl.cmd, pl.hist,
-            pl.truth, pl.iv, pl.scratch, rig._sens, rig._sp, rig._accel_buf, rig._gyro_buf,
-            rig._iv_scratch, rig._sub_accel, rig._sub_gyro, rig._sub_status,
-        )
-        self.edge_params = np.array([
-            rig.period, rig._limit[0], rig._limit[1], rig._dac_lsb, rig._gain[0], rig._gain[1],
-            float(rig._cpr_az), float(rig._cpr_el), float(rig._gyro_lag), float(rig._accel_lag),
-            float(rig._per_tick), float(rig._sub_every), float(_CLIPPED), TWO_PI,
-        ])
-        # fmt: on
+        self.arrays = rig.block_arrays()
+        self.edge_params = rig.block_edges()
         self.edge_state = np.zeros(8)
-        self._per_tick = rig._per_tick
+        per = rig.inertial_samples_per_tick
         self.noise = np.zeros((block, gd.N_NOISE))
-        self.sub_noise = np.zeros((block, max(self._per_tick - 1, 1), gd.N_NOISE))
-        self._draws = np.zeros((block, self._per_tick * gd.N_NOISE))
-        self._rng_state: dict | None = None
+        self.sub_noise = np.zeros((block, max(per - 1, 1), gd.N_NOISE))
+        self._draws = np.zeros((block, per * gd.N_NOISE))
+        self._per_tick = per
+        self._random: dict | None = None
         self._n = 0
 
     def prepare(self, n: int) -> int:
         rig = self.rig
-        n = min(n, self.noise.shape[0])
-        if rig.faults:
-            n = rig.fault_free_ticks(n)
+        n = rig.fault_free_ticks(min(n, self.noise.shape[0]))
         if n <= 0:
             return 0
-        self._rng_state = rig._rng.bit_generator.state
+        self._random = rig.random_state
         self._draw(n)
-        es = self.edge_state
-        es[0] = rig._tick
-        es[1], es[2] = rig._torque
-        es[3] = rig._clip_status
-        es[4] = rig.clipped
-        es[5], es[6] = rig.last_volts
-        es[7] = rig._status
+        rig.save_edges(self.edge_state)
         self._n = n
         return n
 
@@ -486,26 +534,16 @@ class SimulatedBatch:
         """The noise of ``n`` ticks in the order the tick path draws it: each tick's own sample,
         then its earlier samples' (one stream: the same numbers as n draws one by one)."""
         d = self._draws[:n]
-        self.rig._rng.standard_normal(out=d)
+        self.rig.draw_standard_normal(d)
         k = gd.N_NOISE
         self.noise[:n] = d[:, :k]
         if self._per_tick > 1:
             self.sub_noise[:n] = d[:, k:].reshape(n, self._per_tick - 1, k)
 
     def commit(self, m: int) -> None:
-        rig, es = self.rig, self.edge_state
-        if m < self._n:  # the block stopped early: its undone ticks' noise goes back
-            rig._rng.bit_generator.state = self._rng_state
+        rig = self.rig
+        if m < self._n and self._random is not None:  # stopped early: undone ticks' noise back
+            rig.random_state = self._random
             if m:
                 self._draw(m)
-        rig._tick = int(es[0])
-        rig._torque[0], rig._torque[1] = float(es[1]), float(es[2])
-        rig._clip_status = int(es[3])
-        rig.clipped = int(es[4])
-        rig.last_volts = (float(es[5]), float(es[6]))
-        rig._status = int(es[7])
-        tr, truth = rig.plant.truth, rig.ground_truth
-        truth.angle[0], truth.angle[1] = tr[0], tr[1]
-        truth.rate[0], truth.rate[1] = tr[2], tr[3]
-        if rig.faults and m:
-            rig._t_last_read = rig._tick * rig.period - rig._loop_start_s
+        rig.load_edges(self.edge_state, m)

@@ -274,8 +274,17 @@ def test_sigint_during_a_batched_campaign_stops_every_process_and_resume_complet
     rows = json.loads((out / "results.json").read_text())["runs"]
     assert rows and {r["status"] for r in rows} <= {"ok", "aborted"}
     assert any(r["status"] == "aborted" for r in rows)
-    for r in rows:  # every log finished properly, the aborted ones ending in the safe state
-        assert (out / r["mcap"]).exists(), r
+    from hil.record.mcap_read import read_run
+
+    logged = [r for r in rows if r["mcap"]]  # (a run stopped before its log opened has none)
+    assert logged
+    for r in logged:  # every log finished and indexed, an aborted one ending in the safe
+        topics = read_run(out / r["mcap"])[0]  # state (a stop during zeroing logs no tick)
+        if r["status"] == "aborted" and "/hil/tick" in topics:
+            ticks = topics["/hil/tick"]
+            assert int(ticks["status"][-1]) & 1024 and ticks["az_command_v"][-1] == 0.0
+        else:
+            assert r["status"] == "aborted" or len(topics["/hil/tick"]) == 120_000
     res = subprocess.run(
         cmd + ["--resume", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=600
     )

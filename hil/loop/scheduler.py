@@ -343,11 +343,11 @@ class Scheduler:
         a tick the blocks leave to the tick path (0 done), a trip or the stop flag (read before
         each block). Returns the new (k, i, code): ``row`` holds the last logged tick, or with
         a trip's code the tripped tick (:meth:`_tripped_row`, k that tick's); code -1: the stop
-        flag was seen."""
+        flag was seen (k the tick it stopped before)."""
         n, stop = self.n_ticks, self.stop
         while k - k0 + 1 < n:
             if stop[0]:
-                return k, i, -1
+                return k + 1, i, -1  # the tick it would run next, as the tick path's wait gives
             done, code = self._block(batches, n - (k - k0 + 1), i)
             k += done
             i += done
