@@ -359,7 +359,12 @@ def trace_figure(out_dir: Path, axis: str, controller: str, runs: list[dict]) ->
             t, e_urad = t[sel], e_urad[sel]
         panel.plot(t, e_urad - (e_urad.mean() if len(e_urad) else 0.0), lw=0.7)
         panel.set_ylabel("urad")
-        panel.set_title(f"{r['profile']}: std {r['stabilization_std_urad']:.1f} urad", fontsize=9)
+        # a title at a fixed height (matplotlib otherwise measures every tick label to place
+        # it) and four y ticks: a quarter of a figure's drawing time each
+        panel.set_title(
+            f"{r['profile']}: std {r['stabilization_std_urad']:.1f} urad", fontsize=9, y=1.0
+        )
+        panel.locator_params(axis="y", nbins=4)
         panel.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time, s")
     fig.suptitle(f"{AXIS_NAMES.get(axis, axis)}, {controller}: stabilization error", fontsize=10)
