@@ -76,6 +76,49 @@ def compile_kernels() -> float:
     return seconds
 
 
+def compile_part(part: str) -> None:
+    """Compile one of the two independent halves of the kernels, for :func:`compile_in_child`
+    to run side by side on two cores (the blocks, which call both, come after): ``plant`` (the
+    plant's tick and the sensors' reads, ~13 s here) or ``loop`` (sensing, filters, the compiled
+    controllers, the safety checks)."""
+    from hil.config.paths import profiles_dir
+    from hil.config.rigfile import load_rig
+    from hil.profiles.loader import find_profile
+
+    rigs = [
+        load_rig(profiles_dir() / "rigs" / r) for r in ("simulated.toml", "simulated-5khz.toml")
+    ]
+    if part == "plant":
+        from hil.rig.factory import build_rig
+
+        for loaded in rigs:
+            rig = build_rig(loaded, find_profile("yaw-1hz").base_arrays(), 1, None, 0.0)
+            rig.arm()
+            rig.tick_source.wait()
+            rig.tick_source.wait()
+            rig.close()
+        return
+    import numpy as np
+
+    from hil.loop.fused_loop import FusedLoop
+    from hil.loop.safety import SafetyMonitor, check_kernel
+    from hil.record import layout as R
+    from hil.rig.interface import RawSample
+
+    for loaded in rigs:
+        for compiled in (True, False):
+            loop = FusedLoop(loaded.spec, "standard")
+            if compiled:
+                loop.use_compiled()
+            sample, row = RawSample(loop.per_tick), np.zeros(R.N_FIELDS)
+            loop.step(sample, row)
+            safety = SafetyMonitor(loaded.spec)
+            safety.check(sample, row)
+            lim, st, window, lay = safety.kernel_arrays()
+            check_kernel(lim, st, window, lay, 0, row, sample.accel_v, sample.gyro_dps, 0.0,
+                         safety.abort)  # fmt: skip
+
+
 def ensure_compiled(say) -> None:
     """Compile the kernels first if they were not compiled here yet, saying so with ``say``
     (one line before, one after). The compile runs in a child process (numba holds the
@@ -90,36 +133,53 @@ def ensure_compiled(say) -> None:
 
 
 def compile_in_child(poll_s: float = 0.05) -> float:
-    """:func:`compile_kernels` in a child process that dies with this one; seconds it took."""
+    """:func:`compile_kernels` in child processes that die with this one: the two halves of
+    :func:`compile_part` side by side, then the rest (the blocks); seconds it took."""
+    t0 = time.perf_counter()
+    _children(["compile_part('plant')", "compile_part('loop')"], poll_s)
+    _children(["compile_kernels()"], poll_s)
+    return time.perf_counter() - t0
+
+
+def _children(calls: list[str], poll_s: float) -> None:
+    """Run each call of this module in a child of its own, all at once; the stop flag is read
+    while they run (a stop kills them all)."""
     import subprocess
     import tempfile
 
     from hil.rig import stop as hil_stop
 
-    code = (
-        "import os, sys; from hil.rig.children import die_with_parent; "
-        "die_with_parent(int(sys.argv[1])); "
-        "from hil.loop.kernels import compile_kernels; compile_kernels()"
-    )
-    t0 = time.perf_counter()
-    with tempfile.TemporaryFile() as err:
-        child = subprocess.Popen(
-            [sys.executable, "-c", code, str(os.getpid())],
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL,
-            stderr=err,
-        )
-        try:
-            while child.poll() is None:
-                hil_stop.check("while compiling kernels")
-                time.sleep(poll_s)
+    kids = []
+    try:
+        for call in calls:
+            code = (
+                "import os, sys; from hil.rig.children import die_with_parent; "
+                "die_with_parent(int(sys.argv[1])); "
+                f"from hil.loop.kernels import compile_kernels, compile_part; {call}"
+            )
+            err = tempfile.TemporaryFile()
+            kids.append((subprocess.Popen(
+                [sys.executable, "-c", code, str(os.getpid())],
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                stderr=err,
+            ), err))  # fmt: skip
+        while any(k.poll() is None for k, _ in kids):
             hil_stop.check("while compiling kernels")
-        except BaseException:
-            child.kill()
-            child.wait()
-            raise
-        if child.returncode != 0:
-            err.seek(0)
-            tail = err.read().decode(errors="replace").strip().splitlines()[-1:] or ["no output"]
-            raise RuntimeError(f"compiling the kernels failed (exit {child.returncode}): {tail[0]}")
-    return time.perf_counter() - t0
+            time.sleep(poll_s)
+        hil_stop.check("while compiling kernels")
+        for child, err in kids:
+            if child.returncode != 0:
+                err.seek(0)
+                tail = err.read().decode(errors="replace").strip().splitlines()[-1:] or [
+                    "no output"
+                ]
+                raise RuntimeError(
+                    f"compiling the kernels failed (exit {child.returncode}): {tail[0]}"
+                )
+    finally:
+        for child, err in kids:
+            if child.poll() is None:
+                child.kill()
+                child.wait()
+            err.close()
