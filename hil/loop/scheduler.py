@@ -261,12 +261,12 @@ class Scheduler:
         timing = self.timing
         lat_a, comp_a, period_ns = timing.lateness_ns, timing.compute_ns, timing.period_ns
         max_stall, wall, now = self.max_stall_ns, clock.realtime, time.perf_counter_ns
-        n, k, k0, i, run_of_overruns = self.n_ticks, 0, -1, 0, 0
+        n, i, run_of_overruns, (k, k0) = self.n_ticks, 0, 0, self._start_ticks()
         sent = True  # the row holds nothing unlogged (after a tick's push, or none yet)
         skipped0, batches = clock.skipped, self.batches
         try:
             while True:
-                if batches is not None and i > 0 and k - k0 + 1 < n:
+                if batches is not None and k0 >= 0 and k - k0 + 1 < n:
                     k, i, code = self._blocks(batches, k, k0, i, row)
                     if code:
                         sent = code < 0  # a stop: the row is the last logged tick's
@@ -278,8 +278,7 @@ class Scheduler:
                 if stop[0]:
                     raise OperatorStop(stop[0])
                 if k - k0 >= n:
-                    if wall:
-                        self._count_last_skips(i)
+                    self._count_last_skips(i)
                     break
                 woke = clock.wake_ns if wall else now()
                 late = clock.lateness_ns
@@ -331,10 +330,18 @@ class Scheduler:
         finally:
             timing.n = i
 
+    def _start_ticks(self) -> tuple[int, int]:
+        """(k, k0): the clock's tick before the loop's first and the first's, or (0, -1) when
+        the first ``wait`` says. After zeroing in blocks, the blocks take the first tick too."""
+        clock = self.rig.tick_source
+        if self.batches is not None and clock.tick >= 0:
+            return clock.tick, clock.tick + 1
+        return 0, -1
+
     def _count_last_skips(self, i: int) -> None:
         """The last wait skipped ticks in range (the wall clock): they are overruns too."""
         timing = self.timing
-        if self.n_ticks - i > timing.skipped:
+        if self.rig.tick_source.realtime and self.n_ticks - i > timing.skipped:
             timing.overruns += self.n_ticks - i - timing.skipped
             timing.skipped = self.n_ticks - i
 
@@ -371,6 +378,8 @@ class Scheduler:
         clock.tick += advanced
         if done:
             rows = batches.rows[:done]
+            if i == 0:
+                self.first_tick_s = float(rows[0, R.T])
             self.stream.push_block(rows)
             comp = (time.perf_counter_ns() - t0) // advanced  # the block's time, per tick
             timing = self.timing
