@@ -4,8 +4,8 @@ in the same run (``tools/bench_limit.py``: the plant and loop kernels in one bar
 
 Figures (medians of --repeat, warm: kernels compiled, filter designs remembered):
 
-- ``limit``: bench_limit's us a tick, and what it makes of each job below (its ticks x the
-  limit / the cores);
+- ``limit``: bench_limit's us a tick, measured again just before each job below (this VM's
+  speed moves within minutes), and what it makes of the job (its ticks x the limit / cores);
 - ``main_job``: the README's main job, ``hil campaign thesis-simulation.toml`` (40 runs of 20 s
   and the report) end to end as a subprocess, its runs alone, and ``hil report`` of its folder;
 - ``single_run``: one 20 s run in virtual time with its MCAP log, in this process after a warm-up
@@ -147,25 +147,28 @@ def _cores() -> int:
 
 
 def report(out: dict) -> None:
-    lim, cores = out["limit_us_per_tick"], out["cores"]
+    cores = out["cores"]
 
-    def at_limit(ticks: int, n: int = cores) -> float:
+    def at_limit(ticks: int, lim: float, n: int = cores) -> float:
         return ticks * lim * 1e-6 / n
 
     m = out["main_job"]
-    print(f"limit (tools/bench_limit.py): {lim:.1f} us a tick on one core, this run")
+    lim = m["limit_us_per_tick"]
+    print("limit (tools/bench_limit.py, one core), measured just before each figure:")
     print(
         f"main job (40 runs x 20 s + report): {m['wall_s']:.1f} s end to end (range "
         f"{m['wall_s_range'][0]:.1f}-{m['wall_s_range'][1]:.1f}), runs alone {m['runs_s']:.1f} s, "
-        f"hil report {m['report_s']:.2f} s; the limit's {at_limit(m['ticks']):.1f} s on "
-        f"{cores} cores: x{m['runs_s'] / at_limit(m['ticks']):.2f} for the runs, "
-        f"x{m['wall_s'] / at_limit(m['ticks']):.2f} end to end"
+        f"hil report {m['report_s']:.2f} s; at the limit ({lim:.1f} us) "
+        f"{at_limit(m['ticks'], lim):.1f} s on {cores} cores: "
+        f"x{m['runs_s'] / at_limit(m['ticks'], lim):.2f} for the runs, "
+        f"x{m['wall_s'] / at_limit(m['ticks'], lim):.2f} end to end"
     )
     s = out["single_run"]
+    lim = s["limit_us_per_tick"]
     per_tick = 1e6 * s["wall_s"] / s["ticks"]
     print(
         f"single 20 s run with its MCAP log: {s['realtime_factor']:.0f}x real time on one core "
-        f"({per_tick:.1f} us a tick, x{per_tick / lim:.2f} the limit; the limit is "
+        f"({per_tick:.1f} us a tick, x{per_tick / lim:.2f} the limit of {lim:.1f} us, which is "
         f"{1e3 / lim:.0f}x)"
     )
     h = out["hil_run"]
@@ -175,10 +178,11 @@ def report(out: dict) -> None:
     )
     if "robustness" in out:
         r = out["robustness"]
+        lim = r["limit_us_per_tick"]
         print(
             f"robustness (1280 runs x 5 s, dask-local, 2 workers): {r['wall_s']:.1f} s end to "
-            f"end, runs {r['runs_s']:.1f} s; the limit's {at_limit(r['ticks'], 2):.1f} s: "
-            f"x{r['wall_s'] / at_limit(r['ticks'], 2):.2f}"
+            f"end, runs {r['runs_s']:.1f} s; at the limit ({lim:.1f} us) "
+            f"{at_limit(r['ticks'], lim, 2):.1f} s: x{r['wall_s'] / at_limit(r['ticks'], lim, 2):.2f}"
         )
 
 
@@ -191,12 +195,13 @@ def main() -> None:
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
     out: dict = {"cores": _cores(), "repeat": args.repeat}
-    out["main_job"] = main_job(args.repeat)
-    out["hil_run"] = hil_run(args.repeat)
+    jobs = [("main_job", lambda: main_job(args.repeat)), ("hil_run", lambda: hil_run(args.repeat))]
     if not args.skip_robustness:
-        out["robustness"] = robustness(args.robustness_repeat)
-    out["limit_us_per_tick"] = limit_us()
-    out["single_run"] = single_run(args.repeat)  # last: it pins this process to one core
+        jobs.append(("robustness", lambda: robustness(args.robustness_repeat)))
+    jobs.append(("single_run", lambda: single_run(args.repeat)))  # last: it pins this process
+    for name, job in jobs:
+        limit = limit_us()  # the machine's speed of these minutes
+        out[name] = job() | {"limit_us_per_tick": limit}
     if args.json:
         print(json.dumps(out))
     else:
