@@ -34,7 +34,6 @@ from hil.rig.interface import (
 )
 from hil.config.rigfile import RigFile, samples_per_tick
 from hil.units import (
-    TWO_PI,
     deg2_to_rad2,
     deg_to_rad,
     g_to_mps2,
@@ -379,12 +378,12 @@ class SimulatedRig(RigLifecycle):
     def block_edges(self) -> np.ndarray:
         """The edges' constants for a block: period, output limits, DAC step, drive gains,
         encoder counts a turn, sensor lags, samples a tick, substeps between them, the clip
-        flag, 2 pi."""
+        flag."""
         return np.array([
             self.period, self._limit[0], self._limit[1], self._dac_lsb, self._gain[0],
             self._gain[1], float(self._cpr_az), float(self._cpr_el), float(self._gyro_lag),
             float(self._accel_lag), float(self._per_tick), float(self._sub_every),
-            float(_CLIPPED), TWO_PI,
+            float(_CLIPPED),
         ])  # fmt: skip
 
     def save_edges(self, es: np.ndarray) -> None:

@@ -33,6 +33,7 @@ from drivers.simulated import SimulatedRig
 from hil.estimation.kalman import _fused_step
 from hil.estimation.sensing import _sense
 from hil.loop.fused_loop import FusedLoop
+from hil.loop.kernel_cache import drop_if_stale
 from hil.plant import dynamics as gd
 from hil.config.rigfile import load_rig, samples_per_tick
 from hil.profiles.loader import find_profile
@@ -92,6 +93,11 @@ def bare_loop(n, plant, sens_args, kf_az, kf_el, pii2, cmd_scale, counts, rng_se
         cmd[0] = v_az * gain_az
         cmd[1] = v_el * gain_el
     return u_az, u_el
+
+
+drop_if_stale(
+    (bare_loop,), ("hil/plant/dynamics.py", "hil/estimation/sensing.py", "hil/estimation/kalman.py")
+)  # numba would keep the bare loop's old plant after a change of the plant's file
 
 
 def setup(spec, profile):

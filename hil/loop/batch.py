@@ -16,10 +16,10 @@ the stop flag) is decided between blocks.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from hil.control.kernels import step as controller_step
 from hil.estimation.kalman import _fused_step, _fused_steps
@@ -27,6 +27,20 @@ from hil.estimation.sensing import _sense, _sense_earlier
 from hil.loop.safety import check_kernel
 from hil.plant import dynamics as gd
 from hil.record import layout as R
+from hil.loop.kernel_cache import drop_if_stale
+from hil.units import rad_to_counts, torque_to_volts, volts_to_torque
+
+for _edge in (rad_to_counts, torque_to_volts, volts_to_torque):
+    register_jitable(_edge)  # the units' one place, compiled into the blocks as it is
+DEPENDS = (
+    "hil/plant/dynamics.py",
+    "hil/estimation/sensing.py",
+    "hil/estimation/kalman.py",
+    "hil/control/kernels.py",
+    "hil/loop/safety.py",
+    "hil/units.py",
+)
+"""The files whose kernels the blocks call (:func:`hil.loop.kernel_cache.drop_if_stale`)."""
 
 NAN_COMMAND = 100
 """The code :func:`run_block` returns for a NaN torque command (the safety codes are 1-7)."""
@@ -73,8 +87,8 @@ def _write(ep, es, v_az, v_el):
         v_el = np.rint(v_el / lsb) * lsb
     es[5] = v_az
     es[6] = v_el
-    es[1] = v_az * ep[4]
-    es[2] = v_el * ep[5]
+    es[1] = volts_to_torque(v_az, ep[4])
+    es[2] = volts_to_torque(v_el, ep[5])
 
 
 @njit(cache=True, error_model="numpy")
@@ -91,8 +105,8 @@ def _sense_tick(arrays, ep, es, sensing, scratch, kf_az, kf_el, row):
     status = int(es[7]) | int(es[3])
     es[3] = 0.0
     q = arrays[0]
-    enc[0] = math.floor(q[1] * ep[6] / ep[13])
-    enc[1] = math.floor(q[3] * ep[7] / ep[13])
+    enc[0] = rad_to_counts(q[1], ep[6])
+    enc[1] = rad_to_counts(q[3], ep[7])
     bits = 0
     if int(ep[10]) > 1:
         for i in range(sub_status.shape[0]):
@@ -128,8 +142,8 @@ def _control(ls, ctl, kf_az, kf_el, out, row, col, t, status):
     ls[3] += rate_el * dt
     t_az = controller_step(p_az, s_az, w_az, a_az, valid_az, ref_az, out[9])
     t_el = controller_step(p_el, s_el, w_el, a_el, valid_el, ref_el, out[10])
-    v_az = t_az / g_az
-    v_el = t_el / g_el
+    v_az = torque_to_volts(t_az, g_az)
+    v_el = torque_to_volts(t_el, g_el)
     ls[9] = v_az
     ls[10] = v_el
     row[col[0]] = t
@@ -164,8 +178,8 @@ def rest_block(arrays, ep, es, noise, sub_noise, accel, gyro, enc, n):
             accel[k, i] = accel_buf[i]
         for i in range(3):
             gyro[k, i] = gyro_buf[i]
-        enc[k, 0] = math.floor(q[1] * ep[6] / ep[13])
-        enc[k, 1] = math.floor(q[3] * ep[7] / ep[13])
+        enc[k, 0] = rad_to_counts(q[1], ep[6])
+        enc[k, 1] = rad_to_counts(q[3], ep[7])
         _write(ep, es, 0.0, 0.0)
 
 
@@ -290,3 +304,6 @@ class TickBatches:
         safety.load_state(st)
         self._store(advanced)
         return done, code
+
+
+drop_if_stale((run_block, rest_block, _advance, _write, _sense_tick, _control), DEPENDS)

@@ -24,6 +24,7 @@ KERNEL_MODULES = (
     "hil/loop/safety.py",
     "hil/control/kernels.py",
     "hil/loop/batch.py",
+    "hil/units.py",
 )
 ANNOUNCEMENT = "compiling kernels, first run only, ~60 s ..."
 
