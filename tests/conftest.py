@@ -185,3 +185,35 @@ def invoke_hil(*parts):
     from hil.cli.main import main
 
     return CliRunner().invoke(main, hil_argv(*parts))
+
+
+def child_pids(pid: int, at_least: int = 1, timeout_s: float = 120.0) -> list[str]:
+    """The child processes of ``pid`` once there are ``at_least`` of them (or the timeout)."""
+    import subprocess
+    import time
+
+    end, kids = time.monotonic() + timeout_s, []
+    while time.monotonic() < end and len(kids) < at_least:
+        kids = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+        kids = kids.split()
+        time.sleep(0.1)
+    return kids
+
+
+def alive(pid: str) -> bool:
+    """Whether ``pid`` still runs (a zombie waiting to be reaped has ended)."""
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return "zombie" not in fh.read().lower()
+    except OSError:
+        return False
+
+
+def still_running(pids: list[str], within_s: float = 2.5) -> list[str]:
+    """The ``pids`` still running after up to ``within_s`` seconds of waiting for them."""
+    import time
+
+    end = time.monotonic() + within_s
+    while time.monotonic() < end and any(alive(p) for p in pids):
+        time.sleep(0.05)
+    return [p for p in pids if alive(p)]

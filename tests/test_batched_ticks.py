@@ -228,12 +228,11 @@ def test_sigint_during_a_batched_campaign_stops_every_process_and_resume_complet
     """The local pool: runs in flight stop at their next block (exit 3), the workers go with
     the campaign, the rows say which runs were aborted, and --resume runs those again."""
     import json
-    import os
     import signal
     import subprocess
     import time
 
-    from tests.conftest import HIL, ROOT
+    from tests.conftest import HIL, ROOT, child_pids, still_running
 
     camp = tmp_path / "c.toml"
     camp.write_text(
@@ -245,12 +244,7 @@ def test_sigint_during_a_batched_campaign_stops_every_process_and_resume_complet
     cmd = HIL + ["campaign", str(camp), "--out", str(out), "--jobs", "2", "--no-report"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        end, kids = time.monotonic() + 120, []
-        while time.monotonic() < end and len(kids) < 2:
-            kids = subprocess.run(
-                ["pgrep", "-P", str(proc.pid)], capture_output=True, text=True
-            ).stdout.split()
-            time.sleep(0.1)
+        kids, end = child_pids(proc.pid, at_least=2), time.monotonic() + 120
         assert len(kids) >= 2, kids
         while time.monotonic() < end and not list((out / "mcap").glob("*.mcap.partial")):
             time.sleep(0.05)  # a run is in flight: its log is being written
@@ -261,13 +255,7 @@ def test_sigint_during_a_batched_campaign_stops_every_process_and_resume_complet
         # ~0.5 s here (a block is ~20 ms); the bound is the dask test's (two CPU hogs on the
         # 2 cores: 5 s); the failure guarded against runs the 120 s runs in flight to their end
         assert code == 3 and took < 10.0, (code, took, proc.stderr.read()[-500:])
-        end = time.monotonic() + 2.5
-        while time.monotonic() < end and any(os.path.exists(f"/proc/{k}") for k in kids):
-            time.sleep(0.05)
-        left = [k for k in kids if os.path.exists(f"/proc/{k}")]
-        assert not left or all(
-            "zombie" in open(f"/proc/{k}/status").read().lower() for k in left
-        ), left
+        assert not still_running(kids, within_s=2.5)
     finally:
         proc.kill()
         proc.wait()

@@ -172,7 +172,7 @@ def test_the_first_run_announces_the_kernel_compile_once(tmp_path):
     first = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr
     lines = first.stderr.splitlines()
-    assert lines[0] == "compiling kernels, first run only, ~60 s ..."
+    assert lines[0] == "compiling kernels, first run only, ~30 s ..."
     assert lines[1].startswith("kernels ready (")
     again = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0 and "compiling" not in again.stderr
@@ -248,7 +248,7 @@ def test_design_shows_which_design_and_how_far_on_a_terminal():
 def test_a_stop_while_the_kernels_compile_exits_130_at_once_and_leaves_no_process(tmp_path, sig):
     """A cold numba cache (NUMBA_CACHE_DIR of the test's own): the stop comes while the kernels
     compile (numba holds its interpreter for seconds); nothing was armed, so 130, within 2 s
-    (the issue's bound on a quiet machine; the compile itself takes ~60 s), and the compiling
+    (the issue's bound on a quiet machine; the compile itself takes 24-42 s), and the compiling
     child is gone with it."""
     import os
     import subprocess

@@ -356,7 +356,7 @@ def test_a_dask_local_campaign_stops_with_every_worker_at_once(tmp_path, sig):
     import subprocess
     import time
 
-    from tests.conftest import HIL, ROOT
+    from tests.conftest import HIL, ROOT, child_pids, still_running
 
     camp = sweep_file(tmp_path, samples=4, duration=900.0, log="summary")
     proc = subprocess.Popen(
@@ -369,13 +369,7 @@ def test_a_dask_local_campaign_stops_with_every_worker_at_once(tmp_path, sig):
         text=True,
     )
     try:
-        end = time.monotonic() + 120
-        kids: list[str] = []
-        while time.monotonic() < end and len(kids) < 2:
-            kids = subprocess.run(
-                ["pgrep", "-P", str(proc.pid)], capture_output=True, text=True
-            ).stdout.split()
-            time.sleep(0.2)
+        kids = child_pids(proc.pid, at_least=2)
         assert len(kids) >= 2, kids
         time.sleep(4.0)  # the workers are running their first 900 s runs
         t0 = time.monotonic()
@@ -387,13 +381,7 @@ def test_a_dask_local_campaign_stops_with_every_worker_at_once(tmp_path, sig):
             # 2 cores; the failure guarded against lets the 900 s runs in flight go on (tens
             # of seconds each) or waits for them up to 120 s
             assert code == 3 and took < 10.0, (code, took, proc.stderr.read()[-500:])
-        end = time.monotonic() + 2.5
-        while time.monotonic() < end and any(os.path.exists(f"/proc/{k}") for k in kids):
-            time.sleep(0.05)
-        left = [k for k in kids if os.path.exists(f"/proc/{k}")]
-        assert not left or all(
-            "zombie" in open(f"/proc/{k}/status").read().lower() for k in left
-        ), left
+        assert not still_running(kids, within_s=2.5)
     finally:
         proc.kill()
         proc.wait()

@@ -50,16 +50,6 @@ def _hil(*args: str, cwd: Path = ROOT) -> tuple[float, str]:
     return wall, res.stdout
 
 
-def limit_us() -> float:
-    res = subprocess.run(
-        [sys.executable, str(ROOT / "tools" / "bench_limit.py"), "--repeat", "3", "--json"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    return float(json.loads(res.stdout.strip().splitlines()[-1])["limit_us_per_tick"])
-
-
 def main_job(repeat: int) -> dict:
     totals, runs, reports = [], [], []
     for _ in range(repeat):
@@ -194,13 +184,15 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT))
+    from bench_limit import limit_in_child
+
     out: dict = {"cores": _cores(), "repeat": args.repeat}
     jobs = [("main_job", lambda: main_job(args.repeat)), ("hil_run", lambda: hil_run(args.repeat))]
     if not args.skip_robustness:
         jobs.append(("robustness", lambda: robustness(args.robustness_repeat)))
     jobs.append(("single_run", lambda: single_run(args.repeat)))  # last: it pins this process
     for name, job in jobs:
-        limit = limit_us()  # the machine's speed of these minutes
+        limit = limit_in_child()  # the machine's speed of these minutes
         out[name] = job() | {"limit_us_per_tick": limit}
     if args.json:
         print(json.dumps(out))

@@ -132,6 +132,21 @@ def setup(spec, profile):
     return plant, sens_args, loop.kf_az.x, loop.kf_el.x, pii2, cmd_scale, counts
 
 
+def limit_in_child(repeat: int = 3) -> float:
+    """This tool's median µs a tick, measured in a process of its own (it pins itself to one
+    core), for the benchmarks that print their figures beside it."""
+    import subprocess
+    import sys
+
+    res = subprocess.run(
+        [sys.executable, __file__, "--repeat", str(repeat), "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return float(json.loads(res.stdout.strip().splitlines()[-1])["limit_us_per_tick"])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rig", default=str(ROOT / "profiles/rigs/simulated.toml"))

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -37,6 +36,7 @@ sys.path.insert(0, str(ROOT))
 
 from hil.record import layout as R  # noqa: E402
 from hil.record.mcap_write import CHUNK_BYTES, tick_encoder, timing_encoder  # noqa: E402
+from bench_limit import limit_in_child  # noqa: E402
 
 
 def run_rows(tmp: Path) -> np.ndarray:
@@ -65,13 +65,32 @@ def run_rows(tmp: Path) -> np.ndarray:
     return rows
 
 
+ENC, TENC = tick_encoder(True), timing_encoder()
+
+
 def _blocks(rows: np.ndarray):
-    enc, tenc = tick_encoder(True), timing_encoder()
+    """(tick rows, timing rows, log times in ns) of each block of 1000, as the stream hands
+    them to the log."""
     trows = np.zeros((rows.shape[0], R.N_TIMING))
     trows[:, 0] = rows[:, R.T]
     trows[:, 2] = 14.0
     for k in range(0, rows.shape[0], 1000):
-        yield rows[k : k + 1000], trows[k : k + 1000], enc, tenc
+        block = rows[k : k + 1000]
+        yield block, trows[k : k + 1000], np.rint(block[:, R.T] * 1e9).astype(np.int64)
+
+
+def _channels(w) -> tuple[int, int]:
+    """Start an MCAP writer (the official one's API, which ours follows) with the two topics."""
+    w.start()
+    return tuple(  # type: ignore[return-value]
+        w.register_channel(topic, "cdr", w.register_schema(e.schema_name, "ros2msg", b"x"))
+        for topic, e in ((R.TICK_TOPIC, ENC), (R.TIMING_TOPIC, TENC))
+    )
+
+
+def _messages(block, tblock):
+    """Each topic's encoded block and its message size."""
+    return ((ENC.encode(block), ENC.dtype.itemsize), (TENC.encode(tblock), TENC.dtype.itemsize))
 
 
 def mcap_writer(rows: np.ndarray, path: Path) -> None:
@@ -79,19 +98,10 @@ def mcap_writer(rows: np.ndarray, path: Path) -> None:
 
     with open(path, "wb") as fh:
         w = Writer(fh, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
-        w.start()
-        enc, tenc = tick_encoder(True), timing_encoder()
-        ch = w.register_channel(
-            R.TICK_TOPIC, "cdr", w.register_schema(enc.schema_name, "ros2msg", b"x")
-        )
-        tch = w.register_channel(
-            R.TIMING_TOPIC, "cdr", w.register_schema(tenc.schema_name, "ros2msg", b"x")
-        )
-        seq = 0
-        for block, tblock, enc, tenc in _blocks(rows):
-            times = np.rint(block[:, R.T] * 1e9).astype(np.int64).tolist()
-            for c, e, b in ((ch, enc, block), (tch, tenc, tblock)):
-                payload, size = e.encode(b), e.dtype.itemsize
+        channels, seq = _channels(w), 0
+        for block, tblock, times_ns in _blocks(rows):
+            times = times_ns.tolist()
+            for c, (payload, size) in zip(channels, _messages(block, tblock)):
                 for i, t in enumerate(times):
                     w.add_message(c, t, payload[i * size : (i + 1) * size], t, seq + i)
             seq += len(times)
@@ -103,23 +113,18 @@ def foxglove_sdk(rows: np.ndarray, path: Path) -> None:
 
     ctx = foxglove.Context()
     writer = foxglove.open_mcap(path, allow_overwrite=True, context=ctx)
-    enc, tenc = tick_encoder(True), timing_encoder()
-    ch = foxglove.Channel(
-        R.TICK_TOPIC,
-        message_encoding="cdr",
-        schema=foxglove.Schema(name=enc.schema_name, encoding="ros2msg", data=b"x"),
-        context=ctx,
-    )
-    tch = foxglove.Channel(
-        R.TIMING_TOPIC,
-        message_encoding="cdr",
-        schema=foxglove.Schema(name=tenc.schema_name, encoding="ros2msg", data=b"x"),
-        context=ctx,
-    )
-    for block, tblock, enc, tenc in _blocks(rows):
-        times = np.rint(block[:, R.T] * 1e9).astype(np.int64).tolist()
-        for c, e, b in ((ch, enc, block), (tch, tenc, tblock)):
-            payload, size = e.encode(b), e.dtype.itemsize
+    channels = [
+        foxglove.Channel(
+            topic,
+            message_encoding="cdr",
+            schema=foxglove.Schema(name=e.schema_name, encoding="ros2msg", data=b"x"),
+            context=ctx,
+        )
+        for topic, e in ((R.TICK_TOPIC, ENC), (R.TIMING_TOPIC, TENC))
+    ]
+    for block, tblock, times_ns in _blocks(rows):
+        times = times_ns.tolist()
+        for c, (payload, size) in zip(channels, _messages(block, tblock)):
             log = c.log
             for i, t in enumerate(times):
                 log(payload[i * size : (i + 1) * size], log_time=t)
@@ -131,19 +136,10 @@ def block_writer(rows: np.ndarray, path: Path) -> None:
 
     with open(path, "wb") as fh:
         w = BlockWriter(fh, CHUNK_BYTES)
-        w.start()
-        enc, tenc = tick_encoder(True), timing_encoder()
-        ch = w.register_channel(
-            R.TICK_TOPIC, "cdr", w.register_schema(enc.schema_name, "ros2msg", b"x")
-        )
-        tch = w.register_channel(
-            R.TIMING_TOPIC, "cdr", w.register_schema(tenc.schema_name, "ros2msg", b"x")
-        )
-        seq = 0
-        for block, tblock, enc, tenc in _blocks(rows):
-            times = np.rint(block[:, R.T] * 1e9).astype(np.int64)
-            w.add_records(ch, enc.records(block, ch, times, seq))
-            w.add_records(tch, tenc.records(tblock, tch, times, seq))
+        (ch, tch), seq = _channels(w), 0
+        for block, tblock, times in _blocks(rows):
+            w.add_records(ch, ENC.records(block, ch, times, seq))
+            w.add_records(tch, TENC.records(tblock, tch, times, seq))
             seq += times.shape[0]
         w.finish()
 
@@ -158,8 +154,7 @@ CANDIDATES = {
 def same_ticks(rows: np.ndarray, path: Path) -> bool:
     from mcap.reader import make_reader
 
-    want = tick_encoder(True).encode(rows)
-    size = tick_encoder(True).dtype.itemsize
+    want, size = ENC.encode(rows), ENC.dtype.itemsize
     with open(path, "rb") as fh:
         got = [
             bytes(m.data)
@@ -168,16 +163,6 @@ def same_ticks(rows: np.ndarray, path: Path) -> bool:
             )
         ]
     return len(got) == rows.shape[0] and b"".join(got) == want[: size * len(got)]
-
-
-def limit_us() -> float:
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "tools" / "bench_limit.py"), "--repeat", "3", "--json"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    return float(json.loads(out.stdout.strip().splitlines()[-1])["limit_us_per_tick"])
 
 
 def main() -> None:
@@ -201,7 +186,7 @@ def main() -> None:
                 "bytes_per_tick": path.stat().st_size / rows.shape[0],
                 "same_tick_bytes": same_ticks(rows, path),
             }
-    limit = limit_us()
+    limit = limit_in_child()
     out["limit_us_per_tick"] = limit
     if args.json:
         print(json.dumps(out))

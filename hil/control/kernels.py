@@ -48,16 +48,8 @@ class CompiledLaw:
 
     p: np.ndarray
     s: np.ndarray
-    mode_at: int
+    mode_at: int  # where in ``s`` the law's mode and its output torque are
     torque_at: int
-
-    @property
-    def mode(self) -> int:
-        return int(self.s[self.mode_at])
-
-    @property
-    def torque(self) -> float:
-        return float(self.s[self.torque_at])
 
 
 # --- kernels --------------------------------------------------------------------------------

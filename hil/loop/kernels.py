@@ -1,10 +1,11 @@
 """The compiled (numba) kernels of the plant, sensing, filters and safety check: compiled once,
 announced, before the first run that needs them, instead of silently inside its first tick.
 
-numba caches each kernel next to its module (``cache=True``); a cold cache costs ~60 s of
-compilation on a 2-core machine. :func:`kernels_ready` says whether this package's kernels,
-as they are now, were compiled here before (a marker keyed by the kernel modules' source, the
-numba and Python versions, under the user's cache folder); :func:`compile_kernels` compiles
+numba caches each kernel next to its module (``cache=True``); a cold cache costs 24-42 s of
+compilation on a 2-core machine (measured: the two halves side by side, or one after the
+other). :func:`kernels_ready` says whether this package's kernels, as they are now, were
+compiled here before (a marker keyed by the kernel modules' source, the numba and Python
+versions, under the user's cache folder); :func:`compile_kernels` compiles
 them all by short software-plant runs in virtual time (the 1 kHz and the 5 kHz estimator
 paths, in compiled blocks and tick by tick, no log) and writes the marker.
 """
@@ -26,7 +27,7 @@ KERNEL_MODULES = (
     "hil/loop/batch.py",
     "hil/units.py",
 )
-ANNOUNCEMENT = "compiling kernels, first run only, ~60 s ..."
+ANNOUNCEMENT = "compiling kernels, first run only, ~30 s ..."
 
 
 def _marker() -> Path:
