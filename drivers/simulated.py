@@ -21,7 +21,7 @@ import numpy as np
 from hil.config.faults import FaultPlan
 from hil.plant import dynamics as gd
 from hil.estimation.kinematics import AccelerometerArray
-from hil.plant.model import BaseMotionArrays, GimbalPlant, PlantParameters
+from hil.plant.model import BaseMotionArrays, GimbalPlant, PlantParameters, substep_lag
 from hil.rig.interface import (
     BatchSource,
     GroundTruth,
@@ -63,8 +63,9 @@ class SimulatedRig(RigLifecycle):
         self.period = period
         h = period / pl.substeps_per_tick
         self._h = h
-        self._gyro_lag = int(round(pl.gyro_delay_s / h))
-        self._accel_lag = int(round(pl.accel_delay_s / h))
+        # whole substeps of the history, and the fraction of one more (interpolated)
+        self._gyro_lag, self._gyro_frac = substep_lag(pl.gyro_delay_s, h)
+        self._accel_lag, self._accel_frac = substep_lag(pl.accel_delay_s, h)
         history = max(self._gyro_lag, self._accel_lag) + int(MAX_EXTRA_DELAY_S / h) + 2
         self.plant = GimbalPlant(
             PlantParameters(spec),
@@ -144,7 +145,8 @@ class SimulatedRig(RigLifecycle):
                 ]
             )
         )
-        sp = np.zeros(6)
+        sp = np.zeros(gd.N_SENSOR_PARAMS)
+        sp[gd.S_GYRO_FRAC], sp[gd.S_ACCEL_FRAC] = self._gyro_frac, self._accel_frac
         sp[gd.S_NOISE] = self._channel_noise(spec)
         sp[gd.S_RANGE] = self._accel_range
         sp[gd.S_ADC_LSB] = 2 * pl.adc_range_v / 2**pl.adc_bits if pl.adc_bits else 0.0

@@ -95,10 +95,11 @@ def test_bad_profile_file_is_refused(tmp_path):
     assert "frequency_hz" in result.output and "-1.0" in result.output and "> 0" in result.output
 
 
-def test_delay_must_be_whole_substeps(tmp_path):
+def test_delay_may_be_a_fraction_of_a_substep(tmp_path):
+    """A fitted delay is rarely whole substeps: the plant reads between two history rows
+    (tests/test_fit_plant.py checks the reading)."""
     path = mutate(tmp_path, r"accel_delay_s = 0\.00075", "accel_delay_s = 0.0008")
-    with pytest.raises(ConfigError, match="whole number of plant substeps"):
-        load_rig(path)
+    assert load_rig(path).spec.plant.accel_delay_s == 0.0008
 
 
 def test_bench_rig_needs_daq_channels(tmp_path):

@@ -142,6 +142,7 @@ class AxisSpec(StrictModel):
     inertia_kgm2: Annotated[float, Field(gt=0, le=100)]
     coulomb_friction_nm: Annotated[float, Field(ge=0, le=100)]
     stiction_nm: Annotated[float, Field(ge=0, le=100, description="break-away torque >= Coulomb")]
+    viscous_friction_nms_per_rad: Annotated[float, Field(ge=0, le=1000)] = 0.0
     drive_gain_nm_per_v: Annotated[float, Field(gt=0, le=1000)]
     output_limit_v: Annotated[float, Field(gt=0, le=10)]
     encoder_counts_per_rev: Annotated[int, Field(gt=0, le=2**40)]
@@ -564,15 +565,6 @@ class RigFile(StrictModel):
                 f"{self.plant.substeps_per_tick} cannot place on its substeps "
                 f"(allowed: substeps_per_tick a multiple of {n_sub})"
             )
-        if self.plant is not None:
-            h = self.loop.substep_s(self.plant.substeps_per_tick)
-            for key in ("gyro_delay_s", "accel_delay_s"):
-                d = getattr(self.plant, key)
-                if abs(d / h - round(d / h)) > 1e-6:
-                    raise ValueError(
-                        f"plant.{key} = {d} is not a whole number of plant substeps of {h:g} s "
-                        "(allowed: multiples of 1/(loop.rate_hz * plant.substeps_per_tick))"
-                    )
         why = kind.check(self)  # the kind's own rules
         if why:
             raise ValueError(why)

@@ -21,8 +21,8 @@ state per bearing: a sliding bearing whose relative rate changes sign sticks at 
 bearing is a constraint q'' = 0 whose holding torque, solved with the dynamics, is compared with
 the stiction torque (break-away in the direction the net torque pushes). The drive is a
 first-order lag on the DAC-quantized command (its exact mean over each substep acts), the gyros
-and the accelerometers first-order lags on what they sense; transport delays are whole substeps
-of the sensor history.
+and the accelerometers first-order lags on what they sense; transport delays are read from the sensor
+history, between two substeps' rows where a delay is not a whole number of substeps.
 """
 
 from __future__ import annotations
@@ -65,7 +65,8 @@ P_T0 = 22  # base motion start time
 P_DT_STEP = 23  # substep length, s
 P_TAB_DT = 24  # sample interval of the tabulated base motion (0: none)
 P_ACCEL_TAU = 25  # accelerometer first-order lag (their bandwidth and the DAQ's input), s
-N_PARAMS = 26
+P_BV0, P_BV2 = 26, 27  # the bearings' viscous friction, N m s/rad (0: none)
+N_PARAMS = 28
 (
     SC_INERTIA, SC_Q, SC_QD, SC_BM, SC_R_B, SC_W_B, SC_A_B, SC_A_O,  # bodies, joints, base
     SC_M, SC_HB, SC_R, SC_U, SC_W, SC_A0, SC_C,  # mass matrix, bias, the chain's kinematics
@@ -89,6 +90,9 @@ NOISE_GYRO = 12
 N_NOISE = NOISE_GYRO + 3
 # sensor parameters
 S_NOISE, S_RANGE, S_ADC_LSB, S_ADC_RANGE, S_GYRO_STD, S_GYRO_RANGE = 0, 1, 2, 3, 4, 5
+# the transport delays' fractions of a substep beyond the whole lags in iv (0: whole substeps)
+S_GYRO_FRAC, S_ACCEL_FRAC = 6, 7
+N_SENSOR_PARAMS = 8
 
 
 @njit(cache=True, error_model="numpy")
@@ -444,9 +448,9 @@ def _scratch_views(sc):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _sliding_friction(state, qd, fixed, fc):
-    """The bearings' friction torques (-Fc sign(q') when sliding, 0 when stuck; stuck ones are
-    constraints, ``fixed``), as (bearing 0, bearing 2)."""
+def _sliding_friction(state, qd, fixed, fc, bv):
+    """The bearings' friction torques (-Fc sign(q') - B q' when sliding, 0 when stuck; stuck
+    ones are constraints, ``fixed``), as (bearing 0, bearing 2)."""
     fr0 = 0.0
     fr2 = 0.0
     for b in range(2):
@@ -454,6 +458,8 @@ def _sliding_friction(state, qd, fixed, fc):
         fixed[j] = state[ST_STUCK + b] > 0.5
         if not fixed[j]:
             f = -fc[b] if qd[j] > 0.0 else fc[b]
+            if bv[b] != 0.0:
+                f -= bv[b] * qd[j]
             if b == 0:
                 fr0 = f
             else:
@@ -608,6 +614,7 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
     kd, km, kg, ka = _lag_gains(p, h)
     fc = (p[P_FC0], p[P_FC2])
     fs = (p[P_FS0], p[P_FS2])
+    bv = (p[P_BV0], p[P_BV2])
     t = state[ST_T]
     for _ in range(iv[I_NSUB]):
         # the base at the substep's midpoint (midpoint rule: second order in h for the carrier)
@@ -620,7 +627,7 @@ def advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch):
         else:
             _decoupled(q, qd, R_B, w_B, a_B, p, M, hb, R, u, w, a0, ws[9], ws[10])
         _joint_torques(state, cmd, q, qd, p, tau, fixed, kd, km)
-        fr0, fr2 = _sliding_friction(state, qd, fixed, fc)
+        fr0, fr2 = _sliding_friction(state, qd, fixed, fc, bv)
         _accelerations(state, tau, hb, M, rhs, fixed, qdd, sol, fc, fs, fr0, fr2)
         _step_joints(state, q, qd, qdd, fixed, h)
         t += h
@@ -645,16 +652,23 @@ def read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps):
 
     sens: (channels, 9) [position (3), direction (3), scale, bias_v, true offset_v];
     sp: [channel noise std, range (m/s^2), ADC LSB (V), ADC range (V), gyro noise std (deg/s),
-    gyro range (deg/s)]. Returns status bits (gyro saturation). The accelerometer output ends
-    at its range; the ADC quantizes within +-range.
+    gyro range (deg/s), gyro and accelerometer delay fractions of a substep beyond the whole
+    lags ``iv[I_GLAG]``, ``iv[I_ALAG]`` (linear interpolation in the history)]. Returns status
+    bits (gyro saturation). The accelerometer output ends at its range; the ADC quantizes
+    within +-range.
     """
     n_hist = hist.shape[0]
     head = iv[I_HEAD]
     status = 0
     gyro_std, gyro_range = sp[S_GYRO_STD], sp[S_GYRO_RANGE]
     gr = hist[(head - 1 - iv[I_GLAG]) % n_hist]
+    gf = sp[S_GYRO_FRAC]  # a fraction of a substep more: between this row and the one before
+    gr2 = hist[(head - 2 - iv[I_GLAG]) % n_hist]
     for i in range(3):
-        v = gr[H_GYRO + iv[I_GAX + i]] * 57.29577951308232 + gyro_std * noise[NOISE_GYRO + i]
+        x = gr[H_GYRO + iv[I_GAX + i]]
+        if gf != 0.0:
+            x += (gr2[H_GYRO + iv[I_GAX + i]] - x) * gf
+        v = x * 57.29577951308232 + gyro_std * noise[NOISE_GYRO + i]
         if v > gyro_range:
             v = gyro_range
             status |= 2
@@ -665,14 +679,33 @@ def read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps):
     ar = hist[(head - 1 - iv[I_ALAG]) % n_hist]
     wx, wy, wz = ar[H_RATE], ar[H_RATE + 1], ar[H_RATE + 2]
     ax, ay, az = ar[H_ALPHA], ar[H_ALPHA + 1], ar[H_ALPHA + 2]
+    fx0, fy0, fz0 = ar[H_FORCE], ar[H_FORCE + 1], ar[H_FORCE + 2]
+    af = sp[S_ACCEL_FRAC]
+    if af != 0.0:
+        a2 = hist[(head - 2 - iv[I_ALAG]) % n_hist]
+        wx, wy, wz = (
+            wx + (a2[H_RATE] - wx) * af,
+            wy + (a2[H_RATE + 1] - wy) * af,
+            wz + (a2[H_RATE + 2] - wz) * af,
+        )
+        ax, ay, az = (
+            ax + (a2[H_ALPHA] - ax) * af,
+            ay + (a2[H_ALPHA + 1] - ay) * af,
+            az + (a2[H_ALPHA + 2] - az) * af,
+        )
+        fx0, fy0, fz0 = (
+            fx0 + (a2[H_FORCE] - fx0) * af,
+            fy0 + (a2[H_FORCE + 1] - fy0) * af,
+            fz0 + (a2[H_FORCE + 2] - fz0) * af,
+        )
     noise_std, accel_range = sp[S_NOISE], sp[S_RANGE]
     adc_lsb, adc_range = sp[S_ADC_LSB], sp[S_ADC_RANGE]
     for ch in range(accel_v.shape[0]):
         rx, ry, rz = sens[ch, SE_POS], sens[ch, SE_POS + 1], sens[ch, SE_POS + 2]
         cx, cy, cz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
-        fx = ar[H_FORCE] + (ay * rz - az * ry) + (wy * cz - wz * cy)
-        fy = ar[H_FORCE + 1] + (az * rx - ax * rz) + (wz * cx - wx * cz)
-        fz = ar[H_FORCE + 2] + (ax * ry - ay * rx) + (wx * cy - wy * cx)
+        fx = fx0 + (ay * rz - az * ry) + (wy * cz - wz * cy)
+        fy = fy0 + (az * rx - ax * rz) + (wz * cx - wx * cz)
+        fz = fz0 + (ax * ry - ay * rx) + (wx * cy - wy * cx)
         d = SE_DIR
         f = sens[ch, d] * fx + sens[ch, d + 1] * fy + sens[ch, d + 2] * fz
         f += noise_std * noise[ch]

@@ -120,6 +120,8 @@ class PlantParameters:
         p[gd.P_ACCEL_TAU] = 1.0 / (2 * math.pi * bwa) if bwa else 0.0
         p[gd.P_FC0], p[gd.P_FS0] = spec.axes.az.coulomb_friction_nm, spec.axes.az.stiction_nm
         p[gd.P_FC2], p[gd.P_FS2] = spec.axes.el.coulomb_friction_nm, spec.axes.el.stiction_nm
+        p[gd.P_BV0] = spec.axes.az.viscous_friction_nms_per_rad
+        p[gd.P_BV2] = spec.axes.el.viscous_friction_nms_per_rad
         p[gd.P_K1], p[gd.P_C1] = az.stiffness_nm_per_rad, az.damping_nms_per_rad
         p[gd.P_K3], p[gd.P_C3] = el.stiffness_nm_per_rad, el.damping_nms_per_rad
         p[gd.P_LOCK1] = 0.0 if az.stiffness_nm_per_rad > 0 else 1.0
@@ -230,3 +232,12 @@ class GimbalPlant:
     def mass_matrix(self) -> np.ndarray:
         """M(q) of the chain at the current state and base (for tests and analysis)."""
         return self.mass_and_bias()[0]
+
+
+def substep_lag(delay_s: float, substep_s: float) -> tuple[int, float]:
+    """A transport delay as whole substeps of the sensor history and the fraction of one more
+    (read between two rows, :func:`hil.plant.dynamics.read_sensors`); 0 when it is whole."""
+    x = delay_s / substep_s
+    whole = int(math.floor(x + 1e-9))
+    frac = x - whole
+    return whole, (frac if frac > 1e-9 else 0.0)
