@@ -20,8 +20,9 @@ import numpy as np
 
 from hil.config.faults import FaultPlan
 from hil.plant import dynamics as gd
-from hil.estimation.kinematics import AccelerometerArray
 from hil.plant.model import BaseMotionArrays, GimbalPlant, PlantParameters, substep_lag
+from hil.plant.sensors import sensor_tables
+from hil.estimation.kinematics import array_noise_gain
 from hil.rig.interface import (
     BatchSource,
     GroundTruth,
@@ -34,7 +35,6 @@ from hil.rig.interface import (
 )
 from hil.config.rigfile import RigFile, samples_per_tick
 from hil.units import (
-    deg2_to_rad2,
     deg_to_rad,
     g_to_mps2,
     rad_to_counts,
@@ -123,47 +123,16 @@ class SimulatedRig(RigLifecycle):
         self._extra_torque = [0.0, 0.0]
 
     def _sensor_tables(self, spec: RigFile) -> tuple[np.ndarray, np.ndarray]:
-        """The kernels' sensor table (per channel: position, direction, scale, bias, this unit's
-        true offset, drawn now from the seed) and sensor parameters (hil.plant.dynamics S_*)."""
-        pl = spec.plant
+        """The kernels' sensor tables (hil.plant.sensors), with this unit's true channel
+        offsets drawn now from the seed."""
         acc = spec.accelerometers
-        sensors = {s.name: s for s in acc.sensors}
         n = len(acc.channels)
         self._scale = np.array([c.scale_v_per_mps2 for c in acc.channels])
         self._bias_v = np.array([c.bias_v for c in acc.channels])
         # true offsets of this unit (what zeroing removes), drawn once from the seed
-        self._offset_v = self._rng.standard_normal(n) * pl.accel_offset_std_v
+        self._offset_v = self._rng.standard_normal(n) * spec.plant.accel_offset_std_v
         self._accel_range = g_to_mps2(acc.range_g)
-        sens = np.ascontiguousarray(
-            np.column_stack(
-                [
-                    np.array([sensors[c.sensor].position_m for c in acc.channels], float),
-                    np.array([sensors[c.sensor].direction(c.axis) for c in acc.channels], float),
-                    self._scale,
-                    self._bias_v,
-                    self._offset_v,
-                ]
-            )
-        )
-        sp = np.zeros(gd.N_SENSOR_PARAMS)
-        sp[gd.S_GYRO_FRAC], sp[gd.S_ACCEL_FRAC] = self._gyro_frac, self._accel_frac
-        sp[gd.S_NOISE] = self._channel_noise(spec)
-        sp[gd.S_RANGE] = self._accel_range
-        sp[gd.S_ADC_LSB] = 2 * pl.adc_range_v / 2**pl.adc_bits if pl.adc_bits else 0.0
-        sp[gd.S_ADC_RANGE] = pl.adc_range_v
-        sp[gd.S_GYRO_STD] = math.sqrt(pl.gyro_noise_var_dps2)
-        sp[gd.S_GYRO_RANGE] = spec.gyros.range_dps
-        return sens, sp
-
-    @staticmethod
-    def _channel_noise(spec: RigFile) -> float:
-        """Per-channel noise (m/s^2) giving the array's target covariance after quantization."""
-        pl = spec.plant
-        gain = np.sum(AccelerometerArray.from_spec(spec.accelerometers).matrix ** 2, axis=1).mean()
-        target = deg2_to_rad2(pl.array_noise_var_dps2) / gain
-        scale = np.mean([c.scale_v_per_mps2 for c in spec.accelerometers.channels])
-        lsb = (2 * pl.adc_range_v / 2**pl.adc_bits) / scale if pl.adc_bits else 0.0
-        return math.sqrt(max(target - lsb * lsb / 12.0, 0.0))
+        return sensor_tables(spec, self._offset_v, array_noise_gain(acc))
 
     # lifecycle -------------------------------------------------------------------------------
     def _warm_up(self) -> None:

@@ -27,6 +27,11 @@ def deg2_to_rad2(variance_deg2: float) -> float:
     return variance_deg2 * DEG * DEG
 
 
+def rad2_to_deg2(variance_rad2: float) -> float:
+    """A variance in rad^2 (or (rad/s)^2, (rad/s^2)^2) to deg^2: the thesis's units."""
+    return variance_rad2 / (DEG * DEG)
+
+
 def g_to_mps2(value_g: float) -> float:
     return value_g * STANDARD_GRAVITY
 

@@ -29,13 +29,16 @@ def identify_group() -> None:
 @opt.number("--duration", 0.5, 3600, 20.0, "Seconds at rest.")
 @opt.seed()
 @opt.path("--out", "out_dir", "Folder for the PNG plots (default: runs/noise).", folder=True)
+@opt.path("--log", "log_path", "Also write the procedure's MCAP log there (for `hil fit`).")
 @opt.as_json()
-def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
+def identify_noise_cmd(rig_path, duration, seed, out_dir, log_path, as_json):
     """Noise covariance, periodogram, whiteness and Gaussianity of the sensors at rest (3.2.1)."""
     rig = rig_or_exit(rig_path)
     out_dir = out_dir or runs_dir() / "noise"
     with working(f"identify noise ({duration:g} s at rest)") as done:
-        results = identify_noise(rig, duration, seed, out_dir, progress=_percent(done))
+        results = identify_noise(
+            rig, duration, seed, out_dir, progress=_percent(done), log=log_path
+        )
     if as_json:
         click.echo(json.dumps({"signals": [r.as_dict() for r in results], "plots": str(out_dir)}))
         return
@@ -58,8 +61,9 @@ def identify_noise_cmd(rig_path, duration, seed, out_dir, as_json):
 @opt.number("--amplitude", 0.01, 10, 2.0, "Torque command amplitude, V (command units).")
 @opt.number("--points", 10, 1000, 120, "Frequencies from 5 to 200 Hz.")
 @opt.path("--plot", "plot_path", "Bode plot PNG (default: runs/identify/sweep-<axis>.png).")
+@opt.path("--log", "log_path", "Also write the procedure's MCAP log there (for `hil fit`).")
 @opt.as_json()
-def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_json):
+def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, log_path, as_json):
     """Torque-command sweep 5-200 Hz -> Bode to array angular acceleration; inertia (3.1.1-3.1.2)."""
     rig = rig_or_exit(rig_path)
     plot_path = plot_path or runs_dir() / "identify" / f"sweep-{axis}.png"
@@ -72,6 +76,7 @@ def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_js
             points=points,
             plot=plot_path,
             progress=_percent(done),
+            log=log_path,
         )
     if as_json:
         click.echo(json.dumps(r))
@@ -95,13 +100,20 @@ def identify_sweep_cmd(rig_path, axis, seed, amplitude, points, plot_path, as_js
 @opt.seed()
 @opt.number("--rate", 0.1, 30, 2.0, "deg/s, both ways.", dest="rate_dps")
 @opt.number("--span", 1, 360, 10.0, "Degrees covered in each direction.", dest="span_deg")
+@opt.path("--log", "log_path", "Also write the procedure's MCAP log there (for `hil fit`).")
 @opt.as_json()
-def identify_friction_cmd(rig_path, axis, seed, rate_dps, span_deg, as_json):
+def identify_friction_cmd(rig_path, axis, seed, rate_dps, span_deg, log_path, as_json):
     """Coulomb friction from constant-rate motion both ways (3.1.3)."""
     rig = rig_or_exit(rig_path)
     with working(f"identify friction {axis} (+-{rate_dps:g} deg/s)") as done:
         r = identify_friction(
-            rig, axis, seed=seed, rate_dps=rate_dps, span_deg=span_deg, progress=_percent(done)
+            rig,
+            axis,
+            seed=seed,
+            rate_dps=rate_dps,
+            span_deg=span_deg,
+            progress=_percent(done),
+            log=log_path,
         )
     if as_json:
         click.echo(json.dumps(r))

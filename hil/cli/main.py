@@ -54,6 +54,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {  # name: (module, attribute, short
         "design",
         "Gains, margins, closed-loop stability and dynamic stiffness of each controller (3.4).",
     ),
+    "fit": (
+        "hil.cli.fit",
+        "fit_cmd",
+        "Fit the software plant to a bench's logs (output error), or check a fitted one.",
+    ),
     "identify": (
         "hil.cli.identify",
         "identify_group",

@@ -109,3 +109,21 @@ class AccelerometerArray:
         for row, role, axis, sign in terms:
             add(row, role, axis, sign)
         return m
+
+
+def array_noise_gain(spec: AccelerometersSpec) -> float:
+    """The array's angular-acceleration variance (rad/s^2)^2 per channel variance (m/s^2)^2:
+    the mean squared row of the solution matrix (eqs. 2.44-2.46).
+
+    Parameters
+    ----------
+    spec : AccelerometersSpec
+        The rig file's accelerometer array.
+
+    Returns
+    -------
+    float
+        The gain, 1/m^2.
+    """
+    m = AccelerometerArray.from_spec(spec).matrix
+    return float(np.sum(m**2, axis=1).mean())

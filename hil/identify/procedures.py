@@ -9,6 +9,7 @@ the safety monitor on the rig file's ``[safety]`` limits as loosened by its
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -19,6 +20,11 @@ from scipy import signal
 from hil.record import layout as R
 from hil.loop.fused_loop import FusedLoop
 from hil.identify.noise import NoiseStats, analyze_signal, plot_noise
+from hil.identify.procedure_log import (
+    finish_procedure_log,
+    open_procedure_log,
+    procedure_metadata,
+)
 from hil.profiles.loader import at_rest
 from hil.rig.factory import build_rig
 from hil.config.rigfile import LoadedRig, RigFile
@@ -35,8 +41,10 @@ def identify_noise(
     seed: int,
     out_dir: Path | None,
     progress: Callable[[float], None] | None = None,
+    log: Path | None = None,
 ) -> list[NoiseStats]:
-    """Record the rig at rest and analyze the gyro rates and the array angular accelerations."""
+    """Record the rig at rest and analyze the gyro rates and the array angular accelerations;
+    ``log``: an MCAP log of the samples (outputs at zero), for ``hil fit``."""
     spec = rig_file.spec
     fs = spec.loop.rate_hz
     n = int(round(duration_s * fs))
@@ -45,28 +53,46 @@ def identify_noise(
     gyro = np.zeros((n, 3))
     alpha = np.zeros((n, 3))
     i = 0
+    stream = None
+    if log is not None:
+        meta = procedure_metadata(rig_file, "noise", "az", seed, n, {"duration_s": duration_s})
+        try:
+            mcap = open_procedure_log(log, meta, rig.ground_truth is not None)
+        except BaseException:
+            rig.close()
+            raise
+        stream = R.RecordStream([mcap])
+    row = np.full(R.N_FIELDS, np.nan)
 
     def sink(sample) -> None:
         nonlocal i
         sensing.update(sample)
         gyro[i] = sample.gyro_dps
         alpha[i] = sensing.alpha
+        if stream is not None:
+            _rest_row(row, sample, rig.ground_truth)
+            stream.push(row)
         i += 1
         if progress is not None and i % 500 == 0:
             progress(i / n)
 
     hil_stop.check("before the rig was armed")
+    fault = ""
     try:
         rig.arm()
         acquire_at_rest(rig, n, sink)
     except BaseException as exc:  # noqa: BLE001 - outputs were at zero; say why in one line
         rig.safe()
-        raise LoopFault(
-            str(exc) if isinstance(exc, SafetyStop) else f"{type(exc).__name__}: {exc}", i
-        ) from exc
+        fault = str(exc) if isinstance(exc, SafetyStop) else f"{type(exc).__name__}: {exc}"
+        raise LoopFault(fault, i) from exc
     finally:
         rig.safe()
         rig.close()
+        if stream is not None:
+            try:
+                finish_procedure_log(mcap, i, None, fault)
+            finally:
+                stream.close()
     alpha_deg = alpha / DEG
     est = spec.estimator
     results = []
@@ -83,6 +109,20 @@ def identify_noise(
         for r in results:
             plot_noise(out_dir / f"noise_{r.name}.png", r.name, r.unit, series[r.name], fs)
     return results
+
+
+def _rest_row(row: np.ndarray, sample, truth) -> None:
+    """A log row of one sample at rest: the raw signals, the zero commands, the truth."""
+    row[R.T] = sample.t
+    row[R.ACCEL_V : R.ACCEL_V + 12] = sample.accel_v
+    row[R.GYRO_DPS : R.GYRO_DPS + 3] = sample.gyro_dps
+    row[R.ENCODER : R.ENCODER + 2] = sample.encoder_counts
+    for name in ("az_torque", "el_torque", "az_command_v", "el_command_v"):
+        row[R.INDEX[name]] = 0.0
+    if truth is not None:
+        row[R.TRUTH0 : R.TRUTH0 + 2] = truth.angle
+        row[R.TRUTH0 + 2 : R.TRUTH0 + 4] = truth.rate
+    row[R.STATUS] = sample.status
 
 
 class AngleHold:
@@ -109,6 +149,31 @@ class AngleHold:
         return -(self.kp * angle + self.kd * rate + self.ki * self.integral)
 
 
+SWEEP_SETTLE_S, SWEEP_MEASURE_S = 0.1, 0.25
+
+
+def sweep_frequencies(f_lo: float, f_hi: float, points: int) -> np.ndarray:
+    return np.logspace(math.log10(f_lo), math.log10(f_hi), points)
+
+
+def sweep_segments(
+    freqs_hz: np.ndarray,
+    dt: float,
+    settle_s: float = SWEEP_SETTLE_S,
+    measure_s: float = SWEEP_MEASURE_S,
+) -> list[tuple[int, int, int, float]]:
+    """Per frequency (start, measuring from, end) ticks and the frequency: whole cycles for
+    settling and for measuring."""
+    segments = []
+    k0 = 0
+    for f in freqs_hz:
+        n_settle = int(math.ceil(max(settle_s, 3.0 / f) * f) / f / dt)
+        n_meas = int(round(math.ceil(max(measure_s, 10.0 / f) * f) / f / dt))
+        segments.append((k0, k0 + n_settle, k0 + n_settle + n_meas, float(f)))
+        k0 += n_settle + n_meas
+    return segments  # fmt: skip
+
+
 class SweepLoop(FusedLoop):
     """Stepped-sine torque command on one axis (3.1.1), on top of a slow angle hold on both
     axes (:class:`AngleHold`); ``command`` is the total command written to the swept axis.
@@ -130,14 +195,8 @@ class SweepLoop(FusedLoop):
         self.freqs = freqs_hz
         self.amplitude = amplitude_v
         dt = self.dt
-        # per frequency: whole cycles for settling and for measuring
-        self.segments = []
-        k0 = 0
-        for f in freqs_hz:
-            n_settle = int(math.ceil(max(settle_s, 3.0 / f) * f) / f / dt)
-            n_meas = int(round(math.ceil(max(measure_s, 10.0 / f) * f) / f / dt))
-            self.segments.append((k0, k0 + n_settle, k0 + n_settle + n_meas, f))
-            k0 += n_settle + n_meas
+        self.segments = sweep_segments(freqs_hz, dt, settle_s, measure_s)
+        k0 = self.segments[-1][2]
         self.n_ticks = k0
         ax = spec.axes
         self._gain = {"az": ax.az.drive_gain_nm_per_v, "el": ax.el.drive_gain_nm_per_v}
@@ -214,20 +273,46 @@ def _run_procedure(
     seed: int,
     consumers: list,
     progress: Callable[[float], None] | None = None,
+    log: tuple[Path, dict] | None = None,
 ) -> None:
+    """The procedure's loop under the scheduler; ``log``: (MCAP path, its ``run`` metadata)."""
     spec = rig_file.spec
     if progress is not None:
         consumers = [*consumers, TickProgress(n_ticks, progress)]
     zero_ticks = int(round(spec.zeroing.duration_s * spec.loop.rate_hz))
     rig = build_rig(rig_file, at_rest(), seed)
-    stream = R.RecordStream(consumers)
+    mcap = None
+    try:
+        if log is not None:
+            mcap = open_procedure_log(log[0], log[1], rig.ground_truth is not None)
+    except BaseException:
+        rig.close()
+        raise
+    stream = R.RecordStream(consumers + ([mcap] if mcap else []), timing=[mcap] if mcap else [])
     zeroing = OffsetZeroing(spec, zero_ticks) if zero_ticks else None
     safety = SafetyMonitor(spec, limits=spec.safety.for_identification())
+    scheduler = Scheduler(rig, loop, stream, n_ticks, safety, zeroing)
+    fault = ""
     try:
-        Scheduler(rig, loop, stream, n_ticks, safety, zeroing).run()
+        scheduler.run()
+    except LoopFault as exc:
+        fault = exc.reason
+        raise
     finally:
-        stream.close()
-        rig.close()
+        try:
+            if mcap is not None:
+                finish_procedure_log(mcap, scheduler.ticks_done, _zeroing_record(loop), fault)
+        finally:
+            stream.close()
+            rig.close()
+
+
+def _zeroing_record(loop) -> dict[str, str]:
+    s = loop.sensing
+    return {
+        "accel_offset_v": json.dumps(s.accel_offset_v.tolist()),
+        "gyro_offset_dps": json.dumps(s.gyro_offset_dps),
+    }
 
 
 def identify_sweep(
@@ -240,14 +325,20 @@ def identify_sweep(
     amplitude_v: float = 2.0,
     plot: Path | None = None,
     progress: Callable[[float], None] | None = None,
+    log: Path | None = None,
 ) -> dict:
     """Bode of torque command -> array angular acceleration (3.1.1); inertia from its
-    low-frequency gain (3.1.2.3): J = drive gain * 57.296 / gain (deg/s^2 per command unit)."""
+    low-frequency gain (3.1.2.3): J = drive gain * 57.296 / gain (deg/s^2 per command unit).
+    ``log``: an MCAP log of the procedure (for ``hil fit``)."""
     spec = rig_file.spec
-    freqs = np.logspace(math.log10(f_lo), math.log10(f_hi), points)
-    loop = SweepLoop(spec, axis, freqs, amplitude_v, settle_s=0.1, measure_s=0.25)
+    freqs = sweep_frequencies(f_lo, f_hi, points)
+    loop = SweepLoop(spec, axis, freqs, amplitude_v, SWEEP_SETTLE_S, SWEEP_MEASURE_S)
     capture = AccelCapture(axis, loop.n_ticks)
-    _run_procedure(rig_file, loop, loop.n_ticks, seed, [capture], progress)
+    settings = {"f_lo_hz": f_lo, "f_hi_hz": f_hi, "points": points, "amplitude_v": amplitude_v}
+    meta = procedure_metadata(rig_file, "sweep", axis, seed, loop.n_ticks, settings)
+    _run_procedure(
+        rig_file, loop, loop.n_ticks, seed, [capture], progress, (log, meta) if log else None
+    )
     dt = loop.dt
     H = np.empty(len(freqs), dtype=complex)
     for i, (_, m0, m1, f) in enumerate(loop.segments):
@@ -359,6 +450,7 @@ def identify_friction(
     span_deg: float = 10.0,
     transient_s: float = 1.0,
     progress: Callable[[float], None] | None = None,
+    log: Path | None = None,
 ) -> dict:
     """Coulomb friction from constant-rate motion both ways (3.1.3): half the offset between the
     torque-versus-angle traces, compared at the same angles over the span both legs cover, so
@@ -368,7 +460,9 @@ def identify_friction(
     n = int(round(2 * leg_s * spec.loop.rate_hz))
     loop = ConstantRateLoop(spec, axis, rate_dps * DEG, n)
     cap = TorqueCapture(axis, n)
-    _run_procedure(rig_file, loop, n, seed, [cap], progress)
+    settings = {"rate_dps": rate_dps, "span_deg": span_deg}
+    meta = procedure_metadata(rig_file, "friction", axis, seed, n, settings)
+    _run_procedure(rig_file, loop, n, seed, [cap], progress, (log, meta) if log else None)
     skip = int(transient_s * spec.loop.rate_hz)
     fwd_t, fwd_a = cap.values[skip : loop.half], cap.angles[skip : loop.half]
     bwd_t, bwd_a = cap.values[loop.half + skip :][::-1], cap.angles[loop.half + skip :][::-1]

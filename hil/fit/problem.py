@@ -1,0 +1,112 @@
+"""The fit's residuals: every log's windows replayed on a candidate plant, against what the
+bench recorded (gyro rates, accelerometer volts, encoder angles), each in units of its noise."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+
+from hil.config.rigfile import RigFile
+from hil.config.validation import validate
+from hil.fit.logs import FitLog
+from hil.fit.parameters import write_values
+from hil.fit.replay import LogArrays, PlantModel, observer_gains
+from hil.identify.procedures import sweep_frequencies, sweep_segments
+
+WARMUP_TICKS = 500  # a window's start before its residuals count (the replay converges in ~0.3 s)
+SWEEP_WINDOWS = 14  # sweep frequencies replayed, log-spaced over the sweep
+MAX_MEASURE_TICKS = 1000
+RUN_TICKS = 10000  # the first 10 s of a friction or stabilization run (it starts at rest)
+ENCODER_SIGMA_RAD = 20e-6
+"""The encoder residual's scale: the replay's angle error from its window start and the
+friction dead band (tens of urad at the true plant, tools/bench_fit.py), not the 0.3 urad count."""
+
+
+@dataclass(frozen=True)
+class Window:
+    k0: int  # replay from
+    kc: int  # residuals from
+    k1: int  # to (exclusive)
+    encoder: bool  # the encoder angle residual counts (runs from rest, not mid-sweep windows)
+
+
+def windows(log: FitLog) -> list[Window]:
+    """Where a log is replayed: a sweep at log-spaced frequencies (each segment's measuring
+    part, after a warm-up), a friction or stabilization run from its start at rest."""
+    n = len(log.t)
+    if log.procedure == "sweep":
+        s = log.settings
+        freqs = sweep_frequencies(
+            s.get("f_lo_hz", 5.0), s.get("f_hi_hz", 200.0), s.get("points", 120)
+        )
+        segs = sweep_segments(freqs, float(log.t[1] - log.t[0]))
+        pick = np.unique(np.round(np.linspace(0, len(segs) - 1, SWEEP_WINDOWS)).astype(int))
+        out = []
+        for i in pick:
+            _, m0, m1, _ = segs[i]
+            m1 = min(m1, m0 + MAX_MEASURE_TICKS, n)
+            if m1 > m0:
+                out.append(Window(max(0, m0 - WARMUP_TICKS), m0, m1, False))
+        return out
+    if log.procedure in ("friction", "run"):
+        return [Window(0, 0, min(n, RUN_TICKS), True)]
+    return []  # a noise run: its variances are measured directly
+
+
+class Problem:
+    """Residuals of the logs' windows for values of the parameters named in ``names``."""
+
+    def __init__(self, data: dict, source: str, logs: list[FitLog], sigma: tuple[float, float]):
+        """``data``: the start rig file's data; ``sigma``: the gyro (deg/s) and channel (V)
+        noise standard deviations the residuals are divided by."""
+        self.data0 = data
+        self.source = source
+        spec = self.spec(data)
+        self.gains = observer_gains(spec)
+        self.items = [(LogArrays.of(log, spec), windows(log)) for log in logs]
+        self.items = [(a, w) for a, w in self.items if w]
+        self.sigma_gyro, self.sigma_accel = sigma
+        self.evaluations = 0
+
+    def spec(self, data: dict) -> RigFile:
+        return validate(RigFile, data, self.source)
+
+    def data_for(self, values: dict[str, float]) -> dict:
+        data = copy.deepcopy(self.data0)
+        write_values(data, values)
+        return data
+
+    def model(self, values: dict[str, float]) -> PlantModel:
+        self.evaluations += 1
+        return PlantModel(self.spec(self.data_for(values)))
+
+    def replays(self, values: dict[str, float]):
+        """(log arrays, window, (accel, gyro, angles) predicted) of every window."""
+        model = self.model(values)
+        for arrays, wins in self.items:
+            for w in wins:
+                yield arrays, w, model.replay(arrays, w.k0, w.k1, self.gains)
+
+    def log_residuals(self, model: PlantModel, arrays: LogArrays, wins: list[Window]) -> np.ndarray:
+        parts = []
+        for w in wins:
+            accel, gyro, q = model.replay(arrays, w.k0, w.k1, self.gains)
+            parts.extend(self.window_residuals(arrays, w, accel, gyro, q))
+        return np.concatenate(parts)
+
+    def residuals(self, values: dict[str, float]) -> np.ndarray:
+        model = self.model(values)
+        return np.concatenate([self.log_residuals(model, a, w) for a, w in self.items])
+
+    def window_residuals(self, arrays: LogArrays, w: Window, accel, gyro, q) -> list[np.ndarray]:
+        log, c = arrays.log, w.kc - w.k0
+        rg = (log.gyro_dps[w.kc : w.k1] - gyro[c:]) / self.sigma_gyro
+        ra = log.accel_v[w.kc : w.k1] - accel[c:]
+        ra = (ra - ra.mean(axis=0)) / self.sigma_accel  # the channels' unknown offsets
+        # channel by channel, each a time series (the intervals read its autocorrelation)
+        out = [rg.T.ravel(), ra.T.ravel()]
+        if w.encoder:
+            out.append(((arrays.enc[w.kc : w.k1] - q[c:]) / ENCODER_SIGMA_RAD).T.ravel())
+        return out

@@ -1,0 +1,327 @@
+"""The fit: noise variances from the runs at rest, then output-error least squares
+(``scipy.optimize.least_squares``) in stages - the sweeps' parameters, the bearings', the
+sweeps' again - each parameter with a 95 % interval.
+
+Stage parameters are scaled by their start values (a stiction by its excess over the Coulomb
+friction, so that stiction >= Coulomb is a bound). The Jacobian is by forward differences, one
+column a parameter, replaying only the logs that parameter moves (an azimuth parameter the
+azimuth's logs); the cost itself always replays every window. The interval is the Gauss-Newton
+covariance s^2 (J^T J)^-1 widened by the residuals' autocorrelation (their effective sample
+count), so a colored residual does not claim more certainty than it has.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize, stats
+
+from hil.errors import ConfigError
+from hil.fit.logs import FitLog
+from hil.fit.parameters import BY_NAME, read_values
+from hil.fit.problem import Problem
+from hil.estimation.kinematics import array_noise_gain
+from hil.units import rad2_to_deg2
+
+SWEEP_STAGE = (
+    "az.inertia", "az.mode_hz", "az.mode_damping", "el.inertia", "el.mode_hz",
+    "el.mode_damping", "gyro_delay", "accel_delay",
+)  # fmt: skip
+BEARING_STAGE = (
+    "az.coulomb", "az.stiction", "az.viscous", "el.coulomb", "el.stiction", "el.viscous",
+    "el.unbalance",
+)  # fmt: skip
+FD_STEP = 1e-2  # forward-difference step, in units of a parameter's scale
+VISCOUS_SCALE_RADPS = 0.5  # a viscous term is scaled as the torque it gives at this rate
+MAX_ITERATIONS = 12
+
+
+@dataclass
+class Estimate:
+    name: str
+    start: float
+    value: float
+    low: float
+    high: float
+    source: str  # what gave it: the logs' kinds
+
+
+@dataclass
+class FitOutcome:
+    estimates: dict[str, Estimate]
+    data: dict  # the fitted rig file's data
+    evaluations: int
+    rms_start: float
+    rms_end: float
+    notes: list[str] = field(default_factory=list)
+
+
+def noise_estimates(logs: list[FitLog], spec) -> dict[str, Estimate]:
+    """The gyro and array noise variances from the logs at rest (3.2.1): the pooled variance of
+    each signal about its mean, the array's through its geometry; chi-square intervals."""
+    rest = [log for log in logs if log.procedure == "noise"]
+    g = np.concatenate([lg.gyro_dps - lg.gyro_dps.mean(axis=0) for lg in rest])
+    scale = np.array([c.scale_v_per_mps2 for c in spec.accelerometers.channels])
+    a = np.concatenate([(lg.accel_v - lg.accel_v.mean(axis=0)) / scale for lg in rest])
+    out = {}
+    lsb = 0.0
+    if getattr(spec, "serial", None) is not None:
+        lsb = spec.serial.frame.gyro_lsb_dps
+    pl = spec.plant
+    for name, var, dof, start in (
+        ("gyro_noise", float(np.mean(g**2)) - lsb * lsb / 12, g.size - g.shape[1] * len(rest),
+         pl.gyro_noise_var_dps2),
+        ("array_noise", rad2_to_deg2(float(np.mean(a**2)) * array_noise_gain(spec.accelerometers)),
+         a.size - a.shape[1] * len(rest), pl.array_noise_var_dps2),
+    ):  # fmt: skip
+        lo = var * dof / stats.chi2.ppf(0.975, dof)
+        hi = var * dof / stats.chi2.ppf(0.025, dof)
+        out[name] = Estimate(name, start, var, lo, hi, "noise run")
+    return out
+
+
+def depends(name: str, log: FitLog) -> bool:
+    """Whether ``name`` moves this log's residuals enough to count in its Jacobian column."""
+    axis = name.split(".")[0]
+    if axis in ("az", "el"):
+        return log.axis == axis
+    return log.procedure == "sweep"  # the delays
+
+
+class Stage:
+    """One least-squares problem over ``names`` on the logs they move."""
+
+    def __init__(
+        self, problem: Problem, names: tuple[str, ...], fixed: dict[str, float], procedures
+    ):
+        self.problem, self.names, self.fixed = problem, names, dict(fixed)
+        self.items = [i for i, (a, _) in enumerate(problem.items) if a.log.procedure in procedures]
+        start = {n: fixed[n] for n in names}
+        self.scale = np.array([self._scale(n, start) for n in names])
+        self.x0 = np.array([self._internal(n, start) for n in names]) / self.scale
+        self._cache: dict[bytes, list[np.ndarray]] = {}
+
+    def _scale(self, n: str, v: dict[str, float]) -> float:
+        axis = n.split(".")[0]
+        if n.endswith(".stiction"):
+            return 0.1 * max(self.fixed[f"{axis}.coulomb"], 1e-4)
+        if n.endswith(".viscous"):
+            return max(self.fixed[f"{axis}.coulomb"], 1e-4) / VISCOUS_SCALE_RADPS
+        if n.endswith(".unbalance"):
+            return max(abs(v[n]), 1e-3)
+        return max(abs(v[n]), 1e-9)
+
+    def _internal(self, n: str, v: dict[str, float]) -> float:
+        if n.endswith(".stiction"):
+            return v[n] - v.get(
+                n.replace("stiction", "coulomb"), self.fixed[n.replace("stiction", "coulomb")]
+            )
+        return v[n]
+
+    def values(self, x: np.ndarray) -> dict[str, float]:
+        out = dict(self.fixed)
+        raw = dict(zip(self.names, x * self.scale))
+        for n, v in raw.items():
+            if n.endswith(".stiction"):
+                c = n.replace("stiction", "coulomb")
+                out[n] = raw.get(c, self.fixed[c]) + v
+            else:
+                out[n] = v
+        return out
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = [], []
+        for n, s in zip(self.names, self.scale):
+            p = BY_NAME[n]
+            if n.endswith(".stiction"):
+                lo.append(0.0)
+                hi.append(np.inf)
+            else:
+                lo.append(p.lower / s)
+                hi.append(p.upper / s)
+        return np.array(lo), np.array(hi)
+
+    def parts(self, x: np.ndarray, only: list[int] | None = None, base=None) -> list[np.ndarray]:
+        """Residuals per log at x (the logs in ``only`` replayed, the rest from ``base``)."""
+        pr = self.problem
+        model = pr.model(self.values(x))
+        out = []
+        for j, i in enumerate(self.items):
+            if only is not None and i not in only:
+                out.append(base[j])
+                continue
+            out.append(pr.log_residuals(model, *pr.items[i]))
+        return out
+
+    def fun(self, x: np.ndarray) -> np.ndarray:
+        parts = self.parts(x)
+        self._cache = {x.tobytes(): parts}
+        return np.concatenate(parts)
+
+    def jac(self, x: np.ndarray) -> np.ndarray:
+        base = self._cache.get(x.tobytes()) or self.parts(x)
+        r0 = np.concatenate(base)
+        J = np.empty((r0.size, len(self.names)))
+        for j, n in enumerate(self.names):
+            only = [i for i in self.items if depends(n, self.problem.items[i][0].log)]
+            h = FD_STEP * max(1.0, abs(x[j]))
+            lo, hi = self.bounds()
+            if x[j] + h > hi[j]:
+                h = -h
+            xj = x.copy()
+            xj[j] += h
+            J[:, j] = (np.concatenate(self.parts(xj, only, base)) - r0) / h
+        return J
+
+
+def solve_stage(
+    stage: Stage,
+    progress: Callable[[str], None] | None,
+    label: str,
+    max_iterations: int,
+    x_scale: str | float = "jac",
+) -> tuple[dict[str, float], optimize.OptimizeResult]:
+    def fun(x):
+        r = stage.fun(x)
+        if progress is not None:
+            progress(
+                f"{label}: evaluation {stage.problem.evaluations}, rms {math.sqrt(np.mean(r * r)):.3f}"
+            )
+        return r
+
+    lo, hi = stage.bounds()
+    x0 = np.clip(stage.x0, lo, hi)
+    res = optimize.least_squares(
+        fun, x0, jac=stage.jac, bounds=(lo, hi), method="trf", x_scale=x_scale,
+        ftol=1e-6, xtol=1e-6, gtol=1e-8, max_nfev=max_iterations,
+    )  # fmt: skip
+    return stage.values(res.x), res
+
+
+def intervals(stage: Stage, res: optimize.OptimizeResult) -> dict[str, tuple[float, float]]:
+    """95 % intervals of the stage's parameters (SI), from the Gauss-Newton covariance widened
+    by the residuals' autocorrelation."""
+    J, r = res.jac, res.fun
+    m, n = J.shape
+    s2 = float(r @ r) / max(m - n, 1)
+    inflation = _autocorrelation_factor(r)
+    cov = np.linalg.pinv(J.T @ J) * s2 * inflation
+    half = 1.96 * np.sqrt(np.clip(np.diag(cov), 0, None))
+    half[~(np.abs(J).sum(axis=0) > 0)] = np.inf  # a parameter the residuals do not see
+    vals = stage.values(res.x)
+    out = {}
+    for j, name in enumerate(stage.names):
+        w = half[j] * stage.scale[j]
+        out[name] = (vals[name] - w, vals[name] + w)
+    return out
+
+
+def _autocorrelation_factor(r: np.ndarray, lags: int = 60) -> float:
+    """1 + 2 sum of the residual's positive autocorrelations: how many residuals count as one."""
+    x = r - r.mean()
+    v = float(x @ x)
+    if v == 0:
+        return 1.0
+    rho = [float(x[:-k] @ x[k:]) / v for k in range(1, lags + 1)]
+    return 1.0 + 2.0 * sum(max(0.0, p) for p in rho)
+
+
+def check_excitation(logs: list[FitLog], names: tuple[str, ...]) -> None:
+    """Refuse (ConfigError) a fit whose logs cannot identify a parameter, naming it and the
+    run that would."""
+
+    def has(proc: str, axis: str | None = None) -> bool:
+        return any(
+            lg.procedure == proc and (axis is None or lg.axis == axis) and _moves(lg) for lg in logs
+        )
+
+    need = []
+    for name in names:
+        axis = name.split(".")[0]
+        if name in ("gyro_noise", "array_noise"):
+            ok, run = has("noise"), "a noise run at rest (`hil identify noise --log ...`)"
+        elif name in ("gyro_delay", "accel_delay") or name.endswith(
+            ("inertia", "mode_hz", "mode_damping")
+        ):
+            ax = None if axis not in ("az", "el") else axis
+            ok = has("sweep", ax)
+            run = f"a torque sweep (`hil identify sweep --axis {ax or 'az'} --log ...`)"
+        elif name.endswith(("coulomb", "unbalance")):
+            ok = has("friction", axis)
+            run = f"a friction run (`hil identify friction --axis {axis} --log ...`)"
+        else:  # stiction and viscous: reversals and more than one rate
+            ok = has("friction", axis) and has("run", axis)
+            run = (
+                f"a friction run and a stabilization run on {axis} (`hil identify friction "
+                f"--axis {axis} --log ...`, `hil run --axis {axis} --log ...`)"
+            )
+        if not ok:
+            need.append(f"too little excitation to identify {name}: the logs hold no {run}")
+    if need:
+        raise ConfigError("hil fit", need[:1])
+
+
+def _moves(log: FitLog) -> bool:
+    """A log that excites something: commands of more than 0.05 V, or the base moving."""
+    if log.procedure == "noise":
+        return True
+    i = 0 if log.axis == "az" else 1
+    return bool(np.ptp(log.volts[:, i]) > 0.05) or log.moving_base
+
+
+def start_values(data: dict) -> dict[str, float]:
+    names = tuple(BY_NAME)
+    return dict(zip(names, read_values(data, names)))
+
+
+SWEEPS = ("sweep",)
+BEARING_RUNS = ("friction", "run")
+
+
+def fit(data: dict, source: str, spec, logs: list[FitLog], progress=None) -> FitOutcome:
+    """All parameters from the logs: noise at rest, the sweeps' stage, the bearings' stage on
+    the friction and stabilization runs, the sweeps' stage again with the bearings fitted."""
+    check_excitation(logs, tuple(BY_NAME))
+    from hil.fit.start import identified_starts
+
+    values = identified_starts(logs, spec, start_values(data))
+    start = dict(values)
+    noise = noise_estimates(logs, spec)
+    values.update({n: e.value for n, e in noise.items()})
+    rest = [lg for lg in logs if lg.procedure == "noise"]
+    sigma_accel = float(np.sqrt(np.mean([np.var(lg.accel_v, axis=0).mean() for lg in rest])))
+    problem = Problem(data, source, [lg for lg in logs if lg.procedure != "noise"],
+                      (math.sqrt(values["gyro_noise"]), sigma_accel))  # fmt: skip
+    rms0 = math.sqrt(float(np.mean(problem.residuals(values) ** 2)))
+    # the sweeps on the rig file's friction (a few iterations: inertia, modes, delays close),
+    # the bearings on those (their stiction weakly seen: unscaled steps), the sweeps again
+    plan: list[tuple[str, tuple[str, ...], tuple[str, ...], int, str | float]] = [
+        ("sweeps", SWEEP_STAGE, SWEEPS, MAX_ITERATIONS // 2, "jac"),
+        ("bearings", BEARING_STAGE, BEARING_RUNS, MAX_ITERATIONS, 1.0),
+        ("sweeps again", SWEEP_STAGE, SWEEPS, MAX_ITERATIONS + 4, "jac"),
+    ]
+    found: dict[str, tuple[float, float]] = {}
+    for label, names, procs, iters, x_scale in plan:
+        stage = Stage(problem, names, values, procs)
+        values, res = solve_stage(stage, progress, label, iters, x_scale)
+        found.update(intervals(stage, res))
+    rms1 = math.sqrt(float(np.mean(problem.residuals(values) ** 2)))
+    kinds = {n: _source(n, logs) for n in found}
+    estimates = {
+        n: Estimate(n, start[n], values[n], found[n][0], found[n][1], kinds[n]) for n in found
+    }
+    estimates.update(noise)
+    return FitOutcome(estimates, problem.data_for(values), problem.evaluations, rms0, rms1)
+
+
+def _source(name: str, logs: list[FitLog]) -> str:
+    used = [
+        lg.path.name
+        for lg in logs
+        if lg.procedure != "noise"
+        and (depends(name, lg) if name.split(".")[0] in ("az", "el") else lg.procedure == "sweep")
+    ]
+    return ", ".join(sorted(set(used)))

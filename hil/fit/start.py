@@ -1,0 +1,87 @@
+"""Start values from the identification (3.1.1-3.3.4), read off the logged sweeps as ``hil
+identify sweep`` reads them: the inertia from the low-frequency gain, the structural mode from
+the resonance peak, the transport delays from the phase slope in the rigid band."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hil.config.rigfile import RigFile
+from hil.estimation.kinematics import AccelerometerArray
+from hil.fit.logs import FitLog
+from hil.fit.replay import LogArrays
+from hil.identify.procedures import sweep_frequencies, sweep_segments
+from hil.units import DEG
+
+BODY = {"az": 2, "el": 1}  # the body axis (gyro, array) that is the gimbal axis at zero elevation
+RIGID_HZ = 40.0  # under the first structural mode (3.3.4)
+
+
+def responses(arrays: LogArrays, spec: RigFile) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(frequencies, torque -> rate (rad/s per N m), torque -> array angular acceleration) of a
+    logged sweep, one point per stepped frequency (the DFT over its measuring cycles)."""
+    log = arrays.log
+    s = log.settings
+    freqs = sweep_frequencies(s.get("f_lo_hz", 5.0), s.get("f_hi_hz", 200.0), s.get("points", 120))
+    dt = float(log.t[1] - log.t[0])
+    segs = [sg for sg in sweep_segments(freqs, dt) if sg[2] <= len(log.t)]
+    b, i = BODY[log.axis], 0 if log.axis == "az" else 1
+    rate = log.gyro_dps[:, b] * DEG
+    scale = np.array([c.scale_v_per_mps2 for c in spec.accelerometers.channels])
+    m = AccelerometerArray.from_spec(spec.accelerometers).matrix
+    alpha = ((log.accel_v - log.accel_v[:100].mean(axis=0)) / scale) @ m[b]
+    f, hr, ha = [], [], []
+    for _, m0, m1, fk in segs:
+        ref = np.exp(-2j * np.pi * fk * np.arange(m0, m1) * dt)
+        u = np.sum(arrays.torque[m0:m1, i] * ref)
+        f.append(fk)
+        hr.append(np.sum(rate[m0:m1] * ref) / u)
+        ha.append(np.sum(alpha[m0:m1] * ref) / u)
+    return np.array(f), np.array(hr), np.array(ha)
+
+
+def sweep_starts(arrays: LogArrays, spec: RigFile, zeta: float) -> dict[str, float]:
+    """The identification's figures for the sweep's axis (and both transport delays)."""
+    f, hr, ha = responses(arrays, spec)
+    axis = arrays.log.axis
+    low = f <= 2.5 * f[0]
+    inertia = float(np.mean(1.0 / np.abs(ha[low])))
+    above = f > RIGID_HZ
+    peak = float(f[above][np.argmax(np.abs(ha[above]))]) if above.any() else math.nan
+    mode = peak / math.sqrt(1 - 2 * zeta * zeta) if 2 * zeta * zeta < 1 else peak
+    pl, T = spec.plant, spec.loop.period_s
+    assert pl is not None
+    rigid = f <= RIGID_HZ
+    w = 2 * np.pi * f[rigid]
+    out = {f"{axis}.inertia": inertia, f"{axis}.mode_hz": mode}
+    for name, h, bw in (("gyro_delay", hr[rigid] * 1j * w * inertia, pl.gyro_bandwidth_hz),
+                        ("accel_delay", ha[rigid] * inertia, pl.accel_bandwidth_hz)):  # fmt: skip
+        if rigid.sum() > 2:
+            total = -np.polyfit(w, np.unwrap(np.angle(h)), 1)[0]
+            lag = T / 2 + pl.drive_time_constant_s + (1 / (2 * math.pi * bw) if bw else 0.0)
+            out[name] = float(total - lag)
+    return out
+
+
+def identified_starts(
+    logs: list[FitLog], spec: RigFile, values: dict[str, float]
+) -> dict[str, float]:
+    """The rig file's values with the sweeps' figures where they are plausible (within a factor
+    of two of the rig file's; the delays averaged over the sweeps)."""
+    out = dict(values)
+    delays: dict[str, list[float]] = {"gyro_delay": [], "accel_delay": []}
+    for log in logs:
+        if log.procedure != "sweep":
+            continue
+        got = sweep_starts(LogArrays.of(log, spec), spec, values[f"{log.axis}.mode_damping"])
+        for name, v in got.items():
+            if name in delays:
+                delays[name].append(v)
+            elif math.isfinite(v) and 0.5 < v / values[name] < 2.0:
+                out[name] = v
+    for name, vs in delays.items():
+        if vs and 0.0 < float(np.mean(vs)) < 2 * values[name] + 1e-3:
+            out[name] = float(np.mean(vs))
+    return out
