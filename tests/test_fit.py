@@ -168,7 +168,12 @@ def test_bad_inputs_one_line_exit_2(hidden, tmp_path):
     assert res.exit_code == 2 and "hil salvage" in res.output, res.output
     # another rig kind
     other = tmp_path / "sim.mcap"
-    assert hil("run", "--axis", "az", "--duration", "1", "--log", other).exit_code == 0
+    assert (
+        hil(
+            "run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "2", "--log", other
+        ).exit_code
+        == 0
+    )
     res = hil(*fit, *logs, other)
     assert res.exit_code == 2 and "'simulated' rig" in res.output, res.output
     # no raw signals: a log whose ticks are gone

@@ -23,6 +23,7 @@ from hil.errors import ConfigError
 from hil.fit.logs import FitLog
 from hil.fit.parameters import BY_NAME, read_values
 from hil.fit.problem import Problem
+from hil.fit.stiction import scan_stiction
 from hil.estimation.kinematics import array_noise_gain
 from hil.units import rad2_to_deg2
 
@@ -30,11 +31,10 @@ SWEEP_STAGE = (
     "az.inertia", "az.mode_hz", "az.mode_damping", "el.inertia", "el.mode_hz",
     "el.mode_damping", "gyro_delay", "accel_delay",
 )  # fmt: skip
-BEARING_STAGE = (
-    "az.coulomb", "az.stiction", "az.viscous", "el.coulomb", "el.stiction", "el.viscous",
-    "el.unbalance",
-)  # fmt: skip
+BEARING_STAGE = ("az.coulomb", "az.viscous", "el.coulomb", "el.viscous", "el.unbalance")
+"""The bearings' least-squares stage; the stiction is scanned (:mod:`hil.fit.stiction`)."""
 FD_STEP = 1e-2  # forward-difference step, in units of a parameter's scale
+STICTION_STEP = 0.2  # 2 % of the Coulomb friction: a break-away moves by whole substeps only
 VISCOUS_SCALE_RADPS = 0.5  # a viscous term is scaled as the torque it gives at this rate
 MAX_ITERATIONS = 12
 
@@ -156,6 +156,22 @@ class Stage:
             out.append(pr.log_residuals(model, *pr.items[i]))
         return out
 
+    def groups(self, blocks: int = 4) -> list[np.ndarray]:
+        """Row indices of the residual vector by quarter-window (every channel of it)."""
+        out, start = [], 0
+        for i in self.items:
+            for w in self.problem.items[i][1]:
+                n = w.k1 - w.kc
+                channels = 15 + (2 if w.encoder else 0)
+                edges = np.linspace(0, n, blocks + 1).astype(int)
+                for b in range(blocks):
+                    rows = [
+                        start + c * n + np.arange(edges[b], edges[b + 1]) for c in range(channels)
+                    ]
+                    out.append(np.concatenate(rows))
+                start += channels * n
+        return out
+
     def fun(self, x: np.ndarray) -> np.ndarray:
         parts = self.parts(x)
         self._cache = {x.tobytes(): parts}
@@ -167,7 +183,7 @@ class Stage:
         J = np.empty((r0.size, len(self.names)))
         for j, n in enumerate(self.names):
             only = [i for i in self.items if depends(n, self.problem.items[i][0].log)]
-            h = FD_STEP * max(1.0, abs(x[j]))
+            h = (STICTION_STEP if n.endswith(".stiction") else FD_STEP) * max(1.0, abs(x[j]))
             lo, hi = self.bounds()
             if x[j] + h > hi[j]:
                 h = -h
@@ -202,14 +218,16 @@ def solve_stage(
 
 
 def intervals(stage: Stage, res: optimize.OptimizeResult) -> dict[str, tuple[float, float]]:
-    """95 % intervals of the stage's parameters (SI), from the Gauss-Newton covariance widened
-    by the residuals' autocorrelation."""
+    """95 % intervals of the stage's parameters (SI): the wider of the Gauss-Newton covariance
+    (widened by the residuals' autocorrelation) and a linearized delete-a-group jackknife over
+    quarter-windows, which sees what the noise does not - windows that disagree (model error)."""
     J, r = res.jac, res.fun
     m, n = J.shape
     s2 = float(r @ r) / max(m - n, 1)
     inflation = _autocorrelation_factor(r)
     cov = np.linalg.pinv(J.T @ J) * s2 * inflation
     half = 1.96 * np.sqrt(np.clip(np.diag(cov), 0, None))
+    half = np.maximum(half, _jackknife_half_width(J, r, stage.groups()))
     half[~(np.abs(J).sum(axis=0) > 0)] = np.inf  # a parameter the residuals do not see
     vals = stage.values(res.x)
     out = {}
@@ -217,6 +235,23 @@ def intervals(stage: Stage, res: optimize.OptimizeResult) -> dict[str, tuple[flo
         w = half[j] * stage.scale[j]
         out[name] = (vals[name] - w, vals[name] + w)
     return out
+
+
+def _jackknife_half_width(J: np.ndarray, r: np.ndarray, groups: list[np.ndarray]) -> np.ndarray:
+    """The 95 % half-width of each parameter from the one-step Gauss-Newton refits without each
+    group of residuals (a group: a quarter of one window, every channel)."""
+    A = J.T @ J
+    g = J.T @ r
+    deltas = []
+    for idx in groups:
+        Jg, rg = J[idx], r[idx]
+        deltas.append(np.linalg.pinv(A - Jg.T @ Jg) @ (g - Jg.T @ rg))
+    G = len(deltas)
+    if G < 3:
+        return np.zeros(J.shape[1])
+    d = np.array(deltas)
+    var = (G - 1) / G * np.sum((d - d.mean(axis=0)) ** 2, axis=0)
+    return float(stats.t.ppf(0.975, G - 1)) * np.sqrt(var)
 
 
 def _autocorrelation_factor(r: np.ndarray, lags: int = 60) -> float:
@@ -301,10 +336,19 @@ def fit(data: dict, source: str, spec, logs: list[FitLog], progress=None) -> Fit
     plan: list[tuple[str, tuple[str, ...], tuple[str, ...], int, str | float]] = [
         ("sweeps", SWEEP_STAGE, SWEEPS, MAX_ITERATIONS // 2, "jac"),
         ("bearings", BEARING_STAGE, BEARING_RUNS, MAX_ITERATIONS, 1.0),
+        ("stiction", (), (), 0, 1.0),
         ("sweeps again", SWEEP_STAGE, SWEEPS, MAX_ITERATIONS + 4, "jac"),
     ]
     found: dict[str, tuple[float, float]] = {}
     for label, names, procs, iters, x_scale in plan:
+        if label == "stiction":
+            for axis in ("az", "el"):
+                if progress is not None:
+                    progress(f"stiction {axis}: scanning the break-away")
+                fs, lo, hi = scan_stiction(problem, values, axis, _autocorrelation_factor)
+                values[f"{axis}.stiction"] = fs
+                found[f"{axis}.stiction"] = (lo, hi)
+            continue
         stage = Stage(problem, names, values, procs)
         values, res = solve_stage(stage, progress, label, iters, x_scale)
         found.update(intervals(stage, res))

@@ -423,23 +423,65 @@ class TorqueCapture:
 
 
 class ConstantRateLoop(FusedLoop):
-    """The standard controller tracking +rate for the first half and -rate for the second."""
+    """A break-away ramp, then the standard controller tracking +rate for the first half of the
+    legs and -rate for the second.
 
-    def __init__(self, spec: RigFile, axis: str, rate_rad_s: float, n_ticks: int) -> None:
+    The ramp (the first ``ramp_ticks``): the tested axis's torque rises open loop by
+    ``ramp_nm_per_tick`` from rest until the bearing breaks away (its encoder angle moves
+    :data:`BREAKAWAY_RAD`): the torque then is the stiction (3.1.3's break-away), and the legs'
+    rate loop takes over at once. The other axis is held by its controller throughout."""
+
+    def __init__(
+        self,
+        spec: RigFile,
+        axis: str,
+        rate_rad_s: float,
+        n_ticks: int,
+        ramp_ticks: int = 0,
+        ramp_nm_per_tick: float = 0.0,
+    ) -> None:
         super().__init__(spec)
         self.axis = axis
         self.rate = rate_rad_s
-        self.half = n_ticks // 2
+        self.ramp_ticks = ramp_ticks
+        self.ramp_step = ramp_nm_per_tick
+        self.half = ramp_ticks + (n_ticks - ramp_ticks) // 2
         self._k = 0
+        self._angle0 = math.nan
+        self.breakaway_nm = math.nan
+        ax = getattr(spec.axes, axis)
+        self._gain, self._limit = ax.drive_gain_nm_per_v, ax.output_limit_v
 
     def step(self, s, row) -> None:
-        ref = self.rate if self._k < self.half else -self.rate
+        k = self._k
+        ramping = k < self.ramp_ticks and self.breakaway_nm != self.breakaway_nm
+        ref = 0.0 if ramping else self.rate if k < self.half else -self.rate
         if self.axis == "az":
             self.rate_ref_az = ref
         else:
             self.rate_ref_el = ref
-        self._k += 1
+        self._k = k + 1
         super().step(s, row)
+        if not ramping:
+            return
+        angle = self.sensing.angle_az if self.axis == "az" else self.sensing.angle_el
+        if self._angle0 != self._angle0:
+            self._angle0 = angle
+        torque = self.ramp_step * k
+        if abs(angle - self._angle0) > BREAKAWAY_RAD:
+            self.breakaway_nm = torque  # broken away: the rate loop from the next tick
+        volts = max(-self._limit, min(self._limit, torque / self._gain))
+        i = R.FUSED0
+        if self.axis == "az":
+            self.volts_az = volts
+            row[i + 6], row[i + 4] = volts, volts * self._gain
+        else:
+            self.volts_el = volts
+            row[i + 7], row[i + 5] = volts, volts * self._gain
+
+
+BREAKAWAY_RAD = 50e-6
+RAMP_S, RAMP_HOLD_S = 2.0, 1.0  # the break-away ramp to twice the rig file's stiction, then hold
 
 
 def identify_friction(
@@ -454,17 +496,22 @@ def identify_friction(
 ) -> dict:
     """Coulomb friction from constant-rate motion both ways (3.1.3): half the offset between the
     torque-versus-angle traces, compared at the same angles over the span both legs cover, so
-    that position-dependent torques (unbalance, Fig 3.5; cogging, Fig 3.4) cancel."""
+    that position-dependent torques (unbalance, Fig 3.5; cogging, Fig 3.4) cancel. Before the
+    legs, a torque ramp from rest gives the break-away torque (``breakaway_nm``, the stiction)."""
     spec = rig_file.spec
     leg_s = span_deg / rate_dps
-    n = int(round(2 * leg_s * spec.loop.rate_hz))
-    loop = ConstantRateLoop(spec, axis, rate_dps * DEG, n)
+    fs = spec.loop.rate_hz
+    ramp = int(round((RAMP_S + RAMP_HOLD_S) * fs))
+    n = ramp + int(round(2 * leg_s * fs))
+    ramp_step = 2 * getattr(spec.axes, axis).stiction_nm / (RAMP_S * fs)
+    loop = ConstantRateLoop(spec, axis, rate_dps * DEG, n, ramp, ramp_step)
     cap = TorqueCapture(axis, n)
-    settings = {"rate_dps": rate_dps, "span_deg": span_deg}
+    settings = {"rate_dps": rate_dps, "span_deg": span_deg, "ramp_s": RAMP_S}
     meta = procedure_metadata(rig_file, "friction", axis, seed, n, settings)
     _run_procedure(rig_file, loop, n, seed, [cap], progress, (log, meta) if log else None)
-    skip = int(transient_s * spec.loop.rate_hz)
-    fwd_t, fwd_a = cap.values[skip : loop.half], cap.angles[skip : loop.half]
+    skip = int(transient_s * fs)
+    fwd = slice(ramp + skip, loop.half)
+    fwd_t, fwd_a = cap.values[fwd], cap.angles[fwd]
     bwd_t, bwd_a = cap.values[loop.half + skip :][::-1], cap.angles[loop.half + skip :][::-1]
     lo, hi = max(fwd_a.min(), bwd_a.min()), min(fwd_a.max(), bwd_a.max())
     if hi <= lo:
@@ -477,6 +524,7 @@ def identify_friction(
     return {
         "axis": axis,
         "friction_nm": friction,
+        "breakaway_nm": loop.breakaway_nm,
         "torque_forward_nm": float(np.mean(t_fwd)),
         "torque_backward_nm": float(np.mean(t_bwd)),
         "rate_dps": rate_dps,
