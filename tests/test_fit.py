@@ -209,3 +209,24 @@ def test_fractional_delay_reads_between_substeps():
     gd.read_sensors(hist, iv, sens, sp, np.zeros(gd.N_NOISE), accel, gyro)
     older = hist[(0 - 2 - 2) % 8, gd.H_GYRO + 2] * 57.29577951308232
     assert gyro[2] == pytest.approx(whole + 0.4 * (older - whole), rel=1e-12)
+
+
+def test_an_unidentified_parameter_is_refused():
+    """A parameter whose interval is wider than half its value is named with the run that
+    identifies it (exit 2 through the CLI's ConfigError)."""
+    from hil.errors import ConfigError
+    from hil.fit.solve import Estimate, check_identified
+
+    ok = {
+        "az.coulomb": Estimate("az.coulomb", 0.14, 0.18, 0.179, 0.181, "friction-az.mcap"),
+        "az.viscous": Estimate("az.viscous", 0.0, 1e-6, -1e-4, 1e-4, "run-az.mcap"),
+    }
+    check_identified(ok)
+    bad = dict(ok)
+    bad["az.mode_damping"] = Estimate("az.mode_damping", 0.18, 0.2, 0.05, 0.35, "sweep-az.mcap")
+    with pytest.raises(ConfigError, match="az.mode_damping.*hil identify sweep --axis az"):
+        check_identified(bad)
+    bad = dict(ok)
+    bad["az.viscous"] = Estimate("az.viscous", 0.0, 0.1, -0.2, 0.4, "run-az.mcap")
+    with pytest.raises(ConfigError, match="az.viscous.*hil run --axis az"):
+        check_identified(bad)

@@ -264,39 +264,76 @@ def _autocorrelation_factor(r: np.ndarray, lags: int = 60) -> float:
     return 1.0 + 2.0 * sum(max(0.0, p) for p in rho)
 
 
+def identifying_runs(name: str) -> tuple[tuple[str, ...], bool, str]:
+    """(the procedures that identify ``name``, whether on its own axis only, the commands that
+    record them) - what the bring-up guide's runs each identify."""
+    axis = name.split(".")[0]
+    if name in ("gyro_noise", "array_noise"):
+        return ("noise",), False, "a noise run at rest (`hil identify noise --log ...`)"
+    if name in ("gyro_delay", "accel_delay"):
+        return ("sweep",), False, "a torque sweep (`hil identify sweep --axis az --log ...`)"
+    if name.endswith(("inertia", "mode_hz", "mode_damping")):
+        return ("sweep",), True, f"a torque sweep (`hil identify sweep --axis {axis} --log ...`)"
+    if name.endswith(("coulomb", "unbalance", "stiction")):
+        return (
+            ("friction",),
+            True,
+            (
+                f"a friction run (`hil identify friction --axis {axis} --log ...`, its break-away "
+                "ramp and constant-rate legs)"
+            ),
+        )
+    return (
+        ("friction", "run"),
+        True,
+        (
+            f"a friction run and a stabilization run on {axis} (`hil identify friction --axis "
+            f"{axis} --log ...`, `hil run --axis {axis} --log ...`: more than one rate)"
+        ),
+    )
+
+
 def check_excitation(logs: list[FitLog], names: tuple[str, ...]) -> None:
     """Refuse (ConfigError) a fit whose logs cannot identify a parameter, naming it and the
     run that would."""
-
-    def has(proc: str, axis: str | None = None) -> bool:
-        return any(
-            lg.procedure == proc and (axis is None or lg.axis == axis) and _moves(lg) for lg in logs
-        )
-
-    need = []
     for name in names:
+        procs, own_axis, run = identifying_runs(name)
         axis = name.split(".")[0]
-        if name in ("gyro_noise", "array_noise"):
-            ok, run = has("noise"), "a noise run at rest (`hil identify noise --log ...`)"
-        elif name in ("gyro_delay", "accel_delay") or name.endswith(
-            ("inertia", "mode_hz", "mode_damping")
-        ):
-            ax = None if axis not in ("az", "el") else axis
-            ok = has("sweep", ax)
-            run = f"a torque sweep (`hil identify sweep --axis {ax or 'az'} --log ...`)"
-        elif name.endswith(("coulomb", "unbalance")):
-            ok = has("friction", axis)
-            run = f"a friction run (`hil identify friction --axis {axis} --log ...`)"
-        else:  # stiction and viscous: reversals and more than one rate
-            ok = has("friction", axis) and has("run", axis)
-            run = (
-                f"a friction run and a stabilization run on {axis} (`hil identify friction "
-                f"--axis {axis} --log ...`, `hil run --axis {axis} --log ...`)"
+        ok = all(
+            any(
+                lg.procedure == p and (not own_axis or lg.axis == axis) and _moves(lg)
+                for lg in logs
             )
+            for p in procs
+        )
         if not ok:
-            need.append(f"too little excitation to identify {name}: the logs hold no {run}")
-    if need:
-        raise ConfigError("hil fit", need[:1])
+            raise ConfigError(
+                "hil fit", [f"too little excitation to identify {name}: the logs hold no {run}"]
+            )
+
+
+def check_identified(estimates: dict[str, Estimate]) -> None:
+    """Refuse (ConfigError) a fit that left a parameter unidentified: an interval wider than
+    half its value (a viscous friction: than half the Coulomb friction at 0.5 rad/s), naming it,
+    the logs it came from and the run that would identify it."""
+    for name, e in estimates.items():
+        half = 0.5 * (e.high - e.low)
+        if name.endswith(".viscous"):
+            coulomb = estimates[name.replace("viscous", "coulomb")].value
+            wide = not half * VISCOUS_SCALE_RADPS <= 0.5 * coulomb
+            what = f"+-{half:.3g} N m s/rad"
+        else:
+            wide = not half <= 0.5 * abs(e.value)
+            what = f"+-{100 * half / abs(e.value):.0f} %" if e.value else "unbounded"
+        if wide:
+            run = identifying_runs(name)[2]
+            raise ConfigError(
+                "hil fit",
+                [
+                    f"too little excitation to identify {name}: its 95 % interval is {what} "
+                    f"from {e.source or 'the logs'}; record {run} with more motion"
+                ],
+            )
 
 
 def _moves(log: FitLog) -> bool:
@@ -358,6 +395,7 @@ def fit(data: dict, source: str, spec, logs: list[FitLog], progress=None) -> Fit
         n: Estimate(n, start[n], values[n], found[n][0], found[n][1], kinds[n]) for n in found
     }
     estimates.update(noise)
+    check_identified(estimates)
     return FitOutcome(estimates, problem.data_for(values), problem.evaluations, rms0, rms1)
 
 
