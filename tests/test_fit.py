@@ -230,3 +230,27 @@ def test_an_unidentified_parameter_is_refused():
     bad["az.viscous"] = Estimate("az.viscous", 0.0, 0.1, -0.2, 0.4, "run-az.mcap")
     with pytest.raises(ConfigError, match="az.viscous.*hil run --axis az"):
         check_identified(bad)
+
+
+def test_interrupt_stops_the_fit_at_once(hidden, tmp_path):
+    """Ctrl-C during a fit: exit 130 within a second, one line, no rig file written."""
+    import signal
+    import subprocess
+    import time
+
+    out, _ = hidden
+    fitted = tmp_path / "f.toml"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hil.cli", "fit", *[str(out / f"{n}.mcap") for n in GUIDE],
+         "--rig", str(RIG), "--out", str(fitted)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(8)  # past loading the logs: inside the least squares
+    assert proc.poll() is None
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=10)
+    assert time.monotonic() - t0 < 1.5
+    assert proc.returncode == 130, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert not fitted.exists()

@@ -11,7 +11,6 @@ import click
 
 from hil.cli import options as opt
 from hil.cli.common import fail, rig_or_exit, working
-from hil.errors import ConfigError
 
 
 def _load_logs(paths, spec) -> list:
@@ -134,6 +133,3 @@ def _check(check_path, rig_path, logs, as_json) -> None:
         f"fitted plant: worst {100 * worst:.1f} % from the recorded error; baseline "
         f"({baseline.path}): worst {100 * worst_base:.1f} %"
     )
-
-
-__all__ = ["fit_cmd", "ConfigError"]

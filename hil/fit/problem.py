@@ -82,13 +82,6 @@ class Problem:
         self.evaluations += 1
         return PlantModel(self.spec(self.data_for(values)))
 
-    def replays(self, values: dict[str, float]):
-        """(log arrays, window, (accel, gyro, angles) predicted) of every window."""
-        model = self.model(values)
-        for arrays, wins in self.items:
-            for w in wins:
-                yield arrays, w, model.replay(arrays, w.k0, w.k1, self.gains)
-
     def log_residuals(self, model: PlantModel, arrays: LogArrays, wins: list[Window]) -> np.ndarray:
         parts = []
         for w in wins:

@@ -12,7 +12,7 @@ from scipy import signal
 from hil.config.rigfile import LoadedRig
 from hil.fit.logs import FitLog
 from hil.fit.parameters import BY_NAME
-from hil.fit.problem import Problem, windows
+from hil.fit.problem import Problem
 from hil.fit.replay import LogArrays, PlantModel
 from hil.fit.solve import FitOutcome
 from hil.identify.procedures import sweep_frequencies, sweep_segments
@@ -137,6 +137,3 @@ def _bode(path: Path, sweeps: list[LogArrays], model: PlantModel, gains) -> None
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
-
-
-__all__ = ["write_report", "windows"]

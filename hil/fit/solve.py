@@ -1,20 +1,22 @@
 """The fit: noise variances from the runs at rest, then output-error least squares
 (``scipy.optimize.least_squares``) in stages - the sweeps' parameters, the bearings', the
-sweeps' again - each parameter with a 95 % interval.
+stiction's scan, the sweeps' again - each parameter with a 95 % interval.
 
-Stage parameters are scaled by their start values (a stiction by its excess over the Coulomb
-friction, so that stiction >= Coulomb is a bound). The Jacobian is by forward differences, one
-column a parameter, replaying only the logs that parameter moves (an azimuth parameter the
-azimuth's logs); the cost itself always replays every window. The interval is the Gauss-Newton
-covariance s^2 (J^T J)^-1 widened by the residuals' autocorrelation (their effective sample
-count), so a colored residual does not claim more certainty than it has.
+Stage parameters are scaled by their start values (a viscous friction by the torque it gives
+at 0.5 rad/s against the Coulomb friction); the stiction is scanned (:mod:`hil.fit.stiction`).
+The Jacobian is by forward differences, one column a parameter, replaying only the logs that
+parameter moves (an azimuth parameter the azimuth's logs); the cost always replays every
+window. The interval is the wider of the Gauss-Newton covariance s^2 (J^T J)^-1, widened by
+the residuals' autocorrelation (their effective sample count), and a delete-a-group
+jackknife, so a colored residual or windows that disagree do not claim more certainty than
+they have (docs/fit.md).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import optimize, stats
@@ -33,8 +35,7 @@ SWEEP_STAGE = (
 )  # fmt: skip
 BEARING_STAGE = ("az.coulomb", "az.viscous", "el.coulomb", "el.viscous", "el.unbalance")
 """The bearings' least-squares stage; the stiction is scanned (:mod:`hil.fit.stiction`)."""
-FD_STEP = 1e-2  # forward-difference step, in units of a parameter's scale
-STICTION_STEP = 0.2  # 2 % of the Coulomb friction: a break-away moves by whole substeps only
+FD_STEP = 1e-2  # forward-difference step, in units of a parameter's scale (1 %: see docs/fit.md)
 VISCOUS_SCALE_RADPS = 0.5  # a viscous term is scaled as the torque it gives at this rate
 MAX_ITERATIONS = 12
 
@@ -56,7 +57,6 @@ class FitOutcome:
     evaluations: int
     rms_start: float
     rms_end: float
-    notes: list[str] = field(default_factory=list)
 
 
 def noise_estimates(logs: list[FitLog], spec) -> dict[str, Estimate]:
@@ -101,48 +101,26 @@ class Stage:
         self.items = [i for i, (a, _) in enumerate(problem.items) if a.log.procedure in procedures]
         start = {n: fixed[n] for n in names}
         self.scale = np.array([self._scale(n, start) for n in names])
-        self.x0 = np.array([self._internal(n, start) for n in names]) / self.scale
+        self.x0 = np.array([start[n] for n in names]) / self.scale
         self._cache: dict[bytes, list[np.ndarray]] = {}
 
     def _scale(self, n: str, v: dict[str, float]) -> float:
         axis = n.split(".")[0]
-        if n.endswith(".stiction"):
-            return 0.1 * max(self.fixed[f"{axis}.coulomb"], 1e-4)
         if n.endswith(".viscous"):
             return max(self.fixed[f"{axis}.coulomb"], 1e-4) / VISCOUS_SCALE_RADPS
         if n.endswith(".unbalance"):
             return max(abs(v[n]), 1e-3)
         return max(abs(v[n]), 1e-9)
 
-    def _internal(self, n: str, v: dict[str, float]) -> float:
-        if n.endswith(".stiction"):
-            return v[n] - v.get(
-                n.replace("stiction", "coulomb"), self.fixed[n.replace("stiction", "coulomb")]
-            )
-        return v[n]
-
     def values(self, x: np.ndarray) -> dict[str, float]:
         out = dict(self.fixed)
-        raw = dict(zip(self.names, x * self.scale))
-        for n, v in raw.items():
-            if n.endswith(".stiction"):
-                c = n.replace("stiction", "coulomb")
-                out[n] = raw.get(c, self.fixed[c]) + v
-            else:
-                out[n] = v
+        out.update(zip(self.names, (float(v) for v in x * self.scale)))
         return out
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        lo, hi = [], []
-        for n, s in zip(self.names, self.scale):
-            p = BY_NAME[n]
-            if n.endswith(".stiction"):
-                lo.append(0.0)
-                hi.append(np.inf)
-            else:
-                lo.append(p.lower / s)
-                hi.append(p.upper / s)
-        return np.array(lo), np.array(hi)
+        lo = np.array([BY_NAME[n].lower for n in self.names]) / self.scale
+        hi = np.array([BY_NAME[n].upper for n in self.names]) / self.scale
+        return lo, hi
 
     def parts(self, x: np.ndarray, only: list[int] | None = None, base=None) -> list[np.ndarray]:
         """Residuals per log at x (the logs in ``only`` replayed, the rest from ``base``)."""
@@ -181,10 +159,10 @@ class Stage:
         base = self._cache.get(x.tobytes()) or self.parts(x)
         r0 = np.concatenate(base)
         J = np.empty((r0.size, len(self.names)))
+        hi = self.bounds()[1]
         for j, n in enumerate(self.names):
             only = [i for i in self.items if depends(n, self.problem.items[i][0].log)]
-            h = (STICTION_STEP if n.endswith(".stiction") else FD_STEP) * max(1.0, abs(x[j]))
-            lo, hi = self.bounds()
+            h = FD_STEP * max(1.0, abs(x[j]))
             if x[j] + h > hi[j]:
                 h = -h
             xj = x.copy()
