@@ -254,3 +254,24 @@ def test_interrupt_stops_the_fit_at_once(hidden, tmp_path):
     assert proc.returncode == 130, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert not fitted.exists()
+
+
+def test_a_run_at_the_output_limit_is_left_out_and_named(hidden):
+    """A stabilization run that oscillates at the drive's limit (a design unstable on this
+    plant) is left out with its reason; an identification run like that is refused."""
+    from hil.config.rigfile import load_rig
+    from hil.errors import ConfigError
+    from hil.fit.logs import load_fit_log
+    from hil.fit.solve import usable
+
+    out, _ = hidden
+    spec = load_rig(RIG).spec
+    run = load_fit_log(out / "run-az.mcap", "bench-sim", 1000.0)
+    sweep = load_fit_log(out / "sweep-az.mcap", "bench-sim", 1000.0)
+    assert usable([run, sweep], spec) == ([run, sweep], [])
+    run.volts[::10, 0] = 10.0  # 10 % of the ticks at the limit
+    keep, skipped = usable([run, sweep], spec)
+    assert keep == [sweep] and "run-az.mcap" in skipped[0] and "10 %" in skipped[0]
+    sweep.volts[::10, 0] = -10.0
+    with pytest.raises(ConfigError, match="output limit in 10 %"):
+        usable([sweep], spec)

@@ -62,6 +62,8 @@ def fit_cmd(logs, rig_path, out_path, report_dir, check_path, as_json):
 
             steps.say("report")
             write_report(report_dir, rig, out_path, fitted, outcome)
+    for why in outcome.skipped:
+        click.echo(f"note: not used: {why}", err=True)
     _print_fit(outcome, out_path, report_dir, as_json)
 
 
@@ -77,6 +79,7 @@ def _print_fit(outcome, out_path, report_dir, as_json) -> None:
                     "rms_start": outcome.rms_start,
                     "rms_end": outcome.rms_end,
                     "evaluations": outcome.evaluations,
+                    "skipped": outcome.skipped,
                     "parameters": {n: e.__dict__ for n, e in outcome.estimates.items()},
                 }
             )

@@ -4,6 +4,7 @@ bench recorded (gyro rates, accelerometer volts, encoder angles), each in units 
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,7 +19,8 @@ from hil.identify.procedures import sweep_frequencies, sweep_segments
 WARMUP_TICKS = 500  # a window's start before its residuals count (the replay converges in ~0.3 s)
 SWEEP_WINDOWS = 14  # sweep frequencies replayed, log-spaced over the sweep
 MAX_MEASURE_TICKS = 1000
-RUN_TICKS = 10000  # the first 10 s of a friction or stabilization run (it starts at rest)
+RUN_TICKS = 10000  # the first 10 s of a stabilization run (it starts at rest)
+RAMP_SETTLE_TICKS = 1000  # after a friction run's ramp, before its legs' residuals count
 ENCODER_SIGMA_RAD = 20e-6
 """The encoder residual's scale: the replay's angle error from its window start and the
 friction dead band (tens of urad at the true plant, tools/bench_fit.py), not the 0.3 urad count."""
@@ -30,11 +32,15 @@ class Window:
     kc: int  # residuals from
     k1: int  # to (exclusive)
     encoder: bool  # the encoder angle residual counts (runs from rest, not mid-sweep windows)
+    role: str = (
+        "run"  # sweep | ramp (a friction run's break-away) | legs (its constant rates) | run
+    )
 
 
-def windows(log: FitLog) -> list[Window]:
-    """Where a log is replayed: a sweep at log-spaced frequencies (each segment's measuring
-    part, after a warm-up), a friction or stabilization run from its start at rest."""
+def windows(log: FitLog, focus: tuple[int, ...] = ()) -> list[Window]:
+    """Where a log is replayed: a sweep at log-spaced frequencies and at the segments in
+    ``focus`` (each segment's measuring part, after a warm-up), a friction or stabilization run
+    from its start at rest."""
     n = len(log.t)
     if log.procedure == "sweep":
         s = log.settings
@@ -42,15 +48,24 @@ def windows(log: FitLog) -> list[Window]:
             s.get("f_lo_hz", 5.0), s.get("f_hi_hz", 200.0), s.get("points", 120)
         )
         segs = sweep_segments(freqs, float(log.t[1] - log.t[0]))
-        pick = np.unique(np.round(np.linspace(0, len(segs) - 1, SWEEP_WINDOWS)).astype(int))
+        spread = np.round(np.linspace(0, len(segs) - 1, SWEEP_WINDOWS)).astype(int)
+        pick = np.unique([*spread, *(i for i in focus if 0 <= i < len(segs))])
         out = []
         for i in pick:
             _, m0, m1, _ = segs[i]
             m1 = min(m1, m0 + MAX_MEASURE_TICKS, n)
             if m1 > m0:
-                out.append(Window(max(0, m0 - WARMUP_TICKS), m0, m1, False))
+                out.append(Window(max(0, m0 - WARMUP_TICKS), m0, m1, False, "sweep"))
         return out
-    if log.procedure in ("friction", "run"):
+    if log.procedure == "friction":
+        # the break-away ramp (the stiction alone: the scan cuts it at the break-away) and, a
+        # second after it, the constant-rate legs (the Coulomb friction, the unbalance)
+        from hil.fit.start import ramp_ticks
+
+        ramp = ramp_ticks(log)
+        legs = [Window(0, min(ramp + RAMP_SETTLE_TICKS, n - 1) if ramp else 0, n, True, "legs")]
+        return ([Window(0, 0, ramp, True, "ramp")] if ramp else []) + legs
+    if log.procedure == "run":
         return [Window(0, 0, min(n, RUN_TICKS), True)]
     return []  # a noise run: its variances are measured directly
 
@@ -65,8 +80,12 @@ class Problem:
         self.source = source
         spec = self.spec(data)
         self.gains = observer_gains(spec)
-        self.items = [(LogArrays.of(log, spec), windows(log)) for log in logs]
-        self.items = [(a, w) for a, w in self.items if w]
+        self.items = []
+        for log in logs:
+            arrays = LogArrays.of(log, spec)
+            wins = windows(log)
+            if wins:
+                self.items.append((arrays, wins))
         self.sigma_gyro, self.sigma_accel = sigma
         self.evaluations = 0
 
@@ -82,9 +101,14 @@ class Problem:
         self.evaluations += 1
         return PlantModel(self.spec(self.data_for(values)))
 
-    def log_residuals(self, model: PlantModel, arrays: LogArrays, wins: list[Window]) -> np.ndarray:
+    def log_residuals(
+        self, model: PlantModel, arrays: LogArrays, wins: Sequence[Window], roles=None
+    ) -> np.ndarray:
+        """The residuals of a log's windows (those of ``roles`` only, if given)."""
         parts = []
         for w in wins:
+            if roles is not None and w.role not in roles:
+                continue
             accel, gyro, q = model.replay(arrays, w.k0, w.k1, self.gains)
             parts.extend(self.window_residuals(arrays, w, accel, gyro, q))
         return np.concatenate(parts)

@@ -74,6 +74,7 @@ def _header(outcome: FitOutcome, logs: list[Path], rig_path: Path) -> str:
         *[f"#   {p}" for p in logs],
         f"# Residual rms (units of the noise) {outcome.rms_start:.3f} at the start, "
         f"{outcome.rms_end:.3f} fitted; {outcome.evaluations} plant replays.",
+        *[f"# Not used: {why}" for why in outcome.skipped],
         "# parameter          unit          start        fitted    95 % interval",
     ]
     for name, e in outcome.estimates.items():

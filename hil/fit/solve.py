@@ -3,7 +3,7 @@
 stiction's scan, the sweeps' again - each parameter with a 95 % interval.
 
 Stage parameters are scaled by their start values (a viscous friction by the torque it gives
-at 0.5 rad/s against the Coulomb friction); the stiction is scanned (:mod:`hil.fit.stiction`).
+at 0.5 rad/s against the Coulomb friction); the friction is scanned first (:mod:`hil.fit.scans`).
 The Jacobian is by forward differences, one column a parameter, replaying only the logs that
 parameter moves (an azimuth parameter the azimuth's logs); the cost always replays every
 window. The interval is the wider of the Gauss-Newton covariance s^2 (J^T J)^-1, widened by
@@ -24,8 +24,9 @@ from scipy import optimize, stats
 from hil.errors import ConfigError
 from hil.fit.logs import FitLog
 from hil.fit.parameters import BY_NAME, read_values
+from hil.fit.parallel import Replays
 from hil.fit.problem import Problem
-from hil.fit.stiction import scan_stiction
+from hil.fit.scans import scan_coulomb, scan_stiction
 from hil.estimation.kinematics import array_noise_gain
 from hil.units import rad2_to_deg2
 
@@ -34,7 +35,7 @@ SWEEP_STAGE = (
     "el.mode_damping", "gyro_delay", "accel_delay",
 )  # fmt: skip
 BEARING_STAGE = ("az.coulomb", "az.viscous", "el.coulomb", "el.viscous", "el.unbalance")
-"""The bearings' least-squares stage; the stiction is scanned (:mod:`hil.fit.stiction`)."""
+"""The bearings' least-squares stage; the friction is scanned first (:mod:`hil.fit.scans`)."""
 FD_STEP = 1e-2  # forward-difference step, in units of a parameter's scale (1 %: see docs/fit.md)
 VISCOUS_SCALE_RADPS = 0.5  # a viscous term is scaled as the torque it gives at this rate
 MAX_ITERATIONS = 12
@@ -54,6 +55,7 @@ class Estimate:
 class FitOutcome:
     estimates: dict[str, Estimate]
     data: dict  # the fitted rig file's data
+    skipped: list[str]  # logs left out, and why
     evaluations: int
     rms_start: float
     rms_end: float
@@ -95,10 +97,17 @@ class Stage:
     """One least-squares problem over ``names`` on the logs they move."""
 
     def __init__(
-        self, problem: Problem, names: tuple[str, ...], fixed: dict[str, float], procedures
+        self,
+        problem: Problem,
+        names: tuple[str, ...],
+        fixed: dict[str, float],
+        procedures,
+        replays: Replays | None = None,
     ):
         self.problem, self.names, self.fixed = problem, names, dict(fixed)
+        self.replays = replays or Replays(problem, 1)
         self.items = [i for i, (a, _) in enumerate(problem.items) if a.log.procedure in procedures]
+        self.roles = ROLES
         start = {n: fixed[n] for n in names}
         self.scale = np.array([self._scale(n, start) for n in names])
         self.x0 = np.array([start[n] for n in names]) / self.scale
@@ -122,23 +131,18 @@ class Stage:
         hi = np.array([BY_NAME[n].upper for n in self.names]) / self.scale
         return lo, hi
 
-    def parts(self, x: np.ndarray, only: list[int] | None = None, base=None) -> list[np.ndarray]:
-        """Residuals per log at x (the logs in ``only`` replayed, the rest from ``base``)."""
-        pr = self.problem
-        model = pr.model(self.values(x))
-        out = []
-        for j, i in enumerate(self.items):
-            if only is not None and i not in only:
-                out.append(base[j])
-                continue
-            out.append(pr.log_residuals(model, *pr.items[i]))
-        return out
+    def parts(self, x: np.ndarray) -> list[np.ndarray]:
+        """Residuals per log at x."""
+        v = self.values(x)
+        return self.replays.run([(v, i, None, self.roles) for i in self.items])
 
     def groups(self, blocks: int = 4) -> list[np.ndarray]:
         """Row indices of the residual vector by quarter-window (every channel of it)."""
         out, start = [], 0
         for i in self.items:
             for w in self.problem.items[i][1]:
+                if w.role not in self.roles:
+                    continue
                 n = w.k1 - w.kc
                 channels = 15 + (2 if w.encoder else 0)
                 edges = np.linspace(0, n, blocks + 1).astype(int)
@@ -160,14 +164,25 @@ class Stage:
         r0 = np.concatenate(base)
         J = np.empty((r0.size, len(self.names)))
         hi = self.bounds()[1]
+        tasks, where, steps = [], [], []
         for j, n in enumerate(self.names):
-            only = [i for i in self.items if depends(n, self.problem.items[i][0].log)]
             h = FD_STEP * max(1.0, abs(x[j]))
             if x[j] + h > hi[j]:
                 h = -h
             xj = x.copy()
             xj[j] += h
-            J[:, j] = (np.concatenate(self.parts(xj, only, base)) - r0) / h
+            vj = self.values(xj)
+            steps.append(h)
+            for k, i in enumerate(self.items):
+                if depends(n, self.problem.items[i][0].log):
+                    tasks.append((vj, i, None, self.roles))
+                    where.append((j, k))
+        results = self.replays.run(tasks)  # every column's replays side by side
+        columns: dict[int, list[np.ndarray]] = {j: list(base) for j in range(len(self.names))}
+        for (j, k), r in zip(where, results):
+            columns[j][k] = r
+        for j, h in enumerate(steps):
+            J[:, j] = (np.concatenate(columns[j]) - r0) / h
         return J
 
 
@@ -262,12 +277,9 @@ def identifying_runs(name: str) -> tuple[tuple[str, ...], bool, str]:
             ),
         )
     return (
-        ("friction", "run"),
+        ("friction",),
         True,
-        (
-            f"a friction run and a stabilization run on {axis} (`hil identify friction --axis "
-            f"{axis} --log ...`, `hil run --axis {axis} --log ...`: more than one rate)"
-        ),
+        f"a friction run (`hil identify friction --axis {axis} --log ...`: its legs at two rates)",
     )
 
 
@@ -288,6 +300,43 @@ def check_excitation(logs: list[FitLog], names: tuple[str, ...]) -> None:
             raise ConfigError(
                 "hil fit", [f"too little excitation to identify {name}: the logs hold no {run}"]
             )
+
+
+SATURATED_FRACTION = 0.02
+
+
+def saturated(log: FitLog, spec) -> float:
+    """The fraction of a log's ticks whose commands sit at the drive's output limit."""
+    limits = np.array([spec.axes.az.output_limit_v, spec.axes.el.output_limit_v])
+    return float((np.abs(log.volts) >= 0.999 * limits).any(axis=1).mean())
+
+
+def usable(logs: list[FitLog], spec) -> tuple[list[FitLog], list[str]]:
+    """The logs to fit and why the others are left out. A log whose commands sit at the output
+    limit in more than 2 % of its ticks is an oscillation or a motion beyond the drive: the
+    clipped torque says nothing about the plant's friction or modes. A stabilization run like
+    that (a design unstable on this plant) is left out and named; an identification run is
+    refused (ConfigError): its amplitude or the rig file's drive is wrong."""
+    keep, skipped = [], []
+    for log in logs:
+        frac = saturated(log, spec)
+        if frac <= SATURATED_FRACTION:
+            keep.append(log)
+            continue
+        why = (
+            f"the commands sit at the output limit in {100 * frac:.0f} % of the ticks (an "
+            "oscillation, or a motion beyond the drive)"
+        )
+        if log.procedure != "run":
+            raise ConfigError(
+                log.path,
+                [
+                    f"{why}: not a log to fit (allowed: <= {100 * SATURATED_FRACTION:.0f} %; a "
+                    "sweep with a smaller --amplitude, the drive's gain and limit in the rig file)"
+                ],
+            )
+        skipped.append(f"{log.path.name}: {why}")
+    return keep, skipped
 
 
 def check_identified(estimates: dict[str, Estimate]) -> None:
@@ -327,13 +376,17 @@ def start_values(data: dict) -> dict[str, float]:
     return dict(zip(names, read_values(data, names)))
 
 
+ROLES = ("sweep", "legs", "run")  # the windows a least-squares stage counts (not the ramps)
 SWEEPS = ("sweep",)
 BEARING_RUNS = ("friction", "run")
 
 
-def fit(data: dict, source: str, spec, logs: list[FitLog], progress=None) -> FitOutcome:
+def fit(
+    data: dict, source: str, spec, logs: list[FitLog], progress=None, workers: int = 2
+) -> FitOutcome:
     """All parameters from the logs: noise at rest, the sweeps' stage, the bearings' stage on
     the friction and stabilization runs, the sweeps' stage again with the bearings fitted."""
+    logs, skipped = usable(logs, spec)
     check_excitation(logs, tuple(BY_NAME))
     from hil.fit.start import identified_starts
 
@@ -349,24 +402,30 @@ def fit(data: dict, source: str, spec, logs: list[FitLog], progress=None) -> Fit
     # the sweeps on the rig file's friction (a few iterations: inertia, modes, delays close),
     # the bearings on those (their stiction weakly seen: unscaled steps), the sweeps again
     plan: list[tuple[str, tuple[str, ...], tuple[str, ...], int, str | float]] = [
-        ("sweeps", SWEEP_STAGE, SWEEPS, MAX_ITERATIONS // 2, "jac"),
+        ("friction scans", (), (), 0, 1.0),
         ("bearings", BEARING_STAGE, BEARING_RUNS, MAX_ITERATIONS, 1.0),
-        ("stiction", (), (), 0, 1.0),
-        ("sweeps again", SWEEP_STAGE, SWEEPS, MAX_ITERATIONS + 4, "jac"),
+        ("friction scan: stiction", (), (), 0, 1.0),
+        ("sweeps", SWEEP_STAGE, SWEEPS, MAX_ITERATIONS + 4, "jac"),
     ]
     found: dict[str, tuple[float, float]] = {}
-    for label, names, procs, iters, x_scale in plan:
-        if label == "stiction":
-            for axis in ("az", "el"):
-                if progress is not None:
-                    progress(f"stiction {axis}: scanning the break-away")
-                fs, lo, hi = scan_stiction(problem, values, axis, _autocorrelation_factor)
-                values[f"{axis}.stiction"] = fs
-                found[f"{axis}.stiction"] = (lo, hi)
-            continue
-        stage = Stage(problem, names, values, procs)
-        values, res = solve_stage(stage, progress, label, iters, x_scale)
-        found.update(intervals(stage, res))
+    replays = Replays(problem, workers)
+    try:
+        for label, names, procs, iters, x_scale in plan:
+            if label.startswith("friction scan"):
+                for axis in ("az", "el"):
+                    if progress is not None:
+                        progress(f"friction {axis}: scanning the legs and the break-away")
+                    if label == "friction scans":  # the second time: the stiction only
+                        values[f"{axis}.coulomb"] = scan_coulomb(replays, values, axis)
+                    fs, lo, hi = scan_stiction(replays, values, axis, _autocorrelation_factor)
+                    values[f"{axis}.stiction"] = fs
+                    found[f"{axis}.stiction"] = (lo, hi)
+                continue
+            stage = Stage(problem, names, values, procs, replays)
+            values, res = solve_stage(stage, progress, label, iters, x_scale)
+            found.update(intervals(stage, res))
+    finally:
+        replays.close()
     rms1 = math.sqrt(float(np.mean(problem.residuals(values) ** 2)))
     kinds = {n: _source(n, logs) for n in found}
     estimates = {
@@ -374,7 +433,7 @@ def fit(data: dict, source: str, spec, logs: list[FitLog], progress=None) -> Fit
     }
     estimates.update(noise)
     check_identified(estimates)
-    return FitOutcome(estimates, problem.data_for(values), problem.evaluations, rms0, rms1)
+    return FitOutcome(estimates, problem.data_for(values), skipped, problem.evaluations, rms0, rms1)
 
 
 def _source(name: str, logs: list[FitLog]) -> str:

@@ -1,6 +1,7 @@
-"""Start values from the identification (3.1.1-3.3.4), read off the logged sweeps as ``hil
-identify sweep`` reads them: the inertia from the low-frequency gain, the structural mode from
-the resonance peak, the transport delays from the phase slope in the rigid band."""
+"""Start values from the identification (3.1.1-3.3.4), read off the logs as ``hil identify``
+reads them: from a sweep the inertia (the low-frequency gain), the structural mode (the
+resonance peak) and the transport delays (the phase slope in the rigid band); from a friction
+run the Coulomb friction (the legs' torque offset) and the stiction (the ramp's break-away)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,13 @@ from hil.config.rigfile import RigFile
 from hil.estimation.kinematics import AccelerometerArray
 from hil.fit.logs import FitLog
 from hil.fit.replay import LogArrays
-from hil.identify.procedures import sweep_frequencies, sweep_segments
+from hil.identify.procedures import (
+    BREAKAWAY_RAD,
+    RAMP_HOLD_S,
+    coulomb_from_legs,
+    sweep_frequencies,
+    sweep_segments,
+)
 from hil.units import DEG
 
 BODY = {"az": 2, "el": 1}  # the body axis (gyro, array) that is the gimbal axis at zero elevation
@@ -65,6 +72,47 @@ def sweep_starts(arrays: LogArrays, spec: RigFile, zeta: float) -> dict[str, flo
     return out
 
 
+def ramp_ticks(log: FitLog) -> int:
+    """The ticks of a friction log's break-away ramp (0: a log without one)."""
+    s = log.settings
+    if "ramp_s" not in s:
+        return 0
+    return int(
+        round((s["ramp_s"] + s.get("ramp_hold_s", RAMP_HOLD_S)) / float(log.t[1] - log.t[0]))
+    )
+
+
+def breakaway_tick(arrays: LogArrays) -> int | None:
+    """The first tick of a friction log's ramp at which its bearing has moved
+    :data:`~hil.identify.procedures.BREAKAWAY_RAD` (None: it never broke away)."""
+    i = 0 if arrays.log.axis == "az" else 1
+    n = ramp_ticks(arrays.log)
+    moved = np.abs(arrays.enc[:n, i] - arrays.enc[0, i]) > BREAKAWAY_RAD
+    return int(np.argmax(moved)) if moved.any() else None
+
+
+def friction_starts(arrays: LogArrays) -> dict[str, float]:
+    """The friction run's Coulomb friction as ``hil identify friction`` computes it (half the
+    legs' torque offset at the same angles) and its break-away torque (the stiction)."""
+    log = arrays.log
+    i = 0 if log.axis == "az" else 1
+    ramp = ramp_ticks(log)
+    legs = log.settings.get("legs")
+    n1 = int(legs[0][1]) if legs else (len(log.t) - ramp) // 2
+    skip = int(round(1.0 / float(log.t[1] - log.t[0])))
+    out = {}
+    try:
+        out[f"{log.axis}.coulomb"] = coulomb_from_legs(
+            arrays.torque[:, i], arrays.enc[:, i], ramp, ramp + n1, skip, ramp + 2 * n1
+        )[0]
+    except (RuntimeError, ValueError):
+        pass
+    k = breakaway_tick(arrays)
+    if k is not None:
+        out[f"{log.axis}.stiction"] = float(abs(arrays.torque[k, i]))
+    return out
+
+
 def identified_starts(
     logs: list[FitLog], spec: RigFile, values: dict[str, float]
 ) -> dict[str, float]:
@@ -73,6 +121,11 @@ def identified_starts(
     out = dict(values)
     delays: dict[str, list[float]] = {"gyro_delay": [], "accel_delay": []}
     for log in logs:
+        if log.procedure == "friction":
+            for name, v in friction_starts(LogArrays.of(log, spec)).items():
+                if math.isfinite(v) and 0.5 < v / max(values[name], 1e-9) < 2.0:
+                    out[name] = v
+            continue
         if log.procedure != "sweep":
             continue
         got = sweep_starts(LogArrays.of(log, spec), spec, values[f"{log.axis}.mode_damping"])
@@ -81,6 +134,8 @@ def identified_starts(
                 delays[name].append(v)
             elif math.isfinite(v) and 0.5 < v / values[name] < 2.0:
                 out[name] = v
+    for axis in ("az", "el"):  # the rig file's rule, stiction >= Coulomb
+        out[f"{axis}.stiction"] = max(out[f"{axis}.stiction"], out[f"{axis}.coulomb"])
     for name, vs in delays.items():
         if vs and 0.0 < float(np.mean(vs)) < 2 * values[name] + 1e-3:
             out[name] = float(np.mean(vs))

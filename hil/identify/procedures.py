@@ -423,65 +423,113 @@ class TorqueCapture:
 
 
 class ConstantRateLoop(FusedLoop):
-    """A break-away ramp, then the standard controller tracking +rate for the first half of the
-    legs and -rate for the second.
+    """A break-away ramp, then constant-rate legs both ways, under slow angle loops of the
+    procedure's own, not the rig file's controllers (a design tuned on a wrong plant may
+    oscillate: measured, the shipped standard controller on a plant 30 % off ran its friction run
+    as a limit cycle at the output limit).
 
     The ramp (the first ``ramp_ticks``): the tested axis's torque rises open loop by
     ``ramp_nm_per_tick`` from rest until the bearing breaks away (its encoder angle moves
-    :data:`BREAKAWAY_RAD`): the torque then is the stiction (3.1.3's break-away), and the legs'
-    rate loop takes over at once. The other axis is held by its controller throughout."""
+    :data:`BREAKAWAY_RAD`): the torque then is the stiction (3.1.3's break-away). The legs: an
+    :class:`AngleHold` at :data:`LEG_HOLD_HZ` tracks an angle moving at each leg's rate in turn
+    (+rate, -rate, then +3 rate, -3 rate: two rates tell a viscous from a Coulomb friction). The
+    other axis is held where it is by a 1 Hz :class:`AngleHold`."""
 
     def __init__(
         self,
         spec: RigFile,
         axis: str,
-        rate_rad_s: float,
-        n_ticks: int,
+        legs: list[tuple[float, int]],
         ramp_ticks: int = 0,
         ramp_nm_per_tick: float = 0.0,
     ) -> None:
+        """``legs``: (rate rad/s, ticks) of each leg, after the ramp."""
         super().__init__(spec)
         self.axis = axis
-        self.rate = rate_rad_s
+        self.legs = legs
         self.ramp_ticks = ramp_ticks
         self.ramp_step = ramp_nm_per_tick
-        self.half = ramp_ticks + (n_ticks - ramp_ticks) // 2
+        self.half = ramp_ticks + legs[0][1]
         self._k = 0
         self._angle0 = math.nan
+        self._leg0: tuple[int, float] | None = None  # (tick, angle) where the legs start
         self.breakaway_nm = math.nan
-        ax = getattr(spec.axes, axis)
-        self._gain, self._limit = ax.drive_gain_nm_per_v, ax.output_limit_v
+        ax = spec.axes
+        self._gain = {"az": ax.az.drive_gain_nm_per_v, "el": ax.el.drive_gain_nm_per_v}
+        self._limit = {"az": ax.az.output_limit_v, "el": ax.el.output_limit_v}
+        self.hold = {
+            a: AngleHold(getattr(ax, a).inertia_kgm2, self.dt, LEG_HOLD_HZ if a == axis else 1.0)
+            for a in ("az", "el")
+        }
 
-    def step(self, s, row) -> None:
-        k = self._k
-        ramping = k < self.ramp_ticks and self.breakaway_nm != self.breakaway_nm
-        ref = 0.0 if ramping else self.rate if k < self.half else -self.rate
-        if self.axis == "az":
-            self.rate_ref_az = ref
-        else:
-            self.rate_ref_el = ref
-        self._k = k + 1
-        super().step(s, row)
-        if not ramping:
-            return
-        angle = self.sensing.angle_az if self.axis == "az" else self.sensing.angle_el
+    def _tested_torque(self, k: int, angle: float) -> float:
         if self._angle0 != self._angle0:
             self._angle0 = angle
-        torque = self.ramp_step * k
-        if abs(angle - self._angle0) > BREAKAWAY_RAD:
-            self.breakaway_nm = torque  # broken away: the rate loop from the next tick
-        volts = max(-self._limit, min(self._limit, torque / self._gain))
+        if self._leg0 is None:
+            if k < self.ramp_ticks:
+                torque = self.ramp_step * k
+                if abs(angle - self._angle0) > BREAKAWAY_RAD:
+                    self.breakaway_nm = torque
+                    self._leg0 = (k + 1, angle)
+                return torque
+            self._leg0 = (k, angle)
+        k0, ref = self._leg0
+        start = self.ramp_ticks
+        for rate, n in self.legs:  # the reference angle: the legs' rates integrated
+            ref += rate * (min(k, start + n) - max(k0, start)) * self.dt if k > start else 0.0
+            start += n
+            if k < start:
+                break
+        return self.hold[self.axis].torque(angle - ref)
+
+    def step(self, s, row) -> None:
+        super().step(s, row)  # sensing, filters, the record; the commands are replaced
+        k = self._k
+        self._k = k + 1
+        sense = self.sensing
         i = R.FUSED0
-        if self.axis == "az":
-            self.volts_az = volts
-            row[i + 6], row[i + 4] = volts, volts * self._gain
-        else:
-            self.volts_el = volts
-            row[i + 7], row[i + 5] = volts, volts * self._gain
+        for j, a in enumerate(("az", "el")):
+            angle = sense.angle_az if a == "az" else sense.angle_el
+            torque = self._tested_torque(k, angle) if a == self.axis else self.hold[a].torque(angle)
+            lim = self._limit[a]
+            volts = min(lim, max(-lim, torque / self._gain[a]))
+            row[i + 6 + j], row[i + 4 + j] = volts, volts * self._gain[a]
+            if a == "az":
+                self.volts_az = volts
+            else:
+                self.volts_el = volts
 
 
+def friction_legs(rate_dps: float, span_deg: float, fs: float) -> list[tuple[float, int]]:
+    """(rate deg/s, ticks) of the friction run's legs: the span both ways at the rate, then at
+    three times the rate."""
+    n1 = int(round(span_deg / rate_dps * fs))
+    n3 = int(round(span_deg / (3 * rate_dps) * fs))
+    return [(rate_dps, n1), (-rate_dps, n1), (3 * rate_dps, n3), (-3 * rate_dps, n3)]
+
+
+LEG_HOLD_HZ = 3.0  # the legs' angle loop: ~50x under the modes, ~2 % of a cycle in delays
 BREAKAWAY_RAD = 50e-6
 RAMP_S, RAMP_HOLD_S = 2.0, 1.0  # the break-away ramp to twice the rig file's stiction, then hold
+
+
+def coulomb_from_legs(
+    torque: np.ndarray, angle: np.ndarray, start: int, half: int, skip: int, end: int
+) -> tuple[float, float, float, float]:
+    """(Coulomb friction, mean forward and backward torque, the common span in rad) from the
+    constant-rate legs ``start..half`` and ``half..end``: half the offset between the
+    torque-versus-angle traces over the angles both legs cover (3.1.3)."""
+    fwd_t, fwd_a = torque[start + skip : half], angle[start + skip : half]
+    bwd_t, bwd_a = torque[half + skip : end][::-1], angle[half + skip : end][::-1]
+    lo, hi = max(fwd_a.min(), bwd_a.min()), min(fwd_a.max(), bwd_a.max())
+    if hi <= lo:
+        raise RuntimeError("friction identification: the two legs share no angle range")
+    grid = np.linspace(lo, hi, 200)
+    order_f, order_b = np.argsort(fwd_a), np.argsort(bwd_a)
+    t_fwd = np.interp(grid, fwd_a[order_f], fwd_t[order_f])
+    t_bwd = np.interp(grid, bwd_a[order_b], bwd_t[order_b])
+    friction = 0.5 * float(np.mean(t_fwd - t_bwd))
+    return friction, float(np.mean(t_fwd)), float(np.mean(t_bwd)), float(hi - lo)
 
 
 def identify_friction(
@@ -499,35 +547,34 @@ def identify_friction(
     that position-dependent torques (unbalance, Fig 3.5; cogging, Fig 3.4) cancel. Before the
     legs, a torque ramp from rest gives the break-away torque (``breakaway_nm``, the stiction)."""
     spec = rig_file.spec
-    leg_s = span_deg / rate_dps
     fs = spec.loop.rate_hz
     ramp = int(round((RAMP_S + RAMP_HOLD_S) * fs))
-    n = ramp + int(round(2 * leg_s * fs))
+    legs = friction_legs(rate_dps, span_deg, fs)
+    n = ramp + sum(t for _, t in legs)
     ramp_step = 2 * getattr(spec.axes, axis).stiction_nm / (RAMP_S * fs)
-    loop = ConstantRateLoop(spec, axis, rate_dps * DEG, n, ramp, ramp_step)
+    loop = ConstantRateLoop(spec, axis, [(r * DEG, t) for r, t in legs], ramp, ramp_step)
     cap = TorqueCapture(axis, n)
-    settings = {"rate_dps": rate_dps, "span_deg": span_deg, "ramp_s": RAMP_S}
+    settings = {
+        "rate_dps": rate_dps,
+        "span_deg": span_deg,
+        "ramp_s": RAMP_S,
+        "ramp_hold_s": RAMP_HOLD_S,
+        "legs": legs,
+    }
     meta = procedure_metadata(rig_file, "friction", axis, seed, n, settings)
     _run_procedure(rig_file, loop, n, seed, [cap], progress, (log, meta) if log else None)
     skip = int(transient_s * fs)
-    fwd = slice(ramp + skip, loop.half)
-    fwd_t, fwd_a = cap.values[fwd], cap.angles[fwd]
-    bwd_t, bwd_a = cap.values[loop.half + skip :][::-1], cap.angles[loop.half + skip :][::-1]
-    lo, hi = max(fwd_a.min(), bwd_a.min()), min(fwd_a.max(), bwd_a.max())
-    if hi <= lo:
-        raise RuntimeError("friction identification: the two legs share no angle range")
-    grid = np.linspace(lo, hi, 200)
-    order_f, order_b = np.argsort(fwd_a), np.argsort(bwd_a)
-    t_fwd = np.interp(grid, fwd_a[order_f], fwd_t[order_f])
-    t_bwd = np.interp(grid, bwd_a[order_b], bwd_t[order_b])
-    friction = 0.5 * float(np.mean(t_fwd - t_bwd))
+    end = ramp + 2 * legs[0][1]
+    friction, t_fwd, t_bwd, span = coulomb_from_legs(
+        cap.values, cap.angles, ramp, loop.half, skip, end
+    )
     return {
         "axis": axis,
         "friction_nm": friction,
         "breakaway_nm": loop.breakaway_nm,
-        "torque_forward_nm": float(np.mean(t_fwd)),
-        "torque_backward_nm": float(np.mean(t_bwd)),
+        "torque_forward_nm": t_fwd,
+        "torque_backward_nm": t_bwd,
         "rate_dps": rate_dps,
         "span_deg": span_deg,
-        "common_span_deg": float((hi - lo) / DEG),
+        "common_span_deg": span / DEG,
     }
