@@ -70,6 +70,24 @@ def windows(log: FitLog, focus: tuple[int, ...] = ()) -> list[Window]:
     return []  # a noise run: its variances are measured directly
 
 
+def mode_segments(arrays: LogArrays, spec: RigFile) -> tuple[int, ...]:
+    """The sweep segments at its structural mode: the recorded response's peak and notch above
+    the rigid band, with their neighbours (a damping ratio of 0.05 is a half-power band of 10 %,
+    two or three stepped frequencies: the log-spaced windows alone may miss it, and then the
+    damping is a guess between local minima - measured, 40 % off)."""
+    from hil.fit.start import RIGID_HZ, responses
+
+    f, _, ha = responses(arrays, spec)
+    above = np.nonzero(f > RIGID_HZ)[0]
+    if above.size == 0:
+        return ()
+    mag = np.abs(ha[above])
+    out = []
+    for k in (int(above[np.argmax(mag)]), int(above[np.argmin(mag)])):
+        out += [k - 1, k, k + 1]
+    return tuple(out)
+
+
 class Problem:
     """Residuals of the logs' windows for values of the parameters named in ``names``."""
 
@@ -83,7 +101,8 @@ class Problem:
         self.items = []
         for log in logs:
             arrays = LogArrays.of(log, spec)
-            wins = windows(log)
+            focus = mode_segments(arrays, spec) if log.procedure == "sweep" else ()
+            wins = windows(log, focus)
             if wins:
                 self.items.append((arrays, wins))
         self.sigma_gyro, self.sigma_accel = sigma

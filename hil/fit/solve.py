@@ -36,7 +36,12 @@ SWEEP_STAGE = (
 )  # fmt: skip
 BEARING_STAGE = ("az.coulomb", "az.viscous", "el.coulomb", "el.viscous", "el.unbalance")
 """The bearings' least-squares stage; the friction is scanned first (:mod:`hil.fit.scans`)."""
-FD_STEP = 1e-2  # forward-difference step, in units of a parameter's scale (1 %: see docs/fit.md)
+# forward-difference steps, in units of a parameter's scale: the stick-slip model's cost is a
+# staircase (a break-away moves by whole substeps), so steps are a few of its stairs wide
+# (docs/fit.md: 0.3 % stalled the optimizer at twice the true plant's residual; on the sweeps
+# 1 % stopped at 2.0, 3 % at 1.29 against 1.17 at the true plant)
+BEARING_FD_STEP = 1e-2
+SWEEP_FD_STEP = 3e-2
 VISCOUS_SCALE_RADPS = 0.5  # a viscous term is scaled as the torque it gives at this rate
 MAX_ITERATIONS = 12
 
@@ -103,8 +108,10 @@ class Stage:
         fixed: dict[str, float],
         procedures,
         replays: Replays | None = None,
+        fd_step: float = BEARING_FD_STEP,
     ):
         self.problem, self.names, self.fixed = problem, names, dict(fixed)
+        self.fd_step = fd_step
         self.replays = replays or Replays(problem, 1)
         self.items = [i for i, (a, _) in enumerate(problem.items) if a.log.procedure in procedures]
         self.roles = ROLES
@@ -166,7 +173,7 @@ class Stage:
         hi = self.bounds()[1]
         tasks, where, steps = [], [], []
         for j, n in enumerate(self.names):
-            h = FD_STEP * max(1.0, abs(x[j]))
+            h = self.fd_step * max(1.0, abs(x[j]))
             if x[j] + h > hi[j]:
                 h = -h
             xj = x.copy()
@@ -421,7 +428,8 @@ def fit(
                     values[f"{axis}.stiction"] = fs
                     found[f"{axis}.stiction"] = (lo, hi)
                 continue
-            stage = Stage(problem, names, values, procs, replays)
+            step = SWEEP_FD_STEP if procs == SWEEPS else BEARING_FD_STEP
+            stage = Stage(problem, names, values, procs, replays, step)
             values, res = solve_stage(stage, progress, label, iters, x_scale)
             found.update(intervals(stage, res))
     finally:
