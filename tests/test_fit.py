@@ -228,7 +228,7 @@ def test_an_unidentified_parameter_is_refused():
         check_identified(bad)
     bad = dict(ok)
     bad["az.viscous"] = Estimate("az.viscous", 0.0, 0.1, -0.2, 0.4, "run-az.mcap")
-    with pytest.raises(ConfigError, match="az.viscous.*hil run --axis az"):
+    with pytest.raises(ConfigError, match="az.viscous.*hil identify friction --axis az"):
         check_identified(bad)
 
 
