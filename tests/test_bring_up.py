@@ -1,7 +1,8 @@
 """``docs/bench-bring-up.md`` on ``bench-sim.toml``: every command of the guide, verbatim, by
 ``tools/bring_up_check.py`` (the ones that take more than ~15 s - ``design --tune``, the 40-run
-campaign and the two sweeps, which tests/test_identify.py runs as such - are left out here; the
-closing note of issue 17 shows the whole sequence's run)."""
+campaign, the sweeps (tests/test_identify.py runs them as such) and the fit with its check
+(tests/test_fit.py fits the same runs) - are left out here; the closing note of issue 17 shows
+the whole sequence's run)."""
 
 from __future__ import annotations
 
@@ -28,8 +29,11 @@ def test_every_bring_up_command_runs_on_bench_sim():
         assert step in commands
     assert "hil run" in commands and "smoke.toml" in commands
     skipped = [r["command"] for r in out["results"] if r["exit"] is None]
-    assert len(skipped) == 4, skipped
-    assert all(k in c for c, k in zip(skipped, ("sweep", "sweep", "--tune", "thesis-exp")))
+    long = ("sweep", "sweep", "--tune", "thesis-exp", "sweep", "sweep", "hil fit", "fit --check")
+    assert len(skipped) == len(long), skipped
+    assert all(k in c for c, k in zip(skipped, long)), skipped
+    for step in ("--log runs/fit/friction-el.mcap", "--log runs/fit/held-sdf-lqr-el.mcap"):
+        assert step in commands  # the fit step's recordings run (tests/test_fit.py fits them)
 
 
 def test_rig_new_writes_a_checked_copy_and_never_overwrites(tmp_path):

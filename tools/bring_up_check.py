@@ -11,7 +11,8 @@ asks. Prints per command its exit code, wall time and last line; exits 1 if any 
     python tools/bring_up_check.py [--skip-long] [--json]
 
 ``--skip-long`` leaves out the commands that take more than ~15 s (``design --tune``, the
-40-run campaign, the two identification sweeps; the tuned rig file is then a plain copy).
+40-run campaign, the identification sweeps, the fit and its check; the tuned rig file is then a
+plain copy).
 """
 
 from __future__ import annotations
@@ -29,9 +30,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 GUIDE = ROOT / "docs" / "bench-bring-up.md"
-LONG = ("--tune", "thesis-experiment.toml", "identify sweep")
+LONG = ("--tune", "thesis-experiment.toml", "identify sweep", "hil fit")
 """Commands of more than ~15 s here (the tune takes ~25 min, the 40-run campaign ~1.5 min, each
-sweep ~17 s): what ``--skip-long`` leaves out."""
+sweep ~17-50 s, the fit ~1 min and its check, which needs the fit): what ``--skip-long`` leaves
+out."""
 
 
 def commands(text: str) -> list[str]:

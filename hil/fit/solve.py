@@ -388,11 +388,22 @@ SWEEPS = ("sweep",)
 BEARING_RUNS = ("friction", "run")
 
 
+PLAN: tuple[tuple[str, tuple[str, ...], tuple[str, ...], int, str | float], ...] = (
+    ("friction scans", (), (), 0, 1.0),
+    ("bearings", BEARING_STAGE, BEARING_RUNS, MAX_ITERATIONS, 1.0),
+    ("stiction scan", (), (), 0, 1.0),
+    ("sweeps", SWEEP_STAGE, SWEEPS, MAX_ITERATIONS + 4, "jac"),
+)
+"""The fit's steps (docs/fit.md): the friction scans on the identification's start values, the
+bearings' least squares, the stiction scanned again on them, the sweeps' least squares with the
+bearings fitted. (label, parameters, the logs' procedures, iterations, x_scale)."""
+
+
 def fit(
     data: dict, source: str, spec, logs: list[FitLog], progress=None, workers: int = 2
 ) -> FitOutcome:
-    """All parameters from the logs: noise at rest, the sweeps' stage, the bearings' stage on
-    the friction and stabilization runs, the sweeps' stage again with the bearings fitted."""
+    """All parameters from the logs: the noise at rest, then :data:`PLAN` on the others, each
+    parameter with its interval; ``workers`` processes replay side by side."""
     logs, skipped = usable(logs, spec)
     check_excitation(logs, tuple(BY_NAME))
     from hil.fit.start import identified_starts
@@ -406,27 +417,12 @@ def fit(
     problem = Problem(data, source, [lg for lg in logs if lg.procedure != "noise"],
                       (math.sqrt(values["gyro_noise"]), sigma_accel))  # fmt: skip
     rms0 = math.sqrt(float(np.mean(problem.residuals(values) ** 2)))
-    # the sweeps on the rig file's friction (a few iterations: inertia, modes, delays close),
-    # the bearings on those (their stiction weakly seen: unscaled steps), the sweeps again
-    plan: list[tuple[str, tuple[str, ...], tuple[str, ...], int, str | float]] = [
-        ("friction scans", (), (), 0, 1.0),
-        ("bearings", BEARING_STAGE, BEARING_RUNS, MAX_ITERATIONS, 1.0),
-        ("friction scan: stiction", (), (), 0, 1.0),
-        ("sweeps", SWEEP_STAGE, SWEEPS, MAX_ITERATIONS + 4, "jac"),
-    ]
     found: dict[str, tuple[float, float]] = {}
     replays = Replays(problem, workers)
     try:
-        for label, names, procs, iters, x_scale in plan:
-            if label.startswith("friction scan"):
-                for axis in ("az", "el"):
-                    if progress is not None:
-                        progress(f"friction {axis}: scanning the legs and the break-away")
-                    if label == "friction scans":  # the second time: the stiction only
-                        values[f"{axis}.coulomb"] = scan_coulomb(replays, values, axis)
-                    fs, lo, hi = scan_stiction(replays, values, axis, _autocorrelation_factor)
-                    values[f"{axis}.stiction"] = fs
-                    found[f"{axis}.stiction"] = (lo, hi)
+        for label, names, procs, iters, x_scale in PLAN:
+            if not names:
+                _friction_scans(replays, values, found, label == "friction scans", progress)
                 continue
             step = SWEEP_FD_STEP if procs == SWEEPS else BEARING_FD_STEP
             stage = Stage(problem, names, values, procs, replays, step)
@@ -435,13 +431,26 @@ def fit(
     finally:
         replays.close()
     rms1 = math.sqrt(float(np.mean(problem.residuals(values) ** 2)))
-    kinds = {n: _source(n, logs) for n in found}
     estimates = {
-        n: Estimate(n, start[n], values[n], found[n][0], found[n][1], kinds[n]) for n in found
+        n: Estimate(n, start[n], values[n], found[n][0], found[n][1], _source(n, logs))
+        for n in found
     }
     estimates.update(noise)
     check_identified(estimates)
     return FitOutcome(estimates, problem.data_for(values), skipped, problem.evaluations, rms0, rms1)
+
+
+def _friction_scans(replays, values, found, coulomb: bool, progress) -> None:
+    """Per axis the Coulomb friction's scan (``coulomb``) and the stiction's, into ``values``;
+    the stiction's interval into ``found``."""
+    for axis in ("az", "el"):
+        if progress is not None:
+            progress(f"friction {axis}: scanning the legs and the break-away")
+        if coulomb:
+            values[f"{axis}.coulomb"] = scan_coulomb(replays, values, axis)
+        fs, lo, hi = scan_stiction(replays, values, axis, _autocorrelation_factor)
+        values[f"{axis}.stiction"] = fs
+        found[f"{axis}.stiction"] = (lo, hi)
 
 
 def _source(name: str, logs: list[FitLog]) -> str:
