@@ -8,13 +8,13 @@ from __future__ import annotations
 import json
 import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import tomlkit
 
 from hil.config.rigfile import LoadedRig, RigFile
 from hil.config.validation import validate
+from hil.errors import ConfigError
 from hil.fit.logs import FitLog
 from hil.units import rad_to_urad
 
@@ -61,10 +61,13 @@ def predicted_error_urad(rig: LoadedRig, log: FitLog) -> float:
 
     profile = parse_profile(json.loads(log.profile_json), log.path)
     rate = 1.0 / float(log.t[1] - log.t[0])
-    req = RunRequest(
-        rig=rig, profile=profile, axis=log.axis, controller=log.controller,
-        duration_s=len(log.t) / rate, seed=log.seed, settle_s=log.settle_s, log_mode="none",
-    )  # fmt: skip
+    try:
+        req = RunRequest(
+            rig=rig, profile=profile, axis=log.axis, controller=log.controller,
+            duration_s=len(log.t) / rate, seed=log.seed, settle_s=log.settle_s, log_mode="none",
+        )  # fmt: skip
+    except ValueError as exc:  # e.g. the rig file has no table for the run's controller
+        raise ConfigError(log.path, [f"cannot replay it on {rig.path}: {exc}"]) from None
     return float(run_test(req).stabilization_std_urad)
 
 
@@ -92,7 +95,3 @@ def check(
 
 def held_out(logs: list[FitLog]) -> list[FitLog]:
     return [lg for lg in logs if lg.procedure == "run"]
-
-
-def write_rows(path: Path, rows: list[CheckRow]) -> None:
-    path.write_text(json.dumps([r.__dict__ for r in rows], indent=1))

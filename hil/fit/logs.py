@@ -47,6 +47,18 @@ class FitLog:
     def moving_base(self) -> bool:
         return json.loads(self.profile_json).get("kind") != AT_REST
 
+    def sweep_segments(self) -> list[tuple[int, int, int, float]]:
+        """A sweep log's stepped frequencies as its procedure ran them (start, measuring from,
+        end, Hz), those the log holds whole."""
+        from hil.identify.procedures import sweep_frequencies, sweep_segments
+
+        s = self.settings
+        freqs = sweep_frequencies(
+            s.get("f_lo_hz", 5.0), s.get("f_hi_hz", 200.0), s.get("points", 120)
+        )
+        segs = sweep_segments(freqs, float(self.t[1] - self.t[0]))
+        return [sg for sg in segs if sg[2] <= len(self.t)]
+
     @property
     def start_s(self) -> float:
         """When the base started moving: the loop's first tick (after zeroing at rest)."""

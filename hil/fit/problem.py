@@ -14,7 +14,6 @@ from hil.config.validation import validate
 from hil.fit.logs import FitLog
 from hil.fit.parameters import write_values
 from hil.fit.replay import LogArrays, PlantModel, observer_gains
-from hil.identify.procedures import sweep_frequencies, sweep_segments
 
 WARMUP_TICKS = 500  # a window's start before its residuals count (the replay converges in ~0.3 s)
 SWEEP_WINDOWS = 14  # sweep frequencies replayed, log-spaced over the sweep
@@ -43,11 +42,9 @@ def windows(log: FitLog, focus: tuple[int, ...] = ()) -> list[Window]:
     from its start at rest."""
     n = len(log.t)
     if log.procedure == "sweep":
-        s = log.settings
-        freqs = sweep_frequencies(
-            s.get("f_lo_hz", 5.0), s.get("f_hi_hz", 200.0), s.get("points", 120)
-        )
-        segs = sweep_segments(freqs, float(log.t[1] - log.t[0]))
+        segs = log.sweep_segments()
+        if not segs:
+            return []
         spread = np.round(np.linspace(0, len(segs) - 1, SWEEP_WINDOWS)).astype(int)
         pick = np.unique([*spread, *(i for i in focus if 0 <= i < len(segs))])
         out = []
@@ -78,7 +75,7 @@ def mode_segments(arrays: LogArrays, spec: RigFile) -> tuple[int, ...]:
     from hil.fit.start import RIGID_HZ, responses
 
     f, _, ha = responses(arrays, spec)
-    above = np.nonzero(f > RIGID_HZ)[0]
+    above = np.nonzero(f > RIGID_HZ)[0] if len(f) >= 3 else np.array([], dtype=int)
     if above.size == 0:
         return ()
     mag = np.abs(ha[above])

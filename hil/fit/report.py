@@ -15,7 +15,7 @@ from hil.fit.parameters import BY_NAME
 from hil.fit.problem import Problem
 from hil.fit.replay import LogArrays, PlantModel
 from hil.fit.solve import FitOutcome
-from hil.identify.procedures import sweep_frequencies, sweep_segments
+from hil.identify.procedures import stepped_response
 
 GYRO_OF_AXIS = {"az": 2, "el": 1}  # the body gyro that sees the axis at zero elevation
 
@@ -110,21 +110,15 @@ def _bode(path: Path, sweeps: list[LogArrays], model: PlantModel, gains) -> None
     fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for arrays in sweeps:
         log = arrays.log
-        s = log.settings
-        freqs = sweep_frequencies(
-            s.get("f_lo_hz", 5.0), s.get("f_hi_hz", 200.0), s.get("points", 120)
-        )
         dt = float(log.t[1] - log.t[0])
-        segs = [sg for sg in sweep_segments(freqs, dt) if sg[2] <= len(log.t)]
+        segs = log.sweep_segments()
+        if not segs:
+            continue
         _, gyro, _ = model.replay(arrays, 0, segs[-1][2], gains)
         g, i = GYRO_OF_AXIS[log.axis], 0 if log.axis == "az" else 1
+        fs = [sg[3] for sg in segs]
         for label, y in (("bench", log.gyro_dps[:, g]), ("fitted plant", gyro[:, g])):
-            resp = []
-            for _, m0, m1, f in segs:
-                ref = np.exp(-2j * np.pi * f * np.arange(m0, m1) * dt)
-                resp.append(np.sum(y[m0:m1] * ref) / np.sum(arrays.torque[m0:m1, i] * ref))
-            H = np.array(resp)
-            fs = [sg[3] for sg in segs]
+            H = stepped_response(y, arrays.torque[:, i], segs, dt)
             ax[0].semilogx(fs, 20 * np.log10(np.abs(H)), lw=0.8, label=f"{log.axis} {label}")
             ax[1].semilogx(fs, np.degrees(np.unwrap(np.angle(H))), lw=0.8)
     ax[0].set_ylabel("dB, deg/s per N m")

@@ -49,10 +49,7 @@ def fitted_text(start_text: str, outcome: FitOutcome, logs: list[Path], rig_path
         value = _round(float(_get(outcome.data, path)))
         parent = _get(doc, path[:-1])
         key = path[-1]
-        if isinstance(key, str) and key not in parent:
-            parent[key] = value
-        else:
-            parent[key] = value
+        parent[key] = value  # (viscous_friction_nms_per_rad is added where it is missing)
         e = outcome.estimates.get(name)
         if isinstance(key, str) and e is not None:
             p = BY_NAME[name]

@@ -17,8 +17,7 @@ from hil.identify.procedures import (
     BREAKAWAY_RAD,
     RAMP_HOLD_S,
     coulomb_from_legs,
-    sweep_frequencies,
-    sweep_segments,
+    stepped_response,
 )
 from hil.units import DEG
 
@@ -30,29 +29,24 @@ def responses(arrays: LogArrays, spec: RigFile) -> tuple[np.ndarray, np.ndarray,
     """(frequencies, torque -> rate (rad/s per N m), torque -> array angular acceleration) of a
     logged sweep, one point per stepped frequency (the DFT over its measuring cycles)."""
     log = arrays.log
-    s = log.settings
-    freqs = sweep_frequencies(s.get("f_lo_hz", 5.0), s.get("f_hi_hz", 200.0), s.get("points", 120))
     dt = float(log.t[1] - log.t[0])
-    segs = [sg for sg in sweep_segments(freqs, dt) if sg[2] <= len(log.t)]
+    segs = log.sweep_segments()
     b, i = BODY[log.axis], 0 if log.axis == "az" else 1
     rate = log.gyro_dps[:, b] * DEG
     scale = np.array([c.scale_v_per_mps2 for c in spec.accelerometers.channels])
     m = AccelerometerArray.from_spec(spec.accelerometers).matrix
     alpha = ((log.accel_v - log.accel_v[:100].mean(axis=0)) / scale) @ m[b]
-    f, hr, ha = [], [], []
-    for _, m0, m1, fk in segs:
-        ref = np.exp(-2j * np.pi * fk * np.arange(m0, m1) * dt)
-        u = np.sum(arrays.torque[m0:m1, i] * ref)
-        f.append(fk)
-        hr.append(np.sum(rate[m0:m1] * ref) / u)
-        ha.append(np.sum(alpha[m0:m1] * ref) / u)
-    return np.array(f), np.array(hr), np.array(ha)
+    u = arrays.torque[:, i]
+    f = np.array([sg[3] for sg in segs])
+    return f, stepped_response(rate, u, segs, dt), stepped_response(alpha, u, segs, dt)
 
 
 def sweep_starts(arrays: LogArrays, spec: RigFile, zeta: float) -> dict[str, float]:
     """The identification's figures for the sweep's axis (and both transport delays)."""
     f, hr, ha = responses(arrays, spec)
     axis = arrays.log.axis
+    if len(f) < 3:  # a sweep stopped early: no figures from it
+        return {}
     low = f <= 2.5 * f[0]
     inertia = float(np.mean(1.0 / np.abs(ha[low])))
     above = f > RIGID_HZ

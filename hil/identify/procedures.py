@@ -174,6 +174,19 @@ def sweep_segments(
     return segments  # fmt: skip
 
 
+def stepped_response(
+    y: np.ndarray, u: np.ndarray, segments: list[tuple[int, int, int, float]], dt: float
+) -> np.ndarray:
+    """The response y/u of a stepped sine at each segment's frequency: the ratio of their DFTs
+    over the segment's measuring cycles (3.1.1)."""
+    H = np.empty(len(segments), dtype=complex)
+    for i, (_, m0, m1, f) in enumerate(segments):
+        t = np.arange(m0, m1) * dt
+        ref = np.exp(-2j * np.pi * f * t)
+        H[i] = np.sum(y[m0:m1] * ref) / np.sum(u[m0:m1] * ref)
+    return H
+
+
 class SweepLoop(FusedLoop):
     """Stepped-sine torque command on one axis (3.1.1), on top of a slow angle hold on both
     axes (:class:`AngleHold`); ``command`` is the total command written to the swept axis.
@@ -339,12 +352,7 @@ def identify_sweep(
     _run_procedure(
         rig_file, loop, loop.n_ticks, seed, [capture], progress, (log, meta) if log else None
     )
-    dt = loop.dt
-    H = np.empty(len(freqs), dtype=complex)
-    for i, (_, m0, m1, f) in enumerate(loop.segments):
-        t = np.arange(m0, m1) * dt
-        ref = np.exp(-2j * np.pi * f * t)
-        H[i] = np.sum(capture.values[m0:m1] * ref) / np.sum(loop.command[m0:m1] * ref)
+    H = stepped_response(capture.values, loop.command, loop.segments, loop.dt)
     mag_db = 20 * np.log10(np.abs(H))
     low = freqs <= 2.5 * f_lo
     lf_db = float(np.mean(mag_db[low]))
