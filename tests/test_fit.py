@@ -124,9 +124,9 @@ def test_held_out_runs_predicted(hidden, fitted, designs):
 
 
 GM_NEAR = {("sdf-lqr", "el"), ("sdf-ff", "el")}
-"""Gain margins the fit misses by a little (seed 1: 0.58 and 0.59 dB; the elevation's state-
-derivative loops cross phase near its 76 Hz appendage mode, where the damping's 2.6 % error
-moves the gain most): bound at 1 dB, the rest at the issue's 0.5 dB."""
+"""Gain margins the fit misses by a little: seed 1, -0.54 and -0.55 dB. These loops feed back
+the array's acceleration, and the accelerometer delay's +1.85 % (12 us) alone moves sdf-lqr
+el's margin by -0.55 dB (docs/fit.md). Bound at 1 dB; the rest at the issue's 0.5 dB."""
 
 
 def test_design_margins_match_the_hidden_rig(designs):
