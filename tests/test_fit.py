@@ -275,3 +275,26 @@ def test_a_run_at_the_output_limit_is_left_out_and_named(hidden):
     sweep.volts[::10, 0] = -10.0
     with pytest.raises(ConfigError, match="output limit in 10 %"):
         usable([sweep], spec)
+
+
+def test_the_replay_of_a_log_on_its_own_plant_is_its_noise(tmp_path):
+    """The output-error replay at the true plant: a simulated run's recorded commands and base
+    motion through the same rig's plant give back its gyro rates to their noise (0.0735 deg/s
+    std: 5 % covers 9000 samples' chi-square spread) and its encoder angles to their count
+    (0.3 urad). The observer's first form, a D term on the encoder rate, damped and excited the
+    160 Hz mode: 100-200 urad of angle error here."""
+    from hil.config.rigfile import load_rig
+    from hil.fit.logs import load_fit_log
+    from hil.fit.replay import LogArrays, PlantModel, observer_gains
+
+    rig = load_rig(ROOT / "profiles" / "rigs" / "simulated.toml")
+    log_path = tmp_path / "run.mcap"
+    res = hil("run", "--axis", "az", "--profile", "yaw-1hz", "--duration", "10", "--log", log_path)
+    assert res.exit_code == 0, res.output
+    log = load_fit_log(log_path, "simulated", rig.spec.loop.rate_hz)
+    arrays = LogArrays.of(log, rig.spec)
+    model = PlantModel(rig.spec)
+    _, gyro, q = model.replay(arrays, 0, len(log.t), observer_gains(rig.spec))
+    sigma = np.sqrt(rig.spec.plant.gyro_noise_var_dps2)
+    assert np.std(log.gyro_dps - gyro) == pytest.approx(sigma, rel=0.05)
+    assert np.sqrt(np.mean((arrays.enc - q) ** 2)) < 1e-6

@@ -68,8 +68,6 @@ def fit_cmd(logs, rig_path, out_path, report_dir, check_path, as_json):
 
 
 def _print_fit(outcome, out_path, report_dir, as_json) -> None:
-    from hil.fit.parameters import BY_NAME
-
     if as_json:
         click.echo(
             json.dumps(
@@ -86,13 +84,8 @@ def _print_fit(outcome, out_path, report_dir, as_json) -> None:
         )
         return
     click.echo(f"{'parameter':<16} {'unit':<12} {'start':>10} {'fitted':>10}  95 % interval")
-    for name, e in outcome.estimates.items():
-        p = BY_NAME[name]
-        s = p.scale
-        click.echo(
-            f"{name:<16} {p.unit:<12} {e.start * s:>10.5g} {e.value * s:>10.5g}  "
-            f"[{e.low * s:.5g}, {e.high * s:.5g}]"
-        )
+    for name, unit, start, value, low, high, _ in outcome.table():
+        click.echo(f"{name:<16} {unit:<12} {start:>10.5g} {value:>10.5g}  [{low:.5g}, {high:.5g}]")
     click.echo(
         f"residual rms {outcome.rms_start:.3f} -> {outcome.rms_end:.3f} (units of the noise); "
         f"{outcome.evaluations} replays; rig file {out_path}"

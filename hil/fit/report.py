@@ -11,7 +11,6 @@ from scipy import signal
 
 from hil.config.rigfile import LoadedRig
 from hil.fit.logs import FitLog
-from hil.fit.parameters import BY_NAME
 from hil.fit.problem import Problem
 from hil.fit.replay import LogArrays, PlantModel
 from hil.fit.solve import FitOutcome
@@ -40,12 +39,10 @@ def write_report(
 
 
 def _table(out: Path, outcome: FitOutcome) -> None:
-    rows = []
-    for name, e in outcome.estimates.items():
-        p = BY_NAME[name]
-        s = p.scale
-        rows.append([name, p.unit, f"{e.start * s:.6g}", f"{e.value * s:.6g}", f"{e.low * s:.6g}",
-                     f"{e.high * s:.6g}", e.source])  # fmt: skip
+    rows = [
+        [name, unit, *(f"{v:.6g}" for v in (start, value, low, high)), source]
+        for name, unit, start, value, low, high, source in outcome.table()
+    ]
     head = ["parameter", "unit", "start", "fitted", "95% low", "95% high", "from"]
     with open(out / "parameters.csv", "w", newline="") as fh:
         w = csv.writer(fh)

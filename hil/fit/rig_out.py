@@ -74,12 +74,10 @@ def _header(outcome: FitOutcome, logs: list[Path], rig_path: Path) -> str:
         *[f"# Not used: {why}" for why in outcome.skipped],
         "# parameter          unit          start        fitted    95 % interval",
     ]
-    for name, e in outcome.estimates.items():
-        p = BY_NAME[name]
-        s = p.scale
+    for name, unit, start, value, low, high, source in outcome.table():
         lines.append(
-            f"#   {name:<16} {p.unit:<12} {e.start * s:>10.5g} {e.value * s:>12.5g}    "
-            f"[{e.low * s:.5g}, {e.high * s:.5g}]  from {e.source}"
+            f"#   {name:<16} {unit:<12} {start:>10.5g} {value:>12.5g}    "
+            f"[{low:.5g}, {high:.5g}]  from {source}"
         )
     return "\n".join(lines) + "\n\n"
 

@@ -65,6 +65,16 @@ class FitOutcome:
     rms_start: float
     rms_end: float
 
+    def table(self) -> list[tuple[str, str, float, float, float, float, str]]:
+        """(name, unit, start, fitted, low, high, logs) per parameter, in its unit for people
+        (the CLI's table, the fitted file's header and the report's share it)."""
+        out = []
+        for name, e in self.estimates.items():
+            p = BY_NAME[name]
+            s = p.scale
+            out.append((name, p.unit, e.start * s, e.value * s, e.low * s, e.high * s, e.source))
+        return out
+
 
 def noise_estimates(logs: list[FitLog], spec) -> dict[str, Estimate]:
     """The gyro and array noise variances from the logs at rest (3.2.1): the pooled variance of

@@ -663,7 +663,7 @@ def read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps):
     gyro_std, gyro_range = sp[S_GYRO_STD], sp[S_GYRO_RANGE]
     gr = hist[(head - 1 - iv[I_GLAG]) % n_hist]
     gf = sp[S_GYRO_FRAC]  # a fraction of a substep more: between this row and the one before
-    gr2 = hist[(head - 2 - iv[I_GLAG]) % n_hist]
+    gr2 = hist[(head - 2 - iv[I_GLAG]) % n_hist] if gf != 0.0 else gr
     for i in range(3):
         x = gr[H_GYRO + iv[I_GAX + i]]
         if gf != 0.0:
