@@ -1,5 +1,5 @@
 """A cached kernel that calls a kernel of another file follows that file's changes
-(hil.loop.kernel_cache.drop_if_stale; numba alone keeps the caller's cached code)."""
+(hil.kernel_cache.drop_if_stale; numba alone keeps the caller's cached code)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from tests.conftest import ROOT
 CALLER = """
 from numba import njit
 from callee import f
-from hil.loop.kernel_cache import drop_if_stale
+from hil.kernel_cache import drop_if_stale
 
 @njit(cache=True)
 def g(x):

@@ -2,7 +2,7 @@
 """Benchmark: the speed of virtual-time work, every figure beside the machine's limit measured
 in the same run (``tools/bench_limit.py``: the plant and loop kernels in one bare numba loop).
 
-Figures (medians of --repeat, warm: kernels compiled, filter designs remembered):
+Figures (medians of --repeat, warm: kernels compiled):
 
 - ``limit``: bench_limit's us a tick, measured again just before each job below (this VM's
   speed moves within minutes), and what it makes of the job (its ticks x the limit / cores);

@@ -33,7 +33,7 @@ from drivers.simulated import SimulatedRig
 from hil.estimation.kalman import _fused_step
 from hil.estimation.sensing import _sense
 from hil.loop.fused_loop import FusedLoop
-from hil.loop.kernel_cache import drop_if_stale
+from hil.kernel_cache import drop_if_stale
 from hil.plant import dynamics as gd
 from hil.config.rigfile import load_rig, samples_per_tick
 from hil.profiles.loader import find_profile

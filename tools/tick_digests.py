@@ -6,6 +6,11 @@ default rig; the digest is SHA-256 over every `/hil/tick` message's data in log 
 
     python tools/tick_digests.py --write tests/data/tick-digests.json   # before a change
     python tools/tick_digests.py --check tests/data/tick-digests.json   # after it: exit 1 on a difference
+    python tools/tick_digests.py --check tests/data/tick-digests.json --only yaw-1hz/az/lte ...
+
+The bytes are the same on every machine (docs/reproducibility.md): check them under other CPU
+features with e.g. ``NPY_DISABLE_CPU_FEATURES="AVX2 FMA3" NUMBA_CPU_NAME=generic
+GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA OPENBLAS_CORETYPE=Nehalem`` in front.
 
 `tests/test_tick_digests.py` checks a subset of them on every CI run.
 """
@@ -88,8 +93,20 @@ def main() -> int:
     group = ap.add_mutually_exclusive_group(required=True)
     group.add_argument("--write", type=Path, help="write the digests to this JSON file")
     group.add_argument("--check", type=Path, help="compare with this JSON file")
+    ap.add_argument("--only", nargs="+", metavar="PROFILE/AXIS/CONTROLLER", help="these cases")
     args = ap.parse_args()
-    now = digests()
+    selected = None
+    if args.only and args.write:
+        print("--only checks a subset; --write records every case")
+        return 2
+    if args.only:
+        known = {"/".join(c): c for c in cases()}
+        unknown = [k for k in args.only if k not in known]
+        if unknown:
+            print(f"unknown cases: {', '.join(unknown)} (allowed: {', '.join(sorted(known))})")
+            return 2
+        selected = [known[k] for k in args.only]
+    now = digests(selected)
     if args.write:
         args.write.parent.mkdir(parents=True, exist_ok=True)
         args.write.write_text(json.dumps(now, indent=1, sort_keys=True) + "\n")
@@ -97,6 +114,8 @@ def main() -> int:
         return 0
     before = json.loads(args.check.read_text())
     changed = sorted(k for k in now if before.get(k) != now[k])
+    if args.write is None and selected is None:
+        changed += sorted(k for k in before if k not in now)  # a case recorded, no longer run
     print(f"{len(now) - len(changed)} of {len(now)} runs byte-identical")
     for k in changed:
         print(f"  differs: {k}")

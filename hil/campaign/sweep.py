@@ -17,7 +17,6 @@ the same jobs and, on the deterministic software plant, the same results on any 
 
 from __future__ import annotations
 
-import math
 import warnings
 from typing import Annotated, Any, Literal
 
@@ -25,6 +24,7 @@ import numpy as np
 import tomlkit
 from pydantic import Field, model_validator
 
+from hil import portable_math as pm
 from hil.config.model import StrictModel
 from hil.config.rigfile import LoadedRig, RigFile
 from hil.config.validation import validate
@@ -185,7 +185,7 @@ def _quantile(p: SweepParameter, u: float, base: Any) -> Any:
         v = p.low + u * (p.high - p.low)
     elif p.distribution == "lognormal":
         assert p.mu is not None and p.sigma is not None
-        v = float(math.exp(p.mu + p.sigma * stats.norm.ppf(u)))
+        v = float(pm.exp(p.mu + p.sigma * stats.norm.ppf(u)))
     else:
         assert p.low is not None and p.high is not None
         factor = p.low + u * (p.high - p.low)

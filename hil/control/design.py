@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from hil.config.controllers import missing_table
-from hil.control.filter_designs import remembered
+from hil.control.filter_sections import notch
 from hil.control.kind import Controller, controller_kind
 
 if TYPE_CHECKING:
@@ -21,13 +21,7 @@ def accel_notch(hz: float, q: float, dt: float):
     if hz <= 0:
         return None
 
-    def design():
-        from scipy import signal  # here: a run of a controller without filters never pays for it
-
-        b, a = signal.iirnotch(hz, q, fs=1.0 / dt)
-        return signal.tf2sos(b, a)
-
-    return remembered("notch", (float(hz), float(q), float(dt)), design)
+    return notch(hz, q, 1.0 / dt)
 
 
 def make_controller(name: str, axis: str, spec: RigFile, dt: float) -> Controller:

@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import math
 
+from hil import portable_math as pm
+
 
 def delay_taps(ticks: float, at_least: int = 1) -> tuple[int, float]:
     """A delay of ``ticks`` as (n, f): (1 - f) x_{k-n} + f x_{k-n-1}, n >= ``at_least`` (a
@@ -202,12 +204,12 @@ class CoulombFrictionFeedforward:
         self.engage = engage_radps
         self.release = 0.5 * engage_radps if release_radps is None else release_radps
         self.decay = 1.0 - dt / hold_s
-        self.k_gate = 1.0 - math.exp(-2.0 * math.pi * gate_hz * dt)
+        self.k_gate = 1.0 - pm.exp(-2.0 * math.pi * gate_hz * dt)
         self.step_w = dt / ramp_s if ramp_s > 0 else 1.0
-        self.k_sign = 1.0 - math.exp(-2.0 * math.pi * sign_hz * dt)
+        self.k_sign = 1.0 - pm.exp(-2.0 * math.pi * sign_hz * dt)
         self.align_n, self.align_f = delay_taps(align_s / dt, at_least=0)
         self.past_v = [0.0] * (self.align_n + 2)  # past_v[k]: the encoder rate k ticks ago
-        self.k_slope = 1.0 - math.exp(-2.0 * math.pi * 0.25 * sign_hz * dt)
+        self.k_slope = 1.0 - pm.exp(-2.0 * math.pi * 0.25 * sign_hz * dt)
         self.level = self.base = self.weight = self.stage1 = self.stage2 = self.slope = 0.0
         self.angle = self.torque = 0.0
         self.engaged = False

@@ -37,7 +37,7 @@ def constant_jerk_model(dt: float) -> tuple[np.ndarray, np.ndarray]:
     """State transition F of eq. 3.1 and measurement matrix H of eq. 3.2."""
     F = np.array(
         [
-            [1.0, dt, dt * dt / 2.0, dt**3 / 6.0],
+            [1.0, dt, dt * dt / 2.0, dt * dt * dt / 6.0],
             [0.0, 1.0, dt, dt * dt / 2.0],
             [0.0, 0.0, 1.0, dt],
             [0.0, 0.0, 0.0, 1.0],

@@ -12,6 +12,7 @@ import numpy as np
 
 from hil.config.array_geometry import channel_lines, checked_design
 from hil.config.rigfile import AccelerometersSpec
+from hil.portable_linalg import pinv
 
 
 def specific_force(w: tuple, a: tuple, f0: tuple, r: tuple) -> tuple[float, float, float]:
@@ -61,7 +62,7 @@ class AccelerometerArray:
     def __init__(self, positions: list, directions: list) -> None:
         D = checked_design(positions, directions)
         self.design = D
-        self.pinv = np.linalg.pinv(D)
+        self.pinv = pinv(D)  # machine-independent bits (hil.portable_linalg), not LAPACK's
         self.matrix = np.ascontiguousarray(self.pinv[3:6])
         self.quadratic = np.ascontiguousarray(self.pinv[6:12])
         self.affects = [

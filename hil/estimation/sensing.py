@@ -16,17 +16,18 @@ refuses when the rig is visibly moving.
 
 from __future__ import annotations
 
-import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 
+from hil import portable_math as pm
 from hil.record import layout as R
 from hil.estimation.kinematics import AccelerometerArray
 from hil.rig.interface import RawSample, Status
 from hil.units import DEG, counts_to_rad, g_to_mps2, rad_per_count
 
-from typing import TYPE_CHECKING
+pm.register()  # sin and cos with the same bits on every machine, compiled in
 
 if TYPE_CHECKING:
     from hil.config.rigfile import RigFile
@@ -135,8 +136,8 @@ def _sense(
     wz = (gyro_dps[gyro_index[2]] - gyro_offset[2]) * d
     q_az = enc[0] * rpc[0]
     eps = enc[1] * rpc[1]
-    se = math.sin(eps)
-    ce = math.cos(eps)
+    se = pm.sin(eps)
+    ce = pm.cos(eps)
     rate_az = ce * wz - se * wx
     acc_az = ce * az - se * ax
     # the azimuth acceleration uses x only when the elevation is away from zero

@@ -21,9 +21,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from hil import portable_math as pm
 from hil.config.rigfile import RigFile
 from hil.fit.logs import FitLog
 from hil.identify.procedure_log import AT_REST
+from hil.kernel_cache import drop_if_stale
 from hil.plant import dynamics as gd
 from hil.plant.model import BaseMotionArrays, GimbalPlant, PlantParameters, substep_lag
 from hil.plant.sensors import sensor_tables
@@ -63,6 +65,10 @@ def replay_ticks(
             e = lp[2 * b + 1]
             cmd[b] = torque[k, b] - gains[2 * b] * e - gains[2 * b + 1] * (e - before) / dt
         gd.advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch)
+
+
+# the plant's kernels are compiled into this one: its cache follows their files
+drop_if_stale((replay_ticks,), ("hil/plant/dynamics.py", "hil/portable_math.py"))
 
 
 @dataclass
@@ -163,5 +169,5 @@ def observer_gains(spec: RigFile) -> np.ndarray:
     out = []
     for a in (spec.axes.az, spec.axes.el):
         out += [a.inertia_kgm2 * w * w, 2 * OBSERVER_ZETA * a.inertia_kgm2 * w]
-    out.append(1.0 - math.exp(-2 * math.pi * OBSERVER_FILTER_HZ * spec.loop.period_s))
+    out.append(1.0 - pm.exp(-2 * math.pi * OBSERVER_FILTER_HZ * spec.loop.period_s))
     return np.array(out)

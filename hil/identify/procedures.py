@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
+from hil import portable_math as pm
 from hil.record import layout as R
 from hil.loop.fused_loop import FusedLoop
 from hil.identify.noise import NoiseStats, analyze_signal, plot_noise
@@ -137,7 +138,7 @@ class AngleHold:
 
     def __init__(self, inertia: float, dt: float, hz: float = 1.0) -> None:
         w = 2 * math.pi * hz
-        self.kp, self.kd, self.ki = inertia * w * w, 2 * 0.7 * inertia * w, inertia * w**3 / 4
+        self.kp, self.kd, self.ki = inertia * w * w, 2 * 0.7 * inertia * w, inertia * w * w * w / 4
         self.dt = dt
         self.prev = math.nan
         self.integral = 0.0
@@ -228,7 +229,7 @@ class SweepLoop(FusedLoop):
         while self._seg < len(self.segments) - 1 and k >= self.segments[self._seg][2]:
             self._seg += 1
         start, _, _, f = self.segments[self._seg]
-        sweep = self.amplitude * math.cos(2 * math.pi * f * (k - start) * self.dt)
+        sweep = self.amplitude * pm.cos(2 * math.pi * f * (k - start) * self.dt)
         volts = {}
         for a, angle in (("az", self.sensing.angle_az), ("el", self.sensing.angle_el)):
             v = self.hold[a].torque(angle) / self._gain[a] + (sweep if a == self.axis else 0.0)

@@ -27,7 +27,7 @@ from hil.estimation.sensing import _sense, _sense_earlier
 from hil.loop.safety import check_kernel
 from hil.plant import dynamics as gd
 from hil.record import layout as R
-from hil.loop.kernel_cache import drop_if_stale
+from hil.kernel_cache import drop_if_stale
 from hil.units import rad_to_counts, torque_to_volts, volts_to_torque
 
 for _edge in (rad_to_counts, torque_to_volts, volts_to_torque):
@@ -39,8 +39,9 @@ DEPENDS = (
     "hil/control/kernels.py",
     "hil/loop/safety.py",
     "hil/units.py",
+    "hil/portable_math.py",
 )
-"""The files whose kernels the blocks call (:func:`hil.loop.kernel_cache.drop_if_stale`)."""
+"""The files whose kernels the blocks call (:func:`hil.kernel_cache.drop_if_stale`)."""
 
 NAN_COMMAND = 100
 """The code :func:`run_block` returns for a NaN torque command (the safety codes are 1-7)."""

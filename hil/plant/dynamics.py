@@ -32,6 +32,11 @@ import math
 import numpy as np
 from numba import njit
 
+from hil import portable_math as pm
+from hil.kernel_cache import drop_if_stale
+
+pm.register()  # sin, cos and exp with the same bits on every machine, compiled in
+
 N_JOINTS = 4
 # history row (of the elevation body E): gyro-filtered body rate (3), body rate (3), body
 # angular acceleration (3), specific force at O in body axes (3)
@@ -118,9 +123,9 @@ def base_motion(t, amp, omega, phase, t0, table, tab_dt, out):
                 continue
             w = omega[d, k]
             arg = w * tt + phase[d, k]
-            s = math.sin(arg)
-            c = math.cos(arg)
-            out[0, d] += a * (s - math.sin(phase[d, k]))
+            s = pm.sin(arg)
+            c = pm.cos(arg)
+            out[0, d] += a * (s - pm.sin(phase[d, k]))
             out[1, d] += a * w * c
             out[2, d] -= a * w * w * s
     if tab_dt > 0.0:
@@ -139,8 +144,8 @@ def base_motion(t, amp, omega, phase, t0, table, tab_dt, out):
 
 @njit(cache=True, error_model="numpy")
 def _rot(axis, angle, out):
-    c = math.cos(angle)
-    s = math.sin(angle)
+    c = pm.cos(angle)
+    s = pm.sin(angle)
     for i in range(3):
         for j in range(3):
             out[i, j] = 0.0
@@ -197,8 +202,8 @@ def _base_state(bm, R_B, w_B, a_B, a_O, Rz, Ry, Rzy):
     psi, th, ph = bm[0, 0], bm[0, 1], bm[0, 2]
     dps, dth, dph = bm[1, 0], bm[1, 1], bm[1, 2]
     ddps, ddth, ddph = bm[2, 0], bm[2, 1], bm[2, 2]
-    sth, cth = math.sin(th), math.cos(th)
-    sph, cph = math.sin(ph), math.cos(ph)
+    sth, cth = pm.sin(th), pm.cos(th)
+    sph, cph = pm.sin(ph), pm.cos(ph)
     p = dph - dps * sth
     q = dth * cph + dps * cth * sph
     r = -dth * sph + dps * cth * cph
@@ -553,10 +558,10 @@ def _lag_gains(p, h):
     # and the torque that acts during the substep is its mean, km of the way (kd - km -> 0 as
     # the lag -> 0); integrating with the end value would advance the drive by ~h/2
     tau_d = p[P_DT_DRIVE]
-    kd = 1.0 - math.exp(-h / tau_d) if tau_d > 0.0 else 1.0
+    kd = 1.0 - pm.exp(-h / tau_d) if tau_d > 0.0 else 1.0
     km = 1.0 - tau_d / h * kd if tau_d > 0.0 else 1.0
-    kg = 1.0 - math.exp(-h / p[P_GYRO_TAU]) if p[P_GYRO_TAU] > 0.0 else 1.0
-    ka = 1.0 - math.exp(-h / p[P_ACCEL_TAU]) if p[P_ACCEL_TAU] > 0.0 else 1.0
+    kg = 1.0 - pm.exp(-h / p[P_GYRO_TAU]) if p[P_GYRO_TAU] > 0.0 else 1.0
+    ka = 1.0 - pm.exp(-h / p[P_ACCEL_TAU]) if p[P_ACCEL_TAU] > 0.0 else 1.0
     return kd, km, kg, ka
 
 
@@ -569,9 +574,9 @@ def _joint_torques(state, cmd, q, qd, p, tau, fixed, kd, km):
     state[ST_TM] += (cmd[0] - state[ST_TM]) * kd
     state[ST_TM + 1] += (cmd[1] - state[ST_TM + 1]) * kd
     if p[P_COG_A0] != 0.0:  # cogging ripple (Fig 3.4)
-        tau[0] += p[P_COG_A0] * math.sin(p[P_COG_N0] * q[0])
+        tau[0] += p[P_COG_A0] * pm.sin(p[P_COG_N0] * q[0])
     if p[P_COG_A2] != 0.0:
-        tau[2] += p[P_COG_A2] * math.sin(p[P_COG_N2] * q[2])
+        tau[2] += p[P_COG_A2] * pm.sin(p[P_COG_N2] * q[2])
     tau[1] = -p[P_K1] * q[1] - p[P_C1] * qd[1]
     tau[3] = -p[P_K3] * q[3] - p[P_C3] * qd[3]
     fixed[1] = p[P_LOCK1] > 0.5
@@ -746,3 +751,6 @@ def tick(
     """One tick of physics followed by the sensor sample at its end (one call per tick)."""
     advance(state, p, bodies, base, table, cmd, hist, truth, iv, scratch)
     return read_sensors(hist, iv, sens, sp, noise, accel_v, gyro_dps)
+
+
+drop_if_stale((advance, read_sensors, tick), ("hil/portable_math.py",))

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from hil import portable_math as pm
 from hil.plant import dynamics as gd
 
 from typing import TYPE_CHECKING
@@ -170,8 +171,8 @@ class GimbalPlant:
         self.cmd = np.zeros(2)
         # the history starts at the rest state: gravity on the sensors, nothing else
         g = params.p[gd.P_G]
-        self.hist[:, gd.H_FORCE + 2] = g * math.cos(initial_rad[1])
-        self.hist[:, gd.H_FORCE] = -g * math.sin(initial_rad[1])
+        self.hist[:, gd.H_FORCE + 2] = g * pm.cos(initial_rad[1])
+        self.hist[:, gd.H_FORCE] = -g * pm.sin(initial_rad[1])
 
     @property
     def t(self) -> float:

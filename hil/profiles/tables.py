@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from hil import portable_math as pm
 from hil.profiles.profile import TABLE_DT
 
 FINE = 4
@@ -19,7 +20,7 @@ def taper(n: int, dt: float, taper_s: float) -> np.ndarray:
     w = np.ones(n)
     m = min(int(round(taper_s / dt)), n // 2)
     if m > 0:
-        ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(m) / m)
+        ramp = 0.5 - 0.5 * pm.cos(np.pi * np.arange(m) / m)
         w[:m] = ramp
         w[n - m :] = ramp[::-1]
     return w

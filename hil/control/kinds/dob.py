@@ -18,7 +18,7 @@ from hil.control.design import accel_notch
 from hil.control.design_space import DesignSpace, table_apply, table_start
 from hil.control.kind import ControllerKindBase, pii2_gains
 from hil.control.kinds.lte import lte_delay_ticks, observer_blocks, observer_open_loop
-from hil.control.filter_designs import remembered
+from hil.control.filter_sections import binomial_lowpass
 from hil.control.laws import LoadTorqueController, StandardController
 
 if TYPE_CHECKING:
@@ -49,17 +49,7 @@ def binomial_q(hz: float, order: int, dt: float) -> np.ndarray:
     IEEE Trans. Ind. Electron. 38(5), 1991): far less group delay than the thesis's Butterworth.
     """
 
-    def design() -> np.ndarray:
-        from scipy import signal  # here: a run of a controller without filters never pays for it
-
-        tau = 1.0 / (2 * np.pi * hz)
-        num, den = [1.0], np.poly1d([1.0])
-        for _ in range(order):
-            den = den * np.poly1d([tau, 1.0])
-        b, a = signal.bilinear(num, den.coeffs, fs=1.0 / dt)
-        return signal.tf2sos(b, a)
-
-    return remembered("binomial-q", (float(hz), int(order), float(dt)), design)
+    return binomial_lowpass(hz, order, 1.0 / dt)
 
 
 def dob_parts(spec: RigFile, axis: str, dt: float, table: str = "dob"):

@@ -19,7 +19,7 @@ from hil.config.controllers import ControllerTable
 from hil.config.model import StrictModel
 from hil.control.kind import ControllerKindBase, pii2_gains
 from hil.control.kinds.standard import standard_law
-from hil.control.filter_designs import remembered
+from hil.control.filter_sections import butterworth_lowpass
 from hil.control.laws import LoadTorqueController
 
 if TYPE_CHECKING:
@@ -46,16 +46,9 @@ class LteSpec(StrictModel):
 def lte_filter(spec: RigFile, dt: float) -> np.ndarray:
     """The load torque estimator's Butterworth low-pass (3.4.2) as second-order sections."""
     c = spec.controllers.lte
-    fs = 1.0 / dt
-    args = (c.passband_hz, c.stopband_hz, c.passband_ripple_db, c.stopband_attenuation_db, fs)
-
-    def design() -> np.ndarray:
-        from scipy import signal  # here: a run of a controller without filters never pays for it
-
-        order, wn = signal.buttord(*args[:4], fs=fs)
-        return signal.butter(order, wn, fs=fs, output="sos")
-
-    return remembered("lte-butterworth", args, design)
+    return butterworth_lowpass(
+        c.passband_hz, c.stopband_hz, c.passband_ripple_db, c.stopband_attenuation_db, 1.0 / dt
+    )
 
 
 def lte_delay_ticks(spec: RigFile, dt: float) -> float:

@@ -10,7 +10,8 @@ i.e. Q' = A^T Q A, R' = R + B^T Q B, N = A^T Q B. A is singular, so the reciproc
 ARE (2.146) does not exist; and Q' = diag(0, q_angle, q_rate) leaves the int-theta mode (an
 eigenvalue at 0) unpenalized, so not even this LQR has a stabilizing solution as it stands.
 We add the weight q_integral on int theta, the smallest change that makes (A, Q') detectable;
-the continuous Riccati equation (scipy, as python-control's ``lqr``) gives the optimal u = -K_x x.
+the continuous Riccati equation (solved as python-control's ``lqr`` would, to 1e-9, by
+Newton-Kleinman iteration in machine-independent arithmetic) gives the optimal u = -K_x x.
 
 Pure derivative feedback u = -K_d x' cannot realize it: x' = [theta, omega, alpha] carries no
 information on int theta (the only K_d with K_d (A - B K_x) = K_x is [0, 0, -J], for which
@@ -37,6 +38,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import numpy as np
 from pydantic import Field
 
+from hil import portable_math as pm
 from hil.config.controllers import ControllerTable
 from hil.config.model import PerAxis
 from hil.config.rigfile import torque_limit
@@ -46,6 +48,7 @@ from hil.control.kind import ControllerKindBase, pii2_gains
 from hil.control.kinds.accel_loop import AccelNotch
 from hil.control.kinds.standard import standard_law
 from hil.control.laws import StateDerivativeController
+from hil.portable_linalg import lyapunov, matmul
 
 if TYPE_CHECKING:
     from hil.config.rigfile import RigFile
@@ -92,20 +95,42 @@ def sdf_lqr_design(
     inertia_ratio: float = 0.0,
 ) -> SdfLqrDesign:
     """The well-posed state-derivative LQR of this module's docstring: the continuous Riccati
-    equation with the cross term (scipy's ``solve_continuous_are``, which python-control's lqr
-    calls without slycot; a test pins the two to 1e-9; python-control itself loads matplotlib), K = R^-1 (B' P + N')."""
-    from scipy.linalg import solve_continuous_are
-
+    equation with the cross term, K = R'^-1 (B' P + N'), by Newton-Kleinman iteration from the
+    gain that puts the triple integrator's poles at -w, w the Butterworth radius (:func:`lqr_cross`)."""
     A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]])
     B = np.array([[0.0], [0.0], [1.0 / inertia]])
     Q = np.diag([q_angle, q_rate, q_accel])
-    Qp = A.T @ Q @ A + np.diag([q_integral, 0.0, 0.0])
-    Rp = np.array([[r]]) + B.T @ Q @ B
-    N = A.T @ Q @ B
-    P = solve_continuous_are(A, B, Qp, Rp, s=N)
-    K = np.linalg.solve(Rp, B.T @ P + N.T)
-    poles = np.linalg.eigvals(A - B @ K)
+    QA = matmul(Q, A)
+    Qp = matmul(A.T, QA) + np.diag([q_integral, 0.0, 0.0])
+    Rp = r + float(matmul(B.T, matmul(Q, B))[0, 0])
+    N = matmul(QA.T, B)  # A^T Q B
+    w = pm.power(q_integral / (Rp * inertia * inertia), 1.0 / 6.0)
+    K0 = np.array([[inertia * w * w * w, 3.0 * inertia * w * w, 3.0 * inertia * w]])
+    K = lqr_cross(A, B, Qp, Rp, N, K0)
+    poles = np.linalg.eigvals(A - B @ K)  # reported only
     return SdfLqrDesign(np.asarray(K).ravel(), inertia_ratio * inertia, poles, A, B)
+
+
+def lqr_cross(A, B, Q, r: float, N, K0, iterations: int = 100) -> np.ndarray:
+    """The LQR gain of x' = A x + B u (one input), cost x'Qx + 2x'Nu + r u^2: Newton-Kleinman
+    (Kleinman, IEEE TAC 13(1), 1968) from the stabilizing ``K0``, each step a Lyapunov
+    equation (A - B K)' P + P (A - B K) + Q - N K - K'N' + r K'K = 0 and K = (B'P + N')/r,
+    in :mod:`hil.portable_linalg` (the same bits on every machine), until K stops moving at
+    1e-15 of itself (or a step would leave the stabilizing solution, as rounding can make it
+    when the closed-loop poles are many decades apart: the last stabilizing K is kept)."""
+    K = np.asarray(K0, dtype=float)
+    for _ in range(iterations):
+        Ac = A - matmul(B, K)
+        NK = matmul(N, K)
+        P = lyapunov(Ac, Q - NK - NK.T + r * matmul(K.T, K))
+        new = (matmul(B.T, P) + N.T) / r
+        if np.linalg.eigvals(A - B @ new).real.max() >= 0.0:
+            break  # rounding lost the stabilizing solution (poles decades apart): keep the last
+        moved = float(np.max(np.abs(new - K)))
+        K = new
+        if moved <= 1e-15 * float(np.max(np.abs(K))):
+            break
+    return K
 
 
 def sdf_lqr_for(spec: RigFile, axis: str, table: str = "sdf_lqr") -> SdfLqrDesign:

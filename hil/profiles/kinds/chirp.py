@@ -4,12 +4,12 @@ out over ``taper_s`` and held still after its end."""
 
 from __future__ import annotations
 
-import math
 from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field
 
+from hil import portable_math as pm
 from hil.profiles.kinds.amplitude import OneMotion
 from hil.profiles.profile import Profile, unit_scale
 from hil.profiles.tables import FINE_DT, table, taper
@@ -35,10 +35,10 @@ def chirp_table(
         if abs(k - 1.0) < 1e-12:
             phase = 2 * np.pi * f_start_hz * t
         else:
-            phase = 2 * np.pi * f_start_hz * sweep_s / math.log(k) * (k ** (t / sweep_s) - 1.0)
+            phase = 2 * np.pi * f_start_hz * sweep_s / pm.log(k) * (pm.power(k, t / sweep_s) - 1.0)
     else:
         raise ValueError(f"law = {law!r}: allowed 'linear' or 'log'")
-    pos = amplitude * np.sin(phase) * taper(t.size, dt, taper_s)
+    pos = amplitude * pm.sin(phase) * taper(t.size, dt, taper_s)
     return table(pos)
 
 

@@ -13,7 +13,7 @@ import hashlib
 import os
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def drop_if_stale(dispatchers, depends: tuple[str, ...]) -> None:
