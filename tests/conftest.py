@@ -40,6 +40,17 @@ def wall_clock_rig(folder: Path, *tables: str, name: str = "wall-clock.toml") ->
     return path
 
 
+_MADE: list[str] = []
+"""The session's own folders outside pytest's tmp_path, removed when it ends."""
+
+
+def pytest_unconfigure(config):
+    import shutil
+
+    for folder in _MADE:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def pytest_configure(config):
     """Default outputs (logs of runs without --log, campaign folders, plots) go to a folder of
     the session's, not the checkout's runs/; subprocesses inherit it. The numba kernels are
@@ -49,10 +60,12 @@ def pytest_configure(config):
 
     if "HIL_RUNS" not in os.environ:
         os.environ["HIL_RUNS"] = tempfile.mkdtemp(prefix="hil-test-runs-")
+        _MADE.append(os.environ["HIL_RUNS"])
     # the kernels' "compiled here" marker in a folder of the session's (not the user's cache),
     # written now: commands under test then print no first-run announcement
     # (tests/test_cli_startup.py checks the announcement with a folder of its own)
     os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="hil-test-cache-")
+    _MADE.append(os.environ["XDG_CACHE_HOME"])
     from hil.loop.kernels import compile_kernels
 
     compile_kernels()

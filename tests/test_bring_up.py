@@ -13,9 +13,16 @@ import sys
 from tests.conftest import ROOT
 
 
-def test_every_bring_up_command_runs_on_bench_sim():
+def test_every_bring_up_command_runs_on_bench_sim(tmp_path):
     res = subprocess.run(
-        [sys.executable, str(ROOT / "tools" / "bring_up_check.py"), "--skip-long", "--json"],
+        [
+            sys.executable,
+            str(ROOT / "tools" / "bring_up_check.py"),
+            "--skip-long",
+            "--json",
+            "--work",
+            str(tmp_path / "bring-up"),
+        ],  # fmt: skip
         cwd=ROOT,
         capture_output=True,
         text=True,

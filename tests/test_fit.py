@@ -250,7 +250,9 @@ def test_interrupt_stops_the_fit_at_once(hidden, tmp_path):
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=10)
-    assert time.monotonic() - t0 < 1.5
+    # the guide's second: the line comes in ~10 ms and the process ends ~50 ms after the signal
+    # beside two CPU hogs (the interpreter's teardown, 0.7-1.0 s of it, is skipped after a stop)
+    assert time.monotonic() - t0 < 1.0
     assert proc.returncode == 130, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert not fitted.exists()

@@ -40,7 +40,9 @@ async def _read_channel(url: str, topic: str, seconds: float, protocol: str = "f
         try:
             ws = await websockets.connect(url, subprotocols=[protocol])
             break
-        except OSError:
+        except (OSError, EOFError, websockets.exceptions.WebSocketException):
+            # not listening yet, or listening but not serving yet (a loaded machine: the
+            # handshake meets a closed connection, EOF)
             assert time.monotonic() < end, f"no server at {url}"
             await asyncio.sleep(0.2)
     async with ws:
@@ -95,7 +97,7 @@ def test_a_foxglove_client_sees_the_run_live(tmp_path, protocol):
     run = hil_process(
         "run --rig",
         rig,
-        "--axis az --profile yaw-1hz --duration 8 --realtime --no-fifo --log",
+        "--axis az --profile yaw-1hz --duration 40 --realtime --no-fifo --log",
         tmp_path / "fx.mcap",
         **PIPES,
     )
@@ -104,10 +106,14 @@ def test_a_foxglove_client_sees_the_run_live(tmp_path, protocol):
             _read_channel(f"ws://127.0.0.1:{ws_port}", "/hil/telemetry", 2.0, protocol)
         )
     finally:
+        # the run lasts long enough for a bridge that starts slowly on a loaded machine (its
+        # imports and Zenoh took >8 s beside two CPU hogs); once the client has its samples
+        # the operator stops it: the safe stop, exit 3, its log complete
+        run.terminate()
         run.wait(timeout=120)
         bridge.terminate()
         out, err = bridge.communicate(timeout=30)
-    assert run.returncode == 0, run.stderr.read()
+    assert run.returncode == 3, run.stderr.read()
     assert bridge.returncode == 0, err  # SIGTERM: the flag, then one line and exit 0
     assert "bridge stopped" in err and "Traceback" not in err
     assert {"/hil/telemetry", "/hil/status", "/hil/events"} <= set(channels)

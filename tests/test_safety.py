@@ -120,7 +120,9 @@ def test_driver_exception(tmp_path):
 @pytest.mark.realtime
 def test_repeated_overruns_on_the_wall_clock(tmp_path):
     every_tick_late = 'kind = "compute_stall"\nstall_s = 0.0015\nstart_s = 1.0\n'
-    res, log = wall_clock_run(tmp_path, every_tick_late, 3)
+    # the wall-clock tests' 250 ms stall limit: the default 20 ms trips first on a loaded host's
+    # own stalls (23 and 44.6 ms seen in CI), which is not what this test is about
+    res, log = wall_clock_run(tmp_path, every_tick_late, 3, rig=wall_clock_rig(tmp_path))
     ticks = tripped(res, log, "20 consecutive overruns")
     t = ticks["t"] - ticks["t"][0]
     assert 1.0 < t[-1] < 1.2
@@ -301,12 +303,13 @@ def test_a_frozen_subscriber_neither_stalls_the_loop_nor_loses_ticks(tmp_path):
     # every tick is in the log (a tick the wall clock skipped is not a tick)
     assert len(topics["/hil/tick"]) == 9000 - result["timing"]["skipped_ticks"]
     # congestion control DROP: the loop never waited for the frozen subscriber. A loop that
-    # waited through the 5 s would show one tick ~5 s late and 5000 skipped ticks of 9000; no
-    # tick anywhere near that late, and under half those skips. (Overruns are no measure of it:
-    # with two CPU hogs on these 2 cores and no SCHED_FIFO, a loop that never waited overran
-    # 5313 per 10^4 ticks, as many as the failure's ~5500.)
+    # waited through the 5 s would show one tick ~5 s late and at least the 5000 ticks of the
+    # freeze skipped, of 9000; no tick anywhere near that late, and fewer skips than the freeze
+    # alone would cost. (A loop that never waited, without SCHED_FIFO beside two CPU hogs on
+    # these 2 cores, skipped 2858-2886 ticks and overran 5313 per 10^4: as many overruns as the
+    # failure's ~5500, so they are no measure of it; 4500 skips sits between the two.)
     assert result["timing"]["lateness_max_us"] < 100_000
-    assert result["timing"]["skipped_ticks"] < 2500
+    assert result["timing"]["skipped_ticks"] < 4500
 
 
 def test_a_loop_fault_crosses_a_process_boundary():

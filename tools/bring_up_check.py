@@ -8,7 +8,7 @@ fresh folder (``profiles`` linked to the checkout's), with ``hil`` from this int
 environment, one bash process each, and ``y`` answered to every confirmation a bench campaign
 asks. Prints per command its exit code, wall time and last line; exits 1 if any failed.
 
-    python tools/bring_up_check.py [--skip-long] [--json]
+    python tools/bring_up_check.py [--skip-long] [--json] [--work DIR]
 
 ``--skip-long`` leaves out the commands that take more than ~15 s (``design --tune``, the
 40-run campaign, the identification sweeps, the fit and its check; the tuned rig file is then a
@@ -48,8 +48,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-long", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument(
+        "--work", type=Path, help="an empty folder to work in (default: a new one, kept)"
+    )
     args = ap.parse_args()
-    work = Path(tempfile.mkdtemp(prefix="bring-up-"))
+    if args.work:
+        args.work.mkdir(parents=True, exist_ok=True)
+        work = args.work
+    else:
+        work = Path(tempfile.mkdtemp(prefix="bring-up-"))
     (work / "profiles").symlink_to(ROOT / "profiles")
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")
     env["HIL_RUNS"] = str(work / "runs")
