@@ -51,6 +51,20 @@ def pytest_unconfigure(config):
         shutil.rmtree(folder, ignore_errors=True)
 
 
+def pytest_sessionfinish(session, exitstatus):
+    """A passing session's tmp_path folders go with it (module fixtures' ones included, which
+    pytest's retention policy keeps: 391 MB of them); a failing one's stay, named."""
+    import shutil
+
+    base = getattr(session.config, "_hil_basetemp", None)
+    if base is None:
+        return
+    if exitstatus == 0:
+        shutil.rmtree(base, ignore_errors=True)
+    else:
+        print(f"\nthe failed session's files: {base}")
+
+
 def pytest_configure(config):
     """Default outputs (logs of runs without --log, campaign folders, plots) go to a folder of
     the session's, not the checkout's runs/; subprocesses inherit it. The numba kernels are
@@ -58,6 +72,9 @@ def pytest_configure(config):
     import os
     import tempfile
 
+    if config.option.basetemp is None and not hasattr(config, "workerinput"):
+        config.option.basetemp = tempfile.mkdtemp(prefix="hil-test-tmp-")
+        config._hil_basetemp = config.option.basetemp
     if "HIL_RUNS" not in os.environ:
         os.environ["HIL_RUNS"] = tempfile.mkdtemp(prefix="hil-test-runs-")
         _MADE.append(os.environ["HIL_RUNS"])

@@ -86,7 +86,7 @@ def local_rows(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def cluster():
+def cluster(tmp_path_factory):
     from distributed import LocalCluster
 
     c = LocalCluster(
@@ -95,6 +95,7 @@ def cluster():
         processes=True,
         host="127.0.0.1",
         dashboard_address=None,
+        local_directory=str(tmp_path_factory.mktemp("dask")),  # not the temp folder's own
     )
     yield c
     c.close()

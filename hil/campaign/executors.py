@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import tempfile
 from collections.abc import Iterator
 from concurrent.futures import Executor
 
@@ -83,6 +84,7 @@ def _dask_local(scheduler: str | None, jobs: int | None) -> Iterator[Executor | 
 
     from hil.campaign.dask_worker import HilWorker
 
+    scratch = tempfile.TemporaryDirectory(prefix="hil-dask-")  # not dask's own, left behind
     cluster = LocalCluster(
         n_workers=jobs or 1,
         threads_per_worker=1,
@@ -90,6 +92,7 @@ def _dask_local(scheduler: str | None, jobs: int | None) -> Iterator[Executor | 
         host="127.0.0.1",
         dashboard_address=None,
         silence_logs=logging.ERROR,
+        local_directory=scratch.name,
     )
     try:
         client = Client(cluster)
@@ -100,6 +103,7 @@ def _dask_local(scheduler: str | None, jobs: int | None) -> Iterator[Executor | 
             client.close()
     finally:
         cluster.close()
+        scratch.cleanup()
 
 
 _EXECUTORS = {"local": _own_pool, "dask": _dask_cluster, "dask-local": _dask_local}

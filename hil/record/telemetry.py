@@ -124,7 +124,8 @@ def schema_description() -> dict:
 def session_config(
     listen: str | None = None, connect: str | None = None, config_file: str | Path | None = None
 ):
-    """A Zenoh peer config: multicast and gossip scouting off, endpoints on loopback only;
+    """A Zenoh peer config: multicast and gossip scouting off, endpoints on loopback only, no
+    shared memory;
     a user's config file replaces all of it (it is theirs to open up)."""
     import zenoh
 
@@ -141,6 +142,9 @@ def session_config(
     c.insert_json5("mode", '"peer"')
     c.insert_json5("scouting/multicast/enabled", "false")
     c.insert_json5("scouting/gossip/enabled", "false")
+    # no shared-memory transport: the payloads are small (it is slower for them here), and
+    # each session left a segment in /dev/shm behind, even after it closed
+    c.insert_json5("transport/shared_memory/enabled", "false")
     c.insert_json5("listen/endpoints", json.dumps([listen] if listen else []))
     c.insert_json5("connect/endpoints", json.dumps([connect] if connect else []))
     if connect:  # a console started before the rig finds it within ~0.2 s of its listening
