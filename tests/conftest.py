@@ -40,29 +40,25 @@ def wall_clock_rig(folder: Path, *tables: str, name: str = "wall-clock.toml") ->
     return path
 
 
-_MADE: list[str] = []
-"""The session's own folders outside pytest's tmp_path, removed when it ends."""
-
-
-def pytest_unconfigure(config):
-    import shutil
-
-    for folder in _MADE:
-        shutil.rmtree(folder, ignore_errors=True)
+_SESSION: dict[str, str] = {}
+"""The session's own folder (``root``): pytest's tmp_path folders, the default runs folder, the
+kernels' marker and every process's temp folder (TMPDIR) live under it."""
 
 
 def pytest_sessionfinish(session, exitstatus):
-    """A passing session's tmp_path folders go with it (module fixtures' ones included, which
-    pytest's retention policy keeps: 391 MB of them); a failing one's stay, named."""
+    """A passing session's files go with it: tmp_path folders (module fixtures' ones included,
+    which pytest's retention policy keeps: 391 MB of them), and what processes it started left in
+    their temp folder (Dask's scratch space, a kill -9'd campaign's files); a failing session's
+    stay, named."""
     import shutil
 
-    base = getattr(session.config, "_hil_basetemp", None)
-    if base is None:
+    root = _SESSION.get("root")
+    if root is None:
         return
     if exitstatus == 0:
-        shutil.rmtree(base, ignore_errors=True)
+        shutil.rmtree(root, ignore_errors=True)
     else:
-        print(f"\nthe failed session's files: {base}")
+        print(f"\nthe failed session's files: {root}")
 
 
 def pytest_configure(config):
@@ -72,17 +68,21 @@ def pytest_configure(config):
     import os
     import tempfile
 
-    if config.option.basetemp is None and not hasattr(config, "workerinput"):
-        config.option.basetemp = tempfile.mkdtemp(prefix="hil-test-tmp-")
-        config._hil_basetemp = config.option.basetemp
+    root = Path(tempfile.mkdtemp(prefix="hil-test-"))
+    _SESSION["root"] = str(root)
+    for name in ("tmp", "basetemp", "cache", "runs"):
+        (root / name).mkdir()
+    if config.option.basetemp is None:
+        config.option.basetemp = str(root / "basetemp")
     if "HIL_RUNS" not in os.environ:
-        os.environ["HIL_RUNS"] = tempfile.mkdtemp(prefix="hil-test-runs-")
-        _MADE.append(os.environ["HIL_RUNS"])
+        os.environ["HIL_RUNS"] = str(root / "runs")
+    # every process of the session (this one included) makes its temp files in the session's
+    os.environ["TMPDIR"] = str(root / "tmp")
+    tempfile.tempdir = None
     # the kernels' "compiled here" marker in a folder of the session's (not the user's cache),
     # written now: commands under test then print no first-run announcement
     # (tests/test_cli_startup.py checks the announcement with a folder of its own)
-    os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="hil-test-cache-")
-    _MADE.append(os.environ["XDG_CACHE_HOME"])
+    os.environ["XDG_CACHE_HOME"] = str(root / "cache")
     from hil.loop.kernels import compile_kernels
 
     compile_kernels()

@@ -164,6 +164,7 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
 
     log = tmp_path / "k.mcap"
     partial = tmp_path / "k.mcap.partial"
+    semaphores = set(os.listdir("/dev/shm"))
     # until the run has logged a second or two
     proc = start_realtime_run(
         log,
@@ -177,6 +178,11 @@ def test_kill_9_then_salvage_keeps_every_tick_up_to_a_second_before(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)  # the run and its recorder process, no clean-up at all
     killed_unix = time.time()
     proc.wait()
+    # multiprocessing's tracker died in the same kill, so the recorder's queue semaphores stay
+    # in /dev/shm: what a kill -9 of a whole process group costs, removed here, not in the test
+    for name in set(os.listdir("/dev/shm")) - semaphores:
+        if name.startswith("sem.mp-"):
+            os.unlink(f"/dev/shm/{name}")
     assert partial.exists() and not log.exists()
     r = salvage(partial)
     topics, meta = read_run(r["output"])  # the official reader accepts it
