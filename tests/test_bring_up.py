@@ -1,8 +1,8 @@
 """``docs/bench-bring-up.md`` on ``bench-sim.toml``: every command of the guide, verbatim, by
 ``tools/bring_up_check.py`` (the ones that take more than ~15 s - ``design --tune``, the 40-run
 campaign, the sweeps (tests/test_identify.py runs them as such) and the fit with its check
-(tests/test_fit.py fits the same runs) - are left out here; the closing note of issue 17 shows
-the whole sequence's run)."""
+(tests/test_fit.py fits the same runs) - are left out here; run the tool without --skip-long for
+the whole sequence)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``hil fit``: the software plant fitted to bench-sim logs of a hidden plant (issue 26).
+"""``hil fit``: the software plant fitted to bench-sim logs of a hidden plant.
 
 The hidden plant is the shipped bench-sim rig with every fitted parameter perturbed within
 +-30 % by a seed (tools/hidden_plant.py); the runs the bring-up guide asks for are recorded on it

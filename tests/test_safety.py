@@ -1,4 +1,4 @@
-"""Safe state: each fault of issue 7 item 4, injected through the software plant's fault toggles,
+"""Safe state: each fault the safety monitor knows, injected through the software plant's fault toggles,
 stops the loop within the tick with its reason in the log; SIGTERM stops a run the same way."""
 
 import json
@@ -129,7 +129,7 @@ def test_repeated_overruns_on_the_wall_clock(tmp_path):
 
 
 def test_accelerometer_saturation_degrades_instead_of_stopping(tmp_path):
-    # P1.y (channel 4) feeds alpha_z, the azimuth's acceleration (issue 5's degraded mode)
+    # P1.y (channel 4) feeds alpha_z, the azimuth's acceleration (the degraded mode)
     res, log = run_with(
         tmp_path,
         'kind = "channel_saturated"\nchannel = 4\nstart_s = 2.0\nend_s = 2.5\n',
