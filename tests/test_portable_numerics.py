@@ -226,3 +226,16 @@ def test_the_rule_sees_a_libm_call():
         assert FORBIDDEN.search(line), line
     for line in ("s = pm.sin(a)", "lsb = 20.0 / 2**bits", "f(*args, **kwargs)", "``scipy.signal``"):
         assert not FORBIDDEN.search(line), line
+
+
+def test_every_module_compiling_portable_math_stamps_its_cache_with_it():
+    """numba keys a cached kernel on its own file only: a module whose kernels inline
+    hil.portable_math must drop its cache when that file changes (hil.kernel_cache)."""
+    missing = []
+    for f in sorted((ROOT / "hil").rglob("*.py")) + sorted((ROOT / "drivers").rglob("*.py")):
+        text = f.read_text()
+        if "pm.register()" in text and "cache=True" in text:
+            stamped = "drop_if_stale(" in text and "hil/portable_math.py" in text
+            if not stamped:
+                missing.append(str(f.relative_to(ROOT)))
+    assert not missing, missing

@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from hil import portable_math as pm
+from hil.kernel_cache import drop_if_stale
 from hil.record import layout as R
 from hil.estimation.kinematics import AccelerometerArray
 from hil.rig.interface import RawSample, Status
@@ -410,3 +411,9 @@ class OffsetZeroing:
             accel if self.accelerometers else np.zeros_like(accel),
             gyro.mean(axis=0) if self.gyros else np.zeros(3),
         )
+
+
+# the kernels inline hil.portable_math's functions: their cache follows that file too
+drop_if_stale(
+    (_saturation_status, _record_sensing, _sense, _sense_earlier), ("hil/portable_math.py",)
+)
